@@ -1,0 +1,96 @@
+"""The Typer application and what every command shares: root, verbosity, error handling.
+
+Commands live one per module beside this one; each is a thin shell that parses its options,
+calls the library and prints. An ``AptmdError`` becomes one ``Error: ...`` line on stderr and
+exit status 1; usage errors exit 2 (Typer's own handling).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+import click
+import typer
+from typer.core import TyperGroup
+
+from pipeline.errors import AptmdError
+
+
+class _AptmdGroup(TyperGroup):
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except AptmdError as exc:
+            typer.echo(f"Error: {exc}", err=True)
+            raise typer.Exit(1) from None
+        except KeyboardInterrupt:
+            typer.echo("Error: interrupted", err=True)
+            raise typer.Exit(130) from None
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(self.commands)  # keep the pipeline order, not alphabetical
+
+
+app = typer.Typer(
+    cls=_AptmdGroup,
+    help="aptmd: shake-table experiments on adaptive pendulum tuned mass dampers, from "
+    "acquisition to report.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+@dataclass
+class State:
+    root: Path
+    verbosity: int = 0
+
+    def layout(self) -> Any:
+        from pipeline.layout import Layout
+
+        return Layout(self.root)
+
+    def campaign(self, arg: str) -> Any:
+        """Load a CAMPAIGN argument: a campaign file path or an id under campaigns/."""
+        from pipeline.config import load_campaign, resolve_campaign
+
+        return load_campaign(resolve_campaign(arg, self.root))
+
+    def info(self, message: str) -> None:
+        if self.verbosity >= 0:
+            typer.echo(message)
+
+    def warn(self, message: str) -> None:
+        if self.verbosity >= 0:
+            typer.echo(f"Warning: {message}", err=True)
+
+    @property
+    def show_progress(self) -> bool:
+        return self.verbosity >= 0 and sys.stderr.isatty()
+
+
+def state(ctx: typer.Context) -> State:
+    obj = ctx.find_root().obj
+    if not isinstance(obj, State):  # a command invoked without the callback (tests)
+        obj = State(Path.cwd())
+        ctx.find_root().obj = obj
+    return obj
+
+
+@app.callback()
+def main(
+    ctx: typer.Context,
+    root: Annotated[
+        Path,
+        typer.Option(
+            help="Project root holding campaigns/, raw/, processed/, reports/.", file_okay=False
+        ),
+    ] = Path("."),
+    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Say more.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only errors.")] = False,
+) -> None:
+    ctx.obj = State(root=root, verbosity=1 if verbose else -1 if quiet else 0)

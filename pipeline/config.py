@@ -1,0 +1,476 @@
+"""Campaign files (TOML) loaded into frozen, typed objects.
+
+The key names are the contract of ``design/architecture.md``: a campaign file declares the stand,
+the acquisition, the processing settings, the runs and the simulation-only studies. Every error
+names the file, the dotted key, the value, the rule and a fix; unknown keys are errors, because a
+misspelt key silently ignored is the worst bug a lab configuration can have.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import ConfigError
+
+ID_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*\Z")
+ROLES = ("table", "frame", "pendulum", "other")
+PENDULUM_STATES = ("free", "absent", "locked")
+BACKENDS = ("virtual", "daqmx")
+STUDY_KINDS = ("activation",)
+
+
+@dataclass(frozen=True)
+class Stand:
+    """The frame + pendulum model parameters (SI units, see design/physics.md)."""
+
+    frame_mass_kg: float
+    pendulum_mass_kg: float
+    frame_stiffness_n_per_m: float
+    frame_damping_n_s_per_m: float
+    pendulum_damping_n_m_s: float
+    gravity_m_per_s2: float = 9.81
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One acquisition channel; the hardware keys matter only for the daqmx backend."""
+
+    name: str
+    role: str
+    physical_channel: str | None = None
+    sensitivity_mv_per_g: float | None = None
+    range_g: float | None = None
+    coupling: str = "ac"
+    iepe_current_ma: float = 2.0
+
+
+@dataclass(frozen=True)
+class Virtual:
+    """The simulated stand's settings: realistic, seeded, deterministic."""
+
+    seed: int = 1
+    table_accel_amplitude_m_per_s2: float = 0.383
+    noise_rms_m_per_s2: float = 0.02
+    spikes_per_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class Acquisition:
+    backend: str
+    sample_rate_hz: float
+    duration_s: float
+    channels: tuple[Channel, ...]
+    virtual: Virtual = field(default_factory=Virtual)
+
+
+@dataclass(frozen=True)
+class Processing:
+    outlier_window_s: float = 0.002
+    outlier_threshold: float = 3.0
+    settling_band: float = 0.05
+    steady_window_s: float = 20.0
+    error_windows: int = 5
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a campaign: acquired (no ``source``) or ingested from a recording."""
+
+    id: str
+    label: str = ""
+    pendulum: str = "free"
+    length_m: float | None = None
+    excitation_hz: float | None = None
+    reference: str | None = None
+    activation_s: float = 0.0
+    table_accel_amplitude_m_per_s2: float | None = None
+    source: Path | None = None
+    columns: Mapping[str, str] = field(default_factory=dict)
+    units: Mapping[str, str] = field(default_factory=dict)
+    time_column: str | None = None
+    sample_rate_hz: float | None = None
+    note: str = ""
+
+    @property
+    def has_damper_setting(self) -> bool:
+        """False for foreign data: no length and no absent/locked pendulum declared."""
+        return self.length_m is not None or self.pendulum in ("absent", "locked")
+
+
+@dataclass(frozen=True)
+class Study:
+    """A simulation-only study shown in the report (the paper's activation-time study)."""
+
+    kind: str
+    length_m: float
+    excitation_hz: float
+    activation_s: tuple[float, ...]
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class Campaign:
+    path: Path
+    sha256: str
+    id: str
+    title: str
+    operator: str
+    notes: str
+    stand: Stand
+    acquisition: Acquisition
+    processing: Processing
+    runs: tuple[Run, ...]
+    studies: tuple[Study, ...]
+    document: Mapping[str, Any] = field(repr=False, compare=False, default_factory=dict)
+
+    def run(self, run_id: str) -> Run:
+        for run in self.runs:
+            if run.id == run_id:
+                return run
+        known = ", ".join(r.id for r in self.runs)
+        raise ConfigError(f"{self.path}: no run {run_id!r} in this campaign (runs: {known})")
+
+    def channel_for_role(self, role: str) -> Channel | None:
+        """The first channel with this role, or None."""
+        return next((c for c in self.acquisition.channels if c.role == role), None)
+
+    def table_amplitude_m_s2(self, run: Run) -> float:
+        """The table amplitude for nominal simulation and the virtual stand."""
+        if run.table_accel_amplitude_m_per_s2 is not None:
+            return run.table_accel_amplitude_m_per_s2
+        return self.acquisition.virtual.table_accel_amplitude_m_per_s2
+
+
+def validate_id(value: str, what: str = "id") -> str:
+    """Check that an id is safe as a folder or file name; return it."""
+    if not isinstance(value, str) or not ID_PATTERN.match(value):
+        raise ConfigError(
+            f"{what} {value!r} is not a valid id: use lower-case letters, digits, '-' and '_', "
+            "starting with a letter or digit (no '/', '..', spaces or dots)"
+        )
+    return value
+
+
+class _Section:
+    """Reads one table of the TOML document, tracking the keys it consumed."""
+
+    def __init__(self, path: Path, key: str, table: Any) -> None:
+        self.path, self.key = path, key
+        if not isinstance(table, dict):
+            self.fail(key, table, "must be a table", f"write it as [{key}] with key = value lines")
+        self.table: dict[str, Any] = table
+        self.used: set[str] = set()
+
+    def fail(self, key: str, value: Any, rule: str, fix: str) -> ConfigError:
+        raise ConfigError(f"{self.path}: {key} = {value!r}: {rule}; {fix}")
+
+    def dotted(self, name: str) -> str:
+        return f"{self.key}.{name}" if self.key else name
+
+    def get(self, name: str, kind: str, default: Any = ..., **rules: Any) -> Any:
+        self.used.add(name)
+        if name not in self.table:
+            if default is ...:
+                raise ConfigError(
+                    f"{self.path}: {self.dotted(name)} is missing: it is required; "
+                    f"add {name} = <{kind}> under [{self.key}]"
+                )
+            return default
+        return _check(self, name, self.table[name], kind, rules)
+
+    def finish(self, known_extra: tuple[str, ...] = ()) -> None:
+        for name in self.table:
+            if name not in self.used and name not in known_extra:
+                known = ", ".join(sorted(self.used | set(known_extra)))
+                self.fail(
+                    self.dotted(name),
+                    self.table[name],
+                    "unknown key",
+                    f"check the spelling; the keys here are: {known}",
+                )
+
+
+def _check(section: _Section, name: str, value: Any, kind: str, rules: dict[str, Any]) -> Any:
+    key = section.dotted(name)
+    if kind == "number":
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            section.fail(key, value, "must be a finite number", "write a plain number such as 0.05")
+        value = float(value)
+        if "gt" in rules and not value > rules["gt"]:
+            section.fail(key, value, f"must be greater than {rules['gt']}", "use a larger value")
+        if "ge" in rules and not value >= rules["ge"]:
+            section.fail(key, value, f"must be at least {rules['ge']}", "use a larger value")
+        if "lt" in rules and not value < rules["lt"]:
+            section.fail(key, value, f"must be less than {rules['lt']}", "use a smaller value")
+    elif kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            section.fail(key, value, "must be an integer", "write a whole number such as 5")
+        if "ge" in rules and value < rules["ge"]:
+            section.fail(key, value, f"must be at least {rules['ge']}", "use a larger value")
+    elif kind == "string":
+        if not isinstance(value, str):
+            section.fail(key, value, "must be a string", f'write it in quotes: {name} = "..."')
+        choices = rules.get("choices")
+        if choices and value not in choices:
+            section.fail(key, value, f"must be one of {', '.join(choices)}", "pick one of those")
+        if rules.get("id") and not ID_PATTERN.match(value):
+            section.fail(
+                key,
+                value,
+                "must match [a-z0-9][a-z0-9_-]* (it names folders and files)",
+                "use lower-case letters, digits, '-' and '_' only (no '/', '..', spaces)",
+            )
+    elif kind == "mapping":
+        if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
+            section.fail(key, value, "must be an inline table of strings", 'e.g. { frame = "g" }')
+    return value
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Load and validate a campaign file.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the dotted key, the value, the rule and a fix.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: campaign file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the campaign file ({exc.strerror})") from None
+    try:
+        doc = tomllib.loads(data.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc}); fix the syntax at that place") from None
+    top = _Section(path, "", doc)
+    campaign = _Section(path, "campaign", top.get("campaign", "table"))
+    cid = campaign.get("id", "string", id=True)
+    title = campaign.get("title", "string", cid)
+    operator = campaign.get("operator", "string", "")
+    notes = campaign.get("notes", "string", "")
+    campaign.finish()
+    stand = _load_stand(_Section(path, "stand", top.get("stand", "table")))
+    acquisition = _load_acquisition(
+        path, _Section(path, "acquisition", top.get("acquisition", "table"))
+    )
+    processing = _load_processing(_Section(path, "processing", top.get("processing", "table", {})))
+    runs = _load_runs(path, top.get("runs", "array of tables"), acquisition)
+    studies = _load_studies(path, top.get("studies", "array of tables", []))
+    top.finish()
+    return Campaign(
+        path=path.resolve(),
+        sha256=hashlib.sha256(data).hexdigest(),
+        id=cid,
+        title=title,
+        operator=operator,
+        notes=notes,
+        stand=stand,
+        acquisition=acquisition,
+        processing=processing,
+        runs=runs,
+        studies=studies,
+        document=doc,
+    )
+
+
+def _load_stand(s: _Section) -> Stand:
+    stand = Stand(
+        frame_mass_kg=s.get("frame_mass_kg", "number", gt=0),
+        pendulum_mass_kg=s.get("pendulum_mass_kg", "number", ge=0),
+        frame_stiffness_n_per_m=s.get("frame_stiffness_n_per_m", "number", ge=0),
+        frame_damping_n_s_per_m=s.get("frame_damping_n_s_per_m", "number", ge=0),
+        pendulum_damping_n_m_s=s.get("pendulum_damping_n_m_s", "number", ge=0),
+        gravity_m_per_s2=s.get("gravity_m_per_s2", "number", 9.81, gt=0),
+    )
+    s.finish()
+    return stand
+
+
+def _load_acquisition(path: Path, s: _Section) -> Acquisition:
+    backend = s.get("backend", "string", "virtual", choices=BACKENDS)
+    rate = s.get("sample_rate_hz", "number", gt=0)
+    duration = s.get("duration_s", "number", gt=0)
+    raw_channels = s.get("channels", "array of tables")
+    if not isinstance(raw_channels, list) or not raw_channels:
+        s.fail(
+            "acquisition.channels",
+            raw_channels,
+            "must list at least one channel",
+            "add [[acquisition.channels]] blocks with name and role",
+        )
+    channels = []
+    for i, item in enumerate(raw_channels):
+        c = _Section(path, f"acquisition.channels[{i}]", item)
+        channel = Channel(
+            name=c.get("name", "string", id=True),
+            role=c.get("role", "string", choices=ROLES),
+            physical_channel=c.get("physical_channel", "string", None),
+            sensitivity_mv_per_g=c.get("sensitivity_mv_per_g", "number", None, gt=0),
+            range_g=c.get("range_g", "number", None, gt=0),
+            coupling=c.get("coupling", "string", "ac", choices=("ac", "dc")),
+            iepe_current_ma=c.get("iepe_current_ma", "number", 2.0, ge=0),
+        )
+        c.finish()
+        if channel.name in ("time_s",) or channel.name in [ch.name for ch in channels]:
+            c.fail(
+                f"acquisition.channels[{i}].name",
+                channel.name,
+                "must be unique and not 'time_s'",
+                "give every channel its own name",
+            )
+        if backend == "daqmx":
+            for key in ("physical_channel", "sensitivity_mv_per_g", "range_g"):
+                if getattr(channel, key) is None:
+                    c.fail(
+                        f"acquisition.channels[{i}].{key}",
+                        None,
+                        "is required for the daqmx backend",
+                        f'add {key} = ... to this channel, or use backend = "virtual"',
+                    )
+        channels.append(channel)
+    virtual = Virtual()
+    if "virtual" in s.table:
+        v = _Section(path, "acquisition.virtual", s.get("virtual", "table"))
+        virtual = Virtual(
+            seed=v.get("seed", "integer", 1, ge=0),
+            table_accel_amplitude_m_per_s2=v.get(
+                "table_accel_amplitude_m_per_s2", "number", 0.383, ge=0
+            ),
+            noise_rms_m_per_s2=v.get("noise_rms_m_per_s2", "number", 0.02, ge=0),
+            spikes_per_s=v.get("spikes_per_s", "number", 0.5, ge=0),
+        )
+        v.finish()
+    s.finish()
+    return Acquisition(backend, rate, duration, tuple(channels), virtual)
+
+
+def _load_processing(s: _Section) -> Processing:
+    p = Processing(
+        outlier_window_s=s.get("outlier_window_s", "number", 0.002, gt=0),
+        outlier_threshold=s.get("outlier_threshold", "number", 3.0, gt=0),
+        settling_band=s.get("settling_band", "number", 0.05, gt=0, lt=1),
+        steady_window_s=s.get("steady_window_s", "number", 20.0, gt=0),
+        error_windows=s.get("error_windows", "integer", 5, ge=1),
+    )
+    s.finish()
+    return p
+
+
+def _load_runs(path: Path, items: Any, acquisition: Acquisition) -> tuple[Run, ...]:
+    if not isinstance(items, list) or not items:
+        raise ConfigError(
+            f"{path}: runs is missing or empty: a campaign needs at least one "
+            "run; add a [[runs]] block with an id"
+        )
+    runs: list[Run] = []
+    names = {c.name for c in acquisition.channels}
+    for i, item in enumerate(items):
+        r = _Section(path, f"runs[{i}]", item)
+        source = r.get("source", "string", None)
+        run = Run(
+            id=r.get("id", "string", id=True),
+            label=r.get("label", "string", ""),
+            pendulum=r.get("pendulum", "string", "free", choices=PENDULUM_STATES),
+            length_m=r.get("length_m", "number", None, gt=0),
+            excitation_hz=r.get("excitation_hz", "number", None, gt=0),
+            reference=r.get("reference", "string", None, id=True),
+            activation_s=r.get("activation_s", "number", 0.0, ge=0),
+            table_accel_amplitude_m_per_s2=r.get(
+                "table_accel_amplitude_m_per_s2", "number", None, ge=0
+            ),
+            source=(path.parent / source).resolve() if source else None,
+            columns=dict(r.get("columns", "mapping", {})),
+            units=dict(r.get("units", "mapping", {})),
+            time_column=r.get("time_column", "string", "") or None,
+            sample_rate_hz=r.get("sample_rate_hz", "number", None, gt=0),
+            note=r.get("note", "string", ""),
+        )
+        r.finish()
+        key = f"runs[{i}]"
+        if run.id in {x.id for x in runs}:
+            r.fail(f"{key}.id", run.id, "must be unique in the campaign", "rename one of the runs")
+        if run.pendulum == "free" and run.length_m is None and run.source is None:
+            r.fail(
+                f"{key}.length_m",
+                None,
+                "is required for an acquired run with a free pendulum",
+                'add length_m = ..., or pendulum = "absent" / "locked"',
+            )
+        for mapping, what in ((run.columns, "columns"), (run.units, "units")):
+            for ch in mapping:
+                if ch not in names:
+                    r.fail(
+                        f"{key}.{what}.{ch}",
+                        mapping[ch],
+                        "names no declared channel",
+                        f"use one of: {', '.join(sorted(names))}",
+                    )
+        runs.append(run)
+    ids = {run.id for run in runs}
+    for i, run in enumerate(runs):
+        if run.reference is not None and (run.reference not in ids or run.reference == run.id):
+            raise ConfigError(
+                f"{path}: runs[{i}].reference = {run.reference!r}: must name "
+                f"another run of this campaign; use one of: {', '.join(sorted(ids))}"
+            )
+    return tuple(runs)
+
+
+def _load_studies(path: Path, items: Any) -> tuple[Study, ...]:
+    if not isinstance(items, list):
+        raise ConfigError(
+            f"{path}: studies = {items!r}: must be an array of tables; write [[studies]] blocks"
+        )
+    studies = []
+    for i, item in enumerate(items):
+        s = _Section(path, f"studies[{i}]", item)
+        times = s.get("activation_s", "list", [0.0])
+        if (
+            not isinstance(times, list)
+            or not times
+            or not all(
+                isinstance(t, int | float) and not isinstance(t, bool) and t >= 0 for t in times
+            )
+        ):
+            s.fail(
+                f"studies[{i}].activation_s",
+                times,
+                "must be a non-empty list of times >= 0",
+                "e.g. activation_s = [0.0, 30.0]",
+            )
+        study = Study(
+            kind=s.get("kind", "string", choices=STUDY_KINDS),
+            length_m=s.get("length_m", "number", gt=0),
+            excitation_hz=s.get("excitation_hz", "number", gt=0),
+            activation_s=tuple(float(t) for t in times),
+            duration_s=s.get("duration_s", "number", gt=0),
+        )
+        s.finish()
+        studies.append(study)
+    return tuple(studies)
+
+
+def resolve_campaign(arg: str | Path, root: Path) -> Path:
+    """A CAMPAIGN argument: a path to a campaign file, or an id under ``root/campaigns``."""
+    candidate = Path(arg)
+    if candidate.suffix == ".toml" or candidate.exists():
+        return candidate
+    validate_id(str(arg), "campaign")
+    path = root / "campaigns" / f"{arg}.toml"
+    if not path.exists():
+        raise ConfigError(f"{path}: campaign {str(arg)!r} not found (no such file)")
+    return path

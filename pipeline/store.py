@@ -1,0 +1,331 @@
+"""The run store: raw and processed Parquet files, written atomically, readable without aptmd.
+
+A run file has a ``time_s`` column (float64, seconds from the run start) and one float64 column
+per channel in SI units, named by the channel. Each channel field carries its metadata (unit,
+role, sensitivity, coupling, source column and unit...), and the schema carries one JSON document
+under the key ``aptmd`` (campaign, run, status, rates, start time, source, settings, warnings,
+versions). Files are written to a temporary file in the same folder, fsynced and renamed, so a
+reader never sees half a file. Floats use zstd with BYTE_STREAM_SPLIT and no dictionary: smaller
+and about 3x faster to write than the defaults on noisy data (design/facts.md).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import DataError, RunExistsError
+
+META_KEY = b"aptmd"
+TIME_COLUMN = "time_s"
+ROW_GROUP_ROWS = 262_144
+
+
+@dataclass(frozen=True)
+class RawRun:
+    """A run read back from the store: time, SI channel data and the metadata documents."""
+
+    path: Path
+    time_s: np.ndarray
+    channels: dict[str, np.ndarray]
+    channel_meta: dict[str, dict[str, Any]]
+    meta: dict[str, Any]
+
+    @property
+    def sample_rate_hz(self) -> float | None:
+        rate = self.meta.get("sample_rate_hz", {})
+        return rate.get("actual") if isinstance(rate, dict) else rate
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success fsync it and rename it into place.
+
+    On any exception the temporary file is removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    if not replace and path.exists():
+        raise RunExistsError(
+            f"{path}: already exists; a recorded run is never overwritten unless you ask for it "
+            "explicitly (--replace)"
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        if not replace and path.exists():
+            raise RunExistsError(f"{path}: appeared while it was being written; nothing replaced")
+        os.replace(tmp, path)
+        fsync_dir(path.parent)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def fsync_dir(folder: Path) -> None:
+    """Make a rename in ``folder`` durable."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def write_json_atomic(path: Path, doc: Any) -> None:
+    write_bytes_atomic(path, (json.dumps(doc, indent=2, sort_keys=True) + "\n").encode())
+
+
+def _field_metadata(meta: Mapping[str, Any]) -> dict[bytes, bytes]:
+    out = {}
+    for key, value in sorted(meta.items()):
+        if value is None:
+            continue
+        text = value if isinstance(value, str) else json.dumps(value)
+        out[key.encode()] = text.encode()
+    return out
+
+
+def _decode_field_metadata(raw: Mapping[bytes, bytes] | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in (raw or {}).items():
+        text = value.decode()
+        try:
+            out[key.decode()] = json.loads(text)
+        except ValueError:
+            out[key.decode()] = text
+    return out
+
+
+def run_schema(
+    channel_names: list[str],
+    channel_meta: Mapping[str, Mapping[str, Any]],
+    meta: Mapping[str, Any],
+    extra_columns: Mapping[str, Any] | None = None,
+) -> Any:
+    """The Arrow schema of a run file: time, channels (float64) and any extra typed columns."""
+    import pyarrow as pa
+
+    fields = [pa.field(TIME_COLUMN, pa.float64(), metadata={b"unit": b"s"})]
+    for name in channel_names:
+        fields.append(
+            pa.field(name, pa.float64(), metadata=_field_metadata(channel_meta.get(name, {})))
+        )
+    for name, dtype in (extra_columns or {}).items():
+        fields.append(pa.field(name, dtype))
+    doc = json.dumps(meta, sort_keys=True, default=_json_default).encode()
+    return pa.schema(fields, metadata={META_KEY: doc})
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"cannot store {type(value).__name__} in run metadata")
+
+
+def _writer_options(schema: Any) -> dict[str, Any]:
+    import pyarrow as pa
+
+    floats = [f.name for f in schema if pa.types.is_floating(f.type)]
+    return {
+        "compression": "zstd",
+        "use_dictionary": False,
+        "column_encoding": dict.fromkeys(floats, "BYTE_STREAM_SPLIT"),
+    }
+
+
+class RunWriter:
+    """Write a run file block by block (row groups), atomically on ``close``.
+
+    Use as a context manager; leaving it with an exception discards the temporary file.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        channel_names: list[str],
+        channel_meta: Mapping[str, Mapping[str, Any]],
+        meta: Mapping[str, Any],
+        *,
+        replace: bool = False,
+        extra_columns: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.schema = run_schema(channel_names, channel_meta, meta, extra_columns)
+        self._atomic = atomic_path(self.path, replace=replace)
+        self._last_time = -np.inf
+        self.rows = 0
+
+    def __enter__(self) -> RunWriter:
+        import pyarrow.parquet as pq
+
+        tmp = self._atomic.__enter__()
+        self._writer = pq.ParquetWriter(tmp, self.schema, **_writer_options(self.schema))
+        return self
+
+    def write(self, columns: Mapping[str, np.ndarray]) -> None:
+        """Append one block: a mapping of every column name (``time_s`` first) to 1-D arrays."""
+        import pyarrow as pa
+
+        time_s = np.asarray(columns[TIME_COLUMN], dtype=np.float64)
+        if time_s.size == 0:
+            return
+        if (
+            not np.all(np.isfinite(time_s))
+            or time_s[0] <= self._last_time
+            or (time_s.size > 1 and np.any(np.diff(time_s) <= 0))
+        ):
+            raise DataError(f"{self.path}: time_s must be finite and strictly increasing")
+        arrays = []
+        for f in self.schema:
+            values = np.asarray(columns[f.name])
+            if values.shape != time_s.shape:
+                raise DataError(
+                    f"{self.path}: column {f.name!r} has {values.size} samples, "
+                    f"time_s has {time_s.size}"
+                )
+            arrays.append(pa.array(values, type=f.type))
+        for start in range(0, time_s.size, ROW_GROUP_ROWS):
+            stop = start + ROW_GROUP_ROWS
+            batch = pa.record_batch([a[start:stop] for a in arrays], schema=self.schema)
+            self._writer.write_batch(batch, row_group_size=ROW_GROUP_ROWS)
+        self._last_time = float(time_s[-1])
+        self.rows += time_s.size
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        self._writer.close()
+        self._atomic.__exit__(exc_type, exc, tb)
+
+
+def write_run(
+    path: Path,
+    time_s: np.ndarray,
+    channels: Mapping[str, np.ndarray],
+    channel_meta: Mapping[str, Mapping[str, Any]],
+    meta: Mapping[str, Any],
+    *,
+    replace: bool = False,
+    extra: Mapping[str, np.ndarray] | None = None,
+) -> Path:
+    """Write a whole run (raw format) atomically. ``extra`` holds further typed columns
+    (model states, outlier flags) after the channels.
+
+    Raises
+    ------
+    DataError
+        On NaN/inf channel data or a time column that is not strictly increasing.
+    RunExistsError
+        When ``path`` exists and ``replace`` is false.
+    """
+    import pyarrow as pa
+
+    for name, values in channels.items():
+        if not np.all(np.isfinite(values)):
+            bad = int(np.count_nonzero(~np.isfinite(values)))
+            raise DataError(f"{path}: channel {name!r} holds {bad} NaN or infinite samples")
+    extra = dict(extra or {})
+    types = {k: pa.from_numpy_dtype(np.asarray(v).dtype) for k, v in extra.items()}
+    with RunWriter(
+        path, list(channels), channel_meta, meta, replace=replace, extra_columns=types
+    ) as writer:
+        writer.write({TIME_COLUMN: time_s, **channels, **extra})
+    return Path(path)
+
+
+def read_run_schema(path: Path) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """The ``aptmd`` document and the per-column field metadata, without reading data."""
+    import pyarrow.parquet as pq
+
+    try:
+        schema = pq.read_schema(path)
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such run file") from None
+    except Exception as exc:  # pyarrow raises several types for a damaged file
+        raise DataError(f"{path}: not a readable Parquet file ({exc})") from None
+    raw = (schema.metadata or {}).get(META_KEY)
+    meta = json.loads(raw) if raw else {}
+    fields = {f.name: _decode_field_metadata(f.metadata) for f in schema if f.name != TIME_COLUMN}
+    return meta, fields
+
+
+def read_raw_run(path: Path, columns: list[str] | None = None) -> RawRun:
+    """Read a run file (raw, clean or simulated) into numpy arrays.
+
+    ``channels`` holds every column but ``time_s`` (or only ``columns``), float or boolean.
+    """
+    import pyarrow.parquet as pq
+
+    meta, fields = read_run_schema(path)
+    wanted = None if columns is None else [TIME_COLUMN, *columns]
+    try:
+        table = pq.read_table(path, columns=wanted)
+    except Exception as exc:
+        raise DataError(f"{path}: cannot read the run ({exc})") from None
+    data = {name: table.column(name).to_numpy() for name in table.column_names}
+    time_s = data.pop(TIME_COLUMN)
+    return RawRun(Path(path), time_s, data, {k: fields[k] for k in data}, meta)
+
+
+def iter_run_blocks(
+    path: Path, columns: list[str] | None = None
+) -> Iterator[dict[str, np.ndarray]]:
+    """Stream a run file row group by row group (bounded memory for hour-long runs)."""
+    import pyarrow.parquet as pq
+
+    pf = pq.ParquetFile(path)
+    for i in range(pf.num_row_groups):
+        table = pf.read_row_group(i, columns=None if columns is None else [TIME_COLUMN, *columns])
+        yield {name: table.column(name).to_numpy() for name in table.column_names}
+
+
+def write_table(path: Path, df: Any, meta: Mapping[str, Any] | None = None) -> Path:
+    """Write a tidy table (pandas DataFrame) atomically as Parquet, with optional metadata."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    doc = json.dumps(dict(meta or {}), sort_keys=True, default=_json_default).encode()
+    table = table.replace_schema_metadata({META_KEY: doc})
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+    return Path(path)
+
+
+def read_table(path: Path) -> Any:
+    """Read a tidy table written by ``write_table`` into a pandas DataFrame."""
+    import pandas as pd
+
+    try:
+        return pd.read_parquet(path)
+    except FileNotFoundError:
+        raise DataError(f"{path}: not found; run the stage that produces it first") from None
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of aptmd and the libraries that shape its outputs."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for name in ("aptmd", "numpy", "scipy", "pandas", "pyarrow", "npTDMS", "nidaqmx"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            continue
+    return out

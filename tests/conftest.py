@@ -1,0 +1,81 @@
+"""Shared fixtures: tiny valid campaigns in tmp_path, and the real recordings folder."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "real-data"
+
+CAMPAIGN_TOML = """\
+[campaign]
+id = "demo"
+title = "Demo series"
+notes = "a <b>note</b>"
+
+[stand]
+frame_mass_kg = 0.7
+pendulum_mass_kg = 0.1
+frame_stiffness_n_per_m = 690.8723
+frame_damping_n_s_per_m = 1.759292
+pendulum_damping_n_m_s = 3.543558e-4
+gravity_m_per_s2 = 9.81
+
+[acquisition]
+backend = "virtual"
+sample_rate_hz = 1000
+duration_s = 4
+
+[[acquisition.channels]]
+name = "table"
+role = "table"
+
+[[acquisition.channels]]
+name = "frame"
+role = "frame"
+
+[acquisition.virtual]
+seed = 1
+table_accel_amplitude_m_per_s2 = 0.383
+noise_rms_m_per_s2 = 0.02
+spikes_per_s = 0.5
+
+[processing]
+outlier_window_s = 0.01
+steady_window_s = 2.0
+
+[[runs]]
+id = "ref"
+label = "no pendulum mass"
+pendulum = "absent"
+excitation_hz = 5.0
+
+[[runs]]
+id = "l020"
+label = "l = 2 cm"
+length_m = 0.02
+excitation_hz = 5.0
+reference = "ref"
+"""
+
+
+def write_campaign(root: Path, text: str = CAMPAIGN_TOML, name: str = "demo") -> Path:
+    path = root / "campaigns" / f"{name}.toml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+@pytest.fixture
+def campaign_file(tmp_path: Path) -> Path:
+    """A small valid campaign (virtual stand, 1 kHz, 4 s, ref + one damper run) under tmp_path."""
+    return write_campaign(tmp_path)
+
+
+@pytest.fixture
+def real_data() -> Path:
+    if not REAL_DATA.is_dir():
+        pytest.skip(f"real recordings not present at {REAL_DATA}")
+    return REAL_DATA
