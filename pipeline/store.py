@@ -329,3 +329,66 @@ def package_versions() -> dict[str, str]:
         except PackageNotFoundError:
             continue
     return out
+
+
+def run_metadata(
+    campaign: Any,
+    run: Any,
+    *,
+    source: Mapping[str, Any],
+    status: str,
+    requested_hz: float | None,
+    actual_hz: float | None,
+    start_time: str | None,
+    warnings: list[str],
+    note: str = "",
+) -> dict[str, Any]:
+    """The ``aptmd`` metadata document of a raw run (the one shape every writer uses).
+
+    ``source`` holds at least ``kind`` ("daqmx", "virtual" or "ingest"); an ingest adds
+    ``file``, ``sha256`` and ``format``. ``actual_hz`` is None for irregular sampling.
+    ``start_time`` is a UTC ISO 8601 string or None.
+    """
+    if status not in ("complete", "partial"):
+        raise ValueError(f"status must be 'complete' or 'partial', not {status!r}")
+    return {
+        "campaign": campaign.id,
+        "run": run.id,
+        "status": status,
+        "sample_rate_hz": {
+            "requested": None if requested_hz is None else float(requested_hz),
+            "actual": None if actual_hz is None else float(actual_hz),
+        },
+        "start_time": start_time,
+        "source": dict(source),
+        "campaign_sha256": campaign.sha256,
+        "settings": {
+            "label": run.label,
+            "pendulum": run.pendulum,
+            "length_m": run.length_m,
+            "excitation_hz": run.excitation_hz,
+            "activation_s": run.activation_s,
+            "reference": run.reference,
+        },
+        "warnings": list(warnings),
+        "versions": package_versions(),
+        "note": note or run.note,
+    }
+
+
+def channel_metadata(channel: Any, **extra: Any) -> dict[str, Any]:
+    """Field metadata of one channel column: SI unit, role and the hardware keys where known.
+
+    ``extra`` adds or overrides keys (``source_column``, ``source_unit``, ``unit``...);
+    None values are dropped when the schema is written.
+    """
+    meta: dict[str, Any] = {
+        "unit": "m/s^2",
+        "role": channel.role,
+        "sensitivity_mv_per_g": channel.sensitivity_mv_per_g,
+        "range_g": channel.range_g,
+        "coupling": channel.coupling,
+        "iepe_current_ma": channel.iepe_current_ma,
+    }
+    meta.update(extra)
+    return meta
