@@ -1,0 +1,51 @@
+"""The manifest that lets `aptmd run` skip unchanged steps."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pipeline.incremental import Manifest, fingerprint, sha256_file
+
+
+def test_fingerprint_is_stable_and_order_free() -> None:
+    assert fingerprint({"a": 1, "b": [1, 2]}) == fingerprint({"b": [1, 2], "a": 1})
+    assert fingerprint({"a": 1}) != fingerprint({"a": 2})
+
+
+def test_step_is_fresh_only_with_same_inputs_and_outputs(tmp_path: Path) -> None:
+    out = tmp_path / "out.txt"
+    out.write_text("x")
+    m = Manifest(tmp_path / "manifest.json")
+    inputs = {"raw": "abc", "config": "def"}
+    assert not m.is_fresh("simulate/r1", inputs, [out])
+    assert m.why_stale("simulate/r1", inputs, [out]) == "never ran"
+    m.record("simulate/r1", inputs, [out])
+    m.save()
+    again = Manifest(tmp_path / "manifest.json")
+    assert again.is_fresh("simulate/r1", inputs, [out])
+    changed = {**inputs, "config": "xyz"}
+    assert not again.is_fresh("simulate/r1", changed, [out])
+    assert again.why_stale("simulate/r1", changed, [out]) == "changed: config"
+    out.unlink()
+    assert not again.is_fresh("simulate/r1", inputs, [out])
+    assert again.why_stale("simulate/r1", inputs, [out]) == "missing output: out.txt"
+
+
+def test_file_hash_cache_notices_content_changes(tmp_path: Path) -> None:
+    f = tmp_path / "raw.parquet"
+    f.write_bytes(b"one")
+    m = Manifest(tmp_path / "manifest.json")
+    first = m.file_hash(f)
+    assert first == sha256_file(f)
+    f.write_bytes(b"two")
+    st = f.stat()
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+    assert m.file_hash(f) == sha256_file(f) != first
+    assert m.file_hash(tmp_path / "absent") is None
+
+
+def test_damaged_manifest_means_everything_reruns(tmp_path: Path) -> None:
+    path = tmp_path / "manifest.json"
+    path.write_text("{not json")
+    assert Manifest(path).steps == {}
