@@ -1,0 +1,105 @@
+"""Excitation signals: a sine, or a sampled signal (e.g. a measured table acceleration).
+
+The amplitude is in m/s^2 for base excitation (table acceleration) and in N for force
+excitation. A sampled signal is held between samples by a first-order hold (linear
+interpolation, error about (Omega dt)^2 / 12 on a sine) unless ``hold="zoh"`` (the previous
+sample, which lags half a sample: error about Omega dt / 2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import ConfigError
+
+HOLDS = ("foh", "zoh")
+
+
+def check_hold(hold: str) -> str:
+    if hold not in HOLDS:
+        raise ConfigError(f"hold = {hold!r}; expected 'foh' (first-order) or 'zoh' (zero-order)")
+    return hold
+
+
+@dataclasses.dataclass(frozen=True)
+class Sine:
+    """u(t) = amplitude * sin(2 pi frequency_hz t + phase_rad)."""
+
+    amplitude: float
+    frequency_hz: float
+    phase_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "frequency_hz", "phase_rad"):
+            if not math.isfinite(getattr(self, name)):
+                raise ConfigError(f"Sine.{name} = {getattr(self, name)!r} must be finite")
+        if self.frequency_hz < 0:
+            raise ConfigError(f"Sine.frequency_hz = {self.frequency_hz!r} must be >= 0")
+
+    @property
+    def omega_rad_s(self) -> float:
+        return 2 * math.pi * self.frequency_hz
+
+    def __call__(self, t_s: Any) -> Any:
+        return self.amplitude * np.sin(self.omega_rad_s * np.asarray(t_s) + self.phase_rad)
+
+    def describe(self) -> dict[str, Any]:
+        return {"excitation": "sine", **dataclasses.asdict(self)}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Sampled:
+    """A uniformly sampled signal: ``values[i]`` at ``start_s + i / sample_rate_hz``."""
+
+    values: np.ndarray
+    sample_rate_hz: float
+    start_s: float = 0.0
+    hold: str = "foh"
+
+    def __post_init__(self) -> None:
+        values = np.ascontiguousarray(self.values, dtype=float)
+        if values.ndim != 1 or values.size < 2:
+            raise ConfigError(
+                f"a sampled excitation needs a 1-D array of at least 2 samples, got shape "
+                f"{values.shape}"
+            )
+        if not np.all(np.isfinite(values)):
+            first = int(np.flatnonzero(~np.isfinite(values))[0])
+            raise ConfigError(f"sampled excitation holds {values[first]!r} at sample {first}")
+        if not (math.isfinite(self.sample_rate_hz) and self.sample_rate_hz > 0):
+            raise ConfigError(f"sample_rate_hz = {self.sample_rate_hz!r} must be > 0")
+        check_hold(self.hold)
+        object.__setattr__(self, "values", values)
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.start_s + np.arange(self.values.size) / self.sample_rate_hz
+
+    def __call__(self, t_s: Any) -> Any:
+        """The held signal at arbitrary times (0 outside the record)."""
+        t = np.asarray(t_s, dtype=float)
+        position = (t - self.start_s) * self.sample_rate_hz
+        index = np.clip(np.floor(position).astype(np.int64), 0, self.values.size - 2)
+        if self.hold == "zoh":
+            value = self.values[np.clip(index + (position >= self.values.size - 1), 0, None)]
+        else:
+            fraction = position - index
+            value = self.values[index] * (1 - fraction) + self.values[index + 1] * fraction
+        inside = (position >= 0) & (position <= self.values.size - 1)
+        return np.where(inside, value, 0.0)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "excitation": "sampled",
+            "samples": int(self.values.size),
+            "sample_rate_hz": float(self.sample_rate_hz),
+            "start_s": float(self.start_s),
+            "hold": self.hold,
+        }
+
+
+Excitation = Sine | Sampled

@@ -1,0 +1,209 @@
+"""Exact solvers for the linear model at constant length (every experimental run).
+
+The state s = [x, phi, x', phi'] (or [x, x'] for a locked or absent pendulum) obeys
+s' = A s + B u. Sampled inputs are held by a first-order (or zero-order) hold and the state is
+propagated by the exact discretisation at the sample interval (matrix exponential of an
+augmented matrix), then evaluated as independent first-order recursions on the modes of A
+(``scipy.signal.lfilter`` on each complex mode). A sine input is solved in closed form:
+particular harmonic solution plus the exact free response. Neither goes through transfer
+function polynomials, whose roots sit too close to z = 1 at kHz rates to be accurate.
+
+References: Franklin, Powell & Workman, *Digital Control of Dynamic Systems*, 3rd ed., sec. 6.3
+(first-order hold equivalent).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from pipeline.errors import ConfigError
+from pipeline.model.equations import linear_matrices, load_vector
+from pipeline.model.excitation import Sine, check_hold
+from pipeline.model.parameters import StandParameters, check_pendulum_mode
+
+# Above this condition number of the eigenvector matrix the modal recursion loses digits
+# (nearly repeated eigenvalues); the solver then falls back to a direct state recursion.
+MAX_MODAL_CONDITION = 1e7
+
+
+def state_space(
+    params: StandParameters,
+    length_m: float,
+    *,
+    kind: str = "base",
+    pendulum: str = "free",
+) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous state-space matrices (A, B) of the linear model at constant length.
+
+    Parameters
+    ----------
+    params : StandParameters
+    length_m : float
+        Cable length, m (ignored for a locked or absent pendulum).
+    kind : {"base", "force"}
+        Input: table acceleration (m/s^2, relative coordinates) or force on the trolley (N).
+    pendulum : {"free", "locked", "absent"}
+
+    Returns
+    -------
+    A : ndarray, shape (n, n); B : ndarray, shape (n,), n = 4 (free) or 2.
+    """
+    check_pendulum_mode(pendulum)
+    if pendulum != "free" or params.pendulum_mass_kg == 0:
+        p = params.effective(pendulum if pendulum != "free" else "absent")
+        m, c, k = p.frame_mass_kg, p.frame_damping_n_s_per_m, p.frame_stiffness_n_per_m
+        a = np.array([[0.0, 1.0], [-k / m, -c / m]])
+        b = np.array([0.0, 1.0 / m if kind == "force" else -1.0])
+        load_vector(params, 1.0, kind)  # validates kind
+        return a, b
+    mass, damping, stiffness = linear_matrices(params, length_m)
+    inverse = np.linalg.inv(mass)
+    a = np.zeros((4, 4))
+    a[:2, 2:] = np.eye(2)
+    a[2:, :2] = -inverse @ stiffness
+    a[2:, 2:] = -inverse @ damping
+    b = np.concatenate([np.zeros(2), inverse @ load_vector(params, length_m, kind)])
+    return a, b
+
+
+def discretise(
+    a: np.ndarray, b: np.ndarray, dt_s: float, hold: str = "foh"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact discretisation: s[k+1] = Phi s[k] + G0 u[k] + G1 u[k+1].
+
+    With a first-order hold (u linear between samples) G1 = int_0^h e^{A(h-t)} B t/h dt and
+    G0 = int_0^h e^{At} dt B - G1; with a zero-order hold G1 = 0.
+    """
+    check_hold(hold)
+    n = a.shape[0]
+    big = np.zeros((n + 2, n + 2))
+    big[:n, :n] = a * dt_s
+    big[:n, n] = b * dt_s
+    big[n, n + 1] = 1.0
+    e = scipy.linalg.expm(big)
+    phi, p0, p1 = e[:n, :n], e[:n, n], e[:n, n + 1]
+    if hold == "zoh":
+        return phi, p0, np.zeros(n)
+    return phi, p0 - p1, p1
+
+
+def _modes(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Eigen-decomposition keeping one mode of each conjugate pair, with its weight (1 or 2).
+
+    Returns None when the eigenvectors are too ill-conditioned for a modal solution.
+    """
+    eigenvalues, vectors = np.linalg.eig(a)
+    if np.linalg.cond(vectors) > MAX_MODAL_CONDITION:
+        return None
+    inverse = np.linalg.inv(vectors)
+    keep = eigenvalues.imag >= 0
+    weight = np.where(eigenvalues.imag > 0, 2.0, 1.0)[keep]
+    return eigenvalues[keep], vectors[:, keep], inverse[keep, :], weight
+
+
+def _recombine(vectors: np.ndarray, weight: np.ndarray, modal: np.ndarray) -> np.ndarray:
+    """Real state history from the kept modal histories (one per conjugate pair)."""
+    return ((vectors * weight) @ modal).real
+
+
+def propagate_sampled(
+    a: np.ndarray,
+    b: np.ndarray,
+    u: np.ndarray,
+    dt_s: float,
+    *,
+    hold: str = "foh",
+    initial_state: np.ndarray | None = None,
+) -> tuple[np.ndarray, str]:
+    """State history, shape (n, N), driven by the held samples ``u`` (u[k] at k dt).
+
+    Returns the states and the name of the method used (``"modal"`` or ``"direct"``).
+    """
+    from scipy.signal import lfilter
+
+    phi, g0, g1 = discretise(a, b, dt_s, hold)
+    n = a.shape[0]
+    s0 = np.zeros(n) if initial_state is None else np.asarray(initial_state, dtype=float)
+    # xi[k] = s[k] - G1 u[k] turns the FOH recursion into xi[k+1] = Phi xi[k] + gamma u[k]
+    gamma = phi @ g1 + g0
+    xi0 = s0 - g1 * u[0]
+    modes = _modes(a)
+    if modes is None:
+        return _propagate_direct(phi, gamma, g1, u, xi0), "direct"
+    eigenvalues, vectors, inverse, weight = modes
+    lam = np.exp(eigenvalues * dt_s)
+    beta = inverse @ gamma
+    eta0 = inverse @ xi0
+    modal = np.empty((lam.size, u.size), dtype=complex)
+    for i in range(lam.size):
+        modal[i] = lfilter([0.0, beta[i]], [1.0, -lam[i]], u, zi=[eta0[i]])[0]
+    states = _recombine(vectors, weight, modal)
+    states += np.outer(g1, u)
+    return states, "modal"
+
+
+def _propagate_direct(
+    phi: np.ndarray, gamma: np.ndarray, g1: np.ndarray, u: np.ndarray, xi0: np.ndarray
+) -> np.ndarray:
+    """Direct state recursion (slow path for defective or nearly defective systems)."""
+    from scipy.signal import dlsim
+
+    n = phi.shape[0]
+    _, _, xi = dlsim((phi, gamma[:, None], np.eye(n), np.zeros((n, 1)), 1.0), u, x0=xi0)
+    return xi.T + np.outer(g1, u)
+
+
+def propagate_sine(
+    a: np.ndarray,
+    b: np.ndarray,
+    sine: Sine,
+    t_s: np.ndarray,
+    *,
+    initial_state: np.ndarray | None = None,
+    start_s: float | None = None,
+) -> np.ndarray:
+    """Exact state history, shape (n, N), for u = sine(t), from the state at ``start_s``.
+
+    s(t) = Im(S e^{i(Omega t + psi)}) + e^{A (t - t0)} (s(t0) - s_p(t0)), with
+    S = (i Omega I - A)^{-1} B amplitude. ``start_s`` defaults to ``t_s[0]``.
+    """
+    n = a.shape[0]
+    t0 = float(t_s[0]) if start_s is None else float(start_s)
+    s0 = np.zeros(n) if initial_state is None else np.asarray(initial_state, dtype=float)
+    omega = sine.omega_rad_s
+    try:
+        amplitude = np.linalg.solve(1j * omega * np.eye(n) - a, b * sine.amplitude)
+    except np.linalg.LinAlgError as exc:
+        raise ConfigError(
+            f"the sine at {sine.frequency_hz} Hz sits exactly on an undamped mode: the "
+            "response grows without bound; add damping or move the frequency"
+        ) from exc
+    phase = np.exp(1j * (omega * t_s + sine.phase_rad))
+    particular = (amplitude[:, None] * phase[None, :]).imag
+    sp0 = (amplitude * np.exp(1j * (omega * t0 + sine.phase_rad))).imag
+    modes = _modes(a)
+    tau = t_s - t0
+    if modes is None:
+        return particular + _free_response_direct(a, s0 - sp0, tau)
+    eigenvalues, vectors, inverse, weight = modes
+    modal = np.exp(eigenvalues[:, None] * tau[None, :]) * (inverse @ (s0 - sp0))[:, None]
+    return particular + _recombine(vectors, weight, modal)
+
+
+def _free_response_direct(a: np.ndarray, s0: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """e^{A tau} s0 without a modal decomposition (slow path, nearly defective systems)."""
+    steps = np.diff(tau)
+    free = np.empty((a.shape[0], tau.size))
+    free[:, 0] = scipy.linalg.expm(a * tau[0]) @ s0
+    uniform = steps.size > 0 and np.allclose(steps, steps[0], rtol=1e-12, atol=0)
+    step_matrix = scipy.linalg.expm(a * steps[0]) if uniform else None
+    for k in range(1, tau.size):
+        matrix = step_matrix if uniform else scipy.linalg.expm(a * steps[k - 1])
+        free[:, k] = matrix @ free[:, k - 1]
+    return free
+
+
+def derivatives(a: np.ndarray, b: np.ndarray, states: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """State derivatives A s + B u at every sample, shape (n, N)."""
+    return a @ states + np.outer(b, u)

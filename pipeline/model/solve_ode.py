@@ -1,0 +1,128 @@
+"""ODE path: the nonlinear model and any varying length, with an analytic Jacobian.
+
+``scipy.integrate.solve_ivp`` with a stiffness-capable method (LSODA by default, switching
+between Adams and BDF; Radau and BDF also accepted) and the analytic Jacobian of
+:func:`pipeline.model.equations.jacobian`. Integration restarts at the schedule's breakpoints;
+at a ramp corner (a jump of l', a Dirac impulse in l'') the velocities jump exactly
+(:func:`rate_jump`) so that horizontal momentum and the moment balance hold across it.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import ConfigError, StageError
+from pipeline.model.equations import accelerations, jacobian
+from pipeline.model.parameters import StandParameters
+from pipeline.model.schedules import LengthSchedule
+
+ODE_METHODS = ("LSODA", "Radau", "BDF", "RK45", "DOP853")
+DEFAULT_RTOL = 1e-9
+DEFAULT_ATOL = 1e-12
+
+
+def rate_jump(
+    params: StandParameters,
+    state: np.ndarray,
+    length_m: float,
+    rate_jump_m_s: float,
+    *,
+    equations: str,
+    nonlinear: bool,
+) -> np.ndarray:
+    """State right after a jump of l' by ``rate_jump_m_s`` (impulsive l'' = jump * delta).
+
+    Integrating both equations across the impulse with positions fixed gives
+    Delta x' = -m_p dl' sin(phi) / (m_t + m_p sin^2 phi) and Delta phi' = -cos(phi) Delta x' / l
+    (linearised: sin -> phi, sin^2 -> 0). The paper's printed equations have no l'' term, so
+    under them nothing jumps.
+    """
+    if equations == "paper":
+        return state.copy()
+    phi = state[1]
+    mt, mp = params.frame_mass_kg, params.pendulum_mass_kg
+    if nonlinear:
+        sin, cos = np.sin(phi), np.cos(phi)
+        dxd = -mp * rate_jump_m_s * sin / (mt + mp * sin**2)
+    else:
+        cos = 1.0
+        dxd = -mp * rate_jump_m_s * phi / mt
+    out = state.copy()
+    out[2] += dxd
+    out[3] += -cos * dxd / length_m
+    return out
+
+
+def _inputs(kind: str, excitation: Callable[[Any], Any]) -> tuple[Callable, Callable]:
+    zero: Callable[[Any], Any] = lambda t: 0.0 * np.asarray(t)  # noqa: E731
+    return (excitation, zero) if kind == "force" else (zero, excitation)
+
+
+def propagate_ode(
+    params: StandParameters,
+    t_s: np.ndarray,
+    *,
+    schedule: LengthSchedule,
+    excitation: Callable[[Any], Any],
+    kind: str,
+    equations: str,
+    nonlinear: bool,
+    initial_state: np.ndarray,
+    method: str = "LSODA",
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    max_step_s: float = np.inf,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """States [x, phi, x', phi'] at ``t_s`` (shape (4, N)) and solver statistics."""
+    from scipy.integrate import solve_ivp
+
+    if method not in ODE_METHODS:
+        raise ConfigError(f"ode method = {method!r}; expected one of {', '.join(ODE_METHODS)}")
+    force, table = _inputs(kind, excitation)
+    options = {"equations": equations, "nonlinear": nonlinear}
+
+    def rhs(t: float, s: np.ndarray) -> np.ndarray:
+        length = tuple(float(v) for v in schedule(t))
+        xdd, phidd = accelerations(params, tuple(s), length, force(t), table(t), **options)
+        return np.array([s[2], s[3], xdd, phidd])
+
+    def jac(t: float, s: np.ndarray) -> np.ndarray:
+        length = tuple(float(v) for v in schedule(t))
+        return jacobian(params, tuple(s), length, float(force(t)), float(table(t)), **options)
+
+    t_start, t_end = float(t_s[0]), float(t_s[-1])
+    jumps = {t: dl for t, dl in schedule.kinks}
+    cuts = sorted({t for t in (*schedule.breakpoints, *jumps) if t_start < t < t_end})
+    edges = [t_start, *cuts, t_end]
+    states = np.empty((4, t_s.size))
+    state = np.asarray(initial_state, dtype=float).copy()
+    if t_start in jumps:
+        state = rate_jump(params, state, _length_at(schedule, t_start), jumps[t_start], **options)
+    stats = {"nfev": 0, "njev": 0, "segments": len(edges) - 1}
+    extra = {"jac": jac} if method in ("LSODA", "Radau", "BDF") else {}
+    for i, (ta, tb) in enumerate(itertools.pairwise(edges)):
+        last = i == len(edges) - 2
+        select = (t_s >= ta) & ((t_s <= tb) if last else (t_s < tb))
+        wanted = t_s[select]
+        evaluate = wanted if last else np.append(wanted, tb)  # tb: the state for the next one
+        sol = solve_ivp(
+            rhs, (ta, tb), state, method=method, t_eval=evaluate, rtol=rtol, atol=atol,
+            max_step=max_step_s, **extra,
+        )  # fmt: skip
+        if not sol.success or sol.y.shape[1] != evaluate.size:
+            raise StageError(f"ODE solver {method} failed between {ta} s and {tb} s: {sol.message}")
+        states[:, select] = sol.y[:, : wanted.size]
+        stats["nfev"] += int(sol.nfev)
+        stats["njev"] += int(sol.njev)
+        state = sol.y[:, -1].copy()
+        if tb in jumps and not last:
+            state = rate_jump(params, state, _length_at(schedule, tb), jumps[tb], **options)
+    return states, stats
+
+
+def _length_at(schedule: LengthSchedule, t_s: float) -> float:
+    return float(schedule(t_s)[0])
