@@ -1,0 +1,187 @@
+"""Gross-error removal: a Hampel-type rolling-median filter, in one piece or chunk by chunk.
+
+Definition (held by ``tests/test_signal_outliers.py``): for a window of ``w = 2h + 1`` samples
+centred on sample i, ``m_i`` is the window median and ``MAD_i`` the median of ``|x_j - m_i|``
+over the same window (the exact per-window MAD, not the rolling median of ``|x - m|``, which
+under-estimates the spread and replaces several times more clean samples). Sample i is a gross
+error when ``|x_i - m_i| > threshold * 1.4826 * MAD_i``; it is then replaced by ``m_i``. At the
+ends the signal is mirrored (``d c b a | a b c d``), so every sample has a full window and no
+output is NaN.
+
+The exact MAD is evaluated only where it can matter. In a sorted window ``s_0 <= ... <= s_2h``
+with ``m = s_h``, at least ``h + 1`` samples lie within ``MAD`` of ``m`` and they are contiguous
+in sorted order, so ``MAD >= min(s_{h+q} - m, m - s_{h-q})`` with ``q = ceil(h / 2)``. Two rank
+filters give that lower bound everywhere; samples it cannot clear (about 2 % of a noisy sine)
+get the exact MAD. The result is identical to evaluating the exact MAD at every sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.signal._checks import InsufficientSignalError, as_signal, check_positive
+
+MAD_TO_SIGMA = 1.4826
+"""Consistency factor: 1.4826 x MAD estimates the standard deviation of Gaussian noise."""
+
+
+@dataclass(frozen=True)
+class HampelResult:
+    """Output of the Hampel filter.
+
+    Attributes
+    ----------
+    cleaned : ndarray
+        The signal with flagged samples replaced by the rolling median (same unit as the input).
+    outlier : ndarray of bool
+        True where a sample was flagged as a gross error.
+    """
+
+    cleaned: np.ndarray
+    outlier: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Number of flagged samples."""
+        return int(np.count_nonzero(self.outlier))
+
+
+def window_samples(window_s: float, sample_rate_hz: float) -> int:
+    """Odd window length in samples for ``window_s``: the odd number in ``(n - 1, n + 1]`` with
+    ``n = window_s x sample_rate_hz`` (at least 3).
+
+    Parameters
+    ----------
+    window_s : float
+        Window duration in s.
+    sample_rate_hz : float
+        Sample rate in Hz.
+    """
+    n = check_positive(window_s, "window_s") * check_positive(sample_rate_hz, "sample_rate_hz")
+    return max(3, 2 * int(np.floor(n / 2.0)) + 1)
+
+
+def _hampel_core(x: np.ndarray, w: int, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy import ndimage
+
+    h = w // 2
+    q = (h + 1) // 2
+    med = ndimage.median_filter(x, size=w, mode="reflect")
+    lo = ndimage.rank_filter(x, h - q, size=w, mode="reflect")
+    hi = ndimage.rank_filter(x, h + q, size=w, mode="reflect")
+    dev = np.abs(x - med)
+    limit = threshold * MAD_TO_SIGMA
+    cand = np.flatnonzero(dev > limit * np.minimum(hi - med, med - lo))
+    outlier = np.zeros(x.size, dtype=bool)
+    if cand.size:
+        padded = np.pad(x, h, mode="symmetric")
+        windows = padded[cand[:, None] + np.arange(w)]
+        mad = np.partition(np.abs(windows - med[cand, None]), h, axis=1)[:, h]
+        outlier[cand[dev[cand] > limit * mad]] = True
+    cleaned = np.where(outlier, med, x)
+    return cleaned, outlier
+
+
+def hampel(x: np.ndarray, window: int, threshold: float = 3.0) -> HampelResult:
+    """Flag and replace gross errors with a centred rolling median (Hampel filter).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        The signal (any unit; the output has the same unit).
+    window : int
+        Odd window length in samples, ``3 <= window <= n`` (see :func:`window_samples`).
+    threshold : float
+        Flag threshold in robust standard deviations (``1.4826 x MAD``).
+
+    Returns
+    -------
+    HampelResult
+        Cleaned signal, boolean outlier mask and count.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.sin(np.linspace(0, 6, 200)); x[50] += 5.0
+    >>> r = hampel(x, 7)
+    >>> int(np.flatnonzero(r.outlier)[0]), r.count
+    (50, 1)
+    """
+    w = _check_window(window)
+    arr = as_signal(x, "x", min_samples=w)
+    thr = check_positive(threshold, "threshold")
+    cleaned, outlier = _hampel_core(arr, w, thr)
+    return HampelResult(cleaned, outlier)
+
+
+def _check_window(window: int) -> int:
+    w = int(window)
+    if w != window or w < 3 or w % 2 == 0:
+        raise ValueError(f"window must be an odd integer >= 3 samples, got {window!r}")
+    return w
+
+
+class HampelStream:
+    """The Hampel filter applied chunk by chunk, identical to :func:`hampel` on the whole signal.
+
+    Feed consecutive chunks with :meth:`push` and call :meth:`finish` once at the end; each call
+    returns the samples that are final so far (a chunk's last ``window // 2`` samples wait for the
+    next chunk, and ``window // 2`` samples of context are kept). Memory is one chunk plus a
+    window.
+
+    Parameters
+    ----------
+    window : int
+        Odd window length in samples.
+    threshold : float
+        Flag threshold in robust standard deviations.
+    """
+
+    def __init__(self, window: int, threshold: float = 3.0) -> None:
+        self.window = _check_window(window)
+        self.threshold = check_positive(threshold, "threshold")
+        self._half = self.window // 2
+        self._buffer = np.empty(0)
+        self._context = 0  # leading samples of the buffer already emitted (context only)
+        self._emitted = 0
+        self._finished = False
+
+    def push(self, chunk: np.ndarray) -> HampelResult:
+        """Add the next chunk; return the samples that no later chunk can change."""
+        if self._finished:
+            raise RuntimeError("HampelStream.push called after finish()")
+        arr = as_signal(chunk, "chunk", min_samples=0)
+        buf = np.concatenate([self._buffer, arr])
+        h = self._half
+        stop = buf.size - h
+        if stop <= self._context or buf.size < self.window:
+            self._buffer = buf
+            return _empty_result()
+        cleaned, outlier = _hampel_core(buf, self.window, self.threshold)
+        result = HampelResult(cleaned[self._context : stop], outlier[self._context : stop])
+        keep = min(buf.size, 2 * h)
+        self._buffer = buf[buf.size - keep :]
+        self._context = keep - h
+        self._emitted += result.cleaned.size
+        return result
+
+    def finish(self) -> HampelResult:
+        """Flush the last samples (the true end of the signal is mirrored)."""
+        self._finished = True
+        buf = self._buffer
+        if buf.size == self._context:
+            return _empty_result()
+        total = self._emitted + buf.size - self._context
+        if total < self.window:
+            raise InsufficientSignalError(
+                f"outlier removal: the signal holds {total} samples, fewer than the "
+                f"{self.window}-sample window (shorten outlier_window_s or record longer)"
+            )
+        cleaned, outlier = _hampel_core(buf, self.window, self.threshold)
+        return HampelResult(cleaned[self._context :], outlier[self._context :])
+
+
+def _empty_result() -> HampelResult:
+    return HampelResult(np.empty(0), np.empty(0, dtype=bool))

@@ -1,0 +1,286 @@
+"""Spectra, excitation frequency, sine fits and transmissibility.
+
+Amplitudes are in the unit of the input (m/s^2 in aptmd), PSDs in unit^2/Hz, phases in radians
+unless the name says degrees.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.signal._checks import InsufficientSignalError, as_signal, check_positive
+
+
+def amplitude_spectrum(x: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Single-sided amplitude spectrum with a Hann window, scaled so a sine of amplitude A at a
+    bin frequency shows a peak of A.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+    sample_rate_hz : float
+        Sample rate in Hz.
+
+    Returns
+    -------
+    frequency_hz, amplitude : ndarray
+        Bin frequencies in Hz (resolution ``fs / n``) and amplitudes (unit of ``x``).
+    """
+    arr = as_signal(x, "x", min_samples=8)
+    fs = check_positive(sample_rate_hz, "sample_rate_hz")
+    win = np.hanning(arr.size)
+    spec = np.abs(np.fft.rfft((arr - arr.mean()) * win)) * (2.0 / win.sum())
+    spec[0] *= 0.5
+    return np.fft.rfftfreq(arr.size, 1.0 / fs), spec
+
+
+def welch_psd(
+    x: np.ndarray, sample_rate_hz: float, segment_s: float = 10.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Welch power spectral density: Hann segments of ``segment_s`` with 50 % overlap, mean removed
+    per segment, averaged (``scipy.signal.welch``).
+
+    Returns
+    -------
+    frequency_hz, psd : ndarray
+        Frequencies in Hz and one-sided PSD in unit^2/Hz.
+    """
+    from scipy.signal import welch
+
+    arr = as_signal(x, "x", min_samples=8)
+    nperseg = _segment_samples(arr.size, sample_rate_hz, segment_s)
+    return welch(arr, fs=sample_rate_hz, nperseg=nperseg, noverlap=nperseg // 2)
+
+
+def _segment_samples(n: int, sample_rate_hz: float, segment_s: float) -> int:
+    fs = check_positive(sample_rate_hz, "sample_rate_hz")
+    nperseg = round(check_positive(segment_s, "segment_s") * fs)
+    return max(8, min(nperseg, n))
+
+
+class WelchStream:
+    """Welch PSD accumulated chunk by chunk; equals :func:`welch_psd` on the whole signal when
+    the segment fits in it.
+
+    Parameters
+    ----------
+    sample_rate_hz : float
+    segment_samples : int
+        Segment length in samples (50 % overlap, Hann window, mean removed per segment).
+    """
+
+    def __init__(self, sample_rate_hz: float, segment_samples: int) -> None:
+        from scipy.signal import get_window
+
+        self.sample_rate_hz = check_positive(sample_rate_hz, "sample_rate_hz")
+        self.nperseg = int(segment_samples)
+        self.step = self.nperseg - self.nperseg // 2
+        self._window = get_window("hann", self.nperseg)
+        self._scale = 1.0 / (self.sample_rate_hz * np.sum(self._window**2))
+        self._buffer = np.empty(0)
+        self._sum = np.zeros(self.nperseg // 2 + 1)
+        self.segments = 0
+
+    def push(self, chunk: np.ndarray) -> None:
+        """Add the next chunk of samples."""
+        buf = np.concatenate([self._buffer, as_signal(chunk, "chunk", min_samples=0)])
+        starts = np.arange(0, buf.size - self.nperseg + 1, self.step)
+        for s in starts:
+            seg = buf[s : s + self.nperseg]
+            spec = np.abs(np.fft.rfft((seg - seg.mean()) * self._window)) ** 2
+            self._sum += spec
+        self.segments += starts.size
+        next_start = starts[-1] + self.step if starts.size else 0
+        self._buffer = buf[next_start:]
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """Frequencies in Hz and the averaged one-sided PSD in unit^2/Hz."""
+        if self.segments == 0:
+            raise InsufficientSignalError(
+                f"Welch PSD: the signal is shorter than one {self.nperseg}-sample segment"
+            )
+        psd = self._sum * self._scale / self.segments
+        psd[1:] *= 2.0
+        if self.nperseg % 2 == 0:
+            psd[-1] /= 2.0
+        return np.fft.rfftfreq(self.nperseg, 1.0 / self.sample_rate_hz), psd
+
+
+def spectral_peaks(
+    frequency_hz: np.ndarray,
+    values: np.ndarray,
+    *,
+    max_peaks: int = 5,
+    min_relative_height: float = 0.05,
+    min_separation_hz: float = 0.2,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The largest local maxima of a spectrum (e.g. the two peaks of a split resonance).
+
+    Parameters
+    ----------
+    frequency_hz, values : ndarray
+        A spectrum (amplitude or PSD) on uniformly spaced frequencies.
+    max_peaks : int
+        Most peaks returned, largest first.
+    min_relative_height : float
+        Peaks below this fraction of the largest value are ignored.
+    min_separation_hz : float
+        Minimum distance between reported peaks in Hz.
+
+    Returns
+    -------
+    peak_frequency_hz, peak_values : ndarray
+        Sorted by decreasing value.
+    """
+    from scipy.signal import find_peaks
+
+    f = np.asarray(frequency_hz, dtype=float)
+    v = as_signal(values, "values", min_samples=3)
+    df = f[1] - f[0]
+    distance = max(1, round(min_separation_hz / df))
+    idx, _ = find_peaks(v, height=min_relative_height * v.max(), distance=distance)
+    idx = idx[np.argsort(v[idx])[::-1][:max_peaks]]
+    return f[idx], v[idx]
+
+
+def interpolated_peak_hz(
+    x: np.ndarray, sample_rate_hz: float, min_hz: float = 0.5, max_hz: float | None = None
+) -> float:
+    """Frequency of the largest spectral peak in ``[min_hz, max_hz]``, refined between bins by
+    a parabola through the log-magnitudes of the peak bin and its neighbours (Hann window; bias
+    below 2 % of a bin).
+    """
+    arr = as_signal(x, "x", min_samples=8)
+    f, a = amplitude_spectrum(arr, sample_rate_hz)
+    hi = f[-1] if max_hz is None else max_hz
+    band = np.flatnonzero((f >= min_hz) & (f <= hi))
+    if band.size < 3:
+        raise InsufficientSignalError(
+            f"excitation frequency: {arr.size / sample_rate_hz:.3g} s of signal resolves only "
+            f"{band.size} spectral bins in {min_hz:g}-{hi:g} Hz; record longer"
+        )
+    k = int(band[np.argmax(a[band])])
+    if k <= 0 or k >= a.size - 1 or a[k] <= 0:
+        return float(f[k])
+    la, lb, lc = np.log(np.maximum(a[k - 1 : k + 2], np.finfo(float).tiny))
+    denom = la - 2 * lb + lc
+    delta = 0.5 * (la - lc) / denom if denom < 0 else 0.0
+    return float(f[k] + np.clip(delta, -0.5, 0.5) * (f[1] - f[0]))
+
+
+@dataclass(frozen=True)
+class SineFit:
+    """Least-squares fit ``x ~ offset + a cos(w t) + b sin(w t)`` at a known frequency.
+
+    Attributes
+    ----------
+    frequency_hz : float
+    amplitude : float
+        ``sqrt(a^2 + b^2)`` (unit of the signal).
+    phase_rad : float
+        Phase of ``amplitude * sin(w t + phase)`` at t = 0 of the fitted samples.
+    offset : float
+    residual_rms : float
+        RMS of the residual (unit of the signal).
+    amplitude_std : float
+        Standard uncertainty of the amplitude from the residual (white-noise assumption).
+    """
+
+    frequency_hz: float
+    amplitude: float
+    phase_rad: float
+    offset: float
+    residual_rms: float
+    amplitude_std: float
+
+    @property
+    def phasor(self) -> complex:
+        """Complex amplitude ``amplitude * exp(i phase)`` of ``Im(phasor exp(i w t))``."""
+        return complex(self.amplitude * np.exp(1j * self.phase_rad))
+
+
+def sine_fit(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> SineFit:
+    """Fit a sine of known frequency (plus offset) by linear least squares.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+    sample_rate_hz, frequency_hz : float
+        In Hz.
+    """
+    arr = as_signal(x, "x", min_samples=4)
+    fs = check_positive(sample_rate_hz, "sample_rate_hz")
+    w = 2 * np.pi * check_positive(frequency_hz, "frequency_hz")
+    t = np.arange(arr.size) / fs
+    c, s = np.cos(w * t), np.sin(w * t)
+    design = np.column_stack([np.ones_like(t), c, s])
+    coef, *_ = np.linalg.lstsq(design, arr, rcond=None)
+    resid = arr - design @ coef
+    res_rms = float(np.sqrt(np.mean(resid**2)))
+    off, a, b = (float(v) for v in coef)
+    # x = A sin(wt + p) = A sin p cos wt + A cos p sin wt  ->  a = A sin p, b = A cos p
+    amp = float(np.hypot(a, b))
+    return SineFit(
+        float(frequency_hz),
+        amp,
+        float(np.arctan2(a, b)),
+        off,
+        res_rms,
+        res_rms * float(np.sqrt(2.0 / arr.size)),
+    )
+
+
+def excitation_frequency_hz(
+    x: np.ndarray,
+    sample_rate_hz: float,
+    *,
+    min_hz: float = 0.5,
+    max_hz: float | None = None,
+    refine: bool = True,
+) -> float:
+    """Excitation frequency measured from the table signal.
+
+    The interpolated spectral peak (:func:`interpolated_peak_hz`), then, with ``refine``, the
+    frequency that minimises the residual of a least-squares sine fit within one bin of it.
+
+    Returns
+    -------
+    float
+        Frequency in Hz.
+    """
+    from scipy.optimize import minimize_scalar
+
+    arr = as_signal(x, "x", min_samples=8)
+    f0 = interpolated_peak_hz(arr, sample_rate_hz, min_hz, max_hz)
+    if not refine:
+        return f0
+    df = sample_rate_hz / arr.size
+    # decimate the fit for speed: the residual's minimum does not move
+    stride = max(1, int(sample_rate_hz / (40.0 * f0)))
+    sub = arr[::stride]
+    res = minimize_scalar(
+        lambda f: sine_fit(sub, sample_rate_hz / stride, f).residual_rms,
+        bounds=(f0 - df, f0 + df),
+        method="bounded",
+        options={"xatol": df * 1e-4},
+    )
+    return float(res.x)
+
+
+def transmissibility(
+    response: np.ndarray, table: np.ndarray, sample_rate_hz: float, frequency_hz: float
+) -> complex:
+    """Complex transmissibility ``response / table`` at ``frequency_hz`` from sine fits.
+
+    ``abs()`` is the amplitude ratio; ``np.angle()`` the phase of the response relative to the
+    table in radians (negative: the response lags).
+    """
+    r = sine_fit(response, sample_rate_hz, frequency_hz)
+    t = sine_fit(table, sample_rate_hz, frequency_hz)
+    if t.amplitude == 0:
+        raise InsufficientSignalError(
+            f"transmissibility: the table signal has no component at {frequency_hz:g} Hz"
+        )
+    return r.phasor / t.phasor

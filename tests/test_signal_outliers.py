@@ -1,0 +1,124 @@
+"""Hampel filter: spikes found, clean samples kept, exact MAD, streaming identical to whole."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pipeline.signal import HampelStream, InsufficientSignalError, hampel, window_samples
+from pipeline.signal.outliers import MAD_TO_SIGMA
+
+FS = 12800.0
+NOISE = 0.02
+CLEAN_CHANGED_MAX = 0.01  # stated bound: at most 1 % of clean samples replaced
+
+
+def _reference_hampel(x: np.ndarray, w: int, threshold: float) -> np.ndarray:
+    """Brute force: the exact per-window median and MAD at every sample, mirrored ends."""
+    h = w // 2
+    padded = np.pad(x, h, mode="symmetric")
+    flags = np.zeros(x.size, dtype=bool)
+    for i in range(x.size):
+        win = padded[i : i + w]
+        m = np.median(win)
+        mad = np.median(np.abs(win - m))
+        flags[i] = abs(x[i] - m) > threshold * MAD_TO_SIGMA * mad
+    return flags
+
+
+def _noisy_sine(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / FS
+    return 1.7 * np.sin(2 * np.pi * 5.0 * t + 0.3) + NOISE * rng.standard_normal(n)
+
+
+def test_window_samples_rounds_to_odd() -> None:
+    assert window_samples(0.002, 12800) == 25
+    assert window_samples(0.002, 1000) == 3
+    assert window_samples(0.01, 1000) == 11
+
+
+def test_matches_brute_force_exact_mad() -> None:
+    rng = np.random.default_rng(3)
+    x = rng.standard_t(df=2, size=3000)  # heavy tails: many candidates, many flags
+    flags = _reference_hampel(x, 11, 2.5)
+    result = hampel(x, 11, 2.5)
+    assert flags.sum() > 30
+    np.testing.assert_array_equal(result.outlier, flags)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    positions=st.lists(st.integers(0, 19_999), min_size=1, max_size=25, unique=True),
+    magnitudes=st.lists(st.floats(0.5, 50.0), min_size=25, max_size=25),
+    signs=st.lists(st.sampled_from([-1.0, 1.0]), min_size=25, max_size=25),
+    seed=st.integers(0, 1000),
+)
+def test_every_injected_spike_found(
+    positions: list[int], magnitudes: list[float], signs: list[float], seed: int
+) -> None:
+    x = _noisy_sine(20_000, seed)
+    pos = np.array(sorted(positions))
+    # keep spikes isolated: at most one per window
+    pos = pos[np.concatenate([[True], np.diff(pos) > 25])]
+    spikes = np.array(magnitudes[: pos.size]) * np.array(signs[: pos.size])
+    dirty = x.copy()
+    dirty[pos] += spikes
+    result = hampel(dirty, 25, 3.0)
+    assert result.outlier[pos].all()
+    clean = np.ones(x.size, dtype=bool)
+    clean[pos] = False
+    changed = np.count_nonzero(result.cleaned[clean] != x[clean])
+    assert changed <= CLEAN_CHANGED_MAX * clean.sum()
+    # replaced spikes land near the true signal (within a few noise sigmas)
+    assert np.max(np.abs(result.cleaned[pos] - x[pos])) < 10 * NOISE
+
+
+def test_clean_sine_false_flag_rate_close_to_gaussian() -> None:
+    x = _noisy_sine(200_000, 7)
+    frac = hampel(x, 25, 3.0).outlier.mean()
+    assert 0.001 < frac < 0.005  # Gaussian tail beyond 3 sigma: 0.27 %
+
+
+def test_edges_handled_without_nan() -> None:
+    x = _noisy_sine(5000, 1)
+    x[0] += 5.0
+    x[-1] -= 5.0
+    r = hampel(x, 25, 3.0)
+    assert np.all(np.isfinite(r.cleaned))
+    assert r.outlier[0] and r.outlier[-1]
+    assert abs(r.cleaned[0] - x[1]) < 0.1
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    cuts=st.lists(st.integers(1, 3999), min_size=0, max_size=8, unique=True),
+    seed=st.integers(0, 100),
+)
+def test_stream_identical_to_whole(cuts: list[int], seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    x = _noisy_sine(4000, seed)
+    x[rng.integers(0, x.size, 40)] += 3.0
+    whole = hampel(x, 25, 3.0)
+    stream = HampelStream(25, 3.0)
+    parts = []
+    for chunk in np.split(x, sorted(cuts)):
+        parts.append(stream.push(chunk))
+    parts.append(stream.finish())
+    np.testing.assert_array_equal(np.concatenate([p.cleaned for p in parts]), whole.cleaned)
+    np.testing.assert_array_equal(np.concatenate([p.outlier for p in parts]), whole.outlier)
+
+
+def test_invalid_inputs_rejected() -> None:
+    with pytest.raises(ValueError, match="odd integer"):
+        hampel(np.zeros(100), 24)
+    with pytest.raises(InsufficientSignalError, match="at least 25"):
+        hampel(np.zeros(10), 25)
+    with pytest.raises(ValueError, match="NaN"):
+        hampel(np.array([0.0, np.nan, 1.0, 2.0]), 3)
+    stream = HampelStream(25)
+    stream.push(np.zeros(10))
+    with pytest.raises(InsufficientSignalError, match="fewer than the 25-sample window"):
+        stream.finish()
