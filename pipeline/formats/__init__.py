@@ -1,0 +1,88 @@
+"""Readers of foreign recordings: TDMS, LVM, CSV / delimited text, and Parquet (for inspect).
+
+``read_recording(path, **hints)`` looks at the file's first bytes (and then its suffix) to pick
+the reader; each returns a :class:`~pipeline.formats.base.Recording` in file units.
+Hints: ``time_column`` (a column holding time, for LVM and CSV).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import DataError, UnknownFormatError
+from pipeline.formats.base import Recording, SourceChannel
+
+__all__ = ["FORMATS", "Recording", "SourceChannel", "read_recording", "sniff_format"]
+
+FORMATS = ("tdms", "lvm", "csv", "parquet")
+TEXT_SUFFIXES = {".csv", ".tsv", ".txt", ".dat", ".asc", ".prn"}
+
+
+def sniff_format(path: Path) -> str:
+    """The format of ``path`` from its content, falling back on its suffix."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise DataError(f"{path}: is a folder, not a recording") from None
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read it ({exc.strerror})") from None
+    if not head.strip():
+        raise DataError(f"{path}: the file is empty")
+    if head.startswith(b"TDSm"):
+        return "tdms"
+    if head.startswith(b"PAR1"):
+        return "parquet"
+    text = head.lstrip(b"\xef\xbb\xbf")
+    if text.startswith(b"LabVIEW Measurement"):
+        return "lvm"
+    suffix = path.suffix.lower()
+    if suffix in (".tdms", ".tdms_index"):
+        return "tdms"  # the reader says what is wrong with it
+    if suffix == ".lvm":
+        return "lvm"
+    if suffix in TEXT_SUFFIXES or _looks_like_text(head):
+        return "csv"
+    raise UnknownFormatError(
+        f"{path}: unknown format: not TDMS, LVM, Parquet or delimited text "
+        f"(first bytes {head[:8]!r}); convert it to CSV with a time column, or to TDMS"
+    )
+
+
+def _looks_like_text(head: bytes) -> bool:
+    if b"\x00" in head and not head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return False
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        return exc.start >= len(head) - 4  # a character cut at the end of the sample
+    return True
+
+
+def _reader(fmt: str) -> Callable[..., Recording]:
+    if fmt == "tdms":
+        from pipeline.formats.tdms import read_tdms
+
+        return read_tdms
+    if fmt == "lvm":
+        from pipeline.formats.lvm import read_lvm
+
+        return read_lvm
+    if fmt == "parquet":
+        from pipeline.formats.parquet import read_parquet
+
+        return read_parquet
+    from pipeline.formats.csv import read_csv
+
+    return read_csv
+
+
+def read_recording(path: str | Path, **hints: Any) -> Recording:
+    """Read any supported recording. Raises UnknownFormatError or DataError naming the file."""
+    path = Path(path)
+    return _reader(sniff_format(path))(path, **hints)

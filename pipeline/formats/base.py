@@ -1,0 +1,162 @@
+"""What every reader returns: a ``Recording`` of ``SourceChannel`` objects, in file units.
+
+A reader reads what it can honestly read and says what it met: ``problems`` are warnings that
+end up in the run's metadata (a truncated file, a header that disagrees with the data,
+irregular sampling), ``notes`` are harmless findings (a byte-order mark, a renamed duplicate
+column). Readers never convert units or resample: the ingest stage does the former and nobody
+does the latter.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import DataError
+
+TIME_NAMES = re.compile(
+    r"^(time|timed|times|t|x_value|x|seconds|sec|secs|elapsed|elapsed time|zeit|tiempo|temps)"
+    r"(\s*[\(\[]\s*(s|sec|ms)\s*[\)\]])?(\.\d+)?$",
+    re.IGNORECASE,
+)
+# Steps that vary by less than this are regular: 0.1 % of the step, or the 1e-6 s rounding
+# of times printed with six decimals (LabVIEW's and most exporters' default).
+REGULAR_REL_TOL = 1e-3
+REGULAR_ABS_TOL_S = 1.5e-6
+
+
+@dataclass
+class SourceChannel:
+    """One channel of a recording, as the file holds it.
+
+    ``name`` is the address a user writes in ``columns``: ``/'group'/'channel'`` for TDMS, the
+    column heading for LVM and CSV (``"1"``, ``"2"``... for headerless files). ``data`` is
+    float64 in the file's unit ``unit`` (None when the file does not say). The time base is
+    ``sample_rate_hz`` (regular sampling from the file's own declaration) and/or ``time_s``
+    (the file's own time column, seconds); ``time_column`` names that column.
+    """
+
+    name: str
+    data: np.ndarray
+    unit: str | None = None
+    sample_rate_hz: float | None = None
+    time_s: np.ndarray | None = None
+    time_column: str | None = None
+    start_time: str | None = None
+    group: str | None = None
+    aliases: tuple[str, ...] = ()
+    properties: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def samples(self) -> int:
+        return int(self.data.size)
+
+
+@dataclass
+class Recording:
+    """A file's channels with their data, units and time bases, and what the reader met."""
+
+    path: Path
+    format: str
+    channels: list[SourceChannel]
+    start_time: str | None = None
+    problems: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    partial: bool = False
+    time_columns: dict[str, np.ndarray] = field(default_factory=dict)
+    properties: dict[str, Any] = field(default_factory=dict)
+
+    def channel(self, name: str) -> SourceChannel:
+        """The channel a user names: exact address first, then an alias, case-insensitively."""
+        for ch in self.channels:
+            if ch.name == name:
+                return ch
+        folded = name.strip().casefold()
+        hits = [
+            ch
+            for ch in self.channels
+            if folded in {ch.name.casefold(), *(a.casefold() for a in ch.aliases)}
+        ]
+        if len(hits) == 1:
+            return hits[0]
+        known = ", ".join(repr(ch.name) for ch in self.channels) or "none"
+        what = "several columns match" if hits else "no such column"
+        raise DataError(f"{self.path}: column {name!r}: {what}; the file holds: {known}")
+
+    def time_column(self, name: str) -> tuple[str, np.ndarray]:
+        """A column holding time (s): one the reader recognised, or a data channel."""
+        for key, values in self.time_columns.items():
+            if key == name or key.casefold() == name.strip().casefold():
+                return key, values
+        ch = self.channel(name)
+        return ch.name, ch.data
+
+
+def regular_rate_hz(time_s: np.ndarray) -> float | None:
+    """The sample rate of a time column when its steps are regular, else None.
+
+    The rate is the mean over the whole column, (n - 1) / (t[-1] - t[0]), which is immune to
+    the rounding of printed times. Callers check monotonicity first.
+    """
+    if time_s.size < 3:
+        return None
+    steps = np.diff(time_s)
+    median = float(np.median(steps))
+    if median <= 0:
+        return None
+    tol = max(REGULAR_REL_TOL * median, REGULAR_ABS_TOL_S)
+    if float(np.max(np.abs(steps - median))) > tol:
+        return None
+    return (time_s.size - 1) / float(time_s[-1] - time_s[0])
+
+
+def first_non_increasing(time_s: np.ndarray) -> int | None:
+    """Index of the first sample whose time is not after its predecessor, or None."""
+    bad = np.flatnonzero(~(np.diff(time_s) > 0))
+    return None if bad.size == 0 else int(bad[0]) + 1
+
+
+def looks_like_time(name: str) -> bool:
+    """A column heading that names time (``Time``, ``t [s]``, ``X_Value``...)."""
+    return bool(TIME_NAMES.match(name.strip()))
+
+
+def unique_names(names: list[str]) -> tuple[list[str], list[str]]:
+    """Rename duplicates ``x``, ``x`` to ``x``, ``x.1`` (as pandas does); return notes too."""
+    seen: dict[str, int] = {}
+    out, notes = [], []
+    taken = set(names)
+    for name in names:
+        if name not in seen:
+            seen[name] = 0
+            out.append(name)
+            continue
+        seen[name] += 1
+        new = f"{name}.{seen[name]}"
+        while new in taken:
+            seen[name] += 1
+            new = f"{name}.{seen[name]}"
+        taken.add(new)
+        out.append(new)
+        notes.append(f"duplicated column name {name!r}: this copy is addressed as {new!r}")
+    return out, notes
+
+
+def read_bytes(path: Path) -> bytes:
+    """The file's bytes, or a DataError naming it (missing, a folder, empty, unreadable)."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise DataError(f"{path}: is a folder, not a recording") from None
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read it ({exc.strerror})") from None
+    if not data.strip():
+        raise DataError(f"{path}: the file is empty")
+    return data

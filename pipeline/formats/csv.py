@@ -1,0 +1,262 @@
+"""Delimited text (CSV, TSV, whitespace-separated .txt/.dat exports).
+
+The reader sniffs the delimiter (``,`` ``;`` tab ``|`` or runs of spaces), the decimal comma,
+a header line (and a units line under it) and removes a byte-order mark. Column headings keep
+their text as the address (``"Acceleration (m/s^2)"``); a recognised unit suffix, ``(...)`` or
+``[...]``, is the column's unit and the bare name is an alias. Duplicated headings become
+``x``, ``x.1``...; blank columns are dropped; ragged columns end where their data ends.
+Headerless files name their columns ``"1"``, ``"2"``... (counting from 1).
+
+Columns named like time (``Time``, ``t [s]``, ``Timed``...) are time columns, and each data
+column takes the nearest time column on its left (several runs side by side in one file keep
+their own time); the ``time_column`` hint overrides that. Irregular time columns are kept as
+they are and reported.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import DataError
+from pipeline.formats.base import (
+    Recording,
+    SourceChannel,
+    first_non_increasing,
+    looks_like_time,
+    read_bytes,
+    regular_rate_hz,
+    unique_names,
+)
+from pipeline.units import parse_unit, split_unit_suffix
+
+DELIMITERS = (",", ";", "\t", "|")
+_NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$|^[+-]?(nan|inf)$", re.I)
+_DECIMAL_COMMA = re.compile(r"^[+-]?\d*,\d+([eE][+-]?\d+)?$")
+
+
+def _decode(data: bytes, notes: list[str]) -> str:
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
+        notes.append("UTF-16 byte-order mark: decoded as UTF-16")
+        return data.decode("utf-16")
+    if data.startswith(b"\xef\xbb\xbf"):
+        notes.append("UTF-8 byte-order mark removed")
+        return data[3:].decode("utf-8", errors="replace")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        notes.append("not UTF-8: decoded as Windows-1252")
+        return data.decode("cp1252", errors="replace")
+
+
+def _sniff_delimiter(lines: list[str]) -> str:
+    sample = lines[:50]
+    best, best_score = r"\s+", 0
+    for delim in DELIMITERS:
+        counts = [line.count(delim) for line in sample]
+        mode = max(set(counts), key=counts.count)
+        if mode == 0:
+            continue
+        score = counts.count(mode) * 10 + mode
+        if score > best_score:
+            best, best_score = delim, score
+    return best
+
+
+def _split(line: str, delim: str) -> list[str]:
+    cells = line.strip().split() if delim == r"\s+" else line.split(delim)
+    return [c.strip().strip('"').strip() for c in cells]
+
+
+def _is_number(cell: str) -> bool:
+    return bool(_NUMBER.match(cell))
+
+
+def _header_rows(lines: list[str], delim: str) -> tuple[list[str] | None, list[str] | None]:
+    """The heading line and a units line under it, when the file has them."""
+    first = _split(lines[0], delim)
+    if all(_is_number(c) for c in first if c):
+        return None, None
+    if len(lines) > 1:
+        second = _split(lines[1], delim)
+        cells = [c for c in second if c]
+        if cells and not any(_is_number(c) for c in cells):
+            if any(parse_unit(c.strip("()[]")) for c in cells):
+                return first, second
+    return first, None
+
+
+def _decimal(lines: list[str], delim: str) -> str:
+    if delim == ",":
+        return "."
+    cells = [c for line in lines[:50] for c in _split(line, delim) if c]
+    comma = sum(bool(_DECIMAL_COMMA.match(c)) for c in cells)
+    return "," if comma and comma >= sum("." in c for c in cells) else "."
+
+
+def _table(path: Path, lines: list[str], skip: int, delim: str, decimal: str) -> Any:
+    import pandas as pd
+
+    body = lines[skip:]
+    if not any(line.strip() for line in body):
+        raise DataError(f"{path}: the file holds a header but no data rows")
+    ncols = max(len(_split(line, delim)) for line in body[:1000] + body[-1000:])
+    try:
+        frame = pd.read_csv(
+            io.StringIO("\n".join(body)),
+            sep=delim,
+            header=None,
+            names=list(range(ncols)),
+            decimal=decimal,
+            skip_blank_lines=True,
+            low_memory=False,
+            engine="c" if len(delim) == 1 else "python",
+        )
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise DataError(f"{path}: the data rows cannot be parsed ({exc})") from None
+    return frame
+
+
+def _column(frame: Any, c: int) -> tuple[np.ndarray, int]:
+    """Column ``c`` as float64 (empty cells NaN) and how many cells held non-numbers."""
+    import pandas as pd
+
+    column = frame[c]
+    if column.dtype.kind not in "fiub":
+        text = column.astype("string").str.strip()
+        numbers = pd.to_numeric(text.str.replace('"', "", regex=False), errors="coerce")
+        bad = int((numbers.isna() & text.notna() & (text != "")).sum())
+        return numbers.to_numpy(dtype=np.float64, na_value=np.nan), bad
+    return column.to_numpy(dtype=np.float64, na_value=np.nan), 0
+
+
+def _trim(values: np.ndarray) -> np.ndarray:
+    finite = np.flatnonzero(~np.isnan(values))
+    return values[: finite[-1] + 1] if finite.size else values[:0]
+
+
+def read_csv(path: Path, **hints: Any) -> Recording:
+    """Read delimited text into a Recording (data in file units).
+
+    ``time_column`` (hint) names the column holding time for every channel.
+    """
+    path = Path(path)
+    rec = Recording(path=path, format="csv", channels=[])
+    text = _decode(read_bytes(path), rec.notes)
+    lines = text.splitlines()
+    while lines and (not lines[0].strip() or lines[0].lstrip().startswith("#")):
+        lines.pop(0)
+    if not lines:
+        raise DataError(f"{path}: the file is empty")
+    delim = _sniff_delimiter(lines)
+    heading, units_row = _header_rows(lines, delim)
+    decimal = _decimal(lines[1 if heading else 0 :], delim)
+    if decimal == ",":
+        rec.notes.append("decimal commas")
+    frame = _table(path, lines, (heading is not None) + (units_row is not None), delim, decimal)
+    rec.properties = {"delimiter": "whitespace" if delim == r"\s+" else delim, "decimal": decimal}
+    _columns(rec, frame, heading, units_row, hints.get("time_column"))
+    if not any(ch.data.size for ch in rec.channels):
+        raise DataError(f"{path}: no numeric column with data")
+    return rec
+
+
+def _names(heading: list[str] | None, ncols: int, rec: Recording) -> list[str]:
+    if heading is None:
+        rec.notes.append("no header line: columns are named by position, '1', '2', ...")
+        return [str(i + 1) for i in range(ncols)]
+    names = [*heading, *[""] * (ncols - len(heading))][:ncols]
+    filled = [n if n else f"column {i + 1}" for i, n in enumerate(names)]
+    filled, notes = unique_names(filled)
+    rec.notes.extend(notes)
+    return [f if names[i] else "" for i, f in enumerate(filled)]
+
+
+def _columns(
+    rec: Recording,
+    frame: Any,
+    heading: list[str] | None,
+    units_row: list[str] | None,
+    time_hint: str | None,
+) -> None:
+    ncols = frame.shape[1]
+    names = _names(heading, ncols, rec)
+    parsed: list[tuple[str, str, str | None, np.ndarray]] = []
+    for c in range(ncols):
+        values, bad = _column(frame, c)
+        values = _trim(values)
+        name = names[c] or f"column {c + 1}"
+        if not names[c] and not values.size:
+            rec.notes.append(f"blank column {c + 1} dropped")
+            continue
+        base, unit = split_unit_suffix(name)
+        if units_row and c < len(units_row) and units_row[c]:
+            unit = units_row[c].strip("()[]")
+        if bad and bad >= values.size // 2:
+            rec.notes.append(f"column {name!r} holds text, not numbers: left out")
+            continue
+        if bad:
+            rec.problems.append(f"{name}: {bad} cells are not numbers (read as empty)")
+        parsed.append((name, base, unit, values))
+    _bind_time(rec, parsed, time_hint)
+
+
+def _is_time(name: str, base: str, unit: str | None, hint: str | None) -> bool:
+    if hint:
+        return hint in (name, base)
+    parsed = parse_unit(unit)
+    return (
+        looks_like_time(base)
+        or looks_like_time(name)
+        or (parsed is not None and parsed.quantity == "time")
+    )
+
+
+def _bind_time(
+    rec: Recording, parsed: list[tuple[str, str, str | None, np.ndarray]], hint: str | None
+) -> None:
+    times: list[tuple[int, str]] = []
+    for i, (name, base, unit, values) in enumerate(parsed):
+        if _is_time(name, base, unit, hint):
+            factor = parse_unit(unit).factor if parse_unit(unit) else 1.0
+            rec.time_columns[name] = values * factor
+            times.append((i, name))
+    if hint and not times:
+        known = ", ".join(repr(p[0]) for p in parsed)
+        raise DataError(f"{rec.path}: time column {hint!r} not found; the file holds: {known}")
+    for i, (name, base, unit, values) in enumerate(parsed):
+        if name in rec.time_columns:
+            continue
+        ch = SourceChannel(name=name, data=values, unit=unit, aliases=(base,) if base else ())
+        left = [t for t in times if t[0] < i]
+        own = None
+        if times:
+            own = times[0] if hint or not left else left[-1]
+        if own is not None:
+            ch.time_column = own[1]
+            ch.time_s = rec.time_columns[own[1]]
+            _check_time(rec, ch)
+        if not values.size:
+            rec.problems.append(f"{name}: the column is empty")
+        elif np.isnan(values).any():
+            gaps = int(np.isnan(values).sum())
+            rec.problems.append(f"{name}: {gaps} empty cells inside the data")
+        rec.channels.append(ch)
+
+
+def _check_time(rec: Recording, ch: SourceChannel) -> None:
+    time_s = ch.time_s[: ch.data.size]
+    if np.isnan(time_s).any() or first_non_increasing(time_s) is not None:
+        return  # the ingest refuses it, naming the sample
+    ch.sample_rate_hz = regular_rate_hz(time_s)
+    if ch.sample_rate_hz is None and time_s.size >= 3:
+        steps = np.diff(time_s)
+        rec.problems.append(
+            f"{ch.name}: irregular sampling (steps {steps.min():.6g} to {steps.max():.6g} s, "
+            f"mean rate {(time_s.size - 1) / (time_s[-1] - time_s[0]):.6g} Hz); the real "
+            f"time column {ch.time_column!r} is kept, nothing is resampled"
+        )

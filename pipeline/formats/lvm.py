@@ -1,0 +1,369 @@
+"""LabVIEW measurement files (.lvm), read from the format's own description.
+
+An LVM file is text: a file header (``LabVIEW Measurement``, ``Separator``, ``Decimal_Separator``,
+``X_Columns``, ``Date``, ``Time``... up to ``***End_of_Header***``), then one or more segments,
+each with a channel header (``Channels``, ``Samples``, ``Y_Unit_Label``, ``X0``, ``Delta_X``...,
+one value per channel, ending with ``***End_of_Header***``), an optional line of column names
+(``X_Value``, the channel names, ``Comment``) and the data rows. Header column *c* describes
+data column *c*; data column 0 is the shared time (``X_Columns = One``), or empty (``No``: time
+is ``X0 + i * Delta_X``); with ``Multi`` every channel's own time column precedes it.
+
+Real files disagree with themselves: ``Samples`` and ``Delta_X`` may not match the data, columns
+may be ragged or empty, segments may restart their time. The data's own time column is trusted
+and every disagreement is reported. Dates and times are local (LVM stores no time zone): they
+are kept as ``local_start_time``, not as a UTC start time.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import DataError
+from pipeline.formats.base import (
+    Recording,
+    SourceChannel,
+    first_non_increasing,
+    looks_like_time,
+    read_bytes,
+    regular_rate_hz,
+)
+
+MAGIC = "LabVIEW Measurement"
+END = "***End_of_Header***"
+SEGMENT_KEYS = {
+    "Channels",
+    "Samples",
+    "Date",
+    "Time",
+    "Y_Unit_Label",
+    "X_Dimension",
+    "X0",
+    "Delta_X",
+    "Notes",
+    "Test_Name",
+    "Test_Numbers",
+    "Test_Series",
+    "UUT_Name",
+    "UUT_M/N",
+    "UUT_S/N",
+}
+RATE_DISAGREEMENT = 0.01
+
+
+@dataclass
+class _Segment:
+    header: dict[str, list[str]] = field(default_factory=dict)
+    names: list[str] | None = None
+    rows: list[str] = field(default_factory=list)
+    first_line: int = 0
+
+
+def _decode(data: bytes) -> str:
+    for encoding in ("utf-8-sig", "cp1252"):
+        try:
+            return data.decode(encoding)
+        except UnicodeDecodeError:
+            continue
+    return data.decode("latin-1")
+
+
+def _separator(lines: list[str]) -> str:
+    for line in lines[:40]:
+        match = re.match(r"Separator[\t,](\w+)", line)
+        if match:
+            return "," if match.group(1).lower() == "comma" else "\t"
+    return "\t" if any("\t" in line for line in lines[:40]) else ","
+
+
+def _file_header(path: Path, lines: list[str], sep: str) -> tuple[dict[str, str], int]:
+    header: dict[str, str] = {}
+    for i, line in enumerate(lines):
+        fields = line.split(sep)
+        if fields[0].strip() == END:
+            return header, i + 1
+        if len(fields) > 1:
+            header[fields[0].strip()] = fields[1].strip()
+    raise DataError(f"{path}: LVM file header never ends (no {END} line): the file is truncated")
+
+
+def _segments(lines: list[str], start: int, sep: str) -> list[_Segment]:
+    segments: list[_Segment] = []
+    current: _Segment | None = None
+    in_header = False
+    for i in range(start, len(lines)):
+        line = lines[i]
+        fields = line.split(sep)
+        key = fields[0].strip()
+        if not line.strip(sep + " \r"):
+            continue
+        if key == END:
+            in_header = False
+            continue
+        if (key in SEGMENT_KEYS or in_header) and not _numeric(key) and key != "X_Value":
+            if not in_header:
+                current = _Segment(first_line=i + 1)
+                segments.append(current)
+                in_header = True
+            current.header[key] = [f.strip() for f in fields[1:]]
+            continue
+        if current is None:  # data without a channel header
+            current = _Segment(first_line=i + 1)
+            segments.append(current)
+        in_header = False
+        if current.names is None and not current.rows and _is_names_line(fields):
+            current.names = [f.strip() for f in fields]
+            continue
+        current.rows.append(line)
+    return segments
+
+
+def _is_names_line(fields: list[str]) -> bool:
+    cells = [f.strip() for f in fields if f.strip()]
+    return bool(cells) and (cells[0] == "X_Value" or not any(_numeric(f) for f in cells))
+
+
+def _numeric(text: str) -> bool:
+    try:
+        float(text.replace(",", "."))
+    except ValueError:
+        return False
+    return True
+
+
+def _parse_rows(path: Path, seg: _Segment, sep: str, decimal: str) -> np.ndarray:
+    """The segment's data as a float array (rows x columns); empty cells are NaN."""
+    import pandas as pd
+
+    ncols = max(line.count(sep) for line in seg.rows) + 1
+    try:
+        frame = pd.read_csv(
+            io.StringIO("\n".join(seg.rows)),
+            sep=sep,
+            header=None,
+            names=list(range(ncols)),
+            decimal=decimal,
+            skip_blank_lines=True,
+            engine="c",
+            low_memory=False,
+        )
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise DataError(f"{path}: LVM data from line {seg.first_line} unreadable ({exc})") from None
+    out = np.empty((len(frame), ncols))
+    for c in range(ncols):
+        column = frame[c]
+        if column.dtype == object or str(column.dtype).startswith(("str", "string")):
+            column = pd.to_numeric(column.astype(str).str.strip(), errors="coerce")
+        out[:, c] = column.to_numpy(dtype=np.float64, na_value=np.nan)
+    return out
+
+
+def _trim(values: np.ndarray) -> np.ndarray:
+    """Drop the empty cells after a ragged column's last value."""
+    finite = np.flatnonzero(~np.isnan(values))
+    return values[: finite[-1] + 1] if finite.size else values[:0]
+
+
+def _local_time(date: str | None, time: str | None) -> str | None:
+    if not date or not time:
+        return None
+    match = re.match(r"(\d{4})/(\d{1,2})/(\d{1,2})$", date.strip())
+    clock = re.match(r"(\d{1,2}):(\d{2}):(\d{2})(?:[.,](\d+))?$", time.strip())
+    if not match or not clock:
+        return None
+    y, mo, d = (int(g) for g in match.groups())
+    h, mi, s = (int(g) for g in clock.groups()[:3])
+    frac = (clock.group(4) or "")[:6].ljust(6, "0")
+    return f"{y:04d}-{mo:02d}-{d:02d}T{h:02d}:{mi:02d}:{s:02d}.{frac}"
+
+
+def _header_value(seg: _Segment, key: str, col: int) -> str | None:
+    values = seg.header.get(key, [])
+    idx = col - 1
+    return values[idx] if 0 <= idx < len(values) and values[idx] != "" else None
+
+
+def _float(text: str | None, decimal: str) -> float | None:
+    if text is None:
+        return None
+    try:
+        return float(text.replace(decimal, ".") if decimal != "." else text)
+    except ValueError:
+        return None
+
+
+def _channel_columns(seg: _Segment, x_columns: str, ncols: int) -> list[int]:
+    count = _float(_header_value(seg, "Channels", 1), ".")
+    if x_columns == "multi":
+        cols = list(range(1, ncols, 2))
+    else:
+        cols = list(range(1, ncols))
+    if count is not None and int(count) < len(cols):
+        cols = cols[: int(count)]
+    return cols
+
+
+def _segment_columns(
+    seg: _Segment, table: np.ndarray, x_columns: str, names: list[str] | None
+) -> list[tuple[int, str, np.ndarray, np.ndarray | None]]:
+    """(column, name, values, own time or None) of each channel column in one segment."""
+    out = []
+    for c in _channel_columns(seg, x_columns, table.shape[1]):
+        name = names[c].strip() if names and c < len(names) else ""
+        if name == "Comment":
+            continue
+        values = _trim(table[:, c])
+        if not name and not values.size:
+            continue  # the empty field after a trailing separator
+        time = None
+        if x_columns == "one":
+            time = table[: values.size, 0]
+        elif x_columns == "multi":
+            time = table[: values.size, c - 1]
+        out.append((c, name or f"column {c}", values, time))
+    return out
+
+
+def _join_time(parts: list[np.ndarray], problems: list[str], name: str) -> np.ndarray:
+    """Join segment time columns; a segment that restarts its time continues the previous."""
+    out = [parts[0]]
+    for k, part in enumerate(parts[1:], start=2):
+        prev = out[-1]
+        if part.size and prev.size and part[0] <= prev[-1]:
+            step = float(np.median(np.diff(prev))) if prev.size > 1 else 0.0
+            part = part - part[0] + prev[-1] + step
+            problems.append(
+                f"{name}: segment {k} restarts its time; appended after segment {k - 1}"
+            )
+        out.append(part)
+    return np.concatenate(out)
+
+
+def _build_channels(
+    rec: Recording,
+    segments: list[_Segment],
+    tables: list[np.ndarray],
+    x_columns: str,
+    decimal: str,
+) -> None:
+    names = next((s.names for s in segments if s.names), None)
+    joined: dict[int, dict[str, Any]] = {}
+    for seg, table in zip(segments, tables, strict=True):
+        for c, name, values, time in _segment_columns(seg, table, x_columns, seg.names or names):
+            entry = joined.setdefault(c, {"name": name, "data": [], "time": [], "samples": 0})
+            entry["data"].append(values)
+            entry["time"].append(time)
+            entry["samples"] += int(_float(_header_value(seg, "Samples", c), ".") or 0)
+    first = segments[0]
+    for c, entry in joined.items():
+        name = entry["name"]
+        data = np.concatenate(entry["data"])
+        delta_x = _float(_header_value(first, "Delta_X", c), decimal)
+        declared = 1.0 / delta_x if delta_x and delta_x > 0 else None
+        time = None
+        if all(t is not None for t in entry["time"]):
+            time = _join_time(entry["time"], rec.problems, name)
+            if np.isnan(time).any():
+                rec.problems.append(f"{name}: its time column has empty cells; time ignored")
+                time = None
+        ch = SourceChannel(
+            name=name,
+            data=data,
+            unit=_header_value(first, "Y_Unit_Label", c),
+            sample_rate_hz=declared,
+            time_s=time,
+            time_column=None if time is None else "X_Value",
+            properties={"declared_rate_hz": declared, "declared_samples": entry["samples"]},
+        )
+        ch.properties["local_start_time"] = _local_time(
+            _header_value(first, "Date", c), _header_value(first, "Time", c)
+        )
+        _check_channel(rec, ch, entry["samples"])
+        rec.channels.append(ch)
+        if time is not None and x_columns == "one":
+            rec.time_columns.setdefault("X_Value", time)
+
+
+def _check_channel(rec: Recording, ch: SourceChannel, declared_samples: int) -> None:
+    if not ch.data.size:
+        rec.problems.append(f"{ch.name}: the channel is empty")
+        return
+    if declared_samples and declared_samples != ch.data.size:
+        rec.problems.append(
+            f"{ch.name}: the header says Samples = {declared_samples} but the data holds "
+            f"{ch.data.size} samples; the data is trusted"
+        )
+    gaps = int(np.isnan(ch.data).sum())
+    if gaps:
+        rec.problems.append(f"{ch.name}: {gaps} empty or non-numeric cells inside the data")
+    if ch.time_s is not None:
+        _check_rate(rec, ch, ch.time_s)
+
+
+def _check_rate(rec: Recording, ch: SourceChannel, time_s: np.ndarray) -> None:
+    """Compare a header's Delta_X with the time column; the time column wins."""
+    declared = ch.properties.get("declared_rate_hz")
+    if first_non_increasing(time_s) is not None:
+        return  # the ingest refuses it, naming the sample
+    measured = regular_rate_hz(time_s)
+    ch.sample_rate_hz = measured
+    if measured is None:
+        rec.problems.append(f"{ch.name}: irregular sampling; the real time column is kept")
+    elif declared and abs(measured - declared) > RATE_DISAGREEMENT * declared:
+        rec.problems.append(
+            f"{ch.name}: the header's Delta_X gives {declared:.6g} Hz but the time column "
+            f"steps at {measured:.6g} Hz; the time column is trusted"
+        )
+
+
+def _adopt_time_column(rec: Recording, hint: str | None) -> None:
+    """Without X columns, a channel named like time (or the one asked for) becomes the time."""
+    if any(ch.time_s is not None for ch in rec.channels):
+        return
+    for ch in list(rec.channels):
+        wanted = ch.name == hint if hint else looks_like_time(ch.name)
+        if not wanted or ch.data.size < 2 or first_non_increasing(ch.data) is not None:
+            continue
+        rec.channels.remove(ch)
+        rec.time_columns[ch.name] = ch.data
+        rec.notes.append(f"column {ch.name!r} holds time: it is the other channels' time column")
+        for other in rec.channels:
+            if other.data.size:
+                other.time_s, other.time_column = ch.data, ch.name
+                _check_rate(rec, other, ch.data[: other.data.size])
+        return
+
+
+def read_lvm(path: Path, **hints: Any) -> Recording:
+    """Read an LVM file into a Recording (data in file units).
+
+    ``time_column`` (hint) names a channel holding time when the file has no X column.
+    """
+    path = Path(path)
+    text = _decode(read_bytes(path))
+    lines = text.splitlines()
+    if not lines[0].startswith(MAGIC):
+        raise DataError(f"{path}: not an LVM file (the first line is not {MAGIC!r})")
+    sep = _separator(lines)
+    header, start = _file_header(path, lines, sep)
+    decimal = "," if header.get("Decimal_Separator", ".") == "," else "."
+    x_columns = header.get("X_Columns", "One").strip().lower()
+    segments = [s for s in _segments(lines, start, sep) if s.rows]
+    if not segments:
+        raise DataError(f"{path}: the LVM file holds a header but no data rows")
+    tables = [_parse_rows(path, seg, sep, decimal) for seg in segments]
+    rec = Recording(path=path, format="lvm", channels=[])
+    rec.properties = {k: v for k, v in header.items() if k != "Separator"}
+    rec.properties["local_start_time"] = _local_time(header.get("Date"), header.get("Time"))
+    if len(segments) > 1:
+        rec.notes.append(f"{len(segments)} segments: their channels are joined end to end")
+    _build_channels(rec, segments, tables, x_columns, decimal)
+    _adopt_time_column(rec, hints.get("time_column"))
+    if not any(ch.data.size for ch in rec.channels):
+        raise DataError(f"{path}: the LVM file holds no channel with data")
+    return rec

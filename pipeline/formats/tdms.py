@@ -1,0 +1,154 @@
+"""NI TDMS files through npTDMS: groups, channels, waveform properties, DAQmx raw data.
+
+Channels are addressed ``/'group'/'channel'`` (npTDMS's path); the bare channel name is an
+alias when it is unique. Data comes back scaled (DAQmx raw-data files included). The time base
+is ``wf_increment``; ``wf_start_time`` + ``wf_start_offset`` give the start. ``wf_samples`` is
+not trusted (DAQmx writes 1, other writers the size of one write): the data is, and a
+disagreement is reported. A file cut off mid-segment is read up to the cut and marked partial.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import DataError
+from pipeline.formats.base import Recording, SourceChannel
+
+MAGIC = b"TDSm"
+
+
+class _Capture(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+@contextlib.contextmanager
+def _captured_nptdms_log() -> Iterator[list[str]]:
+    """Collect npTDMS's log warnings (it prints them to stderr itself) as problems."""
+    from nptdms.log import log_manager
+
+    capture = _Capture()
+    level = log_manager.console_handler.level
+    log_manager.console_handler.setLevel(logging.CRITICAL + 1)
+    loggers = list(log_manager.loggers.values())
+    for log in loggers:
+        log.addHandler(capture)
+    try:
+        yield capture.messages
+    finally:
+        for log in loggers:
+            log.removeHandler(capture)
+        log_manager.console_handler.setLevel(level)
+
+
+def _utc_iso(value: Any, offset_s: float = 0.0) -> str | None:
+    if not isinstance(value, np.datetime64):
+        return None
+    stamp = value.astype("datetime64[us]") + np.timedelta64(round(offset_s * 1e6), "us")
+    return f"{np.datetime_as_string(stamp, unit='us')}Z"
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.datetime64):
+        return f"{np.datetime_as_string(value.astype('datetime64[us]'), unit='us')}Z"
+    if isinstance(value, np.generic):
+        return value.item()
+    return value if isinstance(value, str | int | float | bool) else str(value)
+
+
+def _channel(ch: Any, group: str, problems: list[str], path: Path) -> SourceChannel | None:
+    props = dict(ch.properties)
+    address = ch.path
+    if ch.dtype is None or not np.issubdtype(np.dtype(ch.dtype), np.number):
+        if ch.dtype is not None:
+            problems.append(f"{address}: holds {ch.dtype} values, not numbers; left out")
+        return None
+    data = np.asarray(ch[:], dtype=np.float64)
+    increment = props.get("wf_increment")
+    rate = None
+    if isinstance(increment, int | float | np.number) and float(increment) > 0:
+        rate = 1.0 / float(increment)
+    declared = props.get("wf_samples")
+    if isinstance(declared, int | np.integer) and int(declared) != data.size:
+        problems.append(
+            f"{address}: wf_samples says {int(declared)} but the file holds {data.size} "
+            "samples; the data is trusted"
+        )
+    offset = props.get("wf_start_offset", 0.0)
+    offset = float(offset) if isinstance(offset, int | float | np.number) else 0.0
+    unit = props.get("unit_string") or props.get("NI_UnitDescription") or None
+    return SourceChannel(
+        name=address,
+        data=data,
+        unit=str(unit).strip() or None if unit is not None else None,
+        sample_rate_hz=rate,
+        start_time=_utc_iso(props.get("wf_start_time"), offset),
+        group=group,
+        aliases=(ch.name,),
+        properties={k: _plain(v) for k, v in props.items()},
+    )
+
+
+def read_tdms(path: Path, **hints: Any) -> Recording:
+    """Read a TDMS file into a Recording (data in file units, scaled)."""
+    from nptdms import TdmsFile
+
+    path = Path(path)
+    with open(path, "rb") as fh:
+        head = fh.read(4)
+    if not head:
+        raise DataError(f"{path}: the file is empty")
+    if head != MAGIC:
+        raise DataError(f"{path}: not a TDMS file (it does not start with {MAGIC!r})")
+    with _captured_nptdms_log() as log:
+        try:
+            tdms = TdmsFile.read(path)
+        except Exception as exc:  # npTDMS raises ValueError, KeyError, struct.error...
+            raise DataError(f"{path}: corrupt TDMS file, cannot be read ({exc})") from None
+    problems: list[str] = []
+    channels = []
+    for group in tdms.groups():
+        for ch in group.channels():
+            source = _channel(ch, group.name, problems, path)
+            if source is not None:
+                channels.append(source)
+    status = tdms.file_status
+    partial = bool(status.incomplete_final_segment)
+    if partial:
+        problems.append("the file ends inside a segment (truncated): read up to the cut")
+    for address, seg in sorted((status.channel_statuses or {}).items()):
+        problems.append(
+            f"{address}: last segment holds {seg.read_length} of {seg.expected_length} samples"
+        )
+    problems.extend(f"npTDMS: {m}" for m in dict.fromkeys(log))
+    _unique_aliases(channels)
+    if not channels:
+        raise DataError(f"{path}: the TDMS file holds no numeric channel")
+    starts = [c.start_time for c in channels if c.start_time]
+    file_props = {k: _plain(v) for k, v in tdms.properties.items()}
+    return Recording(
+        path=path,
+        format="tdms",
+        channels=channels,
+        start_time=min(starts) if starts else None,
+        problems=problems,
+        partial=partial,
+        properties=file_props,
+    )
+
+
+def _unique_aliases(channels: list[SourceChannel]) -> None:
+    names = [c.aliases[0] for c in channels if c.aliases]
+    for c in channels:
+        if c.aliases and names.count(c.aliases[0]) > 1:
+            c.aliases = ()
