@@ -66,9 +66,7 @@ class SampledStepper:
         modal = np.empty((self._lam.size, u.size), dtype=complex)
         eta_next = np.empty_like(self._eta)
         for i in range(self._lam.size):
-            modal[i], zf = lfilter(
-                [0.0, self._beta[i]], [1.0, -self._lam[i]], u, zi=[self._eta[i]]
-            )
+            modal[i], zf = lfilter([0.0, self._beta[i]], [1.0, -self._lam[i]], u, zi=[self._eta[i]])
             eta_next[i] = zf[0]
         self._eta = eta_next
         states = _recombine(self._vectors, self._weight, modal)

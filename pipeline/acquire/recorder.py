@@ -1,0 +1,305 @@
+"""The one recording path of both backends: source -> journal -> raw Parquet run.
+
+Every chunk a source delivers is journalled (append, flush, fsync) before the next read. A stop
+request (Ctrl-C, SIGTERM), a driver error or a full disk ends the loop cleanly: the run is then
+marked partial and keeps everything read. When the loop ends, the journal is turned into
+``raw/<campaign>/<run>.parquet`` row group by row group (bounded memory) and removed only once
+the Parquet file is in place. A journal left by a killed process or a power cut is finalised
+the same way by :func:`finalise_journal` (``aptmd acquire --recover``).
+"""
+
+from __future__ import annotations
+
+import errno
+import shutil
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.acquire.base import Chunk, RunSource
+from pipeline.acquire.journal import (
+    JournalContents,
+    JournalWriter,
+    iter_journal,
+    read_manifest,
+    scan_journal,
+    write_manifest,
+)
+from pipeline.errors import DataError, HardwareError, RunExistsError, StageError
+from pipeline.store import (
+    ROW_GROUP_ROWS,
+    TIME_COLUMN,
+    RunWriter,
+    channel_metadata,
+    fsync_dir,
+    read_run_schema,
+    run_metadata,
+)
+
+ChunkCallback = Callable[[Chunk, int], None]
+
+
+@dataclass
+class RecordResult:
+    """How one run's recording ended."""
+
+    run_id: str
+    status: str  # "complete" | "partial"
+    samples: int
+    path: Path | None  # the raw run, None when nothing was written
+    warnings: list[str] = field(default_factory=list)
+    stop_reason: str | None = None  # why a partial run stopped
+    error: Exception | None = None  # a driver or disk error that stopped the run
+
+
+def record_run(
+    layout: Any,
+    campaign: Any,
+    run: Any,
+    source: RunSource,
+    *,
+    replace: bool = False,
+    note: str = "",
+    stop: threading.Event | None = None,
+    on_chunk: ChunkCallback | None = None,
+) -> RecordResult:
+    """Record one run from ``source`` into the raw store through the journal.
+
+    Raises
+    ------
+    RunExistsError
+        The raw run exists and ``replace`` is false.
+    StageError
+        A journal of an earlier, interrupted recording of this run is waiting to be recovered.
+    """
+    raw_path = layout.raw_run(campaign.id, run.id)
+    folder = layout.journal_dir(campaign.id, run.id)
+    if raw_path.exists() and not replace:
+        raise RunExistsError(f"{raw_path}: already recorded; use --replace to record it again")
+    if folder.exists():
+        raise StageError(
+            f"{folder}: an interrupted recording of run {run.id!r} is waiting; finalise it "
+            f"with `aptmd acquire {campaign.id} --recover` first"
+        )
+    manifest = _new_manifest(campaign, run, source, replace=replace, note=note)
+    folder.mkdir(parents=True)
+    write_manifest(folder, manifest)
+    stop_reason, error = _record_loop(folder, manifest, source, stop, on_chunk)
+    manifest["state"] = "complete" if stop_reason is None else "partial"
+    if stop_reason is not None:
+        manifest["meta"]["warnings"].append(f"recording stopped early: {stop_reason}")
+    try:
+        write_manifest(folder, manifest)
+    except OSError:
+        pass  # a full disk: the journal still reads as an interrupted (partial) recording
+    try:
+        result = finalise_journal(folder, raw_path)
+    except OSError as exc:
+        raise StageError(
+            f"{folder}: the journal of run {run.id!r} is safe but could not be written to "
+            f"{raw_path} ({exc.strerror}); free disk space, then run "
+            f"`aptmd acquire {campaign.id} --recover`"
+        ) from None
+    result.stop_reason, result.error = stop_reason, error
+    return result
+
+
+def _new_manifest(
+    campaign: Any, run: Any, source: RunSource, *, replace: bool, note: str
+) -> dict[str, Any]:
+    channels = campaign.acquisition.channels
+    meta = run_metadata(
+        campaign,
+        run,
+        source=source.source_info(),
+        status="partial",
+        requested_hz=source.requested_rate_hz,
+        actual_hz=source.actual_rate_hz,
+        start_time=None,
+        warnings=list(source.warnings),
+        note=note,
+    )
+    return {
+        "format": 1,
+        "state": "acquiring",
+        "campaign": campaign.id,
+        "run": run.id,
+        "channels": [c.name for c in channels],
+        "channel_meta": {c.name: channel_metadata(c) for c in channels},
+        "meta": meta,
+        "replace": replace,
+        "total_samples": source.total_samples,
+    }
+
+
+def _record_loop(
+    folder: Path,
+    manifest: dict[str, Any],
+    source: RunSource,
+    stop: threading.Event | None,
+    on_chunk: ChunkCallback | None,
+) -> tuple[str | None, Exception | None]:
+    """Read, journal, repeat; return (why it stopped early or None, the error if any)."""
+    with JournalWriter(folder, len(manifest["channels"])) as journal:
+        try:
+            manifest["meta"]["start_time"] = source.start()
+            write_manifest(folder, manifest)
+            while True:
+                if stop is not None and stop.is_set():
+                    return "interrupted by the operator (Ctrl-C or SIGTERM)", None
+                chunk = source.read()
+                if chunk is None:
+                    return None, None
+                journal.append(chunk.data, chunk.overload_mask)
+                if on_chunk is not None:
+                    on_chunk(chunk, journal.samples)
+        except HardwareError as exc:
+            return f"driver error: {exc}", exc
+        except OSError as exc:
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                return "the disk is full; the chunk being written is lost", exc
+            return f"cannot write the journal ({exc})", exc
+        finally:
+            source.close()
+
+
+def finalise_journal(folder: Path, raw_path: Path) -> RecordResult:
+    """Turn a journal into a raw run (row group by row group), then remove the journal.
+
+    A journal still in state ``acquiring`` (the process was killed) becomes a partial run. If
+    the raw run already holds this very recording (the process died after the rename), the
+    journal is only removed.
+    """
+    manifest = read_manifest(folder)
+    contents = scan_journal(folder)
+    status = "complete" if manifest["state"] == "complete" else "partial"
+    meta = _final_meta(manifest, contents, status)
+    names: list[str] = manifest["channels"]
+    result = RecordResult(manifest["run"], status, contents.samples, raw_path, meta["warnings"])
+    if raw_path.exists() and _holds_recording(raw_path, manifest, contents):
+        remove_journal(folder)
+        return result
+    if contents.samples == 0:
+        remove_journal(folder)
+        result.path = None
+        result.warnings = [*meta["warnings"], "nothing was read: no run written"]
+        return result
+    if raw_path.exists() and not manifest.get("replace"):
+        raise RunExistsError(
+            f"{raw_path}: exists and is another recording; the journal in {folder} is kept. "
+            "Move the raw run away, or record again with --replace"
+        )
+    rate_hz = float(meta["sample_rate_hz"]["actual"])
+    with RunWriter(
+        raw_path, names, manifest["channel_meta"], meta, replace=bool(manifest.get("replace"))
+    ) as writer:
+        for block, first in _blocks(folder, contents.samples):
+            columns = {TIME_COLUMN: (first + np.arange(block.shape[1])) / rate_hz}
+            columns.update(zip(names, block, strict=True))
+            writer.write(columns)
+    remove_journal(folder)
+    return result
+
+
+def _final_meta(manifest: dict[str, Any], contents: JournalContents, status: str) -> dict:
+    meta = dict(manifest["meta"])
+    warnings = list(meta.get("warnings", []))
+    if manifest["state"] == "acquiring":
+        warnings.append(
+            "the recording was interrupted (process killed or power lost) and recovered "
+            "from its journal"
+        )
+    if contents.dropped_bytes:
+        warnings.append(
+            f"the journal ended with {contents.dropped_bytes} bytes of an unfinished chunk "
+            "(never confirmed on disk); dropped"
+        )
+    total = manifest.get("total_samples")
+    if status == "partial" and total:
+        warnings.append(f"partial run: {contents.samples} of {total} samples per channel")
+    rate_hz = float(meta["sample_rate_hz"]["actual"])
+    overloads = {}
+    for name, chunks, first in zip(
+        manifest["channels"], contents.overload_chunks, contents.overload_first_sample, strict=True
+    ):
+        if chunks:
+            first_s = round(first / rate_hz, 6)
+            overloads[name] = {"chunks": chunks, "first_time_s": first_s}
+            warnings.append(
+                f"channel {name!r} overloaded (clipped) in {chunks} reads, first at "
+                f"t = {first_s:.3f} s; its peaks there are not trustworthy"
+            )
+    meta.update(status=status, warnings=warnings)
+    if overloads:
+        meta["overloads"] = overloads
+    return meta
+
+
+def _blocks(folder: Path, samples: int) -> Any:
+    """Chunks of the journal joined into blocks of about ROW_GROUP_ROWS samples."""
+    pending: list[np.ndarray] = []
+    size = first = done = 0
+    for chunk in iter_journal(folder):
+        chunk = chunk[:, : samples - done]
+        pending.append(chunk)
+        size += chunk.shape[1]
+        done += chunk.shape[1]
+        if size >= ROW_GROUP_ROWS or done >= samples:
+            yield np.concatenate(pending, axis=1), first
+            first += size
+            pending, size = [], 0
+        if done >= samples:
+            return
+    if pending:
+        yield np.concatenate(pending, axis=1), first
+
+
+def _holds_recording(raw_path: Path, manifest: dict[str, Any], contents: JournalContents) -> bool:
+    import pyarrow.parquet as pq
+
+    try:
+        meta, _ = read_run_schema(raw_path)
+        rows = pq.ParquetFile(raw_path).metadata.num_rows
+    except (DataError, OSError):
+        return False
+    return (
+        meta.get("campaign") == manifest["campaign"]
+        and meta.get("run") == manifest["run"]
+        and meta.get("start_time") == manifest["meta"].get("start_time")
+        and rows == contents.samples
+    )
+
+
+def remove_journal(folder: Path) -> None:
+    """Delete a finalised journal folder (and ``.journal/`` once empty), durably."""
+    shutil.rmtree(folder)
+    parent = folder.parent
+    fsync_dir(parent)
+    try:
+        parent.rmdir()
+        fsync_dir(parent.parent)
+    except OSError:
+        pass  # other journals are still there
+
+
+def pending_journals(layout: Any, campaign_id: str) -> list[Path]:
+    """Journal folders of a campaign left by interrupted recordings, sorted by run id."""
+    base = layout.raw_dir(campaign_id) / ".journal"
+    if not base.is_dir():
+        return []
+    return sorted(p for p in base.iterdir() if p.is_dir())
+
+
+def recover_journal(layout: Any, campaign_id: str, folder: Path) -> RecordResult:
+    """Finalise one leftover journal of ``campaign_id`` into its raw run."""
+    manifest = read_manifest(folder)
+    if manifest.get("campaign") != campaign_id or manifest.get("run") != folder.name:
+        raise DataError(
+            f"{folder}: the manifest names campaign {manifest.get('campaign')!r} run "
+            f"{manifest.get('run')!r}, not {campaign_id!r} / {folder.name!r}; left untouched"
+        )
+    return finalise_journal(folder, layout.raw_run(campaign_id, folder.name))

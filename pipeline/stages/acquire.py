@@ -1,0 +1,232 @@
+"""The acquisition stage: record a campaign's runs into raw/, from the hardware or the virtual
+stand, through the one recording path (:mod:`pipeline.acquire.recorder`).
+
+Runs that declare a ``source`` are ingested, not acquired. A run already in raw/ is skipped
+(never re-recorded) unless a replace is asked for and confirmed. Ctrl-C and SIGTERM stop the
+current run cleanly (kept, marked partial) and end the stage; so does a driver error or a full
+disk. :func:`recover` finalises the journals an interrupted process left behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from pipeline.acquire.base import Chunk, RunSource
+from pipeline.acquire.recorder import (
+    RecordResult,
+    pending_journals,
+    record_run,
+    recover_journal,
+)
+from pipeline.config import BACKENDS
+from pipeline.errors import ConfigError
+
+Confirm = Callable[[str], bool]
+
+
+class RunDisplay(Protocol):
+    """What the stage tells a display while a run records (the CLI draws it with Rich)."""
+
+    def update(self, chunk: Chunk, samples: int, stats: LiveStats) -> None: ...
+
+    def __enter__(self) -> RunDisplay: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
+DisplayFactory = Callable[[Any, RunSource], RunDisplay]
+
+
+class LiveStats:
+    """Peak over the run so far and RMS over the last read, per channel (m/s^2)."""
+
+    def __init__(self, names: list[str]) -> None:
+        self.names = names
+        self.peak_m_s2 = np.zeros(len(names))
+        self.rms_m_s2 = np.zeros(len(names))
+        self.overload_reads = np.zeros(len(names), dtype=int)
+
+    def add(self, chunk: Chunk) -> None:
+        if chunk.samples:
+            np.maximum(self.peak_m_s2, np.abs(chunk.data).max(axis=1), out=self.peak_m_s2)
+            self.rms_m_s2 = np.sqrt(np.mean(chunk.data**2, axis=1))
+        for index in chunk.overloaded:
+            self.overload_reads[index] += 1
+
+
+@dataclass
+class AcquireSummary:
+    """What the stage did: recorded runs, skipped runs (with the reason), and why it stopped."""
+
+    recorded: list[RecordResult] = field(default_factory=list)
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+    stopped: str | None = None  # set when an interruption or an error ended the stage early
+    interrupted: bool = False
+
+
+def acquired_runs(campaign: Any, run_ids: list[str] | None = None) -> list[Any]:
+    """The runs to record: the given ids (checked), or every run without a ``source``."""
+    if not run_ids:
+        return [run for run in campaign.runs if run.source is None]
+    runs = []
+    for rid in run_ids:
+        run = campaign.run(rid)
+        if run.source is not None:
+            raise ConfigError(
+                f"{campaign.path}: run {rid!r} is recorded elsewhere (source = {run.source}); "
+                f"ingest it with `aptmd ingest {campaign.id} --run {rid}`"
+            )
+        runs.append(run)
+    return runs
+
+
+def open_source(
+    campaign: Any, run: Any, *, backend: str | None = None, realtime: bool = False
+) -> RunSource:
+    """Configure one run's source: the NI-DAQmx task or the virtual stand."""
+    name = backend or campaign.acquisition.backend
+    if name not in BACKENDS:
+        raise ConfigError(f"backend {name!r}: expected one of {', '.join(BACKENDS)}")
+    if name == "daqmx":
+        from pipeline.acquire.daqmx import DaqmxSource
+
+        for ch in campaign.acquisition.channels:
+            for key in ("physical_channel", "sensitivity_mv_per_g", "range_g"):
+                if getattr(ch, key) is None:
+                    raise ConfigError(
+                        f"{campaign.path}: acquisition channel {ch.name!r} has no {key}; the "
+                        "daqmx backend needs it (add it, or use --backend virtual)"
+                    )
+        return DaqmxSource(campaign, run)
+    from pipeline.acquire.virtual import VirtualSource
+
+    return VirtualSource(campaign, run, realtime=realtime)
+
+
+@contextlib.contextmanager
+def stop_on_signals(stop: threading.Event) -> Iterator[None]:
+    """While recording, SIGINT and SIGTERM set ``stop`` (the run ends cleanly at the next
+    read); a second SIGINT raises KeyboardInterrupt (the journal still holds every chunk)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if stop.is_set() and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        stop.set()
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
+
+
+def _stand_message(run: Any) -> str:
+    parts = [f"pendulum {run.pendulum}"]
+    if run.length_m is not None:
+        parts.append(f"cable length {run.length_m * 100:g} cm")
+    if run.excitation_hz is not None:
+        parts.append(f"table at {run.excitation_hz:g} Hz")
+    if run.activation_s:
+        parts.append(f"release the damper at t = {run.activation_s:g} s")
+    return f"Set the stand for run {run.id!r} ({run.label or 'no label'}): " + ", ".join(parts)
+
+
+def acquire(
+    layout: Any,
+    campaign: Any,
+    *,
+    run_ids: list[str] | None = None,
+    backend: str | None = None,
+    replace: bool = False,
+    realtime: bool = False,
+    note: str = "",
+    confirm: Confirm | None = None,
+    display: DisplayFactory | None = None,
+    on_message: Callable[[str], None] | None = None,
+) -> AcquireSummary:
+    """Record the campaign's runs; see the module docstring for what is skipped and when it
+    stops. ``confirm`` (None: never ask) is asked before a replace and, on hardware, before
+    each run so the operator can set the stand; a False answer skips the run."""
+    summary = AcquireSummary()
+    say = on_message or (lambda message: None)
+    name = backend or campaign.acquisition.backend
+    stop = threading.Event()
+    for run in acquired_runs(campaign, run_ids):
+        reason = _skip_reason(layout, campaign, run, replace, confirm, name)
+        if reason is not None:
+            summary.skipped.append((run.id, reason))
+            say(f"{run.id}: skipped ({reason})")
+            continue
+        source = open_source(campaign, run, backend=name, realtime=realtime)
+        for warning in source.warnings:
+            say(f"{run.id}: warning: {warning}")
+        result = _record_one(layout, campaign, run, source, replace, note, stop, display)
+        summary.recorded.append(result)
+        if result.error is not None or stop.is_set():
+            summary.interrupted = stop.is_set()
+            summary.stopped = f"run {run.id!r} stopped early: {result.stop_reason}"
+            break
+    return summary
+
+
+def _skip_reason(
+    layout: Any, campaign: Any, run: Any, replace: bool, confirm: Confirm | None, backend: str
+) -> str | None:
+    if layout.journal_dir(campaign.id, run.id).exists():
+        return f"an interrupted recording is waiting: run `aptmd acquire {campaign.id} --recover`"
+    raw = layout.raw_run(campaign.id, run.id)
+    if raw.exists():
+        if not replace:
+            return f"already recorded in {raw}; --replace records it again"
+        if confirm is not None and not confirm(f"Replace the recorded run {raw}?"):
+            return "replace not confirmed"
+    if backend == "daqmx" and confirm is not None and not confirm(_stand_message(run)):
+        return "the operator declined"
+    return None
+
+
+def _record_one(
+    layout: Any,
+    campaign: Any,
+    run: Any,
+    source: RunSource,
+    replace: bool,
+    note: str,
+    stop: threading.Event,
+    display: DisplayFactory | None,
+) -> RecordResult:
+    stats = LiveStats([c.name for c in campaign.acquisition.channels])
+    view = display(run, source) if display is not None else contextlib.nullcontext()
+    with view as shown, stop_on_signals(stop):
+
+        def on_chunk(chunk: Chunk, samples: int) -> None:
+            stats.add(chunk)
+            if shown is not None:
+                shown.update(chunk, samples, stats)
+
+        return record_run(
+            layout,
+            campaign,
+            run,
+            source,
+            replace=replace,
+            note=note,
+            stop=stop,
+            on_chunk=on_chunk,
+        )
+
+
+def recover(layout: Any, campaign: Any) -> list[RecordResult]:
+    """Finalise every journal of the campaign left by an interrupted recording."""
+    return [recover_journal(layout, campaign.id, f) for f in pending_journals(layout, campaign.id)]
