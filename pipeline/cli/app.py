@@ -18,6 +18,20 @@ from typer.core import TyperGroup
 
 from pipeline.errors import AptmdError
 
+COMMAND_ORDER = (
+    "acquire",
+    "devices",
+    "ingest",
+    "inspect",
+    "simulate",
+    "process",
+    "fit",
+    "tune",
+    "report",
+    "run",
+    "version",
+)
+
 
 class _AptmdGroup(TyperGroup):
     def invoke(self, ctx: click.Context) -> Any:
@@ -31,7 +45,9 @@ class _AptmdGroup(TyperGroup):
             raise typer.Exit(130) from None
 
     def list_commands(self, ctx: click.Context) -> list[str]:
-        return list(self.commands)  # keep the pipeline order, not alphabetical
+        # the pipeline's order, not alphabetical
+        rank = {name: i for i, name in enumerate(COMMAND_ORDER)}
+        return sorted(self.commands, key=lambda name: (rank.get(name, len(rank)), name))
 
 
 app = typer.Typer(

@@ -1,0 +1,113 @@
+"""``aptmd run``: every stage, incrementally, for the given (default: all) campaigns."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pipeline.cli.app import State, app, state
+
+
+def _campaign_paths(st: State, campaigns: list[str]) -> list[Path]:
+    from pipeline.config import resolve_campaign
+    from pipeline.errors import ConfigError
+
+    if campaigns:
+        return [resolve_campaign(c, st.root) for c in campaigns]
+    found = sorted((st.root / "campaigns").glob("*.toml"))
+    if not found:
+        raise ConfigError(f"{st.root / 'campaigns'}: no campaign files (*.toml) to run")
+    return found
+
+
+@app.command()
+def run(
+    ctx: typer.Context,
+    campaigns: Annotated[
+        list[str] | None,
+        typer.Argument(help="Campaign files or ids under campaigns/ (default: all of them)."),
+    ] = None,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Worker processes.")] = 1,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Address of a Dask scheduler (tcp://host:8786).")
+    ] = None,
+    force: Annotated[bool, typer.Option(help="Redo every step, changed or not.")] = False,
+    acquire: Annotated[
+        bool,
+        typer.Option(
+            "--acquire",
+            help="Record missing runs on NI hardware when the campaign names the daqmx backend.",
+        ),
+    ] = False,
+    wait: Annotated[
+        float, typer.Option(help="Seconds to wait for another aptmd run on the same campaign.")
+    ] = 0.0,
+    check: Annotated[
+        bool,
+        typer.Option(
+            help="Regenerate into a temporary folder and fail when a committed report differs."
+        ),
+    ] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
+) -> None:
+    """Run acquire/ingest, simulate, process and report, doing only what changed.
+
+    Each step records the hashes of what it consumed in processed/<id>/manifest.json; a step
+    whose inputs are unchanged is skipped. Exit status 1 when any campaign failed (the others
+    still complete).
+
+    Example: aptmd run paper-5hz --jobs 2
+    """
+    from pipeline.stages.run import StepResult, check_reports, run_pipeline
+
+    st = state(ctx)
+    paths = _campaign_paths(st, campaigns or [])
+    if check:
+        problems = check_reports(paths, st.root, jobs=jobs, scheduler=scheduler)
+        for line in problems:
+            typer.echo(f"Error: {line}", err=True)
+        if problems:
+            raise typer.Exit(1)
+        st.info(f"reports are up to date ({len(paths)} campaign(s) regenerated and compared)")
+        return
+    if st.verbosity > 0:
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+
+    def on_step(cid: str, item: StepResult) -> None:
+        if not as_json and st.verbosity >= 0:
+            extra = f" in {item.seconds:.2f} s" if item.status == "done" else ""
+            typer.echo(f"{cid}: {item.key:<18} {item.status:<8} {item.reason}{extra}")
+
+    results = run_pipeline(
+        paths,
+        st.root,
+        jobs=jobs,
+        scheduler=scheduler,
+        force=force,
+        acquire_hardware=acquire,
+        wait_s=wait,
+        on_step=on_step,
+    )
+    if as_json:
+        doc = {
+            "ok": all(r.status == "ok" for r in results),
+            "campaigns": [r.as_dict() for r in results],
+        }
+        typer.echo(json.dumps(doc, indent=2))
+    else:
+        for r in results:
+            if r.status == "ok":
+                for path in r.reports:
+                    typer.echo(
+                        f"{r.id}: wrote {path}"
+                        if any(s.key == "report" and s.status == "done" for s in r.steps)
+                        else f"{r.id}: up to date {path}"
+                    )
+            else:
+                typer.echo(f"Error: {r.id}: {r.error}", err=True)
+    if any(r.status != "ok" for r in results):
+        raise typer.Exit(1)

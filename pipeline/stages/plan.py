@@ -1,0 +1,239 @@
+"""What ``aptmd run`` has to do for one campaign: the steps, their inputs and their outputs.
+
+A step is a pure description (picklable, so that it can go to a process pool or a Dask
+worker): which stage, which run, the fingerprints of everything it consumes and the files it
+writes. Planning reads only small files and cached hashes; the work happens in
+:mod:`pipeline.stages.run`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pipeline
+from pipeline.config import Campaign, Run
+from pipeline.incremental import Manifest, fingerprint
+from pipeline.layout import Layout
+
+# Waves run in order; steps within a wave are independent of each other.
+WAVES = ("record", "simulate", "process", "report")
+
+
+@dataclass(frozen=True)
+class Step:
+    """One unit of work: ``kind`` is acquire | ingest | simulate | studies | process | report."""
+
+    campaign_id: str
+    campaign_path: Path
+    root: Path
+    kind: str
+    run_id: str | None = None
+    backend: str | None = None
+    inputs: dict[str, Any] = field(default_factory=dict, compare=False)
+    outputs: tuple[Path, ...] = ()
+
+    @property
+    def key(self) -> str:
+        return f"{self.kind}/{self.run_id}" if self.run_id else self.kind
+
+    @property
+    def wave(self) -> str:
+        return {"acquire": "record", "ingest": "record", "studies": "simulate"}.get(
+            self.kind, self.kind
+        )
+
+
+@dataclass
+class Notice:
+    """A step that was not planned, with the reason (shown in the summary)."""
+
+    key: str
+    status: str  # "skipped" | "blocked"
+    reason: str
+
+
+def _settings(run: Run) -> dict[str, Any]:
+    doc = dataclasses.asdict(run)
+    doc.pop("note", None)
+    doc.pop("label", None)
+    return doc
+
+
+def plan_wave(
+    wave: str,
+    campaign: Campaign,
+    layout: Layout,
+    manifest: Manifest,
+    *,
+    acquire_hardware: bool = False,
+    force: bool = False,
+) -> tuple[list[Step], list[Notice]]:
+    """The steps of one wave that must run, and notices for those that need not.
+
+    Waves are planned one after the other, once the previous wave has run, so that each step's
+    fingerprints hash the files the previous wave actually wrote.
+    """
+    planners = {"record": _record, "simulate": _simulate, "process": _process, "report": _report}
+    steps, notices = planners[wave](campaign, layout, manifest, acquire_hardware)
+    todo = []
+    for step in steps:
+        if (
+            step.wave == "record"
+            or force
+            or not manifest.is_fresh(step.key, step.inputs, list(step.outputs))
+        ):
+            todo.append(step)
+        else:
+            notices.append(Notice(step.key, "skipped", "inputs unchanged"))
+    return todo, notices
+
+
+def _base(campaign: Campaign, layout: Layout) -> dict[str, Any]:
+    return {"campaign_id": campaign.id, "campaign_path": campaign.path, "root": layout.root}
+
+
+def _record(campaign: Campaign, layout: Layout, manifest: Manifest, hardware: bool) -> Any:
+    steps, notices = [], []
+    acq = campaign.acquisition
+    for run in campaign.runs:
+        raw = layout.raw_run(campaign.id, run.id)
+        if raw.exists():
+            continue  # raw runs are recorded once and never re-recorded
+        if run.source is not None:
+            steps.append(
+                Step(**_base(campaign, layout), kind="ingest", run_id=run.id, outputs=(raw,))
+            )
+        elif acq.backend == "daqmx" and not hardware:
+            notices.append(
+                Notice(
+                    f"acquire/{run.id}",
+                    "blocked",
+                    "not recorded: the campaign names NI hardware; record it with "
+                    "`aptmd acquire` or `aptmd run --acquire`",
+                )
+            )
+        else:
+            steps.append(
+                Step(
+                    **_base(campaign, layout),
+                    kind="acquire",
+                    run_id=run.id,
+                    backend=acq.backend,
+                    outputs=(raw,),
+                )
+            )
+    return steps, notices
+
+
+def _stand_print(campaign: Campaign, layout: Layout, manifest: Manifest) -> str:
+    fitted = manifest.file_hash(layout.fitted_parameters(campaign.id))
+    return fingerprint({"stand": campaign.stand, "fitted": fitted})
+
+
+def _acquisition_print(campaign: Campaign) -> str:
+    acq = campaign.acquisition
+    return fingerprint(
+        {
+            "rate": acq.sample_rate_hz,
+            "duration": acq.duration_s,
+            "channels": acq.channels,
+            "virtual": acq.virtual,
+        }
+    )
+
+
+def _simulate(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:
+    steps = []
+    common = {
+        "stand": _stand_print(campaign, layout, manifest),
+        "acquisition": _acquisition_print(campaign),
+        "aptmd": pipeline.__version__,
+    }
+    for run in campaign.runs:
+        if not run.has_damper_setting:
+            continue  # foreign data: no damper setting to simulate
+        inputs = {
+            **common,
+            "raw": manifest.file_hash(layout.raw_run(campaign.id, run.id)),
+            "run": fingerprint(_settings(run)),
+        }
+        steps.append(
+            Step(
+                **_base(campaign, layout),
+                kind="simulate",
+                run_id=run.id,
+                inputs=inputs,
+                outputs=(layout.sim_run(campaign.id, run.id),),
+            )
+        )
+    if campaign.studies:
+        inputs = {**common, "studies": fingerprint(campaign.studies)}
+        study = layout.study_dir(campaign.id, campaign.studies[0].kind)
+        steps.append(
+            Step(**_base(campaign, layout), kind="studies", inputs=inputs, outputs=(study,))
+        )
+    return steps, []
+
+
+def _hash_tree(manifest: Manifest, folder: Path, skip: tuple[Path, ...] = ()) -> str:
+    files = sorted(
+        p
+        for p in folder.rglob("*")
+        if p.is_file()
+        and p not in skip
+        and not any(part.startswith(".") for part in p.relative_to(folder).parts)
+    )
+    return fingerprint(
+        {str(p.relative_to(folder)): manifest.file_hash(p) for p in files}
+        if folder.is_dir()
+        else {}
+    )
+
+
+def _process(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:
+    cid = campaign.id
+    inputs = {
+        "raw": fingerprint(
+            {r.id: manifest.file_hash(layout.raw_run(cid, r.id)) for r in campaign.runs}
+        ),
+        "sims": _hash_tree(manifest, layout.processed_dir(cid) / "sim"),
+        "runs": fingerprint([_settings(r) for r in campaign.runs]),
+        "processing": fingerprint(campaign.processing),
+        "stand": _stand_print(campaign, layout, manifest),
+        "aptmd": pipeline.__version__,
+    }
+    step = Step(
+        **_base(campaign, layout), kind="process", inputs=inputs, outputs=(layout.metrics(cid),)
+    )
+    return [step], []
+
+
+def _report(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:
+    cid = campaign.id
+    inputs = {
+        "campaign": campaign.sha256,
+        "raw": _hash_tree(manifest, layout.raw_dir(cid)),
+        "processed": _hash_tree(
+            manifest, layout.processed_dir(cid), skip=(layout.manifest(cid), layout.lock(cid))
+        ),
+        "aptmd": pipeline.__version__,
+    }
+    step = Step(
+        **_base(campaign, layout),
+        kind="report",
+        inputs=inputs,
+        outputs=(layout.report_html(cid), layout.report_pdf(cid)),
+    )
+    return [step], []
+
+
+def why(step: Step, manifest: Manifest, force: bool) -> str:
+    """Why a planned step runs (for logs and the summary)."""
+    if step.wave == "record":
+        return "no raw run yet"
+    if force:
+        return "forced"
+    return manifest.why_stale(step.key, step.inputs, list(step.outputs))

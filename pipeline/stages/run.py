@@ -1,0 +1,326 @@
+"""``aptmd run``: every stage for many campaigns, incremental, parallel, safe to schedule.
+
+For each campaign, under a lock: record missing runs (virtual stand, or hardware when asked),
+ingest declared sources, simulate, process, report. Each wave is planned after the previous one
+ran (:mod:`pipeline.stages.plan`), so a step whose inputs did not change is skipped and the
+summary says why. Steps of one wave, over all campaigns, run serially, in a process pool
+(``jobs``) or on a Dask cluster (``scheduler``). A failing campaign is reported and the others
+complete.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pipeline.config import Campaign, load_campaign
+from pipeline.errors import AptmdError, StageError
+from pipeline.incremental import Manifest
+from pipeline.layout import Layout
+from pipeline.stages.plan import WAVES, Notice, Step, plan_wave, why
+
+log = logging.getLogger("aptmd.run")
+
+
+@dataclass
+class StepResult:
+    key: str
+    status: str  # done | skipped | blocked | failed
+    reason: str
+    seconds: float = 0.0
+    outputs: list[str] = field(default_factory=list)
+
+
+@dataclass
+class CampaignResult:
+    id: str
+    path: str
+    status: str = "ok"  # ok | failed
+    error: str | None = None
+    steps: list[StepResult] = field(default_factory=list)
+    reports: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "path": self.path,
+            "status": self.status,
+            "error": self.error,
+            "reports": self.reports,
+            "steps": [s.__dict__ for s in self.steps],
+        }
+
+
+def execute_step(step: Step) -> tuple[str, float, list[str]]:
+    """Run one step (in this process, a pool worker or a Dask worker); return its timing.
+
+    Raises the stage's error, which the caller records against the campaign.
+    """
+    started = time.perf_counter()
+    campaign = load_campaign(step.campaign_path)
+    layout = Layout(step.root)
+    run_ids = [step.run_id] if step.run_id else None
+    if step.kind == "acquire":
+        from pipeline.stages.acquire import acquire
+
+        summary = acquire(layout, campaign, run_ids=run_ids, backend=step.backend)
+        failed = [r for r in summary.recorded if r.error is not None]
+        if failed:
+            raise StageError(f"{step.key}: {failed[0].error}")
+        if summary.stopped:
+            raise StageError(f"{step.key}: {summary.stopped}")
+    elif step.kind == "ingest":
+        from pipeline.stages.ingest import ingest_campaign
+
+        ingest_campaign(campaign, layout, run_ids=run_ids)
+    elif step.kind == "simulate":
+        from pipeline.stages.simulate import simulate_campaign
+
+        simulate_campaign(campaign, layout, run_ids=run_ids, studies=False)
+    elif step.kind == "studies":
+        from pipeline.stages.simulate import simulate_studies
+
+        simulate_studies(campaign, layout)
+    elif step.kind == "process":
+        from pipeline.stages.process import process_campaign
+
+        process_campaign(campaign, layout)
+    elif step.kind == "report":
+        from pipeline.stages.report import report_campaign
+
+        report_campaign(campaign, layout, formats=("html", "pdf"))
+    else:  # pragma: no cover - plan.py only makes the kinds above
+        raise StageError(f"unknown step kind {step.kind!r}")
+    return step.key, time.perf_counter() - started, [str(p) for p in step.outputs]
+
+
+Mapper = Callable[[Callable[[Step], Any], list[Step]], Iterator[tuple[Step, Any]]]
+
+
+def _serial(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
+    for step in steps:
+        try:
+            yield step, fn(step)
+        except Exception as exc:  # recorded against its campaign, the others go on
+            yield step, exc
+
+
+@contextmanager
+def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
+    """A mapper over steps: serial, a process pool of ``jobs`` workers, or a Dask cluster."""
+    if scheduler:
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise StageError("--scheduler needs Dask: pip install 'aptmd[dask]'") from None
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise StageError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+        with client:
+
+            def dask_map(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[Any]:
+                futures = {client.submit(fn, s, pure=False): s for s in steps}
+                for future in as_completed(futures):
+                    try:
+                        yield futures[future], future.result()
+                    except Exception as exc:
+                        yield futures[future], exc
+
+            yield dask_map
+        return
+    if jobs <= 1:
+        yield _serial
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = multiprocessing.get_context("forkserver")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+
+        def pool_map(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[Any]:
+            futures = {pool.submit(fn, s): s for s in steps}
+            for future in as_completed(futures):
+                try:
+                    yield futures[future], future.result()
+                except Exception as exc:
+                    yield futures[future], exc
+
+        yield pool_map
+
+
+@contextmanager
+def campaign_lock(layout: Layout, campaign_id: str, wait_s: float) -> Iterator[None]:
+    """One aptmd run per campaign at a time: the second waits ``wait_s`` then gives up."""
+    from filelock import FileLock, Timeout
+
+    path = layout.lock(campaign_id)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(path, timeout=wait_s)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise StageError(
+            f"campaign {campaign_id!r} is being processed by another aptmd process (lock "
+            f"{path}); wait for it to finish, or pass --wait SECONDS"
+        ) from None
+    try:
+        yield
+    finally:
+        lock.release()
+
+
+def run_pipeline(
+    campaign_paths: Iterable[Path],
+    root: Path,
+    *,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    force: bool = False,
+    acquire_hardware: bool = False,
+    wait_s: float = 0.0,
+    on_step: Callable[[str, StepResult], None] | None = None,
+) -> list[CampaignResult]:
+    """Run every stage for each campaign; return one result per campaign (never raises for
+    a campaign's failure: it is recorded in its result)."""
+    layout = Layout(root)
+    results: dict[str, CampaignResult] = {}
+    campaigns: dict[str, Campaign] = {}
+    manifests: dict[str, Manifest] = {}
+    with ExitStack() as stack:
+        for path in campaign_paths:
+            result = CampaignResult(id=Path(path).stem, path=str(path))
+            try:
+                campaign = load_campaign(path)
+                result.id = campaign.id
+                if campaign.id in campaigns:
+                    raise StageError(f"{path}: campaign id {campaign.id!r} is used twice")
+                stack.enter_context(campaign_lock(layout, campaign.id, wait_s))
+            except AptmdError as exc:
+                result.status, result.error = "failed", str(exc)
+                results[f"{path}"] = result
+                continue
+            campaigns[campaign.id] = campaign
+            manifests[campaign.id] = Manifest(layout.manifest(campaign.id))
+            results[campaign.id] = result
+        mapper = stack.enter_context(executor(jobs, scheduler))
+        for wave in WAVES:
+            _run_wave(
+                wave,
+                campaigns,
+                layout,
+                manifests,
+                results,
+                mapper,
+                force,
+                acquire_hardware,
+                on_step,
+            )
+            for manifest in manifests.values():
+                manifest.save()
+        for cid in campaigns:
+            if results[cid].status == "ok":
+                results[cid].reports = [
+                    str(p) for p in (layout.report_html(cid), layout.report_pdf(cid)) if p.exists()
+                ]
+    return list(results.values())
+
+
+def check_reports(campaign_paths: Iterable[Path], root: Path, **options: Any) -> list[str]:
+    """Regenerate every report in a temporary root from the same campaign files and raw data,
+    and list the committed reports that differ from what the data and code produce."""
+    import shutil
+    import tempfile
+
+    layout = Layout(root)
+    problems = []
+    with tempfile.TemporaryDirectory(prefix="aptmd-check-") as tmp:
+        scratch = Layout(Path(tmp))
+        paths = [Path(p) for p in campaign_paths]
+        for path in paths:
+            cid = load_campaign(path).id
+            for src in sorted(layout.raw_dir(cid).glob("*.parquet")):
+                _link_or_copy(src, scratch.raw_run(cid, src.stem))
+            fitted = layout.fitted_parameters(cid)
+            if fitted.exists():
+                scratch.processed_dir(cid).mkdir(parents=True, exist_ok=True)
+                shutil.copy2(fitted, scratch.fitted_parameters(cid))
+        for result in run_pipeline(paths, scratch.root, force=True, **options):
+            if result.status != "ok":
+                problems.append(f"{result.id}: could not regenerate ({result.error})")
+                continue
+            for made in (scratch.report_html(result.id), scratch.report_pdf(result.id)):
+                committed = layout.reports_dir(result.id) / made.name
+                if not committed.exists():
+                    problems.append(f"{committed}: no committed report to check")
+                elif committed.read_bytes() != made.read_bytes():
+                    problems.append(f"{committed}: differs from what the data and code produce")
+    return problems
+
+
+def _link_or_copy(src: Path, dst: Path) -> None:
+    import os
+    import shutil
+
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+
+
+def _run_wave(
+    wave: str,
+    campaigns: dict[str, Campaign],
+    layout: Layout,
+    manifests: dict[str, Manifest],
+    results: dict[str, CampaignResult],
+    mapper: Mapper,
+    force: bool,
+    acquire_hardware: bool,
+    on_step: Callable[[str, StepResult], None] | None,
+) -> None:
+    def note(cid: str, item: StepResult) -> None:
+        results[cid].steps.append(item)
+        log.info("%s: %s %s (%s)", cid, item.key, item.status, item.reason)
+        if on_step:
+            on_step(cid, item)
+
+    todo: list[Step] = []
+    reasons: dict[Step, str] = {}
+    for cid, campaign in campaigns.items():
+        if results[cid].status != "ok":
+            continue
+        steps, notices = plan_wave(
+            wave, campaign, layout, manifests[cid], acquire_hardware=acquire_hardware, force=force
+        )
+        for n in notices:
+            note(cid, _notice(n))
+        for step in steps:
+            reasons[step] = why(step, manifests[cid], force)
+        todo.extend(steps)
+    for step, outcome in mapper(execute_step, todo):
+        cid = step.campaign_id
+        if isinstance(outcome, BaseException):
+            message = (
+                str(outcome)
+                if isinstance(outcome, AptmdError)
+                else (f"{type(outcome).__name__}: {outcome}")
+            )
+            note(cid, StepResult(step.key, "failed", message))
+            results[cid].status = "failed"
+            results[cid].error = f"{step.key}: {message}"
+            manifests[cid].forget(step.key)
+            continue
+        _, seconds, outputs = outcome
+        manifests[cid].record(step.key, step.inputs, list(step.outputs))
+        note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs))
+
+
+def _notice(n: Notice) -> StepResult:
+    return StepResult(n.key, n.status, n.reason)
