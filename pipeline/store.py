@@ -61,6 +61,9 @@ def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     tmp = Path(tmp_name)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are for everyone to read
     try:
         yield tmp
         with open(tmp, "rb+") as fh:
@@ -96,9 +99,17 @@ def _field_metadata(meta: Mapping[str, Any]) -> dict[bytes, bytes]:
     for key, value in sorted(meta.items()):
         if value is None:
             continue
-        text = value if isinstance(value, str) else json.dumps(value)
+        text = value if isinstance(value, str) and not _json_like(value) else json.dumps(value)
         out[key.encode()] = text.encode()
     return out
+
+
+def _json_like(text: str) -> bool:
+    """A string that would read back as a non-string ("1", "true", "null"): store it quoted."""
+    try:
+        return not isinstance(json.loads(text), str)
+    except ValueError:
+        return False
 
 
 def _decode_field_metadata(raw: Mapping[bytes, bytes] | None) -> dict[str, Any]:
