@@ -1,0 +1,235 @@
+"""The report's figures: matplotlib ``Figure`` objects (Agg, no pyplot state) and their SVG text.
+
+Every axis carries a label with its unit. Long signals are drawn as min/max envelopes. SVG output
+is deterministic: a fixed hash salt, no date, text kept as text, ids prefixed per figure so that
+several figures can live in one HTML document.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pipeline.report import signals
+
+WIDTH_IN = 6.7
+TABLE_COLOUR = "#7f7f7f"
+FRAME_COLOUR = "#1f5fa8"
+SIM_COLOUR = "#d9661a"
+ACCEL = "Acceleration (m/s²)"
+TIME = "Time (s)"
+STYLE = {
+    "font.family": "DejaVu Sans",
+    "font.size": 8.5,
+    "axes.titlesize": 9,
+    "axes.labelsize": 8.5,
+    "legend.fontsize": 7.5,
+    "axes.grid": True,
+    "grid.color": "#dddddd",
+    "grid.linewidth": 0.5,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "lines.linewidth": 0.9,
+    "svg.fonttype": "none",
+    "svg.hashsalt": "aptmd",
+    "path.simplify": True,
+}
+BAND_MIN_SAMPLES_PER_BIN = 16
+PALETTE = ("#1f5fa8", "#d9661a", "#2a9d5b", "#a23b72", "#6b4c9a", "#8c6d1f", "#17becf")
+
+
+@dataclass(frozen=True)
+class Trace:
+    """A labelled signal to draw: time in s and values in m/s^2."""
+
+    label: str
+    time_s: np.ndarray
+    values: np.ndarray
+
+
+def new_figure(height_in: float, ncols: int = 1, width_ratios: Sequence[float] | None = None):
+    """A Figure with a row of axes, built without pyplot (no global state)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(WIDTH_IN, height_in), layout="constrained")
+    axes = fig.subplots(1, ncols, squeeze=False, width_ratios=width_ratios)[0]
+    return fig, list(axes)
+
+
+def _envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> None:
+    """A filled min/max band for long signals, a peak-keeping line for short ones."""
+    if trace.values.size < BAND_MIN_SAMPLES_PER_BIN * signals.ENVELOPE_BINS:
+        ax.plot(*signals.envelope_line(trace.time_s, trace.values), color=colour, label=trace.label)
+        return
+    t, lo, hi = signals.envelope(trace.time_s, trace.values)
+    ax.fill_between(t, lo, hi, color=colour, alpha=alpha, linewidth=0, label=trace.label)
+
+
+def _mark_activation(ax: Any, activation_s: float | None, settling_time_s: float | None) -> None:
+    if activation_s is None:
+        return
+    ax.axvline(activation_s, color="black", linestyle="--", linewidth=0.8, label="activation")
+    if settling_time_s is not None and np.isfinite(settling_time_s) and settling_time_s > 0:
+        ax.axvspan(
+            activation_s,
+            activation_s + settling_time_s,
+            color="#f2c14e",
+            alpha=0.35,
+            linewidth=0,
+            label=f"transient {settling_time_s:.2f} s",
+        )
+
+
+def time_history_figure(
+    table: Trace | None,
+    frame: Trace | None,
+    *,
+    activation_s: float | None = None,
+    settling_time_s: float | None = None,
+    detail_s: tuple[float, float] | None = None,
+) -> Any:
+    """Table and frame acceleration over the run (envelope), with the activation time marked,
+    and a detail of a short steady-state stretch on the right (like the paper's Figs 5-8)."""
+    fig, (ax, ax_detail) = new_figure(2.4, 2, width_ratios=(3, 1))
+    for trace, colour in ((frame, FRAME_COLOUR), (table, TABLE_COLOUR)):
+        if trace is not None:
+            _envelope_band(ax, trace, colour)
+    _mark_activation(ax, activation_s, settling_time_s)
+    ax.set(xlabel=TIME, ylabel=ACCEL)
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=4, frameon=False)
+    if detail_s is not None:
+        for trace, colour in ((frame, FRAME_COLOUR), (table, TABLE_COLOUR)):
+            if trace is not None:
+                t, v = signals.window(trace.time_s, trace.values, *detail_s)
+                ax_detail.plot(*signals.envelope_line(t, v, 600), color=colour)
+    ax_detail.set(xlabel=TIME, ylabel=ACCEL, title="Steady-state detail")
+    ax_detail.sharey(ax)
+    return fig
+
+
+def spectra_figure(
+    measured: Sequence[tuple[str, np.ndarray, np.ndarray]],
+    model: Sequence[tuple[str, np.ndarray, np.ndarray]],
+    excitation_hz: float | None,
+) -> Any:
+    """Left: measured frame amplitude spectra per run; right: the model's transmissibility per
+    configuration, where the reference's single resonance splits into two with the damper."""
+    fig, (ax, ax_model) = new_figure(2.7, 2)
+    for i, (label, f, a) in enumerate(measured):
+        ax.semilogy(f, np.maximum(a, 1e-6), color=PALETTE[i % len(PALETTE)], label=label)
+    ax.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)", title="Measured frame spectra")
+    for i, (label, f, t) in enumerate(model):
+        ax_model.semilogy(f, t, color=PALETTE[i % len(PALETTE)], label=label)
+    ax_model.set(
+        xlabel="Frequency (Hz)",
+        ylabel="|a_frame / a_table| (-)",
+        title="Model transmissibility",
+    )
+    for axis in (ax, ax_model):
+        if excitation_hz is not None:
+            axis.axvline(excitation_hz, color="black", linestyle=":", linewidth=0.8)
+        if axis.lines:
+            axis.legend(loc="upper right", frameon=False)
+    return fig
+
+
+def length_figure(
+    measured: Sequence[tuple[float, float, float | None]],
+    curve: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    reference: tuple[float | None, float | None],
+    tuned_length_m: float | None,
+) -> Any:
+    """Steady frame amplitude and reduction against pendulum length: measured points
+    (length m, amplitude m/s^2, reduction %), the model over a fine grid, the design length."""
+    fig, (ax, ax_red) = new_figure(2.7, 2)
+    cm = 100.0
+    if curve is not None:
+        lengths_m, amplitude, reduction = curve
+        ax.plot(lengths_m * cm, amplitude, color=SIM_COLOUR, label="model")
+        ax_red.plot(lengths_m * cm, reduction, color=SIM_COLOUR, label="model")
+    if measured:
+        lengths = np.array([m[0] for m in measured]) * cm
+        ax.plot(lengths, [m[1] for m in measured], "o", color=FRAME_COLOUR, label="measured")
+        red = [np.nan if m[2] is None else m[2] for m in measured]
+        ax_red.plot(lengths, red, "o", color=FRAME_COLOUR, label="measured")
+    ref_measured, ref_model = reference
+    if ref_measured is not None:
+        ax.axhline(ref_measured, color=FRAME_COLOUR, linestyle="--", label="reference, measured")
+    if ref_model is not None:
+        ax.axhline(ref_model, color=SIM_COLOUR, linestyle="--", label="reference, model")
+    for axis in (ax, ax_red):
+        if tuned_length_m is not None:
+            axis.axvline(tuned_length_m * cm, color="black", linestyle=":", label="design length")
+        axis.set_xlabel("Pendulum length (cm)")
+        axis.legend(loc="best", frameon=False)
+    ax.set(ylabel="Steady frame amplitude (m/s²)", title="Frame response against length")
+    ax.set_ylim(bottom=0.0)
+    ax_red.set(ylabel="Reduction against reference (%)", title="Reduction against length")
+    return fig
+
+
+def overlay_figure(
+    measured: Trace, simulated: Trace, windows_s: Sequence[tuple[float, float]]
+) -> Any:
+    """Simulated over measured frame acceleration in short windows (transient, steady state)."""
+    fig, axes = new_figure(2.3, len(windows_s))
+    for ax, (start, stop) in zip(axes, windows_s, strict=True):
+        for trace, colour in ((measured, FRAME_COLOUR), (simulated, SIM_COLOUR)):
+            t, v = signals.window(trace.time_s, trace.values, start, stop)
+            ax.plot(*signals.envelope_line(t, v, 800), color=colour, label=trace.label)
+        ax.set(xlabel=TIME, ylabel=ACCEL, title=f"{start:.1f} s to {stop:.1f} s")
+    axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.08), ncols=2, frameon=False)
+    return fig
+
+
+def activation_figure(cases: Sequence[Trace]) -> Any:
+    """The activation-time study: frame acceleration for each activation time (envelopes)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(WIDTH_IN, 0.95 + 0.8 * len(cases)), layout="constrained")
+    axes = fig.subplots(len(cases), 1, sharex=True, squeeze=False)[:, 0]
+    for i, (ax, case) in enumerate(zip(axes, cases, strict=True)):
+        _envelope_band(ax, case, PALETTE[i % len(PALETTE)])
+        ax.set_ylabel("a (m/s²)")
+        ax.set_title(case.label, loc="left", fontsize=8)
+    axes[-1].set_xlabel(TIME)
+    return fig
+
+
+def activation_spectra_figure(spectra: Sequence[tuple[str, np.ndarray, np.ndarray]]) -> Any:
+    """Frame amplitude spectra of the activation study, one line per activation time."""
+    fig, (ax,) = new_figure(2.5)
+    for i, (label, f, a) in enumerate(spectra):
+        ax.semilogy(f, np.maximum(a, 1e-6), color=PALETTE[i % len(PALETTE)], label=label)
+    ax.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)", title="Frame spectra")
+    ax.legend(loc="upper right", frameon=False)
+    return fig
+
+
+_ID = re.compile(r'(\bid="|url\(#|href="#)([^")]+)')
+
+
+def figure_svg(fig: Any, prefix: str) -> str:
+    """The figure as deterministic inline SVG (no XML prolog, no date, ids prefixed)."""
+    import matplotlib
+
+    buffer = io.StringIO()
+    with matplotlib.rc_context({"svg.hashsalt": "aptmd", "svg.fonttype": "none"}):
+        fig.savefig(buffer, format="svg", metadata={"Date": None, "Creator": None})
+    text = buffer.getvalue()
+    text = text[text.index("<svg") :]
+    text = re.sub(r"<metadata>.*?</metadata>", "", text, flags=re.DOTALL)
+    return _ID.sub(lambda m: f"{m.group(1)}{prefix}-{m.group(2)}", text)
+
+
+def styled(builder: Any, *args: Any, **kwargs: Any) -> Any:
+    """Call a figure builder under the report's matplotlib style."""
+    import matplotlib
+
+    with matplotlib.rc_context(STYLE):
+        return builder(*args, **kwargs)

@@ -1,0 +1,177 @@
+"""What the report reads from the store, each piece optional: what is absent is recorded, never
+fatal. Signals are read one run at a time by the section builders; this module holds the small
+pieces (metadata, tables, file hashes) and the readers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import DataError
+
+
+@dataclass
+class RunInputs:
+    """One campaign run as the store holds it: raw file, cleaned and simulated counterparts."""
+
+    run: Any
+    raw_path: Path
+    clean_path: Path
+    sim_path: Path
+    raw_meta: dict[str, Any] | None = None
+    raw_sha256: str | None = None
+    clean_meta: dict[str, Any] | None = None
+    sim_meta: dict[str, Any] | None = None
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def has_raw(self) -> bool:
+        return self.raw_meta is not None
+
+    @property
+    def signal_path(self) -> Path | None:
+        """The cleaned run when processed, else the raw run, else None."""
+        if self.clean_meta is not None:
+            return self.clean_path
+        return self.raw_path if self.raw_meta is not None else None
+
+
+@dataclass
+class ReportInputs:
+    campaign: Any
+    layout: Any
+    runs: list[RunInputs]
+    metrics: Any = None
+    errors: Any = None
+    fitted: dict[str, Any] | None = None
+    study_files: list[Path] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+
+    def relative(self, path: Path) -> str:
+        """A path relative to the project root when inside it (stable across machines)."""
+        try:
+            return Path(path).resolve().relative_to(self.layout.root).as_posix()
+        except ValueError:
+            return Path(path).as_posix()
+
+
+def sha256_file(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] | None:
+    from pipeline.store import read_run_schema
+
+    if not path.exists():
+        return None
+    try:
+        meta, _ = read_run_schema(path)
+    except DataError as exc:
+        problems.append(f"{what} unreadable: {exc}")
+        return None
+    return meta
+
+
+def _run_inputs(campaign: Any, layout: Any, run: Any) -> RunInputs:
+    item = RunInputs(
+        run=run,
+        raw_path=layout.raw_run(campaign.id, run.id),
+        clean_path=layout.clean_run(campaign.id, run.id),
+        sim_path=layout.sim_run(campaign.id, run.id),
+    )
+    item.raw_meta = _schema_meta(item.raw_path, item.problems, "raw run")
+    if item.raw_meta is not None:
+        item.raw_sha256 = sha256_file(item.raw_path)
+    item.clean_meta = _schema_meta(item.clean_path, item.problems, "cleaned run")
+    item.sim_meta = _schema_meta(item.sim_path, item.problems, "simulated run")
+    return item
+
+
+def _table(path: Path, missing: list[str], what: str, fix: str) -> Any:
+    from pipeline.store import read_table
+
+    if not path.exists():
+        missing.append(f"No {what} yet ({fix}).")
+        return None
+    try:
+        return read_table(path)
+    except Exception as exc:  # a damaged table must not stop the report
+        missing.append(f"The {what} could not be read ({type(exc).__name__}: {exc}).")
+        return None
+
+
+def _fitted(path: Path, missing: list[str]) -> dict[str, Any] | None:
+    if not path.exists():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        missing.append(f"The fitted parameters could not be read ({exc}).")
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
+    """Read every small piece the report needs; absent pieces become statements in ``missing``."""
+    runs = [_run_inputs(campaign, layout, run) for run in campaign.runs]
+    inputs = ReportInputs(campaign=campaign, layout=layout, runs=runs)
+    cid = campaign.id
+    inputs.metrics = _table(
+        layout.metrics(cid), inputs.missing, "metrics table", f"run `aptmd process {cid}`"
+    )
+    inputs.errors = _table(
+        layout.errors(cid),
+        inputs.missing,
+        "model-vs-experiment error table",
+        f"run `aptmd simulate {cid}` then `aptmd process {cid}`",
+    )
+    inputs.fitted = _fitted(layout.fitted_parameters(cid), inputs.missing)
+    if campaign.studies:
+        folder = layout.study_dir(cid, "activation")
+        inputs.study_files = sorted(folder.rglob("*.parquet")) if folder.is_dir() else []
+    for item in runs:
+        if not item.has_raw:
+            inputs.missing.append(f"Run {item.run.id}: no recording in raw/ yet.")
+        elif item.raw_meta.get("status") == "partial":
+            inputs.missing.append(f"Run {item.run.id}: the recording is partial.")
+        if item.has_raw and item.sim_meta is None:
+            inputs.missing.append(f"Run {item.run.id}: no simulated matching case yet.")
+        inputs.missing.extend(f"Run {item.run.id}: {p}" for p in item.problems)
+    return inputs
+
+
+def read_signals(path: Path, names: list[str]) -> Any:
+    """Read the given columns of a run file (those present); None when it cannot be read."""
+    from pipeline.store import read_raw_run, read_run_schema
+
+    try:
+        _, fields = read_run_schema(path)
+        return read_raw_run(path, columns=[n for n in names if n in fields])
+    except DataError:
+        return None
+
+
+def source_date_epoch(inputs: ReportInputs) -> int:
+    """The report's pinned timestamp: the newest raw run's start time (0 when none is known)."""
+    newest = 0
+    for item in inputs.runs:
+        start = (item.raw_meta or {}).get("start_time")
+        if not isinstance(start, str):
+            continue
+        try:
+            moment = datetime.fromisoformat(start.replace("Z", "+00:00"))
+        except ValueError:
+            continue
+        if moment.tzinfo is None:
+            moment = moment.replace(tzinfo=UTC)
+        newest = max(newest, int(moment.timestamp()))
+    return newest

@@ -1,0 +1,189 @@
+"""The model's side of the report: frame response against pendulum length over a fine grid,
+transmissibility curves (the resonance splitting), and the design length, from the closed-form
+frequency response of ``pipeline.model``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from pipeline.report import figures as fg
+from pipeline.report.sections import FigureEntry, plain, render
+from pipeline.report.tables import frame_rows, number, table_rows
+
+LENGTH_POINTS = 400
+FREQUENCY_POINTS = 1200
+
+
+@dataclasses.dataclass
+class ModelView:
+    """The stand parameters used for the model curves and where they came from."""
+
+    params: Any
+    source: str
+    transmissibility: Callable[..., Any]
+    tuned_length_m: float | None
+
+
+def model_view(
+    campaign: Any, fitted: dict[str, Any] | None, missing: list[str]
+) -> ModelView | None:
+    """The model API with the campaign's (or the fitted) stand parameters; None if unavailable."""
+    try:
+        from pipeline.model import StandParameters, transmissibility, tuned_length_m
+    except ImportError as exc:
+        missing.append(f"The model is not available ({exc}); no model curves are drawn.")
+        return None
+    values = dataclasses.asdict(campaign.stand)
+    source = "the campaign's [stand] parameters"
+    fitted_values = _fitted_values(fitted, values)
+    if fitted_values:
+        values.update(fitted_values)
+        source = "the fitted stand parameters"
+    try:
+        params = StandParameters(**values)
+    except Exception as exc:  # a bad fitted file must not stop the report
+        missing.append(f"The stand parameters are unusable for the model ({exc}).")
+        return None
+    try:
+        design = float(tuned_length_m(params))
+    except Exception:
+        design = None
+    return ModelView(params, source, transmissibility, design)
+
+
+def _fitted_values(doc: dict[str, Any] | None, known: dict[str, Any]) -> dict[str, float]:
+    if not doc:
+        return {}
+    values = doc.get("values")
+    if not isinstance(values, dict):
+        params = doc.get("parameters")
+        values = (
+            {k: v.get("value") if isinstance(v, dict) else v for k, v in params.items()}
+            if isinstance(params, dict)
+            else {}
+        )
+    out = {k: number(v) for k, v in values.items() if k in known}
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def _excitation_hz(campaign: Any, runs: list[Any], tables: dict[str, Any]) -> float | None:
+    measured = [number(tables.get(r.id, {}).get("excitation_hz_measured")) for r in runs]
+    measured = [m for m in measured if m is not None]
+    if measured:
+        return float(np.median(measured))
+    nominal = [r.excitation_hz for r in runs if r.excitation_hz]
+    return float(np.median(nominal)) if nominal else None
+
+
+def _table_amplitude(campaign: Any, runs: list[Any], tables: dict[str, Any]) -> float:
+    measured = [number(tables.get(r.id, {}).get("steady_amplitude_m_s2")) for r in runs]
+    measured = [m for m in measured if m is not None]
+    if measured:
+        return float(np.median(measured))
+    return float(np.median([campaign.table_amplitude_m_s2(r) for r in runs]))
+
+
+def main_group(campaign: Any) -> list[Any]:
+    """The damper runs at the most common nominal excitation frequency (and their reference)."""
+    free = [r for r in campaign.runs if r.pendulum == "free" and r.length_m is not None]
+    if not free:
+        return []
+    freqs = [r.excitation_hz for r in free]
+    common = max(set(freqs), key=lambda f: (freqs.count(f), f or 0.0))
+    return [r for r in free if r.excitation_hz == common]
+
+
+def _reference(campaign: Any, group: list[Any]) -> Any:
+    refs = [r.reference for r in group if r.reference]
+    return campaign.run(max(set(refs), key=refs.count)) if refs else None
+
+
+def length_entry(campaign: Any, metrics: Any, view: ModelView | None) -> FigureEntry | None:
+    """Frame steady amplitude and reduction against length: measured points and model curve."""
+    group = main_group(campaign)
+    if not group:
+        return None
+    frames, tables = frame_rows(metrics, campaign), table_rows(metrics)
+    ref = _reference(campaign, group)
+    measured = []
+    for run in sorted(group, key=lambda r: r.length_m):
+        row = frames.get(run.id, {})
+        amp = number(row.get("steady_amplitude_m_s2"))
+        if amp is not None:
+            measured.append((run.length_m, amp, number(row.get("reduction_steady_pct"))))
+    ref_measured = number(frames.get(ref.id, {}).get("steady_amplitude_m_s2")) if ref else None
+    curve, ref_model, f_hz = None, None, _excitation_hz(campaign, group + [ref] * bool(ref), tables)
+    if view is not None and f_hz is not None:
+        amp_table = _table_amplitude(campaign, group + ([ref] if ref else []), tables)
+        curve, ref_model = _length_curve(view, group, ref, f_hz, amp_table)
+    if not measured and curve is None:
+        return None
+    fig = fg.styled(
+        fg.length_figure,
+        measured,
+        curve,
+        (ref_measured, ref_model),
+        view.tuned_length_m if view else None,
+    )
+    caption = _length_caption(view, f_hz, ref)
+    return render("length", "Frame response against pendulum length", caption, fig)
+
+
+def _length_curve(
+    view: ModelView, group: list[Any], ref: Any, f_hz: float, amp_table: float
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], float | None]:
+    lengths = [r.length_m for r in group] + ([view.tuned_length_m] if view.tuned_length_m else [])
+    lo, hi = 0.5 * min(lengths), 1.5 * max(lengths)
+    grid = np.linspace(lo, hi, LENGTH_POINTS)
+    amp = np.array([abs(view.transmissibility(view.params, L, f_hz)[0]) for L in grid]) * amp_table
+    ref_amp = None
+    if ref is not None:
+        mode = ref.pendulum if ref.pendulum in ("absent", "locked") else "free"
+        ref_t = view.transmissibility(view.params, ref.length_m, f_hz, pendulum=mode)
+        ref_amp = float(abs(ref_t[0])) * amp_table
+    reduction = 100.0 * (1.0 - amp / ref_amp) if ref_amp else np.full_like(amp, np.nan)
+    return (grid, amp, reduction), ref_amp
+
+
+def _length_caption(view: ModelView | None, f_hz: float | None, ref: Any) -> str:
+    text = "Points: measured steady frame amplitude and its reduction against the reference"
+    text += f" ({plain(ref.id)})" if ref else ""
+    if view is not None and f_hz is not None:
+        text += (
+            f"; curve: the model's steady response at {f_hz:.3f} Hz over a fine length grid "
+            f"({view.source}), scaled by the measured table amplitude"
+        )
+    if view is not None and view.tuned_length_m:
+        text += f"; dotted: the design length {100 * view.tuned_length_m:.2f} cm (Den Hartog)"
+    return text + "."
+
+
+def transmissibility_curves(campaign: Any, view: ModelView | None) -> list[tuple[str, Any, Any]]:
+    """|T(f)| for the reference configuration and each distinct damper length."""
+    if view is None:
+        return []
+    runs = campaign.runs
+    f_max = max([3.0 * (r.excitation_hz or 0.0) for r in runs] + [2.5 * _frame_hz(campaign), 10.0])
+    f = np.linspace(0.05 * f_max, f_max, FREQUENCY_POINTS)
+    curves, seen = [], set()
+    for run in runs:
+        mode = run.pendulum if run.pendulum in ("absent", "locked") else "free"
+        key = (mode, run.length_m if mode == "free" else None)
+        if (mode == "free" and run.length_m is None) or key in seen:
+            continue
+        seen.add(key)
+        label = mode if mode != "free" else f"l = {100 * run.length_m:g} cm"
+        t = view.transmissibility(view.params, run.length_m, f, pendulum=mode)
+        curves.append((key, label, f, np.abs(t)))
+    curves.sort(key=lambda c: (c[0][0] == "free", c[0][1] or 0.0))
+    return [(label, f, t) for _, label, f, t in curves]
+
+
+def _frame_hz(campaign: Any) -> float:
+    stand = campaign.stand
+    return float(np.sqrt(stand.frame_stiffness_n_per_m / stand.frame_mass_kg) / (2 * np.pi))

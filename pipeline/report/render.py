@@ -1,0 +1,66 @@
+"""HTML and PDF from the same Jinja2 templates, reproducible byte for byte.
+
+The HTML is one self-contained file (inline SVG, embedded CSS, no network). The PDF is the same
+document through WeasyPrint with the print rules of the stylesheet (A4, running header, page
+numbers). Timestamps are pinned with SOURCE_DATE_EPOCH; WeasyPrint may fetch nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+TEMPLATES = Path(__file__).with_name("templates")
+
+
+def environment() -> Any:
+    """The Jinja2 environment: autoescaping everywhere, strict undefined, stable whitespace."""
+    import jinja2
+
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATES),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+    )
+    env.globals["stylesheet"] = (TEMPLATES / "report.css").read_text(encoding="utf-8")
+    return env
+
+
+def render_html(context: dict[str, Any]) -> str:
+    """The report as one self-contained HTML document."""
+    return environment().get_template("report.html.j2").render(**context)
+
+
+@contextlib.contextmanager
+def pinned_epoch(epoch: int) -> Iterator[None]:
+    """Set SOURCE_DATE_EPOCH for the duration (an existing value is kept: it wins)."""
+    previous = os.environ.get("SOURCE_DATE_EPOCH")
+    if previous is None:
+        os.environ["SOURCE_DATE_EPOCH"] = str(int(epoch))
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop("SOURCE_DATE_EPOCH", None)
+
+
+def render_pdf(html: str, epoch: int) -> bytes:
+    """The report as PDF (WeasyPrint, print CSS), with its dates pinned to ``epoch``."""
+    import logging
+
+    import weasyprint
+    from weasyprint.urls import URLFetcher
+
+    logging.getLogger("weasyprint").setLevel(logging.ERROR)
+    logging.getLogger("fontTools").setLevel(logging.ERROR)
+    with pinned_epoch(epoch):
+        # A report is self-contained: WeasyPrint may resolve data: URLs and nothing else.
+        fetcher = URLFetcher(allowed_protocols=("data",))
+        document = weasyprint.HTML(string=html, url_fetcher=fetcher, base_url=None)
+        return document.write_pdf(pdf_identifier=b"aptmd-report", uncompressed_pdf=False)

@@ -1,0 +1,46 @@
+"""The report stage: ``reports/<campaign>/report.html`` and ``report.pdf`` from the store.
+
+Everything the report shows comes from raw/ and processed/ (and the campaign file); a missing
+piece is stated in the report, never fatal. Files are written atomically.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import ConfigError
+
+FORMATS = ("html", "pdf")
+
+
+def check_formats(formats: str | tuple[str, ...]) -> tuple[str, ...]:
+    """``"all"``, ``"html"``, ``"pdf"`` or a tuple of the last two; returns the tuple."""
+    wanted = FORMATS if formats == "all" else (formats,) if isinstance(formats, str) else formats
+    bad = [f for f in wanted if f not in FORMATS]
+    if bad or not wanted:
+        raise ConfigError(f"report format {formats!r}: expected html, pdf or all")
+    return tuple(f for f in FORMATS if f in wanted)
+
+
+def report_campaign(
+    campaign: Any, layout: Any, formats: str | tuple[str, ...] = "all"
+) -> list[Path]:
+    """Render the campaign's report; return the paths written (HTML first)."""
+    from pipeline.report.context import build_context
+    from pipeline.report.render import render_html, render_pdf
+    from pipeline.store import write_bytes_atomic
+
+    wanted = check_formats(formats)
+    context = build_context(campaign, layout)
+    html = render_html(context)
+    written = []
+    if "html" in wanted:
+        path = layout.report_html(campaign.id)
+        write_bytes_atomic(path, html.encode("utf-8"))
+        written.append(path)
+    if "pdf" in wanted:
+        path = layout.report_pdf(campaign.id)
+        write_bytes_atomic(path, render_pdf(html, context["source_date_epoch"]))
+        written.append(path)
+    return written
