@@ -1,0 +1,126 @@
+"""``aptmd ingest``: recordings into the raw store, declared in the campaign or ad hoc."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pipeline.cli.app import app, state
+
+
+def _pairs(values: list[str], option: str) -> dict[str, str]:
+    out = {}
+    for item in values:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise typer.BadParameter(f"{item!r}: write CHANNEL=VALUE", param_hint=option)
+        out[key.strip()] = value.strip()
+    return out
+
+
+@contextlib.contextmanager
+def progress_display(enabled: bool) -> Iterator[object]:
+    """A Rich progress bar on stderr fed by ``tick(description, done, total)``; off if not."""
+    if not enabled:
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn
+
+    columns = (TextColumn("{task.description}"), BarColumn(), TaskProgressColumn())
+    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
+        tasks: dict[str, object] = {}
+
+        def tick(description: str, done: int, total: int) -> None:
+            if description not in tasks:
+                tasks[description] = bar.add_task(description, total=total)
+            bar.update(tasks[description], completed=done, total=total)
+
+        yield tick
+
+
+def _shown(path: Path, root: Path) -> str:
+    try:
+        return str(path.relative_to(root.resolve()))
+    except ValueError:
+        return str(path)
+
+
+@app.command()
+def ingest(
+    ctx: typer.Context,
+    campaign: Annotated[str, typer.Argument(help="Campaign file, or a campaign id.")],
+    file: Annotated[
+        Path | None,
+        typer.Argument(help="One recording to ingest ad hoc into the --run given.", dir_okay=False),
+    ] = None,
+    run: Annotated[
+        list[str] | None, typer.Option("--run", help="Run id (repeatable; one with FILE).")
+    ] = None,
+    column: Annotated[
+        list[str] | None,
+        typer.Option("--column", help="CHANNEL=SOURCE column, e.g. frame=\"/'Accel'/'ai1'\"."),
+    ] = None,
+    unit: Annotated[
+        list[str] | None, typer.Option("--unit", help="CHANNEL=UNIT, e.g. frame=g.")
+    ] = None,
+    sample_rate: Annotated[
+        float | None,
+        typer.Option("--sample-rate", help="Hz, for files without a time column or rate."),
+    ] = None,
+    time_column: Annotated[
+        str | None, typer.Option("--time-column", help="Source column holding time (s).")
+    ] = None,
+    replace: Annotated[
+        bool, typer.Option("--replace", help="Overwrite an existing raw run from another source.")
+    ] = False,
+) -> None:
+    """Ingest recordings (TDMS, LVM, CSV) into raw/<campaign>/<run>.parquet.
+
+    Without FILE: every run that declares `source` (or those given with --run). With FILE: that
+    file into the one --run, the options overriding the run's columns, units, time column and
+    rate.
+
+    Example: aptmd ingest paper-5hz --run old-l050 l050.tdms --column frame="/'Accel'/'ai1'"
+    """
+    from pipeline.stages.ingest import ingest_campaign, ingest_file
+
+    st = state(ctx)
+    runs = run or []
+    ad_hoc = {"--column": column, "--unit": unit, "--sample-rate": sample_rate}
+    ad_hoc["--time-column"] = time_column
+    if file is None:
+        used = [k for k, v in ad_hoc.items() if v]
+        if used:
+            raise typer.BadParameter(f"{', '.join(used)} need a FILE", param_hint="FILE")
+    elif len(runs) != 1:
+        raise typer.BadParameter("an ad-hoc ingest of FILE needs exactly one --run ID")
+    if sample_rate is not None and not sample_rate > 0:
+        raise typer.BadParameter(f"{sample_rate:g}: must be > 0 Hz", param_hint="--sample-rate")
+    columns, units = _pairs(column or [], "--column"), _pairs(unit or [], "--unit")
+    camp, layout = st.campaign(campaign), st.layout()
+    with progress_display(st.show_progress) as tick:
+        if file is None:
+            results = ingest_campaign(camp, layout, runs or None, replace, tick)
+        else:
+            one = ingest_file(
+                camp, layout, runs[0], file, columns, units, sample_rate, time_column, replace, tick
+            )
+            results = [one]
+    for result in results:
+        for warning in result.warnings:
+            st.warn(f"{result.run_id}: {warning}")
+        where = _shown(result.path, st.root)
+        if result.action == "unchanged":
+            st.info(f"{result.run_id}: {where} unchanged (already ingested from this file)")
+            continue
+        hz = result.sample_rate_hz
+        rate = "irregular times" if hz is None else f"{hz:g} Hz"
+        st.info(
+            f"{result.run_id}: {where} written: {', '.join(result.channels)}; "
+            f"{result.samples:,} samples at {rate} ({result.status})"
+        )

@@ -1,0 +1,79 @@
+"""``aptmd inspect FILE``: what a TDMS / LVM / CSV / Parquet file holds."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from pipeline.cli.app import app, state
+
+
+def _num(value: float | None, fmt: str = ".6g") -> str:
+    return "" if value is None else format(value, fmt)
+
+
+def _render(summary: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    console = Console(highlight=False, soft_wrap=True)
+    size = summary["size_bytes"]
+    console.print(f"{escape(summary['file'])}: {summary['format']}, {size:,} bytes")
+    console.print(f"sha256 {summary['sha256']}")
+    start = summary["start_time"] or (
+        f"{summary['local_start_time']} (local time, no zone)"
+        if summary["local_start_time"]
+        else "not given"
+    )
+    console.print(f"start: {start}" + ("; PARTIAL (truncated file)" if summary["partial"] else ""))
+    for t in summary["time_columns"]:
+        span = f"{_num(t['start_s'])} .. {_num(t['end_s'])} s"
+        console.print(f"time column {escape(repr(t['name']))}: {t['samples']} samples, {span}")
+    table = Table(title=f"{len(summary['channels'])} channels", title_justify="left")
+    for name in ("channel", "unit", "samples", "rate Hz", "time s", "min", "max"):
+        table.add_column(name, justify="left" if name in ("channel", "unit") else "right")
+    for ch in summary["channels"]:
+        span = "" if ch["start_s"] is None else f"{_num(ch['start_s'])}..{_num(ch['end_s'])}"
+        rate = _num(ch["sample_rate_hz"]) if ch["sample_rate_hz"] else "irregular/none"
+        table.add_row(
+            escape(ch["name"]),
+            escape(ch["unit"] or "?"),
+            str(ch["samples"]),
+            rate,
+            span,
+            _num(ch["min"]),
+            _num(ch["max"]),
+        )
+    console.print(table)
+    for title, items in (("problems", summary["problems"]), ("notes", summary["notes"])):
+        if items:
+            console.print(f"{title}:")
+            for item in items:
+                console.print(f"  - {escape(item)}")
+
+
+@app.command()
+def inspect(
+    ctx: typer.Context,
+    file: Annotated[Path, typer.Argument(help="A TDMS, LVM, CSV/TXT or Parquet file.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    time_column: Annotated[
+        str | None, typer.Option("--time-column", help="Column holding time (s).")
+    ] = None,
+) -> None:
+    """Show what a recording holds: groups, channels, units, rates, lengths, problems.
+
+    Nothing is written. Example: aptmd inspect recordings/l050.tdms
+    """
+    from pipeline.stages.inspect import inspect_file
+
+    state(ctx)
+    summary = inspect_file(file, time_column=time_column)
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2, sort_keys=True, default=str))
+    else:
+        _render(summary)

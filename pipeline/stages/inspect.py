@@ -1,0 +1,85 @@
+"""Inspect: what a recording holds, for every format aptmd reads (like ``tdmsinfo``).
+
+``inspect_file`` returns a plain, JSON-ready summary: the file (format, size, sha256, start
+time), its time columns, and per channel the group, unit (and the SI unit an ingest would
+store), sample count, rate, time span and range, plus the problems and notes the reader met.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.formats import read_recording
+from pipeline.formats.base import Recording, SourceChannel
+from pipeline.stages.ingest import sha256_file
+from pipeline.units import parse_unit
+
+
+def inspect_file(path: str | Path, time_column: str | None = None) -> dict[str, Any]:
+    """Summarise a recording (TDMS, LVM, CSV or Parquet) without writing anything."""
+    path = Path(path)
+    rec = read_recording(path, time_column=time_column)
+    return {
+        "file": str(path),
+        "format": rec.format,
+        "size_bytes": path.stat().st_size,
+        "sha256": sha256_file(path),
+        "start_time": rec.start_time,
+        "local_start_time": rec.properties.get("local_start_time"),
+        "partial": rec.partial,
+        "time_columns": [_time_summary(name, t) for name, t in rec.time_columns.items()],
+        "channels": [_channel_summary(ch) for ch in rec.channels],
+        "problems": list(rec.problems),
+        "notes": list(rec.notes),
+        "properties": _properties(rec),
+    }
+
+
+def _finite_range(values: np.ndarray) -> tuple[float | None, float | None]:
+    finite = values[np.isfinite(values)]
+    if not finite.size:
+        return None, None
+    return float(finite.min()), float(finite.max())
+
+
+def _time_summary(name: str, time_s: np.ndarray) -> dict[str, Any]:
+    first, last = _finite_range(time_s)
+    return {"name": name, "samples": int(time_s.size), "start_s": first, "end_s": last}
+
+
+def _channel_summary(ch: SourceChannel) -> dict[str, Any]:
+    low, high = _finite_range(ch.data)
+    start_s = end_s = None
+    if ch.time_s is not None and ch.data.size:
+        start_s, end_s = _finite_range(ch.time_s[: ch.data.size])
+    elif ch.sample_rate_hz and ch.data.size:
+        start_s, end_s = 0.0, (ch.data.size - 1) / ch.sample_rate_hz
+    unit = parse_unit(ch.unit)
+    return {
+        "name": ch.name,
+        "group": ch.group,
+        "unit": ch.unit,
+        "si_unit": None if unit is None else unit.si,
+        "samples": ch.samples,
+        "sample_rate_hz": ch.sample_rate_hz,
+        "time_column": ch.time_column,
+        "start_s": start_s,
+        "end_s": end_s,
+        "start_time": ch.start_time,
+        "min": low,
+        "max": high,
+    }
+
+
+def _properties(rec: Recording) -> dict[str, Any]:
+    """File-level properties that are plain values (the raw run document stays whole)."""
+    out = {}
+    for key, value in rec.properties.items():
+        if key == "local_start_time":
+            continue
+        if isinstance(value, str | int | float | bool | dict) or value is None:
+            out[key] = value
+    return out
