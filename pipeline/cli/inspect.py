@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -20,7 +21,7 @@ def _render(summary: dict[str, Any]) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    console = Console(highlight=False, soft_wrap=True)
+    console = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
     size = summary["size_bytes"]
     console.print(f"{escape(summary['file'])}: {summary['format']}, {size:,} bytes")
     console.print(f"sha256 {summary['sha256']}")
@@ -34,21 +35,24 @@ def _render(summary: dict[str, Any]) -> None:
         span = f"{_num(t['start_s'])} .. {_num(t['end_s'])} s"
         console.print(f"time column {escape(repr(t['name']))}: {t['samples']} samples, {span}")
     table = Table(title=f"{len(summary['channels'])} channels", title_justify="left")
-    for name in ("channel", "unit", "samples", "rate Hz", "time s", "min", "max"):
-        table.add_column(name, justify="left" if name in ("channel", "unit") else "right")
+    table.add_column("channel", overflow="fold")
+    for name in ("unit", "samples", "rate Hz", "time s", "min", "max"):
+        table.add_column(name, justify="left" if name == "unit" else "right", no_wrap=True)
     for ch in summary["channels"]:
         span = "" if ch["start_s"] is None else f"{_num(ch['start_s'])}..{_num(ch['end_s'])}"
-        rate = _num(ch["sample_rate_hz"]) if ch["sample_rate_hz"] else "irregular/none"
+        rate = _num(ch["sample_rate_hz"]) if ch["sample_rate_hz"] else "-"
         table.add_row(
             escape(ch["name"]),
             escape(ch["unit"] or "?"),
             str(ch["samples"]),
             rate,
             span,
-            _num(ch["min"]),
-            _num(ch["max"]),
+            _num(ch["min"], ".5g"),
+            _num(ch["max"], ".5g"),
         )
     console.print(table)
+    if summary["channels"] and any(ch["sample_rate_hz"] is None for ch in summary["channels"]):
+        console.print("rate '-': irregular sampling or no rate in the file")
     for title, items in (("problems", summary["problems"]), ("notes", summary["notes"])):
         if items:
             console.print(f"{title}:")
