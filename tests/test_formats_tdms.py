@@ -34,8 +34,8 @@ def write_tdms(path: Path, segments: int = 1, n: int = 500, **props: object) -> 
                 [
                     RootObject({"name": "demo"}),
                     GroupObject("Accel"),
-                    ChannelObject("Accel", "ai0", table[part], properties=wave_props(1000, **props)),
-                    ChannelObject("Accel", "ai1", frame[part], properties=wave_props(1000)),
+                    ChannelObject("Accel", "ai0", table[part], wave_props(1000, **props)),
+                    ChannelObject("Accel", "ai1", frame[part], wave_props(1000)),
                 ]
             )
     return path
