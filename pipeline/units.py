@@ -104,7 +104,7 @@ _BY_SYMBOL = {u.symbol: u for u in _UNITS}
 
 def _normalise(text: str) -> str:
     t = text.strip().lower().replace(" ", "").replace("·", "*")
-    t = t.replace("²", "^2").replace("⁻²", "^-2").replace("^{2}", "^2").replace("^(-2)", "^-2")
+    t = t.replace("⁻²", "^-2").replace("²", "^2").replace("^{2}", "^2").replace("^(-2)", "^-2")
     return t
 
 

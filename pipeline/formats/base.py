@@ -19,7 +19,7 @@ import numpy as np
 from pipeline.errors import DataError
 
 TIME_NAMES = re.compile(
-    r"^(time|timed|times|t|x_value|x|seconds|sec|secs|elapsed|elapsed time|zeit|tiempo|temps)"
+    r"^(time|timed|times|t|x_value|seconds|sec|secs|elapsed|elapsed time|zeit|tiempo|temps)"
     r"(\s*[\(\[]\s*(s|sec|ms)\s*[\)\]])?(\.\d+)?$",
     re.IGNORECASE,
 )

@@ -79,6 +79,14 @@ def _is_number(cell: str) -> bool:
 def _header_rows(lines: list[str], delim: str) -> tuple[list[str] | None, list[str] | None]:
     """The heading line and a units line under it, when the file has them."""
     first = _split(lines[0], delim)
+    if delim == r"\s+":  # "acc [g]" split at its space: join the unit back to its name
+        merged: list[str] = []
+        for cell in first:
+            if merged and cell[:1] in "([" and cell[-1:] in ")]":
+                merged[-1] = f"{merged[-1]} {cell}"
+            else:
+                merged.append(cell)
+        first = merged
     if all(_is_number(c) for c in first if c):
         return None, None
     if len(lines) > 1:
@@ -114,7 +122,7 @@ def _table(path: Path, lines: list[str], skip: int, delim: str, decimal: str) ->
             decimal=decimal,
             skip_blank_lines=True,
             low_memory=False,
-            engine="c" if len(delim) == 1 else "python",
+            engine="c",
         )
     except (ValueError, pd.errors.ParserError) as exc:
         raise DataError(f"{path}: the data rows cannot be parsed ({exc})") from None
@@ -196,7 +204,7 @@ def _columns(
         base, unit = split_unit_suffix(name)
         if units_row and c < len(units_row) and units_row[c]:
             unit = units_row[c].strip("()[]")
-        if bad and bad >= values.size // 2:
+        if bad and not np.isfinite(values).any():
             rec.notes.append(f"column {name!r} holds text, not numbers: left out")
             continue
         if bad:
