@@ -120,5 +120,5 @@ def test_invalid_inputs_rejected() -> None:
         hampel(np.array([0.0, np.nan, 1.0, 2.0]), 3)
     stream = HampelStream(25)
     stream.push(np.zeros(10))
-    with pytest.raises(InsufficientSignalError, match="fewer than the 25-sample window"):
+    with pytest.raises(InsufficientSignalError, match="fewer than the 25 needed"):
         stream.finish()

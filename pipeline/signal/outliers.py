@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.signal._checks import InsufficientSignalError, as_signal, check_positive
+from pipeline.signal._checks import as_signal, check_positive
 
 MAD_TO_SIGMA = 1.4826
 """Consistency factor: 1.4826 x MAD estimates the standard deviation of Gaussian noise."""
@@ -128,8 +128,7 @@ class HampelStream:
 
     Feed consecutive chunks with :meth:`push` and call :meth:`finish` once at the end; each call
     returns the samples that are final so far (a chunk's last ``window // 2`` samples wait for the
-    next chunk, and ``window // 2`` samples of context are kept). Memory is one chunk plus a
-    window.
+    next chunk). Memory is one chunk plus a window.
 
     Parameters
     ----------
@@ -140,48 +139,24 @@ class HampelStream:
     """
 
     def __init__(self, window: int, threshold: float = 3.0) -> None:
+        from pipeline.signal.streaming import OverlapStream
+
         self.window = _check_window(window)
         self.threshold = check_positive(threshold, "threshold")
-        self._half = self.window // 2
-        self._buffer = np.empty(0)
-        self._context = 0  # leading samples of the buffer already emitted (context only)
-        self._emitted = 0
-        self._finished = False
+        self._stream = OverlapStream(
+            self.window // 2,
+            lambda buf: _hampel_core(buf, self.window, self.threshold),
+            2,
+            min_total=self.window,
+            what="outlier removal",
+        )
 
     def push(self, chunk: np.ndarray) -> HampelResult:
         """Add the next chunk; return the samples that no later chunk can change."""
-        if self._finished:
-            raise RuntimeError("HampelStream.push called after finish()")
-        arr = as_signal(chunk, "chunk", min_samples=0)
-        buf = np.concatenate([self._buffer, arr])
-        h = self._half
-        stop = buf.size - h
-        if stop <= self._context or buf.size < self.window:
-            self._buffer = buf
-            return _empty_result()
-        cleaned, outlier = _hampel_core(buf, self.window, self.threshold)
-        result = HampelResult(cleaned[self._context : stop], outlier[self._context : stop])
-        keep = min(buf.size, 2 * h)
-        self._buffer = buf[buf.size - keep :]
-        self._context = keep - h
-        self._emitted += result.cleaned.size
-        return result
+        cleaned, outlier = self._stream.push(chunk)
+        return HampelResult(cleaned, outlier.astype(bool))
 
     def finish(self) -> HampelResult:
         """Flush the last samples (the true end of the signal is mirrored)."""
-        self._finished = True
-        buf = self._buffer
-        if buf.size == self._context:
-            return _empty_result()
-        total = self._emitted + buf.size - self._context
-        if total < self.window:
-            raise InsufficientSignalError(
-                f"outlier removal: the signal holds {total} samples, fewer than the "
-                f"{self.window}-sample window (shorten outlier_window_s or record longer)"
-            )
-        cleaned, outlier = _hampel_core(buf, self.window, self.threshold)
-        return HampelResult(cleaned[self._context :], outlier[self._context :])
-
-
-def _empty_result() -> HampelResult:
-    return HampelResult(np.empty(0), np.empty(0, dtype=bool))
+        cleaned, outlier = self._stream.finish()
+        return HampelResult(cleaned, outlier.astype(bool))

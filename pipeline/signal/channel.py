@@ -1,0 +1,254 @@
+"""Everything measured on one channel of a run, in two steps that both stream.
+
+1. :func:`steady_analysis` on the steady window (the last ``steady_window_s``), already cleaned:
+   the DC offset, steady peak, steady amplitude, RMS, the sine fit at the excitation frequency
+   and the amplitude spectrum.
+2. :class:`ChannelStream` over the whole run, chunk by chunk: outlier removal, DC removal, peak,
+   peak-to-peak, RMS, crest factor, clipping, outlier count, per-cycle peaks, Welch PSD and the
+   settling time (forced: band around the steady amplitude; free decay: band around zero).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.signal._checks import InsufficientSignalError, as_signal
+from pipeline.signal.metrics import peak, rms, steady_amplitude
+from pipeline.signal.outliers import HampelResult, HampelStream
+from pipeline.signal.spectra import SineFit, WelchStream, amplitude_spectrum, sine_fit
+from pipeline.signal.streaming import (
+    ClippingStream,
+    CyclePeakStream,
+    SettlingTracker,
+    SuffixMaxima,
+    envelope_stream,
+    free_decay_settling_s,
+)
+
+WELCH_SEGMENT_S = 10.0
+
+
+@dataclass(frozen=True)
+class SteadyResult:
+    """Steady-window metrics of one channel (m/s^2 for accelerations).
+
+    ``dc_offset`` is the window mean, removed when the channel is DC-coupled (``dc_removed``).
+    """
+
+    dc_offset: float
+    dc_removed: bool
+    steady_peak: float
+    steady_rms: float
+    steady_amplitude: float
+    fit: SineFit | None
+    spectrum_hz: np.ndarray
+    spectrum: np.ndarray
+    problems: tuple[str, ...] = ()
+
+
+def steady_analysis(
+    cleaned: np.ndarray,
+    sample_rate_hz: float,
+    frequency_hz: float | None,
+    *,
+    remove_dc: bool,
+) -> SteadyResult:
+    """Steady metrics of a cleaned steady-window signal.
+
+    Parameters
+    ----------
+    cleaned : ndarray, shape (n,)
+        The cleaned signal over the steady window (m/s^2).
+    sample_rate_hz : float
+    frequency_hz : float or None
+        Measured excitation frequency (None for free decays and ambient records: no steady
+        amplitude, no sine fit).
+    remove_dc : bool
+        Remove the window mean (DC-coupled sensors: the gravity offset).
+    """
+    x = as_signal(cleaned, "steady window", min_samples=8)
+    offset = float(np.mean(x))
+    y = x - offset if remove_dc else x
+    problems: list[str] = []
+    amplitude, fit = float("nan"), None
+    if frequency_hz is not None:
+        try:
+            amplitude = steady_amplitude(y, sample_rate_hz, frequency_hz)
+            fit = sine_fit(y, sample_rate_hz, frequency_hz)
+        except InsufficientSignalError as exc:
+            problems.append(str(exc))
+    f, a = amplitude_spectrum(y, sample_rate_hz)
+    return SteadyResult(offset, remove_dc, peak(y), rms(y), amplitude, fit, f, a, tuple(problems))
+
+
+@dataclass
+class ChannelSummary:
+    """Whole-run metrics of one channel (m/s^2, s)."""
+
+    samples: int
+    peak: float
+    peak_to_peak: float
+    rms: float
+    crest_factor: float
+    outliers: int
+    clipped_samples: int
+    clipped_runs: int
+    settling_time_s: float
+    cycle_peaks: np.ndarray
+    psd_hz: np.ndarray
+    psd: np.ndarray
+    problems: list[str] = field(default_factory=list)
+
+
+class ChannelStream:
+    """Clean and measure one channel chunk by chunk.
+
+    Parameters
+    ----------
+    sample_rate_hz : float
+    window : int
+        Outlier window in samples (odd).
+    threshold : float
+        Outlier threshold in robust standard deviations.
+    dc_offset : float
+        Subtracted from the cleaned signal (0 to keep it).
+    frequency_hz : float or None
+        Measured excitation frequency for per-cycle peaks and the forced settling envelope; None
+        for a free decay.
+    steady_amplitude : float
+        The steady amplitude (forced responses), the settling band's centre.
+    band : float
+        Settling band as a fraction (of the steady amplitude, or of the peak for free decays).
+    start_index : int
+        The activation sample (settling is measured from it).
+    total_samples : int, optional
+        Length of the run: Welch segments are shortened to it when the run is shorter than
+        ``WELCH_SEGMENT_S``.
+    """
+
+    def __init__(
+        self,
+        sample_rate_hz: float,
+        window: int,
+        threshold: float,
+        *,
+        dc_offset: float = 0.0,
+        frequency_hz: float | None = None,
+        steady_amplitude: float = float("nan"),
+        band: float = 0.05,
+        start_index: int = 0,
+        total_samples: int | None = None,
+    ) -> None:
+        self.fs = float(sample_rate_hz)
+        self.dc = float(dc_offset)
+        self.frequency_hz = frequency_hz
+        self.band = band
+        self.start_index = start_index
+        self._hampel = HampelStream(window, threshold)
+        self._clip = ClippingStream()
+        segment = round(WELCH_SEGMENT_S * self.fs)
+        if total_samples is not None:
+            segment = max(8, min(segment, int(total_samples)))
+        self._welch = WelchStream(self.fs, segment)
+        self._n = self._outliers = 0
+        self._sum = self._sumsq = 0.0
+        self._max, self._min = -np.inf, np.inf
+        self._cycles = CyclePeakStream(self.fs, frequency_hz) if frequency_hz else None
+        forced = frequency_hz is not None and np.isfinite(steady_amplitude) and steady_amplitude > 0
+        self._env = envelope_stream(self.fs, frequency_hz) if forced else None
+        self._tracker = (
+            SettlingTracker(steady_amplitude, band * steady_amplitude, start_index)
+            if forced
+            else None
+        )
+        self._maxima = None if forced else SuffixMaxima()
+
+    def push(self, raw: np.ndarray) -> HampelResult:
+        """Add the next raw chunk; return the cleaned (DC-removed) samples now final."""
+        self._clip.push(raw)
+        return self._consume(self._hampel.push(raw))
+
+    def finish(self) -> HampelResult:
+        """Flush the last cleaned samples."""
+        out = self._consume(self._hampel.finish())
+        if self._env is not None and self._tracker is not None:
+            (env,) = self._env.finish()
+            self._tracker.push(env)
+        return out
+
+    def _consume(self, res: HampelResult) -> HampelResult:
+        y = res.cleaned - self.dc
+        if y.size:
+            self._n += y.size
+            self._outliers += res.count
+            self._sum += float(y.sum())
+            self._sumsq += float(np.dot(y, y))
+            self._max, self._min = max(self._max, float(y.max())), min(self._min, float(y.min()))
+            self._welch.push(y)
+            if self._cycles is not None:
+                self._cycles.push(y)
+            if self._env is not None and self._tracker is not None:
+                (env,) = self._env.push(y)
+                self._tracker.push(env)
+            if self._maxima is not None:
+                self._maxima.push(y)
+        return HampelResult(y, res.outlier)
+
+    def summary(self) -> ChannelSummary:
+        """Whole-run metrics; call after :meth:`finish`."""
+        n = max(self._n, 1)
+        peak_abs = max(abs(self._max), abs(self._min))
+        rms_value = float(np.sqrt(self._sumsq / n))
+        samples, runs = self._clip.result()
+        problems: list[str] = []
+        psd_hz, psd = self._psd(problems)
+        settling = self._settling(psd_hz, psd, problems)
+        return ChannelSummary(
+            samples=self._n,
+            peak=peak_abs,
+            peak_to_peak=self._max - self._min,
+            rms=rms_value,
+            crest_factor=peak_abs / rms_value if rms_value > 0 else float("nan"),
+            outliers=self._outliers,
+            clipped_samples=samples,
+            clipped_runs=runs,
+            settling_time_s=settling,
+            cycle_peaks=self._cycles.peaks() if self._cycles is not None else np.empty(0),
+            psd_hz=psd_hz,
+            psd=psd,
+            problems=problems,
+        )
+
+    def _psd(self, problems: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        if self._welch.segments:
+            return self._welch.result()
+        problems.append(
+            f"Welch PSD: the run lasts {self._n / self.fs:.3g} s, shorter than one "
+            f"{self._welch.nperseg / self.fs:.3g} s segment; no PSD"
+        )
+        return np.empty(0), np.empty(0)
+
+    def _settling(self, psd_hz: np.ndarray, psd: np.ndarray, problems: list[str]) -> float:
+        if self._tracker is not None:
+            ts = self._tracker.settling_time_s(self.fs)
+            if np.isnan(ts):
+                problems.append("settling time: the envelope is still outside the band at the end")
+            return ts
+        if self._maxima is None or psd.size < 3:
+            problems.append(
+                "settling time: no steady amplitude and no PSD to find the decay's "
+                "frequency; not computed"
+            )
+            return float("nan")
+        band = slice(3, None)  # skip the bins next to DC
+        f_decay = float(psd_hz[band][np.argmax(psd[band])])
+        try:
+            ts = free_decay_settling_s(self._maxima, self.fs, f_decay, self.band, self.start_index)
+        except InsufficientSignalError as exc:
+            problems.append(str(exc))
+            return float("nan")
+        if np.isnan(ts):
+            problems.append("settling time: the decay is still outside the band at the end")
+        return ts

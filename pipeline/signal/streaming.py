@@ -1,0 +1,281 @@
+"""Chunk-by-chunk versions of the windowed computations, for runs too long to hold in memory.
+
+Each class takes consecutive chunks and gives exactly what the whole-signal function gives
+(tests hold the equality); memory is one chunk plus a window.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from pipeline.signal._checks import InsufficientSignalError, as_signal, samples_per_cycle
+
+
+class OverlapStream:
+    """Apply a centred windowed function ``func`` chunk by chunk.
+
+    ``func(buffer) -> tuple of arrays`` must give outputs whose sample i depends only on
+    ``buffer[i - halo : i + halo + 1]`` (``func`` itself handles the buffer's ends, e.g. by
+    mirroring). Outputs are emitted once no later chunk can change them: a chunk's last
+    ``halo`` samples wait for the next chunk or :meth:`finish`.
+
+    Parameters
+    ----------
+    halo : int
+        Half-width of the window in samples.
+    func : callable
+        The windowed computation.
+    n_outputs : int
+        Number of arrays ``func`` returns.
+    min_total : int
+        Fewest samples the whole signal must hold.
+    what : str
+        Name of the computation in error messages.
+    """
+
+    def __init__(
+        self,
+        halo: int,
+        func: Callable[[np.ndarray], tuple[np.ndarray, ...]],
+        n_outputs: int,
+        *,
+        min_total: int = 1,
+        what: str = "windowed computation",
+    ) -> None:
+        self.halo = int(halo)
+        self._func = func
+        self._n = n_outputs
+        self._min_total = max(1, min_total)
+        self._what = what
+        self._buffer = np.empty(0)
+        self._context = 0  # leading buffer samples already emitted (context only)
+        self.emitted = 0
+        self._finished = False
+
+    def _empty(self) -> tuple[np.ndarray, ...]:
+        return tuple(np.empty(0) for _ in range(self._n))
+
+    def push(self, chunk: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Add the next chunk; return the outputs that are final so far."""
+        if self._finished:
+            raise RuntimeError(f"{self._what}: push called after finish()")
+        buf = np.concatenate([self._buffer, as_signal(chunk, "chunk", min_samples=0)])
+        h, ctx = self.halo, self._context
+        stop = buf.size - h
+        if stop <= ctx or buf.size < max(self._min_total, 2 * h + 1):
+            self._buffer = buf
+            return self._empty()
+        outs = tuple(o[ctx:stop] for o in self._func(buf))
+        self.emitted += stop - ctx
+        keep = min(buf.size, 2 * h)
+        self._buffer = buf[buf.size - keep :]
+        self._context = keep - h
+        return outs
+
+    def finish(self) -> tuple[np.ndarray, ...]:
+        """Flush the last samples (the function handles the true end of the signal)."""
+        self._finished = True
+        buf = self._buffer
+        total = self.emitted + buf.size - self._context
+        if total < self._min_total:
+            raise InsufficientSignalError(
+                f"{self._what}: the signal holds {total} samples, fewer than the "
+                f"{self._min_total} needed"
+            )
+        if buf.size == self._context:
+            return self._empty()
+        return tuple(o[self._context :] for o in self._func(buf))
+
+
+def envelope_stream(sample_rate_hz: float, frequency_hz: float) -> OverlapStream:
+    """Chunked :func:`pipeline.signal.metrics.envelope` (peak envelope over one period)."""
+    from scipy import ndimage
+
+    size = max(1, round(samples_per_cycle(sample_rate_hz, frequency_hz, "envelope")))
+    # maximum_filter1d centres a window of `size` at offset size // 2 (origin 0)
+    halo = size // 2 + 1
+
+    def func(buf: np.ndarray) -> tuple[np.ndarray]:
+        return (ndimage.maximum_filter1d(np.abs(buf), size=size, mode="nearest"),)
+
+    return OverlapStream(halo, func, 1, what="envelope")
+
+
+class SettlingTracker:
+    """Chunked settling index: the last sample at or after ``start_index`` outside a band.
+
+    Feed consecutive pieces of the response (e.g. from :func:`envelope_stream`).
+    """
+
+    def __init__(self, target: float, tolerance: float, start_index: int = 0) -> None:
+        self.target, self.tolerance, self.start_index = float(target), float(tolerance), start_index
+        self.seen = 0
+        self.last_outside = -1
+
+    def push(self, response: np.ndarray) -> None:
+        """Add the next piece of the response."""
+        arr = np.asarray(response, dtype=float)
+        idx = np.flatnonzero(np.abs(arr - self.target) > self.tolerance) + self.seen
+        idx = idx[idx >= self.start_index]
+        if idx.size:
+            self.last_outside = int(idx[-1])
+        self.seen += arr.size
+
+    def settling_time_s(self, sample_rate_hz: float) -> float:
+        """Seconds from ``start_index`` to the first sample after the last one outside; NaN
+        when the last sample is outside, 0 when none is."""
+        if self.last_outside >= self.seen - 1 and self.last_outside >= 0:
+            return float("nan")
+        settled = max(self.last_outside + 1, self.start_index)
+        return (settled - self.start_index) / sample_rate_hz
+
+
+class CyclePeakStream:
+    """Chunked :func:`pipeline.signal.metrics.cycle_peaks`: ``max |x|`` of each whole cycle.
+
+    Cycle k spans global samples ``[round(k P), round((k + 1) P))``, ``P = fs / f``.
+    """
+
+    def __init__(self, sample_rate_hz: float, frequency_hz: float) -> None:
+        self.period = samples_per_cycle(sample_rate_hz, frequency_hz, "per-cycle peaks")
+        self._buffer = np.empty(0)
+        self._start = 0  # global index of the buffer's first sample (a cycle start)
+        self._k = 0  # index of the cycle starting at _start
+        self._peaks: list[np.ndarray] = []
+
+    def push(self, chunk: np.ndarray) -> None:
+        """Add the next chunk."""
+        buf = np.concatenate([self._buffer, np.abs(np.asarray(chunk, dtype=float))])
+        end = self._start + buf.size
+        k_last = int(np.floor(end / self.period + 1e-9))
+        bounds = np.rint(np.arange(self._k, k_last + 1) * self.period).astype(np.int64)
+        bounds = bounds[bounds <= end]
+        if bounds.size >= 2:
+            local = bounds - self._start
+            self._peaks.append(np.maximum.reduceat(buf[: local[-1]], local[:-1]))
+            self._k += bounds.size - 1
+            self._buffer = buf[local[-1] :]
+            self._start = int(bounds[-1])
+        else:
+            self._buffer = buf
+
+    def peaks(self) -> np.ndarray:
+        """Peaks of the whole cycles seen so far (the incomplete last cycle is left out)."""
+        return np.concatenate(self._peaks) if self._peaks else np.empty(0)
+
+
+class ClippingStream:
+    """Chunked :func:`pipeline.signal.metrics.detect_clipping` (runs at the extremes)."""
+
+    def __init__(self, min_run: int = 3) -> None:
+        self.min_run = min_run
+        self.high = -np.inf
+        self.low = np.inf
+        self._runs: dict[float, list[int]] = {}  # value -> lengths of finished runs
+        self._tail_value = np.nan
+        self._tail_len = 0
+
+    def push(self, chunk: np.ndarray) -> None:
+        """Add the next chunk."""
+        arr = np.asarray(chunk, dtype=float)
+        if arr.size == 0:
+            return
+        self.high, self.low = max(self.high, float(arr.max())), min(self.low, float(arr.min()))
+        change = np.flatnonzero(np.diff(arr) != 0) + 1
+        starts = np.concatenate([[0], change])
+        lengths = np.diff(np.concatenate([starts, [arr.size]]))
+        values = arr[starts]
+        if values[0] == self._tail_value:
+            lengths[0] += self._tail_len
+        elif self._tail_len:
+            self._record(self._tail_value, self._tail_len)
+        long = np.flatnonzero(lengths[:-1] >= self.min_run)  # few: noisy data rarely repeats
+        for i in long:
+            self._record(float(values[i]), int(lengths[i]))
+        self._tail_value, self._tail_len = float(values[-1]), int(lengths[-1])
+        self._prune()
+
+    def _record(self, value: float, length: int) -> None:
+        if length >= self.min_run and (value >= self.high or value <= self.low):
+            self._runs.setdefault(value, []).append(length)
+
+    def _prune(self) -> None:
+        for value in [v for v in self._runs if self.low < v < self.high]:
+            del self._runs[value]
+
+    def result(self) -> tuple[int, int]:
+        """(clipped samples, runs) at the final maximum and minimum."""
+        if self._tail_len:
+            self._record(self._tail_value, self._tail_len)
+            self._tail_len = 0
+        self._prune()
+        lengths = [n for v, ns in self._runs.items() if v in (self.high, self.low) for n in ns]
+        return int(sum(lengths)), len(lengths)
+
+
+class SuffixMaxima:
+    """The suffix-maximum records of ``|x|``: samples larger than every later sample.
+
+    They answer, after the last chunk, "where is the last sample above a level" and "what is the
+    largest sample from index J on" exactly, for levels not known in advance (the free-decay
+    settling band is a fraction of the peak). A decaying oscillation has about one record per
+    half cycle, so memory stays small.
+    """
+
+    def __init__(self) -> None:
+        self._index = np.empty(0, dtype=np.int64)
+        self._value = np.empty(0)
+        self.seen = 0
+
+    def push(self, chunk: np.ndarray) -> None:
+        """Add the next chunk of samples (their magnitudes are taken)."""
+        mag = np.abs(np.asarray(chunk, dtype=float))
+        if mag.size == 0:
+            return
+        after = np.maximum.accumulate(mag[::-1])[::-1]  # max of mag[j:]
+        later = np.r_[after[1:], -np.inf]  # max of mag[j + 1:]
+        rec = np.flatnonzero(mag > later)
+        keep = self._value > after[0]
+        self._index = np.r_[self._index[keep], rec + self.seen]
+        self._value = np.r_[self._value[keep], mag[rec]]
+        self.seen += mag.size
+
+    def last_above(self, level: float) -> int:
+        """Index of the last sample with magnitude > ``level`` (-1 if none)."""
+        above = np.flatnonzero(self._value > level)
+        return int(self._index[above[-1]]) if above.size else -1
+
+    def max_from(self, start: int) -> float:
+        """Largest magnitude at or after sample ``start`` (NaN past the end)."""
+        later = np.flatnonzero(self._index >= start)
+        return float(self._value[later[0]]) if later.size else float("nan")
+
+
+def free_decay_settling_s(
+    maxima: SuffixMaxima,
+    sample_rate_hz: float,
+    frequency_hz: float,
+    band: float,
+    start_index: int = 0,
+) -> float:
+    """:func:`pipeline.signal.settling.free_decay_settling_time_s` from :class:`SuffixMaxima`.
+
+    With the one-period peak envelope of window ``s``, the envelope exceeds a level at sample i
+    exactly when a sample in ``[i - s // 2, i + s - 1 - s // 2]`` does.
+    """
+    size = max(1, round(samples_per_cycle(sample_rate_hz, frequency_hz, "envelope")))
+    n = maxima.seen
+    if not 0 <= start_index < n:
+        raise InsufficientSignalError(
+            f"settling time: the start sample {start_index} lies outside the {n}-sample record"
+        )
+    peak_env = maxima.max_from(max(0, start_index - size // 2))
+    j_last = maxima.last_above(band * peak_env)
+    i_last = min(n - 1, j_last + size // 2) if j_last >= 0 else -1
+    if i_last < start_index:
+        return 0.0
+    if i_last >= n - 1:
+        return float("nan")
+    return (i_last + 1 - start_index) / sample_rate_hz

@@ -1,0 +1,398 @@
+"""The process stage: raw runs -> cleaned signals, the metrics table, spectra, model errors.
+
+Each run is read twice, both times by row groups, so memory stays bounded for hour-long runs:
+first its steady window (the last ``steady_window_s``, with half an outlier window of context),
+which gives the measured excitation frequency, the DC offsets, the steady amplitudes and the
+sine fits; then the whole run, chunk by chunk, through :class:`pipeline.signal.channel.
+ChannelStream`, which writes ``processed/<id>/clean/<run>.parquet`` as it goes. Campaign-level
+quantities (reductions against the reference, repeat spread, model-vs-experiment error) come
+last. Metric definitions: README, section "Metrics".
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import DataError, StageError
+from pipeline.signal._checks import InsufficientSignalError
+from pipeline.signal.channel import ChannelStream, ChannelSummary, SteadyResult, steady_analysis
+from pipeline.signal.outliers import hampel, window_samples
+from pipeline.signal.spectra import excitation_frequency_hz, spectral_peaks
+from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
+
+SPECTRUM_MAX_HZ = 100.0
+DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass
+class RunData:
+    """What the campaign-level step needs from one processed run."""
+
+    run: Any
+    sample_rate_hz: float
+    samples: int
+    excitation_hz: float | None
+    steady_start: int
+    steady: dict[str, np.ndarray]  # cleaned steady window per channel
+    rows: list[dict[str, Any]]
+    summaries: dict[str, ChannelSummary]
+    spectra: list[Any] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+@dataclass
+class ProcessResult:
+    """The stage's outputs: tables (pandas), written paths and the warnings met."""
+
+    metrics: Any
+    errors: Any
+    spectra: Any
+    paths: list[Path]
+    warnings: list[str]
+    skipped: list[str]
+
+
+class RunSource:
+    """A raw run read by row ranges and row groups; irregular sampling is resampled in memory."""
+
+    def __init__(self, path: Path) -> None:
+        import pyarrow.parquet as pq
+
+        self.path = path
+        self.meta, self.fields = read_run_schema(path)
+        self.names = list(self.fields)
+        self._pf = pq.ParquetFile(path)
+        self.samples = self._pf.metadata.num_rows
+        self._group_rows = [
+            self._pf.metadata.row_group(i).num_rows for i in range(self._pf.num_row_groups)
+        ]
+        rate = (self.meta.get("sample_rate_hz") or {}).get("actual")
+        self._memory: dict[str, np.ndarray] | None = None
+        self.warnings: list[str] = []
+        if rate is None:
+            rate = self._resample()
+        self.sample_rate_hz = float(rate)
+        if self.samples < 16:
+            raise DataError(f"{path}: {self.samples} samples; too few to process")
+
+    def _resample(self) -> float:
+        table = self._pf.read()
+        t = table.column(TIME_COLUMN).to_numpy()
+        step = float(np.median(np.diff(t)))
+        uniform = t[0] + np.arange(math.floor((t[-1] - t[0]) / step) + 1) * step
+        self._memory = {TIME_COLUMN: uniform}
+        for name in self.names:
+            self._memory[name] = np.interp(uniform, t, table.column(name).to_numpy())
+        self.samples = uniform.size
+        self.warnings.append(
+            f"irregular sampling: resampled to {1 / step:.6g} Hz (the median step) by linear "
+            "interpolation before processing"
+        )
+        return 1.0 / step
+
+    def rows(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        """Columns for rows ``[start, stop)``."""
+        if self._memory is not None:
+            return {k: v[start:stop] for k, v in self._memory.items()}
+        bounds = np.concatenate([[0], np.cumsum(self._group_rows)])
+        first = int(np.searchsorted(bounds, start, side="right") - 1)
+        last = int(np.searchsorted(bounds, stop, side="left"))
+        table = self._pf.read_row_groups(list(range(first, last)))
+        offset = int(bounds[first])
+        return {
+            n: table.column(n).to_numpy()[start - offset : stop - offset]
+            for n in table.column_names
+        }
+
+    def blocks(self) -> Iterator[dict[str, np.ndarray]]:
+        """The whole run, block by block."""
+        if self._memory is not None:
+            yield self._memory
+            return
+        for i in range(self._pf.num_row_groups):
+            table = self._pf.read_row_group(i)
+            yield {n: table.column(n).to_numpy() for n in table.column_names}
+
+
+def process_campaign(campaign: Any, layout: Any, progress: Progress | None = None) -> ProcessResult:
+    """Process every raw run of ``campaign`` and write the processed outputs.
+
+    Raises
+    ------
+    StageError
+        When no run of the campaign has a raw file.
+    """
+    from pipeline.stages import process_tables as tables
+
+    done: list[RunData] = []
+    skipped: list[str] = []
+    paths: list[Path] = []
+    runs = campaign.runs
+    for i, run in enumerate(runs):
+        if progress is not None:
+            progress(run.id, i, len(runs))
+        raw = layout.raw_run(campaign.id, run.id)
+        if not raw.exists():
+            skipped.append(f"{run.id}: no raw file at {raw}; acquire or ingest it first")
+            continue
+        done.append(process_run(campaign, run, raw, layout.clean_run(campaign.id, run.id)))
+        paths.append(layout.clean_run(campaign.id, run.id))
+    if progress is not None:
+        progress("", len(runs), len(runs))
+    if not done:
+        raise StageError(
+            f"campaign {campaign.id!r}: no raw runs under {layout.raw_dir(campaign.id)}; run "
+            "'aptmd acquire' or 'aptmd ingest' first"
+        )
+    return tables.write_campaign_tables(campaign, layout, done, paths, skipped)
+
+
+def _steady_window(src: RunSource, window: int, steady_s: float, warnings: list[str]) -> int:
+    n, fs = src.samples, src.sample_rate_hz
+    steady_n = round(steady_s * fs)
+    if steady_n >= n:
+        steady_n = n
+        warnings.append(
+            f"steady window: steady_window_s = {steady_s:g} s is not shorter than the "
+            f"{n / fs:.3g} s run; the whole run is used"
+        )
+    return n - steady_n
+
+
+def _clean_steady(src: RunSource, start: int, window: int, threshold: float) -> dict:
+    h = window // 2
+    first = max(0, start - h)
+    block = src.rows(first, src.samples)
+    out = {}
+    for name in src.names:
+        if src.samples - first < window:
+            raise DataError(
+                f"{src.path}: {src.samples} samples, fewer than the {window}-sample outlier window"
+            )
+        out[name] = hampel(block[name], window, threshold).cleaned[start - first :]
+    return out
+
+
+def _measured_frequency(
+    run: Any, table: str | None, steady: dict, fs: float, warnings: list[str]
+) -> float | None:
+    if run.excitation_hz is None:
+        return None
+    if table is None:
+        warnings.append(
+            f"excitation frequency: no table channel; the nominal {run.excitation_hz:g} Hz is used"
+        )
+        return float(run.excitation_hz)
+    nominal = float(run.excitation_hz)
+    try:
+        return excitation_frequency_hz(
+            steady[table], fs, min_hz=0.6 * nominal, max_hz=min(1.5 * nominal, fs / 2)
+        )
+    except InsufficientSignalError as exc:
+        warnings.append(f"{exc}; the nominal {nominal:g} Hz is used")
+        return nominal
+
+
+def _wants_dc_removal(fields: dict, x: np.ndarray, name: str, warnings: list[str]) -> bool:
+    if fields.get("coupling") == "dc":
+        return True
+    offset = float(np.mean(x))
+    ac_rms = float(np.std(x))
+    if abs(offset) > DC_OFFSET_RATIO * ac_rms and abs(offset) > 0:
+        warnings.append(
+            f"{name}: a DC offset of {offset:.4g} m/s^2 (more than half the AC RMS "
+            f"{ac_rms:.3g}) was removed although the channel is not declared DC-coupled"
+        )
+        return True
+    return False
+
+
+def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData:
+    """Clean and measure one run; write its cleaned signals to ``clean_path``."""
+    proc = campaign.processing
+    src = RunSource(raw)
+    warnings = list(src.warnings)
+    if src.meta.get("status") == "partial":
+        warnings.append("the raw run is partial (recording interrupted); metrics cover what exists")
+    fs = src.sample_rate_hz
+    window = window_samples(proc.outlier_window_s, fs)
+    start = _steady_window(src, window, proc.steady_window_s, warnings)
+    steady = _clean_steady(src, start, window, proc.outlier_threshold)
+    table = _role_channel(src, "table")
+    f_exc = _measured_frequency(run, table, steady, fs, warnings)
+    results: dict[str, SteadyResult] = {}
+    for name in src.names:
+        remove = _wants_dc_removal(src.fields[name], steady[name], name, warnings)
+        results[name] = steady_analysis(steady[name], fs, f_exc, remove_dc=remove)
+        warnings.extend(f"{name}: {p}" for p in results[name].problems)
+        if remove:
+            steady[name] = steady[name] - results[name].dc_offset
+    activation = min(src.samples - 1, round(run.activation_s * fs))
+    streams = {
+        name: ChannelStream(
+            fs,
+            window,
+            proc.outlier_threshold,
+            dc_offset=results[name].dc_offset if results[name].dc_removed else 0.0,
+            frequency_hz=f_exc,
+            steady_amplitude=results[name].steady_amplitude,
+            band=proc.settling_band,
+            start_index=activation,
+            total_samples=src.samples,
+        )
+        for name in src.names
+    }
+    _stream_to_clean(src, streams, clean_path, campaign, run, results, window)
+    summaries = {name: s.summary() for name, s in streams.items()}
+    for name, s in summaries.items():
+        warnings.extend(f"{name}: {p}" for p in s.problems)
+        if s.clipped_runs:
+            warnings.append(
+                f"{name}: clipped: {s.clipped_samples} samples in {s.clipped_runs} runs at the "
+                "extreme values (sensor or ADC saturated); peaks there are underestimated"
+            )
+    data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings)
+    data.rows = [_metrics_row(data, name, src.fields[name], results, table) for name in src.names]
+    data.spectra = [
+        _spectra_frame(run.id, name, results[name], summaries[name]) for name in src.names
+    ]
+    return data
+
+
+def _role_channel(src: RunSource, role: str) -> str | None:
+    return next((n for n in src.names if src.fields[n].get("role") == role), None)
+
+
+def _stream_to_clean(
+    src: RunSource,
+    streams: dict[str, ChannelStream],
+    path: Path,
+    campaign: Any,
+    run: Any,
+    results: dict[str, SteadyResult],
+    window: int,
+) -> None:
+    import pyarrow as pa
+
+    from pipeline import __version__
+
+    meta = dict(src.meta)
+    meta["processing"] = {
+        "stage": "process",
+        "aptmd_version": __version__,
+        "outlier_window_samples": window,
+        "outlier_threshold": campaign.processing.outlier_threshold,
+        "mad": "exact per-window MAD about the window median; ends mirrored",
+        "dc_offset_removed_m_s2": {
+            n: (r.dc_offset if r.dc_removed else 0.0) for n, r in sorted(results.items())
+        },
+        "sample_rate_hz": src.sample_rate_hz,
+    }
+    extra = {f"{n}_outlier": pa.bool_() for n in src.names}
+    pending_t: list[np.ndarray] = []
+    with RunWriter(path, src.names, src.fields, meta, replace=True, extra_columns=extra) as w:
+        for block in src.blocks():
+            pending_t.append(block[TIME_COLUMN])
+            outs = {n: streams[n].push(block[n]) for n in src.names}
+            _write_block(w, pending_t, outs)
+        _write_block(w, pending_t, {n: streams[n].finish() for n in src.names})
+
+
+def _write_block(writer: RunWriter, pending_t: list[np.ndarray], outs: dict) -> None:
+    k = next(iter(outs.values())).cleaned.size
+    if k == 0:
+        return
+    t = np.concatenate(pending_t)
+    pending_t[:] = [t[k:]]
+    cols: dict[str, np.ndarray] = {TIME_COLUMN: t[:k]}
+    for name, res in outs.items():
+        cols[name] = res.cleaned
+    for name, res in outs.items():
+        cols[f"{name}_outlier"] = res.outlier
+    writer.write(cols)
+
+
+def _nan(value: float | None) -> float:
+    return float("nan") if value is None else float(value)
+
+
+def _metrics_row(
+    data: RunData, name: str, fields: dict, results: dict[str, SteadyResult], table: str | None
+) -> dict[str, Any]:
+    run, s, r = data.run, data.summaries[name], results[name]
+    trans, phase = float("nan"), float("nan")
+    if table is not None and name != table and r.fit is not None and results[table].fit:
+        tr = r.fit.phasor / results[table].fit.phasor if results[table].fit.amplitude else np.nan
+        trans, phase = float(abs(tr)), float(np.degrees(np.angle(tr)))
+    peaks_hz = _psd_peaks(s)
+    return {
+        "run": run.id,
+        "channel": name,
+        "role": fields.get("role", ""),
+        "label": run.label,
+        "pendulum": run.pendulum,
+        "length_m": _nan(run.length_m),
+        "excitation_hz": _nan(run.excitation_hz),
+        "excitation_hz_measured": _nan(data.excitation_hz),
+        "activation_s": float(run.activation_s),
+        "duration_s": data.samples / data.sample_rate_hz,
+        "sample_rate_hz": data.sample_rate_hz,
+        "peak_m_s2": s.peak,
+        "peak_to_peak_m_s2": s.peak_to_peak,
+        "rms_m_s2": s.rms,
+        "crest_factor": s.crest_factor,
+        "steady_peak_m_s2": r.steady_peak,
+        "steady_amplitude_m_s2": r.steady_amplitude,
+        "steady_rms_m_s2": r.steady_rms,
+        "settling_time_s": s.settling_time_s,
+        "settling_kind": "forced" if data.excitation_hz is not None else "free decay",
+        "transmissibility": trans,
+        "transmissibility_phase_deg": phase,
+        "dc_offset_m_s2": r.dc_offset if r.dc_removed else 0.0,
+        "outliers": s.outliers,
+        "outlier_fraction": s.outliers / max(s.samples, 1),
+        "clipped_samples": s.clipped_samples,
+        "psd_peak_1_hz": peaks_hz[0],
+        "psd_peak_2_hz": peaks_hz[1],
+        "reference": run.reference or "",
+    }
+
+
+def _psd_peaks(s: ChannelSummary) -> tuple[float, float]:
+    if s.psd.size < 8:
+        return float("nan"), float("nan")
+    keep = (s.psd_hz > 2 * s.psd_hz[1]) & (s.psd_hz <= SPECTRUM_MAX_HZ)
+    f, _ = spectral_peaks(s.psd_hz[keep], s.psd[keep], max_peaks=2)
+    f = list(f) + [float("nan")] * 2
+    return float(f[0]), float(f[1])
+
+
+def _spectra_frame(run_id: str, name: str, r: SteadyResult, s: ChannelSummary) -> Any:
+    import pandas as pd
+
+    parts = []
+    for kind, f, v, unit in (
+        ("amplitude", r.spectrum_hz, r.spectrum, "m/s^2"),
+        ("psd", s.psd_hz, s.psd, "(m/s^2)^2/Hz"),
+    ):
+        keep = f <= SPECTRUM_MAX_HZ
+        parts.append(
+            pd.DataFrame(
+                {
+                    "run": run_id,
+                    "channel": name,
+                    "kind": kind,
+                    "frequency_hz": f[keep],
+                    "value": v[keep],
+                    "unit": unit,
+                }
+            )
+        )
+    return pd.concat(parts, ignore_index=True)

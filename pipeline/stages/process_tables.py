@@ -1,0 +1,192 @@
+"""Campaign-level part of the process stage: reductions, repeat spread, model-vs-experiment
+error, and the metrics / errors / spectra tables written to ``processed/<id>/``."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import DataError
+from pipeline.signal._checks import InsufficientSignalError
+from pipeline.signal.compare import interval_errors, nrmse, phase_shift_s, shift_signal
+from pipeline.signal.metrics import steady_amplitude
+from pipeline.signal.streaming import CyclePeakStream
+from pipeline.store import atomic_path, iter_run_blocks, read_run_schema, write_table
+
+ERROR_COLUMNS = [
+    "run", "channel", "kind", "interval", "start_s", "end_s", "cycles",
+    "measured_m_s2", "compared_m_s2", "error_pct", "shift_s",
+]  # fmt: skip
+MODEL_COLUMNS = [
+    "model_error_pct", "model_nrmse_pct", "model_error_max_interval_pct", "repeat_error_pct",
+]  # fmt: skip
+
+
+def write_campaign_tables(
+    campaign: Any, layout: Any, done: list[Any], paths: list[Path], skipped: list[str]
+) -> Any:
+    """Add the campaign-level columns, write the tables and return a ``ProcessResult``."""
+    import pandas as pd
+
+    from pipeline.stages.process import ProcessResult
+
+    metrics = pd.DataFrame([row for d in done for row in d.rows])
+    for col in ["reduction_peak_pct", "reduction_steady_pct", *MODEL_COLUMNS]:
+        metrics[col] = np.nan
+    warnings = [f"{d.run.id}: {w}" for d in done for w in d.warnings]
+    _reductions(metrics, warnings)
+    error_rows = _repeat_errors(metrics)
+    for d in done:
+        try:
+            error_rows += _model_errors(campaign, layout, d, metrics)
+        except (InsufficientSignalError, DataError) as exc:
+            warnings.append(f"{d.run.id}: model error not computed: {exc}")
+    metrics["warnings"] = [
+        "; ".join(w.split(": ", 1)[1] for w in warnings if w.startswith(f"{r}: "))
+        for r in metrics["run"]
+    ]
+    errors = pd.DataFrame(error_rows, columns=ERROR_COLUMNS)
+    spectra = pd.concat([s for d in done for s in d.spectra], ignore_index=True)
+    meta = {"campaign": campaign.id, "campaign_sha256": campaign.sha256}
+    cid = campaign.id
+    write_table(layout.metrics(cid), metrics, meta)
+    csv_path = layout.metrics(cid).with_suffix(".csv")
+    with atomic_path(csv_path) as tmp:
+        metrics.to_csv(tmp, index=False)
+    write_table(layout.errors(cid), errors, meta)
+    write_table(layout.spectra(cid), spectra, meta)
+    out = [*paths, layout.metrics(cid), csv_path, layout.errors(cid), layout.spectra(cid)]
+    return ProcessResult(metrics, errors, spectra, out, warnings + skipped, skipped)
+
+
+def _reductions(metrics: Any, warnings: list[str]) -> None:
+    keys = zip(metrics["run"], metrics["channel"], strict=True)
+    index = {key: i for i, key in enumerate(keys)}
+    for i, row in metrics.iterrows():
+        ref = row["reference"]
+        if not ref or row["role"] == "table":
+            continue
+        j = index.get((ref, row["channel"]))
+        if j is None:
+            warnings.append(
+                f"{row['run']}: reduction: the reference run {ref!r} has no processed channel "
+                f"{row['channel']!r} (record or ingest it)"
+            )
+            continue
+        for metric, col in (("peak_m_s2", "reduction_peak_pct"),
+                            ("steady_amplitude_m_s2", "reduction_steady_pct")):  # fmt: skip
+            ref_value = metrics.at[j, metric]
+            if ref_value > 0:
+                metrics.at[i, col] = 100.0 * (1.0 - row[metric] / ref_value)
+
+
+def _repeat_errors(metrics: Any) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    frame = metrics[metrics["role"] == "frame"]
+    keyed = frame.assign(
+        _len=frame["length_m"].fillna(-1.0), _exc=frame["excitation_hz"].fillna(-1.0)
+    )
+    for _, group in keyed.groupby(["pendulum", "_len", "_exc"], sort=True):
+        foreign = group["length_m"].isna().all() and (group["pendulum"] == "free").all()
+        if len(group) < 2 or foreign:  # no damper setting known: nothing says they repeat
+            continue
+        mean = float(group["steady_amplitude_m_s2"].mean())
+        if not mean > 0:
+            continue
+        for i, row in group.iterrows():
+            err = 100.0 * abs(row["steady_amplitude_m_s2"] - mean) / mean
+            metrics.at[i, "repeat_error_pct"] = err
+            rows.append(_error_row(row["run"], row["channel"], "repeat", measured=row[
+                "steady_amplitude_m_s2"], compared=mean, error=err))  # fmt: skip
+    return rows
+
+
+def _error_row(run: str, channel: str, kind: str, **values: Any) -> dict[str, Any]:
+    row = dict.fromkeys(ERROR_COLUMNS, np.nan)
+    row.update(run=run, channel=channel, kind=kind, interval=0)
+    row.update(
+        measured_m_s2=values.get("measured", np.nan),
+        compared_m_s2=values.get("compared", np.nan),
+        error_pct=values.get("error", np.nan),
+        shift_s=values.get("shift", np.nan),
+    )
+    for key in ("interval", "start_s", "end_s", "cycles"):
+        if key in values:
+            row[key] = values[key]
+    return row
+
+
+def _model_errors(campaign: Any, layout: Any, d: Any, metrics: Any) -> list[dict[str, Any]]:
+    sim_path = layout.sim_run(campaign.id, d.run.id)
+    frame = next((r["channel"] for r in d.rows if r["role"] == "frame"), None)
+    table = next((r["channel"] for r in d.rows if r["role"] == "table"), None)
+    if not sim_path.exists() or d.excitation_hz is None or frame is None:
+        return []
+    meta, fields = read_run_schema(sim_path)
+    sim_fs = (meta.get("sample_rate_hz") or {}).get("actual")
+    if sim_fs is None or not math.isclose(sim_fs, d.sample_rate_hz, rel_tol=1e-9):
+        raise DataError(
+            f"{sim_path}: sampled at {sim_fs} Hz, the measured run at {d.sample_rate_hz} Hz; "
+            "re-run 'aptmd simulate'"
+        )
+    if frame not in fields:
+        raise DataError(f"{sim_path}: no column {frame!r}; re-run 'aptmd simulate'")
+    fs, f = d.sample_rate_hz, d.excitation_hz
+    stream = CyclePeakStream(fs, f)
+    sim_cols = [frame] + ([table] if table in fields else [])
+    tail: dict[str, list[np.ndarray]] = {c: [] for c in sim_cols}
+    seen = 0
+    for block in iter_run_blocks(sim_path, sim_cols):
+        stream.push(block[frame])
+        lo = max(0, d.steady_start - seen)
+        for c in sim_cols:
+            if lo < block[c].size:
+                tail[c].append(block[c][lo:])
+        seen += block[frame].size
+    meas_peaks = d.summaries[frame].cycle_peaks
+    duration = min(seen, d.samples) / fs
+    intervals = interval_errors(meas_peaks, stream.peaks(), fs, f, duration,
+                                campaign.processing.error_windows)  # fmt: skip
+    rows = [
+        _error_row(
+            d.run.id,
+            frame,
+            "interval",
+            interval=e.index,
+            start_s=e.start_s,
+            end_s=e.end_s,
+            cycles=e.cycles,
+            measured=e.measured,
+            compared=e.simulated,
+            error=e.error_pct,
+        )
+        for e in intervals
+    ]
+    sim_steady = {c: np.concatenate(v) for c, v in tail.items()}
+    meas_frame = d.steady[frame]
+    m = min(meas_frame.size, sim_steady[frame].size)
+    shift = 0.0
+    if table in sim_steady:
+        shift = phase_shift_s(d.steady[table][:m], sim_steady[table][:m], fs, f)
+    aligned = shift_signal(sim_steady[frame][:m], shift, fs)
+    margin = math.ceil(abs(shift) * fs) + 1
+    core = slice(margin, m - margin)
+    err_nrmse = 100.0 * nrmse(aligned[core], meas_frame[:m][core])
+    a_meas = float(metrics.loc[_row(metrics, d.run.id, frame), "steady_amplitude_m_s2"].iloc[0])
+    a_sim = steady_amplitude(sim_steady[frame][:m], fs, f)
+    err_amp = 100.0 * abs(a_sim - a_meas) / a_meas
+    rows.append(_error_row(d.run.id, frame, "steady_amplitude", measured=a_meas,
+                           compared=a_sim, error=err_amp))  # fmt: skip
+    rows.append(_error_row(d.run.id, frame, "steady_nrmse", error=err_nrmse, shift=shift))
+    sel = _row(metrics, d.run.id, frame)
+    metrics.loc[sel, "model_error_pct"] = err_amp
+    metrics.loc[sel, "model_nrmse_pct"] = err_nrmse
+    metrics.loc[sel, "model_error_max_interval_pct"] = max(e.error_pct for e in intervals)
+    return rows
+
+
+def _row(metrics: Any, run: str, channel: str) -> Any:
+    return (metrics["run"] == run) & (metrics["channel"] == channel)

@@ -1,0 +1,207 @@
+"""The process stage on small virtual-like runs written with the store."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import CAMPAIGN_TOML, write_campaign
+
+from pipeline import store
+from pipeline.config import load_campaign
+from pipeline.errors import StageError
+from pipeline.layout import Layout
+from pipeline.model import StandParameters, simulate_base
+from pipeline.model.frequency import transmissibility
+from pipeline.signal import hampel, window_samples
+from pipeline.stages.process import process_campaign
+
+REQUIRED = [
+    "run", "channel", "role", "length_m", "excitation_hz", "excitation_hz_measured",
+    "peak_m_s2", "steady_peak_m_s2", "steady_amplitude_m_s2", "rms_m_s2", "settling_time_s",
+    "outliers", "reference", "reduction_peak_pct", "reduction_steady_pct", "transmissibility",
+    "model_error_pct",
+]  # fmt: skip
+F_TABLE = 5.02
+
+
+def make_runs(
+    root: Path,
+    text: str = CAMPAIGN_TOML,
+    *,
+    spikes: int = 5,
+    offsets: dict[str, float] | None = None,
+    clip_g: float | None = None,
+    sims: bool = False,
+    sim_delay: int = 0,
+) -> tuple[object, Layout, dict[str, np.ndarray]]:
+    """Raw runs from the model driven by a noisy sine table, with spikes at known samples."""
+    campaign = load_campaign(write_campaign(root, text))
+    layout = Layout(root)
+    fs = campaign.acquisition.sample_rate_hz
+    n = round(campaign.acquisition.duration_s * fs)
+    t = np.arange(n) / fs
+    params = StandParameters(**dataclasses.asdict(campaign.stand))
+    spike_at: dict[str, np.ndarray] = {}
+    for k, run in enumerate(campaign.runs):
+        rng = np.random.default_rng(k)
+        table = 0.383 * np.sin(2 * np.pi * F_TABLE * t)
+        frame = simulate_base(params, run.length_m, table, fs, pendulum=run.pendulum)
+        chans = {
+            "table": table + 0.02 * rng.standard_normal(n),
+            "frame": frame.frame_accel_m_s2 + 0.02 * rng.standard_normal(n),
+        }
+        pos = np.sort(rng.choice(np.arange(50, n - 50, 40), spikes, replace=False))
+        chans["frame"][pos] += 8.0 * rng.choice([-1.0, 1.0], spikes)
+        spike_at[run.id] = pos
+        if clip_g is not None:
+            chans["frame"] = np.clip(chans["frame"], -clip_g * 9.81, clip_g * 9.81)
+        for name, off in (offsets or {}).items():
+            chans[name] = chans[name] + off
+        meta = store.run_metadata(
+            campaign, run, source={"kind": "virtual"}, status="complete",
+            requested_hz=fs, actual_hz=fs, start_time=None, warnings=[],
+        )  # fmt: skip
+        cmeta = {c.name: store.channel_metadata(c) for c in campaign.acquisition.channels}
+        store.write_run(layout.raw_run(campaign.id, run.id), t, chans, cmeta, meta, replace=True)
+        if sims:
+            delayed = np.r_[np.zeros(sim_delay), frame.frame_accel_m_s2[: n - sim_delay]]
+            sim_table = np.r_[np.zeros(sim_delay), table[: n - sim_delay]]
+            store.write_run(
+                layout.sim_run(campaign.id, run.id), t,
+                {"table": sim_table, "frame": delayed}, cmeta, meta, replace=True,
+            )  # fmt: skip
+    return campaign, layout, spike_at
+
+
+LONG = CAMPAIGN_TOML.replace("duration_s = 4", "duration_s = 20").replace(
+    "steady_window_s = 2.0", "steady_window_s = 5.0"
+)
+
+
+def test_outputs_columns_and_closed_form_metrics(tmp_path: Path) -> None:
+    # 20 s: the start-up transient (time constant 0.8 s) is gone from the last 5 s
+    campaign, layout, spikes = make_runs(tmp_path, LONG)
+    result = process_campaign(campaign, layout)
+    m = result.metrics
+    assert all(col in m.columns for col in REQUIRED)
+    assert list(zip(m["run"], m["channel"], strict=True)) == [
+        ("ref", "table"),
+        ("ref", "frame"),
+        ("l020", "table"),
+        ("l020", "frame"),
+    ]
+    for path in (layout.metrics("demo"), layout.errors("demo"), layout.spectra("demo")):
+        assert path.exists()
+    csv = pd.read_csv(layout.metrics("demo").with_suffix(".csv"))
+    assert list(csv.columns) == list(m.columns)
+    np.testing.assert_allclose(m["excitation_hz_measured"], F_TABLE, atol=2e-3)
+    params = StandParameters(**dataclasses.asdict(campaign.stand))
+    t_ref = transmissibility(params, None, F_TABLE, pendulum="absent")[0]
+    t_tuned = transmissibility(params, 0.02, F_TABLE)[0]
+    frame = m[m["role"] == "frame"].set_index("run")
+    assert frame.at["ref", "transmissibility"] == pytest.approx(abs(t_ref), rel=0.01)
+    assert frame.at["l020", "transmissibility_phase_deg"] == pytest.approx(
+        np.degrees(np.angle(t_tuned)), abs=1.5
+    )
+    expected = 100 * (1 - abs(t_tuned) / abs(t_ref))
+    assert frame.at["l020", "reduction_steady_pct"] == pytest.approx(expected, abs=2.0)
+    assert np.isnan(frame.at["ref", "reduction_steady_pct"])
+    assert frame.at["ref", "settling_time_s"] > 0
+    # every injected spike is flagged in the clean file, which keeps the time axis
+    clean = store.read_raw_run(layout.clean_run("demo", "l020"))
+    raw = store.read_raw_run(layout.raw_run("demo", "l020"))
+    np.testing.assert_array_equal(clean.time_s, raw.time_s)
+    assert clean.channels["frame_outlier"][spikes["l020"]].all()
+    w = window_samples(campaign.processing.outlier_window_s, 1000.0)
+    np.testing.assert_array_equal(clean.channels["frame"], hampel(raw.channels["frame"], w).cleaned)
+
+
+def test_streamed_by_small_row_groups_equals_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    campaign, layout, _ = make_runs(tmp_path / "a")
+    whole = process_campaign(campaign, layout).metrics
+    monkeypatch.setattr(store, "ROW_GROUP_ROWS", 777)
+    campaign_b, layout_b, _ = make_runs(tmp_path / "b")
+    import pyarrow.parquet as pq
+
+    assert pq.ParquetFile(layout_b.raw_run("demo", "ref")).num_row_groups > 4
+    chunked = process_campaign(campaign_b, layout_b).metrics
+    pd.testing.assert_frame_equal(whole, chunked)
+
+
+def test_model_error_with_delayed_simulation(tmp_path: Path) -> None:
+    campaign, layout, _ = make_runs(tmp_path, sims=True, sim_delay=7)
+    result = process_campaign(campaign, layout)
+    e = result.errors
+    intervals = e[(e["kind"] == "interval") & (e["run"] == "l020")]
+    assert list(intervals["interval"]) == [1, 2, 3, 4, 5]
+    assert intervals["error_pct"].max() < 5.0
+    nr = e[(e["kind"] == "steady_nrmse")].set_index("run")
+    assert nr.at["l020", "shift_s"] == pytest.approx(0.007, abs=2e-4)
+    assert nr.at["l020", "error_pct"] < 3.0  # noise only, once aligned
+    frame = result.metrics[result.metrics["role"] == "frame"].set_index("run")
+    assert frame.at["l020", "model_error_pct"] < 3.0
+    assert frame.at["l020", "model_nrmse_pct"] == pytest.approx(nr.at["l020", "error_pct"])
+
+
+def test_dc_offset_removed_and_clipping_reported(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace(
+        'name = "frame"\nrole = "frame"', 'name = "frame"\nrole = "frame"\ncoupling = "dc"'
+    )
+    campaign, layout, _ = make_runs(tmp_path, text, offsets={"frame": 9.81}, clip_g=0.45)
+    result = process_campaign(campaign, layout)
+    frame = result.metrics[result.metrics["role"] == "frame"].set_index("run")
+    assert frame.at["l020", "dc_offset_m_s2"] == pytest.approx(9.81, abs=0.05)
+    assert frame.at["l020", "peak_m_s2"] < 2.5
+    assert frame.at["ref", "clipped_samples"] > 0
+    assert any("ref: frame: clipped" in w for w in result.warnings)
+    assert "clipped" in frame.at["ref", "warnings"]
+
+
+def test_repeats_free_decay_and_missing_runs(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML + (
+        '\n[[runs]]\nid = "l020-b"\nlength_m = 0.02\nexcitation_hz = 5.0\nreference = "ref"\n'
+        '\n[[runs]]\nid = "never"\nlength_m = 0.05\nexcitation_hz = 5.0\n'
+    )
+    campaign, layout, _ = make_runs(tmp_path, text)
+    layout.raw_run("demo", "never").unlink()
+    result = process_campaign(campaign, layout)
+    assert any("never: no raw file" in s for s in result.skipped)
+    rep = result.errors[result.errors["kind"] == "repeat"]
+    assert sorted(rep["run"]) == ["l020", "l020-b"]
+    assert rep["error_pct"].max() < 1.0
+    for path in layout.raw_dir("demo").glob("*.parquet"):
+        path.unlink()
+    with pytest.raises(StageError, match="no raw runs"):
+        process_campaign(campaign, layout)
+
+
+def test_free_decay_run_settles_around_zero(tmp_path: Path) -> None:
+    fs, n = 1000.0, 20_000
+    t = np.arange(n) / fs
+    text = CAMPAIGN_TOML.replace("duration_s = 4", "duration_s = 20")
+    campaign, layout, _ = make_runs(
+        tmp_path, text + '\n[[runs]]\nid = "decay"\npendulum = "absent"\n'
+    )
+    decay = np.exp(-0.8 * t) * np.cos(2 * np.pi * 3.0 * t)
+    run = campaign.run("decay")
+    meta = store.run_metadata(
+        campaign, run, source={"kind": "virtual"}, status="complete",
+        requested_hz=fs, actual_hz=fs, start_time=None, warnings=[],
+    )  # fmt: skip
+    cmeta = {c.name: store.channel_metadata(c) for c in campaign.acquisition.channels}
+    store.write_run(
+        layout.raw_run("demo", "decay"), t, {"table": 0 * t, "frame": decay}, cmeta, meta,
+        replace=True,
+    )  # fmt: skip
+    m = process_campaign(campaign, layout).metrics.set_index(["run", "channel"])
+    row = m.loc[("decay", "frame")]
+    assert row["settling_kind"] == "free decay"
+    expected = np.log(1 / 0.05) / 0.8
+    assert row["settling_time_s"] == pytest.approx(expected, abs=0.5 / 3.0)
+    assert np.isnan(row["excitation_hz_measured"])
