@@ -78,12 +78,16 @@ class RichRunDisplay:
         return Group(head, bar, table)
 
 
+def _interactive() -> bool:
+    return sys.stdin.isatty()
+
+
 def _confirmer(yes: bool) -> Any:
     if yes:
         return None
 
     def confirm(message: str) -> bool:
-        if not sys.stdin.isatty():
+        if not _interactive():
             raise AptmdError(f"{message} -- cannot ask (no terminal); pass --yes to go ahead")
         return typer.confirm(message, default=True)
 
