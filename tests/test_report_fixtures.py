@@ -160,6 +160,28 @@ def store(campaign_file: Path) -> tuple:
     return build_store(campaign_file)
 
 
+@pytest.fixture(scope="module")
+def shared_store(tmp_path_factory: pytest.TempPathFactory) -> tuple:
+    """Like ``store``, built once per test module: for tests that only read it."""
+    from conftest import write_campaign
+
+    return build_store(write_campaign(tmp_path_factory.mktemp("report")))
+
+
+@pytest.fixture(scope="module")
+def shared_context(shared_store: tuple) -> dict:
+    from pipeline.report.context import build_context
+
+    return build_context(*shared_store)
+
+
+@pytest.fixture(scope="module")
+def shared_html(shared_context: dict) -> str:
+    from pipeline.report.render import render_html
+
+    return render_html(shared_context)
+
+
 def test_fixture_store_is_readable(store) -> None:
     from pipeline.store import read_raw_run, read_table
 

@@ -52,13 +52,54 @@ class Trace:
     values: np.ndarray
 
 
-def new_figure(height_in: float, ncols: int = 1, width_ratios: Sequence[float] | None = None):
-    """A Figure with a row of axes, built without pyplot (no global state)."""
+def new_figure(
+    height_in: float,
+    ncols: int = 1,
+    width_ratios: Sequence[float] | None = None,
+    *,
+    top_in: float = 0.32,
+):
+    """A Figure with a row of axes, built without pyplot (no global state).
+
+    Margins are fixed in inches (a constrained layout costs about 3x the drawing time), so every
+    figure of the report has the same type size and axis placement.
+    """
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(WIDTH_IN, height_in), layout="constrained")
+    fig = Figure(figsize=(WIDTH_IN, height_in))
     axes = fig.subplots(1, ncols, squeeze=False, width_ratios=width_ratios)[0]
+    fit_margins(fig, 1, ncols, top_in=top_in)
     return fig, list(axes)
+
+
+def fit_margins(
+    fig: Any,
+    nrows: int = 1,
+    ncols: int = 1,
+    *,
+    top_in: float = 0.32,
+    gap_in: float = 0.75,
+    hgap_in: float = 0.32,
+) -> None:
+    """Fixed margins and gaps in inches: room for tick labels, axis labels, titles, legends."""
+    width, height = fig.get_size_inches()
+    left, right, bottom = 0.62, 0.12, 0.46
+    axes_w = (width - left - right - gap_in * (ncols - 1)) / ncols
+    axes_h = (height - bottom - top_in - hgap_in * (nrows - 1)) / nrows
+    fig.subplots_adjust(
+        left=left / width,
+        right=1 - right / width,
+        bottom=bottom / height,
+        top=1 - top_in / height,
+        wspace=gap_in / axes_w,
+        hspace=hgap_in / axes_h,
+    )
+
+
+def _legend(ax: Any, **kwargs: Any) -> None:
+    """A legend when the axes hold labelled artists (matplotlib warns otherwise)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kwargs)
 
 
 def _envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> None:
@@ -101,7 +142,7 @@ def time_history_figure(
             _envelope_band(ax, trace, colour)
     _mark_activation(ax, activation_s, settling_time_s)
     ax.set(xlabel=TIME, ylabel=ACCEL)
-    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=4, frameon=False)
+    _legend(ax, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=4, frameon=False)
     if detail_s is not None:
         for trace, colour in ((frame, FRAME_COLOUR), (table, TABLE_COLOUR)):
             if trace is not None:
@@ -133,8 +174,7 @@ def spectra_figure(
     for axis in (ax, ax_model):
         if excitation_hz is not None:
             axis.axvline(excitation_hz, color="black", linestyle=":", linewidth=0.8)
-        if axis.lines:
-            axis.legend(loc="upper right", frameon=False)
+        _legend(axis, loc="upper right", frameon=False)
     return fig
 
 
@@ -146,7 +186,7 @@ def length_figure(
 ) -> Any:
     """Steady frame amplitude and reduction against pendulum length: measured points
     (length m, amplitude m/s^2, reduction %), the model over a fine grid, the design length."""
-    fig, (ax, ax_red) = new_figure(2.7, 2)
+    fig, (ax, ax_red) = new_figure(2.8, 2, top_in=0.55)
     cm = 100.0
     if curve is not None:
         lengths_m, amplitude, reduction = curve
@@ -166,10 +206,12 @@ def length_figure(
         if tuned_length_m is not None:
             axis.axvline(tuned_length_m * cm, color="black", linestyle=":", label="design length")
         axis.set_xlabel("Pendulum length (cm)")
-        axis.legend(loc="best", frameon=False)
-    ax.set(ylabel="Steady frame amplitude (m/s²)", title="Frame response against length")
-    ax.set_ylim(bottom=0.0)
-    ax_red.set(ylabel="Reduction against reference (%)", title="Reduction against length")
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", ncols=5, frameon=False)
+    ax.set(ylabel="Steady frame amplitude (m/s²)")
+    ax.set_ylim(bottom=0.0, top=1.12 * max([ax.get_ylim()[1], *[r for r in reference if r]]))
+    ax_red.set(ylabel="Reduction against reference (%)")
     return fig
 
 
@@ -183,7 +225,7 @@ def overlay_figure(
             t, v = signals.window(trace.time_s, trace.values, start, stop)
             ax.plot(*signals.envelope_line(t, v, 800), color=colour, label=trace.label)
         ax.set(xlabel=TIME, ylabel=ACCEL, title=f"{start:.1f} s to {stop:.1f} s")
-    axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.08), ncols=2, frameon=False)
+    _legend(axes[0], loc="lower left", bbox_to_anchor=(0.0, 1.08), ncols=2, frameon=False)
     return fig
 
 
@@ -191,8 +233,9 @@ def activation_figure(cases: Sequence[Trace]) -> Any:
     """The activation-time study: frame acceleration for each activation time (envelopes)."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(WIDTH_IN, 0.95 + 0.8 * len(cases)), layout="constrained")
+    fig = Figure(figsize=(WIDTH_IN, 0.75 + 0.95 * len(cases)))
     axes = fig.subplots(len(cases), 1, sharex=True, squeeze=False)[:, 0]
+    fit_margins(fig, len(cases), 1, top_in=0.2)
     for i, (ax, case) in enumerate(zip(axes, cases, strict=True)):
         _envelope_band(ax, case, PALETTE[i % len(PALETTE)])
         ax.set_ylabel("a (m/s²)")
@@ -207,7 +250,7 @@ def activation_spectra_figure(spectra: Sequence[tuple[str, np.ndarray, np.ndarra
     for i, (label, f, a) in enumerate(spectra):
         ax.semilogy(f, np.maximum(a, 1e-6), color=PALETTE[i % len(PALETTE)], label=label)
     ax.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)", title="Frame spectra")
-    ax.legend(loc="upper right", frameon=False)
+    _legend(ax, loc="upper right", frameon=False)
     return fig
 
 

@@ -1,0 +1,228 @@
+"""The HTML report: its tables hold the metrics table's numbers, its figures have labelled axes
+with units, hostile campaign text is escaped, nothing is loaded from outside, missing pieces are
+stated, and rendering twice gives the same bytes."""
+
+from __future__ import annotations
+
+import math
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+from conftest import CAMPAIGN_TOML, write_campaign
+from test_report_fixtures import (  # noqa: F401
+    FRAME_AMPLITUDE,
+    build_store,
+    metrics_frame,
+    shared_context,
+    shared_html,
+    shared_store,
+    store,
+    write_raw,
+)
+from typer.testing import CliRunner
+
+from pipeline.cli import app
+from pipeline.report.context import build_context
+from pipeline.report.render import render_html
+from pipeline.stages.report import report_campaign
+
+
+class TableParser(HTMLParser):
+    """Collects every table's rows as lists of (text, data-value) pairs, keyed by table id."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tables: dict[str, list[list[tuple[str, str | None]]]] = {}
+        self._table: str | None = None
+        self._cell: list[str] | None = None
+        self._value: str | None = None
+
+    def handle_starttag(self, tag: str, attrs: list) -> None:
+        attrs = dict(attrs)
+        if tag == "table":
+            self._table = attrs.get("id")
+            self.tables[self._table] = []
+        elif tag == "tr" and self._table:
+            self.tables[self._table].append([])
+        elif tag in ("td", "th") and self._table:
+            self._cell, self._value = [], attrs.get("data-value")
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag in ("td", "th") and self._cell is not None and self._table:
+            self.tables[self._table][-1].append(("".join(self._cell).strip(), self._value))
+            self._cell = None
+        elif tag == "table":
+            self._table = None
+
+    def handle_data(self, data: str) -> None:
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def tables_of(html: str) -> dict[str, list[list[tuple[str, str | None]]]]:
+    parser = TableParser()
+    parser.feed(html)
+    return parser.tables
+
+
+def test_headline_table_holds_the_metrics_numbers(shared_store, shared_html) -> None:  # noqa: F811
+    campaign, _ = shared_store
+    rows = tables_of(shared_html)["table-headline"]
+    header, body = [c[0] for c in rows[0]], rows[1:]
+    assert [r[0][0] for r in body] == [r.id for r in campaign.runs]
+    metrics = metrics_frame(campaign)
+    frame = metrics[metrics["role"] == "frame"].set_index("run")
+    table = metrics[metrics["role"] == "table"].set_index("run")
+    columns = {
+        "Peak frame accel. (m/s²)": (frame, "peak_m_s2", 2),
+        "Steady frame amplitude (m/s²)": (frame, "steady_amplitude_m_s2", 2),
+        "Steady reduction (%)": (frame, "reduction_steady_pct", 1),
+        "Peak reduction (%)": (frame, "reduction_peak_pct", 1),
+        "Transient time (s)": (frame, "settling_time_s", 2),
+        "Model error (%)": (frame, "model_error_pct", 1),
+        "Excitation, measured (Hz)": (table, "excitation_hz_measured", 3),
+    }
+    for title, (source, column, digits) in columns.items():
+        i = header.index(title)
+        for row in body:
+            expected = source.loc[row[0][0], column]
+            text, value = row[i]
+            if isinstance(expected, float) and math.isnan(expected):
+                assert (text, value) == ("–", None), (title, row[0][0])
+            else:
+                assert float(value) == pytest.approx(expected, rel=1e-12), (title, row[0][0])
+                assert text == f"{expected:.{digits}f}"
+
+
+def test_summary_states_best_length_reduction_transient_and_model_error(shared_html) -> None:  # noqa: F811
+    reduction = 100 * (1 - FRAME_AMPLITUDE["l020"] / FRAME_AMPLITUDE["ref"])
+    text = re.sub(r"<[^>]+>", "", shared_html)
+    assert "Best tuned length at 5.00 Hz: 2.0 cm" in text
+    assert f"by {reduction:.1f} %" in text
+    assert "settles within 0.47 s" in text  # the fixture's l020 settling time 0.4667 s
+    assert "error median 4.8 %" in text  # frame model errors 4.321 and 5.321
+
+
+def test_every_figure_has_labelled_axes_with_units(shared_context) -> None:  # noqa: F811
+    context = shared_context
+    entries = [
+        e
+        for key in ("time_histories", "spectra", "length", "overlays", "study")
+        for e in context[key]
+    ]
+    assert len(entries) == 6  # 2 time histories, spectra, length, 2 overlays
+    for entry in entries:
+        assert entry.axis_labels, entry.key
+        for xlabel, ylabel in entry.axis_labels:
+            for label in (xlabel, ylabel):
+                assert re.search(r"\((s|Hz|cm|m/s²|%|-)\)$", label), (entry.key, label)
+            assert xlabel in entry.svg and ylabel in entry.svg
+
+
+def test_figures_and_tables_are_numbered_in_reading_order(shared_html) -> None:  # noqa: F811
+    html = shared_html
+    figures = [
+        int(n) for n in re.findall(r'<figure id="[^"]+" class="figure" data-number="(\d+)"', html)
+    ]
+    tables = [int(n) for n in re.findall(r'<table id="[^"]+" data-number="(\d+)"', html)]
+    assert figures == list(range(1, len(figures) + 1)) and len(figures) == 6
+    assert tables == list(range(1, len(tables) + 1)) and len(tables) >= 3
+    for n in figures:
+        assert f"Figure {n}." in html
+
+
+def test_error_table_lists_each_interval_in_campaign_order(shared_html) -> None:  # noqa: F811
+    rows = tables_of(shared_html)["table-errors"]
+    assert [c[0] for c in rows[0]] == ["Run", "0–1 s (%)", "1–2 s (%)", "2–3 s (%)", "3–4 s (%)"]
+    assert [c[0] for c in rows[1]] == ["ref", "2.0", "2.5", "3.0", "3.5"]
+    assert [c[0] for c in rows[2]] == ["l020", "3.0", "3.5", "4.0", "4.5"]
+
+
+def test_html_is_self_contained(shared_html) -> None:  # noqa: F811
+    html = shared_html
+    without_namespaces = re.sub(r'xmlns(:\w+)?="http://www\.w3\.org/[^"]*"', "", html)
+    assert "http://" not in without_namespaces and "https://" not in without_namespaces
+    assert not re.search(r"<(script|link|img|iframe|object)\b", html)
+    assert "@import" not in html and "url(http" not in html
+    assert html.count("<svg") == 6 and "<style>" in html
+
+
+HOSTILE = '<script>alert("x")</script> & <img src=x onerror=alert(1)> $5 {{ 7*7 }}'
+
+
+def test_hostile_campaign_text_is_escaped(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace('notes = "a <b>note</b>"', f"notes = '{HOSTILE}'")
+    text = text.replace('label = "l = 2 cm"', "label = '<b onmouseover=alert(2)>l</b> $x$'")
+    path = write_campaign(tmp_path, text)
+    campaign, layout = build_store(path)
+    html = render_html(build_context(campaign, layout))
+    assert "<script" not in html and "<img" not in html and "<b onmouseover" not in html
+    assert "&lt;script&gt;alert(&#34;x&#34;)&lt;/script&gt; &amp; &lt;img src=x" in html
+    assert "{{ 7*7 }}" in html  # shown as typed, not evaluated
+    assert "&lt;b onmouseover=alert(2)&gt;l&lt;/b&gt;" in html
+
+
+def test_report_without_any_data_renders_and_says_what_is_missing(campaign_file: Path) -> None:
+    campaign, layout = build_store(campaign_file, raw=False, tables=False)
+    html = render_html(build_context(campaign, layout))
+    text = re.sub(r"<[^>]+>", "", html)
+    assert "What this report lacks" in text
+    assert "Run ref: no recording in raw/ yet." in text
+    assert "No metrics table yet (run `aptmd process demo`)." in text
+    assert "No tuned-length result yet: the runs are not processed." in text
+    assert "<svg" in html  # the model's curves need no measurement
+
+
+def test_report_without_simulation_or_reference_states_it(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace('reference = "ref"\n', "")
+    campaign, layout = build_store(write_campaign(tmp_path, text), sim=False)
+    html = render_html(build_context(campaign, layout))
+    plain = re.sub(r"<[^>]+>", "", html)
+    assert "Run l020: no simulated matching case yet." in plain
+    assert "No simulated matching cases of recorded runs yet." in plain
+    assert 'id="fig-ov-' not in html
+
+
+def test_partial_run_and_rate_coercion_are_warned(store) -> None:  # noqa: F811
+    campaign, layout = store
+    write_raw(
+        layout,
+        campaign,
+        campaign.run("l020"),
+        status="partial",
+        duration_s=2.5,
+        warnings=["clipping on frame at 3 samples"],
+    )
+    html = render_html(build_context(campaign, layout))
+    plain = re.sub(r"<[^>]+>", "", html)
+    assert "Run l020: the recording is partial." in plain
+    assert "l020: partial run" in plain
+    assert "l020: raw: clipping on frame at 3 samples" in plain
+    assert "5 outlier samples removed" in plain
+
+
+def test_rendering_twice_gives_identical_html(shared_store, shared_html) -> None:  # noqa: F811
+    campaign, layout = shared_store
+    written = report_campaign(campaign, layout, "html")[0].read_bytes()
+    assert written == shared_html.encode("utf-8")  # a fresh build, byte for byte
+
+
+def test_cli_writes_and_prints_paths(shared_store) -> None:  # noqa: F811
+    _, layout = shared_store
+    runner = CliRunner()
+    result = runner.invoke(app, ["--root", str(layout.root), "report", "demo", "--format", "html"])
+    assert result.exit_code == 0, result.output
+    assert result.output.strip() == str(layout.report_html("demo"))
+    assert layout.report_html("demo").read_text().startswith("<!DOCTYPE html>")
+
+
+def test_cli_rejects_bad_format_and_unknown_campaign(shared_store) -> None:  # noqa: F811
+    _, layout = shared_store
+    runner = CliRunner()
+    bad = runner.invoke(app, ["--root", str(layout.root), "report", "demo", "--format", "doc"])
+    assert bad.exit_code == 2
+    missing = runner.invoke(app, ["--root", str(layout.root), "report", "nope"])
+    assert missing.exit_code == 1
+    assert missing.output.startswith("Error: ") and "not found" in missing.output
