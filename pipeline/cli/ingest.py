@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from pipeline.cli.app import app, state
+from pipeline.errors import AptmdError
 
 
 def _pairs(values: list[str], option: str) -> dict[str, str]:
@@ -41,6 +43,18 @@ def progress_display(enabled: bool) -> Iterator[object]:
             bar.update(tasks[description], completed=done, total=total)
 
         yield tick
+
+
+def _confirmer(yes: bool) -> Callable[[str], bool] | None:
+    if yes:
+        return None
+
+    def confirm(message: str) -> bool:
+        if not sys.stdin.isatty():
+            raise AptmdError(f"{message} -- cannot ask (no terminal); pass --yes to go ahead")
+        return typer.confirm(message, default=False)
+
+    return confirm
 
 
 def _shown(path: Path, root: Path) -> str:
@@ -76,14 +90,18 @@ def ingest(
         str | None, typer.Option("--time-column", help="Source column holding time (s).")
     ] = None,
     replace: Annotated[
-        bool, typer.Option("--replace", help="Overwrite an existing raw run from another source.")
+        bool, typer.Option("--replace", help="Replace a raw run ingested from another source.")
+    ] = False,
+    yes: Annotated[
+        bool, typer.Option("--yes", "-y", help="Never prompt (scripts, CI): assume yes.")
     ] = False,
 ) -> None:
     """Ingest recordings (TDMS, LVM, CSV) into raw/<campaign>/<run>.parquet.
 
     Without FILE: every run that declares `source` (or those given with --run). With FILE: that
     file into the one --run, the options overriding the run's columns, units, time column and
-    rate.
+    rate. The same source again changes nothing; a raw run from another source is replaced only
+    with --replace, confirmed (or --yes).
 
     Example: aptmd ingest paper-5hz --run old-l050 l050.tdms --column frame="/'Accel'/'ai1'"
     """
@@ -105,16 +123,29 @@ def ingest(
     camp, layout = st.campaign(campaign), st.layout()
     with progress_display(st.show_progress) as tick:
         if file is None:
-            results = ingest_campaign(camp, layout, runs or None, replace, tick)
+            results = ingest_campaign(camp, layout, runs or None, replace, tick, _confirmer(yes))
         else:
             one = ingest_file(
-                camp, layout, runs[0], file, columns, units, sample_rate, time_column, replace, tick
+                camp,
+                layout,
+                runs[0],
+                file,
+                columns,
+                units,
+                sample_rate,
+                time_column,
+                replace,
+                tick,
+                _confirmer(yes),
             )
             results = [one]
     for result in results:
         for warning in result.warnings:
             st.warn(f"{result.run_id}: {warning}")
         where = _shown(result.path, st.root)
+        if result.action == "kept":
+            st.info(f"{result.run_id}: {where} kept (replace not confirmed)")
+            continue
         if result.action == "unchanged":
             st.info(f"{result.run_id}: {where} unchanged (already ingested from this file)")
             continue

@@ -8,8 +8,8 @@ unless ``units`` overrides them; a unit nobody gives stops the ingest. Nothing i
 file's own time column is kept (irregular sampling leaves ``sample_rate_hz.actual`` null), and
 without one the time is ``i / rate`` from the file's waveform rate or the given rate.
 
-A raw file is never overwritten without ``replace``; ingesting the same source again is a
-no-op (same sha256), a different source is refused.
+A raw file is never overwritten without ``replace`` (and ``confirm``, when given, saying yes);
+ingesting the same source again is a no-op (same sha256), a different source is refused.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ import numpy as np
 from pipeline.config import Campaign, Channel, Run
 from pipeline.errors import ConfigError, DataError, RunExistsError
 from pipeline.formats import read_recording
-from pipeline.formats.base import Recording, SourceChannel, first_non_increasing, regular_rate_hz
+from pipeline.formats.base import Recording, SourceChannel
+from pipeline.formats.timebase import TimeBase, time_base
 from pipeline.layout import Layout
 from pipeline.store import (
     ROW_GROUP_ROWS,
@@ -39,11 +40,14 @@ from pipeline.units import to_si
 
 Progress = Callable[[str, int, int], None]
 """progress(description, done, total): called as an ingest advances."""
+Confirm = Callable[[str], bool]
+"""confirm(question) -> True to go ahead: asked before an existing raw run is replaced."""
 
 
 @dataclass(frozen=True)
 class IngestResult:
-    """What one ingest did: ``written`` a raw file, or found it ``unchanged``."""
+    """What one ingest did: ``written`` a raw file, found it ``unchanged``, or ``kept`` it
+    (replace not confirmed)."""
 
     run_id: str
     path: Path
@@ -53,16 +57,6 @@ class IngestResult:
     sample_rate_hz: float | None
     status: str
     warnings: tuple[str, ...]
-
-
-@dataclass
-class _TimeBase:
-    time_s: np.ndarray
-    samples: int
-    requested_hz: float | None
-    actual_hz: float | None
-    column: str | None
-    offset_s: float
 
 
 def sha256_file(path: Path) -> str:
@@ -84,6 +78,7 @@ def ingest_campaign(
     run_ids: list[str] | None = None,
     replace: bool = False,
     progress: Progress | None = None,
+    confirm: Confirm | None = None,
 ) -> list[IngestResult]:
     """Ingest the campaign's runs that declare a ``source`` (or only ``run_ids``)."""
     if run_ids:
@@ -104,7 +99,7 @@ def ingest_campaign(
                 f"{campaign.id} --run ID FILE"
             )
     return [
-        _ingest(campaign, layout, run, run.source, {}, {}, None, None, replace, progress)
+        _ingest(campaign, layout, run, run.source, {}, {}, None, None, replace, progress, confirm)
         for run in runs
     ]
 
@@ -120,6 +115,7 @@ def ingest_file(
     time_column: str | None = None,
     replace: bool = False,
     progress: Progress | None = None,
+    confirm: Confirm | None = None,
 ) -> IngestResult:
     """Ingest one file into the declared run ``run_id``; arguments override the run's keys."""
     run = _declared_run(campaign, run_id)
@@ -142,6 +138,7 @@ def ingest_file(
         time_column,
         replace,
         progress,
+        confirm,
     )
 
 
@@ -170,17 +167,21 @@ def _ingest(
     time_column: str | None,
     replace: bool,
     progress: Progress | None,
+    confirm: Confirm | None = None,
 ) -> IngestResult:
     out = layout.raw_run(campaign.id, run.id)
     digest = sha256_file(file)
     if out.exists() and not replace:
         return _existing(out, run, file, digest)
+    if out.exists() and confirm is not None and not confirm(f"Replace the raw run {out}?"):
+        return IngestResult(run.id, out, "kept", (), 0, None, "", ())
     tick = progress or (lambda desc, done, total: None)
     tick(f"{run.id}: reading {file.name}", 0, 1)
     time_column = time_column or run.time_column
     rec = read_recording(file, time_column=time_column)
     pairs, warnings = _map_channels(campaign, run, rec, {**run.columns, **columns})
-    base = _time_base(rec, pairs, time_column, rate_hz or run.sample_rate_hz, warnings)
+    sources = [src for _, src in pairs]
+    base = time_base(rec, sources, time_column, rate_hz or run.sample_rate_hz, warnings)
     data, meta_by_channel = _convert(
         campaign, rec, pairs, {**run.units, **units}, base.samples, warnings
     )
@@ -275,101 +276,6 @@ def _map_channels(
     )
 
 
-def _time_base(
-    rec: Recording,
-    pairs: list[tuple[Channel, SourceChannel]],
-    time_column: str | None,
-    rate_hz: float | None,
-    warnings: list[str],
-) -> _TimeBase:
-    for _, src in pairs:
-        if not src.samples:
-            raise DataError(f"{rec.path}: column {src.name!r} is empty; map another column")
-    lengths = {src.name: src.samples for _, src in pairs}
-    samples = min(lengths.values())
-    if len(set(lengths.values())) > 1:
-        desc = ", ".join(f"{k}: {v}" for k, v in lengths.items())
-        warnings.append(f"columns differ in length ({desc}): the run keeps the first {samples}")
-    if time_column:
-        name, time = rec.time_column(time_column)
-    else:
-        name, time = _shared_time(rec, pairs)
-    if time is None:
-        return _rate_time_base(rec, pairs, rate_hz, samples, warnings)
-    if rate_hz:
-        warnings.append(f"the given rate {rate_hz:g} Hz is unused: the file has a time column")
-    if time.size < samples:
-        warnings.append(f"time column {name!r} holds only {time.size} samples: the run keeps them")
-        samples = time.size
-    time = np.asarray(time[:samples], dtype=np.float64)
-    if not np.all(np.isfinite(time)):
-        raise DataError(f"{rec.path}: time column {name!r} has empty or non-finite cells")
-    bad = first_non_increasing(time)
-    if bad is not None:
-        raise DataError(
-            f"{rec.path}: time column {name!r} is not increasing at sample {bad} "
-            f"({time[bad - 1]:.9g} s then {time[bad]:.9g} s); fix or cut the file there"
-        )
-    actual = regular_rate_hz(time)
-    if actual is None and not any("irregular sampling" in p for p in rec.problems):
-        warnings.append(
-            f"irregular sampling in {name!r}: the real time column is kept, nothing resampled"
-        )
-    declared = [s.properties.get("declared_rate_hz") for _, s in pairs]
-    requested = declared[0] if declared and declared[0] else actual
-    return _TimeBase(time - time[0], samples, requested, actual, name, float(time[0]))
-
-
-def _shared_time(
-    rec: Recording, pairs: list[tuple[Channel, SourceChannel]]
-) -> tuple[str | None, np.ndarray | None]:
-    own = [(src.time_column, src.time_s) for _, src in pairs if src.time_s is not None]
-    if not own:
-        return None, None
-    if len(own) < len(pairs):
-        raise DataError(f"{rec.path}: some mapped columns have a time column and some do not")
-    first_name, first = own[0]
-    for name, other in own[1:]:
-        n = min(first.size, other.size)
-        if other is not first and not np.array_equal(first[:n], other[:n]):
-            raise DataError(
-                f"{rec.path}: the mapped columns have different time columns ({first_name!r}, "
-                f"{name!r}); ingest them as separate runs, or pick one with time_column"
-            )
-    return first_name, first
-
-
-def _rate_time_base(
-    rec: Recording,
-    pairs: list[tuple[Channel, SourceChannel]],
-    rate_hz: float | None,
-    samples: int,
-    warnings: list[str],
-) -> _TimeBase:
-    rates = {src.name: src.sample_rate_hz for _, src in pairs}
-    known = [r for r in rates.values() if r]
-    if rate_hz:
-        if known and not np.allclose(known, rate_hz, rtol=1e-9):
-            warnings.append(f"the file says {known[0]:g} Hz; the given {rate_hz:g} Hz is used")
-        rate = float(rate_hz)
-    elif len(known) < len(rates):
-        raise DataError(
-            f"{rec.path}: no sample rate: the file has no time column and no rate for "
-            f"{', '.join(k for k, v in rates.items() if not v)}; give --sample-rate HZ, or "
-            "sample_rate_hz = ... in the run"
-        )
-    elif not np.allclose(known, known[0], rtol=1e-9):
-        desc = ", ".join(f"{k}: {v:g} Hz" for k, v in rates.items())
-        raise DataError(
-            f"{rec.path}: the mapped columns have different rates ({desc}); nothing is "
-            "resampled: ingest them as separate runs"
-        )
-    else:
-        rate = float(known[0])
-    time = np.arange(samples, dtype=np.float64) / rate
-    return _TimeBase(time, samples, rate, rate, None, 0.0)
-
-
 def _convert(
     campaign: Campaign,
     rec: Recording,
@@ -434,7 +340,7 @@ def _relevant_problems(rec: Recording, pairs: list[tuple[Channel, SourceChannel]
 
 def _write(
     out: Path,
-    base: _TimeBase,
+    base: TimeBase,
     data: dict[str, np.ndarray],
     channel_meta: dict[str, dict[str, Any]],
     meta: dict[str, Any],

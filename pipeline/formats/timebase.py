@@ -1,0 +1,130 @@
+"""The time axis of a run built from a recording's channels: the file's own time column, or
+``i / rate`` from the file's declared rate (or the rate given). Nothing is resampled.
+
+The time column wins over any declared rate; channels of different lengths are cut to the
+shortest (with a warning); channels with different time columns or rates are refused, as is a
+time column with gaps or one that does not increase.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.errors import DataError
+from pipeline.formats.base import Recording, SourceChannel, first_non_increasing, regular_rate_hz
+
+
+@dataclass
+class TimeBase:
+    """Seconds from the run start, the samples kept, the declared and measured rates (None
+    when irregular), the time column used, and that column's first value."""
+
+    time_s: np.ndarray
+    samples: int
+    requested_hz: float | None
+    actual_hz: float | None
+    column: str | None
+    offset_s: float
+
+
+def time_base(
+    rec: Recording,
+    sources: list[SourceChannel],
+    time_column: str | None,
+    rate_hz: float | None,
+    warnings: list[str],
+) -> TimeBase:
+    """The run's time axis for ``sources`` (channels of ``rec``); appends to ``warnings``.
+
+    ``time_column`` names a column to use as time; ``rate_hz`` is the rate given for files
+    without time. Raises DataError naming the file for an empty column, a missing rate, a time
+    column with gaps or going backwards, or columns on different time bases.
+    """
+    for src in sources:
+        if not src.samples:
+            raise DataError(f"{rec.path}: column {src.name!r} is empty; map another column")
+    lengths = {src.name: src.samples for src in sources}
+    samples = min(lengths.values())
+    if len(set(lengths.values())) > 1:
+        desc = ", ".join(f"{k}: {v}" for k, v in lengths.items())
+        warnings.append(f"columns differ in length ({desc}): the run keeps the first {samples}")
+    if time_column:
+        name, time = rec.time_column(time_column)
+    else:
+        name, time = shared_time(rec, sources)
+    if time is None:
+        return rate_time_base(rec, sources, rate_hz, samples, warnings)
+    if rate_hz:
+        warnings.append(f"the given rate {rate_hz:g} Hz is unused: the file has a time column")
+    if time.size < samples:
+        warnings.append(f"time column {name!r} holds only {time.size} samples: the run keeps them")
+        samples = time.size
+    time = np.asarray(time[:samples], dtype=np.float64)
+    if not np.all(np.isfinite(time)):
+        raise DataError(f"{rec.path}: time column {name!r} has empty or non-finite cells")
+    bad = first_non_increasing(time)
+    if bad is not None:
+        raise DataError(
+            f"{rec.path}: time column {name!r} is not increasing at sample {bad} "
+            f"({time[bad - 1]:.9g} s then {time[bad]:.9g} s); fix or cut the file there"
+        )
+    actual = regular_rate_hz(time)
+    if actual is None and not any("irregular sampling" in p for p in rec.problems):
+        warnings.append(
+            f"irregular sampling in {name!r}: the real time column is kept, nothing resampled"
+        )
+    declared = [s.properties.get("declared_rate_hz") for s in sources]
+    requested = declared[0] if declared and declared[0] else actual
+    return TimeBase(time - time[0], samples, requested, actual, name, float(time[0]))
+
+
+def shared_time(
+    rec: Recording, sources: list[SourceChannel]
+) -> tuple[str | None, np.ndarray | None]:
+    own = [(src.time_column, src.time_s) for src in sources if src.time_s is not None]
+    if not own:
+        return None, None
+    if len(own) < len(sources):
+        raise DataError(f"{rec.path}: some mapped columns have a time column and some do not")
+    first_name, first = own[0]
+    for name, other in own[1:]:
+        n = min(first.size, other.size)
+        if other is not first and not np.array_equal(first[:n], other[:n]):
+            raise DataError(
+                f"{rec.path}: the mapped columns have different time columns ({first_name!r}, "
+                f"{name!r}); ingest them as separate runs, or pick one with time_column"
+            )
+    return first_name, first
+
+
+def rate_time_base(
+    rec: Recording,
+    sources: list[SourceChannel],
+    rate_hz: float | None,
+    samples: int,
+    warnings: list[str],
+) -> TimeBase:
+    rates = {src.name: src.sample_rate_hz for src in sources}
+    known = [r for r in rates.values() if r]
+    if rate_hz:
+        if known and not np.allclose(known, rate_hz, rtol=1e-9):
+            warnings.append(f"the file says {known[0]:g} Hz; the given {rate_hz:g} Hz is used")
+        rate = float(rate_hz)
+    elif len(known) < len(rates):
+        raise DataError(
+            f"{rec.path}: no sample rate: the file has no time column and no rate for "
+            f"{', '.join(k for k, v in rates.items() if not v)}; give --sample-rate HZ, or "
+            "sample_rate_hz = ... in the run"
+        )
+    elif not np.allclose(known, known[0], rtol=1e-9):
+        desc = ", ".join(f"{k}: {v:g} Hz" for k, v in rates.items())
+        raise DataError(
+            f"{rec.path}: the mapped columns have different rates ({desc}); nothing is "
+            "resampled: ingest them as separate runs"
+        )
+    else:
+        rate = float(known[0])
+    time = np.arange(samples, dtype=np.float64) / rate
+    return TimeBase(time, samples, rate, rate, None, 0.0)
