@@ -114,7 +114,8 @@ def ingest(
     if file is None:
         used = [k for k, v in ad_hoc.items() if v]
         if used:
-            raise typer.BadParameter(f"{', '.join(used)} need a FILE", param_hint="FILE")
+            verb = "needs" if len(used) == 1 else "need"
+            raise typer.BadParameter(f"{', '.join(used)} {verb} a FILE", param_hint="FILE")
     elif len(runs) != 1:
         raise typer.BadParameter("an ad-hoc ingest of FILE needs exactly one --run ID")
     if sample_rate is not None and not sample_rate > 0:
