@@ -76,6 +76,7 @@ class FakeDriver:
     def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
         self.script: list = []
         self.overloads: dict[int, list[str]] = {}
+        self.backlog: dict[int, int] = {}  # read index -> samples waiting in the driver buffer
         self.reads = 0
         chassis = _device("cDAQ1", "cDAQ-9174", serial_num=0x1F2E3D, is_simulated=False)
         unsupported = nidaqmx.errors.DaqError("Specified property is not supported", -200197)
@@ -122,6 +123,9 @@ class FakeDriver:
         )
         type(self.task.in_stream).overloaded_chans = mock.PropertyMock(
             side_effect=lambda: self.overloads[self.reads - 1]
+        )
+        type(self.task.in_stream).avail_samp_per_chan = mock.PropertyMock(
+            side_effect=lambda: self.backlog.get(self.reads, 0)
         )
         self.task_cls = mock.create_autospec(nidaqmx.Task, return_value=self.task)
         monkeypatch.setattr(nidaqmx, "Task", self.task_cls)
@@ -233,6 +237,23 @@ def test_falling_behind_mid_run_gives_a_partial_run(driver: FakeDriver, hardware
     raw = read_raw_run(layout.raw_run("demo", "l020"))
     assert raw.meta["status"] == "partial"
     np.testing.assert_array_equal(raw.channels["table"][-40:], -G)  # the salvaged samples
+
+
+def test_backlog_is_read_in_one_larger_read(driver: FakeDriver, hardware) -> None:
+    layout, campaign, run = hardware
+    driver.backlog = {2: 500, 3: 5000}  # a stalled disk let samples pile up
+    sizes = []
+    result = record_run(
+        layout,
+        campaign,
+        run,
+        DaqmxSource(campaign, run),
+        on_chunk=lambda chunk, samples: sizes.append(chunk.samples),
+    )
+    assert sizes == [107, 107, 500, 353] and result.samples == 1067
+    table = read_raw_run(layout.raw_run("demo", "l020")).channels["table"]
+    np.testing.assert_array_equal(table[214:714], 2.0 * G)
+    np.testing.assert_array_equal(table[714:], 3.0 * G)
 
 
 def test_configuration_mismatches_are_all_explained(driver: FakeDriver, tmp_path: Path) -> None:

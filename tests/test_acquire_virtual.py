@@ -154,3 +154,23 @@ def test_virtual_stage_records_every_run_with_overload_metadata(tmp_path: Path) 
     assert ref.channel_meta["frame"]["range_g"] == 0.2
     again = acquire(layout, campaign)
     assert again.recorded == [] and len(again.skipped) == 2
+
+
+@pytest.mark.parametrize("pendulum", ["free", "locked"])
+def test_stepper_blocks_equal_the_whole_signal_solution(pendulum: str) -> None:
+    from pipeline.model.solve_lti import propagate_sampled, state_space
+    from pipeline.model.stepper import SampledStepper
+
+    params = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
+    a, b = state_space(params, 0.03, kind="base", pendulum=pendulum)
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal(5000)
+    s0 = rng.standard_normal(a.shape[0]) * 1e-3
+    whole, _ = propagate_sampled(a, b, u, 1e-3, initial_state=s0)
+    stepper = SampledStepper(a, b, 1e-3, s0)
+    cuts = np.sort(rng.choice(np.arange(1, 5000), size=40, replace=False))
+    parts = [stepper.step(block) for block in np.split(u, cuts)]
+    np.testing.assert_allclose(np.concatenate(parts, axis=1), whole, rtol=0, atol=1e-12)
+    # the state after the last block, given the next input, continues the same solution
+    longer, _ = propagate_sampled(a, b, np.append(u, 0.5), 1e-3, initial_state=s0)
+    np.testing.assert_allclose(stepper.state_at(0.5), longer[:, -1], rtol=0, atol=1e-12)

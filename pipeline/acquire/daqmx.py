@@ -23,6 +23,7 @@ from pipeline.errors import HardwareError
 
 G_M_S2 = 9.80665
 BUFFER_S = 10.0  # driver buffer: ten seconds of samples per channel
+CATCH_UP_READS = 10  # a read after a stall takes up to ten normal reads' worth at once
 NO_DRIVER = (
     "the NI-DAQmx driver is not installed on this machine (nidaqmx: {detail}). Install NI-DAQmx "
     "from ni.com to use the hardware, or record with the simulated stand (--backend virtual), "
@@ -260,7 +261,8 @@ class DaqmxSource:
             )
         self.total_samples = round(duration_s * self.actual_rate_hz)
         self.chunk = chunk_samples(self.actual_rate_hz)
-        self._buffer = np.zeros((len(self.channels), self.chunk))
+        # one flat buffer; a read of n samples uses its first channels x n values, C-contiguous
+        self._buffer = np.zeros(len(self.channels) * self.chunk * CATCH_UP_READS)
         self._reader = self._nidaqmx.stream_readers.AnalogMultiChannelReader(self.task.in_stream)
         self._index = {ch.name: i for i, ch in enumerate(self.channels)}
         self._index.update({ch.physical_channel: i for i, ch in enumerate(self.channels)})
@@ -286,8 +288,8 @@ class DaqmxSource:
             raise self._pending_error
         if self._done >= self.total_samples:
             return None
-        n = min(self.chunk, self.total_samples - self._done)
-        buffer = self._buffer if n == self.chunk else np.zeros((len(self.channels), n))
+        n = min(self._read_size(), self.total_samples - self._done)
+        buffer = self._buffer[: len(self.channels) * n].reshape(len(self.channels), n)
         timeout_s = max(10.0, 5.0 * n / self.actual_rate_hz)
         try:
             got = self._reader.read_many_sample(
@@ -301,6 +303,15 @@ class DaqmxSource:
             self._pending_error, got = error, min(salvaged, n)
         self._done += got
         return Chunk(buffer[:, :got] * G_M_S2, self._overloaded())
+
+    def _read_size(self) -> int:
+        """A tenth of a second, or more when the program fell behind (a slow disk, a busy
+        machine): the backlog is then read, and journalled, in one go."""
+        try:
+            available = int(self.task.in_stream.avail_samp_per_chan)
+        except Exception as exc:
+            raise _hardware_error(self._nidaqmx, exc, "checking the samples available") from None
+        return min(max(self.chunk, available), self.chunk * CATCH_UP_READS)
 
     def _overloaded(self) -> tuple[int, ...]:
         stream = self.task.in_stream

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.model.solve_lti import _modes, _recombine, discretise
+from pipeline.model.solve_lti import _modes, discretise
 
 
 class SampledStepper:
@@ -44,7 +44,9 @@ class SampledStepper:
         modes = _modes(self.a)
         self._modal = modes is not None
         if modes is not None:
-            eigenvalues, self._vectors, self._inverse, self._weight = modes
+            eigenvalues, vectors, self._inverse, weight = modes
+            # real and imaginary parts apart: numpy's complex matmul is ~100x slower here
+            self._mix_re, self._mix_im = (vectors * weight).real, (vectors * weight).imag
             self._lam = np.exp(eigenvalues * dt_s)
             self._beta = self._inverse @ self._gamma
             self._eta: np.ndarray | None = None
@@ -69,9 +71,13 @@ class SampledStepper:
             modal[i], zf = lfilter([0.0, self._beta[i]], [1.0, -self._lam[i]], u, zi=[self._eta[i]])
             eta_next[i] = zf[0]
         self._eta = eta_next
-        states = _recombine(self._vectors, self._weight, modal)
+        states = self._recombine(modal)
         states += np.outer(self._g1, u)
         return states
+
+    def _recombine(self, modal: np.ndarray) -> np.ndarray:
+        """Real states from the kept modal histories (one per conjugate pair)."""
+        return self._mix_re @ modal.real - self._mix_im @ modal.imag
 
     def _step_direct(self, u: np.ndarray) -> np.ndarray:
         assert self._xi is not None
@@ -89,7 +95,7 @@ class SampledStepper:
             return self._s0.copy()
         if self._modal:
             assert self._eta is not None
-            xi = _recombine(self._vectors, self._weight, self._eta[:, None])[:, 0]
+            xi = self._recombine(self._eta[:, None])[:, 0]
         else:
             xi = self._xi
         return xi + self._g1 * float(u_next)
