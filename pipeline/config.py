@@ -408,7 +408,8 @@ def _load_runs(path: Path, items: Any, acquisition: Acquisition) -> tuple[Run, .
                 f"{key}.length_m",
                 None,
                 "is required for an acquired run with a free pendulum",
-                'add length_m = ..., or pendulum = "absent" / "locked"',
+                'add length_m = ..., pendulum = "absent" / "locked", or, for a recording '
+                'made elsewhere (foreign data), source = "path/to/file"',
             )
         for mapping, what in ((run.columns, "columns"), (run.units, "units")):
             for ch in mapping:

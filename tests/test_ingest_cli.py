@@ -164,7 +164,8 @@ def test_run_ids_are_checked(tmp_path: Path) -> None:
     )
     result = invoke(root, "demo", "--run", "l090", str(data))
     assert result.exit_code == 1
-    assert "run 'l090' is not declared in this campaign; add a block" in result.stderr
+    assert "run 'l090' is not declared in this campaign; declare it in a [[runs]]" in result.stderr
+    assert len(result.stderr.splitlines()) == 1
     assert raw_files(root) == []
 
 

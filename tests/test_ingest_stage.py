@@ -270,8 +270,10 @@ def test_undeclared_run_says_how_to_declare_it(tmp_path: Path) -> None:
     path = write_tdms(tmp_path / "a.tdms")
     with pytest.raises(ConfigError) as err:
         ingest_file(campaign, Layout(tmp_path), "l070", path)
-    assert "run 'l070' is not declared in this campaign; add a block\n[[runs]]\nid = \"l070\"" in (
-        str(err.value)
+    assert str(err.value) == (
+        f"{campaign.path}: run 'l070' is not declared in this campaign; declare it in a "
+        '[[runs]] block with id = "l070", its settings (length_m, excitation_hz, reference) '
+        'and, for a recording made elsewhere, source = "a.tdms"; then ingest again'
     )
 
 

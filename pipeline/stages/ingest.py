@@ -118,7 +118,7 @@ def ingest_file(
     confirm: Confirm | None = None,
 ) -> IngestResult:
     """Ingest one file into the declared run ``run_id``; arguments override the run's keys."""
-    run = _declared_run(campaign, run_id)
+    run = _declared_run(campaign, run_id, Path(file))
     names = {c.name for c in campaign.acquisition.channels}
     for what, mapping in (("--column", columns or {}), ("--unit", units or {})):
         for ch in mapping:
@@ -142,17 +142,17 @@ def ingest_file(
     )
 
 
-def _declared_run(campaign: Campaign, run_id: str) -> Run:
+def _declared_run(campaign: Campaign, run_id: str, file: Path) -> Run:
     if any(r.id == run_id for r in campaign.runs):
         return campaign.run(run_id)
     from pipeline.config import validate_id
 
     validate_id(run_id, "run id")
     raise ConfigError(
-        f"{campaign.path}: run {run_id!r} is not declared in this campaign; add a block\n"
-        f'[[runs]]\nid = "{run_id}"\nlabel = "..."\n'
-        'with its settings (length_m, excitation_hz, reference, or pendulum = "absent"), '
-        "then ingest again"
+        f"{campaign.path}: run {run_id!r} is not declared in this campaign; declare it in a "
+        f'[[runs]] block with id = "{run_id}", its settings (length_m, excitation_hz, '
+        f'reference) and, for a recording made elsewhere, source = "{file.name}"; then ingest '
+        "again"
     )
 
 
