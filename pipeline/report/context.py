@@ -143,4 +143,7 @@ def build_context(campaign: Any, layout: Any) -> dict[str, Any]:
     }
     _number(context)
     context["source_date_epoch"] = epoch
+    context["data_time_iso"] = (
+        datetime.fromtimestamp(epoch, UTC).strftime("%Y-%m-%dT%H:%M:%SZ") if epoch else None
+    )
     return context

@@ -8,6 +8,7 @@ numbers). Timestamps are pinned with SOURCE_DATE_EPOCH; WeasyPrint may fetch not
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -63,4 +64,5 @@ def render_pdf(html: str, epoch: int) -> bytes:
         # A report is self-contained: WeasyPrint may resolve data: URLs and nothing else.
         fetcher = URLFetcher(allowed_protocols=("data",))
         document = weasyprint.HTML(string=html, url_fetcher=fetcher, base_url=None)
-        return document.write_pdf(pdf_identifier=b"aptmd-report", uncompressed_pdf=False)
+        identifier = hashlib.sha256(html.encode("utf-8")).hexdigest()[:32].encode()
+        return document.write_pdf(pdf_identifier=identifier, uncompressed_pdf=False)

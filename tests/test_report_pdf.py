@@ -1,0 +1,105 @@
+"""The PDF report: pages, extracted text, rendering to PNG with pdftoppm, and byte-identical
+output from separate processes (different hash seeds)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from io import BytesIO
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_report_fixtures import shared_context, shared_html, shared_store  # noqa: F401
+
+from pipeline.report.render import render_pdf
+
+
+@pytest.fixture(scope="module")
+def pdf(shared_context, shared_html) -> bytes:  # noqa: F811
+    return render_pdf(shared_html, shared_context["source_date_epoch"])
+
+
+def _reader(data: bytes):
+    from pypdf import PdfReader
+
+    return PdfReader(BytesIO(data))
+
+
+@pytest.mark.slow
+def test_pdf_pages_and_text(pdf: bytes) -> None:
+    reader = _reader(pdf)
+    assert 3 <= len(reader.pages) <= 8
+    text = "\n".join(page.extract_text() for page in reader.pages)
+    for needle in (
+        "Demo series",
+        "Table 1.",
+        "Figure 1.",
+        "Best tuned length at 5.00 Hz: 2.0 cm",
+        "Provenance",
+        f"Page 1 of {len(reader.pages)}",
+    ):
+        assert needle in text, needle
+    first = reader.pages[0].mediabox
+    assert (round(float(first.width)), round(float(first.height))) == (595, 842)  # A4 in pt
+
+
+@pytest.mark.slow
+def test_pdf_metadata_dates_are_pinned_to_the_data(pdf: bytes, shared_context) -> None:  # noqa: F811
+    info = _reader(pdf).metadata or {}
+    assert shared_context["source_date_epoch"] == 1741083630  # 2025-03-04T10:20:30Z
+    for key in ("/CreationDate", "/ModDate"):
+        assert info[key].startswith("D:20250304102030"), (key, info.get(key))
+
+
+@pytest.mark.slow
+def test_pdf_pages_render_to_png(pdf: bytes, tmp_path: Path) -> None:
+    if shutil.which("pdftoppm") is None:
+        pytest.skip("pdftoppm not installed (Debian package poppler-utils)")
+    from matplotlib.image import imread
+
+    source = tmp_path / "report.pdf"
+    source.write_bytes(pdf)
+    subprocess.run(
+        ["pdftoppm", "-r", "40", "-png", str(source), str(tmp_path / "page")], check=True
+    )
+    pages = sorted(tmp_path.glob("page-*.png"))
+    assert len(pages) == len(_reader(pdf).pages)
+    for page in pages:
+        pixels = imread(page)
+        ink = np.mean(pixels[..., :3] < 0.5)
+        assert 0.002 < ink < 0.5, (page.name, ink)  # neither blank nor black
+
+
+SCRIPT = """
+import sys
+from pipeline.config import load_campaign
+from pipeline.layout import Layout
+from pipeline.stages.report import report_campaign
+campaign = load_campaign(sys.argv[1])
+for path in report_campaign(campaign, Layout(sys.argv[2])):
+    print(path)
+"""
+
+
+@pytest.mark.slow
+def test_separate_processes_give_identical_html_and_pdf(shared_store, tmp_path) -> None:  # noqa: F811
+    campaign, layout = shared_store
+    outputs = []
+    for seed in ("1", "2"):
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        env.pop("SOURCE_DATE_EPOCH", None)
+        subprocess.run(
+            [sys.executable, "-c", SCRIPT, str(campaign.path), str(layout.root)],
+            check=True,
+            env=env,
+            capture_output=True,
+        )
+        outputs.append(
+            (layout.report_html("demo").read_bytes(), layout.report_pdf("demo").read_bytes())
+        )
+    assert outputs[0][0] == outputs[1][0]
+    assert outputs[0][1] == outputs[1][1]
+    assert outputs[0][1].startswith(b"%PDF-")
