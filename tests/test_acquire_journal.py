@@ -236,3 +236,16 @@ def test_recovered_journal_never_overwrites_another_run(setup) -> None:
     with pytest.raises(RunExistsError, match=r"journal .* is kept"):
         recover(layout, campaign)
     assert folder.exists()
+
+
+def test_recover_leaves_a_live_recording_alone(setup) -> None:
+    from pipeline.acquire.journal import journal_lock
+
+    layout, campaign, run = setup
+    _killed_journal(layout, campaign, run, 2)
+    folder = layout.journal_dir("demo", "l020")
+    with journal_lock(folder), pytest.raises(StageError, match="another aptmd process"):
+        recover(layout, campaign)  # as if the recording process were still alive
+    assert folder.exists()
+    (result,) = recover(layout, campaign)  # the holder is gone: the lock is free again
+    assert result.samples == 14

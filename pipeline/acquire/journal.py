@@ -17,6 +17,7 @@ A run that is recording lives in ``raw/<campaign>/.journal/<run>/``:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import struct
@@ -28,9 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import DataError
+from pipeline.errors import DataError, StageError
 from pipeline.store import fsync_dir, write_json_atomic
 
+LOCK_NAME = "lock"
 MANIFEST_NAME = "manifest.json"
 JOURNAL_NAME = "journal.bin"
 FILE_MAGIC = b"APTMDJNL"
@@ -40,6 +42,31 @@ RECORD_MAGIC = b"CHNK"
 RECORD_HEADER = struct.Struct("<4sIIQI")
 STATES = ("acquiring", "complete", "partial")
 MAX_CHANNELS = 64  # the overload mask is a 64-bit word
+
+
+@contextlib.contextmanager
+def journal_lock(folder: Path) -> Iterator[None]:
+    """Hold the journal folder's lock: the recording process holds it from the manifest to the
+    finished Parquet file, a recovery while it finalises. The operating system releases it when
+    the holder dies (even by SIGKILL), so a leftover journal is never locked. (Where ``fcntl``
+    does not exist, on Windows, this lock is skipped.)"""
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    fd = os.open(Path(folder) / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise StageError(
+                f"{folder}: another aptmd process is recording or finalising this run; "
+                "wait for it to finish"
+            ) from None
+        yield
+    finally:
+        os.close(fd)
 
 
 def write_manifest(folder: Path, manifest: dict[str, Any]) -> None:

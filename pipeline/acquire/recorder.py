@@ -25,6 +25,7 @@ from pipeline.acquire.journal import (
     JournalContents,
     JournalWriter,
     iter_journal,
+    journal_lock,
     read_manifest,
     scan_journal,
     write_manifest,
@@ -85,8 +86,29 @@ def record_run(
             f"{folder}: an interrupted recording of run {run.id!r} is waiting; finalise it "
             f"with `aptmd acquire {campaign.id} --recover` first"
         )
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir()  # exclusive: two processes cannot record the same run
+    except FileExistsError:
+        raise StageError(f"{folder}: another recording of run {run.id!r} started first") from None
+    with journal_lock(folder):
+        return _record_locked(
+            folder, raw_path, campaign, run, source, replace, note, stop, on_chunk
+        )
+
+
+def _record_locked(
+    folder: Path,
+    raw_path: Path,
+    campaign: Any,
+    run: Any,
+    source: RunSource,
+    replace: bool,
+    note: str,
+    stop: threading.Event | None,
+    on_chunk: ChunkCallback | None,
+) -> RecordResult:
     manifest = _new_manifest(campaign, run, source, replace=replace, note=note)
-    folder.mkdir(parents=True)
     write_manifest(folder, manifest)
     stop_reason, error = _record_loop(folder, manifest, source, stop, on_chunk)
     manifest["state"] = "complete" if stop_reason is None else "partial"
@@ -270,6 +292,7 @@ def _holds_recording(raw_path: Path, manifest: dict[str, Any], contents: Journal
         meta.get("campaign") == manifest["campaign"]
         and meta.get("run") == manifest["run"]
         and meta.get("start_time") == manifest["meta"].get("start_time")
+        and meta.get("campaign_sha256") == manifest["meta"].get("campaign_sha256")
         and rows == contents.samples
     )
 
@@ -302,4 +325,5 @@ def recover_journal(layout: Any, campaign_id: str, folder: Path) -> RecordResult
             f"{folder}: the manifest names campaign {manifest.get('campaign')!r} run "
             f"{manifest.get('run')!r}, not {campaign_id!r} / {folder.name!r}; left untouched"
         )
-    return finalise_journal(folder, layout.raw_run(campaign_id, folder.name))
+    with journal_lock(folder):
+        return finalise_journal(folder, layout.raw_run(campaign_id, folder.name))

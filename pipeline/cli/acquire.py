@@ -156,9 +156,8 @@ def acquire(
         confirm=_confirmer(yes),
         display=RichRunDisplay if st.show_progress else None,
         on_message=st.info,
+        on_result=lambda result: _report(st, result),
     )
-    for result in summary.recorded:
-        _report(st, result)
     if summary.stopped is not None:
         typer.echo(f"Error: {summary.stopped}", err=True)
         raise typer.Exit(130 if summary.interrupted else 1)

@@ -154,10 +154,12 @@ def acquire(
     confirm: Confirm | None = None,
     display: DisplayFactory | None = None,
     on_message: Callable[[str], None] | None = None,
+    on_result: Callable[[RecordResult], None] | None = None,
 ) -> AcquireSummary:
     """Record the campaign's runs; see the module docstring for what is skipped and when it
     stops. ``confirm`` (None: never ask) is asked before a replace and, on hardware, before
-    each run so the operator can set the stand; a False answer skips the run."""
+    each run so the operator can set the stand; a False answer skips the run. ``on_result``
+    hears of each run as soon as it is recorded."""
     summary = AcquireSummary()
     say = on_message or (lambda message: None)
     name = backend or campaign.acquisition.backend
@@ -173,6 +175,8 @@ def acquire(
             say(f"{run.id}: warning: {warning}")
         result = _record_one(layout, campaign, run, source, replace, note, stop, display)
         summary.recorded.append(result)
+        if on_result is not None:
+            on_result(result)
         if result.error is not None or stop.is_set():
             summary.interrupted = stop.is_set()
             summary.stopped = f"run {run.id!r} stopped early: {result.stop_reason}"
