@@ -178,9 +178,14 @@ class _Section:
         self.used.add(name)
         if name not in self.table:
             if default is ...:
+                if kind == "table":
+                    fix = f"add a [{self.dotted(name)}] table"
+                elif kind == "array of tables":
+                    fix = f"add [[{self.dotted(name)}]] blocks"
+                else:
+                    fix = f"add {name} = <{kind}> under [{self.key}]"
                 raise ConfigError(
-                    f"{self.path}: {self.dotted(name)} is missing: it is required; "
-                    f"add {name} = <{kind}> under [{self.key}]"
+                    f"{self.path}: {self.dotted(name)} is missing: it is required; {fix}"
                 )
             return default
         return _check(self, name, self.table[name], kind, rules)
