@@ -128,6 +128,7 @@ def child(feed: str, duration_s: float, folder: Path, chunk_s: float) -> dict:
         source = VirtualSource(campaign, run, chunk=chunk)
     else:
         source = ScriptedSource(campaign, chunk)
+    fsync_ms = fsync_latency_ms(folder)
     start = time.perf_counter()
     result = record_run(Layout(folder), campaign, run, source)
     wall_s = time.perf_counter() - start
@@ -142,7 +143,29 @@ def child(feed: str, duration_s: float, folder: Path, chunk_s: float) -> dict:
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         "parquet_mib": round(size / 2**20, 1),
         "status": result.status,
+        "fsync_ms": round(fsync_ms, 2),
     }
+
+
+def fsync_latency_ms(folder: Path, count: int = 50) -> float:
+    """Median time to append one 0.1 s chunk (3 x 1280 float64) and fsync it, ms."""
+    import os
+    import statistics
+
+    payload = os.urandom(3 * 1280 * 8)
+    path = folder / "fsync-probe.bin"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    times = []
+    try:
+        for _ in range(count):
+            start = time.perf_counter()
+            os.write(fd, payload)
+            os.fsync(fd)
+            times.append(time.perf_counter() - start)
+    finally:
+        os.close(fd)
+        path.unlink()
+    return 1000 * statistics.median(times)
 
 
 def measure(feed: str, duration_s: float, chunk_s: float) -> dict:
@@ -166,6 +189,7 @@ def main() -> None:
         default="virtual",
         help="feed of the one-hour memory run, 1 s chunks (none: skip it)",
     )
+    parser.add_argument("--repeats", type=int, default=3, help="tries per short run (median)")
     parser.add_argument("--chunk-s", type=float, default=0.1, help=argparse.SUPPRESS)
     parser.add_argument("--child", choices=("virtual", "scripted"), help=argparse.SUPPRESS)
     parser.add_argument("folder", nargs="?", help=argparse.SUPPRESS)
@@ -174,21 +198,24 @@ def main() -> None:
         result = child(args.child, args.seconds, Path(args.folder), args.chunk_s)
         print(json.dumps(result))
         return
-    rows = [
-        measure(feed, args.seconds, chunk_s)
-        for chunk_s in (0.1, 1.0)
-        for feed in ("scripted", "virtual")
-    ]
+    rows = []
+    for chunk_s in (0.1, 1.0):
+        for feed in ("scripted", "virtual"):
+            tries = [measure(feed, args.seconds, chunk_s) for _ in range(args.repeats)]
+            tries.sort(key=lambda r: r["x_real_time"])
+            rows.append(tries[len(tries) // 2])  # the median try
+            rows[-1]["spread"] = f"{tries[0]['x_real_time']}-{tries[-1]['x_real_time']}"
     if args.hour_feed != "none":
         rows.append(measure(args.hour_feed, 3600.0, 1.0))
     print(
         f"{'feed':9} {'chunk s':>7} {'run s':>6} {'wall s':>7} {'x real time':>11} "
-        f"{'peak MiB':>9} {'file MiB':>9}"
+        f"{'(spread)':>13} {'fsync ms':>8} {'peak MiB':>9} {'file MiB':>9}"
     )
     for r in rows:
         print(
             f"{r['feed']:9} {r['chunk_s']:7.1f} {r['duration_s']:6.0f} {r['wall_s']:7.2f} "
-            f"{r['x_real_time']:11.1f} {r['peak_rss_mib']:9.1f} {r['parquet_mib']:9.1f}"
+            f"{r['x_real_time']:11.1f} {r.get('spread', ''):>13} {r['fsync_ms']:8.2f} "
+            f"{r['peak_rss_mib']:9.1f} {r['parquet_mib']:9.1f}"
         )
     for chunk_s in (0.1, 1.0):
         slowest = min(r["x_real_time"] for r in rows if r["chunk_s"] == chunk_s)

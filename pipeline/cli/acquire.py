@@ -63,7 +63,7 @@ class RichRunDisplay:
             f"  {recorded_s:7.1f} / {self.total_s:.1f} s recorded  ",
             f"{self.samples:,} samples/channel  wall {wall_s:.1f} s",
         )
-        bar = ProgressBar(total=max(self.source.total_samples, 1), completed=self.samples)
+        bar = ProgressBar(total=max(self.source.total_samples, 1), completed=self.samples, width=60)
         table = Table(box=None, pad_edge=False)
         for column in ("channel", "peak m/s^2", "RMS m/s^2", "clipping"):
             table.add_column(column, justify="left" if column == "channel" else "right")
@@ -75,7 +75,9 @@ class RichRunDisplay:
                 reads = int(self.stats.overload_reads[i])
                 clip = f"[bold red]OVERLOAD in {reads} reads[/]" if reads else "ok"
             table.add_row(name, peak, rms, clip)
-        return Group(head, bar, table)
+        line = Table.grid()  # a bare ProgressBar ends without a line break
+        line.add_row(bar)
+        return Group(head, line, table)
 
 
 def _interactive() -> bool:
