@@ -9,7 +9,22 @@ derivation; the paper's printed equations are available as ``equations="paper"``
 5.0
 """
 
+from pipeline.model.design import (
+    den_hartog_fixed_frequencies_hz,
+    mistuning_table,
+    optimal_damping_ratio,
+    optimal_pendulum_damping_n_m_s,
+    pure_absorber_length_m,
+    tuned_length_m,
+)
 from pipeline.model.excitation import Sampled, Sine
+from pipeline.model.frequency import (
+    FrequencyResponse,
+    Modes,
+    frequency_response,
+    natural_frequencies,
+    transmissibility,
+)
 from pipeline.model.parameters import StandParameters
 from pipeline.model.result import SimResult
 from pipeline.model.schedules import (
@@ -24,8 +39,10 @@ from pipeline.model.simulate import simulate, simulate_base
 
 __all__ = [
     "ConstantLength",
+    "FrequencyResponse",
     "FunctionLength",
     "LengthSchedule",
+    "Modes",
     "RampLength",
     "Sampled",
     "SimResult",
@@ -33,6 +50,15 @@ __all__ = [
     "SmoothLength",
     "StandParameters",
     "StepLength",
+    "den_hartog_fixed_frequencies_hz",
+    "frequency_response",
+    "mistuning_table",
+    "natural_frequencies",
+    "optimal_damping_ratio",
+    "optimal_pendulum_damping_n_m_s",
+    "pure_absorber_length_m",
     "simulate",
     "simulate_base",
+    "transmissibility",
+    "tuned_length_m",
 ]

@@ -47,6 +47,9 @@ class Sine:
     def __call__(self, t_s: Any) -> Any:
         return self.amplitude * np.sin(self.omega_rad_s * np.asarray(t_s) + self.phase_rad)
 
+    def scalar(self, t_s: float) -> float:
+        return self.amplitude * math.sin(self.omega_rad_s * t_s + self.phase_rad)
+
     def describe(self) -> dict[str, Any]:
         return {"excitation": "sine", **dataclasses.asdict(self)}
 
@@ -91,6 +94,18 @@ class Sampled:
             value = self.values[index] * (1 - fraction) + self.values[index + 1] * fraction
         inside = (position >= 0) & (position <= self.values.size - 1)
         return np.where(inside, value, 0.0)
+
+    def scalar(self, t_s: float) -> float:
+        """The held signal at one time, as a float (fast path for the ODE right-hand side)."""
+        position = (t_s - self.start_s) * self.sample_rate_hz
+        last = self.values.size - 1
+        if position < 0 or position > last:
+            return 0.0
+        index = min(int(position), last - 1)
+        if self.hold == "zoh":
+            return float(self.values[last if position >= last else index])
+        fraction = position - index
+        return float(self.values[index] * (1 - fraction) + self.values[index + 1] * fraction)
 
     def describe(self) -> dict[str, Any]:
         return {

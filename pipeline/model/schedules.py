@@ -33,6 +33,16 @@ class LengthSchedule:
     def __call__(self, t_s: Any) -> Triple:
         raise NotImplementedError  # pragma: no cover - abstract
 
+    def scalar(self, t_s: float) -> tuple[float, float, float]:
+        """(l, l', l'') at one time as floats (the ODE right-hand side calls this)."""
+        l, ld, ldd = self(t_s)  # noqa: E741 (l is the cable length, as in the equations)
+        return float(l), float(ld), float(ldd)
+
+    @property
+    def varying_interval(self) -> tuple[float, float] | None:
+        """(start_s, end_s) outside which the length is constant; None if it varies anywhere."""
+        return None
+
     @property
     def kinks(self) -> tuple[tuple[float, float], ...]:
         """(time_s, jump of l' in m/s) where l' is discontinuous."""
@@ -63,6 +73,9 @@ class ConstantLength(LengthSchedule):
     def __call__(self, t_s: Any) -> Triple:
         zeros = np.zeros_like(np.asarray(t_s, dtype=float))
         return zeros + self.length_m, zeros, zeros
+
+    def scalar(self, t_s: float) -> tuple[float, float, float]:
+        return self.length_m, 0.0, 0.0
 
 
 def _smoothstep(u: Any) -> Triple:
@@ -99,6 +112,24 @@ class SmoothLength(LengthSchedule):
             np.where(inside, delta * ds / self.duration_s, 0.0),
             np.where(inside, delta * dds / self.duration_s**2, 0.0),
         )
+
+    def scalar(self, t_s: float) -> tuple[float, float, float]:
+        u = (t_s - self.start_s) / self.duration_s
+        if u <= 0.0 or u >= 1.0:
+            return (self.start_m if u <= 0.0 else self.end_m), 0.0, 0.0
+        delta = self.end_m - self.start_m
+        s = u**3 * (10 - 15 * u + 6 * u**2)
+        ds = 30 * u**2 * (1 - u) ** 2
+        dds = 60 * u * (1 - u) * (1 - 2 * u)
+        return (
+            self.start_m + delta * s,
+            delta * ds / self.duration_s,
+            delta * dds / self.duration_s**2,
+        )
+
+    @property
+    def varying_interval(self) -> tuple[float, float] | None:
+        return (self.start_s, self.start_s + self.duration_s)
 
     @property
     def breakpoints(self) -> tuple[float, ...]:
@@ -147,6 +178,18 @@ class RampLength(LengthSchedule):
             np.where(inside, self.rate_m_s, 0.0),
             zeros,
         )
+
+    def scalar(self, t_s: float) -> tuple[float, float, float]:
+        end_s = self.start_s + self.duration_s
+        if t_s < self.start_s:
+            return self.start_m, 0.0, 0.0
+        if t_s >= end_s:
+            return self.end_m, 0.0, 0.0
+        return self.start_m + self.rate_m_s * (t_s - self.start_s), self.rate_m_s, 0.0
+
+    @property
+    def varying_interval(self) -> tuple[float, float] | None:
+        return (self.start_s, self.start_s + self.duration_s)
 
     @property
     def kinks(self) -> tuple[tuple[float, float], ...]:

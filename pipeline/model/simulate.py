@@ -11,11 +11,16 @@ from pipeline.model.equations import accelerations, check_equations, check_kind
 from pipeline.model.excitation import Sampled, Sine, check_hold
 from pipeline.model.parameters import StandParameters, check_length, check_pendulum_mode
 from pipeline.model.result import SimResult
-from pipeline.model.schedules import LengthSchedule, as_schedule, check_positive_on
+from pipeline.model.schedules import (
+    ConstantLength,
+    LengthSchedule,
+    as_schedule,
+    check_positive_on,
+)
 from pipeline.model.solve_lti import derivatives, propagate_sampled, propagate_sine, state_space
 from pipeline.model.solve_ode import DEFAULT_ATOL, DEFAULT_RTOL, propagate_ode
 
-SOLVERS = ("auto", "exact", "ode")
+SOLVERS = ("auto", "exact", "piecewise", "ode")
 
 
 def _check_samples(values: Any, name: str) -> np.ndarray:
@@ -71,7 +76,9 @@ def simulate_base(
     length = _length_for(pendulum, length_m)
     time_s = np.arange(u.size) / float(sample_rate_hz)
     a, b = state_space(params, length, kind="base", pendulum=pendulum)
-    states, method = propagate_sampled(a, b, u, 1.0 / sample_rate_hz, hold=hold)
+    states, method = propagate_sampled(
+        a, b, u, 1.0 / sample_rate_hz, hold=hold, with_accelerations=True
+    )
     excitation = Sampled(u, float(sample_rate_hz), hold=hold)
     solver = f"exact discretisation ({hold}), {method} recursions"
     return _lti_result(
@@ -99,16 +106,16 @@ def _lti_result(
     excitation: Sine | Sampled,
     solver: str,
 ) -> SimResult:
-    rates = derivatives(a, b, states, u)
+    n = a.shape[0]
+    if states.shape[0] == n:  # accelerations not yet appended
+        states = np.vstack([states, derivatives(a, b, states, u)[n // 2 :]])
     zeros = np.zeros_like(time_s)
-    if states.shape[0] == 4:
-        x, phi, xd, phid = states
-        xdd, phidd = rates[2], rates[3]
+    if n == 4:
+        x, phi, xd, phid, xdd, phidd = states
     else:
-        (x, xd), phi, phid = states, zeros, zeros
-        xdd, phidd = rates[1], zeros
+        (x, xd, xdd), phi, phid = states, zeros, zeros
     frame = xdd + u if kind == "base" else xdd
-    if pendulum == "free" and states.shape[0] == 4:
+    if pendulum == "free" and n == 4:
         bob = frame + length_m * phidd
     else:
         bob = frame.copy() if pendulum == "locked" else np.full_like(time_s, np.nan)
@@ -211,13 +218,21 @@ def simulate(
     exact_ok = (rigid or (schedule is not None and schedule.is_constant)) and not nonlinear
     if isinstance(excitation, Sampled) and not _is_uniform(t_s):
         exact_ok = False
-    if solver == "exact" and not exact_ok:
+    piecewise_ok = (
+        not nonlinear
+        and not rigid
+        and schedule is not None
+        and schedule.varying_interval is not None
+        and (_is_uniform(t_s) or not isinstance(excitation, Sampled))
+    )
+    if (solver == "exact" and not exact_ok) or (solver == "piecewise" and not piecewise_ok):
         raise ConfigError(
-            "solver = 'exact' needs a constant length, the linear model and (for a sampled "
-            "input) a uniform time grid; use solver='ode' or 'auto'"
+            f"solver = {solver!r} needs the linear model, a uniform time grid for a sampled "
+            "input, and a constant length ('exact') or one that varies only over a finite "
+            "interval ('piecewise'); use solver='ode' or 'auto'"
         )
     if solver == "auto":
-        solver = "exact" if exact_ok else "ode"
+        solver = "exact" if exact_ok else "piecewise" if piecewise_ok else "ode"
     if rigid and np.any(state0[[1, 3]] != 0):
         raise ConfigError("a locked or absent pendulum needs phi = phid = 0 in initial_state")
     if solver == "exact":
@@ -225,9 +240,77 @@ def simulate(
     if rigid:
         raise ConfigError("the ODE path needs a free pendulum; use solver='exact' or 'auto'")
     options = {"method": method, "rtol": rtol, "atol": atol}
+    if solver == "piecewise":
+        return _simulate_piecewise(
+            params, t_s, excitation, schedule, kind, equations, state0, options
+        )
     return _simulate_ode(
         params, t_s, excitation, schedule, kind, equations, nonlinear, state0, options
     )
+
+
+def _simulate_piecewise(
+    params: StandParameters,
+    t_s: np.ndarray,
+    excitation: Sine | Sampled,
+    schedule: LengthSchedule,
+    kind: str,
+    equations: str,
+    state0: np.ndarray,
+    options: dict[str, Any],
+) -> SimResult:
+    """Exact LTI solution where the length is constant, the ODE only where it varies.
+
+    The ODE stretch runs from the last sample at or before the change starts to the first
+    sample after it ends; the length is constant outside, so the joins are exact.
+    """
+    start_s, end_s = schedule.varying_interval  # type: ignore[misc]
+    first = max(int(np.searchsorted(t_s, start_s, side="right")) - 1, 0)
+    last = min(int(np.searchsorted(t_s, end_s, side="right")), t_s.size - 1)
+    pieces: list[SimResult] = []
+    state = state0
+    bounds = [(0, first, "exact"), (first, last, "ode"), (last, t_s.size - 1, "exact")]
+    for lo, hi, how in bounds:
+        if hi <= lo:
+            continue
+        grid = t_s[lo : hi + 1]
+        if how == "exact":
+            piece = _simulate_exact(
+                params, grid, excitation, ConstantLength(float(schedule.scalar(grid[0])[0])),
+                kind, "free", False, state,
+            )  # fmt: skip
+        else:
+            piece = _simulate_ode(
+                params, grid, excitation, schedule, kind, equations, False, state, options
+            )
+        pieces.append(piece)
+        state = piece.final_state()
+    return pieces[0] if len(pieces) == 1 else _join(pieces, schedule, options)
+
+
+def _join(pieces: list[SimResult], schedule: LengthSchedule, options: dict[str, Any]) -> SimResult:
+    """One result from consecutive pieces that share their boundary samples."""
+    names = [
+        "time_s", "x_m", "phi_rad", "xd_m_s", "phid_rad_s", "frame_accel_m_s2",
+        "pendulum_accel_m_s2", "length_m", "table_accel_m_s2", "force_n",
+    ]  # fmt: skip
+    arrays = {
+        name: np.concatenate(
+            [getattr(p, name) if i == 0 else getattr(p, name)[1:] for i, p in enumerate(pieces)]
+        )
+        for name in names
+    }
+    metadata = dict(pieces[0].metadata)
+    ode = [p.metadata for p in pieces if "solver_stats" in p.metadata]
+    metadata["solver"] = "piecewise: exact closed form / discretisation where l is constant, " + (
+        f"solve_ivp {options['method']} where it varies"
+    )
+    metadata["length"] = schedule.describe()
+    metadata["tolerance"] = {"rtol": options["rtol"], "atol": options["atol"]}
+    if ode:
+        metadata["solver_stats"] = ode[0]["solver_stats"]
+        metadata["equations"] = ode[0]["equations"]
+    return SimResult(metadata=metadata, **arrays)
 
 
 def _simulate_exact(
@@ -250,7 +333,9 @@ def _simulate_exact(
     else:
         u_grid = excitation(t_s)
         dt = float(t_s[1] - t_s[0])
-        states, how = propagate_sampled(a, b, u_grid, dt, hold=excitation.hold, initial_state=s0)
+        states, how = propagate_sampled(
+            a, b, u_grid, dt, hold=excitation.hold, initial_state=s0, with_accelerations=True
+        )
         solver = f"exact discretisation ({excitation.hold}), {how} recursions"
     u = excitation(t_s)
     return _lti_result(params, t_s, a, b, states, u, kind, pendulum, length_m, excitation, solver)

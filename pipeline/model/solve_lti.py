@@ -115,10 +115,13 @@ def propagate_sampled(
     *,
     hold: str = "foh",
     initial_state: np.ndarray | None = None,
+    with_accelerations: bool = False,
 ) -> tuple[np.ndarray, str]:
     """State history, shape (n, N), driven by the held samples ``u`` (u[k] at k dt).
 
-    Returns the states and the name of the method used (``"modal"`` or ``"direct"``).
+    With ``with_accelerations`` the rows of the accelerations (the second half of A s + B u)
+    follow the states, shape (3 n / 2, N), computed in the same pass. Returns the history and
+    the name of the method used (``"modal"`` or ``"direct"``).
     """
     from scipy.signal import lfilter
 
@@ -128,30 +131,40 @@ def propagate_sampled(
     # xi[k] = s[k] - G1 u[k] turns the FOH recursion into xi[k+1] = Phi xi[k] + gamma u[k]
     gamma = phi @ g1 + g0
     xi0 = s0 - g1 * u[0]
+    # outputs = C_out s + D_out u: the states, then (optionally) the accelerations
+    c_out, d_out = np.eye(n), np.zeros(n)
+    if with_accelerations:
+        c_out = np.vstack([c_out, a[n // 2 :]])
+        d_out = np.concatenate([d_out, b[n // 2 :]])
     modes = _modes(a)
     if modes is None:
-        return _propagate_direct(phi, gamma, g1, u, xi0), "direct"
+        xi = _propagate_direct(phi, gamma, u, xi0)
+        return c_out @ xi + np.outer(c_out @ g1 + d_out, u), "direct"
     eigenvalues, vectors, inverse, weight = modes
     lam = np.exp(eigenvalues * dt_s)
     beta = inverse @ gamma
     eta0 = inverse @ xi0
-    modal = np.empty((lam.size, u.size), dtype=complex)
-    for i in range(lam.size):
-        modal[i] = lfilter([0.0, beta[i]], [1.0, -lam[i]], u, zi=[eta0[i]])[0]
-    states = _recombine(vectors, weight, modal)
-    states += np.outer(g1, u)
-    return states, "modal"
+    m = lam.size
+    # One real product: outputs = [Re(W), -Im(W), D] @ [Re(eta); Im(eta); u]
+    stacked = np.empty((2 * m + 1, u.size))
+    for i in range(m):
+        eta = lfilter([0.0, beta[i]], [1.0, -lam[i]], u, zi=[eta0[i]])[0]
+        stacked[i], stacked[m + i] = eta.real, eta.imag
+    stacked[2 * m] = u
+    w = c_out @ vectors * weight
+    gains = np.hstack([w.real, -w.imag, (c_out @ g1 + d_out)[:, None]])
+    return gains @ stacked, "modal"
 
 
 def _propagate_direct(
-    phi: np.ndarray, gamma: np.ndarray, g1: np.ndarray, u: np.ndarray, xi0: np.ndarray
+    phi: np.ndarray, gamma: np.ndarray, u: np.ndarray, xi0: np.ndarray
 ) -> np.ndarray:
-    """Direct state recursion (slow path for defective or nearly defective systems)."""
+    """Direct recursion xi[k+1] = Phi xi[k] + gamma u[k] (slow path, nearly defective A)."""
     from scipy.signal import dlsim
 
     n = phi.shape[0]
     _, _, xi = dlsim((phi, gamma[:, None], np.eye(n), np.zeros((n, 1)), 1.0), u, x0=xi0)
-    return xi.T + np.outer(g1, u)
+    return xi.T
 
 
 def propagate_sine(

@@ -57,9 +57,13 @@ def rate_jump(
     return out
 
 
-def _inputs(kind: str, excitation: Callable[[Any], Any]) -> tuple[Callable, Callable]:
-    zero: Callable[[Any], Any] = lambda t: 0.0 * np.asarray(t)  # noqa: E731
-    return (excitation, zero) if kind == "force" else (zero, excitation)
+def _zero(t_s: float) -> float:
+    return 0.0
+
+
+def _inputs(kind: str, excitation: Any) -> tuple[Callable, Callable]:
+    """Scalar (force, table acceleration) functions of time."""
+    return (excitation.scalar, _zero) if kind == "force" else (_zero, excitation.scalar)
 
 
 def propagate_ode(
@@ -67,7 +71,7 @@ def propagate_ode(
     t_s: np.ndarray,
     *,
     schedule: LengthSchedule,
-    excitation: Callable[[Any], Any],
+    excitation: Any,
     kind: str,
     equations: str,
     nonlinear: bool,
@@ -86,13 +90,12 @@ def propagate_ode(
     options = {"equations": equations, "nonlinear": nonlinear}
 
     def rhs(t: float, s: np.ndarray) -> np.ndarray:
-        length = tuple(float(v) for v in schedule(t))
-        xdd, phidd = accelerations(params, tuple(s), length, force(t), table(t), **options)
-        return np.array([s[2], s[3], xdd, phidd])
+        state = (float(s[0]), float(s[1]), float(s[2]), float(s[3]))
+        xdd, phidd = accelerations(params, state, schedule.scalar(t), force(t), table(t), **options)
+        return np.array([state[2], state[3], xdd, phidd])
 
     def jac(t: float, s: np.ndarray) -> np.ndarray:
-        length = tuple(float(v) for v in schedule(t))
-        return jacobian(params, tuple(s), length, float(force(t)), float(table(t)), **options)
+        return jacobian(params, tuple(s), schedule.scalar(t), force(t), table(t), **options)
 
     t_start, t_end = float(t_s[0]), float(t_s[-1])
     jumps = {t: dl for t, dl in schedule.kinks}

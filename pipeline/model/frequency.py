@@ -1,0 +1,149 @@
+"""Closed-form frequency response and modes of the linear model at constant length."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import ConfigError
+from pipeline.model.equations import check_kind, linear_matrices, load_vector
+from pipeline.model.parameters import StandParameters, check_length, check_pendulum_mode
+from pipeline.model.solve_lti import state_space
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FrequencyResponse:
+    """Complex steady-state amplitudes per unit input, arrays over ``frequency_hz``.
+
+    For ``kind="force"`` the unit input is 1 N on the trolley; for ``kind="base"`` it is
+    1 m/s^2 of table acceleration (``x`` is then relative to the table).
+
+    Attributes
+    ----------
+    frequency_hz : frequencies, Hz.
+    x : trolley displacement, m per unit input.
+    phi : pendulum angle, rad per unit input (0 for a locked or absent pendulum).
+    frame_accel : absolute frame acceleration, m/s^2 per unit input.
+    pendulum_accel : absolute horizontal bob acceleration, m/s^2 per unit input.
+    """
+
+    frequency_hz: np.ndarray
+    x: np.ndarray
+    phi: np.ndarray
+    frame_accel: np.ndarray
+    pendulum_accel: np.ndarray
+
+
+def _frequencies(frequency_hz: Any) -> np.ndarray:
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    if not np.all(np.isfinite(f)) or np.any(f < 0):
+        raise ConfigError("frequency_hz must hold finite frequencies >= 0 Hz")
+    return f
+
+
+def frequency_response(
+    params: StandParameters,
+    length_m: float | None,
+    frequency_hz: Any,
+    *,
+    kind: str = "force",
+    pendulum: str = "free",
+) -> FrequencyResponse:
+    """Steady-state response to a harmonic input, in closed form: (K - w^2 M + i w C)^-1 B.
+
+    Parameters
+    ----------
+    params : StandParameters
+    length_m : float or None
+        Cable length, m (may be None for a locked or absent pendulum).
+    frequency_hz : float or array_like
+        Forcing frequencies, Hz.
+    kind : {"force", "base"}
+    pendulum : {"free", "locked", "absent"}
+    """
+    check_kind(kind)
+    check_pendulum_mode(pendulum)
+    f = _frequencies(frequency_hz)
+    w = 2 * np.pi * f
+    base_offset = 1.0 if kind == "base" else 0.0
+    if pendulum != "free" or params.pendulum_mass_kg == 0:
+        eff = params.effective(pendulum if pendulum != "free" else "absent")
+        m = eff.frame_mass_kg
+        load = 1.0 if kind == "force" else -m
+        x = load / (eff.frame_stiffness_n_per_m - w**2 * m + 1j * w * eff.frame_damping_n_s_per_m)
+        frame = -(w**2) * x + base_offset
+        bob = frame.copy() if pendulum == "locked" else np.full_like(frame, np.nan)
+        return FrequencyResponse(f, x, np.zeros_like(x), frame, bob)
+    length_m = check_length(length_m)  # type: ignore[arg-type]
+    mass, damping, stiffness = linear_matrices(params, length_m)
+    b = load_vector(params, length_m, kind)
+    d = stiffness[None] - (w**2)[:, None, None] * mass[None] + 1j * w[:, None, None] * damping
+    det = d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]
+    x = (d[:, 1, 1] * b[0] - d[:, 0, 1] * b[1]) / det
+    phi = (d[:, 0, 0] * b[1] - d[:, 1, 0] * b[0]) / det
+    frame = -(w**2) * x + base_offset
+    bob = frame - w**2 * length_m * phi
+    return FrequencyResponse(f, x, phi, frame, bob)
+
+
+def transmissibility(
+    params: StandParameters, length_m: float | None, frequency_hz: Any, *, pendulum: str = "free"
+) -> np.ndarray:
+    """Absolute frame acceleration per table acceleration (complex), closed form.
+
+    Parameters
+    ----------
+    params : StandParameters
+    length_m : float or None
+        Cable length, m (None allowed for a locked or absent pendulum).
+    frequency_hz : float or array_like
+        Table frequencies, Hz.
+    pendulum : {"free", "locked", "absent"}
+
+    Returns
+    -------
+    ndarray of complex, shape of ``frequency_hz`` (at least 1-D).
+    """
+    return frequency_response(
+        params, length_m, frequency_hz, kind="base", pendulum=pendulum
+    ).frame_accel
+
+
+@dataclasses.dataclass(frozen=True)
+class Modes:
+    """Modes of the damped system: natural frequency |lambda| / 2 pi (Hz) and damping ratio
+    -Re(lambda) / |lambda|, one entry per conjugate pair or real eigenvalue, sorted by frequency.
+    ``damped_frequency_hz`` is Im(lambda) / 2 pi."""
+
+    frequency_hz: np.ndarray
+    damping_ratio: np.ndarray
+    damped_frequency_hz: np.ndarray
+
+
+def natural_frequencies(
+    params: StandParameters, length_m: float | None, pendulum: str = "free"
+) -> Modes:
+    """Eigenfrequencies (Hz) and damping ratios of the linear model at constant length.
+
+    Parameters
+    ----------
+    params : StandParameters
+    length_m : float or None
+        Cable length, m (None allowed for a locked or absent pendulum).
+    pendulum : {"free", "locked", "absent"}
+    """
+    length = float("nan") if length_m is None and pendulum != "free" else check_length(length_m)
+    a, _ = state_space(params, length, kind="force", pendulum=pendulum)
+    eigenvalues = np.linalg.eigvals(a)
+    kept = eigenvalues[eigenvalues.imag >= 0]
+    magnitude = np.abs(kept)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(magnitude > 0, -kept.real / np.where(magnitude > 0, magnitude, 1), 1.0)
+    order = np.argsort(magnitude, kind="stable")
+    return Modes(
+        frequency_hz=magnitude[order] / (2 * np.pi),
+        damping_ratio=ratio[order],
+        damped_frequency_hz=kept.imag[order] / (2 * np.pi),
+    )
