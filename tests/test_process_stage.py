@@ -17,6 +17,7 @@ from pipeline.layout import Layout
 from pipeline.model import StandParameters, simulate_base
 from pipeline.model.frequency import transmissibility
 from pipeline.signal import hampel, window_samples
+from pipeline.stages import process as process_module
 from pipeline.stages.process import process_campaign
 
 REQUIRED = [
@@ -126,6 +127,7 @@ def test_streamed_by_small_row_groups_equals_whole(
     campaign, layout, _ = make_runs(tmp_path / "a")
     whole = process_campaign(campaign, layout).metrics
     monkeypatch.setattr(store, "ROW_GROUP_ROWS", 777)
+    monkeypatch.setattr(process_module, "IN_MEMORY_ROWS", 0)  # read by row groups
     campaign_b, layout_b, _ = make_runs(tmp_path / "b")
     import pyarrow.parquet as pq
 

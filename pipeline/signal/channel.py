@@ -23,7 +23,7 @@ from pipeline.signal.streaming import (
     CyclePeakStream,
     SettlingTracker,
     SuffixMaxima,
-    envelope_stream,
+    abs_envelope_stream,
     free_decay_settling_s,
 )
 
@@ -157,7 +157,7 @@ class ChannelStream:
         self._max, self._min = -np.inf, np.inf
         self._cycles = CyclePeakStream(self.fs, frequency_hz) if frequency_hz else None
         forced = frequency_hz is not None and np.isfinite(steady_amplitude) and steady_amplitude > 0
-        self._env = envelope_stream(self.fs, frequency_hz) if forced else None
+        self._env = abs_envelope_stream(self.fs, frequency_hz) if forced else None
         self._tracker = (
             SettlingTracker(steady_amplitude, band * steady_amplitude, start_index)
             if forced
@@ -170,13 +170,30 @@ class ChannelStream:
         self._clip.push(raw)
         return self._consume(self._hampel.push(raw))
 
-    def finish(self) -> HampelResult:
-        """Flush the last cleaned samples."""
-        out = self._consume(self._hampel.finish())
+    def push_raw_only(self, raw: np.ndarray) -> None:
+        """Raw samples whose cleaned values will come with :meth:`finish` (clipping only)."""
+        self._clip.push(raw)
+
+    def finish(self, tail: HampelResult | None = None) -> HampelResult:
+        """Flush the last cleaned samples.
+
+        ``tail``: the already cleaned end of the signal (e.g. the steady window, cleaned with
+        its own context) that follows what the filter has emitted so far; it then replaces the
+        filter's own end, so that no sample is cleaned twice.
+        """
+        res = self._hampel.finish() if tail is None else tail
+        if tail is not None:
+            as_signal(tail.cleaned, "tail")
+        out = self._consume(res)
         if self._env is not None and self._tracker is not None:
             (env,) = self._env.finish()
             self._tracker.push(env)
         return out
+
+    @property
+    def emitted(self) -> int:
+        """Cleaned samples given out so far."""
+        return self._n
 
     def _consume(self, res: HampelResult) -> HampelResult:
         y = res.cleaned - self.dc
@@ -187,10 +204,11 @@ class ChannelStream:
             self._sumsq += float(np.dot(y, y))
             self._max, self._min = max(self._max, float(y.max())), min(self._min, float(y.min()))
             self._welch.push(y)
+            magnitude = np.abs(y)
             if self._cycles is not None:
-                self._cycles.push(y)
+                self._cycles.push_abs(magnitude)
             if self._env is not None and self._tracker is not None:
-                (env,) = self._env.push(y)
+                (env,) = self._env.push(magnitude)
                 self._tracker.push(env)
             if self._maxima is not None:
                 self._maxima.push(y)

@@ -71,17 +71,28 @@ def _hampel_core(x: np.ndarray, w: int, threshold: float) -> tuple[np.ndarray, n
     med = ndimage.median_filter(x, size=w, mode="reflect")
     lo = ndimage.rank_filter(x, h - q, size=w, mode="reflect")
     hi = ndimage.rank_filter(x, h + q, size=w, mode="reflect")
-    dev = np.abs(x - med)
     limit = threshold * MAD_TO_SIGMA
-    cand = np.flatnonzero(dev > limit * np.minimum(hi - med, med - lo))
+    # lower bound of the MAD, in place: min(hi - med, med - lo) * limit
+    np.subtract(hi, med, out=hi)
+    np.subtract(med, lo, out=lo)
+    np.minimum(hi, lo, out=hi)
+    hi *= limit
+    dev = np.subtract(x, med, out=lo)
+    np.abs(dev, out=dev)
+    cand = np.flatnonzero(dev > hi)
     outlier = np.zeros(x.size, dtype=bool)
     if cand.size:
-        padded = np.pad(x, h, mode="symmetric")
-        windows = padded[cand[:, None] + np.arange(w)]
+        idx = cand[:, None] + np.arange(-h, h + 1)
+        idx = np.where(idx < 0, -idx - 1, idx)  # mirrored ends, as the filters above
+        idx = np.where(idx >= x.size, 2 * x.size - 1 - idx, idx)
+        windows = x[idx]
         mad = np.partition(np.abs(windows - med[cand, None]), h, axis=1)[:, h]
-        outlier[cand[dev[cand] > limit * mad]] = True
-    cleaned = np.where(outlier, med, x)
-    return cleaned, outlier
+        flagged = cand[dev[cand] > limit * mad]
+        outlier[flagged] = True
+        cleaned = x.copy()
+        cleaned[flagged] = med[flagged]
+        return cleaned, outlier
+    return x.copy(), outlier
 
 
 def hampel(x: np.ndarray, window: int, threshold: float = 3.0) -> HampelResult:
@@ -153,7 +164,7 @@ class HampelStream:
 
     def push(self, chunk: np.ndarray) -> HampelResult:
         """Add the next chunk; return the samples that no later chunk can change."""
-        cleaned, outlier = self._stream.push(chunk)
+        cleaned, outlier = self._stream.push(as_signal(chunk, "chunk", min_samples=0))
         return HampelResult(cleaned, outlier.astype(bool))
 
     def finish(self) -> HampelResult:

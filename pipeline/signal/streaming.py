@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from pipeline.signal._checks import InsufficientSignalError, as_signal, samples_per_cycle
+from pipeline.signal._checks import InsufficientSignalError, samples_per_cycle
 
 
 class OverlapStream:
@@ -61,7 +61,8 @@ class OverlapStream:
         """Add the next chunk; return the outputs that are final so far."""
         if self._finished:
             raise RuntimeError(f"{self._what}: push called after finish()")
-        buf = np.concatenate([self._buffer, as_signal(chunk, "chunk", min_samples=0)])
+        arr = np.asarray(chunk, dtype=np.float64)  # callers validate their raw input
+        buf = np.concatenate([self._buffer, arr]) if self._buffer.size else arr
         h, ctx = self.halo, self._context
         stop = buf.size - h
         if stop <= ctx or buf.size < max(self._min_total, 2 * h + 1):
@@ -70,7 +71,7 @@ class OverlapStream:
         outs = tuple(o[ctx:stop] for o in self._func(buf))
         self.emitted += stop - ctx
         keep = min(buf.size, 2 * h)
-        self._buffer = buf[buf.size - keep :]
+        self._buffer = buf[buf.size - keep :].copy()
         self._context = keep - h
         return outs
 
@@ -101,6 +102,18 @@ def envelope_stream(sample_rate_hz: float, frequency_hz: float) -> OverlapStream
         return (ndimage.maximum_filter1d(np.abs(buf), size=size, mode="nearest"),)
 
     return OverlapStream(halo, func, 1, what="envelope")
+
+
+def abs_envelope_stream(sample_rate_hz: float, frequency_hz: float) -> OverlapStream:
+    """:func:`envelope_stream` for input that is already ``|x|`` (saves a pass)."""
+    from scipy import ndimage
+
+    size = max(1, round(samples_per_cycle(sample_rate_hz, frequency_hz, "envelope")))
+
+    def func(buf: np.ndarray) -> tuple[np.ndarray]:
+        return (ndimage.maximum_filter1d(buf, size=size, mode="nearest"),)
+
+    return OverlapStream(size // 2 + 1, func, 1, what="envelope")
 
 
 class SettlingTracker:
@@ -147,7 +160,11 @@ class CyclePeakStream:
 
     def push(self, chunk: np.ndarray) -> None:
         """Add the next chunk."""
-        buf = np.concatenate([self._buffer, np.abs(np.asarray(chunk, dtype=float))])
+        self.push_abs(np.abs(np.asarray(chunk, dtype=float)))
+
+    def push_abs(self, magnitude: np.ndarray) -> None:
+        """Add the next chunk given as ``|x|`` already."""
+        buf = np.concatenate([self._buffer, magnitude]) if self._buffer.size else magnitude
         end = self._start + buf.size
         k_last = int(np.floor(end / self.period + 1e-9))
         bounds = np.rint(np.arange(self._k, k_last + 1) * self.period).astype(np.int64)
@@ -167,51 +184,65 @@ class CyclePeakStream:
 
 
 class ClippingStream:
-    """Chunked :func:`pipeline.signal.metrics.detect_clipping` (runs at the extremes)."""
+    """Chunked :func:`pipeline.signal.metrics.detect_clipping` (runs at the extremes).
+
+    Only samples equal to the running maximum or minimum are looked at, so a chunk costs two
+    comparisons.
+    """
 
     def __init__(self, min_run: int = 3) -> None:
         self.min_run = min_run
         self.high = -np.inf
         self.low = np.inf
-        self._runs: dict[float, list[int]] = {}  # value -> lengths of finished runs
-        self._tail_value = np.nan
-        self._tail_len = 0
+        self.seen = 0
+        # per extreme: finished run lengths, and the open run at the end of the last chunk
+        self._runs: dict[str, list[int]] = {"high": [], "low": []}
+        self._open: dict[str, int] = {"high": 0, "low": 0}
 
     def push(self, chunk: np.ndarray) -> None:
         """Add the next chunk."""
         arr = np.asarray(chunk, dtype=float)
         if arr.size == 0:
             return
-        self.high, self.low = max(self.high, float(arr.max())), min(self.low, float(arr.min()))
-        change = np.flatnonzero(np.diff(arr) != 0) + 1
-        starts = np.concatenate([[0], change])
-        lengths = np.diff(np.concatenate([starts, [arr.size]]))
-        values = arr[starts]
-        if values[0] == self._tail_value:
-            lengths[0] += self._tail_len
-        elif self._tail_len:
-            self._record(self._tail_value, self._tail_len)
-        long = np.flatnonzero(lengths[:-1] >= self.min_run)  # few: noisy data rarely repeats
-        for i in long:
-            self._record(float(values[i]), int(lengths[i]))
-        self._tail_value, self._tail_len = float(values[-1]), int(lengths[-1])
-        self._prune()
+        for side, value in (("high", float(arr.max())), ("low", float(arr.min()))):
+            current = self.high if side == "high" else self.low
+            beyond = value > current if side == "high" else value < current
+            if beyond:
+                self._runs[side], self._open[side] = [], 0
+                current = value
+                if side == "high":
+                    self.high = value
+                else:
+                    self.low = value
+            if value == current:
+                self._add_runs(side, np.flatnonzero(arr == current), arr.size)
+            elif self._open[side]:
+                self._close(side)
+        self.seen += arr.size
 
-    def _record(self, value: float, length: int) -> None:
-        if length >= self.min_run and (value >= self.high or value <= self.low):
-            self._runs.setdefault(value, []).append(length)
+    def _add_runs(self, side: str, idx: np.ndarray, size: int) -> None:
+        breaks = np.flatnonzero(np.diff(idx) != 1)
+        starts = np.r_[idx[0], idx[breaks + 1]]
+        ends = np.r_[idx[breaks], idx[-1]] + 1
+        lengths = list(ends - starts)
+        if starts[0] == 0:
+            lengths[0] += self._open[side]
+        elif self._open[side]:
+            self._close(side)
+        self._open[side] = 0
+        if ends[-1] == size:
+            self._open[side] = int(lengths.pop())
+        self._runs[side].extend(int(n) for n in lengths)
 
-    def _prune(self) -> None:
-        for value in [v for v in self._runs if self.low < v < self.high]:
-            del self._runs[value]
+    def _close(self, side: str) -> None:
+        self._runs[side].append(self._open[side])
+        self._open[side] = 0
 
     def result(self) -> tuple[int, int]:
         """(clipped samples, runs) at the final maximum and minimum."""
-        if self._tail_len:
-            self._record(self._tail_value, self._tail_len)
-            self._tail_len = 0
-        self._prune()
-        lengths = [n for v, ns in self._runs.items() if v in (self.high, self.low) for n in ns]
+        lengths = []
+        for side in ("high", "low") if self.high != self.low else ("high",):
+            lengths += [n for n in [*self._runs[side], self._open[side]] if n >= self.min_run]
         return int(sum(lengths)), len(lengths)
 
 

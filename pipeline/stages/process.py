@@ -22,11 +22,12 @@ import numpy as np
 from pipeline.errors import DataError, StageError
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, ChannelSummary, SteadyResult, steady_analysis
-from pipeline.signal.outliers import hampel, window_samples
+from pipeline.signal.outliers import HampelResult, hampel, window_samples
 from pipeline.signal.spectra import excitation_frequency_hz, spectral_peaks
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 
 SPECTRUM_MAX_HZ = 100.0
+IN_MEMORY_ROWS = 1 << 22  # runs up to this many rows (5.5 min at 12.8 kHz) are read once
 DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
 Progress = Callable[[str, int, int], None]
 
@@ -78,6 +79,9 @@ class RunSource:
         self.warnings: list[str] = []
         if rate is None:
             rate = self._resample()
+        elif self.samples <= IN_MEMORY_ROWS:
+            table = self._pf.read()
+            self._memory = {n: table.column(n).to_numpy() for n in table.column_names}
         self.sample_rate_hz = float(rate)
         if self.samples < 16:
             raise DataError(f"{path}: {self.samples} samples; too few to process")
@@ -167,16 +171,17 @@ def _steady_window(src: RunSource, window: int, steady_s: float, warnings: list[
 
 
 def _clean_steady(src: RunSource, start: int, window: int, threshold: float) -> dict:
-    h = window // 2
-    first = max(0, start - h)
+    """Hampel results for rows ``[start, n)`` of every channel, exact thanks to the context."""
+    first = max(0, start - window // 2)
+    if src.samples - first < window:
+        raise DataError(
+            f"{src.path}: {src.samples} samples, fewer than the {window}-sample outlier window"
+        )
     block = src.rows(first, src.samples)
     out = {}
     for name in src.names:
-        if src.samples - first < window:
-            raise DataError(
-                f"{src.path}: {src.samples} samples, fewer than the {window}-sample outlier window"
-            )
-        out[name] = hampel(block[name], window, threshold).cleaned[start - first :]
+        res = hampel(block[name], window, threshold)
+        out[name] = HampelResult(res.cleaned[start - first :], res.outlier[start - first :])
     return out
 
 
@@ -224,7 +229,8 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
     fs = src.sample_rate_hz
     window = window_samples(proc.outlier_window_s, fs)
     start = _steady_window(src, window, proc.steady_window_s, warnings)
-    steady = _clean_steady(src, start, window, proc.outlier_threshold)
+    tails = _clean_steady(src, start, window, proc.outlier_threshold)
+    steady = {name: res.cleaned for name, res in tails.items()}
     table = _role_channel(src, "table")
     f_exc = _measured_frequency(run, table, steady, fs, warnings)
     results: dict[str, SteadyResult] = {}
@@ -249,7 +255,10 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
         )
         for name in src.names
     }
-    _stream_to_clean(src, streams, clean_path, campaign, run, results, window)
+    reuse = start > window  # the steady window is cleaned already: do not clean it twice
+    _stream_to_clean(
+        src, streams, clean_path, campaign, run, results, window, tails if reuse else None
+    )
     summaries = {name: s.summary() for name, s in streams.items()}
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
@@ -261,7 +270,9 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
     data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings)
     data.rows = [_metrics_row(data, name, src.fields[name], results, table) for name in src.names]
     data.spectra = [
-        _spectra_frame(run.id, name, results[name], summaries[name]) for name in src.names
+        piece
+        for name in src.names
+        for piece in _spectra_frame(run.id, name, results[name], summaries[name])
     ]
     return data
 
@@ -278,6 +289,7 @@ def _stream_to_clean(
     run: Any,
     results: dict[str, SteadyResult],
     window: int,
+    tails: dict[str, HampelResult] | None,
 ) -> None:
     import pyarrow as pa
 
@@ -296,13 +308,24 @@ def _stream_to_clean(
         "sample_rate_hz": src.sample_rate_hz,
     }
     extra = {f"{n}_outlier": pa.bool_() for n in src.names}
+    # with tails, the filter sees rows [0, split) and emits [0, split - window // 2)
+    split = src.samples if tails is None else next(iter(tails.values())).cleaned.size
+    split = src.samples - split + window // 2 if tails is not None else split
     pending_t: list[np.ndarray] = []
+    seen = 0
     with RunWriter(path, src.names, src.fields, meta, replace=True, extra_columns=extra) as w:
         for block in src.blocks():
+            size = block[TIME_COLUMN].size
+            cut = max(0, min(size, split - seen))
             pending_t.append(block[TIME_COLUMN])
-            outs = {n: streams[n].push(block[n]) for n in src.names}
+            outs = {n: streams[n].push(block[n][:cut]) for n in src.names}
+            for n in src.names:
+                if cut < size:
+                    streams[n].push_raw_only(block[n][cut:])
             _write_block(w, pending_t, outs)
-        _write_block(w, pending_t, {n: streams[n].finish() for n in src.names})
+            seen += size
+        last = {n: streams[n].finish(None if tails is None else tails[n]) for n in src.names}
+        _write_block(w, pending_t, last)
 
 
 def _write_block(writer: RunWriter, pending_t: list[np.ndarray], outs: dict) -> None:
@@ -374,25 +397,13 @@ def _psd_peaks(s: ChannelSummary) -> tuple[float, float]:
     return float(f[0]), float(f[1])
 
 
-def _spectra_frame(run_id: str, name: str, r: SteadyResult, s: ChannelSummary) -> Any:
-    import pandas as pd
-
-    parts = []
+def _spectra_frame(run_id: str, name: str, r: SteadyResult, s: ChannelSummary) -> list[tuple]:
+    """(run, channel, kind, unit, frequencies, values) pieces of the tidy spectra table."""
+    out = []
     for kind, f, v, unit in (
         ("amplitude", r.spectrum_hz, r.spectrum, "m/s^2"),
         ("psd", s.psd_hz, s.psd, "(m/s^2)^2/Hz"),
     ):
         keep = f <= SPECTRUM_MAX_HZ
-        parts.append(
-            pd.DataFrame(
-                {
-                    "run": run_id,
-                    "channel": name,
-                    "kind": kind,
-                    "frequency_hz": f[keep],
-                    "value": v[keep],
-                    "unit": unit,
-                }
-            )
-        )
-    return pd.concat(parts, ignore_index=True)
+        out.append((run_id, name, kind, unit, f[keep], v[keep]))
+    return out

@@ -49,7 +49,7 @@ def write_campaign_tables(
         for r in metrics["run"]
     ]
     errors = pd.DataFrame(error_rows, columns=ERROR_COLUMNS)
-    spectra = pd.concat([s for d in done for s in d.spectra], ignore_index=True)
+    spectra = _spectra_table([piece for d in done for piece in d.spectra])
     meta = {"campaign": campaign.id, "campaign_sha256": campaign.sha256}
     cid = campaign.id
     write_table(layout.metrics(cid), metrics, meta)
@@ -60,6 +60,20 @@ def write_campaign_tables(
     write_table(layout.spectra(cid), spectra, meta)
     out = [*paths, layout.metrics(cid), csv_path, layout.errors(cid), layout.spectra(cid)]
     return ProcessResult(metrics, errors, spectra, out, warnings + skipped, skipped)
+
+
+def _spectra_table(pieces: list[tuple]) -> Any:
+    """One tidy table: run, channel, kind (amplitude | psd), frequency_hz, value, unit."""
+    import pandas as pd
+
+    sizes = [p[4].size for p in pieces]
+    columns: dict[str, Any] = {}
+    for i, key in enumerate(("run", "channel", "kind", "unit")):
+        labels = [p[i] for p in pieces]
+        columns[key] = pd.Categorical(np.repeat(labels, sizes), categories=sorted(set(labels)))
+    columns["frequency_hz"] = np.concatenate([p[4] for p in pieces]) if pieces else []
+    columns["value"] = np.concatenate([p[5] for p in pieces]) if pieces else []
+    return pd.DataFrame(columns)[["run", "channel", "kind", "frequency_hz", "value", "unit"]]
 
 
 def _reductions(metrics: Any, warnings: list[str]) -> None:
