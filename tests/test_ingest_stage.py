@@ -302,3 +302,14 @@ def test_progress_is_reported_to_the_end(setup: tuple) -> None:
     )
     assert calls[0] == ("old: reading old.tdms", 0, 1)
     assert calls[-1] == ("old: writing old.parquet", N, N)
+
+
+def test_a_bad_file_is_reported_before_an_existing_run(setup: tuple, tmp_path: Path) -> None:
+    campaign, layout, _ = setup
+    (first,) = ingest_campaign(campaign, layout)
+    before = first.path.read_bytes()
+    bad = tmp_path / "bad.tdms"
+    bad.write_bytes(b"TDSm" + b"\x00" * 40)
+    with pytest.raises(DataError, match=r"bad\.tdms: corrupt TDMS file, cannot be read"):
+        ingest_file(campaign, layout, "old", bad)
+    assert first.path.read_bytes() == before

@@ -57,7 +57,7 @@ def _render(summary: dict[str, Any]) -> None:
         if items:
             console.print(f"{title}:")
             for item in items:
-                console.print(f"  - {escape(item)}")
+                console.print(f"  - {escape(item)}", soft_wrap=True)
 
 
 @app.command()

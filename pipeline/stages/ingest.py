@@ -172,13 +172,22 @@ def _ingest(
     out = layout.raw_run(campaign.id, run.id)
     digest = sha256_file(file)
     if out.exists() and not replace:
-        return _existing(out, run, file, digest)
-    if out.exists() and confirm is not None and not confirm(f"Replace the raw run {out}?"):
+        same = _unchanged(out, run, digest)
+        if same is not None:
+            return same
+    if (
+        out.exists()
+        and replace
+        and confirm is not None
+        and not confirm(f"Replace the raw run {out}?")
+    ):
         return IngestResult(run.id, out, "kept", (), 0, None, "", ())
     tick = progress or (lambda desc, done, total: None)
     tick(f"{run.id}: reading {file.name}", 0, 1)
     time_column = time_column or run.time_column
-    rec = read_recording(file, time_column=time_column)
+    rec = read_recording(file, time_column=time_column)  # a bad file is reported first
+    if out.exists() and not replace:
+        raise _exists_error(out, run, file)
     pairs, warnings = _map_channels(campaign, run, rec, {**run.columns, **columns})
     sources = [src for _, src in pairs]
     base = time_base(rec, sources, time_column, rate_hz or run.sample_rate_hz, warnings)
@@ -224,17 +233,23 @@ def _ingest(
     )
 
 
-def _existing(out: Path, run: Run, file: Path, digest: str) -> IngestResult:
+def _unchanged(out: Path, run: Run, digest: str) -> IngestResult | None:
+    """The result for a raw run already ingested from these very bytes, else None."""
     meta, fields = read_run_schema(out)
     source = meta.get("source", {})
-    if source.get("kind") == "ingest" and source.get("sha256") == digest:
-        import pyarrow.parquet as pq
+    if source.get("kind") != "ingest" or source.get("sha256") != digest:
+        return None
+    import pyarrow.parquet as pq
 
-        rows = pq.ParquetFile(out).metadata.num_rows
-        rate = meta.get("sample_rate_hz", {}).get("actual")
-        status = meta.get("status", "")
-        return IngestResult(run.id, out, "unchanged", tuple(fields), rows, rate, status, ())
-    raise RunExistsError(
+    rows = pq.ParquetFile(out).metadata.num_rows
+    rate = meta.get("sample_rate_hz", {}).get("actual")
+    status = meta.get("status", "")
+    return IngestResult(run.id, out, "unchanged", tuple(fields), rows, rate, status, ())
+
+
+def _exists_error(out: Path, run: Run, file: Path) -> RunExistsError:
+    source = read_run_schema(out)[0].get("source", {})
+    return RunExistsError(
         f"{out}: already holds run {run.id!r} from another source "
         f"({source.get('kind', 'unknown')} {source.get('file', '')}); {file} was not ingested. "
         "A raw run is replaced only on request: add --replace"
