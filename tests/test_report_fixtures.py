@@ -99,22 +99,28 @@ def metrics_frame(campaign) -> pd.DataFrame:
                     "reduction_steady_pct": 100 * (1 - amp / ref_amp) if reduce else np.nan,
                     "transmissibility": a / campaign.table_amplitude_m_s2(run),
                     "model_error_pct": 4.321 + i if frame else np.nan,
+                    "model_nrmse_pct": 7.5 + i if frame else np.nan,
+                    "warnings": "steady window shorter than asked" if run.id == "ref" else "",
                 }
             )
     return pd.DataFrame(rows)
 
 
 def errors_frame(campaign, windows: int = 4, duration_s: float = 4.0) -> pd.DataFrame:
-    rows = []
+    rows = [
+        {"run": "ref", "channel": "frame", "kind": "steady_nrmse", "interval": 0, "error_pct": 99.0}
+    ]
     for i, run in enumerate(campaign.runs):
         for k in range(windows):
             rows.append(
                 {
                     "run": run.id,
+                    "channel": "frame",
+                    "kind": "interval",
                     "interval": k,
                     "start_s": k * duration_s / windows,
-                    "stop_s": (k + 1) * duration_s / windows,
-                    "relative_error_pct": 2.0 + i + 0.5 * k,
+                    "end_s": (k + 1) * duration_s / windows,
+                    "error_pct": 2.0 + i + 0.5 * k,
                 }
             )
     return pd.DataFrame(rows)

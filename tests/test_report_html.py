@@ -135,9 +135,12 @@ def test_figures_and_tables_are_numbered_in_reading_order(shared_html) -> None: 
 
 def test_error_table_lists_each_interval_in_campaign_order(shared_html) -> None:  # noqa: F811
     rows = tables_of(shared_html)["table-errors"]
-    assert [c[0] for c in rows[0]] == ["Run", "0–1 s (%)", "1–2 s (%)", "2–3 s (%)", "3–4 s (%)"]
-    assert [c[0] for c in rows[1]] == ["ref", "2.0", "2.5", "3.0", "3.5"]
-    assert [c[0] for c in rows[2]] == ["l020", "3.0", "3.5", "4.0", "4.5"]
+    assert [c[0] for c in rows[0]] == [
+        "Run", "0–1 s (%)", "1–2 s (%)", "2–3 s (%)", "3–4 s (%)",
+        "Steady amplitude (%)", "Waveform NRMSE (%)",
+    ]  # fmt: skip
+    assert [c[0] for c in rows[1]] == ["ref", "2.0", "2.5", "3.0", "3.5", "4.3", "7.5"]
+    assert [c[0] for c in rows[2]] == ["l020", "3.0", "3.5", "4.0", "4.5", "5.3", "8.5"]
 
 
 def test_html_is_self_contained(shared_html) -> None:  # noqa: F811
@@ -199,7 +202,9 @@ def test_partial_run_and_rate_coercion_are_warned(store) -> None:  # noqa: F811
     plain = re.sub(r"<[^>]+>", "", html)
     assert "Run l020: the recording is partial." in plain
     assert "l020: partial run" in plain
-    assert "l020: raw: clipping on frame at 3 samples" in plain
+    assert "l020: recording: clipping on frame at 3 samples" in plain
+    assert "cleaning: clipping" not in plain  # the cleaned run repeats it: shown once
+    assert "ref: processing: steady window shorter than asked" in plain
     assert "5 outlier samples removed" in plain
 
 

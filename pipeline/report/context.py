@@ -106,9 +106,11 @@ def build_context(campaign: Any, layout: Any) -> dict[str, Any]:
     view = model_view.model_view(campaign, inputs.fitted, inputs.missing)
     reductions = _run_figures(inputs)
     frames = tables.frame_rows(inputs.metrics, campaign)
-    spectra = sections.spectra_entry(reductions, model_view.transmissibility_curves(campaign, view))
+    spectra = sections.spectra_entry(
+        inputs, reductions, model_view.transmissibility_curves(campaign, view), frames
+    )
     length = model_view.length_entry(campaign, inputs.metrics, view)
-    errors = details.error_table(inputs.errors, [r.id for r in campaign.runs])
+    errors = details.error_table(inputs.errors, [r.id for r in campaign.runs], frames)
     fit = details.fitted_table(inputs.fitted, campaign.stand)
     study = sections.study_entries(inputs)
     if campaign.studies and not study:

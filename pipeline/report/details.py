@@ -9,58 +9,57 @@ from typing import Any
 
 from pipeline.report.tables import DASH, Cell, Table, num_cell, number, text_cell
 
-_START = ("start_s", "t_start_s", "window_start_s", "interval_start_s", "t0_s")
-_STOP = ("stop_s", "end_s", "t_end_s", "window_end_s", "interval_end_s", "t1_s")
-_PCT = ("relative_error_pct", "error_pct", "amplitude_error_pct", "model_error_pct")
-_FRACTION = ("relative_error", "error")
 
-
-def _first(columns: Any, names: tuple[str, ...]) -> str | None:
-    return next((n for n in names if n in columns), None)
-
-
-def _error_values(errors: Any) -> tuple[Any, str | None, float]:
-    pct = _first(errors.columns, _PCT)
-    if pct is not None:
-        return errors, pct, 1.0
-    frac = _first(errors.columns, _FRACTION)
-    return errors, frac, 100.0
-
-
-def error_table(errors: Any, run_order: list[str]) -> Table | None:
-    """Runs as rows, successive intervals as columns, the frame-amplitude error in percent."""
-    if errors is None or "run" not in errors.columns or len(errors) == 0:
+def _interval_rows(errors: Any) -> Any:
+    """The per-interval rows of the process stage's error table (kind "interval")."""
+    needed = {"run", "interval", "error_pct"}
+    if errors is None or len(errors) == 0 or not needed <= set(errors.columns):
         return None
-    errors, value_col, scale = _error_values(errors)
-    if value_col is None:
+    if "kind" in errors.columns:
+        errors = errors[errors["kind"] == "interval"]
+    return errors.sort_values(["run", "interval"], kind="stable") if len(errors) else None
+
+
+def error_table(errors: Any, run_order: list[str], frames: dict[str, Any]) -> Table | None:
+    """Runs as rows, successive intervals as columns (frame-amplitude error in percent), then
+    the steady-state amplitude error and the waveform NRMSE from the metrics table."""
+    rows_in = _interval_rows(errors)
+    if rows_in is None:
         return None
-    if "channel" in errors.columns and "role" in errors.columns:
-        errors = errors[errors["role"] == "frame"]
-    start, stop = _first(errors.columns, _START), _first(errors.columns, _STOP)
-    order = [c for c in ("run", "interval", "window", start) if c and c in errors.columns]
-    errors = errors.sort_values(order, kind="stable")
-    spans: list[tuple[Any, Any]] = []
-    by_run: dict[str, list[Any]] = {}
-    for rec in errors.to_dict("records"):
+    by_run: dict[str, list[dict[str, Any]]] = {}
+    for rec in rows_in.to_dict("records"):
         by_run.setdefault(str(rec["run"]), []).append(rec)
     rank = {rid: i for i, rid in enumerate(run_order)}
     by_run = dict(sorted(by_run.items(), key=lambda kv: (rank.get(kv[0], len(rank)), kv[0])))
     width = max(len(v) for v in by_run.values())
-    first_run = max(by_run.values(), key=len)
-    for rec in first_run:
-        spans.append((rec.get(start) if start else None, rec.get(stop) if stop else None))
-    columns = ["Run"] + [_span_title(i, a, b) for i, (a, b) in enumerate(spans)]
+    spans = {
+        tuple((number(r.get("start_s")), number(r.get("end_s"))) for r in recs)
+        for recs in by_run.values()
+    }
+    shared = next(iter(spans)) if len(spans) == 1 else None
+    columns = ["Run"] + [
+        _span_title(i, *(shared[i] if shared else (None, None))) for i in range(width)
+    ]
+    columns += ["Steady amplitude (%)", "Waveform NRMSE (%)"]
     rows = []
     for run_id, records in by_run.items():
         cells = [text_cell(run_id)]
-        cells += [num_cell(number(r.get(value_col)), 1, scale) for r in records]
+        cells += [num_cell(r.get("error_pct"), 1) for r in records]
         cells += [Cell(DASH)] * (width - len(records))
+        frame = frames.get(run_id, {})
+        cells += [
+            num_cell(frame.get("model_error_pct"), 1),
+            num_cell(frame.get("model_nrmse_pct"), 1),
+        ]
         rows.append(cells)
     note = (
-        "|A_sim − A_meas| / A_meas of the frame amplitude in successive intervals of each run, "
-        "in percent."
+        "|A_sim − A_meas| / A_meas of the frame amplitude (median per-cycle peak) in successive "
+        "intervals of each run, in percent; then the same error over the steady window and the "
+        "normalised RMS error of the waveforms there (simulation aligned on the table signal)."
     )
-    return Table("errors", "Model-vs-experiment error per interval", columns, rows, note)
+    if shared is None:
+        note += " The runs differ in length, so the intervals differ too."
+    return Table("errors", "Model-vs-experiment error", columns, rows, note)
 
 
 def _span_title(i: int, start: Any, stop: Any) -> str:
@@ -124,28 +123,41 @@ def _sig(value: Any) -> str:
 
 
 def pipeline_warnings(inputs: Any, frames: dict[str, dict[str, Any]]) -> list[tuple[str, str]]:
-    """(run, message) for every warning met on the way: recording, cleaning, simulation."""
+    """(run, message) for every warning met on the way: recording, cleaning, simulation,
+    processing, and the outliers removed. Each message once per run."""
     out: list[tuple[str, str]] = []
     for item in inputs.runs:
         rid = item.run.id
-        meta = item.raw_meta or {}
-        if meta.get("status") == "partial":
-            out.append((rid, "partial run: the recording stopped before its planned end"))
-        rate = meta.get("sample_rate_hz")
-        if isinstance(rate, dict):
-            req, act = number(rate.get("requested")), number(rate.get("actual"))
-            if req is not None and act is not None and abs(req - act) > 1e-9 * req:
-                out.append((rid, f"sample rate coerced from {req:g} Hz to {act:g} Hz"))
-            elif req is not None and rate.get("actual") is None:
-                out.append((rid, "irregular sampling (no single actual rate)"))
-        for doc, stage in ((meta, "raw"), (item.clean_meta, "clean"), (item.sim_meta, "sim")):
-            for text in (doc or {}).get("warnings", []) or []:
-                out.append((rid, f"{stage}: {text}"))
-        outliers = number(frames.get(rid, {}).get("outliers_total"))
-        if outliers is None:
-            outliers = _outliers(inputs.metrics, rid)
+        messages = _recording_warnings(item.raw_meta or {})
+        for doc, stage in ((item.raw_meta, "recording"), (item.clean_meta, "cleaning"),
+                           (item.sim_meta, "simulation")):  # fmt: skip
+            messages += [f"{stage}: {w}" for w in (doc or {}).get("warnings", []) or []]
+        processing = frames.get(rid, {}).get("warnings")
+        if isinstance(processing, str) and processing:
+            messages += [f"processing: {w}" for w in processing.split("; ")]
+        outliers = _outliers(inputs.metrics, rid)
         if outliers:
-            out.append((rid, f"{int(outliers)} outlier samples removed (all channels)"))
+            messages.append(f"{int(outliers)} outlier samples removed (all channels)")
+        seen: set[str] = set()
+        for text in messages:
+            core = text.split(": ", 1)[-1]
+            if core not in seen:
+                seen.add(core)
+                out.append((rid, text))
+    return out
+
+
+def _recording_warnings(meta: dict[str, Any]) -> list[str]:
+    out = []
+    if meta.get("status") == "partial":
+        out.append("partial run: the recording stopped before its planned end")
+    rate = meta.get("sample_rate_hz")
+    if isinstance(rate, dict):
+        req, act = number(rate.get("requested")), number(rate.get("actual"))
+        if req is not None and act is not None and abs(req - act) > 1e-9 * req:
+            out.append(f"sample rate coerced from {req:g} Hz to {act:g} Hz")
+        elif req is not None and rate.get("actual") is None:
+            out.append("irregular sampling (no single actual rate)")
     return out
 
 

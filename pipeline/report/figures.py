@@ -30,6 +30,7 @@ STYLE = {
     "axes.labelsize": 8.5,
     "legend.fontsize": 7.5,
     "axes.grid": True,
+    "axes.axisbelow": True,
     "grid.color": "#dddddd",
     "grid.linewidth": 0.5,
     "axes.spines.top": False,
@@ -68,7 +69,7 @@ def new_figure(
 
     fig = Figure(figsize=(WIDTH_IN, height_in))
     axes = fig.subplots(1, ncols, squeeze=False, width_ratios=width_ratios)[0]
-    fit_margins(fig, 1, ncols, top_in=top_in)
+    fit_margins(fig, 1, ncols, top_in=top_in, gap_in=0.75 if ncols < 3 else 0.62)
     return fig, list(axes)
 
 
@@ -126,30 +127,44 @@ def _mark_activation(ax: Any, activation_s: float | None, settling_time_s: float
         )
 
 
+def _detail(ax: Any, traces: Sequence[tuple[Trace | None, str]], span: tuple[float, float]):
+    for trace, colour in traces:
+        if trace is not None:
+            t, v = signals.window(trace.time_s, trace.values, *span)
+            ax.plot(*signals.envelope_line(t, v, 600), color=colour)
+    ax.set_xlim(*span)
+
+
 def time_history_figure(
     table: Trace | None,
     frame: Trace | None,
     *,
     activation_s: float | None = None,
     settling_time_s: float | None = None,
-    detail_s: tuple[float, float] | None = None,
+    transient_s: tuple[float, float] | None = None,
+    steady_s: tuple[float, float] | None = None,
 ) -> Any:
-    """Table and frame acceleration over the run (envelope), with the activation time marked,
-    and a detail of a short steady-state stretch on the right (like the paper's Figs 5-8)."""
-    fig, (ax, ax_detail) = new_figure(2.4, 2, width_ratios=(3, 1))
-    for trace, colour in ((frame, FRAME_COLOUR), (table, TABLE_COLOUR)):
+    """Table and frame acceleration over the whole run (envelope) with the activation and the
+    transient marked, then the first seconds after activation and the last second in full
+    detail (like the paper's Figs 5-8)."""
+    fig, (ax, ax_transient, ax_steady) = new_figure(2.4, 3, width_ratios=(2.3, 1.1, 0.9))
+    traces = ((frame, FRAME_COLOUR), (table, TABLE_COLOUR))
+    for trace, colour in traces:
         if trace is not None:
             _envelope_band(ax, trace, colour)
     _mark_activation(ax, activation_s, settling_time_s)
-    ax.set(xlabel=TIME, ylabel=ACCEL)
-    _legend(ax, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=4, frameon=False)
-    if detail_s is not None:
-        for trace, colour in ((frame, FRAME_COLOUR), (table, TABLE_COLOUR)):
-            if trace is not None:
-                t, v = signals.window(trace.time_s, trace.values, *detail_s)
-                ax_detail.plot(*signals.envelope_line(t, v, 600), color=colour)
-    ax_detail.set(xlabel=TIME, ylabel=ACCEL, title="Steady-state detail")
-    ax_detail.sharey(ax)
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", ncols=4, frameon=False)
+    if transient_s is not None:
+        _detail(ax_transient, traces, transient_s)
+        _mark_activation(ax_transient, activation_s, settling_time_s)
+    if steady_s is not None:
+        _detail(ax_steady, traces, steady_s)
+    for axis in (ax, ax_transient, ax_steady):
+        axis.set(xlabel=TIME, ylabel=ACCEL)
+    ax_transient.sharey(ax)
+    ax_steady.sharey(ax)
     return fig
 
 
@@ -157,15 +172,17 @@ def spectra_figure(
     measured: Sequence[tuple[str, np.ndarray, np.ndarray]],
     model: Sequence[tuple[str, np.ndarray, np.ndarray]],
     excitation_hz: float | None,
+    ylabel: str = "Amplitude (m/s²)",
 ) -> Any:
     """Left: measured frame amplitude spectra per run; right: the model's transmissibility per
     configuration, where the reference's single resonance splits into two with the damper."""
     fig, (ax, ax_model) = new_figure(2.7, 2)
     for i, (label, f, a) in enumerate(measured):
-        ax.semilogy(f, np.maximum(a, 1e-6), color=PALETTE[i % len(PALETTE)], label=label)
-    ax.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)", title="Measured frame spectra")
+        ax.semilogy(f, np.maximum(a, 1e-12), color=PALETTE[i % len(PALETTE)], label=label)
+    ax.set(xlabel="Frequency (Hz)", ylabel=ylabel, title="Measured frame spectra")
     for i, (label, f, t) in enumerate(model):
-        ax_model.semilogy(f, t, color=PALETTE[i % len(PALETTE)], label=label)
+        ax_model.plot(f, t, color=PALETTE[i % len(PALETTE)], label=label)
+    ax_model.set_ylim(bottom=0.0)
     ax_model.set(
         xlabel="Frequency (Hz)",
         ylabel="|a_frame / a_table| (-)",

@@ -48,6 +48,7 @@ class ReportInputs:
     runs: list[RunInputs]
     metrics: Any = None
     errors: Any = None
+    spectra: Any = None
     fitted: dict[str, Any] | None = None
     study_files: list[Path] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
@@ -134,6 +135,8 @@ def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
         "model-vs-experiment error table",
         f"run `aptmd simulate {cid}` then `aptmd process {cid}`",
     )
+    if layout.spectra(cid).exists():
+        inputs.spectra = _table(layout.spectra(cid), inputs.missing, "spectra table", "")
     inputs.fitted = _fitted(layout.fitted_parameters(cid), inputs.missing)
     if campaign.studies:
         folder = layout.study_dir(cid, "activation")

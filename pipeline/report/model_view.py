@@ -168,8 +168,8 @@ def transmissibility_curves(campaign: Any, view: ModelView | None) -> list[tuple
     if view is None:
         return []
     runs = campaign.runs
-    f_max = max([3.0 * (r.excitation_hz or 0.0) for r in runs] + [2.5 * _frame_hz(campaign), 10.0])
-    f = np.linspace(0.05 * f_max, f_max, FREQUENCY_POINTS)
+    f_frame = _frame_hz(campaign)
+    f = np.linspace(0.4 * f_frame, 1.8 * f_frame, FREQUENCY_POINTS)
     curves, seen = [], set()
     for run in runs:
         mode = run.pendulum if run.pendulum in ("absent", "locked") else "free"
@@ -181,7 +181,11 @@ def transmissibility_curves(campaign: Any, view: ModelView | None) -> list[tuple
         t = view.transmissibility(view.params, run.length_m, f, pendulum=mode)
         curves.append((key, label, f, np.abs(t)))
     curves.sort(key=lambda c: (c[0][0] == "free", c[0][1] or 0.0))
-    return [(label, f, t) for _, label, f, t in curves]
+    out = [(label, f, t) for _, label, f, t in curves]
+    if view.tuned_length_m and ("free", view.tuned_length_m) not in seen:
+        t = view.transmissibility(view.params, view.tuned_length_m, f)
+        out.append((f"design l = {100 * view.tuned_length_m:.2f} cm", f, np.abs(t)))
+    return out
 
 
 def _frame_hz(campaign: Any) -> float:

@@ -16,6 +16,8 @@ from pipeline.report.inputs import ReportInputs, RunInputs, read_signals
 from pipeline.report.tables import number
 
 DETAIL_S = 1.0
+TRANSIENT_MIN_S = 2.0
+TRANSIENT_MAX_S = 10.0
 OVERLAY_S = 1.0
 
 
@@ -55,7 +57,10 @@ class RunReduction:
 
 
 def run_label(run: Any) -> str:
-    return plain(f"{run.id}: {run.label}" if run.label else run.id)
+    """A short legend label: the run id and its damper setting."""
+    if run.pendulum in ("absent", "locked"):
+        return plain(f"{run.id} ({run.pendulum})")
+    return plain(f"{run.id} ({100 * run.length_m:g} cm)" if run.length_m else run.id)
 
 
 def _traces(campaign: Any, path: Any) -> tuple[Any, fg.Trace | None, fg.Trace | None]:
@@ -79,21 +84,25 @@ def reduce_run(inputs: ReportInputs, item: RunInputs, settling_s: float | None) 
     if data is None or (table is None and frame is None):
         return out
     run = item.run
-    end_s = float(data.time_s[-1])
+    start_s, end_s = float(data.time_s[0]), float(data.time_s[-1])
+    act = min(max(run.activation_s, start_s), end_s)
+    span = min(max(TRANSIENT_MIN_S, 1.5 * (settling_s or 0.0)), TRANSIENT_MAX_S)
     fig = fg.styled(
         fg.time_history_figure,
         table,
         frame,
         activation_s=run.activation_s,
         settling_time_s=settling_s,
-        detail_s=(max(end_s - DETAIL_S, 0.0), end_s + 1e-9),
+        transient_s=(max(act - 0.1 * span, start_s), min(act + span, end_s)),
+        steady_s=(max(end_s - DETAIL_S, start_s), end_s),
     )
     kind = "cleaned" if path == item.clean_path else "raw (not yet cleaned)"
     caption = (
-        f"Run {run.id} ({plain(run.label) or run.pendulum}): table and frame acceleration, "
-        f"{kind} signal; dashed line: activation at {run.activation_s:g} s"
-        + (f", shaded: transient of {settling_s:.2f} s" if settling_s else "")
-        + f"; right: the last {DETAIL_S:g} s."
+        f"Run {run.id} ({plain(run.label) or run.pendulum}): table (grey) and frame (blue) "
+        f"acceleration, {kind} signal, as a min/max envelope over the whole run; dashed line: "
+        f"activation at {run.activation_s:g} s"
+        + (f"; shaded: the transient, {settling_s:.2f} s" if settling_s else "")
+        + f". Middle: the first seconds after activation; right: the last {DETAIL_S:g} s."
     )
     out.time_history = render(f"th-{run.id}", f"Time histories, run {run.id}", caption, fig)
     rate = data.sample_rate_hz or (1.0 / float(np.median(np.diff(data.time_s))))
@@ -135,18 +144,64 @@ def _overlay(
     return render(f"ov-{run.id}", f"Model against measurement, run {run.id}", caption, fig)
 
 
-def spectra_entry(reductions: list[RunReduction], model_curves: list[Any]) -> FigureEntry | None:
-    measured = [r.spectrum for r in reductions if r.spectrum is not None]
+def _table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """The process stage's Welch PSD of the frame channel, per run in campaign order."""
+    df, frame = inputs.spectra, channel_name(inputs.campaign, "frame")
+    needed = {"run", "channel", "kind", "frequency_hz", "value"}
+    if df is None or frame is None or not needed <= set(df.columns):
+        return []
+    df = df[(df["channel"] == frame) & (df["kind"] == "psd")]
+    out = []
+    for run in inputs.campaign.runs:
+        part = df[df["run"] == run.id].sort_values("frequency_hz")
+        f_hz = part["frequency_hz"].to_numpy()
+        keep = (f_hz > 0) & (f_hz <= _spectrum_max_hz(inputs.campaign))
+        if keep.any():
+            f, v = f_hz[keep], part["value"].to_numpy()[keep]
+            out.append((run_label(run), f, v))
+    return out
+
+
+def _peaks_text(campaign: Any, frames: dict[str, Any]) -> str:
+    parts = []
+    for run in campaign.runs:
+        row = frames.get(run.id, {})
+        peaks = [number(row.get(k)) for k in ("psd_peak_1_hz", "psd_peak_2_hz")]
+        peaks = sorted(p for p in peaks if p is not None)
+        if peaks:
+            parts.append(f"{run.id} " + " and ".join(f"{p:.2f}" for p in peaks) + " Hz")
+    split = any(" and " in p for p in parts)
+    return f" Largest PSD peaks of the frame: {'; '.join(parts)}." if split else ""
+
+
+def spectra_entry(
+    inputs: ReportInputs,
+    reductions: list[RunReduction],
+    model_curves: list[Any],
+    frames: dict[str, Any],
+) -> FigureEntry | None:
+    measured = _table_spectra(inputs)
+    from_table = bool(measured)
+    if not from_table:
+        measured = [r.spectrum for r in reductions if r.spectrum is not None]
     if not measured and not model_curves:
         return None
     freqs = [r.item.run.excitation_hz for r in reductions if r.item.run.excitation_hz]
     excitation = freqs[0] if freqs and len(set(freqs)) == 1 else None
-    fig = fg.styled(fg.spectra_figure, measured, model_curves, excitation)
+    ylabel = "PSD ((m/s²)²/Hz)" if from_table else "Amplitude (m/s²)"
+    fig = fg.styled(fg.spectra_figure, measured, model_curves, excitation, ylabel)
+    left = (
+        "Welch power spectral density of the measured frame acceleration over each run"
+        if from_table
+        else "amplitude spectra of the measured frame acceleration over each whole run (Hann "
+        "window)"
+    )
     caption = (
-        "Left: amplitude spectra of the measured frame acceleration over each whole run (Hann "
-        "window); the forced response sits at the excitation frequency (dotted), the transient "
-        "shows the system's modes. Right: the model's frame/table transmissibility; the "
-        "reference's single resonance splits into two peaks when the pendulum is free."
+        f"Left: {left}; the forced response sits at the excitation frequency (dotted), the "
+        "transient and the noise show the system's modes. Right: the model's frame/table "
+        "transmissibility for each configuration and for the design length: the free pendulum "
+        "lowers and reshapes the reference's single resonance peak, splitting it in two when "
+        "it is tuned and lightly damped." + _peaks_text(inputs.campaign, frames)
     )
     return render("spectra", "Spectra", caption, fig)
 
