@@ -6,7 +6,7 @@ import contextlib
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -55,6 +55,46 @@ def _confirmer(yes: bool) -> Callable[[str], bool] | None:
         return typer.confirm(message, default=False)
 
     return confirm
+
+
+def _check_usage(
+    file: Path | None,
+    runs: list[str],
+    column: list[str] | None,
+    unit: list[str] | None,
+    sample_rate: float | None,
+    time_column: str | None,
+) -> None:
+    ad_hoc = {"--column": column, "--unit": unit, "--sample-rate": sample_rate}
+    ad_hoc["--time-column"] = time_column
+    if file is None:
+        used = [k for k, v in ad_hoc.items() if v]
+        if used:
+            verb = "needs" if len(used) == 1 else "need"
+            raise typer.BadParameter(f"{', '.join(used)} {verb} a FILE", param_hint="FILE")
+    elif len(runs) != 1:
+        raise typer.BadParameter("an ad-hoc ingest of FILE needs exactly one --run ID")
+    if sample_rate is not None and not sample_rate > 0:
+        raise typer.BadParameter(f"{sample_rate:g}: must be > 0 Hz", param_hint="--sample-rate")
+
+
+def _report(st: Any, results: list[Any]) -> None:
+    for result in results:
+        for warning in result.warnings:
+            st.warn(f"{result.run_id}: {warning}")
+        where = _shown(result.path, st.root)
+        if result.action == "kept":
+            st.info(f"{result.run_id}: {where} kept (replace not confirmed)")
+            continue
+        if result.action == "unchanged":
+            st.info(f"{result.run_id}: {where} unchanged (already ingested from this file)")
+            continue
+        hz = result.sample_rate_hz
+        rate = "irregular times" if hz is None else f"{hz:g} Hz"
+        st.info(
+            f"{result.run_id}: {where} written: {', '.join(result.channels)}; "
+            f"{result.samples:,} samples at {rate} ({result.status})"
+        )
 
 
 def _shown(path: Path, root: Path) -> str:
@@ -109,50 +149,25 @@ def ingest(
 
     st = state(ctx)
     runs = run or []
-    ad_hoc = {"--column": column, "--unit": unit, "--sample-rate": sample_rate}
-    ad_hoc["--time-column"] = time_column
-    if file is None:
-        used = [k for k, v in ad_hoc.items() if v]
-        if used:
-            verb = "needs" if len(used) == 1 else "need"
-            raise typer.BadParameter(f"{', '.join(used)} {verb} a FILE", param_hint="FILE")
-    elif len(runs) != 1:
-        raise typer.BadParameter("an ad-hoc ingest of FILE needs exactly one --run ID")
-    if sample_rate is not None and not sample_rate > 0:
-        raise typer.BadParameter(f"{sample_rate:g}: must be > 0 Hz", param_hint="--sample-rate")
+    _check_usage(file, runs, column, unit, sample_rate, time_column)
     columns, units = _pairs(column or [], "--column"), _pairs(unit or [], "--unit")
-    camp, layout = st.campaign(campaign), st.layout()
+    camp, layout, confirm = st.campaign(campaign), st.layout(), _confirmer(yes)
     with progress_display(st.show_progress) as tick:
         if file is None:
-            results = ingest_campaign(camp, layout, runs or None, replace, tick, _confirmer(yes))
+            results = ingest_campaign(camp, layout, runs or None, replace, tick, confirm)
         else:
             one = ingest_file(
                 camp,
                 layout,
                 runs[0],
                 file,
-                columns,
-                units,
-                sample_rate,
-                time_column,
-                replace,
-                tick,
-                _confirmer(yes),
+                columns=columns,
+                units=units,
+                sample_rate_hz=sample_rate,
+                time_column=time_column,
+                replace=replace,
+                progress=tick,
+                confirm=confirm,
             )
             results = [one]
-    for result in results:
-        for warning in result.warnings:
-            st.warn(f"{result.run_id}: {warning}")
-        where = _shown(result.path, st.root)
-        if result.action == "kept":
-            st.info(f"{result.run_id}: {where} kept (replace not confirmed)")
-            continue
-        if result.action == "unchanged":
-            st.info(f"{result.run_id}: {where} unchanged (already ingested from this file)")
-            continue
-        hz = result.sample_rate_hz
-        rate = "irregular times" if hz is None else f"{hz:g} Hz"
-        st.info(
-            f"{result.run_id}: {where} written: {', '.join(result.channels)}; "
-            f"{result.samples:,} samples at {rate} ({result.status})"
-        )
+    _report(st, results)

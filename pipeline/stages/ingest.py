@@ -175,12 +175,7 @@ def _ingest(
         same = _unchanged(out, run, digest)
         if same is not None:
             return same
-    if (
-        out.exists()
-        and replace
-        and confirm is not None
-        and not confirm(f"Replace the raw run {out}?")
-    ):
+    if out.exists() and replace and confirm and not confirm(f"Replace the raw run {out}?"):
         return IngestResult(run.id, out, "kept", (), 0, None, "", ())
     tick = progress or (lambda desc, done, total: None)
     tick(f"{run.id}: reading {file.name}", 0, 1)
@@ -197,23 +192,11 @@ def _ingest(
     warnings[:0] = _relevant_problems(rec, pairs)
     if rec.partial:
         warnings.append("the source file is truncated: the run is partial")
-    source = {
-        "kind": "ingest",
-        "file": str(file.resolve()),
-        "sha256": digest,
-        "format": rec.format,
-        "size_bytes": file.stat().st_size,
-        "columns": {ch.name: src.name for ch, src in pairs},
-        "time_column": base.column,
-        "time_offset_s": base.offset_s,
-        "local_start_time": rec.properties.get("local_start_time"),
-        "notes": list(rec.notes),
-    }
     starts = [s.start_time for _, s in pairs if s.start_time] or [rec.start_time]
     meta = run_metadata(
         campaign,
         run,
-        source=source,
+        source=_source_document(file, digest, rec, pairs, base),
         status="partial" if rec.partial else "complete",
         requested_hz=base.requested_hz,
         actual_hz=base.actual_hz,
@@ -231,6 +214,28 @@ def _ingest(
         meta["status"],
         tuple(warnings),
     )
+
+
+def _source_document(
+    file: Path,
+    digest: str,
+    rec: Recording,
+    pairs: list[tuple[Channel, SourceChannel]],
+    base: TimeBase,
+) -> dict[str, Any]:
+    """Provenance: the source file, its sha256 and how its columns became the run."""
+    return {
+        "kind": "ingest",
+        "file": str(file.resolve()),
+        "sha256": digest,
+        "format": rec.format,
+        "size_bytes": file.stat().st_size,
+        "columns": {ch.name: src.name for ch, src in pairs},
+        "time_column": base.column,
+        "time_offset_s": base.offset_s,
+        "local_start_time": rec.properties.get("local_start_time"),
+        "notes": list(rec.notes),
+    }
 
 
 def _unchanged(out: Path, run: Run, digest: str) -> IngestResult | None:
