@@ -34,7 +34,8 @@ def _render(summary: dict[str, Any]) -> None:
     for t in summary["time_columns"]:
         span = f"{_num(t['start_s'])} .. {_num(t['end_s'])} s"
         console.print(f"time column {escape(repr(t['name']))}: {t['samples']} samples, {span}")
-    table = Table(title=f"{len(summary['channels'])} channels", title_justify="left")
+    console.print(f"{len(summary['channels'])} channels:")
+    table = Table()
     table.add_column("channel", overflow="fold")
     for name in ("unit", "samples", "rate Hz", "time s", "min", "max"):
         table.add_column(name, justify="left" if name == "unit" else "right", no_wrap=True)
