@@ -88,6 +88,7 @@ class FakeDriver:
             "ai_max_multi_chan_rate",
             "ai_current_int_excit_discrete_vals",
             "ai_simultaneous_sampling_supported",
+            "ai_voltage_rngs",
             "compact_daq_chassis_device",
             "compact_daq_slot_num",
         ):  # a chassis has no analog inputs: the driver raises for these
@@ -106,6 +107,7 @@ class FakeDriver:
             ai_couplings=[Coupling.AC],
             ai_current_int_excit_discrete_vals=[0.002],
             ai_simultaneous_sampling_supported=True,
+            ai_voltage_rngs=[-4.2, 4.2],
         )
         system = mock.create_autospec(System, instance=True)
         system.devices = [chassis, self.module]
@@ -261,6 +263,7 @@ def test_configuration_mismatches_are_all_explained(driver: FakeDriver, tmp_path
         HARDWARE.replace("sample_rate_hz = 1000", "sample_rate_hz = 25600")
         .replace('coupling = "ac"', 'coupling = "dc"\niepe_current_ma = 4.0')
         .replace("cDAQ1Mod1/ai0", "cDAQ2Mod1/ai0")
+        .replace("range_g = 10.0", "range_g = 50.0")
     )
     campaign = load_campaign(write_campaign(tmp_path, text))
     with pytest.raises(HardwareError) as info:
@@ -269,6 +272,10 @@ def test_configuration_mismatches_are_all_explained(driver: FakeDriver, tmp_path
     assert "no device 'cDAQ2Mod1' (devices present: cDAQ1, cDAQ1Mod1)" in message
     assert "iepe_current_ma = 4 is not offered by NI 9230; allowed: 2 mA" in message
     assert "coupling = 'dc' is not offered by NI 9230; allowed: ac" in message
+    assert (
+        "range_g = 50 at 98.5 mV/g is 4.925 V, beyond NI 9230's +-4.2 V input; "
+        "use range_g <= 42.6396" in message
+    )
     assert "sample_rate_hz = 25600 exceeds cDAQ1Mod1 (NI 9230)'s maximum of 12800 Hz" in message
     driver.task_cls.assert_not_called()
 
@@ -314,3 +321,32 @@ def test_without_the_driver_one_clear_message(hardware) -> None:
     assert result.exit_code == 1
     (line,) = result.output.strip().splitlines()
     assert line.startswith("Error: the NI-DAQmx driver is not installed")
+
+
+@pytest.mark.hardware
+def test_one_second_from_real_hardware(tmp_path: Path) -> None:
+    """Records from the first IEPE module found; skipped without the driver or a device."""
+    try:
+        devices = list_devices()
+    except HardwareError as exc:
+        pytest.skip(f"no NI-DAQmx here: {exc}")
+    module = next((d for d in devices if len(d.ai_channels) >= 2 and d.iepe_currents_ma), None)
+    if module is None:
+        pytest.skip("no IEPE accelerometer module with two inputs is connected")
+    rate_hz = min(12800.0, module.max_single_rate_hz or 12800.0)
+    text = HARDWARE.replace("cDAQ1Mod1/ai0", module.ai_channels[0]).replace(
+        "cDAQ1Mod1/ai1", module.ai_channels[1]
+    )
+    text = text.replace("sample_rate_hz = 1000", f"sample_rate_hz = {rate_hz}").replace(
+        "range_g = 10.0", "range_g = 5.0"
+    )
+    iepe = f"iepe_current_ma = {module.iepe_currents_ma[0]}"
+    for role in ("table", "frame"):
+        text = text.replace(f'role = "{role}"', f'role = "{role}"\n{iepe}')
+    campaign = load_campaign(write_campaign(tmp_path, text))
+    run = campaign.run("ref")
+    source = DaqmxSource(campaign, run)
+    result = record_run(Layout(tmp_path), campaign, run, source)
+    assert result.status == "complete" and result.samples == source.total_samples
+    raw = read_raw_run(Layout(tmp_path).raw_run("demo", "ref"))
+    assert np.all(np.isfinite(raw.channels["frame"]))

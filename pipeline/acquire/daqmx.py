@@ -82,6 +82,7 @@ class DeviceInfo:
     couplings: list[str] = field(default_factory=list)
     iepe_currents_ma: list[float] = field(default_factory=list)
     simultaneous: bool | None = None
+    max_input_v: float | None = None
 
 
 def _prop(device: Any, name: str, default: Any = None) -> Any:
@@ -112,6 +113,9 @@ def _describe(device: Any) -> DeviceInfo:
             v * 1000 for v in _prop(device, "ai_current_int_excit_discrete_vals", [])
         ],
         simultaneous=_prop(device, "ai_simultaneous_sampling_supported"),
+        max_input_v=max(
+            (abs(v) for v in _prop(device, "ai_voltage_rngs", None) or []), default=None
+        ),
     )
 
 
@@ -161,6 +165,7 @@ def check_configuration(channels: Any, rate_hz: float, devices: list[DeviceInfo]
                 f"{where}: iepe_current_ma = {ch.iepe_current_ma:g} is not offered by "
                 f"{device.product_type}; allowed: {choices} mA"
             )
+        problems.extend(_range_problems(where, ch, device))
         if device.couplings and ch.coupling not in device.couplings:
             problems.append(
                 f"{where}: coupling = {ch.coupling!r} is not offered by {device.product_type}; "
@@ -169,6 +174,20 @@ def check_configuration(channels: Any, rate_hz: float, devices: list[DeviceInfo]
     for name, count in per_device.items():
         problems.extend(_rate_problems(by_name[name], count, rate_hz))
     return problems
+
+
+def _range_problems(where: str, ch: Any, device: DeviceInfo) -> list[str]:
+    if device.max_input_v is None or not ch.range_g or not ch.sensitivity_mv_per_g:
+        return []
+    volts = ch.range_g * ch.sensitivity_mv_per_g / 1000.0
+    if volts <= device.max_input_v * (1 + 1e-9):
+        return []
+    largest_g = device.max_input_v * 1000.0 / ch.sensitivity_mv_per_g
+    return [
+        f"{where}: range_g = {ch.range_g:g} at {ch.sensitivity_mv_per_g:g} mV/g is "
+        f"{volts:g} V, beyond {device.product_type}'s +-{device.max_input_v:g} V input; "
+        f"use range_g <= {largest_g:g}"
+    ]
 
 
 def _rate_problems(device: DeviceInfo, n_channels: int, rate_hz: float) -> list[str]:
