@@ -111,7 +111,7 @@ def acquire(
         list[str] | None, typer.Option("--run", help="Record only this run (repeatable).")
     ] = None,
     backend: Annotated[
-        Backend | None, typer.Option(help="Override the campaign's [acquisition] backend.")
+        Backend | None, typer.Option(help="Override the campaign's acquisition backend.")
     ] = None,
     replace: Annotated[
         bool, typer.Option("--replace", help="Record again runs already in raw/ (confirmed).")
