@@ -350,10 +350,14 @@ def _metrics_row(
     data: RunData, name: str, fields: dict, results: dict[str, SteadyResult], table: str | None
 ) -> dict[str, Any]:
     run, s, r = data.run, data.summaries[name], results[name]
-    trans, phase = float("nan"), float("nan")
-    if table is not None and name != table and r.fit is not None and results[table].fit:
-        tr = r.fit.phasor / results[table].fit.phasor if results[table].fit.amplitude else np.nan
+    trans, phase, rel_std = float("nan"), float("nan"), float("nan")
+    tfit = results[table].fit if table is not None else None
+    if name != table and r.fit is not None and tfit is not None and tfit.amplitude > 0:
+        tr = r.fit.phasor / tfit.phasor
         trans, phase = float(abs(tr)), float(np.degrees(np.angle(tr)))
+        # white-noise standard uncertainty of the two sine fits, relative (= phase std, rad)
+        rel_std = float(np.hypot(r.fit.amplitude_std / r.fit.amplitude,
+                                 tfit.amplitude_std / tfit.amplitude))  # fmt: skip
     peaks_hz = _psd_peaks(s)
     return {
         "run": run.id,
@@ -378,6 +382,9 @@ def _metrics_row(
         "settling_kind": "forced" if data.excitation_hz is not None else "free decay",
         "transmissibility": trans,
         "transmissibility_phase_deg": phase,
+        "transmissibility_std": trans * rel_std,
+        "transmissibility_phase_std_deg": float(np.degrees(rel_std)),
+        "steady_fit_amplitude_m_s2": r.fit.amplitude if r.fit is not None else float("nan"),
         "dc_offset_m_s2": r.dc_offset if r.dc_removed else 0.0,
         "outliers": s.outliers,
         "outlier_fraction": s.outliers / max(s.samples, 1),

@@ -1,0 +1,56 @@
+"""``aptmd fit``: stand parameters identified from the measured runs."""
+
+from __future__ import annotations
+
+import json
+from enum import StrEnum
+from typing import Annotated
+
+import typer
+
+from pipeline.cli.app import app, state
+
+
+class Method(StrEnum):
+    stepwise = "stepwise"
+    joint = "joint"
+
+
+@app.command()
+def fit(
+    ctx: typer.Context,
+    campaign: Annotated[str, typer.Argument(help="Campaign file, or a campaign id.")],
+    method: Annotated[
+        Method,
+        typer.Option(
+            help="stepwise: frame from the reference runs, then pendulum damping from the "
+            "damper runs; joint: all parameters from all runs."
+        ),
+    ] = Method.stepwise,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the fitted document.")] = False,
+) -> None:
+    """Fit frame stiffness, frame damping and pendulum damping to the measured runs.
+
+    Uses the transmissibilities in processed/<id>/metrics.parquet (run aptmd process first)
+    and writes processed/<id>/fitted_parameters.json, which aptmd simulate uses when present.
+    The campaign file is never changed.
+
+    Example: aptmd fit paper-5hz --method joint
+    """
+    from pipeline.stages.fit import fit_campaign
+
+    st = state(ctx)
+    camp = st.campaign(campaign)
+    doc = fit_campaign(camp, st.layout(), method.value)
+    if as_json:
+        typer.echo(json.dumps(doc, indent=2, sort_keys=True))
+        return
+    st.info(f"{camp.id}: {doc['method']} fit on runs {', '.join(doc['runs_used'])}")
+    for key in doc["fitted"]:
+        value, std = doc["stand"][key], doc["uncertainty"][key]
+        shown = "n/a" if std is None else f"{std:.3g}"
+        st.info(f"  {key:<26} {value:.6g} +- {shown}")
+    for key, item in doc["derived"].items():
+        std = "n/a" if item["std"] is None else f"{item['std']:.3g}"
+        st.info(f"  {key:<26} {item['value']:.6g} +- {std}")
+    st.info(f"wrote {st.layout().fitted_parameters(camp.id)}")

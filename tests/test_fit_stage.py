@@ -1,0 +1,86 @@
+"""Fitting recovers the stand parameters of virtual-like runs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from conftest import CAMPAIGN_TOML, write_campaign
+from test_process_stage import make_runs
+
+from pipeline.config import load_campaign
+from pipeline.errors import StageError
+from pipeline.stages.fit import fit_campaign
+from pipeline.stages.process import process_campaign
+
+TRUE = {
+    "frame_stiffness_n_per_m": 690.8723,
+    "frame_damping_n_s_per_m": 1.759292,
+    "pendulum_damping_n_m_s": 3.543558e-4,
+}
+SERIES = (
+    CAMPAIGN_TOML.replace("duration_s = 4", "duration_s = 20").replace(
+        "steady_window_s = 2.0", "steady_window_s = 5.0"
+    )
+    + '\n[[runs]]\nid = "l050"\nlength_m = 0.05\nexcitation_hz = 5.0\nreference = "ref"\n'
+    + '\n[[runs]]\nid = "l070"\nlength_m = 0.07\nexcitation_hz = 5.0\nreference = "ref"\n'
+)
+# stated tolerances for 20 s runs with 0.02 m/s^2 noise: k 0.1 %, c 2 %, c_p 2 %
+TOLERANCE = {"frame_stiffness_n_per_m": 0.001, "frame_damping_n_s_per_m": 0.02,
+             "pendulum_damping_n_m_s": 0.02}  # fmt: skip
+
+
+def _perturbed(text: str) -> str:
+    return (
+        text.replace("690.8723", "720.0")
+        .replace("1.759292", "2.6")
+        .replace("3.543558e-4", "1.0e-3")
+    )
+
+
+@pytest.fixture(scope="module")
+def processed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("fit")
+    campaign, layout, _ = make_runs(root, SERIES)
+    process_campaign(campaign, layout)
+    return root
+
+
+@pytest.mark.parametrize("method", ["stepwise", "joint"])
+def test_fit_recovers_known_parameters(processed: Path, method: str) -> None:
+    from pipeline.layout import Layout
+
+    start = load_campaign(write_campaign(processed, _perturbed(SERIES), name="start"))
+    doc = fit_campaign(start, Layout(processed), method)
+    for key, truth in TRUE.items():
+        assert doc["stand"][key] == pytest.approx(truth, rel=TOLERANCE[key]), key
+        # the stated uncertainty is honest: the error is within four of them
+        assert 0 < doc["uncertainty"][key] < TOLERANCE[key] * truth
+        assert abs(doc["stand"][key] - truth) < 4 * doc["uncertainty"][key]
+    assert doc["stand"]["frame_mass_kg"] == 0.7  # weighed, not fitted
+    assert doc["method"] == method
+    assert doc["runs_used"] == ["l020", "l050", "l070", "ref"]
+    freq = doc["derived"]["frame_frequency_hz"]
+    assert freq["value"] == pytest.approx(5.0, rel=0.003)
+    written = json.loads(Layout(processed).fitted_parameters("demo").read_text())
+    assert written["stand"] == doc["stand"]
+    from pipeline.model import StandParameters
+
+    StandParameters(**written["stand"])  # what simulate does with it
+
+
+def test_fit_without_metrics_or_transmissibility(tmp_path: Path) -> None:
+    from pipeline.errors import DataError
+    from pipeline.layout import Layout
+
+    campaign = load_campaign(write_campaign(tmp_path))
+    with pytest.raises(DataError, match="run the stage that produces it first"):
+        fit_campaign(campaign, Layout(tmp_path))
+    no_table = CAMPAIGN_TOML.replace(
+        'name = "table"\nrole = "table"', 'name = "table"\nrole = "other"'
+    )
+    campaign, layout, _ = make_runs(tmp_path, no_table)
+    process_campaign(campaign, layout)
+    with pytest.raises(StageError, match="no run with a damper setting"):
+        fit_campaign(campaign, layout)
