@@ -197,6 +197,8 @@ def _killed_journal(layout: Layout, campaign, run, n_chunks: int) -> np.ndarray:
 def test_recover_finalises_a_killed_recording(setup) -> None:
     layout, campaign, run = setup
     expected = _killed_journal(layout, campaign, run, 4)
+    stale = layout.raw_dir("demo") / ".l020.parquet.abc123.tmp"  # a finalisation cut short
+    stale.write_bytes(b"PAR1 half a file")
     with open(layout.journal_dir("demo", "l020") / JOURNAL_NAME, "ab") as fh:
         fh.write(b"CHNK\x02\x00")  # a torn record header
     (result,) = recover(layout, campaign)
@@ -205,6 +207,7 @@ def test_recover_finalises_a_killed_recording(setup) -> None:
     np.testing.assert_array_equal(raw.channels["frame"], expected[1])
     assert any("interrupted" in w for w in raw.meta["warnings"])
     assert any("unfinished chunk" in w for w in raw.meta["warnings"])
+    assert not stale.exists()
     assert recover(layout, campaign) == []
 
 

@@ -91,6 +91,8 @@ def record_run(
         folder.mkdir()  # exclusive: two processes cannot record the same run
     except FileExistsError:
         raise StageError(f"{folder}: another recording of run {run.id!r} started first") from None
+    fsync_dir(folder.parent)  # the new folder survives a power cut
+    fsync_dir(folder.parent.parent)
     with journal_lock(folder):
         return _record_locked(
             folder, raw_path, campaign, run, source, replace, note, stop, on_chunk
@@ -325,5 +327,9 @@ def recover_journal(layout: Any, campaign_id: str, folder: Path) -> RecordResult
             f"{folder}: the manifest names campaign {manifest.get('campaign')!r} run "
             f"{manifest.get('run')!r}, not {campaign_id!r} / {folder.name!r}; left untouched"
         )
+    raw_path = layout.raw_run(campaign_id, folder.name)
     with journal_lock(folder):
-        return finalise_journal(folder, layout.raw_run(campaign_id, folder.name))
+        # a finalisation killed half-way leaves the store's temporary file: drop it
+        for stale in raw_path.parent.glob(f".{raw_path.name}.*.tmp"):
+            stale.unlink(missing_ok=True)
+        return finalise_journal(folder, raw_path)
