@@ -167,8 +167,10 @@ def test_full_disk_stops_cleanly(setup, monkeypatch: pytest.MonkeyPatch) -> None
 def test_existing_run_and_pending_journal_are_refused(setup) -> None:
     layout, campaign, run = setup
     record_run(layout, campaign, run, ScriptedSource(campaign, _chunks(1)))
+    refused = ScriptedSource(campaign, _chunks(1))
     with pytest.raises(RunExistsError, match="--replace"):
-        record_run(layout, campaign, run, ScriptedSource(campaign, _chunks(1)))
+        record_run(layout, campaign, run, refused)
+    assert refused.closed  # the hardware task is released
     record_run(layout, campaign, run, ScriptedSource(campaign, _chunks(2)), replace=True)
     assert read_raw_run(layout.raw_run("demo", "l020")).time_s.size == 14
     layout.journal_dir("demo", "l020").mkdir(parents=True)

@@ -79,6 +79,19 @@ def record_run(
     """
     raw_path = layout.raw_run(campaign.id, run.id)
     folder = layout.journal_dir(campaign.id, run.id)
+    try:
+        _claim(folder, raw_path, campaign, run, replace)
+    except BaseException:
+        source.close()  # release the hardware task: nothing will be read
+        raise
+    with journal_lock(folder):
+        return _record_locked(
+            folder, raw_path, campaign, run, source, replace, note, stop, on_chunk
+        )
+
+
+def _claim(folder: Path, raw_path: Path, campaign: Any, run: Any, replace: bool) -> None:
+    """Create the run's journal folder, refusing an existing run or a pending journal."""
     if raw_path.exists() and not replace:
         raise RunExistsError(f"{raw_path}: already recorded; use --replace to record it again")
     if folder.exists():
@@ -93,10 +106,6 @@ def record_run(
         raise StageError(f"{folder}: another recording of run {run.id!r} started first") from None
     fsync_dir(folder.parent)  # the new folder survives a power cut
     fsync_dir(folder.parent.parent)
-    with journal_lock(folder):
-        return _record_locked(
-            folder, raw_path, campaign, run, source, replace, note, stop, on_chunk
-        )
 
 
 def _record_locked(
