@@ -149,11 +149,17 @@ def build_store(
         metrics.to_csv(layout.metrics(campaign.id).with_suffix(".csv"), index=False)
         write_table(layout.errors(campaign.id), errors_frame(campaign))
     if fitted:
+        stand = dict(vars(campaign.stand))
+        stand.update(frame_stiffness_n_per_m=701.5, frame_damping_n_s_per_m=1.81)
         doc = {
-            "values": {"frame_stiffness_n_per_m": 701.5, "frame_damping_n_s_per_m": 1.81},
-            "uncertainties": {"frame_stiffness_n_per_m": 3.2, "frame_damping_n_s_per_m": 0.07},
-            "method": "least squares on transmissibilities",
-            "runs": ["ref", "l020"],
+            "schema": "aptmd-fitted-parameters/1",
+            "method": "stepwise",
+            "data": "frame/table transmissibility at the measured excitation frequency",
+            "stand": stand,
+            "fitted": ["frame_stiffness_n_per_m", "frame_damping_n_s_per_m"],
+            "uncertainty": {"frame_stiffness_n_per_m": 3.2, "frame_damping_n_s_per_m": 0.07},
+            "runs_used": ["l020", "ref"],
+            "derived": {"frame_frequency_hz": {"value": 5.0377, "std": 0.0115}},
         }
         path = layout.fitted_parameters(campaign.id)
         path.write_text(json.dumps(doc))

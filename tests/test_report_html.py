@@ -231,3 +231,29 @@ def test_cli_rejects_bad_format_and_unknown_campaign(shared_store) -> None:  # n
     missing = runner.invoke(app, ["--root", str(layout.root), "report", "nope"])
     assert missing.exit_code == 1
     assert missing.output.startswith("Error: ") and "not found" in missing.output
+
+
+def test_fitted_parameters_are_tabled_and_drive_the_model_curves(tmp_path: Path) -> None:
+    campaign, layout = build_store(write_campaign(tmp_path), fitted=True)
+    html = render_html(build_context(campaign, layout))
+    rows = {r[0][0]: [c[0] for c in r[1:]] for r in tables_of(html)["table-fit"][1:]}
+    assert rows["frame_stiffness_n_per_m"] == ["701.5", "3.2", "690.9"]
+    assert rows["frame_damping_n_s_per_m"] == ["1.81", "0.07", "1.759"]
+    assert rows["frame_frequency_hz (derived)"][:2] == ["5.038", "0.0115"]
+    mu = 0.1 / 0.7
+    design_cm = 100 * 9.81 * (1 + mu) ** 2 * 0.7 / 701.5  # Den Hartog with the fitted k
+    plain = re.sub(r"<[^>]+>", "", html)
+    assert f"the fitted stand parameters): {design_cm:.2f} cm" in plain
+    assert "Runs used: l020, ref." in plain
+
+
+def test_sample_rate_coercion_is_warned(store) -> None:  # noqa: F811
+    from pipeline.store import read_raw_run, write_run
+
+    campaign, layout = store
+    path = layout.raw_run(campaign.id, "ref")
+    raw = read_raw_run(path)
+    raw.meta["sample_rate_hz"] = {"requested": 1024.0, "actual": 1000.0}
+    write_run(path, raw.time_s, raw.channels, raw.channel_meta, raw.meta, replace=True)
+    plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
+    assert "ref: sample rate coerced from 1024 Hz to 1000 Hz" in plain

@@ -70,24 +70,21 @@ def _span_title(i: int, start: Any, stop: Any) -> str:
 
 
 def _fit_entries(doc: dict[str, Any]) -> list[tuple[str, Any, Any]]:
-    params = doc.get("parameters")
-    if isinstance(params, dict):
-        out = []
-        for name, entry in sorted(params.items()):
-            if isinstance(entry, dict):
-                sigma = entry.get(
-                    "uncertainty", entry.get("std", entry.get("standard_uncertainty"))
-                )
-                out.append((name, entry.get("value"), sigma))
-            else:
-                out.append((name, entry, None))
-        return out
-    values = doc.get("values", {})
-    sigmas = doc.get("uncertainties", doc.get("standard_uncertainties", {}))
-    if not isinstance(values, dict):
-        return []
-    sigmas = sigmas if isinstance(sigmas, dict) else {}
-    return [(name, values[name], sigmas.get(name)) for name in sorted(values)]
+    """(name, value, standard uncertainty) of each fitted parameter, then derived quantities.
+
+    The fit stage's document (schema ``aptmd-fitted-parameters/1``) holds the whole parameter
+    set under ``stand``, the names fitted under ``fitted``, their standard uncertainties under
+    ``uncertainty`` and derived quantities as ``{"value", "std"}`` under ``derived``.
+    """
+    stand = doc.get("stand") if isinstance(doc.get("stand"), dict) else {}
+    sigmas = doc.get("uncertainty") if isinstance(doc.get("uncertainty"), dict) else {}
+    fitted = doc.get("fitted") if isinstance(doc.get("fitted"), list) else sorted(sigmas)
+    out = [(str(k), stand.get(k), sigmas.get(k)) for k in fitted if k in stand]
+    derived = doc.get("derived") if isinstance(doc.get("derived"), dict) else {}
+    for name, entry in derived.items():
+        if isinstance(entry, dict):
+            out.append((f"{name} (derived)", entry.get("value"), entry.get("std")))
+    return out
 
 
 def fitted_table(doc: dict[str, Any] | None, stand: Any) -> Table | None:
@@ -109,8 +106,8 @@ def fitted_table(doc: dict[str, Any] | None, stand: Any) -> Table | None:
             ]
         )
     method = doc.get("method", "")
-    runs = doc.get("runs", [])
-    note = f"Method: {method}." if method else ""
+    runs = doc.get("runs_used", [])
+    note = f"Method: {method}" + (f", on the {doc['data']}" if doc.get("data") else "") + "."
     if isinstance(runs, list) and runs:
         note += f" Runs used: {', '.join(str(r) for r in runs)}."
     columns = ["Parameter", "Fitted value", "Standard uncertainty", "Campaign value"]

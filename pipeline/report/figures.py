@@ -41,6 +41,8 @@ STYLE = {
     "path.simplify": True,
 }
 BAND_MIN_SAMPLES_PER_BIN = 16
+BAND_BINS = 1200
+DETAIL_BINS = 400
 PALETTE = ("#1f5fa8", "#d9661a", "#2a9d5b", "#a23b72", "#6b4c9a", "#8c6d1f", "#17becf")
 
 
@@ -105,10 +107,14 @@ def _legend(ax: Any, **kwargs: Any) -> None:
 
 def _envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> None:
     """A filled min/max band for long signals, a peak-keeping line for short ones."""
-    if trace.values.size < BAND_MIN_SAMPLES_PER_BIN * signals.ENVELOPE_BINS:
-        ax.plot(*signals.envelope_line(trace.time_s, trace.values), color=colour, label=trace.label)
+    if trace.values.size < BAND_MIN_SAMPLES_PER_BIN * BAND_BINS:
+        ax.plot(
+            *signals.envelope_line(trace.time_s, trace.values, BAND_BINS),
+            color=colour,
+            label=trace.label,
+        )
         return
-    t, lo, hi = signals.envelope(trace.time_s, trace.values)
+    t, lo, hi = signals.envelope(trace.time_s, trace.values, BAND_BINS)
     ax.fill_between(t, lo, hi, color=colour, alpha=alpha, linewidth=0, label=trace.label)
 
 
@@ -131,7 +137,7 @@ def _detail(ax: Any, traces: Sequence[tuple[Trace | None, str]], span: tuple[flo
     for trace, colour in traces:
         if trace is not None:
             t, v = signals.window(trace.time_s, trace.values, *span)
-            ax.plot(*signals.envelope_line(t, v, 600), color=colour)
+            ax.plot(*signals.envelope_line(t, v, DETAIL_BINS), color=colour)
     ax.set_xlim(*span)
 
 
@@ -240,7 +246,7 @@ def overlay_figure(
     for ax, (start, stop) in zip(axes, windows_s, strict=True):
         for trace, colour in ((measured, FRAME_COLOUR), (simulated, SIM_COLOUR)):
             t, v = signals.window(trace.time_s, trace.values, start, stop)
-            ax.plot(*signals.envelope_line(t, v, 800), color=colour, label=trace.label)
+            ax.plot(*signals.envelope_line(t, v, DETAIL_BINS), color=colour, label=trace.label)
         ax.set(xlabel=TIME, ylabel=ACCEL, title=f"{start:.1f} s to {stop:.1f} s")
     _legend(axes[0], loc="lower left", bbox_to_anchor=(0.0, 1.08), ncols=2, frameon=False)
     return fig
@@ -274,6 +280,15 @@ def activation_spectra_figure(spectra: Sequence[tuple[str, np.ndarray, np.ndarra
 _ID = re.compile(r'(\bid="|url\(#|href="#)([^")]+)')
 
 
+_PATH = re.compile(r'(<path d=")([^"]*)"')
+_NUMBER = re.compile(r"-?\d+\.\d+")
+
+
+def _round(match: re.Match) -> str:
+    """Path coordinates to 0.01 pt: far below what print or screen resolves, half the bytes."""
+    return f"{float(match.group(0)):.2f}".rstrip("0").rstrip(".")
+
+
 def figure_svg(fig: Any, prefix: str) -> str:
     """The figure as deterministic inline SVG (no XML prolog, no date, ids prefixed)."""
     import matplotlib
@@ -284,6 +299,7 @@ def figure_svg(fig: Any, prefix: str) -> str:
     text = buffer.getvalue()
     text = text[text.index("<svg") :]
     text = re.sub(r"<metadata>.*?</metadata>", "", text, flags=re.DOTALL)
+    text = _PATH.sub(lambda m: m.group(1) + _NUMBER.sub(_round, m.group(2)) + '"', text)
     return _ID.sub(lambda m: f"{m.group(1)}{prefix}-{m.group(2)}", text)
 
 

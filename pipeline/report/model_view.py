@@ -57,17 +57,10 @@ def model_view(
 
 
 def _fitted_values(doc: dict[str, Any] | None, known: dict[str, Any]) -> dict[str, float]:
-    if not doc:
+    """The fitted parameter set (``stand`` of the fit stage's document), known keys only."""
+    if not doc or not isinstance(doc.get("stand"), dict):
         return {}
-    values = doc.get("values")
-    if not isinstance(values, dict):
-        params = doc.get("parameters")
-        values = (
-            {k: v.get("value") if isinstance(v, dict) else v for k, v in params.items()}
-            if isinstance(params, dict)
-            else {}
-        )
-    out = {k: number(v) for k, v in values.items() if k in known}
+    out = {k: number(v) for k, v in doc["stand"].items() if k in known}
     return {k: v for k, v in out.items() if v is not None}
 
 
