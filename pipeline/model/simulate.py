@@ -265,8 +265,9 @@ def _simulate_piecewise(
     sample after it ends; the length is constant outside, so the joins are exact.
     """
     start_s, end_s = schedule.varying_interval  # type: ignore[misc]
+    margin = 1e-9 * max(1.0, abs(end_s))  # a corner on the last sample still lies inside
     first = max(int(np.searchsorted(t_s, start_s, side="right")) - 1, 0)
-    last = min(int(np.searchsorted(t_s, end_s, side="right")), t_s.size - 1)
+    last = min(int(np.searchsorted(t_s, end_s + margin, side="right")), t_s.size - 1)
     pieces: list[SimResult] = []
     state = state0
     bounds = [(0, first, "exact"), (first, last, "ode"), (last, t_s.size - 1, "exact")]
@@ -294,9 +295,10 @@ def _join(pieces: list[SimResult], schedule: LengthSchedule, options: dict[str, 
         "time_s", "x_m", "phi_rad", "xd_m_s", "phid_rad_s", "frame_accel_m_s2",
         "pendulum_accel_m_s2", "length_m", "table_accel_m_s2", "force_n",
     ]  # fmt: skip
+    # a shared sample is taken from the later piece: right-continuous at a jump of l'
     arrays = {
         name: np.concatenate(
-            [getattr(p, name) if i == 0 else getattr(p, name)[1:] for i, p in enumerate(pieces)]
+            [getattr(p, name)[:-1] for p in pieces[:-1]] + [getattr(pieces[-1], name)]
         )
         for name in names
     }

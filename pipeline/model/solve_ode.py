@@ -98,9 +98,11 @@ def propagate_ode(
         return jacobian(params, tuple(s), schedule.scalar(t), force(t), table(t), **options)
 
     t_start, t_end = float(t_s[0]), float(t_s[-1])
-    jumps = {t: dl for t, dl in schedule.kinks}
-    cuts = sorted({t for t in (*schedule.breakpoints, *jumps) if t_start < t < t_end})
-    edges = [t_start, *cuts, t_end]
+    # times closer than this to an edge are the edge (no sliver segments for the solver)
+    snap = 1e-9 * max(1.0, abs(t_start), abs(t_end))
+    jumps = {_snap(t, t_start, t_end, snap): dl for t, dl in schedule.kinks}
+    cuts = {_snap(t, t_start, t_end, snap) for t in (*schedule.breakpoints, *jumps)}
+    edges = [t_start, *sorted(t for t in cuts if t_start < t < t_end), t_end]
     states = np.empty((4, t_s.size))
     state = np.asarray(initial_state, dtype=float).copy()
     if t_start in jumps:
@@ -125,6 +127,13 @@ def propagate_ode(
         if tb in jumps and not last:
             state = rate_jump(params, state, _length_at(schedule, tb), jumps[tb], **options)
     return states, stats
+
+
+def _snap(t: float, t_start: float, t_end: float, tolerance: float) -> float:
+    for edge in (t_start, t_end):
+        if abs(t - edge) <= tolerance:
+            return edge
+    return float(t)
 
 
 def _length_at(schedule: LengthSchedule, t_s: float) -> float:
