@@ -84,6 +84,8 @@ def test_base_equals_force_through_spring_and_damper(
     base = frequency_response(stand, length_m, f_hz, kind="base")
     drive = stand.frame_stiffness_n_per_m + 1j * w * stand.frame_damping_n_s_per_m
     np.testing.assert_allclose(base.frame_accel, drive * force.x, rtol=1e-8)
+    # and the relative formulation's absolute acceleration 1 - w^2 x (input scale 1)
+    np.testing.assert_allclose(base.frame_accel, 1 - w**2 * base.x, rtol=1e-8, atol=1e-12)
     # table displacement per table acceleration is -1 / w^2
     np.testing.assert_allclose(base.phi, drive * force.phi / -(w**2), rtol=1e-8)
     np.testing.assert_allclose(

@@ -7,8 +7,15 @@ import pytest
 from scipy.integrate import quad_vec
 
 from pipeline.errors import ConfigError
-from pipeline.model import Sampled, Sine, StandParameters, simulate, simulate_base, transmissibility
-from pipeline.model import solve_lti
+from pipeline.model import (
+    Sampled,
+    Sine,
+    StandParameters,
+    simulate,
+    simulate_base,
+    solve_lti,
+    transmissibility,
+)
 from pipeline.model.solve_lti import discretise, propagate_sampled, state_space
 
 STAND = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
@@ -92,7 +99,9 @@ def test_against_lsim_on_a_random_signal() -> None:
     a, b = state_space(STAND, 0.07)
     _, _, states = lsim((a, b[:, None], np.eye(4), np.zeros((4, 1))), u, t, interp=True)
     run = simulate_base(STAND, 0.07, u, FS)
-    for ours, theirs in zip((run.x_m, run.phi_rad, run.xd_m_s, run.phid_rad_s), states.T):
+    for ours, theirs in zip(
+        (run.x_m, run.phi_rad, run.xd_m_s, run.phid_rad_s), states.T, strict=True
+    ):
         np.testing.assert_allclose(ours, theirs, rtol=1e-8, atol=1e-9 * np.abs(theirs).max())
 
 

@@ -17,8 +17,13 @@ from pipeline.model import (
     StandParameters,
     simulate,
 )
-from pipeline.model.equations import energy_terms, horizontal_momentum, jacobi_rate, jacobian
-from pipeline.model.equations import accelerations
+from pipeline.model.equations import (
+    accelerations,
+    energy_terms,
+    horizontal_momentum,
+    jacobi_rate,
+    jacobian,
+)
 
 STAND = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
 FREE = StandParameters(0.7, 0.1, 0.0, 0.0, 0.0)  # k = c = c_p = 0
@@ -69,9 +74,9 @@ def test_slow_length_change_keeps_the_adiabatic_invariant() -> None:
     before, after = t < 2.0, t > duration + 2.0
     ratio = np.abs(run.phi_rad[after]).max() / np.abs(run.phi_rad[before]).max()
     assert ratio == pytest.approx((l0 / l1) ** 0.75, rel=2e-3)
-    l, _, _ = schedule(t)
-    energy = 0.5 * 0.1 * l**2 * run.phid_rad_s**2 + 0.5 * 0.1 * 9.81 * l * run.phi_rad**2
-    invariant = energy / np.sqrt(9.81 / l)
+    cable, _, _ = schedule(t)
+    energy = 0.5 * 0.1 * cable**2 * run.phid_rad_s**2 + 0.5 * 0.1 * 9.81 * cable * run.phi_rad**2
+    invariant = energy / np.sqrt(9.81 / cable)
     assert invariant[after].mean() == pytest.approx(invariant[before].mean(), rel=2e-3)
 
 
@@ -112,20 +117,9 @@ def test_horizontal_momentum_is_conserved_with_varying_length(name: str, nonline
 @pytest.mark.parametrize("nonlinear", [False, True])
 def test_galilean_invariance(nonlinear: bool) -> None:
     t = np.linspace(0, 1.5, 1501)
-    runs = [
-        simulate(
-            FREE,
-            t,
-            excitation=NOTHING,
-            length=SCHEDULES["smooth"],
-            kind="force",
-            nonlinear=nonlinear,
-            initial_state=[0, 0.2, v, 0],
-            rtol=1e-11,
-            atol=1e-13,
-        )  # fmt: skip
-        for v in (0.0, 0.5)
-    ]
+    options = {"excitation": NOTHING, "length": SCHEDULES["smooth"], "kind": "force"}
+    options.update(nonlinear=nonlinear, rtol=1e-11, atol=1e-13)
+    runs = [simulate(FREE, t, initial_state=[0, 0.2, v, 0], **options) for v in (0.0, 0.5)]
     np.testing.assert_allclose(runs[1].phi_rad, runs[0].phi_rad, rtol=0, atol=1e-9)
     drift = runs[1].x_m - runs[0].x_m
     np.testing.assert_allclose(drift, 0.5 * t, rtol=0, atol=1e-9)

@@ -67,24 +67,36 @@ def frequency_response(
     check_pendulum_mode(pendulum)
     f = _frequencies(frequency_hz)
     w = 2 * np.pi * f
-    base_offset = 1.0 if kind == "base" else 0.0
     if pendulum != "free" or params.pendulum_mass_kg == 0:
         eff = params.effective(pendulum if pendulum != "free" else "absent")
         m = eff.frame_mass_kg
         load = 1.0 if kind == "force" else -m
-        x = load / (eff.frame_stiffness_n_per_m - w**2 * m + 1j * w * eff.frame_damping_n_s_per_m)
-        frame = -(w**2) * x + base_offset
+        drive = eff.frame_stiffness_n_per_m + 1j * w * eff.frame_damping_n_s_per_m
+        x = load / (drive - w**2 * m)
+        frame = -(w**2) * x if kind == "force" else drive / (drive - w**2 * m)
         bob = frame.copy() if pendulum == "locked" else np.full_like(frame, np.nan)
         return FrequencyResponse(f, x, np.zeros_like(x), frame, bob)
     length_m = check_length(length_m)  # type: ignore[arg-type]
     mass, damping, stiffness = linear_matrices(params, length_m)
-    b = load_vector(params, length_m, kind)
     d = stiffness[None] - (w**2)[:, None, None] * mass[None] + 1j * w[:, None, None] * damping
     det = d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]
-    x = (d[:, 1, 1] * b[0] - d[:, 0, 1] * b[1]) / det
-    phi = (d[:, 0, 0] * b[1] - d[:, 1, 0] * b[0]) / det
-    frame = -(w**2) * x + base_offset
-    bob = frame - w**2 * length_m * phi
+
+    def solve(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (d[:, 1, 1] * b[0] - d[:, 0, 1] * b[1]) / det, (
+            d[:, 0, 0] * b[1] - d[:, 1, 0] * b[0]
+        ) / det
+
+    x, phi = solve(load_vector(params, length_m, kind))
+    if kind == "force":
+        frame = -(w**2) * x
+        bob = frame - w**2 * length_m * phi
+    else:
+        # absolute accelerations from the absolute formulation (table motion acting through
+        # k and c), free of the cancellation in 1 - w^2 x at high frequency
+        drive = params.frame_stiffness_n_per_m + 1j * w * params.frame_damping_n_s_per_m
+        x_abs, phi_abs = solve(load_vector(params, length_m, "force"))
+        frame = drive * x_abs
+        bob = drive * (x_abs + length_m * phi_abs)
     return FrequencyResponse(f, x, phi, frame, bob)
 
 
