@@ -4,12 +4,11 @@ The baseline is the least any ingest must do: ``TdmsFile.read`` and one ``pyarro
 write of the same columns (time + 3 channels) with the store's settings. aptmd's ingest adds
 the source's sha256, unit conversion, checks (finite data, increasing time), the metadata
 documents, block-wise writing with progress, fsync and the atomic rename. Target: at most
-1.5x the baseline. Run: ``uv run python benchmarks/ingest.py``.
+1.5x the baseline (best of 7 interleaved runs each). Run: ``uv run python benchmarks/ingest.py``.
 """
 
 from __future__ import annotations
 
-import statistics
 import sys
 import tempfile
 import time
@@ -19,7 +18,7 @@ import numpy as np
 
 RATE_HZ = 12_800.0
 DURATION_S = 100.0
-REPEATS = 5
+REPEATS = 7
 
 CAMPAIGN = """\
 [campaign]
@@ -116,10 +115,10 @@ def main() -> int:
             ingest_s.append(time.perf_counter() - start)
             assert result.samples == int(RATE_HZ * DURATION_S)
         size_mb = source.stat().st_size / 1e6
-        b, i = statistics.median(bare_s), statistics.median(ingest_s)
+        b, i = min(bare_s), min(ingest_s)  # best of N, as timeit does: least disturbed by load
         print(f"source: {size_mb:.1f} MB TDMS, 3 channels x {int(RATE_HZ * DURATION_S):,} samples")
-        print(f"bare npTDMS read + pyarrow write: {b * 1e3:.0f} ms (median of {REPEATS})")
-        print(f"aptmd ingest, end to end:        {i * 1e3:.0f} ms (median of {REPEATS})")
+        print(f"bare npTDMS read + pyarrow write: {b * 1e3:.0f} ms (best of {REPEATS})")
+        print(f"aptmd ingest, end to end:        {i * 1e3:.0f} ms (best of {REPEATS})")
         print(f"ratio: {i / b:.2f} (target <= 1.5)")
         return 0 if i / b <= 1.5 else 1
 

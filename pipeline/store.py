@@ -12,6 +12,7 @@ and about 3x faster to write than the defaults on noisy data (design/facts.md).
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import tempfile
@@ -331,6 +332,12 @@ def read_table(path: Path) -> Any:
 
 def package_versions() -> dict[str, str]:
     """Versions of aptmd and the libraries that shape its outputs."""
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> dict[str, str]:
+    # importlib.metadata scans site-packages on every call (about 15 ms): once per process
     from importlib.metadata import PackageNotFoundError, version
 
     out = {}
