@@ -13,13 +13,13 @@ from pipeline.cli.app import app, state
 SUMMARY_COLUMNS = (
     ("run", "run", "{}"),
     ("channel", "channel", "{}"),
-    ("excitation_hz_measured", "f (Hz)", "{:.3f}"),
-    ("peak_m_s2", "peak (m/s²)", "{:.3f}"),
-    ("steady_amplitude_m_s2", "steady (m/s²)", "{:.3f}"),
-    ("reduction_steady_pct", "reduction (%)", "{:.1f}"),
-    ("settling_time_s", "settling (s)", "{:.2f}"),
+    ("excitation_hz_measured", "f Hz", "{:.3f}"),
+    ("peak_m_s2", "peak", "{:.3f}"),
+    ("steady_amplitude_m_s2", "steady", "{:.3f}"),
+    ("reduction_steady_pct", "red. %", "{:.1f}"),
+    ("settling_time_s", "settle s", "{:.2f}"),
     ("transmissibility", "|T|", "{:.2f}"),
-    ("model_error_pct", "model err (%)", "{:.2f}"),
+    ("model_error_pct", "model %", "{:.2f}"),
     ("outliers", "outliers", "{}"),
 )
 
@@ -47,12 +47,15 @@ def _print_summary(metrics: Any) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title="Processed runs (non-table channels)")
+    table = Table(title="Processed runs (accelerations in m/s², non-table channels)")
     for _, title, _ in SUMMARY_COLUMNS:
         table.add_column(title, justify="left" if title in ("run", "channel") else "right")
     for row in metrics[metrics["role"] != "table"].to_dict(orient="records"):
         table.add_row(*(_cell(row[key], fmt) for key, _, fmt in SUMMARY_COLUMNS))
-    Console().print(table)
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=100)
+    console.print(table)
 
 
 @app.command()

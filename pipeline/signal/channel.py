@@ -126,6 +126,8 @@ class ChannelStream:
     total_samples : int, optional
         Length of the run: Welch segments are shortened to it when the run is shorter than
         ``WELCH_SEGMENT_S``.
+    settling : bool
+        Measure the settling time (not for the table channel: it is the input).
     """
 
     def __init__(
@@ -140,6 +142,7 @@ class ChannelStream:
         band: float = 0.05,
         start_index: int = 0,
         total_samples: int | None = None,
+        settling: bool = True,
     ) -> None:
         self.fs = float(sample_rate_hz)
         self.dc = float(dc_offset)
@@ -156,14 +159,20 @@ class ChannelStream:
         self._sum = self._sumsq = 0.0
         self._max, self._min = -np.inf, np.inf
         self._cycles = CyclePeakStream(self.fs, frequency_hz) if frequency_hz else None
-        forced = frequency_hz is not None and np.isfinite(steady_amplitude) and steady_amplitude > 0
+        self._settling_wanted = settling
+        forced = (
+            settling
+            and frequency_hz is not None
+            and np.isfinite(steady_amplitude)
+            and steady_amplitude > 0
+        )
         self._env = abs_envelope_stream(self.fs, frequency_hz) if forced else None
         self._tracker = (
             SettlingTracker(steady_amplitude, band * steady_amplitude, start_index)
             if forced
             else None
         )
-        self._maxima = None if forced else SuffixMaxima()
+        self._maxima = SuffixMaxima() if settling and not forced else None
 
     def push(self, raw: np.ndarray) -> HampelResult:
         """Add the next raw chunk; return the cleaned (DC-removed) samples now final."""
@@ -249,6 +258,8 @@ class ChannelStream:
         return np.empty(0), np.empty(0)
 
     def _settling(self, psd_hz: np.ndarray, psd: np.ndarray, problems: list[str]) -> float:
+        if not self._settling_wanted:
+            return float("nan")
         if self._tracker is not None:
             ts = self._tracker.settling_time_s(self.fs)
             if np.isnan(ts):

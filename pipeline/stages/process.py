@@ -252,6 +252,7 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
             band=proc.settling_band,
             start_index=activation,
             total_samples=src.samples,
+            settling=name != table,
         )
         for name in src.names
     }
