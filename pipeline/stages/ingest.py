@@ -175,7 +175,7 @@ def _ingest(
         same = _unchanged(out, run, sha256_file(file))
         if same is not None:
             return same
-    else:  # hash while the reader reads (both release the GIL): about 20 % faster
+    else:  # hash while the file is read and converted (both release the GIL)
         from concurrent.futures import ThreadPoolExecutor
 
         pool = ThreadPoolExecutor(1)
@@ -188,7 +188,6 @@ def _ingest(
     time_column = time_column or run.time_column
     rec = read_recording(file, time_column=time_column)  # a bad file is reported first
     tick(f"{run.id}: reading {file.name}", 1, 1)
-    digest = sha256_file(file) if hashing is None else hashing.result()
     if out.exists() and not replace:
         raise _exists_error(out, run, file)
     pairs, warnings = _map_channels(campaign, run, rec, {**run.columns, **columns})
@@ -198,6 +197,7 @@ def _ingest(
         campaign, rec, pairs, {**run.units, **units}, base.samples, warnings
     )
     warnings[:0] = _relevant_problems(rec, pairs)
+    digest = sha256_file(file) if hashing is None else hashing.result()
     if rec.partial:
         warnings.append("the source file is truncated: the run is partial")
     starts = [s.start_time for _, s in pairs if s.start_time] or [rec.start_time]
