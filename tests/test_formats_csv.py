@@ -184,3 +184,10 @@ def test_real_headerless_file(real_data: Path) -> None:
     assert {c.samples for c in rec.channels} == {40960}
     assert rec.channel("1").data[0] == pytest.approx(-3.359)
     assert rec.channel("8").data[0] == pytest.approx(0.867)
+
+
+def test_quoted_headings_and_time_s(tmp_path: Path) -> None:
+    rec = read_csv(write(tmp_path, '"time_s","Accel, x (g)"\n0,1\n0.5,2\n1.0,3\n'))
+    ch = rec.channel("Accel, x (g)")
+    assert ch.unit == "g" and ch.time_column == "time_s"
+    assert ch.sample_rate_hz == pytest.approx(2.0)

@@ -19,7 +19,8 @@ import numpy as np
 from pipeline.errors import DataError
 
 TIME_NAMES = re.compile(
-    r"^(time|timed|times|t|x_value|seconds|sec|secs|elapsed|elapsed time|zeit|tiempo|temps)"
+    r"^(time|timed|times|t|time_s|t_s|time_sec|x_value|seconds|sec|secs|elapsed|elapsed time"
+    r"|zeit|tiempo|temps)"
     r"(\s*[\(\[]\s*(s|sec|ms)\s*[\)\]])?(\.\d+)?$",
     re.IGNORECASE,
 )

@@ -15,6 +15,7 @@ they are and reported.
 
 from __future__ import annotations
 
+import csv
 import io
 import re
 from pathlib import Path
@@ -68,7 +69,10 @@ def _sniff_delimiter(lines: list[str]) -> str:
 
 
 def _split(line: str, delim: str) -> list[str]:
-    cells = line.strip().split() if delim == r"\s+" else line.split(delim)
+    if delim == r"\s+":
+        cells = line.strip().split()
+    else:  # quoted cells may hold the delimiter: "Accel, x (g)"
+        cells = next(csv.reader([line], delimiter=delim), [])
     return [c.strip().strip('"').strip() for c in cells]
 
 
