@@ -41,8 +41,9 @@ STYLE = {
     "path.simplify": True,
 }
 BAND_MIN_SAMPLES_PER_BIN = 16
-BAND_BINS = 1200
-DETAIL_BINS = 400
+BAND_BINS = 800
+DETAIL_BINS = 300
+SPECTRUM_BINS = 600
 PALETTE = ("#1f5fa8", "#d9661a", "#2a9d5b", "#a23b72", "#6b4c9a", "#8c6d1f", "#17becf")
 
 
@@ -184,7 +185,8 @@ def spectra_figure(
     configuration, where the reference's single resonance splits into two with the damper."""
     fig, (ax, ax_model) = new_figure(2.7, 2)
     for i, (label, f, a) in enumerate(measured):
-        ax.semilogy(f, np.maximum(a, 1e-12), color=PALETTE[i % len(PALETTE)], label=label)
+        f, a = signals.envelope_line(f, np.maximum(a, 1e-12), SPECTRUM_BINS)
+        ax.semilogy(f, a, color=PALETTE[i % len(PALETTE)], label=label)
     ax.set(xlabel="Frequency (Hz)", ylabel=ylabel, title="Measured frame spectra")
     for i, (label, f, t) in enumerate(model):
         ax_model.plot(f, t, color=PALETTE[i % len(PALETTE)], label=label)
@@ -281,12 +283,31 @@ _ID = re.compile(r'(\bid="|url\(#|href="#)([^")]+)')
 
 
 _PATH = re.compile(r'(<path d=")([^"]*)"')
-_NUMBER = re.compile(r"-?\d+\.\d+")
+_TOKEN = re.compile(r"[A-Za-z]|-?\d+(?:\.\d+)?(?:e-?\d+)?")
 
 
-def _round(match: re.Match) -> str:
-    """Path coordinates to 0.01 pt: far below what print or screen resolves, half the bytes."""
-    return f"{float(match.group(0)):.2f}".rstrip("0").rstrip(".")
+def _compact_path(d: str) -> str:
+    """A path's data with coordinates rounded and each lineto letter that repeats the previous
+    command (after M or L) left out, as SVG allows: a third of the bytes, the same drawing."""
+    out, previous = [], ""
+    for token in _TOKEN.findall(d):
+        if token.isalpha():
+            if token == "L" and previous in ("M", "L"):
+                previous = "L"
+                continue
+            previous = token
+            out.append(token)
+        else:
+            out.append(_round_number(token))
+    return " ".join(out)
+
+
+def _round_number(token: str) -> str:
+    """A coordinate to 0.01 pt: far below what print or screen resolves."""
+    if "." not in token or "e" in token:
+        return token
+    text = f"{round(float(token), 2):.2f}".rstrip("0").rstrip(".")
+    return "0" if text in ("-0", "") else text
 
 
 def figure_svg(fig: Any, prefix: str) -> str:
@@ -299,7 +320,7 @@ def figure_svg(fig: Any, prefix: str) -> str:
     text = buffer.getvalue()
     text = text[text.index("<svg") :]
     text = re.sub(r"<metadata>.*?</metadata>", "", text, flags=re.DOTALL)
-    text = _PATH.sub(lambda m: m.group(1) + _NUMBER.sub(_round, m.group(2)) + '"', text)
+    text = _PATH.sub(lambda m: m.group(1) + _compact_path(m.group(2)) + '"', text)
     return _ID.sub(lambda m: f"{m.group(1)}{prefix}-{m.group(2)}", text)
 
 
