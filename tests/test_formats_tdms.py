@@ -117,7 +117,8 @@ def test_text_channels_are_left_out(tmp_path: Path) -> None:
     ("content", "message"),
     [
         (b"", "the file is empty"),
-        (b"TDSh\x00\x00", "not a TDMS file (it does not start with b'TDSm')"),
+        (b"TDSh\x00\x00", "a TDMS index file; give the .tdms data file beside it"),
+        (b"TDSx\x00\x00", "not a TDMS file (it does not start with b'TDSm')"),
     ],
 )
 def test_bad_files_are_refused(tmp_path: Path, content: bytes, message: str) -> None:

@@ -204,3 +204,13 @@ def test_tdms_with_channel_addresses(tmp_path: Path) -> None:
     run = read_raw_run(Layout(root).raw_run("demo", "l020"))
     np.testing.assert_array_equal(run.channels["frame"], -np.arange(10.0))
     assert run.meta["sample_rate_hz"]["actual"] == 1000.0
+
+
+def test_progress_display_runs_and_can_be_off() -> None:
+    from pipeline.cli.ingest import progress_display
+
+    with progress_display(False) as tick:
+        assert tick is None
+    with progress_display(True) as tick:
+        tick("r: writing r.parquet", 0, 10)
+        tick("r: writing r.parquet", 10, 10)

@@ -108,6 +108,8 @@ def read_tdms(path: Path, **hints: Any) -> Recording:
         head = fh.read(4)
     if not head:
         raise DataError(f"{path}: the file is empty")
+    if head == b"TDSh":
+        raise DataError(f"{path}: a TDMS index file; give the .tdms data file beside it")
     if head != MAGIC:
         raise DataError(f"{path}: not a TDMS file (it does not start with {MAGIC!r})")
     with _captured_nptdms_log() as log:
