@@ -207,3 +207,13 @@ def test_free_decay_run_settles_around_zero(tmp_path: Path) -> None:
     expected = np.log(1 / 0.05) / 0.8
     assert row["settling_time_s"] == pytest.approx(expected, abs=0.5 / 3.0)
     assert np.isnan(row["excitation_hz_measured"])
+
+
+def test_too_small_outlier_window_is_warned(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace("outlier_window_s = 0.01", "outlier_window_s = 0.004")
+    campaign, layout, _ = make_runs(tmp_path, text)
+    result = process_campaign(campaign, layout)
+    assert any(
+        "ref: outlier removal: outlier_window_s = 0.004 s is a 5-sample window at 1000 Hz" in w
+        for w in result.warnings
+    )

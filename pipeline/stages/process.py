@@ -28,6 +28,7 @@ from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 
 SPECTRUM_MAX_HZ = 100.0
 IN_MEMORY_ROWS = 1 << 22  # runs up to this many rows (5.5 min at 12.8 kHz) are read once
+MIN_GOOD_WINDOW = 7  # samples: below this the window MAD is too noisy to judge outliers
 DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
 Progress = Callable[[str, int, int], None]
 
@@ -228,6 +229,12 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
         warnings.append("the raw run is partial (recording interrupted); metrics cover what exists")
     fs = src.sample_rate_hz
     window = window_samples(proc.outlier_window_s, fs)
+    if window < MIN_GOOD_WINDOW:
+        warnings.append(
+            f"outlier removal: outlier_window_s = {proc.outlier_window_s:g} s is a {window}-sample "
+            f"window at {fs:.6g} Hz; the MAD of so few samples is unreliable and clean samples "
+            f"get flagged; use outlier_window_s >= {MIN_GOOD_WINDOW / fs:.2g} s for this rate"
+        )
     start = _steady_window(src, window, proc.steady_window_s, warnings)
     tails = _clean_steady(src, start, window, proc.outlier_threshold)
     steady = {name: res.cleaned for name, res in tails.items()}

@@ -1,0 +1,101 @@
+"""Real recordings ingested and processed end to end (skipped when the folder is absent)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import write_campaign
+
+from pipeline.config import load_campaign
+from pipeline.layout import Layout
+from pipeline.stages.ingest import ingest_campaign
+from pipeline.stages.process import process_campaign
+
+CAMPAIGN = """\
+[campaign]
+id = "real"
+
+[stand]
+frame_mass_kg = 0.7
+pendulum_mass_kg = 0.1
+frame_stiffness_n_per_m = 690.8723
+frame_damping_n_s_per_m = 1.759292
+pendulum_damping_n_m_s = 3.543558e-4
+
+[acquisition]
+backend = "virtual"
+sample_rate_hz = 1000
+duration_s = 10
+
+[[acquisition.channels]]
+name = "table"
+role = "table"
+
+[[acquisition.channels]]
+name = "frame"
+role = "frame"
+coupling = "dc"
+
+[processing]
+outlier_window_s = 0.005
+steady_window_s = 3.0
+
+[[runs]]
+id = "shaker"
+excitation_hz = 5.0
+source = "{data}/lvm/artslab_ds7_shaker_amp8_shock0_vib0.5.lvm"
+columns = {{ table = "accelerometer_base", frame = "accelerometer_board" }}
+units = {{ table = "g", frame = "g" }}
+
+[[runs]]
+id = "with-tmd"
+source = "{data}/csv/iitgn_tmd_model_with_tmd.csv"
+columns = {{ frame = "With TMD (m/s^2)", table = "With TMD (m/s^2)" }}
+
+[[runs]]
+id = "without-tmd"
+source = "{data}/csv/iitgn_tmd_model_without_tmd.csv"
+columns = {{ frame = "Acceleration", table = "Acceleration" }}
+units = {{ frame = "m/s^2", table = "m/s^2" }}
+"""
+
+
+@pytest.fixture(scope="module")
+def processed(tmp_path_factory: pytest.TempPathFactory) -> tuple:
+    from conftest import REAL_DATA
+
+    if not REAL_DATA.is_dir():
+        pytest.skip(f"real recordings not present at {REAL_DATA}")
+    root = tmp_path_factory.mktemp("real")
+    campaign = load_campaign(write_campaign(root, CAMPAIGN.format(data=REAL_DATA), "real"))
+    layout = Layout(root)
+    ingest_campaign(campaign, layout)
+    result = process_campaign(campaign, layout)
+    return result, result.metrics.set_index(["run", "channel"])
+
+
+def test_shaker_sine_metrics(processed: tuple) -> None:
+    _, m = processed
+    frame = m.loc[("shaker", "frame")]
+    assert frame["excitation_hz_measured"] == pytest.approx(5.0096, abs=2e-3)
+    assert frame["transmissibility"] == pytest.approx(0.96, abs=0.05)
+    assert abs(frame["transmissibility_phase_deg"]) < 5
+    assert frame["steady_fit_amplitude_m_s2"] == pytest.approx(0.445 * 9.80665, rel=0.05)
+    assert frame["sample_rate_hz"] == pytest.approx(1652.89, abs=0.01)
+    # the board is declared DC-coupled: its offset (mean of the steady window, the last 3 s)
+    # is removed and reported
+    assert frame["dc_offset_m_s2"] == pytest.approx(-0.131, abs=0.01)
+    assert 0 < frame["outlier_fraction"] < 0.02
+
+
+def test_irregular_phone_records_are_resampled_and_compared(processed: tuple) -> None:
+    result, m = processed
+    with_tmd, without = m.loc[("with-tmd", "frame")], m.loc[("without-tmd", "frame")]
+    assert with_tmd["sample_rate_hz"] == pytest.approx(19.23, abs=0.05)
+    assert with_tmd["peak_m_s2"] < 0.8 * without["peak_m_s2"]
+    assert with_tmd["rms_m_s2"] < without["rms_m_s2"]
+    assert with_tmd["settling_kind"] == "free decay"
+    assert np.isnan(with_tmd["settling_time_s"])  # 6 samples per cycle: too sparse, and said
+    assert "samples per cycle" in with_tmd["warnings"]
+    assert "irregular sampling: resampled" in with_tmd["warnings"]
+    assert any(w.startswith("with-tmd: ") for w in result.warnings)
