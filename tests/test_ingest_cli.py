@@ -214,3 +214,14 @@ def test_progress_display_runs_and_can_be_off() -> None:
     with progress_display(True) as tick:
         tick("r: writing r.parquet", 0, 10)
         tick("r: writing r.parquet", 10, 10)
+
+
+def test_runs_before_a_failing_one_are_reported(tmp_path: Path) -> None:
+    broken = SOURCE_RUN.replace('id = "old"', 'id = "gone"').replace("old.csv", "gone.csv")
+    write_campaign(tmp_path, CAMPAIGN_TOML + SOURCE_RUN + broken)
+    (tmp_path / "rec").mkdir()
+    (tmp_path / "rec" / "old.csv").write_text("time,table,frame\n0,1,2\n0.5,3,4\n1.0,5,6\n")
+    result = invoke(tmp_path, "demo")
+    assert result.exit_code == 1
+    assert result.stdout.startswith("old: raw/demo/old.parquet written")
+    assert result.stderr == f"Error: {(tmp_path / 'rec' / 'gone.csv').resolve()}: no such file\n"

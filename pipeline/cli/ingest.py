@@ -153,9 +153,7 @@ def ingest(
     columns, units = _pairs(column or [], "--column"), _pairs(unit or [], "--unit")
     camp, layout, confirm = st.campaign(campaign), st.layout(), _confirmer(yes)
     with progress_display(st.show_progress) as tick:
-        if file is None:
-            results = ingest_campaign(camp, layout, runs or None, replace, tick, confirm)
-        else:
+        if file is not None:
             one = ingest_file(
                 camp,
                 layout,
@@ -169,5 +167,10 @@ def ingest(
                 progress=tick,
                 confirm=confirm,
             )
-            results = [one]
-    _report(st, results)
+            _report(st, [one])
+            return
+        ids = runs or [r.id for r in camp.runs if r.source is not None]
+        if not ids:
+            ingest_campaign(camp, layout)  # raises: says what to declare
+        for rid in ids:  # run by run: each is reported even if a later one fails
+            _report(st, ingest_campaign(camp, layout, [rid], replace, tick, confirm))
