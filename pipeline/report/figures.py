@@ -209,8 +209,8 @@ def length_figure(
     reference: tuple[float | None, float | None],
     tuned_length_m: float | None,
 ) -> Any:
-    """Steady frame amplitude and reduction against pendulum length: measured points
-    (length m, amplitude m/s^2, reduction %), the model over a fine grid, the design length."""
+    """Transmissibility and reduction against pendulum length: measured points (length m,
+    frame/table transmissibility, reduction %), the model over a fine grid, the design length."""
     fig, (ax, ax_red) = new_figure(2.8, 2, top_in=0.55)
     cm = 100.0
     if curve is not None:
@@ -234,7 +234,7 @@ def length_figure(
     handles, labels = ax.get_legend_handles_labels()
     if handles:
         fig.legend(handles, labels, loc="upper center", ncols=5, frameon=False)
-    ax.set(ylabel="Steady frame amplitude (m/s²)")
+    ax.set(ylabel="Frame/table transmissibility (-)")
     ax.set_ylim(bottom=0.0, top=1.12 * max([ax.get_ylim()[1], *[r for r in reference if r]]))
     ax_red.set(ylabel="Reduction against reference (%)")
     return fig

@@ -73,14 +73,6 @@ def _excitation_hz(campaign: Any, runs: list[Any], tables: dict[str, Any]) -> fl
     return float(np.median(nominal)) if nominal else None
 
 
-def _table_amplitude(campaign: Any, runs: list[Any], tables: dict[str, Any]) -> float:
-    measured = [number(tables.get(r.id, {}).get("steady_amplitude_m_s2")) for r in runs]
-    measured = [m for m in measured if m is not None]
-    if measured:
-        return float(np.median(measured))
-    return float(np.median([campaign.table_amplitude_m_s2(r) for r in runs]))
-
-
 def main_group(campaign: Any) -> list[Any]:
     """The damper runs at the most common nominal excitation frequency (and their reference)."""
     free = [r for r in campaign.runs if r.pendulum == "free" and r.length_m is not None]
@@ -97,7 +89,8 @@ def _reference(campaign: Any, group: list[Any]) -> Any:
 
 
 def length_entry(campaign: Any, metrics: Any, view: ModelView | None) -> FigureEntry | None:
-    """Frame steady amplitude and reduction against length: measured points and model curve."""
+    """Frame/table transmissibility and steady reduction against length: measured points,
+    the model over a fine length grid, the design length."""
     group = main_group(campaign)
     if not group:
         return None
@@ -106,14 +99,13 @@ def length_entry(campaign: Any, metrics: Any, view: ModelView | None) -> FigureE
     measured = []
     for run in sorted(group, key=lambda r: r.length_m):
         row = frames.get(run.id, {})
-        amp = number(row.get("steady_amplitude_m_s2"))
-        if amp is not None:
-            measured.append((run.length_m, amp, number(row.get("reduction_steady_pct"))))
-    ref_measured = number(frames.get(ref.id, {}).get("steady_amplitude_m_s2")) if ref else None
+        trans = number(row.get("transmissibility"))
+        if trans is not None:
+            measured.append((run.length_m, trans, number(row.get("reduction_steady_pct"))))
+    ref_measured = number(frames.get(ref.id, {}).get("transmissibility")) if ref else None
     curve, ref_model, f_hz = None, None, _excitation_hz(campaign, group + [ref] * bool(ref), tables)
     if view is not None and f_hz is not None:
-        amp_table = _table_amplitude(campaign, group + ([ref] if ref else []), tables)
-        curve, ref_model = _length_curve(view, group, ref, f_hz, amp_table)
+        curve, ref_model = _length_curve(view, group, ref, f_hz)
     if not measured and curve is None:
         return None
     fig = fg.styled(
@@ -128,28 +120,31 @@ def length_entry(campaign: Any, metrics: Any, view: ModelView | None) -> FigureE
 
 
 def _length_curve(
-    view: ModelView, group: list[Any], ref: Any, f_hz: float, amp_table: float
+    view: ModelView, group: list[Any], ref: Any, f_hz: float
 ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], float | None]:
     lengths = [r.length_m for r in group] + ([view.tuned_length_m] if view.tuned_length_m else [])
-    lo, hi = 0.5 * min(lengths), 1.5 * max(lengths)
-    grid = np.linspace(lo, hi, LENGTH_POINTS)
-    amp = np.array([abs(view.transmissibility(view.params, L, f_hz)[0]) for L in grid]) * amp_table
-    ref_amp = None
+    grid = np.linspace(0.5 * min(lengths), 1.5 * max(lengths), LENGTH_POINTS)
+    trans = np.array([abs(view.transmissibility(view.params, L, f_hz)[0]) for L in grid])
+    ref_trans = None
     if ref is not None:
         mode = ref.pendulum if ref.pendulum in ("absent", "locked") else "free"
-        ref_t = view.transmissibility(view.params, ref.length_m, f_hz, pendulum=mode)
-        ref_amp = float(abs(ref_t[0])) * amp_table
-    reduction = 100.0 * (1.0 - amp / ref_amp) if ref_amp else np.full_like(amp, np.nan)
-    return (grid, amp, reduction), ref_amp
+        ref_trans = float(
+            abs(view.transmissibility(view.params, ref.length_m, f_hz, pendulum=mode)[0])
+        )
+    reduction = 100.0 * (1.0 - trans / ref_trans) if ref_trans else np.full_like(trans, np.nan)
+    return (grid, trans, reduction), ref_trans
 
 
 def _length_caption(view: ModelView | None, f_hz: float | None, ref: Any) -> str:
-    text = "Points: measured steady frame amplitude and its reduction against the reference"
-    text += f" ({plain(ref.id)})" if ref else ""
+    text = (
+        "Points: measured frame/table transmissibility at the excitation frequency (sine fits) "
+        "and the reduction of the steady frame amplitude against the reference"
+    )
+    text += f" ({plain(ref.id)}, dashed)" if ref else ""
     if view is not None and f_hz is not None:
         text += (
-            f"; curve: the model's steady response at {f_hz:.3f} Hz over a fine length grid "
-            f"({view.source}), scaled by the measured table amplitude"
+            f"; curves: the model's closed-form response at {f_hz:.3f} Hz over a fine length "
+            f"grid ({view.source})"
         )
     if view is not None and view.tuned_length_m:
         text += f"; dotted: the design length {100 * view.tuned_length_m:.2f} cm (Den Hartog)"

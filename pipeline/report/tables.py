@@ -176,7 +176,18 @@ def transient_summary(campaign: Any, metrics: Any) -> dict[str, Any] | None:
     if not times:
         return None
     worst = max(times, key=lambda item: item[0])
-    return {"max_s": worst[0], "run": worst[1], "count": len(times)}
+    refs = [
+        number(frames[r.id].get("settling_time_s"))
+        for r in campaign.runs
+        if r.id in frames and r.pendulum in ("absent", "locked")
+    ]
+    refs = [t for t in refs if t is not None]
+    return {
+        "max_s": worst[0],
+        "run": worst[1],
+        "count": len(times),
+        "reference_s": max(refs) if refs else None,
+    }
 
 
 def model_error_summary(campaign: Any, metrics: Any) -> dict[str, Any] | None:
