@@ -1,0 +1,89 @@
+"""The report's figures checked by structure: the data drawn, the axes and their labels."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+
+import numpy as np
+import pytest
+
+from pipeline.config import load_campaign
+from pipeline.report import figures as fg
+from pipeline.report.model_view import _length_curve, main_group, model_view
+
+
+def test_time_history_band_spans_the_signal_and_marks_activation() -> None:
+    fs = 1000.0
+    t = np.arange(60_000) / fs
+    frame = 4.0 * np.sin(2 * np.pi * 5.0 * t) * (1 - np.exp(-t / 0.3))
+    table = 0.4 * np.sin(2 * np.pi * 5.0 * t)
+    fig = fg.styled(
+        fg.time_history_figure,
+        fg.Trace("table", t, table),
+        fg.Trace("frame", t, frame),
+        activation_s=0.0,
+        settling_time_s=1.2,
+        transient_s=(0.0, 2.0),
+        steady_s=(59.0, 60.0),
+    )
+    whole, transient, steady = fig.axes
+    bands = [c for c in whole.collections if c.get_label() == "frame"]
+    vertices = bands[0].get_paths()[0].vertices
+    assert vertices[:, 1].max() == pytest.approx(frame.max())
+    assert vertices[:, 1].min() == pytest.approx(frame.min())
+    assert len(vertices) < 4 * fg.BAND_BINS  # an envelope, not 60 000 points
+    assert [ln.get_label() for ln in whole.lines] == ["activation"]
+    assert transient.get_xlim() == (0.0, 2.0)
+    assert any(p.get_label() == "transient 1.20 s" for p in transient.patches)
+    assert steady.get_xlim() == (59.0, 60.0)
+    x, _ = steady.lines[0].get_data()
+    assert x.min() >= 59.0 and x.max() <= 60.0
+    for ax in fig.axes:
+        assert ax.get_xlabel() == "Time (s)" and ax.get_ylabel() == "Acceleration (m/s²)"
+
+
+def test_length_curve_reference_matches_the_closed_form_single_degree_of_freedom(
+    campaign_file,
+) -> None:
+    campaign = load_campaign(campaign_file)
+    view = model_view(campaign, None, [])
+    assert view is not None
+    f_hz = 5.0
+    (grid, trans, reduction), ref = _length_curve(
+        view, main_group(campaign), campaign.run("ref"), f_hz
+    )
+    s = campaign.stand
+    wn = math.sqrt(s.frame_stiffness_n_per_m / s.frame_mass_kg)
+    zeta = s.frame_damping_n_s_per_m / (2 * math.sqrt(s.frame_stiffness_n_per_m * s.frame_mass_kg))
+    r = 2 * math.pi * f_hz / wn
+    expected = math.hypot(1, 2 * zeta * r) / math.hypot(1 - r * r, 2 * zeta * r)
+    assert ref == pytest.approx(expected, rel=1e-9)
+    assert np.allclose(reduction, 100 * (1 - trans / ref))
+    assert grid[0] < view.tuned_length_m < grid[-1]
+    mu = s.pendulum_mass_kg / s.frame_mass_kg
+    design = s.gravity_m_per_s2 * (1 + mu) ** 2 * s.frame_mass_kg / s.frame_stiffness_n_per_m
+    assert view.tuned_length_m == pytest.approx(design, rel=1e-12)
+    fitted = {"stand": {**dataclasses.asdict(s), "frame_stiffness_n_per_m": 700.0}}
+    assert model_view(campaign, fitted, []).params.frame_stiffness_n_per_m == 700.0
+
+
+def test_compact_path_keeps_the_geometry() -> None:
+    d = "M 1.234567 -0.001 L 3 4.005 L 5 6 C 1 2 3 4 5 6 L 7 8 z M 9 9 L 10 10"
+    compact = fg._compact_path(d)
+    assert compact == "M 1.23 0 3 4 5 6 C 1 2 3 4 5 6 L 7 8 z M 9 9 10 10"
+
+
+def test_svg_is_deterministic_with_prefixed_ids_and_no_date() -> None:
+    def build() -> str:
+        t = np.linspace(0, 1, 500)
+        fig = fg.styled(fg.activation_figure, [fg.Trace("a <b>", t, np.sin(9 * t))])
+        return fg.figure_svg(fig, "fig-x")
+
+    first, second = build(), build()
+    assert first == second
+    assert first.startswith("<svg") and "<?xml" not in first and "<dc:date>" not in first
+    ids = re.findall(r'\bid="([^"]+)"', first)
+    assert ids and all(i.startswith("fig-x-") for i in ids)
+    assert "a &lt;b&gt;" in first  # text from a campaign stays text
