@@ -9,6 +9,7 @@ derivation; the paper's printed equations are available as ``equations="paper"``
 5.0
 """
 
+from pipeline.model.activation import simulate_activation
 from pipeline.model.design import (
     den_hartog_fixed_frequencies_hz,
     mistuning_table,
@@ -58,6 +59,7 @@ __all__ = [
     "optimal_pendulum_damping_n_m_s",
     "pure_absorber_length_m",
     "simulate",
+    "simulate_activation",
     "simulate_base",
     "transmissibility",
     "tuned_length_m",

@@ -121,7 +121,11 @@ def _lti_result(
         bob = frame.copy() if pendulum == "locked" else np.full_like(time_s, np.nan)
     metadata = _metadata(params, kind, pendulum, "correct", False, excitation, solver)
     metadata["length"] = {"schedule": "ConstantLength", "length_m": length_m}
-    metadata["tolerance"] = "round-off (exact for the held input)"
+    metadata["tolerance"] = (
+        "round-off (closed form)"
+        if isinstance(excitation, Sine)
+        else f"round-off (exact for the {excitation.hold}-held input)"
+    )
     return SimResult(
         time_s=time_s, x_m=x, phi_rad=phi, xd_m_s=xd, phid_rad_s=phid,
         frame_accel_m_s2=frame, pendulum_accel_m_s2=bob,
@@ -290,19 +294,9 @@ def _simulate_piecewise(
 
 
 def _join(pieces: list[SimResult], schedule: LengthSchedule, options: dict[str, Any]) -> SimResult:
-    """One result from consecutive pieces that share their boundary samples."""
-    names = [
-        "time_s", "x_m", "phi_rad", "xd_m_s", "phid_rad_s", "frame_accel_m_s2",
-        "pendulum_accel_m_s2", "length_m", "table_accel_m_s2", "force_n",
-    ]  # fmt: skip
-    # a shared sample is taken from the later piece: right-continuous at a jump of l'
-    arrays = {
-        name: np.concatenate(
-            [getattr(p, name)[:-1] for p in pieces[:-1]] + [getattr(pieces[-1], name)]
-        )
-        for name in names
-    }
-    metadata = dict(pieces[0].metadata)
+    """One result from the pieces of a piecewise solution (metadata of the ODE piece)."""
+    result = _join_results(pieces)
+    metadata = result.metadata
     ode = [p.metadata for p in pieces if "solver_stats" in p.metadata]
     metadata["solver"] = "piecewise: exact closed form / discretisation where l is constant, " + (
         f"solve_ivp {options['method']} where it varies"
@@ -312,7 +306,29 @@ def _join(pieces: list[SimResult], schedule: LengthSchedule, options: dict[str, 
     if ode:
         metadata["solver_stats"] = ode[0]["solver_stats"]
         metadata["equations"] = ode[0]["equations"]
-    return SimResult(metadata=metadata, **arrays)
+    return result
+
+
+_ARRAYS = (
+    "time_s", "x_m", "phi_rad", "xd_m_s", "phid_rad_s", "frame_accel_m_s2",
+    "pendulum_accel_m_s2", "length_m", "table_accel_m_s2", "force_n",
+)  # fmt: skip
+
+
+def _join_results(pieces: list[SimResult], *, drop_shared: bool = False) -> SimResult:
+    """Concatenate consecutive results whose boundary samples coincide.
+
+    The shared sample is taken from the later piece (right-continuous at a jump), or dropped
+    from both with ``drop_shared`` (a join time that is not an output time).
+    """
+    arrays = {}
+    for name in _ARRAYS:
+        parts = [getattr(p, name)[:-1] for p in pieces[:-1]]
+        parts += [getattr(pieces[-1], name)]
+        if drop_shared:
+            parts = [parts[0]] + [part[1:] for part in parts[1:]]
+        arrays[name] = np.concatenate(parts)
+    return SimResult(metadata=dict(pieces[-1].metadata), **arrays)
 
 
 def _simulate_exact(

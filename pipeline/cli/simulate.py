@@ -1,0 +1,64 @@
+"""``aptmd simulate``: the matching case of every run, and the campaign's studies."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated
+
+import typer
+
+from pipeline.cli.app import app, state
+
+
+class ParameterSource(StrEnum):
+    auto = "auto"
+    campaign = "campaign"
+    fitted = "fitted"
+
+
+@app.command()
+def simulate(
+    ctx: typer.Context,
+    campaign: Annotated[str, typer.Argument(help="Campaign file, or a campaign id.")],
+    run: Annotated[
+        list[str] | None,
+        typer.Option("--run", help="Only this run (repeatable); studies are then skipped."),
+    ] = None,
+    studies: Annotated[
+        bool, typer.Option("--studies/--no-studies", help="Also run the [[studies]].")
+    ] = True,
+    parameters: Annotated[
+        ParameterSource,
+        typer.Option(
+            help="Stand parameters: the campaign's [stand], the fitted ones (aptmd fit), or "
+            "auto (fitted when present and current)."
+        ),
+    ] = ParameterSource.auto,
+) -> None:
+    """Simulate the matching case of each run, and the studies, into processed/<id>/.
+
+    Each run is driven by its measured table acceleration when its raw file exists (gross
+    errors removed), otherwise by the nominal sine at its excitation_hz; the model is the
+    correct linear one, solved exactly. Outputs: processed/<id>/sim/<run>.parquet in the raw
+    format plus the model's states, and processed/<id>/studies/activation/ (time histories per
+    activation time and spectra.parquet).
+
+    Example: aptmd simulate paper-5hz --run l020
+    """
+    from pipeline.stages.simulate import simulate_campaign
+
+    st = state(ctx)
+    camp = st.campaign(campaign)
+
+    def progress(description: str, done: int, total: int) -> None:
+        if description and st.verbosity > 0:
+            st.info(f"[{done + 1}/{total}] simulating {description}")
+
+    paths = simulate_campaign(
+        camp, st.layout(), run_ids=run or None, progress=progress, studies=studies,
+        parameters=parameters.value,
+    )  # fmt: skip
+    for path in paths:
+        st.info(f"wrote {path}")
+    if not paths:
+        st.warn("nothing to simulate: no run has a raw file or an excitation_hz")

@@ -1,0 +1,350 @@
+"""The simulate stage: matching cases of a campaign's runs and its simulation-only studies.
+
+Matching case of a run: the model with the run's damper setting (pendulum mode, length,
+activation time), driven by the run's measured table acceleration when a raw run exists (its
+gross errors removed with the campaign's outlier filter settings), otherwise by the nominal
+excitation: a sine at the run's ``excitation_hz`` with the campaign's table amplitude, at the
+campaign's sample rate and duration. Written to ``processed/<id>/sim/<run>.parquet`` in the raw
+format, column for column with the measured run (the table and frame channels by their names,
+the frame column being the absolute acceleration) plus the model's states.
+
+Activation (runs with ``activation_s > 0`` and the ``activation`` study): the damper is
+inactive (no pendulum mass, the paper's reference) until the activation time, then released at
+its length (see :mod:`pipeline.model.activation`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import ConfigError, DataError
+from pipeline.model import Sampled, Sine, StandParameters, simulate, simulate_activation
+from pipeline.model.result import SimResult
+
+Progress = Callable[[str, int, int], None]
+"""progress(description, done, total): called as the stage advances."""
+
+BEFORE_ACTIVATION = "absent"
+STATE_COLUMNS = ("x_m", "phi_rad", "xd_m_s", "phid_rad_s")
+SPECTRUM_MAX_HZ = 50.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Drive:
+    """What drives a matching case: the table acceleration on a uniform grid."""
+
+    time_s: np.ndarray
+    sample_rate_hz: float
+    excitation: Sine | Sampled
+    table_m_s2: np.ndarray
+    description: dict[str, Any]
+    start_time: str | None
+    warnings: tuple[str, ...] = ()
+
+
+PARAMETER_SOURCES = ("auto", "campaign", "fitted")
+
+
+def stand_parameters(
+    campaign: Any, layout: Any = None, source: str = "campaign"
+) -> tuple[StandParameters, dict[str, Any]]:
+    """Model parameters and where they come from.
+
+    ``"campaign"``: the campaign's ``[stand]``. ``"fitted"``: ``fitted_parameters.json`` from
+    ``aptmd fit`` (an error when missing or fitted to another version of the campaign file).
+    ``"auto"``: the fitted ones when present and current, else the campaign's.
+    """
+    import json
+
+    if source not in PARAMETER_SOURCES:
+        raise ConfigError(f"parameters = {source!r}; expected one of {PARAMETER_SOURCES}")
+    configured = StandParameters(**dataclasses.asdict(campaign.stand))
+    path = None if layout is None else layout.fitted_parameters(campaign.id)
+    if source == "campaign" or path is None or (source == "auto" and not path.exists()):
+        return configured, {"source": "campaign [stand]"}
+    try:
+        doc = json.loads(path.read_text())
+        stand = StandParameters(**doc["stand"])
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no fitted parameters; run 'aptmd fit' first") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        message = f"{path}: not a fitted-parameters document ({exc}); re-run 'aptmd fit'"
+        raise DataError(message) from None
+    if doc.get("campaign_sha256") != campaign.sha256:
+        if source == "fitted":
+            raise DataError(f"{path}: fitted to another version of {campaign.path}; re-run fit")
+        return configured, {
+            "source": "campaign [stand]",
+            "note": f"{path.name} ignored: fitted to another version of the campaign file",
+        }
+    return stand, {"source": f"fitted ({path.name}, method {doc.get('method')})"}
+
+
+def simulate_campaign(
+    campaign: Any,
+    layout: Any,
+    run_ids: list[str] | None = None,
+    progress: Progress | None = None,
+    *,
+    studies: bool = True,
+    parameters: str = "auto",
+) -> list[Path]:
+    """Simulate the matching case of every run (or of ``run_ids``) and, unless ``run_ids`` is
+    given or ``studies`` is false, every study. Returns the files written.
+
+    ``parameters``: see :func:`stand_parameters` (by default the fitted parameters of
+    ``aptmd fit`` when present and current, else the campaign's ``[stand]``).
+
+    Runs of foreign data (no damper setting) are skipped; naming one in ``run_ids`` is an error,
+    as is a run with neither a raw file nor an ``excitation_hz``.
+    """
+    if run_ids:
+        runs = [campaign.run(rid) for rid in run_ids]
+        for run in runs:
+            if not run.has_damper_setting:
+                raise ConfigError(
+                    f"{campaign.path}: run {run.id!r} has no damper setting (no length_m and "
+                    "pendulum is not 'absent' or 'locked'), so it has no matching case"
+                )
+    else:
+        runs = [run for run in campaign.runs if run.has_damper_setting]
+    written = []
+    for i, run in enumerate(runs):
+        if progress is not None:
+            progress(run.id, i, len(runs))
+        path = simulate_run(campaign, layout, run, parameters)
+        if path is not None:
+            written.append(path)
+    if progress is not None:
+        progress("", len(runs), len(runs))
+    if studies and not run_ids:
+        written.extend(simulate_studies(campaign, layout, progress, parameters))
+    return written
+
+
+def simulate_run(campaign: Any, layout: Any, run: Any, parameters: str = "auto") -> Path | None:
+    """Write the matching case of one run; None when nothing can drive it (no raw, no sine)."""
+    drive = run_drive(campaign, layout, run)
+    if drive is None:
+        return None
+    params, origin = stand_parameters(campaign, layout, parameters)
+    result = matching_case(params, run, drive)
+    path = layout.sim_run(campaign.id, run.id)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_simulation(path, campaign, run, drive, result, {"parameters_source": origin})
+
+
+def run_drive(campaign: Any, layout: Any, run: Any) -> Drive | None:
+    """The measured table acceleration of the raw run, else the nominal sine (None if neither)."""
+    raw_path = layout.raw_run(campaign.id, run.id)
+    table = campaign.channel_for_role("table")
+    if raw_path.exists() and table is not None:
+        return measured_drive(campaign, raw_path, table.name)
+    acq = campaign.acquisition
+    if run.excitation_hz is None:
+        return None
+    fs = float(acq.sample_rate_hz)
+    t = np.arange(round(acq.duration_s * fs)) / fs
+    sine = Sine(campaign.table_amplitude_m_s2(run), float(run.excitation_hz))
+    warnings = ()
+    if raw_path.exists():
+        warnings = ("the campaign declares no table channel: driven by the nominal sine",)
+    description = {"kind": "nominal sine", **sine.describe()}
+    return Drive(t, fs, sine, sine(t), description, None, warnings)
+
+
+def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
+    """The table channel of a raw run, gross errors removed, on its uniform time grid."""
+    from pipeline.signal.outliers import hampel, window_samples
+    from pipeline.store import read_raw_run, read_run_schema
+
+    _, fields = read_run_schema(raw_path)
+    if table_name not in fields:
+        raise DataError(f"{raw_path}: no table column {table_name!r} to drive the simulation")
+    raw = read_raw_run(raw_path, columns=[table_name])
+    t, values = raw.time_s, raw.channels[table_name].astype(float)
+    warnings: list[str] = []
+    fs = raw.sample_rate_hz
+    if fs is None or not np.allclose(np.diff(t), 1.0 / fs, rtol=1e-6, atol=0):
+        fs = 1.0 / float(np.median(np.diff(t)))
+        uniform = t[0] + np.arange(t.size) / fs
+        values = np.interp(uniform, t, values)
+        t = uniform
+        warnings.append(f"irregular sampling: the table signal was resampled at {fs:.6g} Hz")
+    proc = campaign.processing
+    window = window_samples(proc.outlier_window_s, fs)
+    replaced = 0
+    if values.size >= window:
+        cleaned = hampel(values, window, proc.outlier_threshold)
+        values, replaced = cleaned.cleaned, cleaned.count
+    description = {
+        "kind": "measured table",
+        "file": raw_path.name,
+        "channel": table_name,
+        "outliers_replaced": replaced,
+        "hold": "foh",
+    }
+    excitation = Sampled(values, float(fs), start_s=float(t[0]))
+    start = raw.meta.get("start_time")
+    return Drive(t, float(fs), excitation, values, description, start, tuple(warnings))
+
+
+def matching_case(params: StandParameters, run: Any, drive: Drive) -> SimResult:
+    """Simulate one run's damper setting under its drive."""
+    t = drive.time_s
+    activation = float(run.activation_s or 0.0)
+    if run.pendulum == "free" and activation > t[0]:
+        return simulate_activation(
+            params, t, excitation=drive.excitation, length_m=run.length_m,
+            activation_s=activation, before=BEFORE_ACTIVATION,
+        )  # fmt: skip
+    return simulate(params, t, excitation=drive.excitation, length=run.length_m,
+                    pendulum=run.pendulum)  # fmt: skip
+
+
+def write_simulation(
+    path: Path,
+    campaign: Any,
+    run: Any,
+    drive: Drive,
+    result: SimResult,
+    extra_meta: dict[str, Any] | None = None,
+) -> Path:
+    """Write a simulated run in the raw format (channels by role) plus the model's states."""
+    from pipeline.store import channel_metadata, run_metadata, write_run
+
+    by_role = {
+        "table": drive.table_m_s2,
+        "frame": result.frame_accel_m_s2,
+        "pendulum": result.pendulum_accel_m_s2,
+    }
+    channels, channel_meta = {}, {}
+    for channel in campaign.acquisition.channels:
+        values = by_role.get(channel.role)
+        if values is None or not np.all(np.isfinite(values)):
+            continue  # "other" channels, or no pendulum to carry a pendulum accelerometer
+        channels[channel.name] = values
+        channel_meta[channel.name] = channel_metadata(channel, source="simulation")
+    extra = {name: getattr(result, name) for name in STATE_COLUMNS}
+    if np.ptp(np.nan_to_num(result.length_m)) > 0:
+        extra["length_m"] = result.length_m
+    source = {"kind": "simulation", "drive": drive.description}
+    meta = run_metadata(
+        campaign, run, source=source, status="complete", requested_hz=drive.sample_rate_hz,
+        actual_hz=drive.sample_rate_hz, start_time=drive.start_time, warnings=list(drive.warnings),
+    )  # fmt: skip
+    meta["model"] = model_metadata(result)
+    meta.update(extra_meta or {})
+    return write_run(path, drive.time_s, channels, channel_meta, meta, replace=True, extra=extra)
+
+
+def model_metadata(result: SimResult) -> dict[str, Any]:
+    """Parameters, equations, solver and tolerance of a simulation, JSON-ready."""
+    keys = ("parameters", "kind", "pendulum", "equations", "nonlinear", "solver", "tolerance")
+    model = {key: result.metadata.get(key) for key in keys}
+    model["length"] = result.metadata.get("length")
+    model["hold"] = result.metadata.get("excitation", {}).get("hold")
+    if "activation" in result.metadata:
+        model["activation"] = result.metadata["activation"]
+    return model
+
+
+def simulate_studies(
+    campaign: Any, layout: Any, progress: Progress | None = None, parameters: str = "auto"
+) -> list[Path]:
+    """Every ``[[studies]]`` entry: time histories per activation time and their spectra."""
+    written: list[Path] = []
+    params = stand_parameters(campaign, layout, parameters)
+    for index, study in enumerate(campaign.studies):
+        if study.kind != "activation":
+            raise ConfigError(f"{campaign.path}: studies[{index}].kind = {study.kind!r} unknown")
+        written.extend(activation_study(campaign, layout, study, index, progress, params))
+    return written
+
+
+def _study_names(campaign: Any, index: int, activation_s: float) -> str:
+    prefix = f"{index}-" if len(campaign.studies) > 1 else ""
+    return f"{prefix}t0-{activation_s:g}s"
+
+
+def activation_study(
+    campaign: Any,
+    layout: Any,
+    study: Any,
+    index: int,
+    progress: Progress | None = None,
+    parameters: tuple[StandParameters, dict[str, Any]] | None = None,
+) -> list[Path]:
+    """The paper's activation-time study: released at each activation time, nominal sine."""
+    import pandas as pd
+
+    from pipeline.store import write_table
+
+    folder = layout.study_dir(campaign.id, study.kind)
+    folder.mkdir(parents=True, exist_ok=True)
+    fs = float(campaign.acquisition.sample_rate_hz)
+    t = np.arange(round(study.duration_s * fs)) / fs
+    amplitude = campaign.acquisition.virtual.table_accel_amplitude_m_per_s2
+    sine = Sine(amplitude, float(study.excitation_hz))
+    params, origin = parameters or stand_parameters(campaign, layout, "campaign")
+    drive = Drive(t, fs, sine, sine(t), {"kind": "nominal sine", **sine.describe()}, None)
+    run = _study_run(study)
+    written, spectra = [], []
+    for i, t0 in enumerate(study.activation_s):
+        if progress is not None:
+            progress(f"{study.kind} t0 = {t0:g} s", i, len(study.activation_s))
+        result = simulate_activation(
+            params, t, excitation=sine, length_m=study.length_m, activation_s=t0,
+            before=BEFORE_ACTIVATION,
+        )  # fmt: skip
+        info = {**dataclasses.asdict(study), "index": index, "before": BEFORE_ACTIVATION}
+        info["activation_s"] = float(t0)
+        path = folder / f"{_study_names(campaign, index, t0)}.parquet"
+        extra = {"study": info, "activation_s": float(t0), "parameters_source": origin}
+        written.append(write_simulation(path, campaign, run(t0), drive, result, extra))
+        spectra.append(_spectrum(result.frame_accel_m_s2, fs, float(t0)))
+    table = pd.concat(spectra, ignore_index=True)
+    prefix = f"{index}-" if len(campaign.studies) > 1 else ""
+    spectra_path = folder / f"{prefix}spectra.parquet"
+    written.append(write_table(spectra_path, table, {"study": dataclasses.asdict(study)}))
+    _remove_stale(folder, written, prefix)
+    return written
+
+
+def _study_run(study: Any) -> Callable[[float], Any]:
+    """A stand-in run (id, settings) for the metadata of one case of the study."""
+    from pipeline.config import Run
+
+    def run(t0: float) -> Any:
+        return Run(
+            id=f"t0-{t0:g}s".replace(".", "p"), label=f"activation at {t0:g} s",
+            length_m=study.length_m, excitation_hz=study.excitation_hz, activation_s=float(t0),
+        )  # fmt: skip
+
+    return run
+
+
+def _spectrum(values: np.ndarray, fs: float, activation_s: float) -> Any:
+    """One-sided amplitude spectrum (Hann window, amplitude-corrected), m/s^2, to 50 Hz."""
+    import pandas as pd
+
+    window = np.hanning(values.size)
+    amplitude = 2 * np.abs(np.fft.rfft(values * window)) / window.sum()
+    f = np.fft.rfftfreq(values.size, 1 / fs)
+    keep = f <= SPECTRUM_MAX_HZ
+    return pd.DataFrame(
+        {"activation_s": activation_s, "frequency_hz": f[keep], "amplitude_m_s2": amplitude[keep]}
+    )
+
+
+def _remove_stale(folder: Path, written: list[Path], prefix: str) -> None:
+    """Remove this study's files from an earlier configuration (processed/ is rebuildable)."""
+    keep = {p.name for p in written}
+    for path in folder.glob(f"{prefix}*.parquet"):
+        if path.name not in keep and (prefix or path.name[:1] in ("t", "s")):
+            path.unlink()
