@@ -149,23 +149,26 @@ def bench_100s() -> None:
         campaign, layout, run = write_raw(root, 100.0, [("table", "table"), ("frame", "frame")])
         raw = layout.raw_run("bench", "l020")
         clean = layout.clean_run("bench", "l020")
-        ours = []
-        for _ in range(3):
-            t0 = time.perf_counter()
+        ours, ours_cpu = [], []
+        for _ in range(5):
+            t0, c0 = time.perf_counter(), time.process_time()
             data = process_run(campaign, run, raw, clean)
             ours.append(time.perf_counter() - t0)
-        theirs = []
-        for _ in range(2):
-            t0 = time.perf_counter()
+            ours_cpu.append(time.process_time() - c0)
+        theirs, theirs_cpu = [], []
+        for _ in range(3):
+            t0, c0 = time.perf_counter(), time.process_time()
             ref = pandas_process(raw, 25, 3.0, data.excitation_hz)
             theirs.append(time.perf_counter() - t0)
+            theirs_cpu.append(time.process_time() - c0)
         cleaned = read_raw_run(clean)
         for name in ("table", "frame"):
             same = np.array_equal(cleaned.channels[f"{name}_outlier"], ref[name]["flags"])
             print(f"  {name}: outliers {int(ref[name]['flags'].sum())}, flags identical: {same}")
         best, base = min(ours), min(theirs)
-        print(f"100 s x 2 channels at 12.8 kHz, end to end: aptmd {best:.3f} s (best of 3), "
-              f"pandas {base:.3f} s (best of 2): {base / best:.1f}x faster")  # fmt: skip
+        print(f"100 s x 2 channels at 12.8 kHz, end to end: aptmd {best:.3f} s (best of 5; "
+              f"CPU {min(ours_cpu):.3f} s), pandas {base:.3f} s (best of 3; CPU "
+              f"{min(theirs_cpu):.3f} s): {base / best:.1f}x faster")  # fmt: skip
         ok = best < 1.0 and base / best >= 3.0
         print(f"  target (< 1 s and >= 3x): {'met' if ok else 'NOT met'}")
 

@@ -205,7 +205,7 @@ class ChannelStream:
         return self._n
 
     def _consume(self, res: HampelResult) -> HampelResult:
-        y = res.cleaned - self.dc
+        y = res.cleaned - self.dc if self.dc else res.cleaned
         if y.size:
             self._n += y.size
             self._outliers += res.count

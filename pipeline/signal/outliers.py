@@ -82,10 +82,8 @@ def _hampel_core(x: np.ndarray, w: int, threshold: float) -> tuple[np.ndarray, n
     cand = np.flatnonzero(dev > hi)
     outlier = np.zeros(x.size, dtype=bool)
     if cand.size:
-        idx = cand[:, None] + np.arange(-h, h + 1)
-        idx = np.where(idx < 0, -idx - 1, idx)  # mirrored ends, as the filters above
-        idx = np.where(idx >= x.size, 2 * x.size - 1 - idx, idx)
-        windows = x[idx]
+        padded = np.pad(x, h, mode="symmetric")  # mirrored ends, as the filters above
+        windows = np.lib.stride_tricks.sliding_window_view(padded, w)[cand]
         mad = np.partition(np.abs(windows - med[cand, None]), h, axis=1)[:, h]
         flagged = cand[dev[cand] > limit * mad]
         outlier[flagged] = True

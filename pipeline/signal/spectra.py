@@ -215,11 +215,18 @@ def sine_fit(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> SineF
     w = 2 * np.pi * check_positive(frequency_hz, "frequency_hz")
     t = np.arange(arr.size) / fs
     c, s = np.cos(w * t), np.sin(w * t)
-    design = np.column_stack([np.ones_like(t), c, s])
-    coef, *_ = np.linalg.lstsq(design, arr, rcond=None)
-    resid = arr - design @ coef
+    # normal equations of the 3-column least-squares problem (well conditioned here)
+    gram = np.array(
+        [
+            [arr.size, c.sum(), s.sum()],
+            [c.sum(), np.dot(c, c), np.dot(c, s)],
+            [s.sum(), np.dot(c, s), np.dot(s, s)],
+        ]
+    )
+    rhs = np.array([arr.sum(), np.dot(arr, c), np.dot(arr, s)])
+    off, a, b = (float(v) for v in np.linalg.solve(gram, rhs))
+    resid = arr - off - a * c - b * s
     res_rms = float(np.sqrt(np.mean(resid**2)))
-    off, a, b = (float(v) for v in coef)
     # x = A sin(wt + p) = A sin p cos wt + A cos p sin wt  ->  a = A sin p, b = A cos p
     amp = float(np.hypot(a, b))
     return SineFit(
