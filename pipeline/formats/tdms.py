@@ -121,7 +121,10 @@ def read_tdms(path: Path, **hints: Any) -> Recording:
     channels = []
     for group in tdms.groups():
         for ch in group.channels():
-            source = _channel(ch, group.name, problems, path)
+            try:
+                source = _channel(ch, group.name, problems, path)
+            except Exception as exc:  # damaged scaling properties or data chunks
+                raise DataError(f"{path}: channel {ch.path} cannot be read ({exc!r})") from None
             if source is not None:
                 channels.append(source)
     status = tdms.file_status
