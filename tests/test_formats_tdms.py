@@ -171,3 +171,18 @@ def test_real_corrupt_file_is_refused(real_data: Path) -> None:
     with pytest.raises(DataError) as err:
         read_recording(path)
     assert str(err.value).startswith(f"{path}: corrupt TDMS file, cannot be read (")
+
+
+def test_damaged_scaling_names_the_channel(tmp_path: Path) -> None:
+    path = tmp_path / "s.tdms"
+    props = {
+        "NI_Scaling_Status": "unscaled",
+        "NI_Number_Of_Scales": 2,
+        "NI_Scale[1]_Scale_Type": "Linear",
+        "NI_Scale[1]_Linear_Slope": 2.0,  # the intercept is missing
+    }
+    with TdmsWriter(path) as writer:
+        writer.write_segment([ChannelObject("g", "x", np.arange(4.0), properties=props)])
+    with pytest.raises(DataError) as err:
+        read_tdms(path)
+    assert str(err.value).startswith(f"{path}: channel /'g'/'x' cannot be read (KeyError(")
