@@ -92,16 +92,17 @@ class Sampled:
         else:
             fraction = position - index
             value = self.values[index] * (1 - fraction) + self.values[index + 1] * fraction
-        inside = (position >= 0) & (position <= self.values.size - 1)
+        slack = 1e-9  # of a sample: t = start + n / rate rounds either side of the last sample
+        inside = (position >= -slack) & (position <= self.values.size - 1 + slack)
         return np.where(inside, value, 0.0)
 
     def scalar(self, t_s: float) -> float:
         """The held signal at one time, as a float (fast path for the ODE right-hand side)."""
         position = (t_s - self.start_s) * self.sample_rate_hz
         last = self.values.size - 1
-        if position < 0 or position > last:
+        if position < -1e-9 or position > last + 1e-9:
             return 0.0
-        index = min(int(position), last - 1)
+        index = min(max(int(position), 0), last - 1)
         if self.hold == "zoh":
             return float(self.values[last if position >= last else index])
         fraction = position - index
