@@ -136,6 +136,12 @@ def test_every_real_recording_inspects(real_data: Path, name: str) -> None:
     assert invoke(str(real_data / name)).exit_code == 0
 
 
+def test_real_tdms_groups_are_listed(real_data: Path) -> None:
+    result = invoke(str(real_data / "tdms" / "owi_scb_acc_250Hz_plus_ambient_20220604.tdms"))
+    assert "groups: 'acceleration' (8 channels), 'ambient' (16 channels)\n" in result.stdout
+    assert "/'ambient'/'pressure'" in result.stdout
+
+
 def test_real_corrupt_recording_is_refused(real_data: Path) -> None:
     path = real_data / "tdms" / "owi_faulty_tdms_01_NEGATIVE.tdms"
     result = invoke(str(path))

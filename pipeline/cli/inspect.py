@@ -31,6 +31,13 @@ def _render(summary: dict[str, Any]) -> None:
         else "not given"
     )
     console.print(f"start: {start}" + ("; PARTIAL (truncated file)" if summary["partial"] else ""))
+    groups: dict[str, int] = {}
+    for ch in summary["channels"]:
+        if ch["group"] is not None:
+            groups[ch["group"]] = groups.get(ch["group"], 0) + 1
+    if groups:
+        listed = ", ".join(f"{escape(repr(g))} ({n} channels)" for g, n in groups.items())
+        console.print(f"groups: {listed}")
     for t in summary["time_columns"]:
         span = f"{_num(t['start_s'])} .. {_num(t['end_s'])} s"
         console.print(f"time column {escape(repr(t['name']))}: {t['samples']} samples, {span}")
