@@ -1,0 +1,187 @@
+"""The simulate stage: matching cases (measured or nominal drive) and the activation study."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.config import load_campaign
+from pipeline.errors import ConfigError, DataError
+from pipeline.layout import Layout
+from pipeline.model import StandParameters, simulate_base, transmissibility
+from pipeline.signal.outliers import hampel, window_samples
+from pipeline.stages.simulate import simulate_campaign, stand_parameters
+from pipeline.store import channel_metadata, read_raw_run, read_table, run_metadata, write_run
+from tests.conftest import CAMPAIGN_TOML, write_campaign
+
+STUDY = """
+[[runs]]
+id = "late"
+length_m = 0.02
+excitation_hz = 5.0
+activation_s = 10.0
+
+[[runs]]
+id = "foreign"
+excitation_hz = 5.0
+source = "elsewhere.csv"
+columns = { table = "a", frame = "b" }
+
+[[runs]]
+id = "decay"
+length_m = 0.05
+
+[[studies]]
+kind = "activation"
+length_m = 0.02
+excitation_hz = 5.0
+activation_s = [0.0, 10.0, 20.0]
+duration_s = 20.0
+"""
+
+
+@pytest.fixture
+def setup(tmp_path: Path) -> tuple:
+    text = CAMPAIGN_TOML.replace("duration_s = 4", "duration_s = 30") + STUDY
+    campaign = load_campaign(write_campaign(tmp_path, text))
+    return campaign, Layout(tmp_path)
+
+
+def write_raw(campaign, layout: Layout, run_id: str, table: np.ndarray, fs: float) -> Path:
+    run = campaign.run(run_id)
+    t = np.arange(table.size) / fs
+    meta = run_metadata(
+        campaign, run, source={"kind": "virtual"}, status="complete", requested_hz=fs,
+        actual_hz=fs, start_time="2026-01-01T00:00:00Z", warnings=[],
+    )  # fmt: skip
+    channels = {"table": table, "frame": np.zeros_like(table)}
+    cmeta = {c.name: channel_metadata(c) for c in campaign.acquisition.channels}
+    path = layout.raw_run(campaign.id, run_id)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_run(path, t, channels, cmeta, meta)
+
+
+def steady(t: np.ndarray, y: np.ndarray, f_hz: float) -> complex:
+    w = 2 * np.pi * f_hz
+    (re, im), *_ = np.linalg.lstsq(np.column_stack([np.sin(w * t), np.cos(w * t)]), y, rcond=None)
+    return complex(re, im)
+
+
+def test_nominal_matching_cases(setup: tuple) -> None:
+    campaign, layout = setup
+    paths = simulate_campaign(campaign, layout, studies=False)
+    names = sorted(p.stem for p in paths)
+    assert names == ["l020", "late", "ref"]  # foreign data and the unexcited decay are skipped
+    run = read_raw_run(layout.sim_run(campaign.id, "l020"))
+    assert list(run.channels) == ["table", "frame", "x_m", "phi_rad", "xd_m_s", "phid_rad_s"]
+    assert run.time_s.size == 30 * 1000 and run.meta["sample_rate_hz"]["actual"] == 1000.0
+    keep = run.time_s > 20
+    expected = transmissibility(stand_parameters(campaign)[0], 0.02, 5.0)[0] * 0.383
+    assert abs(steady(run.time_s[keep], run.channels["frame"][keep], 5.0) - expected) < 1e-6
+    model = run.meta["model"]
+    assert model["equations"] == "correct" and "closed form" in model["solver"]
+    assert model["parameters"]["frame_mass_kg"] == 0.7 and "tolerance" in model
+    assert run.meta["source"]["drive"]["kind"] == "nominal sine"
+    assert run.channel_meta["frame"]["role"] == "frame"
+
+
+def test_measured_drive_is_cleaned_and_keeps_the_raw_grid(setup: tuple) -> None:
+    campaign, layout = setup
+    fs = 2000.0  # not the campaign's rate: the raw run's rate wins
+    t = np.arange(int(5 * fs)) / fs
+    table = 0.383 * np.sin(2 * np.pi * 5.02 * t)
+    table[3000] += 50.0  # a gross error
+    write_raw(campaign, layout, "l020", table, fs)
+    (path,) = simulate_campaign(campaign, layout, run_ids=["l020"])
+    sim = read_raw_run(path)
+    np.testing.assert_array_equal(sim.time_s, t)
+    assert sim.meta["sample_rate_hz"]["actual"] == fs
+    assert sim.meta["source"]["drive"]["outliers_replaced"] >= 1
+    assert sim.meta["start_time"] == "2026-01-01T00:00:00Z"
+    cleaned = hampel(table, window_samples(0.01, fs), 3.0).cleaned
+    np.testing.assert_array_equal(sim.channels["table"], cleaned)
+    params, _ = stand_parameters(campaign)
+    direct = simulate_base(params, 0.02, cleaned, fs)
+    np.testing.assert_allclose(sim.channels["frame"], direct.frame_accel_m_s2, rtol=0, atol=1e-12)
+
+
+def test_late_activation_run(setup: tuple) -> None:
+    campaign, layout = setup
+    (path,) = simulate_campaign(campaign, layout, run_ids=["late"])
+    sim = read_raw_run(path)
+    phi = sim.channels["phi_rad"]
+    assert np.all(phi[sim.time_s < 10.0] == 0) and np.abs(phi[sim.time_s > 11]).max() > 0
+    assert sim.meta["model"]["activation"]["before"] == "absent"
+
+
+def test_activation_study(setup: tuple) -> None:
+    campaign, layout = setup
+    paths = simulate_campaign(campaign, layout, run_ids=None)
+    folder = layout.study_dir(campaign.id, "activation")
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "spectra.parquet", "t0-0s.parquet", "t0-10s.parquet", "t0-20s.parquet",
+    ]  # fmt: skip
+    assert set(folder.iterdir()) <= set(paths)
+    peaks = {}
+    for t0 in (0, 10, 20):
+        case = read_raw_run(folder / f"t0-{t0}s.parquet")
+        assert case.meta["activation_s"] == t0 and case.meta["study"]["activation_s"] == t0
+        frame = case.channels["frame"]
+        peaks[t0] = np.abs(frame[case.time_s > 15]).max()
+    assert peaks[0] < peaks[10] < peaks[20]  # a later activation leaves more vibration
+    spectra = read_table(folder / "spectra.parquet")
+    assert sorted(spectra["activation_s"].unique()) == [0.0, 10.0, 20.0]
+    inactive = spectra[spectra["activation_s"] == 20.0]
+    assert inactive.loc[inactive["amplitude_m_s2"].idxmax(), "frequency_hz"] == pytest.approx(
+        5, 0.01
+    )
+
+
+def test_stale_study_files_are_removed(setup: tuple) -> None:
+    campaign, layout = setup
+    folder = layout.study_dir(campaign.id, "activation")
+    folder.mkdir(parents=True)
+    (folder / "t0-45s.parquet").write_bytes(b"old")
+    simulate_campaign(campaign, layout)
+    assert not (folder / "t0-45s.parquet").exists()
+
+
+def test_a_run_without_damper_setting_cannot_be_simulated(setup: tuple) -> None:
+    campaign, layout = setup
+    with pytest.raises(ConfigError, match="no damper setting"):
+        simulate_campaign(campaign, layout, run_ids=["foreign"])
+    with pytest.raises(ConfigError, match="no run 'nope'"):
+        simulate_campaign(campaign, layout, run_ids=["nope"])
+
+
+def _write_fit(campaign, layout: Layout, sha: str, stiffness: float) -> None:
+    stand = {**StandParameters(0.7, 0.1, stiffness, 1.7, 3e-4).as_dict()}
+    doc = {"campaign_sha256": sha, "stand": stand, "method": "joint"}
+    path = layout.fitted_parameters(campaign.id)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc))
+
+
+def test_fitted_parameters_are_used_when_current(setup: tuple) -> None:
+    campaign, layout = setup
+    _write_fit(campaign, layout, campaign.sha256, 700.0)
+    params, origin = stand_parameters(campaign, layout, "auto")
+    assert params.frame_stiffness_n_per_m == 700.0 and origin["source"].startswith("fitted")
+    (path,) = simulate_campaign(campaign, layout, run_ids=["l020"])
+    sim = read_raw_run(path)
+    assert sim.meta["model"]["parameters"]["frame_stiffness_n_per_m"] == 700.0
+    assert sim.meta["parameters_source"]["source"].startswith("fitted")
+    params, _ = stand_parameters(campaign, layout, "campaign")
+    assert params.frame_stiffness_n_per_m == 690.8723
+
+
+def test_stale_fitted_parameters_are_ignored_or_refused(setup: tuple) -> None:
+    campaign, layout = setup
+    _write_fit(campaign, layout, "0" * 64, 700.0)
+    params, origin = stand_parameters(campaign, layout, "auto")
+    assert params.frame_stiffness_n_per_m == 690.8723 and "ignored" in origin["note"]
+    with pytest.raises(DataError, match="another version"):
+        stand_parameters(campaign, layout, "fitted")
