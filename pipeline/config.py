@@ -408,14 +408,6 @@ def _load_runs(path: Path, items: Any, acquisition: Acquisition) -> tuple[Run, .
         key = f"runs[{i}]"
         if run.id in {x.id for x in runs}:
             r.fail(f"{key}.id", run.id, "must be unique in the campaign", "rename one of the runs")
-        if run.pendulum == "free" and run.length_m is None and run.source is None:
-            r.fail(
-                f"{key}.length_m",
-                None,
-                "is required for an acquired run with a free pendulum",
-                'add length_m = ..., pendulum = "absent" / "locked", or, for a recording '
-                'made elsewhere (foreign data), source = "path/to/file"',
-            )
         for mapping, what in ((run.columns, "columns"), (run.units, "units")):
             for ch in mapping:
                 if ch not in names:

@@ -215,8 +215,9 @@ def test_unknown_top_level_table_and_study_key(tmp_path: Path) -> None:
         ("frame_mass_kg = 0.7\n", "",
          "stand.frame_mass_kg is missing: it is required; add frame_mass_kg = <number> under "
          "[stand]"),
-        ('id = "l020"\nlabel = "l = 2 cm"\nlength_m = 0.02', 'id = "l020"',
-         "runs[1].length_m = None: is required for an acquired run with a free pendulum"),
+        ('reference = "ref"', 'reference = "nope"',
+         "runs[1].reference = 'nope': must name another run of this campaign; use one of: "
+         "l020, ref"),
     ],
 )  # fmt: skip
 def test_errors_name_key_value_rule_and_fix(
@@ -289,3 +290,9 @@ def test_sha256_follows_the_bytes(tmp_path: Path) -> None:
     b = load(tmp_path / "b", CAMPAIGN_TOML + "\n# a comment\n")
     assert a.sha256 != b.sha256
     assert a.sha256 == load(tmp_path / "c", textwrap.dedent(CAMPAIGN_TOML)).sha256
+
+
+def test_a_run_without_a_damper_setting_is_foreign_data(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace('label = "l = 2 cm"\nlength_m = 0.02\n', "")
+    run = load_campaign(write_campaign(tmp_path, text)).run("l020")
+    assert run.length_m is None and not run.has_damper_setting

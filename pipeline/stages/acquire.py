@@ -74,7 +74,7 @@ class AcquireSummary:
 def acquired_runs(campaign: Any, run_ids: list[str] | None = None) -> list[Any]:
     """The runs to record: the given ids (checked), or every run without a ``source``."""
     if not run_ids:
-        return [run for run in campaign.runs if run.source is None]
+        return [run for run in campaign.runs if run.source is None and run.has_damper_setting]
     runs = []
     for rid in run_ids:
         run = campaign.run(rid)
@@ -82,6 +82,12 @@ def acquired_runs(campaign: Any, run_ids: list[str] | None = None) -> list[Any]:
             raise ConfigError(
                 f"{campaign.path}: run {rid!r} is recorded elsewhere (source = {run.source}); "
                 f"ingest it with `aptmd ingest {campaign.id} --run {rid}`"
+            )
+        if not run.has_damper_setting:
+            raise ConfigError(
+                f"{campaign.path}: run {rid!r} has no damper setting (no length_m, pendulum "
+                'not "absent" or "locked"), so it is foreign data; ingest its recording with '
+                f"`aptmd ingest {campaign.id} --run {rid} FILE`, or give it length_m = ..."
             )
         runs.append(run)
     return runs

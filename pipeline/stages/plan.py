@@ -106,6 +106,15 @@ def _record(campaign: Campaign, layout: Layout, manifest: Manifest, hardware: bo
             steps.append(
                 Step(**_base(campaign, layout), kind="ingest", run_id=run.id, outputs=(raw,))
             )
+        elif not run.has_damper_setting:
+            notices.append(
+                Notice(
+                    f"ingest/{run.id}",
+                    "blocked",
+                    "foreign data with no source: ingest its recording with "
+                    f"`aptmd ingest {campaign.id} --run {run.id} FILE`",
+                )
+            )
         elif acq.backend == "daqmx" and not hardware:
             notices.append(
                 Notice(

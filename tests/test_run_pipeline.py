@@ -1,0 +1,207 @@
+"""`aptmd run`: end to end from an empty folder, incremental, locked, parallel, checkable."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import CAMPAIGN_TOML, write_campaign
+from typer.testing import CliRunner
+
+from pipeline.cli import app
+from pipeline.layout import Layout
+from pipeline.stages.run import campaign_lock
+from pipeline.store import read_raw_run, write_run
+
+pytestmark = pytest.mark.slow
+runner = CliRunner()
+
+
+def aptmd(root: Path, *args: str) -> tuple[int, str, str]:
+    result = runner.invoke(app, ["--root", str(root), *args])
+    return result.exit_code, result.stdout, result.stderr
+
+
+def run_json(root: Path, *args: str) -> dict:
+    code, out, err = aptmd(root, "run", "--json", *args)
+    assert code == 0, err
+    return json.loads(out)
+
+
+def statuses(summary: dict, campaign: str = "demo") -> dict[str, str]:
+    doc = next(c for c in summary["campaigns"] if c["id"] == campaign)
+    return {s["key"]: s["status"] for s in doc["steps"]}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One campaign taken from an empty folder to its reports (shared: it takes seconds)."""
+    root = tmp_path_factory.mktemp("built")
+    write_campaign(root)
+    summary = run_json(root)
+    assert summary["ok"], summary
+    return root
+
+
+def copy_root(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst, symlinks=True)
+    return dst
+
+
+def test_end_to_end_from_an_empty_folder(built: Path) -> None:
+    layout = Layout(built)
+    for rid in ("ref", "l020"):
+        assert read_raw_run(layout.raw_run("demo", rid)).meta["status"] == "complete"
+        assert layout.sim_run("demo", rid).exists()
+        assert layout.clean_run("demo", rid).exists()
+    assert layout.metrics("demo").exists()
+    assert layout.report_html("demo").stat().st_size > 10_000
+    assert layout.report_pdf("demo").read_bytes().startswith(b"%PDF")
+
+
+def test_a_rerun_with_no_change_skips_everything(built: Path, tmp_path: Path) -> None:
+    root = copy_root(built, tmp_path / "r")
+    summary = run_json(root)
+    steps = statuses(summary)
+    assert steps and set(steps.values()) == {"skipped"}, steps
+    code, out, _ = aptmd(root, "run")
+    assert code == 0
+    assert "up to date" in out and "report.pdf" in out
+
+
+def test_a_changed_raw_run_redoes_only_what_depends_on_it(built: Path, tmp_path: Path) -> None:
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    path = layout.raw_run("demo", "l020")
+    raw = read_raw_run(path)
+    changed = {k: v * 1.01 for k, v in raw.channels.items()}
+    write_run(path, raw.time_s, changed, raw.channel_meta, raw.meta, replace=True)
+    steps = statuses(run_json(root))
+    assert steps["simulate/l020"] == "done"
+    assert steps["simulate/ref"] == "skipped"
+    assert steps["process"] == "done"
+    assert steps["report"] == "done"
+
+
+def test_a_processing_key_change_reprocesses_without_resimulating(
+    built: Path, tmp_path: Path
+) -> None:
+    root = copy_root(built, tmp_path / "r")
+    write_campaign(root, CAMPAIGN_TOML.replace("steady_window_s = 2.0", "steady_window_s = 1.5"))
+    steps = statuses(run_json(root))
+    assert steps["simulate/ref"] == steps["simulate/l020"] == "skipped"
+    assert steps["process"] == "done" and steps["report"] == "done"
+
+
+def test_a_stand_parameter_change_resimulates_every_run(built: Path, tmp_path: Path) -> None:
+    root = copy_root(built, tmp_path / "r")
+    write_campaign(root, CAMPAIGN_TOML.replace("1.759292", "2.0"))
+    steps = statuses(run_json(root))
+    assert steps["simulate/ref"] == steps["simulate/l020"] == "done"
+    assert "acquire/ref" not in steps  # raw runs are never re-recorded
+
+
+def test_force_redoes_everything_but_recording(built: Path, tmp_path: Path) -> None:
+    root = copy_root(built, tmp_path / "r")
+    steps = statuses(run_json(root, "--force"))
+    assert {k: v for k, v in steps.items() if v != "done"} == {}
+    assert not any(k.startswith("acquire") for k in steps)
+
+
+def test_a_failing_campaign_does_not_stop_the_others(built: Path, tmp_path: Path) -> None:
+    root = copy_root(built, tmp_path / "r")
+    bad = CAMPAIGN_TOML.replace('id = "demo"', 'id = "broken"').replace(
+        'reference = "ref"\n', 'reference = "ref"\nsource = "missing.csv"\n'
+    )
+    write_campaign(root, bad, name="broken")
+    code, out, err = aptmd(root, "run", "--json")
+    assert code == 1
+    summary = json.loads(out)
+    by_id = {c["id"]: c for c in summary["campaigns"]}
+    assert by_id["broken"]["status"] == "failed"
+    assert "missing.csv" in by_id["broken"]["error"]
+    assert by_id["demo"]["status"] == "ok"
+
+
+def test_a_held_lock_gives_one_clear_error(built: Path, tmp_path: Path) -> None:
+    root = copy_root(built, tmp_path / "r")
+    with campaign_lock(Layout(root), "demo", wait_s=0):
+        code, _, err = aptmd(root, "run", "demo")
+    assert code == 1
+    assert "being processed by another aptmd process" in err
+    assert "Traceback" not in err
+
+
+def test_two_concurrent_runs_on_one_campaign(tmp_path: Path) -> None:
+    root = tmp_path / "r"
+    write_campaign(root)
+    cmd = [
+        sys.executable,
+        "-m",
+        "pipeline.cli",
+        "--root",
+        str(root),
+        "run",
+        "--wait",
+        "120",
+        "--json",
+    ]
+    procs = [
+        subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    docs = [json.loads(out) for out, _ in outs]
+    acquired = [k for d in docs for k, v in statuses(d).items() if k.startswith("acquire")]
+    assert sorted(acquired) == ["acquire/l020", "acquire/ref"]  # each run recorded once
+
+
+def test_jobs_2_gives_the_same_files_as_serial(built: Path, tmp_path: Path) -> None:
+    root = tmp_path / "p"
+    write_campaign(root)
+    assert run_json(root, "--jobs", "2")["ok"]
+    a, b = Layout(built), Layout(root)
+    for rid in ("ref", "l020"):
+        assert a.raw_run("demo", rid).read_bytes() == b.raw_run("demo", rid).read_bytes()
+        assert a.sim_run("demo", rid).read_bytes() == b.sim_run("demo", rid).read_bytes()
+    assert a.metrics("demo").read_bytes() == b.metrics("demo").read_bytes()
+    assert a.report_html("demo").read_bytes() == b.report_html("demo").read_bytes()
+
+
+def test_check_passes_on_fresh_reports_and_fails_on_stale_ones(built: Path, tmp_path: Path) -> None:
+    root = copy_root(built, tmp_path / "r")
+    code, out, err = aptmd(root, "run", "--check")
+    assert code == 0, err
+    html = Layout(root).report_html("demo")
+    html.write_text(html.read_text().replace("Demo series", "Edited by hand"))
+    code, _, err = aptmd(root, "run", "--check")
+    assert code == 1
+    assert f"Error: {html}: differs from what the data and code produce" in err
+
+
+def test_dask_local_cluster_gives_the_same_results(built: Path, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    root = tmp_path / "d"
+    write_campaign(root)
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        summary = run_json(root, "--scheduler", cluster.scheduler_address)
+    assert summary["ok"], summary
+    a, b = Layout(built), Layout(root)
+    assert a.metrics("demo").read_bytes() == b.metrics("demo").read_bytes()
+    np.testing.assert_array_equal(
+        read_raw_run(a.sim_run("demo", "l020")).channels["frame"],
+        read_raw_run(b.sim_run("demo", "l020")).channels["frame"],
+    )
