@@ -120,7 +120,7 @@ def test_a_failing_campaign_does_not_stop_the_others(built: Path, tmp_path: Path
         'reference = "ref"\n', 'reference = "ref"\nsource = "missing.csv"\n'
     )
     write_campaign(root, bad, name="broken")
-    code, out, err = aptmd(root, "run", "--json")
+    code, out, _err = aptmd(root, "run", "--json")
     assert code == 1
     summary = json.loads(out)
     by_id = {c["id"]: c for c in summary["campaigns"]}
@@ -177,7 +177,7 @@ def test_jobs_2_gives_the_same_files_as_serial(built: Path, tmp_path: Path) -> N
 
 def test_check_passes_on_fresh_reports_and_fails_on_stale_ones(built: Path, tmp_path: Path) -> None:
     root = copy_root(built, tmp_path / "r")
-    code, out, err = aptmd(root, "run", "--check")
+    code, _out, err = aptmd(root, "run", "--check")
     assert code == 0, err
     html = Layout(root).report_html("demo")
     html.write_text(html.read_text().replace("Demo series", "Edited by hand"))
