@@ -49,8 +49,8 @@ def fit(
     for key in doc["fitted"]:
         value, std = doc["stand"][key], doc["uncertainty"][key]
         shown = "n/a" if std is None else f"{std:.3g}"
-        st.info(f"  {key:<26} {value:.6g} +- {shown}")
+        st.info(f"  {key:<34} {value:.6g} +- {shown}")
     for key, item in doc["derived"].items():
         std = "n/a" if item["std"] is None else f"{item['std']:.3g}"
-        st.info(f"  {key:<26} {item['value']:.6g} +- {std}")
+        st.info(f"  {key:<34} {item['value']:.6g} +- {std}")
     st.info(f"wrote {st.layout().fitted_parameters(camp.id)}")
