@@ -114,7 +114,7 @@ def test_late_activation_run(setup: tuple) -> None:
     sim = read_raw_run(path)
     phi = sim.channels["phi_rad"]
     assert np.all(phi[sim.time_s < 10.0] == 0) and np.abs(phi[sim.time_s > 11]).max() > 0
-    assert sim.meta["model"]["activation"]["before"] == "absent"
+    assert sim.meta["model"]["activation"]["before"] == "locked"  # the mass is on the frame
 
 
 def test_activation_study(setup: tuple) -> None:

@@ -10,7 +10,7 @@ At the release the frame's position and velocity are continuous and the pendulum
 hanging straight down with no rate relative to the frame (phi = phi' = 0): it was carried by
 the frame. Both stretches are linear and time-invariant, so each is solved exactly (closed form
 for a sine, exact discretisation for a sampled table signal); the join is exact too. For a
-sampled input the activation time is taken at the nearest sample.
+sampled input the activation happens at the first sample at or after the activation time.
 """
 
 from __future__ import annotations
@@ -64,8 +64,8 @@ def simulate_activation(
         raise ConfigError(f"before = {before!r}; expected 'absent' or 'locked'")
     t_s = np.asarray(t_s, dtype=float)
     t0 = float(activation_s)
-    if isinstance(excitation, Sampled):
-        t0 = float(t_s[int(np.argmin(np.abs(t_s - t0)))]) if t_s[0] < t0 < t_s[-1] else t0
+    if isinstance(excitation, Sampled) and t_s[0] < t0 < t_s[-1]:
+        t0 = float(t_s[int(np.searchsorted(t_s, t0 - 1e-9 * (t_s[1] - t_s[0])))])
     common = {"excitation": excitation, "kind": kind}
     if t0 <= t_s[0]:
         result = simulate(params, t_s, length=length_m, **common)

@@ -8,9 +8,11 @@ campaign's sample rate and duration. Written to ``processed/<id>/sim/<run>.parqu
 format, column for column with the measured run (the table and frame channels by their names,
 the frame column being the absolute acceleration) plus the model's states.
 
-Activation (runs with ``activation_s > 0`` and the ``activation`` study): the damper is
-inactive (no pendulum mass, the paper's reference) until the activation time, then released at
-its length (see :mod:`pipeline.model.activation`).
+Activation (see :mod:`pipeline.model.activation`): the damper is inactive until the activation
+time, then released at its length. In a run (``activation_s > 0``) the pendulum mass is on the
+frame, locked, before its release, as on the stand (and in the virtual stand). In the
+``activation`` study the inactive damper has no pendulum mass, as in the paper's simulations
+(its t0 = 90 s case is "a system without an absorber", resonant before the activation).
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ from pipeline.model.result import SimResult
 Progress = Callable[[str, int, int], None]
 """progress(description, done, total): called as the stage advances."""
 
-BEFORE_ACTIVATION = "absent"
+RUN_BEFORE_ACTIVATION = "locked"
+STUDY_BEFORE_ACTIVATION = "absent"
 STATE_COLUMNS = ("x_m", "phi_rad", "xd_m_s", "phid_rad_s")
 SPECTRUM_MAX_HZ = 50.0
 
@@ -201,7 +204,7 @@ def matching_case(params: StandParameters, run: Any, drive: Drive) -> SimResult:
     if run.pendulum == "free" and activation > t[0]:
         return simulate_activation(
             params, t, excitation=drive.excitation, length_m=run.length_m,
-            activation_s=activation, before=BEFORE_ACTIVATION,
+            activation_s=activation, before=RUN_BEFORE_ACTIVATION,
         )  # fmt: skip
     return simulate(params, t, excitation=drive.excitation, length=run.length_m,
                     pendulum=run.pendulum)  # fmt: skip
@@ -300,9 +303,9 @@ def activation_study(
             progress(f"{study.kind} t0 = {t0:g} s", i, len(study.activation_s))
         result = simulate_activation(
             params, t, excitation=sine, length_m=study.length_m, activation_s=t0,
-            before=BEFORE_ACTIVATION,
+            before=STUDY_BEFORE_ACTIVATION,
         )  # fmt: skip
-        info = {**dataclasses.asdict(study), "index": index, "before": BEFORE_ACTIVATION}
+        info = {**dataclasses.asdict(study), "index": index, "before": STUDY_BEFORE_ACTIVATION}
         info["activation_s"] = float(t0)
         path = folder / f"{_study_names(campaign, index, t0)}.parquet"
         extra = {"study": info, "activation_s": float(t0), "parameters_source": origin}
