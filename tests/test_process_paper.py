@@ -69,6 +69,13 @@ id = "l070"
 length_m = 0.07
 excitation_hz = 5.0
 reference = "ref"
+
+[[runs]]
+id = "l020-late"
+length_m = 0.02
+excitation_hz = 5.0
+reference = "ref"
+activation_s = 12.0
 """
 
 
@@ -99,7 +106,11 @@ def test_tuned_length_best_detuned_in_between(series: tuple) -> None:
     # model vs experiment: the matching case predicts the measured amplitude closely
     assert frame["model_error_pct"].max() < 4.0
     intervals = result.errors[result.errors["kind"] == "interval"]
-    assert len(intervals) == 4 * 5
+    assert len(intervals) == 5 * 5
+    # released at 12 s: settles from there; the same steady state as l020, so a repeat
+    assert 0.2 < frame.at["l020-late", "settling_time_s"] < 8.0
+    assert frame.at["l020-late", "repeat_error_pct"] < 1.0
+    assert frame.at["l020", "repeat_error_pct"] < 1.0
 
 
 @pytest.mark.slow
