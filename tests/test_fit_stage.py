@@ -84,3 +84,16 @@ def test_fit_without_metrics_or_transmissibility(tmp_path: Path) -> None:
     process_campaign(campaign, layout)
     with pytest.raises(StageError, match="no run with a damper setting"):
         fit_campaign(campaign, layout)
+
+
+def test_time_history_fit_recovers_known_parameters(processed: Path) -> None:
+    from pipeline.layout import Layout
+
+    start = load_campaign(write_campaign(processed, _perturbed(SERIES), name="start"))
+    doc = fit_campaign(start, Layout(processed), "time")
+    assert doc["method"] == "time"
+    for key, truth in TRUE.items():
+        assert doc["stand"][key] == pytest.approx(truth, rel=TOLERANCE[key]), key
+        # within four uncertainties, plus the first-order-hold discretisation (1e-4)
+        assert abs(doc["stand"][key] - truth) < 4 * doc["uncertainty"][key] + 1e-4 * truth
+    assert set(doc["start"]) == set(TRUE)

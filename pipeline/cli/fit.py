@@ -14,6 +14,7 @@ from pipeline.cli.app import app, state
 class Method(StrEnum):
     stepwise = "stepwise"
     joint = "joint"
+    time = "time"
 
 
 @app.command()
@@ -24,7 +25,8 @@ def fit(
         Method,
         typer.Option(
             help="stepwise: frame from the reference runs, then pendulum damping from the "
-            "damper runs; joint: all parameters from all runs."
+            "damper runs; joint: all parameters from all runs; time: joint, refined on the "
+            "time histories."
         ),
     ] = Method.stepwise,
     as_json: Annotated[bool, typer.Option("--json", help="Print the fitted document.")] = False,

@@ -31,7 +31,10 @@ SCHEMA = "aptmd-fitted-parameters/1"
 REL_STD_FLOOR = 1e-3
 FRAME_KEYS = ("frame_stiffness_n_per_m", "frame_damping_n_s_per_m")
 PENDULUM_KEYS = ("pendulum_damping_n_m_s",)
-METHODS = ("stepwise", "joint")
+METHODS = ("stepwise", "joint", "time")
+TIME_FIT_S = 60.0  # the first minute of each run: the start-up transient and the steady state
+SAMPLES_PER_CYCLE = 200  # decimated rate for the time-history fit
+SKIP_S = 0.5  # residuals start after the decimation filter's start-up
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,6 +130,8 @@ def fit_stand(campaign: Any, metrics: Any, method: str = "stepwise") -> dict[str
         )
     base = StandParameters(**dataclasses.asdict(campaign.stand))
     steps: list[FitStep] = []
+    if method == "time":
+        raise StageError("the time-history fit needs the cleaned runs: use fit_campaign")
     if method == "joint" or not refs:
         keys = FRAME_KEYS + (PENDULUM_KEYS if dampers else ())
         steps.append(_least_squares(base, keys, obs))
@@ -222,10 +227,132 @@ def _finite(value: Any) -> Any:
 
 
 def fit_campaign(campaign: Any, layout: Any, method: str = "stepwise") -> dict[str, Any]:
-    """Read the campaign's metrics, fit, write ``fitted_parameters.json``; return the document."""
+    """Read the campaign's metrics, fit, write ``fitted_parameters.json``; return the document.
+
+    ``method="time"`` starts from the stepwise fit and refines all three parameters by least
+    squares on the cleaned time histories (table in, frame out) of the first ``TIME_FIT_S`` of
+    every run, decimated to ``SAMPLES_PER_CYCLE`` samples per excitation cycle by a zero-phase
+    FIR filter applied alike to input and output.
+    """
     from pipeline.store import read_table, write_json_atomic
 
     metrics = read_table(layout.metrics(campaign.id))
-    doc = _finite(fit_stand(campaign, metrics, method))
+    if method == "time":
+        doc = _time_fit(campaign, layout, metrics)
+    else:
+        doc = fit_stand(campaign, metrics, method)
+    doc = _finite(doc)
     write_json_atomic(layout.fitted_parameters(campaign.id), doc)
+    return doc
+
+
+@dataclasses.dataclass(frozen=True)
+class History:
+    """A run's decimated table (input) and frame (output) accelerations, m/s^2."""
+
+    run: str
+    pendulum: str
+    length_m: float | None
+    sample_rate_hz: float
+    table: np.ndarray
+    frame: np.ndarray
+
+
+def histories(campaign: Any, layout: Any, metrics: Any) -> list[History]:
+    """Decimated time histories of the processed runs with a damper setting."""
+    from scipy.signal import resample_poly
+
+    from pipeline.store import iter_run_blocks, read_run_schema
+
+    out = []
+    table = next((r for r in metrics.to_dict(orient="records") if r["role"] == "table"), None)
+    for o in observations(metrics):
+        path = layout.clean_run(campaign.id, o.run)
+        meta, fields = read_run_schema(path)
+        frame = next(n for n, f in fields.items() if f.get("role") == "frame")
+        fs = float(meta["processing"]["sample_rate_hz"])
+        names = [table["channel"], frame] if table else []
+        if len(names) < 2:
+            continue
+        parts: dict[str, list[np.ndarray]] = {n: [] for n in names}
+        seen = 0
+        for block in iter_run_blocks(path, names):
+            for n in names:
+                parts[n].append(block[n])
+            seen += block[names[0]].size
+            if seen >= TIME_FIT_S * fs:
+                break
+        q = max(1, int(fs // (SAMPLES_PER_CYCLE * o.frequency_hz)))
+        x, y = (np.concatenate(parts[n])[: round(TIME_FIT_S * fs)] for n in names)
+        out.append(History(o.run, o.pendulum, o.length_m, fs / q,
+                           resample_poly(x, 1, q), resample_poly(y, 1, q)))  # fmt: skip
+    return out
+
+
+def _autocorrelation_time(residual: np.ndarray, sizes: list[int], max_lag: int = 2000) -> float:
+    """Mean integrated autocorrelation time (in samples, >= 1) of the per-run residuals."""
+    taus, start = [], 0
+    for n in sizes:
+        r = residual[start : start + n]
+        start += n
+        r = r - r.mean()
+        spec = np.fft.rfft(r, 2 * r.size)
+        acf = np.fft.irfft(spec * np.conj(spec))[: min(max_lag, r.size)]
+        acf = acf / acf[0]
+        cut = np.flatnonzero(acf < 0.05)
+        k = int(cut[0]) if cut.size else acf.size
+        taus.append(max(1.0, 1.0 + 2.0 * float(np.sum(acf[1:k]))))
+    return float(np.mean(taus))
+
+
+def _time_fit(campaign: Any, layout: Any, metrics: Any) -> dict[str, Any]:
+    from scipy.optimize import least_squares
+
+    from pipeline.model import simulate_base
+
+    start_doc = fit_stand(campaign, metrics, "stepwise")
+    keys = FRAME_KEYS + PENDULUM_KEYS
+    hist = histories(campaign, layout, metrics)
+    if not hist:
+        raise StageError(f"campaign {campaign.id!r}: no cleaned run with table and frame")
+    from pipeline.model import StandParameters
+
+    base = StandParameters(**start_doc["stand"])
+    if not any(h.pendulum == "free" for h in hist):
+        keys = FRAME_KEYS
+
+    def residuals(logx: np.ndarray) -> np.ndarray:
+        params = base.replace(**dict(zip(keys, np.exp(logx), strict=True)))
+        out = []
+        for h in hist:
+            sim = simulate_base(params, h.length_m, h.table, h.sample_rate_hz,
+                                pendulum=h.pendulum).frame_accel_m_s2  # fmt: skip
+            skip = round(SKIP_S * h.sample_rate_hz)
+            diff = (sim - h.frame)[skip:]
+            out.append(diff / (np.sqrt(np.mean(h.frame[skip:] ** 2)) * np.sqrt(diff.size)))
+        return np.concatenate(out)
+
+    x0 = np.log([getattr(base, k) for k in keys])
+    res = least_squares(residuals, x0, method="trf", x_scale=1.0, xtol=1e-10)
+    values = np.exp(res.x)
+    jac = res.jac / values
+    dof = res.fun.size - len(keys)
+    chi2 = float(np.sum(res.fun**2))
+    # residuals are correlated in time (the noisy measured table drives the model too): the
+    # white-noise covariance is inflated by the integrated autocorrelation time of the residual
+    tau = _autocorrelation_time(res.fun, [h.frame.size - round(SKIP_S * h.sample_rate_hz)
+                                          for h in hist])  # fmt: skip
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * (chi2 / dof) * tau
+    except np.linalg.LinAlgError:
+        cov = np.full((len(keys), len(keys)), np.nan)
+    step = FitStep(keys, values, cov, [h.run for h in hist], chi2, dof)
+    params = base.replace(**dict(zip(keys, values, strict=True)))
+    doc = _document(campaign, params, [step], observations(metrics), "time")
+    doc["data"] = (
+        f"cleaned time histories (first {TIME_FIT_S:g} s of each run, "
+        f"{SAMPLES_PER_CYCLE} samples per excitation cycle), started from the stepwise "
+        "transmissibility fit"
+    )
+    doc["start"] = {k: start_doc["stand"][k] for k in keys}
     return doc
