@@ -23,10 +23,10 @@ from pipeline.errors import DataError, StageError
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, ChannelSummary, SteadyResult, steady_analysis
 from pipeline.signal.outliers import HampelResult, hampel, window_samples
-from pipeline.signal.spectra import excitation_frequency_hz, spectral_peaks
+from pipeline.signal.spectra import excitation_frequency_hz
+from pipeline.stages.process_tables import metrics_row, spectra_pieces
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 
-SPECTRUM_MAX_HZ = 100.0
 IN_MEMORY_ROWS = 1 << 22  # runs up to this many rows (5.5 min at 12.8 kHz) are read once
 MIN_GOOD_WINDOW = 7  # samples: below this the window MAD is too noisy to judge outliers
 DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
@@ -276,11 +276,11 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
                 "extreme values (sensor or ADC saturated); peaks there are underestimated"
             )
     data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings)
-    data.rows = [_metrics_row(data, name, src.fields[name], results, table) for name in src.names]
+    data.rows = [metrics_row(data, name, src.fields[name], results, table) for name in src.names]
     data.spectra = [
         piece
         for name in src.names
-        for piece in _spectra_frame(run.id, name, results[name], summaries[name])
+        for piece in spectra_pieces(run.id, name, results[name], summaries[name])
     ]
     return data
 
@@ -348,77 +348,3 @@ def _write_block(writer: RunWriter, pending_t: list[np.ndarray], outs: dict) -> 
     for name, res in outs.items():
         cols[f"{name}_outlier"] = res.outlier
     writer.write(cols)
-
-
-def _nan(value: float | None) -> float:
-    return float("nan") if value is None else float(value)
-
-
-def _metrics_row(
-    data: RunData, name: str, fields: dict, results: dict[str, SteadyResult], table: str | None
-) -> dict[str, Any]:
-    run, s, r = data.run, data.summaries[name], results[name]
-    trans, phase, rel_std = float("nan"), float("nan"), float("nan")
-    tfit = results[table].fit if table is not None else None
-    if name != table and r.fit is not None and tfit is not None and tfit.amplitude > 0:
-        tr = r.fit.phasor / tfit.phasor
-        trans, phase = float(abs(tr)), float(np.degrees(np.angle(tr)))
-        # white-noise standard uncertainty of the two sine fits, relative (= phase std, rad)
-        rel_std = float(np.hypot(r.fit.amplitude_std / r.fit.amplitude,
-                                 tfit.amplitude_std / tfit.amplitude))  # fmt: skip
-    peaks_hz = _psd_peaks(s)
-    return {
-        "run": run.id,
-        "channel": name,
-        "role": fields.get("role", ""),
-        "label": run.label,
-        "pendulum": run.pendulum,
-        "length_m": _nan(run.length_m),
-        "excitation_hz": _nan(run.excitation_hz),
-        "excitation_hz_measured": _nan(data.excitation_hz),
-        "activation_s": float(run.activation_s),
-        "duration_s": data.samples / data.sample_rate_hz,
-        "sample_rate_hz": data.sample_rate_hz,
-        "peak_m_s2": s.peak,
-        "peak_to_peak_m_s2": s.peak_to_peak,
-        "rms_m_s2": s.rms,
-        "crest_factor": s.crest_factor,
-        "steady_peak_m_s2": r.steady_peak,
-        "steady_amplitude_m_s2": r.steady_amplitude,
-        "steady_rms_m_s2": r.steady_rms,
-        "settling_time_s": s.settling_time_s,
-        "settling_kind": "forced" if data.excitation_hz is not None else "free decay",
-        "transmissibility": trans,
-        "transmissibility_phase_deg": phase,
-        "transmissibility_std": trans * rel_std,
-        "transmissibility_phase_std_deg": float(np.degrees(rel_std)),
-        "steady_fit_amplitude_m_s2": r.fit.amplitude if r.fit is not None else float("nan"),
-        "dc_offset_m_s2": r.dc_offset if r.dc_removed else 0.0,
-        "outliers": s.outliers,
-        "outlier_fraction": s.outliers / max(s.samples, 1),
-        "clipped_samples": s.clipped_samples,
-        "psd_peak_1_hz": peaks_hz[0],
-        "psd_peak_2_hz": peaks_hz[1],
-        "reference": run.reference or "",
-    }
-
-
-def _psd_peaks(s: ChannelSummary) -> tuple[float, float]:
-    if s.psd.size < 8:
-        return float("nan"), float("nan")
-    keep = (s.psd_hz > 2 * s.psd_hz[1]) & (s.psd_hz <= SPECTRUM_MAX_HZ)
-    f, _ = spectral_peaks(s.psd_hz[keep], s.psd[keep], max_peaks=2)
-    f = list(f) + [float("nan")] * 2
-    return float(f[0]), float(f[1])
-
-
-def _spectra_frame(run_id: str, name: str, r: SteadyResult, s: ChannelSummary) -> list[tuple]:
-    """(run, channel, kind, unit, frequencies, values) pieces of the tidy spectra table."""
-    out = []
-    for kind, f, v, unit in (
-        ("amplitude", r.spectrum_hz, r.spectrum, "m/s^2"),
-        ("psd", s.psd_hz, s.psd, "(m/s^2)^2/Hz"),
-    ):
-        keep = f <= SPECTRUM_MAX_HZ
-        out.append((run_id, name, kind, unit, f[keep], v[keep]))
-    return out

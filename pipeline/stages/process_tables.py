@@ -13,9 +13,11 @@ from pipeline.errors import DataError
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.compare import interval_errors, nrmse, phase_shift_s, shift_signal
 from pipeline.signal.metrics import steady_amplitude
+from pipeline.signal.spectra import spectral_peaks
 from pipeline.signal.streaming import CyclePeakStream
 from pipeline.store import atomic_path, iter_run_blocks, read_run_schema, write_table
 
+SPECTRUM_MAX_HZ = 100.0
 ERROR_COLUMNS = [
     "run", "channel", "kind", "interval", "start_s", "end_s", "cycles",
     "measured_m_s2", "compared_m_s2", "error_pct", "shift_s",
@@ -204,3 +206,77 @@ def _model_errors(campaign: Any, layout: Any, d: Any, metrics: Any) -> list[dict
 
 def _row(metrics: Any, run: str, channel: str) -> Any:
     return (metrics["run"] == run) & (metrics["channel"] == channel)
+
+
+def _nan(value: float | None) -> float:
+    return float("nan") if value is None else float(value)
+
+
+def metrics_row(
+    data: Any, name: str, fields: dict, results: dict[str, Any], table: str | None
+) -> dict[str, Any]:
+    run, s, r = data.run, data.summaries[name], results[name]
+    trans, phase, rel_std = float("nan"), float("nan"), float("nan")
+    tfit = results[table].fit if table is not None else None
+    if name != table and r.fit is not None and tfit is not None and tfit.amplitude > 0:
+        tr = r.fit.phasor / tfit.phasor
+        trans, phase = float(abs(tr)), float(np.degrees(np.angle(tr)))
+        # white-noise standard uncertainty of the two sine fits, relative (= phase std, rad)
+        rel_std = float(np.hypot(r.fit.amplitude_std / r.fit.amplitude,
+                                 tfit.amplitude_std / tfit.amplitude))  # fmt: skip
+    peaks_hz = _psd_peaks(s)
+    return {
+        "run": run.id,
+        "channel": name,
+        "role": fields.get("role", ""),
+        "label": run.label,
+        "pendulum": run.pendulum,
+        "length_m": _nan(run.length_m),
+        "excitation_hz": _nan(run.excitation_hz),
+        "excitation_hz_measured": _nan(data.excitation_hz),
+        "activation_s": float(run.activation_s),
+        "duration_s": data.samples / data.sample_rate_hz,
+        "sample_rate_hz": data.sample_rate_hz,
+        "peak_m_s2": s.peak,
+        "peak_to_peak_m_s2": s.peak_to_peak,
+        "rms_m_s2": s.rms,
+        "crest_factor": s.crest_factor,
+        "steady_peak_m_s2": r.steady_peak,
+        "steady_amplitude_m_s2": r.steady_amplitude,
+        "steady_rms_m_s2": r.steady_rms,
+        "settling_time_s": s.settling_time_s,
+        "settling_kind": "forced" if data.excitation_hz is not None else "free decay",
+        "transmissibility": trans,
+        "transmissibility_phase_deg": phase,
+        "transmissibility_std": trans * rel_std,
+        "transmissibility_phase_std_deg": float(np.degrees(rel_std)),
+        "steady_fit_amplitude_m_s2": r.fit.amplitude if r.fit is not None else float("nan"),
+        "dc_offset_m_s2": r.dc_offset if r.dc_removed else 0.0,
+        "outliers": s.outliers,
+        "outlier_fraction": s.outliers / max(s.samples, 1),
+        "clipped_samples": s.clipped_samples,
+        "psd_peak_1_hz": peaks_hz[0],
+        "psd_peak_2_hz": peaks_hz[1],
+        "reference": run.reference or "",
+    }
+
+
+def _psd_peaks(s: Any) -> tuple[float, float]:
+    if s.psd.size < 8:
+        return float("nan"), float("nan")
+    keep = (s.psd_hz > 2 * s.psd_hz[1]) & (s.psd_hz <= SPECTRUM_MAX_HZ)
+    f, _ = spectral_peaks(s.psd_hz[keep], s.psd[keep], max_peaks=2)
+    f = list(f) + [float("nan")] * 2
+    return float(f[0]), float(f[1])
+
+
+def spectra_pieces(run_id: str, name: str, r: Any, s: Any) -> list[tuple]:
+    """(run, channel, kind, unit, frequencies, values) pieces of the tidy spectra table."""
+    out = []
+    for kind, f, v, unit in (
+        ("amplitude", r.spectrum_hz, r.spectrum, "m/s^2"),
+        ("psd", s.psd_hz, s.psd, "(m/s^2)^2/Hz"),
+    ):
+        keep = f <= SPECTRUM_MAX_HZ
+        out.append((run_id, name, kind, unit, f[keep], v[keep]))
+    return out
