@@ -2,7 +2,8 @@
 
 Run with ``uv run python benchmarks/simulate.py`` (add ``--seconds 20`` for a quicker look).
 Targets: at least 10x faster than lsim, agreement within 1e-6 relative, at least 200x faster
-than real time. The varying-length run (ODE path) is timed and reported.
+than real time. Varying-length runs (Magnus sample by sample, and the ODE path) are timed and
+reported.
 """
 
 from __future__ import annotations
@@ -61,20 +62,21 @@ def main() -> None:
     print(f"  faster than real time  {args.seconds / fast_s:8.0f} x   (target >= 200)")
     print(f"  max relative error     {error:8.1e}     (target <= 1e-6; x: {x_error:.1e})")
 
-    retune = SmoothLength(0.05, 0.02, 0.5 * args.seconds, 2.0)
     excitation = Sampled(u, SAMPLE_RATE_HZ)
-    retune_s, retuned = best_of(1, simulate, STAND, t, excitation=excitation, length=retune)
-    print("varying length, measured-like table signal, 5 -> 2 cm over 2 s mid-run:")
-    print(
-        f"  simulate (piecewise)   {retune_s:8.3f} s   ({args.seconds / retune_s:.0f} x real time)"
-    )
-    print(f"  solver                 {retuned.metadata['solver']}")
+    retune = SmoothLength(0.05, 0.02, 0.5 * args.seconds, 2.0)
     sweep = SmoothLength(0.05, 0.02, 0.0, args.seconds)
-    sine = Sine(0.383, 5.0)
-    sweep_s, swept = best_of(1, simulate, STAND, t, excitation=sine, length=sweep)
-    print("varying length throughout (5 -> 2 cm over the whole run), nominal 5 Hz sine:")
-    print(f"  simulate (ODE)         {sweep_s:8.3f} s   ({args.seconds / sweep_s:.0f} x real time)")
-    print(f"  solver                 {swept.metadata['solver']}, {swept.metadata['tolerance']}")
+    cases = [
+        ("retuned 5 -> 2 cm over 2 s mid-run, table signal", retune, excitation, "auto"),
+        ("5 -> 2 cm over the whole run, table signal", sweep, excitation, "auto"),
+        ("5 -> 2 cm over the whole run, nominal sine, ODE path", sweep, Sine(0.383, 5.0), "ode"),
+    ]
+    print("varying length:")
+    for title, schedule, drive, solver in cases:
+        seconds, result = best_of(1, simulate, STAND, t, excitation=drive, length=schedule,
+                                  solver=solver)  # fmt: skip
+        print(f"  {title}")
+        print(f"    {seconds:8.3f} s  ({args.seconds / seconds:6.0f} x real time)  "
+              f"{result.metadata['solver']}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -20,8 +20,9 @@ import numpy as np
 from pipeline.errors import ConfigError
 from pipeline.model.excitation import Sampled, Sine
 from pipeline.model.parameters import StandParameters, check_length
+from pipeline.model.paths import join_results
 from pipeline.model.result import SimResult
-from pipeline.model.simulate import _join_results, simulate
+from pipeline.model.simulate import simulate
 
 BEFORE_MODES = ("absent", "locked")
 
@@ -80,7 +81,7 @@ def simulate_activation(
         second_grid = t_s[split:] if on_grid else np.insert(t_s[split:], 0, t0)
         released = [x, 0.0, xd, 0.0]
         second = simulate(params, second_grid, length=length_m, initial_state=released, **common)
-        result = _join_results([first, second], drop_shared=not on_grid)
+        result = join_results([first, second], drop_shared=not on_grid)
         result.metadata["solver"] = second.metadata["solver"]
     result.metadata["activation"] = {"activation_s": t0, "before": before, "length_m": length_m}
     return result

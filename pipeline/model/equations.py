@@ -271,3 +271,39 @@ def jacobi_rate(
     explicit = dl_dl * ld + dl_dld * ldd
     dissipation = params.frame_damping_n_s_per_m * xd**2 + params.pendulum_damping_n_m_s * phid**2
     return -explicit + force_n * xd - dissipation
+
+
+def damping_stiffness_arrays(
+    params: StandParameters,
+    l: Any,  # noqa: E741 (l is the cable length, as in the equations)
+    ld: Any,
+    ldd: Any,
+    equations: str = "correct",
+) -> tuple[np.ndarray, np.ndarray]:
+    """C and K of :func:`linear_matrices` for arrays of l, l', l'': shapes (N, 2, 2)."""
+    check_equations(equations, nonlinear=False)
+    mp = params.pendulum_mass_kg
+    n = np.size(l)
+    damping, stiffness = np.zeros((n, 2, 2)), np.zeros((n, 2, 2))
+    damping[:, 0, 0] = params.frame_damping_n_s_per_m
+    damping[:, 1, 1] = params.pendulum_damping_n_m_s + 2 * mp * l * ld
+    stiffness[:, 0, 0] = params.frame_stiffness_n_per_m
+    stiffness[:, 1, 1] = mp * params.gravity_m_per_s2 * l
+    if equations == "correct":
+        damping[:, 0, 1] = 2 * mp * ld
+        stiffness[:, 0, 1] = mp * ldd
+    else:
+        damping[:, 0, 1] = damping[:, 1, 0] = mp * ld
+    return damping, stiffness
+
+
+def load_vector_array(params: StandParameters, l: Any, kind: str) -> np.ndarray:  # noqa: E741
+    """:func:`load_vector` for an array of lengths: shape (N, 2)."""
+    check_kind(kind)
+    out = np.zeros((np.size(l), 2))
+    if kind == "force":
+        out[:, 0] = 1.0
+    else:
+        out[:, 0] = -(params.frame_mass_kg + params.pendulum_mass_kg)
+        out[:, 1] = -params.pendulum_mass_kg * np.asarray(l)
+    return out

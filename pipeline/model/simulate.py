@@ -7,20 +7,26 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.model.equations import accelerations, check_equations, check_kind
+from pipeline.model.equations import check_equations, check_kind
 from pipeline.model.excitation import Sampled, Sine, check_hold
 from pipeline.model.parameters import StandParameters, check_length, check_pendulum_mode
+from pipeline.model.paths import (
+    lti_result,
+    simulate_exact,
+    simulate_magnus,
+    simulate_ode,
+    simulate_piecewise,
+)
 from pipeline.model.result import SimResult
 from pipeline.model.schedules import (
-    ConstantLength,
     LengthSchedule,
     as_schedule,
     check_positive_on,
 )
-from pipeline.model.solve_lti import derivatives, propagate_sampled, propagate_sine, state_space
-from pipeline.model.solve_ode import DEFAULT_ATOL, DEFAULT_RTOL, propagate_ode
+from pipeline.model.solve_lti import propagate_sampled, state_space
+from pipeline.model.solve_ode import DEFAULT_ATOL, DEFAULT_RTOL
 
-SOLVERS = ("auto", "exact", "piecewise", "ode")
+SOLVERS = ("auto", "exact", "piecewise", "magnus", "ode")
 
 
 def _check_samples(values: Any, name: str) -> np.ndarray:
@@ -81,9 +87,7 @@ def simulate_base(
     )
     excitation = Sampled(u, float(sample_rate_hz), hold=hold)
     solver = f"exact discretisation ({hold}), {method} recursions"
-    return _lti_result(
-        params, time_s, a, b, states, u, "base", pendulum, length, excitation, solver
-    )
+    return lti_result(params, time_s, a, b, states, u, "base", pendulum, length, excitation, solver)
 
 
 def _length_for(pendulum: str, length_m: float | None) -> float:
@@ -91,68 +95,6 @@ def _length_for(pendulum: str, length_m: float | None) -> float:
     if pendulum != "free" and length_m is None:
         return float("nan")
     return check_length(length_m)  # type: ignore[arg-type]
-
-
-def _lti_result(
-    params: StandParameters,
-    time_s: np.ndarray,
-    a: np.ndarray,
-    b: np.ndarray,
-    states: np.ndarray,
-    u: np.ndarray,
-    kind: str,
-    pendulum: str,
-    length_m: float,
-    excitation: Sine | Sampled,
-    solver: str,
-) -> SimResult:
-    n = a.shape[0]
-    if states.shape[0] == n:  # accelerations not yet appended
-        states = np.vstack([states, derivatives(a, b, states, u)[n // 2 :]])
-    zeros = np.zeros_like(time_s)
-    if n == 4:
-        x, phi, xd, phid, xdd, phidd = states
-    else:
-        (x, xd, xdd), phi, phid = states, zeros, zeros
-    frame = xdd + u if kind == "base" else xdd
-    if pendulum == "free" and n == 4:
-        bob = frame + length_m * phidd
-    else:
-        bob = frame.copy() if pendulum == "locked" else np.full_like(time_s, np.nan)
-    metadata = _metadata(params, kind, pendulum, "correct", False, excitation, solver)
-    metadata["length"] = {"schedule": "ConstantLength", "length_m": length_m}
-    metadata["tolerance"] = (
-        "round-off (closed form)"
-        if isinstance(excitation, Sine)
-        else f"round-off (exact for the {excitation.hold}-held input)"
-    )
-    return SimResult(
-        time_s=time_s, x_m=x, phi_rad=phi, xd_m_s=xd, phid_rad_s=phid,
-        frame_accel_m_s2=frame, pendulum_accel_m_s2=bob,
-        length_m=np.full_like(time_s, length_m if pendulum == "free" else np.nan),
-        table_accel_m_s2=u if kind == "base" else zeros, force_n=u if kind == "force" else zeros,
-        metadata=metadata,
-    )  # fmt: skip
-
-
-def _metadata(
-    params: StandParameters,
-    kind: str,
-    pendulum: str,
-    equations: str,
-    nonlinear: bool,
-    excitation: Sine | Sampled,
-    solver: str,
-) -> dict[str, Any]:
-    return {
-        "parameters": params.as_dict(),
-        "kind": kind,
-        "pendulum": pendulum,
-        "equations": equations,
-        "nonlinear": nonlinear,
-        "excitation": excitation.describe(),
-        "solver": solver,
-    }
 
 
 def simulate(
@@ -190,10 +132,14 @@ def simulate(
         ``"paper"``: the paper's printed linearised equations (5)-(6).
     nonlinear : bool
         Full trigonometric model instead of the linearised one (correct equations only).
-    solver : {"auto", "exact", "ode"}
+    solver : {"auto", "exact", "piecewise", "magnus", "ode"}
         ``"exact"``: closed form for a sine, exact discretisation for a sampled input (constant
-        length, linear model, uniform grid for sampled inputs). ``"ode"``: ``solve_ivp`` with
-        ``method`` and the analytic Jacobian. ``"auto"`` takes ``"exact"`` whenever it applies.
+        length, linear model, uniform grid for sampled inputs). ``"magnus"``: the linear model
+        with a varying length, sample by sample (:mod:`pipeline.model.solve_magnus`; uniform
+        grid, no ramp corners). ``"piecewise"``: exact where the length is constant, Magnus
+        (or the ODE) where it varies. ``"ode"``: ``solve_ivp`` with ``method`` and the
+        analytic Jacobian (the nonlinear model, ramps, irregular grids). ``"auto"`` takes the
+        first that applies in that order.
     initial_state : array_like, shape (4,), optional
         [x (m), phi (rad), x' (m/s), phi' (rad/s)] at ``t_s[0]``; zero by default.
     method, rtol, atol : ODE method and tolerances (ODE path only).
@@ -229,174 +175,38 @@ def simulate(
         and schedule.varying_interval is not None
         and (_is_uniform(t_s) or not isinstance(excitation, Sampled))
     )
-    if (solver == "exact" and not exact_ok) or (solver == "piecewise" and not piecewise_ok):
+    magnus_ok = (
+        not nonlinear
+        and not rigid
+        and schedule is not None
+        and not schedule.kinks
+        and t_s.size > 1
+        and _is_uniform(t_s)
+    )
+    allowed = {"exact": exact_ok, "piecewise": piecewise_ok, "magnus": magnus_ok}
+    if not allowed.get(solver, True):
         raise ConfigError(
-            f"solver = {solver!r} needs the linear model, a uniform time grid for a sampled "
-            "input, and a constant length ('exact') or one that varies only over a finite "
-            "interval ('piecewise'); use solver='ode' or 'auto'"
+            f"solver = {solver!r} needs the linear model and a uniform time grid (for a sampled "
+            "input, or always for 'magnus', which also refuses ramp corners), and a constant "
+            "length ('exact') or one that varies only over a finite interval ('piecewise'); "
+            "use solver='ode' or 'auto'"
         )
     if solver == "auto":
-        solver = "exact" if exact_ok else "piecewise" if piecewise_ok else "ode"
+        solver = next((name for name, ok in allowed.items() if ok), "ode")
     if rigid and np.any(state0[[1, 3]] != 0):
         raise ConfigError("a locked or absent pendulum needs phi = phid = 0 in initial_state")
     if solver == "exact":
-        return _simulate_exact(params, t_s, excitation, schedule, kind, pendulum, rigid, state0)
+        return simulate_exact(params, t_s, excitation, schedule, kind, pendulum, rigid, state0)
     if rigid:
         raise ConfigError("the ODE path needs a free pendulum; use solver='exact' or 'auto'")
-    options = {"method": method, "rtol": rtol, "atol": atol}
+    options = {"method": method, "rtol": rtol, "atol": atol, "magnus": magnus_ok}
     if solver == "piecewise":
-        return _simulate_piecewise(
+        return simulate_piecewise(
             params, t_s, excitation, schedule, kind, equations, state0, options
         )
-    return _simulate_ode(
+    if solver == "magnus":
+        return simulate_magnus(params, t_s, excitation, schedule, kind, equations, state0)
+    del options["magnus"]
+    return simulate_ode(
         params, t_s, excitation, schedule, kind, equations, nonlinear, state0, options
     )
-
-
-def _simulate_piecewise(
-    params: StandParameters,
-    t_s: np.ndarray,
-    excitation: Sine | Sampled,
-    schedule: LengthSchedule,
-    kind: str,
-    equations: str,
-    state0: np.ndarray,
-    options: dict[str, Any],
-) -> SimResult:
-    """Exact LTI solution where the length is constant, the ODE only where it varies.
-
-    The ODE stretch runs from the last sample at or before the change starts to the first
-    sample after it ends; the length is constant outside, so the joins are exact.
-    """
-    start_s, end_s = schedule.varying_interval  # type: ignore[misc]
-    margin = 1e-9 * max(1.0, abs(end_s))  # a corner on the last sample still lies inside
-    first = max(int(np.searchsorted(t_s, start_s, side="right")) - 1, 0)
-    last = min(int(np.searchsorted(t_s, end_s + margin, side="right")), t_s.size - 1)
-    pieces: list[SimResult] = []
-    state = state0
-    bounds = [(0, first, "exact"), (first, last, "ode"), (last, t_s.size - 1, "exact")]
-    for lo, hi, how in bounds:
-        if hi <= lo:
-            continue
-        grid = t_s[lo : hi + 1]
-        if how == "exact":
-            piece = _simulate_exact(
-                params, grid, excitation, ConstantLength(float(schedule.scalar(grid[0])[0])),
-                kind, "free", False, state,
-            )  # fmt: skip
-        else:
-            piece = _simulate_ode(
-                params, grid, excitation, schedule, kind, equations, False, state, options
-            )
-        pieces.append(piece)
-        state = piece.final_state()
-    return pieces[0] if len(pieces) == 1 else _join(pieces, schedule, options)
-
-
-def _join(pieces: list[SimResult], schedule: LengthSchedule, options: dict[str, Any]) -> SimResult:
-    """One result from the pieces of a piecewise solution (metadata of the ODE piece)."""
-    result = _join_results(pieces)
-    metadata = result.metadata
-    ode = [p.metadata for p in pieces if "solver_stats" in p.metadata]
-    metadata["solver"] = "piecewise: exact closed form / discretisation where l is constant, " + (
-        f"solve_ivp {options['method']} where it varies"
-    )
-    metadata["length"] = schedule.describe()
-    metadata["tolerance"] = {"rtol": options["rtol"], "atol": options["atol"]}
-    if ode:
-        metadata["solver_stats"] = ode[0]["solver_stats"]
-        metadata["equations"] = ode[0]["equations"]
-    return result
-
-
-_ARRAYS = (
-    "time_s", "x_m", "phi_rad", "xd_m_s", "phid_rad_s", "frame_accel_m_s2",
-    "pendulum_accel_m_s2", "length_m", "table_accel_m_s2", "force_n",
-)  # fmt: skip
-
-
-def _join_results(pieces: list[SimResult], *, drop_shared: bool = False) -> SimResult:
-    """Concatenate consecutive results whose boundary samples coincide.
-
-    The shared sample is taken from the later piece (right-continuous at a jump), or dropped
-    from both with ``drop_shared`` (a join time that is not an output time).
-    """
-    arrays = {}
-    for name in _ARRAYS:
-        parts = [getattr(p, name)[:-1] for p in pieces[:-1]]
-        parts += [getattr(pieces[-1], name)]
-        if drop_shared:
-            parts = [parts[0]] + [part[1:] for part in parts[1:]]
-        arrays[name] = np.concatenate(parts)
-    return SimResult(metadata=dict(pieces[-1].metadata), **arrays)
-
-
-def _simulate_exact(
-    params: StandParameters,
-    t_s: np.ndarray,
-    excitation: Sine | Sampled,
-    schedule: LengthSchedule | None,
-    kind: str,
-    pendulum: str,
-    rigid: bool,
-    state0: np.ndarray,
-) -> SimResult:
-    length_m = float(schedule(t_s[0])[0]) if schedule is not None else float("nan")
-    mode = pendulum if pendulum != "free" or not rigid else "absent"
-    a, b = state_space(params, length_m, kind=kind, pendulum=mode)
-    s0 = state0 if a.shape[0] == 4 else state0[[0, 2]]
-    if isinstance(excitation, Sine):
-        states = propagate_sine(a, b, excitation, t_s, initial_state=s0)
-        solver = "exact closed form (harmonic particular + modal free response)"
-    else:
-        u_grid = excitation(t_s)
-        dt = float(t_s[1] - t_s[0])
-        states, how = propagate_sampled(
-            a, b, u_grid, dt, hold=excitation.hold, initial_state=s0, with_accelerations=True
-        )
-        solver = f"exact discretisation ({excitation.hold}), {how} recursions"
-    u = excitation(t_s)
-    return _lti_result(params, t_s, a, b, states, u, kind, pendulum, length_m, excitation, solver)
-
-
-def _simulate_ode(
-    params: StandParameters,
-    t_s: np.ndarray,
-    excitation: Sine | Sampled,
-    schedule: LengthSchedule,
-    kind: str,
-    equations: str,
-    nonlinear: bool,
-    state0: np.ndarray,
-    options: dict[str, Any],
-) -> SimResult:
-    states, stats = propagate_ode(
-        params, t_s, schedule=schedule, excitation=excitation, kind=kind, equations=equations,
-        nonlinear=nonlinear, initial_state=state0, **options,
-    )  # fmt: skip
-    x, phi, xd, phid = states
-    l, ld, ldd = schedule(t_s)  # noqa: E741 (l is the cable length, as in the equations)
-    u = excitation(t_s)
-    zeros = np.zeros_like(t_s)
-    force, table = (u, zeros) if kind == "force" else (zeros, u)
-    xdd, phidd = accelerations(
-        params, (x, phi, xd, phid), (l, ld, ldd), force, table,
-        equations=equations, nonlinear=nonlinear,
-    )  # fmt: skip
-    frame = xdd + table
-    if nonlinear:
-        cos, sin = np.cos(phi), np.sin(phi)
-        bob = frame + l * (cos * phidd - sin * phid**2) + 2 * ld * cos * phid + ldd * sin
-    else:
-        bob = frame + l * phidd + 2 * ld * phid + ldd * phi
-    metadata = _metadata(
-        params, kind, "free", equations, nonlinear, excitation, f"solve_ivp {options['method']}"
-    )
-    metadata["length"] = schedule.describe()
-    metadata["tolerance"] = {"rtol": options["rtol"], "atol": options["atol"]}
-    metadata["solver_stats"] = stats
-    return SimResult(
-        time_s=t_s, x_m=x, phi_rad=phi, xd_m_s=xd, phid_rad_s=phid, frame_accel_m_s2=frame,
-        pendulum_accel_m_s2=bob, length_m=np.asarray(l, dtype=float), table_accel_m_s2=table,
-        force_n=force, metadata=metadata,
-    )  # fmt: skip

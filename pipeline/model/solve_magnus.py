@@ -1,0 +1,159 @@
+"""Sample-by-sample Magnus integrator for the linear model with a varying length.
+
+The input is folded into the state so that each sample interval is a homogeneous linear
+system z' = A~(t) z: with a first-order hold z = [s, u, (u[k+1] - u[k]) / h * h] (u linear over
+the interval), with a sine z = [s, u, u'] (u'' = -w^2 u, exact). Over each interval the
+fourth-order Magnus expansion with two Gauss points,
+
+    Omega = h/2 (A1 + A2) + sqrt(3) h^2 / 12 [A2, A1],    z[k+1] = exp(Omega) z[k],
+
+is exact for a constant length and has a local error O(h^5) otherwise: at kHz sample rates
+and lengths that change over milliseconds or more it agrees with a tight ODE solution to
+about 1e-10. The matrix exponentials are batched (scaling and squaring of a degree-12
+Taylor polynomial) and the recursion s[k+1] = Phi[k] s[k] + w[k] runs as a blocked scan, so the
+cost is a few numpy passes per chunk of samples instead of one Python call per ODE step.
+
+References: S. Blanes, F. Casas, J. A. Oteo, J. Ros, "The Magnus expansion and some of its
+applications", Physics Reports 470 (2009), sec. 5.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from pipeline.model.equations import load_vector_array
+from pipeline.model.excitation import Sampled, Sine
+from pipeline.model.parameters import StandParameters
+from pipeline.model.schedules import LengthSchedule
+
+CHUNK = 32768
+BLOCK = 128
+GAUSS = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
+
+
+def _system(
+    params: StandParameters, t: np.ndarray, schedule: LengthSchedule, kind: str, equations: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """A(t) (N, 4, 4) and B(t) (N, 4) of the linearised model at the times ``t``."""
+    from pipeline.model.equations import damping_stiffness_arrays
+
+    l, ld, ldd = schedule(t)  # noqa: E741 (l is the cable length, as in the equations)
+    mt, mp = params.frame_mass_kg, params.pendulum_mass_kg
+    det = mt * mp * l**2  # det M = m_p l^2 (m_t + m_p sin^2 phi) at phi = 0
+    inverse = np.empty((t.size, 2, 2))
+    inverse[:, 0, 0], inverse[:, 0, 1] = mp * l**2 / det, -mp * l / det
+    inverse[:, 1, 0], inverse[:, 1, 1] = -mp * l / det, (mt + mp) / det
+    damping, stiffness = damping_stiffness_arrays(params, l, ld, ldd, equations)
+    a = np.zeros((t.size, 4, 4))
+    a[:, 0, 2] = a[:, 1, 3] = 1.0
+    a[:, 2:, :2] = -inverse @ stiffness
+    a[:, 2:, 2:] = -inverse @ damping
+    b = np.zeros((t.size, 4))
+    b[:, 2:] = np.einsum("nij,nj->ni", inverse, load_vector_array(params, l, kind))
+    return a, b
+
+
+def _augmented(
+    params: StandParameters,
+    t: np.ndarray,
+    schedule: LengthSchedule,
+    kind: str,
+    equations: str,
+    excitation: Sine | Sampled,
+    h: float,
+) -> np.ndarray:
+    a, b = _system(params, t, schedule, kind, equations)
+    big = np.zeros((t.size, 6, 6))
+    big[:, :4, :4] = a
+    big[:, :4, 4] = b
+    if isinstance(excitation, Sine):
+        big[:, 4, 5] = 1.0
+        big[:, 5, 4] = -(excitation.omega_rad_s**2)
+    else:
+        big[:, 4, 5] = 1.0 / h
+    return big
+
+
+def expm_batched(x: np.ndarray) -> np.ndarray:
+    """exp of each matrix of a stack (N, n, n): scaling and squaring, degree-12 Taylor."""
+    norm = float(np.abs(x).sum(axis=1).max()) if x.size else 0.0
+    squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    y = x / 2.0**squarings
+    eye = np.eye(x.shape[-1])
+    result = eye + y / 12.0
+    for k in range(11, 0, -1):
+        result = eye + (y @ result) / k
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+def _scan(phi: np.ndarray, w: np.ndarray, s0: np.ndarray) -> np.ndarray:
+    """States s[0..N] of s[k+1] = phi[k] s[k] + w[k], blocked over ``BLOCK`` steps."""
+    n = phi.shape[0]
+    blocks = -(-n // BLOCK)
+    pad = blocks * BLOCK - n
+    if pad:
+        phi = np.concatenate([phi, np.broadcast_to(np.eye(4), (pad, 4, 4))])
+        w = np.concatenate([w, np.zeros((pad, 4))])
+    phi = phi.reshape(blocks, BLOCK, 4, 4)
+    w = w.reshape(blocks, BLOCK, 4)
+    x = np.zeros((blocks, 4))
+    product = np.broadcast_to(np.eye(4), (blocks, 4, 4)).copy()
+    for j in range(BLOCK):  # each block from rest, and its transition matrix
+        x = np.einsum("bij,bj->bi", phi[:, j], x) + w[:, j]
+        product = phi[:, j] @ product
+    starts = np.empty((blocks, 4))
+    starts[0] = s0
+    for i in range(1, blocks):
+        starts[i] = product[i - 1] @ starts[i - 1] + x[i - 1]
+    out = np.empty((blocks, BLOCK + 1, 4))
+    out[:, 0] = starts
+    for j in range(BLOCK):
+        out[:, j + 1] = np.einsum("bij,bj->bi", phi[:, j], out[:, j]) + w[:, j]
+    states = np.concatenate([out[:, :-1].reshape(-1, 4), out[-1:, -1]])
+    return states[: n + 1]
+
+
+def propagate_magnus(
+    params: StandParameters,
+    t_s: np.ndarray,
+    *,
+    schedule: LengthSchedule,
+    excitation: Sine | Sampled,
+    kind: str,
+    equations: str,
+    initial_state: np.ndarray,
+) -> np.ndarray:
+    """States [x, phi, x', phi'] at the uniform times ``t_s``, shape (4, N)."""
+    h = float(t_s[1] - t_s[0])
+    states = np.empty((t_s.size, 4))
+    states[0] = initial_state
+    if isinstance(excitation, Sine):
+        u = excitation(t_s)
+        v = (
+            excitation.amplitude
+            * excitation.omega_rad_s
+            * np.cos(excitation.omega_rad_s * t_s + excitation.phase_rad)
+        )
+    else:
+        u = excitation(t_s)
+        v = np.append(np.diff(u), 0.0)
+    for lo in range(0, t_s.size - 1, CHUNK):
+        hi = min(lo + CHUNK, t_s.size - 1)
+        start = t_s[lo:hi]
+        args = (params, None, schedule, kind, equations, excitation, h)
+        a1 = _augmented(*_with_times(args, start + GAUSS[0] * h))
+        a2 = _augmented(*_with_times(args, start + GAUSS[1] * h))
+        omega = 0.5 * h * (a1 + a2) + (math.sqrt(3) * h**2 / 12) * (a2 @ a1 - a1 @ a2)
+        e = expm_batched(omega)
+        w = e[:, :4, 4] * u[lo:hi, None] + e[:, :4, 5] * v[lo:hi, None]
+        states[lo : hi + 1] = _scan(e[:, :4, :4], w, states[lo])
+    return states.T
+
+
+def _with_times(args: tuple[Any, ...], t: np.ndarray) -> tuple[Any, ...]:
+    return (args[0], t, *args[2:])
