@@ -12,6 +12,7 @@ import pytest
 from pipeline.config import load_campaign
 from pipeline.report import figures as fg
 from pipeline.report.model_view import _length_curve, main_group, model_view
+from pipeline.report.sections import _label
 
 
 def test_time_history_band_spans_the_signal_and_marks_activation() -> None:
@@ -40,8 +41,10 @@ def test_time_history_band_spans_the_signal_and_marks_activation() -> None:
     assert steady.get_xlim() == (59.0, 60.0)
     x, _ = steady.lines[0].get_data()
     assert x.min() >= 59.0 and x.max() <= 60.0
+    assert whole.get_ylabel() == "Acceleration (m/s²)"
     for ax in fig.axes:
-        assert ax.get_xlabel() == "Time (s)" and ax.get_ylabel() == "Acceleration (m/s²)"
+        assert ax.get_xlabel() == "Time (s)"
+        assert _label(ax, "y") == "Acceleration (m/s²)"  # written once, on the shared scale
 
 
 def test_length_curve_reference_matches_the_closed_form_single_degree_of_freedom(
@@ -78,7 +81,7 @@ def test_compact_path_keeps_the_geometry() -> None:
 def test_svg_is_deterministic_with_prefixed_ids_and_no_date() -> None:
     def build() -> str:
         t = np.linspace(0, 1, 500)
-        fig = fg.styled(fg.activation_figure, [fg.Trace("a <b>", t, np.sin(9 * t))])
+        fig = fg.styled(fg.activation_figure, [fg.Trace("a <b>", t, np.sin(9 * t))], [0.5])
         return fg.figure_svg(fig, "fig-x")
 
     first, second = build(), build()

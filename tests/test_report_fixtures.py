@@ -71,6 +71,37 @@ def write_sim(layout, campaign, run, t, ch, scale: float = 1.05):
     write_run(layout.sim_run(campaign.id, run.id), t, sim, cmeta, meta, replace=True, extra=states)
 
 
+STUDY_TOML = """
+[[studies]]
+kind = "activation"
+length_m = 0.02
+excitation_hz = 5.0
+activation_s = [0.0, 2.0]
+duration_s = 4.0
+"""
+
+
+def write_study(layout, campaign) -> None:
+    """The activation study as the simulate stage writes it: one run-format file per
+    activation time (``activation_s`` in the metadata) and a spectra table."""
+    study = campaign.studies[0]
+    fs = campaign.acquisition.sample_rate_hz
+    t = np.arange(round(study.duration_s * fs)) / fs
+    cmeta = {c.name: channel_metadata(c) for c in campaign.acquisition.channels}
+    folder = layout.study_dir(campaign.id, "activation")
+    rows = []
+    for t0 in study.activation_s:
+        frame = np.where(t < t0, 4.8, 1.9) * np.sin(2 * np.pi * 5.0 * t)
+        meta = _meta(campaign, campaign.runs[0])
+        meta.update(activation_s=t0, study={"index": 0, "activation_s": t0})
+        channels = {"table": 0.383 * np.sin(2 * np.pi * 5.0 * t), "frame": frame}
+        write_run(folder / f"t0-{t0:g}s.parquet", t, channels, cmeta, meta, replace=True)
+        f = np.fft.rfftfreq(t.size, 1 / fs)
+        amp = 2 * np.abs(np.fft.rfft(frame * np.hanning(t.size))) / np.hanning(t.size).sum()
+        rows.append(pd.DataFrame({"activation_s": t0, "frequency_hz": f, "amplitude_m_s2": amp}))
+    write_table(folder / "spectra.parquet", pd.concat(rows, ignore_index=True))
+
+
 def metrics_frame(campaign) -> pd.DataFrame:
     rows = []
     ref_amp = FRAME_AMPLITUDE["ref"]
@@ -143,6 +174,8 @@ def build_store(
         t, ch = write_raw(layout, campaign, run)
         if sim:
             write_sim(layout, campaign, run, t, ch)
+    if campaign.studies and raw:
+        write_study(layout, campaign)
     if tables:
         metrics = metrics_frame(campaign)
         write_table(layout.metrics(campaign.id), metrics)
@@ -175,9 +208,10 @@ def store(campaign_file: Path) -> tuple:
 @pytest.fixture(scope="module")
 def shared_store(tmp_path_factory: pytest.TempPathFactory) -> tuple:
     """Like ``store``, built once per test module: for tests that only read it."""
-    from conftest import write_campaign
+    from conftest import CAMPAIGN_TOML, write_campaign
 
-    return build_store(write_campaign(tmp_path_factory.mktemp("report")))
+    root = tmp_path_factory.mktemp("report")
+    return build_store(write_campaign(root, CAMPAIGN_TOML + STUDY_TOML))
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,7 @@ import pytest
 from conftest import CAMPAIGN_TOML, write_campaign
 from test_report_fixtures import (  # noqa: F401
     FRAME_AMPLITUDE,
+    STUDY_TOML,
     build_store,
     metrics_frame,
     shared_context,
@@ -112,7 +113,7 @@ def test_every_figure_has_labelled_axes_with_units(shared_context) -> None:  # n
         for key in ("time_histories", "spectra", "length", "overlays", "study")
         for e in context[key]
     ]
-    assert len(entries) == 6  # 2 time histories, spectra, length, 2 overlays
+    assert len(entries) == 7  # 2 time histories, spectra, length, overlays, study x 2
     for entry in entries:
         assert entry.axis_labels, entry.key
         for xlabel, ylabel in entry.axis_labels:
@@ -127,7 +128,7 @@ def test_figures_and_tables_are_numbered_in_reading_order(shared_html) -> None: 
         int(n) for n in re.findall(r'<figure id="[^"]+" class="figure" data-number="(\d+)"', html)
     ]
     tables = [int(n) for n in re.findall(r'<table id="[^"]+" data-number="(\d+)"', html)]
-    assert figures == list(range(1, len(figures) + 1)) and len(figures) == 6
+    assert figures == list(range(1, len(figures) + 1)) and len(figures) == 7
     assert tables == list(range(1, len(tables) + 1)) and len(tables) >= 3
     for n in figures:
         assert f"Figure {n}." in html
@@ -149,7 +150,7 @@ def test_html_is_self_contained(shared_html) -> None:  # noqa: F811
     assert "http://" not in without_namespaces and "https://" not in without_namespaces
     assert not re.search(r"<(script|link|img|iframe|object)\b", html)
     assert "@import" not in html and "url(http" not in html
-    assert html.count("<svg") == 6 and "<style>" in html
+    assert html.count("<svg") == 7 and "<style>" in html
 
 
 HOSTILE = '<script>alert("x")</script> & <img src=x onerror=alert(1)> $5 {{ 7*7 }}'
@@ -167,14 +168,16 @@ def test_hostile_campaign_text_is_escaped(tmp_path: Path) -> None:
     assert "&lt;b onmouseover=alert(2)&gt;l&lt;/b&gt;" in html
 
 
-def test_report_without_any_data_renders_and_says_what_is_missing(campaign_file: Path) -> None:
-    campaign, layout = build_store(campaign_file, raw=False, tables=False)
+def test_report_without_any_data_renders_and_says_what_is_missing(tmp_path: Path) -> None:
+    path = write_campaign(tmp_path, CAMPAIGN_TOML + STUDY_TOML)
+    campaign, layout = build_store(path, raw=False, tables=False)
     html = render_html(build_context(campaign, layout))
     text = re.sub(r"<[^>]+>", "", html)
     assert "What this report lacks" in text
     assert "Run ref: no recording in raw/ yet." in text
     assert "No metrics table yet (run `aptmd process demo`)." in text
     assert "No tuned-length result yet: the runs are not processed." in text
+    assert "No activation-time study results yet (run `aptmd simulate demo`)." in text
     assert "<svg" in html  # the model's curves need no measurement
 
 
@@ -257,3 +260,11 @@ def test_sample_rate_coercion_is_warned(store) -> None:  # noqa: F811
     write_run(path, raw.time_s, raw.channels, raw.channel_meta, raw.meta, replace=True)
     plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
     assert "ref: sample rate coerced from 1024 Hz to 1000 Hz" in plain
+
+
+def test_activation_study_shows_each_activation_time(shared_context) -> None:  # noqa: F811
+    study = shared_context["study"]
+    assert [e.key for e in study] == ["study-th", "study-spectra"]
+    for entry in study:
+        assert "t0 = 0 s" in entry.svg and "t0 = 2 s" in entry.svg
+    assert "dashed: the activation time t0" in study[0].caption

@@ -10,6 +10,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 from pipeline.report import details, model_view, sections, tables
+from pipeline.report import study as study_view
 from pipeline.report.inputs import ReportInputs, load_inputs, source_date_epoch
 
 MISSING_SIM = "No simulated matching cases yet"
@@ -109,10 +110,11 @@ def build_context(campaign: Any, layout: Any) -> dict[str, Any]:
     spectra = sections.spectra_entry(
         inputs, reductions, model_view.transmissibility_curves(campaign, view), frames
     )
+    overlays = sections.overlay_entry(reductions)
     length = model_view.length_entry(campaign, inputs.metrics, view)
     errors = details.error_table(inputs.errors, [r.id for r in campaign.runs], frames)
     fit = details.fitted_table(inputs.fitted, campaign.stand)
-    study = sections.study_entries(inputs)
+    study = study_view.study_entries(inputs)
     if campaign.studies and not study:
         inputs.missing.append(
             f"No activation-time study results yet (run `aptmd simulate {campaign.id}`)."
@@ -130,7 +132,7 @@ def build_context(campaign: Any, layout: Any) -> dict[str, Any]:
         "time_histories": [r.time_history for r in reductions if r.time_history],
         "spectra": [spectra] if spectra else [],
         "length": [length] if length else [],
-        "overlays": [r.overlay for r in reductions if r.overlay],
+        "overlays": [overlays] if overlays else [],
         "error_tables": [errors] if errors else [],
         "study": study,
         "fit_tables": [fit] if fit else [],

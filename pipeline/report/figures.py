@@ -18,6 +18,7 @@ import numpy as np
 from pipeline.report import signals
 
 WIDTH_IN = 6.7
+SVG_FONTTYPE = "none"  # text stays text: searchable, and 3x faster in WeasyPrint than glyph paths
 TABLE_COLOUR = "#7f7f7f"
 FRAME_COLOUR = "#1f5fa8"
 SIM_COLOUR = "#d9661a"
@@ -36,7 +37,7 @@ STYLE = {
     "axes.spines.top": False,
     "axes.spines.right": False,
     "lines.linewidth": 0.9,
-    "svg.fonttype": "none",
+    "svg.fonttype": SVG_FONTTYPE,
     "svg.hashsalt": "aptmd",
     "path.simplify": True,
 }
@@ -72,7 +73,7 @@ def new_figure(
 
     fig = Figure(figsize=(WIDTH_IN, height_in))
     axes = fig.subplots(1, ncols, squeeze=False, width_ratios=width_ratios)[0]
-    fit_margins(fig, 1, ncols, top_in=top_in, gap_in=0.75 if ncols < 3 else 0.62)
+    fit_margins(fig, 1, ncols, top_in=top_in, gap_in=0.75 if ncols < 3 else 0.25)
     return fig, list(axes)
 
 
@@ -154,7 +155,7 @@ def time_history_figure(
     """Table and frame acceleration over the whole run (envelope) with the activation and the
     transient marked, then the first seconds after activation and the last second in full
     detail (like the paper's Figs 5-8)."""
-    fig, (ax, ax_transient, ax_steady) = new_figure(2.4, 3, width_ratios=(2.3, 1.1, 0.9))
+    fig, (ax, ax_transient, ax_steady) = new_figure(2.4, 3, width_ratios=(2.2, 1.2, 1.0))
     traces = ((frame, FRAME_COLOUR), (table, TABLE_COLOUR))
     for trace, colour in traces:
         if trace is not None:
@@ -168,10 +169,12 @@ def time_history_figure(
         _mark_activation(ax_transient, activation_s, settling_time_s)
     if steady_s is not None:
         _detail(ax_steady, traces, steady_s)
+    ax.set_ylabel(ACCEL)
     for axis in (ax, ax_transient, ax_steady):
-        axis.set(xlabel=TIME, ylabel=ACCEL)
-    ax_transient.sharey(ax)
-    ax_steady.sharey(ax)
+        axis.set_xlabel(TIME)
+    for axis in (ax_transient, ax_steady):  # same scale as the whole run, labelled there
+        axis.sharey(ax)
+        axis.tick_params(labelleft=False)
     return fig
 
 
@@ -240,32 +243,47 @@ def length_figure(
     return fig
 
 
-def overlay_figure(
-    measured: Trace, simulated: Trace, windows_s: Sequence[tuple[float, float]]
-) -> Any:
-    """Simulated over measured frame acceleration in short windows (transient, steady state)."""
-    fig, axes = new_figure(2.3, len(windows_s))
-    for ax, (start, stop) in zip(axes, windows_s, strict=True):
-        for trace, colour in ((measured, FRAME_COLOUR), (simulated, SIM_COLOUR)):
-            t, v = signals.window(trace.time_s, trace.values, start, stop)
-            ax.plot(*signals.envelope_line(t, v, DETAIL_BINS), color=colour, label=trace.label)
-        ax.set(xlabel=TIME, ylabel=ACCEL, title=f"{start:.1f} s to {stop:.1f} s")
-    _legend(axes[0], loc="lower left", bbox_to_anchor=(0.0, 1.08), ncols=2, frameon=False)
+def overlay_figure(rows: Sequence[tuple[str, Sequence[tuple[Trace, Trace]]]]) -> Any:
+    """Simulated over measured frame acceleration, one row per run, one column per window
+    (just after activation, end of the run); each pair is (measured, simulated), already cut."""
+    from matplotlib.figure import Figure
+
+    ncols = max(len(windows) for _, windows in rows)
+    fig = Figure(figsize=(WIDTH_IN, 0.7 + 1.1 * len(rows)))
+    axes = fig.subplots(len(rows), ncols, squeeze=False, sharey="row")
+    fit_margins(fig, len(rows), ncols, top_in=0.3, gap_in=0.3, hgap_in=0.45)
+    for r, (label, windows) in enumerate(rows):
+        for c, (measured, simulated) in enumerate(windows):
+            ax = axes[r, c]
+            for trace, colour in ((measured, FRAME_COLOUR), (simulated, SIM_COLOUR)):
+                t, v = signals.envelope_line(trace.time_s, trace.values, DETAIL_BINS)
+                ax.plot(t, v, color=colour, label=trace.label)
+            ax.set_xlabel(TIME)
+            if c == 0:
+                ax.set_ylabel(f"{label}: a (m/s²)")
+            else:
+                ax.tick_params(labelleft=False)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", ncols=2, frameon=False)
     return fig
 
 
-def activation_figure(cases: Sequence[Trace]) -> Any:
-    """The activation-time study: frame acceleration for each activation time (envelopes)."""
+def activation_figure(cases: Sequence[Trace], activation_s: Sequence[float]) -> Any:
+    """The activation-time study: frame acceleration for each activation time (envelopes),
+    one row each on a shared scale, the activation time dashed."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(WIDTH_IN, 0.75 + 0.95 * len(cases)))
-    axes = fig.subplots(len(cases), 1, sharex=True, squeeze=False)[:, 0]
+    axes = fig.subplots(len(cases), 1, sharex=True, sharey=True, squeeze=False)[:, 0]
     fit_margins(fig, len(cases), 1, top_in=0.2)
-    for i, (ax, case) in enumerate(zip(axes, cases, strict=True)):
+    for i, (ax, case, t0) in enumerate(zip(axes, cases, activation_s, strict=True)):
         _envelope_band(ax, case, PALETTE[i % len(PALETTE)])
+        if t0 <= case.time_s[-1]:
+            ax.axvline(t0, color="black", linestyle="--", linewidth=0.8)
         ax.set_ylabel("a (m/s²)")
         ax.set_title(case.label, loc="left", fontsize=8)
-    axes[-1].set_xlabel(TIME)
+    axes[-1].set_xlabel(TIME)  # shared by the rows above
     return fig
 
 
@@ -273,8 +291,11 @@ def activation_spectra_figure(spectra: Sequence[tuple[str, np.ndarray, np.ndarra
     """Frame amplitude spectra of the activation study, one line per activation time."""
     fig, (ax,) = new_figure(2.5)
     for i, (label, f, a) in enumerate(spectra):
-        ax.semilogy(f, np.maximum(a, 1e-6), color=PALETTE[i % len(PALETTE)], label=label)
+        f, a = signals.envelope_line(f, np.maximum(a, 1e-9), SPECTRUM_BINS)
+        ax.semilogy(f, a, color=PALETTE[i % len(PALETTE)], label=label)
     ax.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)", title="Frame spectra")
+    top = max((float(np.max(a)) for _, _, a in spectra if len(a)), default=1.0)
+    ax.set_ylim(top * 1e-5, top * 3)
     _legend(ax, loc="upper right", frameon=False)
     return fig
 
@@ -315,7 +336,7 @@ def figure_svg(fig: Any, prefix: str) -> str:
     import matplotlib
 
     buffer = io.StringIO()
-    with matplotlib.rc_context({"svg.hashsalt": "aptmd", "svg.fonttype": "none"}):
+    with matplotlib.rc_context({"svg.hashsalt": "aptmd", "svg.fonttype": SVG_FONTTYPE}):
         fig.savefig(buffer, format="svg", metadata={"Date": None, "Creator": None})
     text = buffer.getvalue()
     text = text[text.index("<svg") :]
@@ -325,8 +346,30 @@ def figure_svg(fig: Any, prefix: str) -> str:
 
 
 def styled(builder: Any, *args: Any, **kwargs: Any) -> Any:
-    """Call a figure builder under the report's matplotlib style."""
+    """Call a figure builder under the report's matplotlib style, then thin the ticks."""
     import matplotlib
 
     with matplotlib.rc_context(STYLE):
-        return builder(*args, **kwargs)
+        fig = builder(*args, **kwargs)
+        for ax in fig.axes:
+            _thin_ticks(ax)
+    return fig
+
+
+def _thin_ticks(ax: Any) -> None:
+    """At most about five labelled ticks per axis and no minor ticks: as readable, and tick
+    labels are most of the drawing time and of the SVG's text."""
+    from matplotlib.ticker import LogLocator, MaxNLocator, NullLocator
+
+    box = ax.get_position()
+    width_in, height_in = ax.figure.get_size_inches()
+    sizes = (box.width * width_in, box.height * height_in)
+    for axis, scale, size_in in zip(
+        (ax.xaxis, ax.yaxis), (ax.get_xscale(), ax.get_yscale()), sizes, strict=True
+    ):
+        nbins = max(3, min(6, round(2.2 * size_in)))
+        if scale == "log":
+            axis.set_major_locator(LogLocator(numticks=nbins))
+        else:
+            axis.set_major_locator(MaxNLocator(nbins=nbins))
+        axis.set_minor_locator(NullLocator())

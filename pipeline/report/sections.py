@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,8 +35,19 @@ def plain(text: str) -> str:
     return text.replace("$", r"\$")
 
 
+def _label(ax: Any, which: str) -> str:
+    """The axes' label, or that of an axes sharing the axis (stacked rows, side-by-side
+    panels on one scale), where the label is written once."""
+    own = ax.get_xlabel() if which == "x" else ax.get_ylabel()
+    if own:
+        return own
+    group = ax.get_shared_x_axes() if which == "x" else ax.get_shared_y_axes()
+    labels = [a.get_xlabel() if which == "x" else a.get_ylabel() for a in group.get_siblings(ax)]
+    return next((text for text in labels if text), "")
+
+
 def render(key: str, title: str, caption: str, fig: Any) -> FigureEntry:
-    labels = [(ax.get_xlabel(), ax.get_ylabel()) for ax in fig.axes]
+    labels = [(_label(ax, "x"), _label(ax, "y")) for ax in fig.axes]
     return FigureEntry(key, title, caption, fg.figure_svg(fig, key), axis_labels=labels)
 
 
@@ -52,7 +62,7 @@ class RunReduction:
 
     item: RunInputs
     time_history: FigureEntry | None = None
-    overlay: FigureEntry | None = None
+    overlay: tuple[str, list[tuple[fg.Trace, fg.Trace]]] | None = None
     spectrum: tuple[str, np.ndarray, np.ndarray] | None = None
 
 
@@ -107,8 +117,10 @@ def reduce_run(inputs: ReportInputs, item: RunInputs, settling_s: float | None) 
     out.time_history = render(f"th-{run.id}", f"Time histories, run {run.id}", caption, fig)
     rate = data.sample_rate_hz or (1.0 / float(np.median(np.diff(data.time_s))))
     if frame is not None:
-        f, a = signals.amplitude_spectrum(frame.values, rate, _spectrum_max_hz(inputs.campaign))
-        out.spectrum = (run_label(run), f, a)
+        if not _table_spectra(inputs):  # the process stage's PSD is preferred when present
+            f_max = _spectrum_max_hz(inputs.campaign)
+            f, a = signals.amplitude_spectrum(frame.values, rate, f_max)
+            out.spectrum = (run_label(run), f, a)
         out.overlay = _overlay(inputs, item, frame, end_s)
     return out
 
@@ -122,7 +134,8 @@ def _spectrum_max_hz(campaign: Any) -> float:
 
 def _overlay(
     inputs: ReportInputs, item: RunInputs, measured: fg.Trace, end_s: float
-) -> FigureEntry | None:
+) -> tuple[str, list[tuple[fg.Trace, fg.Trace]]] | None:
+    """The measured and simulated frame signal cut to the overlay windows (small arrays)."""
     if item.sim_meta is None:
         return None
     _, _, sim = _traces(inputs.campaign, item.sim_path)
@@ -130,18 +143,29 @@ def _overlay(
         return None
     run = item.run
     start = max(run.activation_s, float(measured.time_s[0]))
-    windows = [(start, start + OVERLAY_S), (max(end_s - OVERLAY_S, start), end_s)]
-    fig = fg.styled(
-        fg.overlay_figure,
-        fg.Trace("measured", measured.time_s, measured.values),
-        fg.Trace("model", sim.time_s, sim.values),
-        windows,
-    )
+    pairs = []
+    for a, b in ((start, start + OVERLAY_S), (max(end_s - OVERLAY_S, start), end_s + 1e-9)):
+        pairs.append(
+            (
+                fg.Trace("measured", *signals.window(measured.time_s, measured.values, a, b)),
+                fg.Trace("model", *signals.window(sim.time_s, sim.values, a, b)),
+            )
+        )
+    return run.id, pairs
+
+
+def overlay_entry(reductions: list[RunReduction]) -> FigureEntry | None:
+    """One figure: model over measurement for every run with a simulated matching case."""
+    rows = [r.overlay for r in reductions if r.overlay is not None]
+    if not rows:
+        return None
+    fig = fg.styled(fg.overlay_figure, rows)
     caption = (
-        f"Run {run.id}: measured (blue) and simulated (orange) frame acceleration, just after "
-        f"the activation and at the end of the run."
+        f"Measured (blue) and simulated (orange) frame acceleration, one row per run: the first "
+        f"{OVERLAY_S:g} s after the activation (left) and the last {OVERLAY_S:g} s of the run "
+        "(right). The simulation is driven by the run's measured table acceleration."
     )
-    return render(f"ov-{run.id}", f"Model against measurement, run {run.id}", caption, fig)
+    return render("overlays", "Model against measurement", caption, fig)
 
 
 def _table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -204,52 +228,3 @@ def spectra_entry(
         "it is tuned and lightly damped." + _peaks_text(inputs.campaign, frames)
     )
     return render("spectra", "Spectra", caption, fig)
-
-
-def _activation_of(path: Any, meta: dict[str, Any]) -> float | None:
-    for doc in (meta, meta.get("settings") or {}, meta.get("study") or {}):
-        value = number(doc.get("activation_s")) if isinstance(doc, dict) else None
-        if value is not None:
-            return value
-    match = re.search(r"(\d+(?:[._p]\d+)?)", path.stem)
-    return float(match.group(1).replace("p", ".").replace("_", ".")) if match else None
-
-
-def study_entries(inputs: ReportInputs) -> list[FigureEntry]:
-    """The activation-time study: time histories and spectra for each activation time."""
-    frame = channel_name(inputs.campaign, "frame")
-    cases, spectra = [], []
-    for path in inputs.study_files:
-        data = read_signals(path, [frame, "frame_accel_m_s2"] if frame else ["frame_accel_m_s2"])
-        if data is None or not data.channels:
-            continue
-        values = data.channels.get(frame, data.channels.get("frame_accel_m_s2"))
-        if values is None:
-            continue
-        t0 = _activation_of(path, data.meta)
-        label = f"activation at {t0:g} s" if t0 is not None else plain(path.stem)
-        cases.append((t0 if t0 is not None else np.inf, fg.Trace(label, data.time_s, values)))
-        rate = data.sample_rate_hz or 1.0 / float(np.median(np.diff(data.time_s)))
-        f, a = signals.amplitude_spectrum(values, rate, _spectrum_max_hz(inputs.campaign))
-        spectra.append((t0 if t0 is not None else np.inf, (label, f, a)))
-    if not cases:
-        return []
-    cases.sort(key=lambda c: c[0])
-    spectra.sort(key=lambda c: c[0])
-    hist = fg.styled(fg.activation_figure, [c[1] for c in cases])
-    spec = fg.styled(fg.activation_spectra_figure, [s[1] for s in spectra])
-    return [
-        render(
-            "study-th",
-            "Activation-time study: time histories",
-            "Simulated frame acceleration when the damper is activated at different times.",
-            hist,
-        ),
-        render(
-            "study-spectra",
-            "Activation-time study: spectra",
-            "Frame spectra for each activation time: one peak while the damper stays inactive, "
-            "the split resonance once it acts.",
-            spec,
-        ),
-    ]
