@@ -97,6 +97,52 @@ def _length_for(pendulum: str, length_m: float | None) -> float:
     return check_length(length_m)  # type: ignore[arg-type]
 
 
+def _check_inputs(
+    t_s: Any,
+    kind: str,
+    pendulum: str,
+    equations: str,
+    nonlinear: bool,
+    solver: str,
+    excitation: Any,
+    initial_state: Any,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Validate the options of :func:`simulate`; the time grid and initial state as arrays."""
+    t_s = _check_samples(t_s, "t_s")
+    if np.any(np.diff(t_s) <= 0):
+        raise ConfigError("t_s must be strictly increasing")
+    check_kind(kind)
+    check_pendulum_mode(pendulum)
+    check_equations(equations, nonlinear)
+    if solver not in SOLVERS:
+        raise ConfigError(f"solver = {solver!r}; expected one of {', '.join(SOLVERS)}")
+    if not isinstance(excitation, Sine | Sampled):
+        raise ConfigError(f"excitation must be a Sine or a Sampled signal, got {excitation!r}")
+    state0 = np.zeros(4) if initial_state is None else np.asarray(initial_state, dtype=float)
+    if state0.shape != (4,) or not np.all(np.isfinite(state0)):
+        raise ConfigError(f"initial_state must be 4 finite numbers [x, phi, xd, phid]: {state0}")
+    return t_s, state0
+
+
+def _applicable(
+    t_s: np.ndarray,
+    excitation: Sine | Sampled,
+    schedule: LengthSchedule | None,
+    rigid: bool,
+    nonlinear: bool,
+) -> dict[str, bool]:
+    """Which solvers apply, in the order ``solver="auto"`` prefers them."""
+    uniform = _is_uniform(t_s)
+    sampled_ok = uniform or not isinstance(excitation, Sampled)
+    linear_free = not nonlinear and not rigid and schedule is not None
+    constant = rigid or (schedule is not None and schedule.is_constant)
+    return {
+        "exact": constant and not nonlinear and sampled_ok,
+        "piecewise": linear_free and schedule.varying_interval is not None and sampled_ok,
+        "magnus": linear_free and not schedule.kinks and uniform,
+    }
+
+
 def simulate(
     params: StandParameters,
     t_s: np.ndarray,
@@ -148,42 +194,13 @@ def simulate(
     -------
     SimResult
     """
-    t_s = _check_samples(t_s, "t_s")
-    if np.any(np.diff(t_s) <= 0):
-        raise ConfigError("t_s must be strictly increasing")
-    check_kind(kind)
-    check_pendulum_mode(pendulum)
-    check_equations(equations, nonlinear)
-    if solver not in SOLVERS:
-        raise ConfigError(f"solver = {solver!r}; expected one of {', '.join(SOLVERS)}")
-    if not isinstance(excitation, Sine | Sampled):
-        raise ConfigError(f"excitation must be a Sine or a Sampled signal, got {excitation!r}")
-    state0 = np.zeros(4) if initial_state is None else np.asarray(initial_state, dtype=float)
-    if state0.shape != (4,) or not np.all(np.isfinite(state0)):
-        raise ConfigError(f"initial_state must be 4 finite numbers [x, phi, xd, phid]: {state0}")
+    t_s, state0 = _check_inputs(t_s, kind, pendulum, equations, nonlinear, solver, excitation,
+                                initial_state)  # fmt: skip
     rigid = pendulum != "free" or params.pendulum_mass_kg == 0
     schedule = as_schedule(length) if not (rigid and length is None) else None
     if schedule is not None:
         check_positive_on(schedule, t_s)
-    exact_ok = (rigid or (schedule is not None and schedule.is_constant)) and not nonlinear
-    if isinstance(excitation, Sampled) and not _is_uniform(t_s):
-        exact_ok = False
-    piecewise_ok = (
-        not nonlinear
-        and not rigid
-        and schedule is not None
-        and schedule.varying_interval is not None
-        and (_is_uniform(t_s) or not isinstance(excitation, Sampled))
-    )
-    magnus_ok = (
-        not nonlinear
-        and not rigid
-        and schedule is not None
-        and not schedule.kinks
-        and t_s.size > 1
-        and _is_uniform(t_s)
-    )
-    allowed = {"exact": exact_ok, "piecewise": piecewise_ok, "magnus": magnus_ok}
+    allowed = _applicable(t_s, excitation, schedule, rigid, nonlinear)
     if not allowed.get(solver, True):
         raise ConfigError(
             f"solver = {solver!r} needs the linear model and a uniform time grid (for a sampled "
@@ -193,6 +210,7 @@ def simulate(
         )
     if solver == "auto":
         solver = next((name for name, ok in allowed.items() if ok), "ode")
+    magnus_ok = allowed["magnus"]
     if rigid and np.any(state0[[1, 3]] != 0):
         raise ConfigError("a locked or absent pendulum needs phi = phid = 0 in initial_state")
     if solver == "exact":

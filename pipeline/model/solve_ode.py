@@ -1,4 +1,7 @@
-"""ODE path: the nonlinear model and any varying length, with an analytic Jacobian.
+"""ODE path: the nonlinear model, ramps and irregular grids, with an analytic Jacobian.
+
+(The linear model with a smoothly varying length on a uniform grid goes through the faster
+sample-by-sample Magnus integrator, :mod:`pipeline.model.solve_magnus`, unless asked here.)
 
 ``scipy.integrate.solve_ivp`` with a stiffness-capable method (LSODA by default, switching
 between Adams and BDF; Radau and BDF also accepted) and the analytic Jacobian of
