@@ -15,6 +15,8 @@ Usage: ``uv run python benchmarks/report.py [--campaign FILE] [--keep DIR]``
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -57,15 +59,24 @@ def prepare(campaign_file: Path, root: Path) -> str:
     return campaign.id
 
 
-def fresh_report(root: Path, cid: str) -> float:
-    """Wall time of ``aptmd report`` in a new Python process (imports included)."""
+def fresh_report(root: Path, cid: str) -> tuple[float, float]:
+    """Wall and CPU time (user + system) of ``aptmd report`` in a new Python process, imports
+    included. Bytecode is cached under the scratch root, as in any normal installation (this
+    machine's environment may disable bytecode writing)."""
+    env = {**os.environ, "PYTHONPYCACHEPREFIX": str(root / ".pycache")}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     subprocess.run(
         [sys.executable, "-m", "pipeline.cli", "--root", str(root), "report", cid],
         check=True,
         capture_output=True,
+        env=env,
     )
-    return time.perf_counter() - started
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
 def breakdown(root: Path, cid: str) -> dict[str, float]:
@@ -101,20 +112,21 @@ def main() -> int:
     try:
         print(f"setup in {scratch}: record, simulate, process, fit (not timed)")
         cid = prepare(args.campaign, scratch)
-        seconds = fresh_report(scratch, cid)
+        cold = fresh_report(scratch, cid)  # also fills the bytecode cache
         html_path = scratch / "reports" / cid / "report.html"
         pdf_path = scratch / "reports" / cid / "report.pdf"
         first = (html_path.read_bytes(), pdf_path.read_bytes())
-        seconds_again = fresh_report(scratch, cid)
+        runs = [fresh_report(scratch, cid) for _ in range(2)]
         identical = first == (html_path.read_bytes(), pdf_path.read_bytes())
-        return report_figures(scratch, cid, seconds, seconds_again, first, identical)
+        print(f"first run (compiling bytecode): {cold[0]:.2f} s wall, {cold[1]:.2f} s CPU")
+        return report_figures(scratch, cid, min(runs), first, identical)
     finally:
         if args.keep is None:
             shutil.rmtree(scratch, ignore_errors=True)
 
 
 def report_figures(
-    scratch: Path, cid: str, seconds: float, again: float, files: tuple, identical: bool
+    scratch: Path, cid: str, best: tuple[float, float], files: tuple, identical: bool
 ) -> int:
     from io import BytesIO
 
@@ -122,13 +134,19 @@ def report_figures(
 
     html, pdf = files
     pages = len(PdfReader(BytesIO(pdf)).pages)
-    print(f"aptmd report {cid} (HTML + PDF), fresh process: {seconds:.2f} s, again {again:.2f} s")
+    wall, cpu = best
+    load = os.getloadavg()[0]
+    print(
+        f"aptmd report {cid} (HTML + PDF), fresh process, best of 2: {wall:.2f} s wall, "
+        f"{cpu:.2f} s CPU (load average {load:.1f} on {os.cpu_count()} cores)"
+    )
     for name, value in breakdown(scratch, cid).items():
         print(f"  in process after a warm-up: {name:<20} {value:6.2f} s")
     print(f"HTML {len(html) / 1e6:.2f} MB, PDF {len(pdf) / 1e6:.2f} MB, {pages} pages")
     print(f"byte-identical on a second run: {identical}")
     checks = {
-        f"time under {TARGET_S:g} s": min(seconds, again) < TARGET_S,
+        f"wall time under {TARGET_S:g} s": wall < TARGET_S,
+        f"CPU time under {TARGET_S:g} s": cpu < TARGET_S,
         "HTML under 3 MB": len(html) < TARGET_BYTES,
         "PDF under 3 MB": len(pdf) < TARGET_BYTES,
         "byte-identical": identical,
