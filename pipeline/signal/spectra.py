@@ -6,6 +6,7 @@ unless the name says degrees.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -201,6 +202,26 @@ class SineFit:
         return complex(self.amplitude * np.exp(1j * self.phase_rad))
 
 
+@functools.lru_cache(maxsize=4)
+def _sine_basis(n: int, sample_rate_hz: float, frequency_hz: float) -> tuple:
+    """cos, sin at the sample times and the Gram matrix of [1, cos, sin] (shared by the
+    channels of one window)."""
+    w = 2 * np.pi * frequency_hz
+    t = np.arange(n) / sample_rate_hz
+    c, s = np.cos(w * t), np.sin(w * t)
+    c.flags.writeable = False
+    s.flags.writeable = False
+    # normal equations of the 3-column least-squares problem (well conditioned here)
+    gram = np.array(
+        [
+            [n, c.sum(), s.sum()],
+            [c.sum(), np.dot(c, c), np.dot(c, s)],
+            [s.sum(), np.dot(c, s), np.dot(s, s)],
+        ]
+    )
+    return c, s, gram
+
+
 def sine_fit(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> SineFit:
     """Fit a sine of known frequency (plus offset) by linear least squares.
 
@@ -212,17 +233,8 @@ def sine_fit(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> SineF
     """
     arr = as_signal(x, "x", min_samples=4)
     fs = check_positive(sample_rate_hz, "sample_rate_hz")
-    w = 2 * np.pi * check_positive(frequency_hz, "frequency_hz")
-    t = np.arange(arr.size) / fs
-    c, s = np.cos(w * t), np.sin(w * t)
-    # normal equations of the 3-column least-squares problem (well conditioned here)
-    gram = np.array(
-        [
-            [arr.size, c.sum(), s.sum()],
-            [c.sum(), np.dot(c, c), np.dot(c, s)],
-            [s.sum(), np.dot(c, s), np.dot(s, s)],
-        ]
-    )
+    check_positive(frequency_hz, "frequency_hz")
+    c, s, gram = _sine_basis(arr.size, fs, float(frequency_hz))
     rhs = np.array([arr.sum(), np.dot(arr, c), np.dot(arr, s)])
     off, a, b = (float(v) for v in np.linalg.solve(gram, rhs))
     resid = arr - off - a * c - b * s
