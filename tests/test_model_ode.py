@@ -62,7 +62,6 @@ def test_large_amplitude_period_is_the_elliptic_integral(amplitude_rad: float) -
     np.testing.assert_allclose(periods, expected, rtol=1e-7)
 
 
-@pytest.mark.slow
 def test_slow_length_change_keeps_the_adiabatic_invariant() -> None:
     l0, l1, duration = 0.02, 0.05, 60.0
     t = np.linspace(0, duration + 4, 64001)
