@@ -38,6 +38,7 @@ def make_runs(
     clip_g: float | None = None,
     sims: bool = False,
     sim_delay: int = 0,
+    status: str = "complete",
 ) -> tuple[object, Layout, dict[str, np.ndarray]]:
     """Raw runs from the model driven by a noisy sine table, with spikes at known samples."""
     campaign = load_campaign(write_campaign(root, text))
@@ -63,7 +64,7 @@ def make_runs(
         for name, off in (offsets or {}).items():
             chans[name] = chans[name] + off
         meta = store.run_metadata(
-            campaign, run, source={"kind": "virtual"}, status="complete",
+            campaign, run, source={"kind": "virtual"}, status=status,
             requested_hz=fs, actual_hz=fs, start_time=None, warnings=[],
         )  # fmt: skip
         cmeta = {c.name: store.channel_metadata(c) for c in campaign.acquisition.channels}
@@ -217,3 +218,17 @@ def test_too_small_outlier_window_is_warned(tmp_path: Path) -> None:
         "ref: outlier removal: outlier_window_s = 0.004 s is a 5-sample window at 1000 Hz" in w
         for w in result.warnings
     )
+
+
+def test_very_short_run_gives_warnings_not_errors(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace("duration_s = 4", "duration_s = 0.3")
+    campaign, layout, _ = make_runs(tmp_path, text, spikes=1, status="partial")
+    result = process_campaign(campaign, layout)
+    frame = result.metrics[result.metrics["role"] == "frame"].set_index("run")
+    assert np.isnan(frame.at["ref", "steady_amplitude_m_s2"])
+    assert frame.at["ref", "peak_m_s2"] > 0
+    text_warnings = frame.at["ref", "warnings"]
+    assert "steady window: steady_window_s = 2 s is not shorter than the 0.3 s run" in text_warnings
+    assert "1.50 cycles of 5 Hz" in text_warnings  # the steady amplitude says why it is missing
+    assert "the nominal 5 Hz is used" in text_warnings  # too short to measure the frequency
+    assert "the raw run is partial" in text_warnings
