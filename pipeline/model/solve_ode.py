@@ -69,6 +69,27 @@ def _inputs(kind: str, excitation: Any) -> tuple[Callable, Callable]:
     return (excitation.scalar, _zero) if kind == "force" else (_zero, excitation.scalar)
 
 
+def _rhs_and_jacobian(
+    params: StandParameters,
+    schedule: LengthSchedule,
+    excitation: Any,
+    kind: str,
+    options: dict[str, Any],
+) -> tuple[Callable, Callable]:
+    """The right-hand side f(t, s) and its analytic Jacobian, on scalars (fast paths)."""
+    force, table = _inputs(kind, excitation)
+
+    def rhs(t: float, s: np.ndarray) -> np.ndarray:
+        state = (float(s[0]), float(s[1]), float(s[2]), float(s[3]))
+        xdd, phidd = accelerations(params, state, schedule.scalar(t), force(t), table(t), **options)
+        return np.array([state[2], state[3], xdd, phidd])
+
+    def jac(t: float, s: np.ndarray) -> np.ndarray:
+        return jacobian(params, tuple(s), schedule.scalar(t), force(t), table(t), **options)
+
+    return rhs, jac
+
+
 def propagate_ode(
     params: StandParameters,
     t_s: np.ndarray,
@@ -89,17 +110,8 @@ def propagate_ode(
 
     if method not in ODE_METHODS:
         raise ConfigError(f"ode method = {method!r}; expected one of {', '.join(ODE_METHODS)}")
-    force, table = _inputs(kind, excitation)
     options = {"equations": equations, "nonlinear": nonlinear}
-
-    def rhs(t: float, s: np.ndarray) -> np.ndarray:
-        state = (float(s[0]), float(s[1]), float(s[2]), float(s[3]))
-        xdd, phidd = accelerations(params, state, schedule.scalar(t), force(t), table(t), **options)
-        return np.array([state[2], state[3], xdd, phidd])
-
-    def jac(t: float, s: np.ndarray) -> np.ndarray:
-        return jacobian(params, tuple(s), schedule.scalar(t), force(t), table(t), **options)
-
+    rhs, jac = _rhs_and_jacobian(params, schedule, excitation, kind, options)
     t_start, t_end = float(t_s[0]), float(t_s[-1])
     # times closer than this to an edge are the edge (no sliver segments for the solver)
     snap = 1e-9 * max(1.0, abs(t_start), abs(t_end))
