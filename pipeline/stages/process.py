@@ -27,7 +27,7 @@ from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 
-IN_MEMORY_ROWS = 1 << 22  # runs up to this many rows (5.5 min at 12.8 kHz) are read once
+IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
 MIN_GOOD_WINDOW = 7  # samples: below this the window MAD is too noisy to judge outliers
 DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
 Progress = Callable[[str, int, int], None]
