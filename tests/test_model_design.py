@@ -13,6 +13,7 @@ from pipeline.errors import ConfigError
 from pipeline.model import (
     StandParameters,
     den_hartog_fixed_frequencies_hz,
+    den_hartog_length_m,
     frequency_response,
     mistuning_table,
     natural_frequencies,
@@ -30,6 +31,11 @@ def test_tuned_length_formula() -> None:
     mu = 0.1 / 0.7
     assert tuned_length_m(STAND) == pytest.approx(9.81 * (1 + mu) ** 2 * 0.7 / 690.8723)
     assert tuned_length_m(STAND) == pytest.approx(0.012982, abs=1e-6)
+    f0 = STAND.frame_frequency_hz
+    assert den_hartog_length_m(f0, mu) == pytest.approx(tuned_length_m(STAND), rel=1e-12)
+    # the pendulum then runs at w_n / (1 + mu)
+    length = den_hartog_length_m(5.0, mu)
+    assert math.sqrt(9.81 / length) / (2 * math.pi) == pytest.approx(5.0 / (1 + mu))
 
 
 def test_pure_absorber_length_puts_the_antiresonance_at_the_frame_frequency() -> None:

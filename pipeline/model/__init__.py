@@ -12,6 +12,7 @@ derivation; the paper's printed equations are available as ``equations="paper"``
 from pipeline.model.activation import simulate_activation
 from pipeline.model.design import (
     den_hartog_fixed_frequencies_hz,
+    den_hartog_length_m,
     mistuning_table,
     optimal_damping_ratio,
     optimal_pendulum_damping_n_m_s,
@@ -52,6 +53,7 @@ __all__ = [
     "StandParameters",
     "StepLength",
     "den_hartog_fixed_frequencies_hz",
+    "den_hartog_length_m",
     "frequency_response",
     "mistuning_table",
     "natural_frequencies",

@@ -48,13 +48,23 @@ def optimal_damping_ratio(mass_ratio: float) -> float:
     return math.sqrt(3 * mass_ratio / (8 * (1 + mass_ratio) ** 3))
 
 
+def den_hartog_length_m(
+    frame_frequency_hz: float, mass_ratio: float, gravity_m_per_s2: float = 9.81
+) -> float:
+    """Den Hartog's optimum length g (1 + mu)^2 / w_n^2 for a frame frequency and mass ratio, m.
+
+    The pendulum frequency sqrt(g / l) is then w_n / (1 + mu).
+    """
+    optimal_damping_ratio(mass_ratio)  # validates the mass ratio
+    return pure_absorber_length_m(frame_frequency_hz, gravity_m_per_s2) * (1 + mass_ratio) ** 2
+
+
 def tuned_length_m(params: StandParameters) -> float:
     """Den Hartog's optimum cable length g (1 + mu)^2 m_t / k, m."""
     _require_frame(params)
-    mu = params.mass_ratio
-    return (
-        params.gravity_m_per_s2 * (1 + mu) ** 2 * params.frame_mass_kg
-    ) / params.frame_stiffness_n_per_m
+    return den_hartog_length_m(
+        params.frame_frequency_hz, params.mass_ratio, params.gravity_m_per_s2
+    )
 
 
 def optimal_pendulum_damping_n_m_s(params: StandParameters, length_m: float | None = None) -> float:

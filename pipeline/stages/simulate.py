@@ -172,6 +172,10 @@ def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
     raw = read_raw_run(raw_path, columns=[table_name])
     t, values = raw.time_s, raw.channels[table_name].astype(float)
     warnings: list[str] = []
+    offset = 0.0
+    if raw.channel_meta[table_name].get("coupling") == "dc":  # as the process stage does
+        offset = float(np.mean(values))
+        values = values - offset
     fs = raw.sample_rate_hz
     if fs is None or not np.allclose(np.diff(t), 1.0 / fs, rtol=1e-6, atol=0):
         fs = 1.0 / float(np.median(np.diff(t)))
@@ -190,6 +194,7 @@ def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
         "file": raw_path.name,
         "channel": table_name,
         "outliers_replaced": replaced,
+        "offset_removed_m_s2": offset,
         "hold": "foh",
     }
     excitation = Sampled(values, float(fs), start_s=float(t[0]))
