@@ -91,3 +91,14 @@ def test_auto_picks_magnus_inside_piecewise_and_ode_for_ramps_and_nonlinear() ->
     assert "solve_ivp" in ramp.metadata["solver"]
     nonlinear = simulate(STAND, t, excitation=sine, length=SCHEDULES["smooth"], nonlinear=True)
     assert nonlinear.metadata["solver"].startswith("solve_ivp")
+
+
+@pytest.mark.parametrize(("equations", "kind"), [("paper", "base"), ("correct", "force")])
+def test_magnus_for_the_paper_equations_and_force_excitation(equations: str, kind: str) -> None:
+    options = {"excitation": Sine(0.383, 5.0), "length": SCHEDULES["smooth"], "kind": kind}
+    options.update(equations=equations, initial_state=[1e-3, 0.1, 0.0, 0.0])
+    magnus = simulate(STAND, T, **options, solver="magnus")
+    ode = simulate(STAND, T, **options, solver="ode", rtol=1e-11, atol=1e-14)
+    scale = np.abs(ode.frame_accel_m_s2).max()
+    assert np.abs(magnus.frame_accel_m_s2 - ode.frame_accel_m_s2).max() < 1e-8 * scale
+    np.testing.assert_allclose(magnus.phi_rad, ode.phi_rad, atol=1e-8 * np.abs(ode.phi_rad).max())
