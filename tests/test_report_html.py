@@ -268,3 +268,18 @@ def test_activation_study_shows_each_activation_time(shared_context) -> None:  #
     for entry in study:
         assert "t0 = 0 s" in entry.svg and "t0 = 2 s" in entry.svg
     assert "dashed: the activation time t0" in study[0].caption
+
+
+def test_report_does_not_depend_on_where_the_project_lives(store, tmp_path: Path) -> None:  # noqa: F811
+    import shutil
+
+    from pipeline.config import load_campaign
+    from pipeline.layout import Layout
+
+    campaign, layout = store
+    moved = tmp_path / "elsewhere" / "project"
+    shutil.copytree(layout.root, moved)
+    html = render_html(build_context(campaign, layout))
+    other = load_campaign(moved / "campaigns" / "demo.toml")
+    assert render_html(build_context(other, Layout(moved))) == html
+    assert str(layout.root) not in html

@@ -226,7 +226,7 @@ def provenance(inputs: Any) -> dict[str, Any]:
     campaign = inputs.campaign
     return {
         "versions": _versions(),
-        "campaign_file": inputs.relative(campaign.path),
+        "campaign_file": campaign.path.name,
         "campaign_sha256": campaign.sha256,
         "raw_files": raw_files_table(inputs),
         "solver": solver_entries(inputs),
