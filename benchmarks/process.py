@@ -142,6 +142,26 @@ def pandas_process(path: Path, window: int, threshold: float, f_hz: float) -> di
     return out
 
 
+def bench_filter() -> None:
+    """The Hampel filter against one scipy.ndimage median filter on 1.28 M samples."""
+    from scipy import ndimage
+
+    from pipeline.signal import hampel
+
+    rng = np.random.default_rng(1)
+    x = synth_block(np.arange(round(100 * FS)) / FS, ["table"], rng)["table"]
+    best_h = best_m = np.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        hampel(x, 25, 3.0)
+        t1 = time.perf_counter()
+        ndimage.median_filter(x, size=25, mode="reflect")
+        t2 = time.perf_counter()
+        best_h, best_m = min(best_h, t1 - t0), min(best_m, t2 - t1)
+    print(f"Hampel filter (exact MAD), 1.28 M samples, w = 25: {best_h:.3f} s; one "
+          f"ndimage.median_filter: {best_m:.3f} s ({best_h / best_m:.1f}x)")  # fmt: skip
+
+
 def bench_100s() -> None:
     from pipeline.stages.process import process_run
     from pipeline.store import read_raw_run
@@ -213,6 +233,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--skip-hour", action="store_true", help="only the 100 s benchmark")
     args = parser.parse_args()
+    bench_filter()
     bench_100s()
     if not args.skip_hour:
         bench_hour()

@@ -76,10 +76,16 @@ def test_every_injected_spike_found(
     assert np.max(np.abs(result.cleaned[pos] - x[pos])) < 10 * NOISE
 
 
-def test_clean_sine_false_flag_rate_close_to_gaussian() -> None:
-    x = _noisy_sine(200_000, 7)
-    frac = hampel(x, 25, 3.0).outlier.mean()
-    assert 0.001 < frac < 0.005  # Gaussian tail beyond 3 sigma: 0.27 %
+def test_clean_sample_replacement_rates_as_documented() -> None:
+    # the stand's frame signal: under 0.5 % of clean samples replaced
+    assert hampel(_noisy_sine(200_000, 7), 25, 3.0).outlier.mean() < 0.005
+    # white noise alone: the 25-sample MAD is itself noisy, about 1.2 % are replaced (README)
+    noise = np.random.default_rng(8).standard_normal(400_000)
+    result = hampel(noise, 25, 3.0)
+    assert 0.009 < result.outlier.mean() < 0.015
+    # ... each by a value a few noise sigmas away
+    moved = np.abs(result.cleaned - noise)[result.outlier]
+    assert np.median(moved) < 4.0
 
 
 def test_edges_handled_without_nan() -> None:

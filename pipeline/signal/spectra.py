@@ -14,6 +14,13 @@ import numpy as np
 from pipeline.signal._checks import InsufficientSignalError, as_signal, check_positive
 
 
+@functools.lru_cache(maxsize=4)
+def _hann(n: int) -> np.ndarray:
+    win = np.hanning(n)
+    win.flags.writeable = False
+    return win
+
+
 def amplitude_spectrum(x: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     """Single-sided amplitude spectrum with a Hann window, scaled so a sine of amplitude A at a
     bin frequency shows a peak of A.
@@ -31,7 +38,7 @@ def amplitude_spectrum(x: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray
     """
     arr = as_signal(x, "x", min_samples=8)
     fs = check_positive(sample_rate_hz, "sample_rate_hz")
-    win = np.hanning(arr.size)
+    win = _hann(arr.size)
     spec = np.abs(np.fft.rfft((arr - arr.mean()) * win)) * (2.0 / win.sum())
     spec[0] *= 0.5
     return np.fft.rfftfreq(arr.size, 1.0 / fs), spec

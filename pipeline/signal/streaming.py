@@ -130,10 +130,13 @@ class SettlingTracker:
     def push(self, response: np.ndarray) -> None:
         """Add the next piece of the response."""
         arr = np.asarray(response, dtype=float)
-        idx = np.flatnonzero(np.abs(arr - self.target) > self.tolerance) + self.seen
-        idx = idx[idx >= self.start_index]
-        if idx.size:
-            self.last_outside = int(idx[-1])
+        first = max(0, self.start_index - self.seen)
+        if first < arr.size:
+            part = arr[first:]
+            outside = np.abs(part - self.target) > self.tolerance
+            if outside[-1] or outside.any():
+                last = part.size - 1 - int(np.argmax(outside[::-1]))
+                self.last_outside = self.seen + first + last
         self.seen += arr.size
 
     def settling_time_s(self, sample_rate_hz: float) -> float:
