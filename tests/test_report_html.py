@@ -283,3 +283,20 @@ def test_report_does_not_depend_on_where_the_project_lives(store, tmp_path: Path
     other = load_campaign(moved / "campaigns" / "demo.toml")
     assert render_html(build_context(other, Layout(moved))) == html
     assert str(layout.root) not in html
+
+
+def test_a_failing_part_is_stated_and_the_rest_renders(shared_store, monkeypatch) -> None:  # noqa: F811
+    from pipeline.report import sections
+
+    def broken(*args, **kwargs):
+        raise ValueError("no such window")
+
+    monkeypatch.setattr(sections, "overlay_entry", broken)
+    campaign, layout = shared_store
+    html = render_html(build_context(campaign, layout))
+    plain = re.sub(r"<[^>]+>", "", html)
+    assert (
+        "The model-against-measurement figure could not be made (ValueError: no such window)."
+        in plain
+    )
+    assert 'id="fig-spectra"' in html and 'id="table-headline"' in html

@@ -6,14 +6,13 @@ figures and tables, numbers them in reading order, and writes down what is missi
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
 
 from pipeline.report import details, model_view, sections, tables
 from pipeline.report import study as study_view
 from pipeline.report.inputs import ReportInputs, load_inputs, source_date_epoch
-
-MISSING_SIM = "No simulated matching cases yet"
 
 
 def _summary(campaign: Any, metrics: Any, view: Any) -> dict[str, Any]:
@@ -69,12 +68,24 @@ def _settings(campaign: Any) -> list[tuple[str, str]]:
     ]
 
 
+def safely(missing: list[str], what: str, build: Callable[..., Any], *args: Any) -> Any:
+    """Build one part of the report; a failure becomes a statement in the report, not a crash
+    (the rest of the report is still worth having)."""
+    try:
+        return build(*args)
+    except Exception as exc:  # any failure of one part: stated, the other parts go on
+        missing.append(f"The {what} could not be made ({type(exc).__name__}: {exc}).")
+        return None
+
+
 def _run_figures(inputs: ReportInputs) -> list[sections.RunReduction]:
     frames = tables.frame_rows(inputs.metrics, inputs.campaign)
     out = []
     for item in inputs.runs:
         settling = tables.number(frames.get(item.run.id, {}).get("settling_time_s"))
-        out.append(sections.reduce_run(inputs, item, settling))
+        what = f"figures of run {item.run.id}"
+        reduced = safely(inputs.missing, what, sections.reduce_run, inputs, item, settling)
+        out.append(reduced or sections.RunReduction(item))
     return out
 
 
@@ -101,41 +112,63 @@ def _number(context: dict[str, Any]) -> None:
                 item.number = fig_no
 
 
+def _parts(inputs: ReportInputs, view: Any, reductions: list, frames: dict) -> dict[str, Any]:
+    """Every figure and table after the summary, each built on its own (see ``safely``)."""
+    campaign, missing = inputs.campaign, inputs.missing
+    curves = safely(missing, "model curves", model_view.transmissibility_curves, campaign, view)
+    parts = {
+        "spectra": safely(
+            missing, "spectra figure", sections.spectra_entry, inputs, reductions, curves or [],
+            frames,
+        ),
+        "length": safely(
+            missing, "length figure", model_view.length_entry, campaign, inputs.metrics, view
+        ),
+        "overlays": safely(
+            missing, "model-against-measurement figure", sections.overlay_entry, reductions
+        ),
+        "error_tables": safely(
+            missing, "error table", details.error_table, inputs.errors,
+            [r.id for r in campaign.runs], frames,
+        ),
+        "fit_tables": safely(
+            missing, "fitted-parameters table", details.fitted_table, inputs.fitted,
+            campaign.stand,
+        ),
+    }  # fmt: skip
+    out: dict[str, Any] = {key: [value] if value else [] for key, value in parts.items()}
+    out["study"] = safely(missing, "activation-study figures", study_view.study_entries, inputs)
+    out["study"] = out["study"] or []
+    if campaign.studies and not out["study"]:
+        missing.append(
+            f"No activation-time study results yet (run `aptmd simulate {campaign.id}`)."
+        )
+    return out
+
+
+def _utc(epoch: int, pattern: str) -> str | None:
+    return datetime.fromtimestamp(epoch, UTC).strftime(pattern) if epoch else None
+
+
 def build_context(campaign: Any, layout: Any) -> dict[str, Any]:
     """The template context of a campaign's report."""
     inputs = load_inputs(campaign, layout)
     view = model_view.model_view(campaign, inputs.fitted, inputs.missing)
     reductions = _run_figures(inputs)
     frames = tables.frame_rows(inputs.metrics, campaign)
-    spectra = sections.spectra_entry(
-        inputs, reductions, model_view.transmissibility_curves(campaign, view), frames
-    )
-    overlays = sections.overlay_entry(reductions)
-    length = model_view.length_entry(campaign, inputs.metrics, view)
-    errors = details.error_table(inputs.errors, [r.id for r in campaign.runs], frames)
-    fit = details.fitted_table(inputs.fitted, campaign.stand)
-    study = study_view.study_entries(inputs)
-    if campaign.studies and not study:
-        inputs.missing.append(
-            f"No activation-time study results yet (run `aptmd simulate {campaign.id}`)."
-        )
+    parts = _parts(inputs, view, reductions, frames)
     prov = details.provenance(inputs)
     epoch = source_date_epoch(inputs)
     context = {
         "campaign": campaign,
-        "data_time": datetime.fromtimestamp(epoch, UTC).strftime("%Y-%m-%d %H:%M UTC")
-        if epoch
-        else None,
+        "data_time": _utc(epoch, "%Y-%m-%d %H:%M UTC"),
+        "data_time_iso": _utc(epoch, "%Y-%m-%dT%H:%M:%SZ"),
+        "source_date_epoch": epoch,
         "settings": _settings(campaign),
         "summary": _summary(campaign, inputs.metrics, view),
         "summary_tables": [tables.headline_table(campaign, inputs.metrics)],
         "time_histories": [r.time_history for r in reductions if r.time_history],
-        "spectra": [spectra] if spectra else [],
-        "length": [length] if length else [],
-        "overlays": [overlays] if overlays else [],
-        "error_tables": [errors] if errors else [],
-        "study": study,
-        "fit_tables": [fit] if fit else [],
+        **parts,
         "provenance_tables": [prov["raw_files"]],
         "provenance": prov,
         "model_source": view.source if view else None,
@@ -146,8 +179,4 @@ def build_context(campaign: Any, layout: Any) -> dict[str, Any]:
         "fitted_present": inputs.fitted is not None,
     }
     _number(context)
-    context["source_date_epoch"] = epoch
-    context["data_time_iso"] = (
-        datetime.fromtimestamp(epoch, UTC).strftime("%Y-%m-%dT%H:%M:%SZ") if epoch else None
-    )
     return context

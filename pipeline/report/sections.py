@@ -115,7 +115,7 @@ def reduce_run(inputs: ReportInputs, item: RunInputs, settling_s: float | None) 
         + f". Middle: the first seconds after activation; right: the last {DETAIL_S:g} s."
     )
     out.time_history = render(f"th-{run.id}", f"Time histories, run {run.id}", caption, fig)
-    rate = data.sample_rate_hz or (1.0 / float(np.median(np.diff(data.time_s))))
+    rate = data.sample_rate_hz or _rate_of(data.time_s)
     if frame is not None:
         if not _table_spectra(inputs):  # the process stage's PSD is preferred when present
             f_max = _spectrum_max_hz(inputs.campaign)
@@ -123,6 +123,11 @@ def reduce_run(inputs: ReportInputs, item: RunInputs, settling_s: float | None) 
             out.spectrum = (run_label(run), f, a)
         out.overlay = _overlay(inputs, item, frame, end_s)
     return out
+
+
+def _rate_of(time_s: np.ndarray) -> float:
+    """The sample rate of a time column without a recorded one (median interval)."""
+    return 1.0 / float(np.median(np.diff(time_s))) if time_s.size > 1 else 1.0
 
 
 def _spectrum_max_hz(campaign: Any) -> float:

@@ -15,7 +15,13 @@ from pipeline.errors import DataError
 from pipeline.report import figures as fg
 from pipeline.report import signals
 from pipeline.report.inputs import ReportInputs, read_signals
-from pipeline.report.sections import FigureEntry, _spectrum_max_hz, channel_name, render
+from pipeline.report.sections import (
+    FigureEntry,
+    _rate_of,
+    _spectrum_max_hz,
+    channel_name,
+    render,
+)
 from pipeline.report.tables import number
 
 
@@ -78,7 +84,7 @@ def read_cases(inputs: ReportInputs) -> list[Case]:
             continue
         index = int(number((data.meta.get("study") or {}).get("index")) or 0)
         values = data.channels[frame]
-        rate = data.sample_rate_hz or 1.0 / float(np.median(np.diff(data.time_s)))
+        rate = data.sample_rate_hz or _rate_of(data.time_s)
         label = f"t0 = {t0:g} s" + (" (never within the run)" if t0 >= data.time_s[-1] else "")
         trace = fg.Trace(label, data.time_s, values)
         spectrum = _case_spectrum(tables, path, t0, values, rate, f_max)
