@@ -1,12 +1,13 @@
 """The process stage: raw runs -> cleaned signals, the metrics table, spectra, model errors.
 
-Each run is read twice, both times by row groups, so memory stays bounded for hour-long runs:
-first its steady window (the last ``steady_window_s``, with half an outlier window of context),
-which gives the measured excitation frequency, the DC offsets, the steady amplitudes and the
-sine fits; then the whole run, chunk by chunk, through :class:`pipeline.signal.channel.
-ChannelStream`, which writes ``processed/<id>/clean/<run>.parquet`` as it goes. Campaign-level
-quantities (reductions against the reference, repeat spread, model-vs-experiment error) come
-last. Metric definitions: README, section "Metrics".
+A run is read in two steps, by row groups when it is longer than ``IN_MEMORY_ROWS`` (memory
+stays bounded for hour-long runs). First its steady window (the last ``steady_window_s``, with
+half an outlier window of context): the measured excitation frequency, the DC offsets, the
+steady amplitudes and the sine fits. Then the whole run, chunk by chunk, through
+:class:`pipeline.signal.channel.ChannelStream`, which writes ``processed/<id>/clean/<run>.parquet``
+as it goes (the steady window's samples are not cleaned twice). Campaign-level quantities
+(reductions against the reference, repeat spread, model-vs-experiment error) come last. Metric
+definitions: README, section "Metrics".
 """
 
 from __future__ import annotations
@@ -247,26 +248,10 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
         warnings.extend(f"{name}: {p}" for p in results[name].problems)
         if remove:
             steady[name] = steady[name] - results[name].dc_offset
-    activation = min(src.samples - 1, round(run.activation_s * fs))
-    streams = {
-        name: ChannelStream(
-            fs,
-            window,
-            proc.outlier_threshold,
-            dc_offset=results[name].dc_offset if results[name].dc_removed else 0.0,
-            frequency_hz=f_exc,
-            steady_amplitude=results[name].steady_amplitude,
-            band=proc.settling_band,
-            start_index=activation,
-            total_samples=src.samples,
-            settling=name != table,
-        )
-        for name in src.names
-    }
-    reuse = start > window  # the steady window is cleaned already: do not clean it twice
-    _stream_to_clean(
-        src, streams, clean_path, campaign, run, results, window, tails if reuse else None
-    )
+    streams = _channel_streams(src, proc, run, f_exc, results, window, table)
+    # the steady window is cleaned already: the filter stops where it starts
+    split = start + window // 2 if start > window else src.samples
+    _stream_to_clean(src, streams, clean_path, campaign, results, window, split, tails)
     summaries = {name: s.summary() for name, s in streams.items()}
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
@@ -285,6 +270,33 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
     return data
 
 
+def _channel_streams(
+    src: RunSource,
+    proc: Any,
+    run: Any,
+    f_exc: float | None,
+    results: dict[str, SteadyResult],
+    window: int,
+    table: str | None,
+) -> dict[str, ChannelStream]:
+    activation = min(src.samples - 1, round(run.activation_s * src.sample_rate_hz))
+    return {
+        name: ChannelStream(
+            src.sample_rate_hz,
+            window,
+            proc.outlier_threshold,
+            dc_offset=results[name].dc_offset if results[name].dc_removed else 0.0,
+            frequency_hz=f_exc,
+            steady_amplitude=results[name].steady_amplitude,
+            band=proc.settling_band,
+            start_index=activation,
+            total_samples=src.samples,
+            settling=name != table,
+        )
+        for name in src.names
+    }
+
+
 def _role_channel(src: RunSource, role: str) -> str | None:
     return next((n for n in src.names if src.fields[n].get("role") == role), None)
 
@@ -294,11 +306,14 @@ def _stream_to_clean(
     streams: dict[str, ChannelStream],
     path: Path,
     campaign: Any,
-    run: Any,
     results: dict[str, SteadyResult],
     window: int,
-    tails: dict[str, HampelResult] | None,
+    split: int,
+    tails: dict[str, HampelResult],
 ) -> None:
+    """Stream the run through the channels' filters into the clean file. Rows from ``split``
+    on only feed the clipping check: their cleaned values are ``tails`` (unless ``split`` is
+    the end of the run)."""
     import pyarrow as pa
 
     from pipeline import __version__
@@ -316,9 +331,7 @@ def _stream_to_clean(
         "sample_rate_hz": src.sample_rate_hz,
     }
     extra = {f"{n}_outlier": pa.bool_() for n in src.names}
-    # with tails, the filter sees rows [0, split) and emits [0, split - window // 2)
-    split = src.samples if tails is None else next(iter(tails.values())).cleaned.size
-    split = src.samples - split + window // 2 if tails is not None else split
+    use_tails = split < src.samples
     pending_t: list[np.ndarray] = []
     seen = 0
     with RunWriter(path, src.names, src.fields, meta, replace=True, extra_columns=extra) as w:
@@ -332,7 +345,7 @@ def _stream_to_clean(
                     streams[n].push_raw_only(block[n][cut:])
             _write_block(w, pending_t, outs)
             seen += size
-        last = {n: streams[n].finish(None if tails is None else tails[n]) for n in src.names}
+        last = {n: streams[n].finish(tails[n] if use_tails else None) for n in src.names}
         _write_block(w, pending_t, last)
 
 
