@@ -163,11 +163,15 @@ def test_two_concurrent_runs_on_one_campaign(tmp_path: Path) -> None:
     assert sorted(acquired) == ["acquire/l020", "acquire/ref"]  # each run recorded once
 
 
-def test_jobs_2_gives_the_same_files_as_serial(built: Path, tmp_path: Path) -> None:
-    root = tmp_path / "p"
-    write_campaign(root)
-    assert run_json(root, "--jobs", "2")["ok"]
-    a, b = Layout(built), Layout(root)
+def test_jobs_2_gives_the_same_files_as_serial(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")  # pins the recorded start times
+    roots = [tmp_path / "serial", tmp_path / "parallel"]
+    for root, jobs in zip(roots, ("1", "2"), strict=True):
+        write_campaign(root)
+        assert run_json(root, "--jobs", jobs)["ok"]
+    a, b = (Layout(r) for r in roots)
     for rid in ("ref", "l020"):
         assert a.raw_run("demo", rid).read_bytes() == b.raw_run("demo", rid).read_bytes()
         assert a.sim_run("demo", rid).read_bytes() == b.sim_run("demo", rid).read_bytes()
