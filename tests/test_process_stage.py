@@ -232,3 +232,5 @@ def test_very_short_run_gives_warnings_not_errors(tmp_path: Path) -> None:
     assert "1.50 cycles of 5 Hz" in text_warnings  # the steady amplitude says why it is missing
     assert "the nominal 5 Hz is used" in text_warnings  # too short to measure the frequency
     assert "the raw run is partial" in text_warnings
+    assert np.isnan(frame.at["ref", "settling_time_s"])
+    assert "settling time: no steady amplitude to centre the band on" in text_warnings

@@ -156,23 +156,21 @@ class ChannelStream:
             segment = max(8, min(segment, int(total_samples)))
         self._welch = WelchStream(self.fs, segment)
         self._n = self._outliers = 0
-        self._sum = self._sumsq = 0.0
+        self._sumsq = 0.0
         self._max, self._min = -np.inf, np.inf
         self._cycles = CyclePeakStream(self.fs, frequency_hz) if frequency_hz else None
         self._settling_wanted = settling
-        forced = (
-            settling
-            and frequency_hz is not None
-            and np.isfinite(steady_amplitude)
-            and steady_amplitude > 0
+        self._forced = frequency_hz is not None
+        banded = (
+            settling and self._forced and np.isfinite(steady_amplitude) and steady_amplitude > 0
         )
-        self._env = abs_envelope_stream(self.fs, frequency_hz) if forced else None
+        self._env = abs_envelope_stream(self.fs, frequency_hz) if banded else None
         self._tracker = (
             SettlingTracker(steady_amplitude, band * steady_amplitude, start_index)
-            if forced
+            if banded
             else None
         )
-        self._maxima = SuffixMaxima() if settling and not forced else None
+        self._maxima = SuffixMaxima() if settling and not self._forced else None
 
     def push(self, raw: np.ndarray) -> HampelResult:
         """Add the next raw chunk; return the cleaned (DC-removed) samples now final."""
@@ -209,7 +207,6 @@ class ChannelStream:
         if y.size:
             self._n += y.size
             self._outliers += res.count
-            self._sum += float(y.sum())
             self._sumsq += float(np.dot(y, y))
             self._max, self._min = max(self._max, float(y.max())), min(self._min, float(y.min()))
             self._welch.push(y)
@@ -260,7 +257,10 @@ class ChannelStream:
     def _settling(self, psd_hz: np.ndarray, psd: np.ndarray, problems: list[str]) -> float:
         if not self._settling_wanted:
             return float("nan")
-        if self._tracker is not None:
+        if self._forced:
+            if self._tracker is None:
+                problems.append("settling time: no steady amplitude to centre the band on")
+                return float("nan")
             ts = self._tracker.settling_time_s(self.fs)
             if np.isnan(ts):
                 problems.append("settling time: the envelope is still outside the band at the end")
