@@ -249,7 +249,7 @@ def overlay_figure(rows: Sequence[tuple[str, Sequence[tuple[Trace, Trace]]]]) ->
     from matplotlib.figure import Figure
 
     ncols = max(len(windows) for _, windows in rows)
-    fig = Figure(figsize=(WIDTH_IN, 0.7 + 1.1 * len(rows)))
+    fig = Figure(figsize=(WIDTH_IN, 0.65 + 0.95 * len(rows)))
     axes = fig.subplots(len(rows), ncols, squeeze=False, sharey="row")
     fit_margins(fig, len(rows), ncols, top_in=0.3, gap_in=0.3, hgap_in=0.45)
     for r, (label, windows) in enumerate(rows):
@@ -287,16 +287,30 @@ def activation_figure(cases: Sequence[Trace], activation_s: Sequence[float]) -> 
     return fig
 
 
-def activation_spectra_figure(spectra: Sequence[tuple[str, np.ndarray, np.ndarray]]) -> Any:
-    """Frame amplitude spectra of the activation study, one line per activation time."""
-    fig, (ax,) = new_figure(2.5)
-    for i, (label, f, a) in enumerate(spectra):
-        f, a = signals.envelope_line(f, np.maximum(a, 1e-9), SPECTRUM_BINS)
-        ax.semilogy(f, a, color=PALETTE[i % len(PALETTE)], label=label)
-    ax.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)", title="Frame spectra")
+LINESTYLES = ("-", "--", "-.", ":")
+
+
+def activation_spectra_figure(
+    spectra: Sequence[tuple[str, np.ndarray, np.ndarray]], excitation_hz: float | None = None
+) -> Any:
+    """Frame amplitude spectra of the activation study, one line per activation time: on a
+    log scale over the whole band (left), on a linear scale around the excitation (right)."""
+    fig, (ax, ax_zoom) = new_figure(2.7, 2, top_in=0.5)
     top = max((float(np.max(a)) for _, _, a in spectra if len(a)), default=1.0)
-    ax.set_ylim(top * 1e-5, top * 3)
-    _legend(ax, loc="upper right", frameon=False)
+    span = (0.96 * excitation_hz, 1.04 * excitation_hz) if excitation_hz else None
+    for i, (label, f, a) in enumerate(spectra):
+        style = {"color": PALETTE[i % len(PALETTE)], "linestyle": LINESTYLES[i % 4]}
+        floor = np.maximum(a, top * 1e-10)
+        ax.semilogy(*signals.envelope_line(f, floor, SPECTRUM_BINS), label=label, **style)
+        near = slice(None) if span is None else (f >= span[0]) & (f <= span[1])
+        ax_zoom.plot(f[near], a[near], label=label, **style)  # every bin: the peaks are narrow
+    ax.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)")
+    ax.set_ylim(top * 1e-9, top * 3)
+    ax_zoom.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)")
+    ax_zoom.set_ylim(0.0, top * 1.1)
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", ncols=4, frameon=False)
     return fig
 
 

@@ -112,6 +112,7 @@ def study_entries(inputs: ReportInputs) -> list[FigureEntry]:
         spec = fg.styled(
             fg.activation_spectra_figure,
             [(c.trace.label, *c.spectrum) for c in group],
+            study.excitation_hz if study else None,
         )
         entries.append(
             render(
@@ -125,9 +126,10 @@ def study_entries(inputs: ReportInputs) -> list[FigureEntry]:
             render(
                 f"study-spectra{suffix}",
                 "Activation-time study: spectra",
-                "Amplitude spectra of the simulated frame acceleration over each whole case: "
-                "the damper that never acts leaves the single resonance peak at the excitation "
-                "frequency; once released, the damper's modes appear beside it.",
+                "Amplitude spectra of the simulated frame acceleration over each whole case, "
+                "on a log scale (left) and around the excitation frequency (right): the damper "
+                "that never acts leaves the single resonance peak at full height; the earlier it "
+                "is released, the lower the peak, with the damper's modes beside it.",
                 spec,
             )
         )
