@@ -1,16 +1,16 @@
 """Sample-by-sample Magnus integrator for the linear model with a varying length.
 
 The input is folded into the state so that each sample interval is a homogeneous linear
-system z' = A~(t) z: with a first-order hold z = [s, u, (u[k+1] - u[k]) / h * h] (u linear over
-the interval), with a sine z = [s, u, u'] (u'' = -w^2 u, exact). Over each interval the
-fourth-order Magnus expansion with two Gauss points,
+system z' = A~(t) z: with a first-order hold z = [s, u, (u[k+1] - u[k]) / h] (u linear over
+the interval, its slope constant), with a sine z = [s, u, u'] (u'' = -w^2 u, exact). Over
+each interval the fourth-order Magnus expansion with two Gauss points,
 
     Omega = h/2 (A1 + A2) + sqrt(3) h^2 / 12 [A2, A1],    z[k+1] = exp(Omega) z[k],
 
 is exact for a constant length and has a local error O(h^5) otherwise: at kHz sample rates
 and lengths that change over milliseconds or more it agrees with a tight ODE solution to
-about 1e-10. The matrix exponentials are batched (scaling and squaring of a degree-12
-Taylor polynomial) and the recursion s[k+1] = Phi[k] s[k] + w[k] runs as a blocked scan, so the
+about 1e-10. The matrix exponentials are batched (scaling and squaring of a Taylor
+polynomial) and the recursion s[k+1] = Phi[k] s[k] + w[k] runs as a blocked scan, so the
 cost is a few numpy passes per chunk of samples instead of one Python call per ODE step.
 
 References: S. Blanes, F. Casas, J. A. Oteo, J. Ros, "The Magnus expansion and some of its
@@ -69,25 +69,36 @@ def _augmented(
     big = np.zeros((t.size, 6, 6))
     big[:, :4, :4] = a
     big[:, :4, 4] = b
+    big[:, 4, 5] = 1.0  # u' = the third state: the slope (hold) or the rate (sine)
     if isinstance(excitation, Sine):
-        big[:, 4, 5] = 1.0
         big[:, 5, 4] = -(excitation.omega_rad_s**2)
-    else:
-        big[:, 4, 5] = 1.0 / h
     return big
 
 
 def expm_batched(x: np.ndarray) -> np.ndarray:
-    """exp of each matrix of a stack (N, n, n): scaling and squaring, degree-12 Taylor."""
-    norm = float(np.abs(x).sum(axis=1).max()) if x.size else 0.0
-    squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    """exp of each matrix of a stack (N, n, n): scaling and squaring of a Taylor polynomial.
+
+    The stack is scaled by 2^-s until a bound theta of its largest 1-norm (n max |x_ij|) is at
+    most 1/4; the Taylor degree m is the least with theta^(m+1) / (m+1)! below the
+    double-precision unit round-off (m = 8 to 10 for kHz sample intervals, at most 12).
+    """
+    n = x.shape[-1]
+    norm = n * max(float(x.max()), -float(x.min())) if x.size else 0.0
+    squarings = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    theta = norm / 2.0**squarings
+    degree = next(
+        (m for m in range(1, 13) if theta ** (m + 1) / math.factorial(m + 1) < 1.1e-16), 12
+    )
     y = x / 2.0**squarings
-    eye = np.eye(x.shape[-1])
-    result = eye + y / 12.0
-    for k in range(11, 0, -1):
-        result = eye + (y @ result) / k
+    result = y * (1.0 / degree)
+    diagonal = result.reshape(len(x), -1)[:, :: n + 1]  # a view: the identity added in place
+    diagonal += 1.0
+    for k in range(degree - 1, 0, -1):  # Horner: I + y/k (I + y/(k+1) (...))
+        result = np.matmul(y, result)
+        result *= 1.0 / k
+        result.reshape(len(x), -1)[:, :: n + 1] += 1.0
     for _ in range(squarings):
-        result = result @ result
+        result = np.matmul(result, result)
     return result
 
 
@@ -141,7 +152,7 @@ def propagate_magnus(
         )
     else:
         u = excitation(t_s)
-        v = np.append(np.diff(u), 0.0)
+        v = np.append(np.diff(u) / h, 0.0)  # the hold's slope over each interval
     for lo in range(0, t_s.size - 1, CHUNK):
         hi = min(lo + CHUNK, t_s.size - 1)
         start = t_s[lo:hi]
@@ -149,7 +160,12 @@ def propagate_magnus(
         a1 = _augmented(*_with_times(args, start + GAUSS[0] * h))
         a2 = _augmented(*_with_times(args, start + GAUSS[1] * h))
         omega = 0.5 * h * (a1 + a2) + (math.sqrt(3) * h**2 / 12) * (a2 @ a1 - a1 @ a2)
-        e = expm_batched(omega)
+        # balance x (m) against phi (rad): exp(D W D^-1) = D exp(W) D^-1 with x scaled by 1/l,
+        # which keeps the norm, hence the squarings, small
+        scale = np.ones(6)
+        scale[[0, 2]] = 1.0 / float(np.min(schedule(start)[0]))
+        ratio = scale[:, None] / scale[None, :]
+        e = expm_batched(omega * ratio) / ratio
         w = e[:, :4, 4] * u[lo:hi, None] + e[:, :4, 5] * v[lo:hi, None]
         states[lo : hi + 1] = _scan(e[:, :4, :4], w, states[lo])
     return states.T
