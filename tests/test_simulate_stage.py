@@ -115,6 +115,7 @@ def test_late_activation_run(setup: tuple) -> None:
     phi = sim.channels["phi_rad"]
     assert np.all(phi[sim.time_s < 10.0] == 0) and np.abs(phi[sim.time_s > 11]).max() > 0
     assert sim.meta["model"]["activation"]["before"] == "locked"  # the mass is on the frame
+    assert "length_m" not in sim.channels  # locked, then one length: nothing varies
 
 
 def test_activation_study(setup: tuple) -> None:

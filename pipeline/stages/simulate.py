@@ -239,8 +239,8 @@ def write_simulation(
         channels[channel.name] = values
         channel_meta[channel.name] = channel_metadata(channel, source="simulation")
     extra = {name: getattr(result, name) for name in STATE_COLUMNS}
-    if np.ptp(np.nan_to_num(result.length_m)) > 0:
-        extra["length_m"] = result.length_m
+    if np.all(np.isfinite(result.length_m)) and np.ptp(result.length_m) > 0:
+        extra["length_m"] = result.length_m  # a free pendulum whose length varies
     source = {"kind": "simulation", "drive": drive.description}
     meta = run_metadata(
         campaign, run, source=source, status="complete", requested_hz=drive.sample_rate_hz,
