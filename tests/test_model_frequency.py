@@ -144,3 +144,24 @@ def test_paper_table_one_gives_the_same_reduction_for_every_length() -> None:
     for length in (0.02, 0.05, 0.075):
         reduction = 1 - abs(transmissibility(table_one, length, 5.0)[0]) / reference
         assert reduction == pytest.approx(0.115, abs=0.001)
+
+
+def test_shipped_campaign_against_the_paper_series() -> None:
+    """campaigns/paper-5hz.toml: the no-pendulum run at 4.8 m/s^2 and 2 cm at ~0.37 of it, as
+    physics.md says; the measured 5 cm / 7 cm ordering (5 cm worse) is not reproduced by a
+    linear point-mass model, and this test records that rather than hiding it."""
+    import dataclasses
+    from pathlib import Path
+
+    from pipeline.config import load_campaign
+
+    path = Path(__file__).resolve().parents[1] / "campaigns" / "paper-5hz.toml"
+    campaign = load_campaign(path)
+    stand = StandParameters(**dataclasses.asdict(campaign.stand))
+    amplitude = campaign.acquisition.virtual.table_accel_amplitude_m_per_s2
+    reference = abs(transmissibility(stand, None, 5.0, pendulum="absent")[0]) * amplitude
+    assert reference == pytest.approx(4.8, abs=0.01)  # measured: 4.8 m/s^2
+    peaks = {run.id: abs(transmissibility(stand, run.length_m, 5.0)[0]) * amplitude
+             for run in campaign.runs if run.length_m is not None}  # fmt: skip
+    assert peaks["l020"] / reference == pytest.approx(0.37, abs=0.01)  # measured: 0.40
+    assert peaks["l050"] < peaks["l070"]  # measured: 3.7 (5 cm) > 3.2 (7 cm)
