@@ -95,7 +95,7 @@ def breakdown(root: Path, cid: str) -> dict[str, float]:
     html = render_html(context)
     times["HTML"] = time.perf_counter() - started
     started = time.perf_counter()
-    render_pdf(html, context["source_date_epoch"])
+    render_pdf(html)
     times["PDF"] = time.perf_counter() - started
     return times
 

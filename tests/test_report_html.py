@@ -300,3 +300,13 @@ def test_a_failing_part_is_stated_and_the_rest_renders(shared_store, monkeypatch
         in plain
     )
     assert 'id="fig-spectra"' in html and 'id="table-headline"' in html
+
+
+def test_source_date_epoch_overrides_the_recorded_time(shared_store, monkeypatch) -> None:  # noqa: F811
+    from pipeline.report.inputs import load_inputs, source_date_epoch
+
+    inputs = load_inputs(*shared_store)
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    assert source_date_epoch(inputs) == 1741083630  # the fixture's start time, 2025-03-04T10:20:30Z
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    assert source_date_epoch(inputs) == 1700000000

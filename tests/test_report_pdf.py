@@ -19,7 +19,7 @@ from pipeline.report.render import render_pdf
 
 @pytest.fixture(scope="module")
 def pdf(shared_context, shared_html) -> bytes:  # noqa: F811
-    return render_pdf(shared_html, shared_context["source_date_epoch"])
+    return render_pdf(shared_html)
 
 
 def _reader(data: bytes):

@@ -164,7 +164,13 @@ def read_signals(path: Path, names: list[str]) -> Any:
 
 
 def source_date_epoch(inputs: ReportInputs) -> int:
-    """The report's pinned timestamp: the newest raw run's start time (0 when none is known)."""
+    """The report's pinned timestamp: ``SOURCE_DATE_EPOCH`` when set (the reproducible-builds
+    convention), else the newest raw run's start time, else 0 (no date shown)."""
+    import os
+
+    override = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    if override.isdigit():
+        return int(override)
     newest = 0
     for item in inputs.runs:
         start = (item.raw_meta or {}).get("start_time")

@@ -2,15 +2,13 @@
 
 The HTML is one self-contained file (inline SVG, embedded CSS, no network). The PDF is the same
 document through WeasyPrint with the print rules of the stylesheet (A4, running header, page
-numbers). Timestamps are pinned with SOURCE_DATE_EPOCH; WeasyPrint may fetch nothing.
+numbers). The document's dates come from the data (see ``inputs.source_date_epoch``); WeasyPrint
+may fetch nothing.
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
-import os
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -38,21 +36,10 @@ def render_html(context: dict[str, Any]) -> str:
     return environment().get_template("report.html.j2").render(**context)
 
 
-@contextlib.contextmanager
-def pinned_epoch(epoch: int) -> Iterator[None]:
-    """Set SOURCE_DATE_EPOCH for the duration (an existing value is kept: it wins)."""
-    previous = os.environ.get("SOURCE_DATE_EPOCH")
-    if previous is None:
-        os.environ["SOURCE_DATE_EPOCH"] = str(int(epoch))
-    try:
-        yield
-    finally:
-        if previous is None:
-            os.environ.pop("SOURCE_DATE_EPOCH", None)
-
-
-def render_pdf(html: str, epoch: int) -> bytes:
-    """The report as PDF (WeasyPrint, print CSS), with its dates pinned to ``epoch``."""
+def render_pdf(html: str) -> bytes:
+    """The report as PDF (WeasyPrint, print CSS). Its only dates are the document's
+    ``dcterms.created`` / ``modified`` (pinned by the context); WeasyPrint adds none, and its
+    document id is derived from the content, so the same HTML gives the same bytes."""
     import logging
 
     import weasyprint
@@ -60,9 +47,8 @@ def render_pdf(html: str, epoch: int) -> bytes:
 
     logging.getLogger("weasyprint").setLevel(logging.ERROR)
     logging.getLogger("fontTools").setLevel(logging.ERROR)
-    with pinned_epoch(epoch):
-        # A report is self-contained: WeasyPrint may resolve data: URLs and nothing else.
-        fetcher = URLFetcher(allowed_protocols=("data",))
-        document = weasyprint.HTML(string=html, url_fetcher=fetcher, base_url=None)
-        identifier = hashlib.sha256(html.encode("utf-8")).hexdigest()[:32].encode()
-        return document.write_pdf(pdf_identifier=identifier, uncompressed_pdf=False)
+    # A report is self-contained: WeasyPrint may resolve data: URLs and nothing else.
+    fetcher = URLFetcher(allowed_protocols=("data",))
+    document = weasyprint.HTML(string=html, url_fetcher=fetcher, base_url=None)
+    identifier = hashlib.sha256(html.encode("utf-8")).hexdigest()[:32].encode()
+    return document.write_pdf(pdf_identifier=identifier, uncompressed_pdf=False)

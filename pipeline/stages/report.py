@@ -41,6 +41,6 @@ def report_campaign(
         written.append(path)
     if "pdf" in wanted:
         path = layout.report_pdf(campaign.id)
-        write_bytes_atomic(path, render_pdf(html, context["source_date_epoch"]))
+        write_bytes_atomic(path, render_pdf(html))
         written.append(path)
     return written
