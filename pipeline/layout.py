@@ -48,6 +48,10 @@ class Layout:
     def clean_run(self, cid: str, rid: str) -> Path:
         return self.processed_dir(cid) / "clean" / f"{validate_id(rid, 'run id')}.parquet"
 
+    def clean_summary(self, cid: str, rid: str) -> Path:
+        """What processing one run produced for the campaign tables (an internal cache)."""
+        return self.processed_dir(cid) / "clean" / f".{validate_id(rid, 'run id')}.summary.pickle"
+
     def sim_run(self, cid: str, rid: str) -> Path:
         return self.processed_dir(cid) / "sim" / f"{validate_id(rid, 'run id')}.parquet"
 

@@ -85,7 +85,8 @@ def test_a_changed_raw_run_redoes_only_what_depends_on_it(built: Path, tmp_path:
     steps = statuses(run_json(root))
     assert steps["simulate/l020"] == "done"
     assert steps["simulate/ref"] == "skipped"
-    assert steps["process"] == "done"
+    assert steps["process"] == "done" and steps["clean/l020"] == "done"
+    assert steps["clean/ref"] == "skipped"
     assert steps["report"] == "done"
 
 

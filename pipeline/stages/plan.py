@@ -19,12 +19,13 @@ from pipeline.incremental import Manifest, fingerprint
 from pipeline.layout import Layout
 
 # Waves run in order; steps within a wave are independent of each other.
-WAVES = ("record", "simulate", "process", "report")
+WAVES = ("record", "derive", "process", "report")
 
 
 @dataclass(frozen=True)
 class Step:
-    """One unit of work: ``kind`` is acquire | ingest | simulate | studies | process | report."""
+    """One unit of work: ``kind`` is acquire | ingest | simulate | studies | clean | process |
+    report."""
 
     campaign_id: str
     campaign_path: Path
@@ -41,9 +42,14 @@ class Step:
 
     @property
     def wave(self) -> str:
-        return {"acquire": "record", "ingest": "record", "studies": "simulate"}.get(
-            self.kind, self.kind
-        )
+        waves = {
+            "acquire": "record",
+            "ingest": "record",
+            "simulate": "derive",
+            "studies": "derive",
+            "clean": "derive",
+        }
+        return waves.get(self.kind, self.kind)
 
 
 @dataclass
@@ -76,7 +82,7 @@ def plan_wave(
     Waves are planned one after the other, once the previous wave has run, so that each step's
     fingerprints hash the files the previous wave actually wrote.
     """
-    planners = {"record": _record, "simulate": _simulate, "process": _process, "report": _report}
+    planners = {"record": _record, "derive": _derive, "process": _process, "report": _report}
     steps, notices = planners[wave](campaign, layout, manifest, acquire_hardware)
     todo = []
     for step in steps:
@@ -154,8 +160,30 @@ def _acquisition_print(campaign: Campaign) -> str:
     )
 
 
-def _simulate(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:
+def _derive(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:
+    """Per-run work on the raw runs: simulations, studies, and cleaning with run metrics."""
     steps = []
+    cid = campaign.id
+    processing = fingerprint(campaign.processing)
+    for run in campaign.runs:
+        raw = layout.raw_run(cid, run.id)
+        if not raw.exists():
+            continue
+        inputs = {
+            "raw": manifest.file_hash(raw),
+            "run": fingerprint(_settings(run)),
+            "processing": processing,
+            "aptmd": pipeline.__version__,
+        }
+        steps.append(
+            Step(
+                **_base(campaign, layout),
+                kind="clean",
+                run_id=run.id,
+                inputs=inputs,
+                outputs=(layout.clean_run(cid, run.id), layout.clean_summary(cid, run.id)),
+            )
+        )
     common = {
         "stand": _stand_print(campaign, layout, manifest),
         "acquisition": _acquisition_print(campaign),
@@ -203,6 +231,7 @@ def _hash_tree(manifest: Manifest, folder: Path, skip: tuple[Path, ...] = ()) ->
 
 
 def _process(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:
+    """The campaign tables: metrics, reductions, model-vs-experiment errors, spectra."""
     cid = campaign.id
     inputs = {
         "raw": fingerprint(

@@ -11,6 +11,7 @@ complete.
 from __future__ import annotations
 
 import logging
+import pickle
 import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack, contextmanager
@@ -23,6 +24,7 @@ from pipeline.errors import AptmdError, StageError
 from pipeline.incremental import Manifest
 from pipeline.layout import Layout
 from pipeline.stages.plan import WAVES, Notice, Step, plan_wave, why
+from pipeline.store import write_bytes_atomic
 
 log = logging.getLogger("aptmd.run")
 
@@ -86,10 +88,19 @@ def execute_step(step: Step) -> tuple[str, float, list[str]]:
         from pipeline.stages.simulate import simulate_studies
 
         simulate_studies(campaign, layout)
-    elif step.kind == "process":
-        from pipeline.stages.process import process_campaign
+    elif step.kind == "clean":
+        from pipeline.stages.process import process_run
 
-        process_campaign(campaign, layout)
+        run = campaign.run(step.run_id)
+        data = process_run(
+            campaign,
+            run,
+            layout.raw_run(campaign.id, run.id),
+            layout.clean_run(campaign.id, run.id),
+        )
+        write_bytes_atomic(layout.clean_summary(campaign.id, run.id), pickle.dumps(data))
+    elif step.kind == "process":
+        _write_tables(campaign, layout)
     elif step.kind == "report":
         from pipeline.stages.report import report_campaign
 
@@ -97,6 +108,26 @@ def execute_step(step: Step) -> tuple[str, float, list[str]]:
     else:  # pragma: no cover - plan.py only makes the kinds above
         raise StageError(f"unknown step kind {step.kind!r}")
     return step.key, time.perf_counter() - started, [str(p) for p in step.outputs]
+
+
+def _write_tables(campaign: Campaign, layout: Layout) -> None:
+    """The campaign tables from the per-run summaries the clean steps left."""
+    from pipeline.stages.process_tables import write_campaign_tables
+
+    done, paths, skipped = [], [], []
+    for run in campaign.runs:
+        summary = layout.clean_summary(campaign.id, run.id)
+        if not summary.exists():
+            skipped.append(f"{run.id}: no raw file; acquire or ingest it first")
+            continue
+        done.append(pickle.loads(summary.read_bytes()))
+        paths.append(layout.clean_run(campaign.id, run.id))
+    if not done:
+        raise StageError(
+            f"campaign {campaign.id!r}: no raw runs under "
+            f"{layout.raw_dir(campaign.id)}; acquire or ingest them first"
+        )
+    write_campaign_tables(campaign, layout, done, paths, skipped)
 
 
 Mapper = Callable[[Callable[[Step], Any], list[Step]], Iterator[tuple[Step, Any]]]
