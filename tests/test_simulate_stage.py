@@ -186,3 +186,29 @@ def test_stale_fitted_parameters_are_ignored_or_refused(setup: tuple) -> None:
     assert params.frame_stiffness_n_per_m == 690.8723 and "ignored" in origin["note"]
     with pytest.raises(DataError, match="another version"):
         stand_parameters(campaign, layout, "fitted")
+
+
+def test_matching_case_reproduces_a_noise_free_virtual_stand(tmp_path: Path) -> None:
+    """Measurement and model line up without glue: on a virtual stand without noise or spikes
+    the matching case, driven by the recorded table, gives the recorded frame to within a few
+    steps of the 24-bit quantisation (the virtual stand uses the same model, locked before the
+    activation)."""
+    from pipeline.acquire.virtual import ADC_BITS, DEFAULT_RANGE_G, G_M_S2
+    from pipeline.stages.acquire import acquire
+
+    text = CAMPAIGN_TOML.replace("noise_rms_m_per_s2 = 0.02", "noise_rms_m_per_s2 = 0.0")
+    text = text.replace("spikes_per_s = 0.5", "spikes_per_s = 0.0")
+    text += '\n[[runs]]\nid = "late"\nlength_m = 0.02\nexcitation_hz = 5.0\nactivation_s = 2.0005\n'
+    campaign = load_campaign(write_campaign(tmp_path, text))
+    layout = Layout(tmp_path)
+    acquire(layout, campaign)
+    simulate_campaign(campaign, layout)
+    for run_id in ("ref", "l020", "late"):
+        raw = read_raw_run(layout.raw_run(campaign.id, run_id))
+        sim = read_raw_run(layout.sim_run(campaign.id, run_id))
+        np.testing.assert_array_equal(sim.time_s, raw.time_s)
+        np.testing.assert_array_equal(sim.channels["table"], raw.channels["table"])
+        # both channels are quantised (the channels give no range_g): the frame's own half
+        # step plus the table's, which drives the model and passes to the frame
+        lsb = 2 * DEFAULT_RANGE_G * G_M_S2 / 2**ADC_BITS
+        assert np.abs(sim.channels["frame"] - raw.channels["frame"]).max() < 3 * lsb
