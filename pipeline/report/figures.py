@@ -63,7 +63,7 @@ def new_figure(
     width_ratios: Sequence[float] | None = None,
     *,
     top_in: float = 0.32,
-):
+) -> tuple[Any, list[Any]]:
     """A Figure with a row of axes, built without pyplot (no global state).
 
     Margins are fixed in inches (a constrained layout costs about 3x the drawing time), so every
@@ -135,7 +135,7 @@ def _mark_activation(ax: Any, activation_s: float | None, settling_time_s: float
         )
 
 
-def _detail(ax: Any, traces: Sequence[tuple[Trace | None, str]], span: tuple[float, float]):
+def _detail(ax: Any, traces: Sequence[tuple[Trace | None, str]], span: tuple[float, float]) -> None:
     for trace, colour in traces:
         if trace is not None:
             t, v = signals.window(trace.time_s, trace.values, *span)

@@ -56,7 +56,14 @@ def _spectra_table(folder_files: list[Path]) -> dict[str, Any]:
     return out
 
 
-def _case_spectrum(tables: dict[str, Any], path: Path, t0: float, values, rate, f_max):
+def _case_spectrum(
+    tables: dict[str, Any],
+    path: Path,
+    t0: float,
+    values: np.ndarray,
+    rate: float,
+    f_max: float,
+) -> tuple[np.ndarray, np.ndarray]:
     prefix = path.name.split("t0-")[0]
     df = tables.get(prefix)
     needed = {"activation_s", "frequency_hz", "amplitude_m_s2"}
