@@ -1,12 +1,29 @@
 """The APTMD model: frame (trolley) plus pendulum on a cable of prescribed length.
 
-Pure functions and dataclasses, usable from a notebook. See ``shared/design/physics.md`` for the
-derivation; the paper's printed equations are available as ``equations="paper"``.
+Pure functions and dataclasses, usable from a notebook; SI units throughout, in the names.
+``shared/design/physics.md`` gives the derivation: the correct equations (the paper misses the
+``m_p l' sin(phi) x'`` term of the kinetic energy), with the table load of base excitation in
+both equations. The paper's printed linearised equations are ``equations="paper"``.
 
->>> from pipeline.model import StandParameters, simulate_base
+- :class:`StandParameters` (the campaign's ``[stand]`` keys), length schedules
+  (:class:`ConstantLength`, :class:`StepLength`, :class:`RampLength`, :class:`SmoothLength`,
+  :class:`FunctionLength`) and excitations (:class:`Sine`, :class:`Sampled`);
+- :func:`simulate_base` (constant length, sampled table signal: exact, fast),
+  :func:`simulate` (everything, solver chosen automatically), :func:`simulate_activation`;
+- :func:`frequency_response`, :func:`transmissibility`, :func:`natural_frequencies`;
+- design: :func:`tuned_length_m`, :func:`den_hartog_length_m`, :func:`pure_absorber_length_m`,
+  :func:`optimal_pendulum_damping_n_m_s`, :func:`mistuning_table`.
+
+>>> import numpy as np
+>>> from pipeline.model import Sine, StandParameters, simulate, transmissibility
 >>> stand = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
 >>> round(stand.frame_frequency_hz, 3)
 5.0
+>>> t = np.arange(0, 30, 1 / 1280)
+>>> run = simulate(stand, t, excitation=Sine(0.383, 5.0), length=0.02)  # base excitation
+>>> steady = np.abs(run.frame_accel_m_s2[t > 20]).max()
+>>> bool(abs(steady / (0.383 * abs(transmissibility(stand, 0.02, 5.0)[0])) - 1) < 1e-3)
+True
 """
 
 from pipeline.model.activation import simulate_activation
