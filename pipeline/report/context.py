@@ -42,9 +42,26 @@ def _summary(campaign: Any, metrics: Any, view: Any) -> dict[str, Any]:
     }
 
 
+def _channel_text(channel: Any) -> str:
+    """A channel with its hardware settings where the campaign gives them."""
+    parts = [channel.role]
+    if channel.physical_channel:
+        parts.append(channel.physical_channel)
+    if channel.sensitivity_mv_per_g:
+        parts.append(f"{channel.sensitivity_mv_per_g:g} mV/g")
+    if channel.range_g:
+        parts.append(f"±{channel.range_g:g} g")
+    if channel.physical_channel:
+        parts.append(f"{channel.coupling.upper()} coupling")
+        parts.append(
+            f"IEPE {channel.iepe_current_ma:g} mA" if channel.iepe_current_ma else "IEPE off"
+        )
+    return f"{channel.name} ({', '.join(parts)})"
+
+
 def _settings(campaign: Any) -> list[tuple[str, str]]:
     acq, proc, stand = campaign.acquisition, campaign.processing, campaign.stand
-    channels = ", ".join(f"{c.name} ({c.role})" for c in acq.channels)
+    channels = "; ".join(_channel_text(c) for c in acq.channels)
     return [
         ("Backend", acq.backend),
         ("Sample rate", f"{acq.sample_rate_hz:g} Hz"),

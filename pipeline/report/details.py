@@ -197,11 +197,21 @@ def raw_files_table(inputs: Any) -> Table:
                 text_cell(origin if item.has_raw else None),
                 Cell(str(source.get("sha256") or DASH), css="hash"),
                 text_cell(meta.get("start_time")),
+                _rate_cell(meta) if item.has_raw else Cell(DASH),
                 text_cell(meta.get("status")),
             ]
         )
-    columns = ["Run", "Raw file", "sha256", "Source", "Source sha256", "Start (UTC)", "Status"]
+    columns = [
+        "Run", "Raw file", "sha256", "Source", "Source sha256", "Start (UTC)", "Rate (Hz)",
+        "Status",
+    ]  # fmt: skip
     return Table("raw-files", "Raw files", columns, rows)
+
+
+def _rate_cell(meta: dict[str, Any]) -> Cell:
+    rate = meta.get("sample_rate_hz")
+    actual = number(rate.get("actual")) if isinstance(rate, dict) else number(rate)
+    return Cell(f"{actual:g}", actual, True) if actual is not None else Cell("irregular")
 
 
 _MODEL_KEYS = ("equations", "solver", "method", "hold", "tolerance", "nonlinear", "pendulum")
