@@ -191,8 +191,12 @@ def bench_100s() -> None:
         print(f"100 s x 2 channels at 12.8 kHz, end to end: aptmd {best:.3f} s (best of 5; "
               f"CPU {min(ours_cpu):.3f} s), pandas {base:.3f} s (best of 3; CPU "
               f"{min(theirs_cpu):.3f} s): {base / best:.1f}x faster")  # fmt: skip
-        ok = best < 1.0 and base / best >= 3.0
-        print(f"  target (< 1 s and >= 3x): {'met' if ok else 'NOT met'}")
+        cpu, cpu_base = min(ours_cpu), min(theirs_cpu)
+        for what, a, b in (("wall", best, base), ("CPU", cpu, cpu_base)):
+            ok = a < 1.0 and b / a >= 3.0
+            print(f"  target (< 1 s and >= 3x), {what} time: {'met' if ok else 'NOT met'} "
+                  f"({a:.3f} s, {b / a:.1f}x)")  # fmt: skip
+        print("  (wall time includes fsync and waiting for the CPU on a shared machine)")
 
 
 HOUR_CHILD = """
