@@ -1,0 +1,77 @@
+"""Benchmark: ``aptmd run`` end to end, a no-change re-run, and ``--jobs 2`` against serial.
+
+Run with ``uv run python benchmarks/run.py``. In scratch folders (nothing in the project is
+touched) it times, each as a fresh ``aptmd`` process as a user or a scheduler would start it:
+
+1. the shipped example campaign from empty raw/, processed/ and reports/ (target: under 30 s);
+2. a re-run with nothing changed (target: under 1 s);
+3. an 8-run campaign (the example's stand, lengths 1-8 cm) processed from recorded raw runs,
+   serial against ``--jobs 2`` (target: at least 1.6x).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PROJECT = Path(__file__).resolve().parents[1]
+EXAMPLE = PROJECT / "campaigns" / "paper-5hz.toml"
+
+
+def aptmd(root: Path, *args: str) -> float:
+    """Run one aptmd command in a fresh process; return its wall-clock time in seconds."""
+    started = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "pipeline.cli", "--root", str(root), *args],
+                   check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - started
+
+
+def eight_runs(duration_s: float) -> str:
+    """The example campaign with eight damper runs (1-8 cm) and no study."""
+    text = EXAMPLE.read_text()
+    text = text[: text.index("[[runs]]")]
+    text = re.sub(r"duration_s = \d+", f"duration_s = {duration_s:g}", text, count=1)
+    text = text.replace('id = "paper-5hz"', 'id = "eight"')
+    runs = [f'[[runs]]\nid = "l{cm:02d}0"\nlength_m = {cm / 100}\nexcitation_hz = 5.0\n'
+            for cm in range(1, 9)]
+    return text + "\n".join(runs)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=100.0,
+                        help="run length of the 8-run campaign in s (default 100)")
+    args = parser.parse_args()
+    os.environ.setdefault("SOURCE_DATE_EPOCH", "1700000000")
+    with tempfile.TemporaryDirectory(prefix="aptmd-bench-") as tmp:
+        root = Path(tmp) / "example"
+        (root / "campaigns").mkdir(parents=True)
+        shutil.copy(EXAMPLE, root / "campaigns")
+        full = aptmd(root, "run")
+        again = aptmd(root, "run")
+        print(f"example campaign end to end: {full:6.1f} s   (target < 30 s)")
+        print(f"no-change re-run:            {again:6.2f} s   (target < 1 s)")
+
+        timings = {}
+        for jobs in ("1", "2"):
+            scratch = Path(tmp) / f"eight-{jobs}"
+            (scratch / "campaigns").mkdir(parents=True)
+            (scratch / "campaigns" / "eight.toml").write_text(eight_runs(args.duration))
+            aptmd(scratch, "acquire", "eight", "--yes")  # recorded once, not timed
+            timings[jobs] = aptmd(scratch, "run", "--jobs", jobs)
+        ratio = timings["1"] / timings["2"]
+        print(f"8 runs, serial:              {timings['1']:6.1f} s")
+        print(f"8 runs, --jobs 2:            {timings['2']:6.1f} s")
+        print(f"speed-up --jobs 2 / serial:  {ratio:6.2f} x  (target >= 1.6 x, "
+              f"{os.cpu_count()} cores)")
+
+
+if __name__ == "__main__":
+    main()
