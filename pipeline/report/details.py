@@ -222,9 +222,12 @@ def solver_entries(inputs: Any) -> list[tuple[str, str]]:
     seen: dict[str, list[str]] = {}
     for item in inputs.runs:
         meta = item.sim_meta or {}
-        model = meta.get("model") if isinstance(meta.get("model"), dict) else meta
-        for key in _MODEL_KEYS:
-            if key in model and model[key] is not None:
+        model = dict(meta.get("model") if isinstance(meta.get("model"), dict) else meta)
+        origin = meta.get("parameters_source")
+        if isinstance(origin, dict) and origin.get("source"):
+            model["parameters"] = origin["source"]
+        for key in (*_MODEL_KEYS, "parameters"):
+            if key in model and model[key] is not None and not isinstance(model[key], dict):
                 text = str(model[key])
                 seen.setdefault(key, [])
                 if text not in seen[key]:
