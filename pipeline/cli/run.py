@@ -24,6 +24,14 @@ def _campaign_paths(st: State, campaigns: list[str]) -> list[Path]:
     return found
 
 
+def _shown(path: str) -> str:
+    """A path relative to the working folder when it lies inside it."""
+    try:
+        return str(Path(path).relative_to(Path.cwd()))
+    except ValueError:
+        return path
+
+
 @app.command()
 def run(
     ctx: typer.Context,
@@ -101,12 +109,9 @@ def run(
     else:
         for r in results:
             if r.status == "ok":
+                wrote = any(s.key == "report" and s.status == "done" for s in r.steps)
                 for path in r.reports:
-                    typer.echo(
-                        f"{r.id}: wrote {path}"
-                        if any(s.key == "report" and s.status == "done" for s in r.steps)
-                        else f"{r.id}: up to date {path}"
-                    )
+                    typer.echo(f"{r.id}: {'wrote' if wrote else 'up to date'} {_shown(path)}")
             else:
                 typer.echo(f"Error: {r.id}: {r.error}", err=True)
     if any(r.status != "ok" for r in results):
