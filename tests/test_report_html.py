@@ -310,3 +310,11 @@ def test_source_date_epoch_overrides_the_recorded_time(shared_store, monkeypatch
     assert source_date_epoch(inputs) == 1741083630  # the fixture's start time, 2025-03-04T10:20:30Z
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
     assert source_date_epoch(inputs) == 1700000000
+
+
+def test_a_damaged_table_is_stated(store) -> None:  # noqa: F811
+    campaign, layout = store
+    layout.metrics(campaign.id).write_bytes(b"PAR1 not really parquet")
+    plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
+    assert "The metrics table could not be read" in plain
+    assert "No tuned-length result yet: the runs are not processed." in plain
