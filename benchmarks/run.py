@@ -28,8 +28,11 @@ EXAMPLE = PROJECT / "campaigns" / "paper-5hz.toml"
 def aptmd(root: Path, *args: str) -> float:
     """Run one aptmd command in a fresh process; return its wall-clock time in seconds."""
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "pipeline.cli", "--root", str(root), *args],
-                   check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, "-m", "pipeline.cli", "--root", str(root), *args],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     return time.perf_counter() - started
 
 
@@ -39,15 +42,21 @@ def eight_runs(duration_s: float) -> str:
     text = text[: text.index("[[runs]]")]
     text = re.sub(r"duration_s = \d+", f"duration_s = {duration_s:g}", text, count=1)
     text = text.replace('id = "paper-5hz"', 'id = "eight"')
-    runs = [f'[[runs]]\nid = "l{cm:02d}0"\nlength_m = {cm / 100}\nexcitation_hz = 5.0\n'
-            for cm in range(1, 9)]
+    runs = [
+        f'[[runs]]\nid = "l{cm:02d}0"\nlength_m = {cm / 100}\nexcitation_hz = 5.0\n'
+        for cm in range(1, 9)
+    ]
     return text + "\n".join(runs)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=100.0,
-                        help="run length of the 8-run campaign in s (default 100)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=100.0,
+        help="run length of the 8-run campaign in s (default 100)",
+    )
     args = parser.parse_args()
     os.environ.setdefault("SOURCE_DATE_EPOCH", "1700000000")
     with tempfile.TemporaryDirectory(prefix="aptmd-bench-") as tmp:
@@ -69,8 +78,10 @@ def main() -> None:
         ratio = timings["1"] / timings["2"]
         print(f"8 runs, serial:              {timings['1']:6.1f} s")
         print(f"8 runs, --jobs 2:            {timings['2']:6.1f} s")
-        print(f"speed-up --jobs 2 / serial:  {ratio:6.2f} x  (target >= 1.6 x, "
-              f"{os.cpu_count()} cores)")
+        print(
+            f"speed-up --jobs 2 / serial:  {ratio:6.2f} x  (target >= 1.6 x, "
+            f"{os.cpu_count()} cores)"
+        )
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ Facts and traps: ``design/facts.md``.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -343,7 +344,6 @@ class DaqmxSource:
         return tuple(sorted({self._index[n] for n in names if n in self._index}))
 
     def close(self) -> None:
-        try:
+        # closing after a driver failure may fail too; nothing is left to save then
+        with contextlib.suppress(Exception):
             self.task.close()
-        except Exception:  # closing after a driver failure may fail too; nothing left to save
-            pass

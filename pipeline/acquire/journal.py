@@ -17,6 +17,7 @@ A run that is recording lives in ``raw/<campaign>/.journal/<run>/``:
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import os
@@ -231,6 +232,5 @@ def scan_journal(folder: Path) -> JournalContents:
     fh, n_channels = open_journal(folder)
     fh.close()
     info = JournalContents(n_channels)
-    for _ in iter_journal(folder, info):
-        pass
+    collections.deque(iter_journal(folder, info), maxlen=0)  # consume, keeping nothing
     return info

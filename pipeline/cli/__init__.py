@@ -1,8 +1,22 @@
-"""aptmd's command line: ``aptmd [--root DIR] [-v|-q] COMMAND``."""
+"""aptmd's command line: ``aptmd [--root DIR] [-v|-q] COMMAND``.
 
-# One module per command, imported in pipeline order so that --help lists them that way.
-from pipeline.cli import acquire, devices, fit, ingest, inspect, process, report, run, version  # noqa: F401
-from pipeline.cli import simulate, tune  # noqa: F401
+One module per command; importing it registers the command on ``app``. ``--help`` lists them in
+the pipeline's order (``app.COMMAND_ORDER``).
+"""
+
+from pipeline.cli import (  # noqa: F401
+    acquire,
+    devices,
+    fit,
+    ingest,
+    inspect,
+    process,
+    report,
+    run,
+    simulate,
+    tune,
+    version,
+)
 from pipeline.cli.app import app
 
 __all__ = ["app"]

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import DataError, UnknownFormatError
-from pipeline.formats.base import Recording, SourceChannel
+from pipeline.formats.base import Recording, SourceChannel, reading
 
 __all__ = ["FORMATS", "Recording", "SourceChannel", "read_recording", "sniff_format"]
 
@@ -23,15 +23,8 @@ TEXT_SUFFIXES = {".csv", ".tsv", ".txt", ".dat", ".asc", ".prn"}
 def sniff_format(path: Path) -> str:
     """The format of ``path`` from its content, falling back on its suffix."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(4096)
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise DataError(f"{path}: is a folder, not a recording") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read it ({exc.strerror})") from None
+    with reading(path), open(path, "rb") as fh:
+        head = fh.read(4096)
     if not head.strip():
         raise DataError(f"{path}: the file is empty")
     if head.startswith(b"TDSm"):

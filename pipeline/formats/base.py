@@ -9,7 +9,9 @@ does the latter.
 
 from __future__ import annotations
 
+import contextlib
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -147,17 +149,24 @@ def unique_names(names: list[str]) -> tuple[list[str], list[str]]:
     return out, notes
 
 
-def read_bytes(path: Path) -> bytes:
-    """The file's bytes, or a DataError naming it (missing, a folder, empty, unreadable)."""
-    path = Path(path)
+@contextlib.contextmanager
+def reading(path: Path) -> Iterator[None]:
+    """Turn the OS errors of reading ``path`` into one DataError naming it."""
     try:
-        data = path.read_bytes()
+        yield
     except FileNotFoundError:
         raise DataError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise DataError(f"{path}: is a folder, not a recording") from None
     except OSError as exc:
         raise DataError(f"{path}: cannot read it ({exc.strerror})") from None
+
+
+def read_bytes(path: Path) -> bytes:
+    """The file's bytes, or a DataError naming it (missing, a folder, empty, unreadable)."""
+    path = Path(path)
+    with reading(path):
+        data = path.read_bytes()
     if not data.strip():
         raise DataError(f"{path}: the file is empty")
     return data

@@ -13,6 +13,7 @@ off the vertical costs unbounded winch work. :class:`StepLength` is therefore a 
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 from collections.abc import Callable
 from typing import Any
@@ -25,13 +26,14 @@ from pipeline.model.parameters import check_length
 Triple = tuple[Any, Any, Any]
 
 
-class LengthSchedule:
+class LengthSchedule(abc.ABC):
     """Base class: a prescribed cable length. Subclasses implement :meth:`__call__`."""
 
     is_constant: bool = False
 
+    @abc.abstractmethod
     def __call__(self, t_s: Any) -> Triple:
-        raise NotImplementedError  # pragma: no cover - abstract
+        """(l, l', l'') at ``t_s`` (m, m/s, m/s^2), broadcast over arrays."""
 
     def scalar(self, t_s: float) -> tuple[float, float, float]:
         """(l, l', l'') at one time as floats (the ODE right-hand side calls this)."""

@@ -25,7 +25,7 @@ import numpy as np
 from pipeline.config import Campaign, Channel, Run
 from pipeline.errors import ConfigError, DataError, RunExistsError
 from pipeline.formats import read_recording
-from pipeline.formats.base import Recording, SourceChannel
+from pipeline.formats.base import Recording, SourceChannel, reading
 from pipeline.formats.timebase import TimeBase, time_base
 from pipeline.layout import Layout
 from pipeline.store import (
@@ -61,15 +61,8 @@ class IngestResult:
 
 def sha256_file(path: Path) -> str:
     """The sha256 of a file's bytes (hex), or a DataError naming it."""
-    try:
-        with open(path, "rb") as fh:
-            return hashlib.file_digest(fh, "sha256").hexdigest()
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise DataError(f"{path}: is a folder, not a recording") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read it ({exc.strerror})") from None
+    with reading(path), open(path, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
 
 
 def ingest_campaign(
