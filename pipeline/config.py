@@ -9,17 +9,15 @@ misspelt key silently ignored is the worst bug a lab configuration can have.
 from __future__ import annotations
 
 import hashlib
-import math
-import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline.config_rules import ID_PATTERN, Section
 from pipeline.errors import ConfigError
 
-ID_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*\Z")
 ROLES = ("table", "frame", "pendulum", "other")
 PENDULUM_STATES = ("free", "absent", "locked")
 BACKENDS = ("virtual", "daqmx")
@@ -158,90 +156,6 @@ def validate_id(value: str, what: str = "id") -> str:
     return value
 
 
-class _Section:
-    """Reads one table of the TOML document, tracking the keys it consumed."""
-
-    def __init__(self, path: Path, key: str, table: Any) -> None:
-        self.path, self.key = path, key
-        if not isinstance(table, dict):
-            self.fail(key, table, "must be a table", f"write it as [{key}] with key = value lines")
-        self.table: dict[str, Any] = table
-        self.used: set[str] = set()
-
-    def fail(self, key: str, value: Any, rule: str, fix: str) -> ConfigError:
-        raise ConfigError(f"{self.path}: {key} = {value!r}: {rule}; {fix}")
-
-    def dotted(self, name: str) -> str:
-        return f"{self.key}.{name}" if self.key else name
-
-    def get(self, name: str, kind: str, default: Any = ..., **rules: Any) -> Any:
-        self.used.add(name)
-        if name not in self.table:
-            if default is ...:
-                if kind == "table":
-                    fix = f"add a [{self.dotted(name)}] table"
-                elif kind == "array of tables":
-                    fix = f"add [[{self.dotted(name)}]] blocks"
-                else:
-                    fix = f"add {name} = <{kind}> under [{self.key}]"
-                raise ConfigError(
-                    f"{self.path}: {self.dotted(name)} is missing: it is required; {fix}"
-                )
-            return default
-        return _check(self, name, self.table[name], kind, rules)
-
-    def finish(self, known_extra: tuple[str, ...] = ()) -> None:
-        for name in self.table:
-            if name not in self.used and name not in known_extra:
-                known = ", ".join(sorted(self.used | set(known_extra)))
-                self.fail(
-                    self.dotted(name),
-                    self.table[name],
-                    "unknown key",
-                    f"check the spelling; the keys here are: {known}",
-                )
-
-
-def _check(section: _Section, name: str, value: Any, kind: str, rules: dict[str, Any]) -> Any:
-    key = section.dotted(name)
-    if kind == "number":
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            section.fail(key, value, "must be a finite number", "write a plain number such as 0.05")
-        value = float(value)
-        if "gt" in rules and not value > rules["gt"]:
-            section.fail(key, value, f"must be greater than {rules['gt']}", "use a larger value")
-        if "ge" in rules and not value >= rules["ge"]:
-            section.fail(key, value, f"must be at least {rules['ge']}", "use a larger value")
-        if "lt" in rules and not value < rules["lt"]:
-            section.fail(key, value, f"must be less than {rules['lt']}", "use a smaller value")
-    elif kind == "integer":
-        if isinstance(value, bool) or not isinstance(value, int):
-            section.fail(key, value, "must be an integer", "write a whole number such as 5")
-        if "ge" in rules and value < rules["ge"]:
-            section.fail(key, value, f"must be at least {rules['ge']}", "use a larger value")
-    elif kind == "string":
-        if not isinstance(value, str):
-            section.fail(key, value, "must be a string", f'write it in quotes: {name} = "..."')
-        choices = rules.get("choices")
-        if choices and value not in choices:
-            section.fail(key, value, f"must be one of {', '.join(choices)}", "pick one of those")
-        if rules.get("id") and not ID_PATTERN.match(value):
-            section.fail(
-                key,
-                value,
-                "must match [a-z0-9][a-z0-9_-]* (it names folders and files)",
-                "use lower-case letters, digits, '-' and '_' only (no '/', '..', spaces)",
-            )
-    elif kind == "mapping":
-        if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
-            section.fail(key, value, "must be an inline table of strings", 'e.g. { frame = "g" }')
-    return value
-
-
 def load_campaign(path: str | Path) -> Campaign:
     """Load and validate a campaign file.
 
@@ -261,18 +175,18 @@ def load_campaign(path: str | Path) -> Campaign:
         doc = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc}); fix the syntax at that place") from None
-    top = _Section(path, "", doc)
-    campaign = _Section(path, "campaign", top.get("campaign", "table"))
+    top = Section(path, "", doc)
+    campaign = Section(path, "campaign", top.get("campaign", "table"))
     cid = campaign.get("id", "string", id=True)
     title = campaign.get("title", "string", cid)
     operator = campaign.get("operator", "string", "")
     notes = campaign.get("notes", "string", "")
     campaign.finish()
-    stand = _load_stand(_Section(path, "stand", top.get("stand", "table")))
+    stand = _load_stand(Section(path, "stand", top.get("stand", "table")))
     acquisition = _load_acquisition(
-        path, _Section(path, "acquisition", top.get("acquisition", "table"))
+        path, Section(path, "acquisition", top.get("acquisition", "table"))
     )
-    processing = _load_processing(_Section(path, "processing", top.get("processing", "table", {})))
+    processing = _load_processing(Section(path, "processing", top.get("processing", "table", {})))
     runs = _load_runs(path, top.get("runs", "array of tables"), acquisition)
     studies = _load_studies(path, top.get("studies", "array of tables", []))
     top.finish()
@@ -292,7 +206,7 @@ def load_campaign(path: str | Path) -> Campaign:
     )
 
 
-def _load_stand(s: _Section) -> Stand:
+def _load_stand(s: Section) -> Stand:
     stand = Stand(
         frame_mass_kg=s.get("frame_mass_kg", "number", gt=0),
         pendulum_mass_kg=s.get("pendulum_mass_kg", "number", ge=0),
@@ -305,7 +219,7 @@ def _load_stand(s: _Section) -> Stand:
     return stand
 
 
-def _load_acquisition(path: Path, s: _Section) -> Acquisition:
+def _load_acquisition(path: Path, s: Section) -> Acquisition:
     backend = s.get("backend", "string", "virtual", choices=BACKENDS)
     rate = s.get("sample_rate_hz", "number", gt=0)
     duration = s.get("duration_s", "number", gt=0)
@@ -319,7 +233,7 @@ def _load_acquisition(path: Path, s: _Section) -> Acquisition:
         )
     channels = []
     for i, item in enumerate(raw_channels):
-        c = _Section(path, f"acquisition.channels[{i}]", item)
+        c = Section(path, f"acquisition.channels[{i}]", item)
         channel = Channel(
             name=c.get("name", "string", id=True),
             role=c.get("role", "string", choices=ROLES),
@@ -349,7 +263,7 @@ def _load_acquisition(path: Path, s: _Section) -> Acquisition:
         channels.append(channel)
     virtual = Virtual()
     if "virtual" in s.table:
-        v = _Section(path, "acquisition.virtual", s.get("virtual", "table"))
+        v = Section(path, "acquisition.virtual", s.get("virtual", "table"))
         virtual = Virtual(
             seed=v.get("seed", "integer", 1, ge=0),
             table_accel_amplitude_m_per_s2=v.get(
@@ -363,7 +277,7 @@ def _load_acquisition(path: Path, s: _Section) -> Acquisition:
     return Acquisition(backend, rate, duration, tuple(channels), virtual)
 
 
-def _load_processing(s: _Section) -> Processing:
+def _load_processing(s: Section) -> Processing:
     p = Processing(
         outlier_window_s=s.get("outlier_window_s", "number", 0.002, gt=0),
         outlier_threshold=s.get("outlier_threshold", "number", 3.0, gt=0),
@@ -384,7 +298,7 @@ def _load_runs(path: Path, items: Any, acquisition: Acquisition) -> tuple[Run, .
     runs: list[Run] = []
     names = {c.name for c in acquisition.channels}
     for i, item in enumerate(items):
-        r = _Section(path, f"runs[{i}]", item)
+        r = Section(path, f"runs[{i}]", item)
         source = r.get("source", "string", None)
         run = Run(
             id=r.get("id", "string", id=True),
@@ -435,7 +349,7 @@ def _load_studies(path: Path, items: Any) -> tuple[Study, ...]:
         )
     studies = []
     for i, item in enumerate(items):
-        s = _Section(path, f"studies[{i}]", item)
+        s = Section(path, f"studies[{i}]", item)
         times = s.get("activation_s", "list", [0.0])
         if (
             not isinstance(times, list)
