@@ -7,6 +7,7 @@ error names the file, the dotted key, the value, the rule broken and a fix.
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 from pathlib import Path
@@ -43,6 +44,9 @@ class Section:
                     fix = f"add [[{self.dotted(name)}]] blocks"
                 else:
                     fix = f"add {name} = <{kind}> under [{self.key}]"
+                near = difflib.get_close_matches(name, [str(k) for k in self.table], n=1)
+                if near:
+                    fix += f" (is {self.dotted(near[0])} a misspelling of it?)"
                 raise ConfigError(
                     f"{self.path}: {self.dotted(name)} is missing: it is required; {fix}"
                 )

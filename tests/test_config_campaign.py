@@ -296,3 +296,13 @@ def test_a_run_without_a_damper_setting_is_foreign_data(tmp_path: Path) -> None:
     text = CAMPAIGN_TOML.replace('label = "l = 2 cm"\nlength_m = 0.02\n', "")
     run = load_campaign(write_campaign(tmp_path, text)).run("l020")
     assert run.length_m is None and not run.has_damper_setting
+
+
+def test_a_misspelt_required_key_is_pointed_at(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace("frame_mass_kg = 0.7", "frame_mas_kg = 0.7")
+    with pytest.raises(ConfigError) as err:
+        load_campaign(write_campaign(tmp_path, text))
+    assert str(err.value).endswith(
+        "stand.frame_mass_kg is missing: it is required; add frame_mass_kg = <number> under "
+        "[stand] (is stand.frame_mas_kg a misspelling of it?)"
+    )
