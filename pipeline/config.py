@@ -379,7 +379,7 @@ def _load_studies(path: Path, items: Any) -> tuple[Study, ...]:
 def resolve_campaign(arg: str | Path, root: Path) -> Path:
     """A CAMPAIGN argument: a path to a campaign file, or an id under ``root/campaigns``."""
     candidate = Path(arg)
-    if candidate.suffix == ".toml" or candidate.exists():
+    if candidate.suffix == ".toml" or candidate.is_file():
         return candidate
     validate_id(str(arg), "campaign")
     path = root / "campaigns" / f"{arg}.toml"
