@@ -206,16 +206,6 @@ def test_tdms_with_channel_addresses(tmp_path: Path) -> None:
     assert run.meta["sample_rate_hz"]["actual"] == 1000.0
 
 
-def test_progress_display_runs_and_can_be_off() -> None:
-    from pipeline.cli.ingest import progress_display
-
-    with progress_display(False) as tick:
-        assert tick is None
-    with progress_display(True) as tick:
-        tick("r: writing r.parquet", 0, 10)
-        tick("r: writing r.parquet", 10, 10)
-
-
 def test_runs_before_a_failing_one_are_reported(tmp_path: Path) -> None:
     broken = SOURCE_RUN.replace('id = "old"', 'id = "gone"').replace("old.csv", "gone.csv")
     write_campaign(tmp_path, CAMPAIGN_TOML + SOURCE_RUN + broken)

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import contextlib
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from pipeline.cli.app import app, state
+from pipeline.cli.progress import progress_bar
 from pipeline.errors import AptmdError
 
 
@@ -22,27 +22,6 @@ def _pairs(values: list[str], option: str) -> dict[str, str]:
             raise typer.BadParameter(f"{item!r}: write CHANNEL=VALUE", param_hint=option)
         out[key.strip()] = value.strip()
     return out
-
-
-@contextlib.contextmanager
-def progress_display(enabled: bool) -> Iterator[object]:
-    """A Rich progress bar on stderr fed by ``tick(description, done, total)``; off if not."""
-    if not enabled:
-        yield None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn
-
-    columns = (TextColumn("{task.description}"), BarColumn(), TaskProgressColumn())
-    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
-        tasks: dict[str, object] = {}
-
-        def tick(description: str, done: int, total: int) -> None:
-            if description not in tasks:
-                tasks[description] = bar.add_task(description, total=total)
-            bar.update(tasks[description], completed=done, total=total)
-
-        yield tick
 
 
 def _confirmer(yes: bool) -> Callable[[str], bool] | None:
@@ -152,7 +131,7 @@ def ingest(
     _check_usage(file, runs, column, unit, sample_rate, time_column)
     columns, units = _pairs(column or [], "--column"), _pairs(unit or [], "--unit")
     camp, layout, confirm = st.campaign(campaign), st.layout(), _confirmer(yes)
-    with progress_display(st.show_progress) as tick:
+    with progress_bar(st.show_progress) as tick:
         if file is not None:
             one = ingest_file(
                 camp,

@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-from collections.abc import Callable, Iterator
 from typing import Annotated, Any
 
 import typer
 
 from pipeline.cli.app import app, state
+from pipeline.cli.progress import progress_bar
 
 SUMMARY_COLUMNS = (
     ("run", "run", "{}"),
@@ -60,25 +59,6 @@ def _print_summary(metrics: Any) -> None:
     console.print(table)
 
 
-@contextlib.contextmanager
-def _progress(enabled: bool) -> Iterator[Callable[[str, int, int], None] | None]:
-    """A Rich progress bar on stderr, one step per run; nothing when not a terminal."""
-    if not enabled:
-        yield None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn
-
-    columns = (TextColumn("processing {task.description}"), BarColumn(), TaskProgressColumn())
-    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task("", total=None)
-
-        def tick(run_id: str, done: int, total: int) -> None:
-            bar.update(task, description=run_id, completed=done, total=total)
-
-        yield tick
-
-
 @app.command()
 def process(
     ctx: typer.Context,
@@ -97,7 +77,7 @@ def process(
 
     st = state(ctx)
     camp = st.campaign(campaign)
-    with _progress(st.show_progress and not as_json) as tick:
+    with progress_bar(st.show_progress and not as_json) as tick:
         result = process_campaign(camp, st.layout(), progress=tick)
     for line in result.warnings:
         st.warn(line)

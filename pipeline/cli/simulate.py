@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from pipeline.cli.app import app, state
+from pipeline.cli.progress import progress_bar
 
 
 class ParameterSource(StrEnum):
@@ -50,14 +51,11 @@ def simulate(
     st = state(ctx)
     camp = st.campaign(campaign)
 
-    def progress(description: str, done: int, total: int) -> None:
-        if description and st.verbosity > 0:
-            st.info(f"[{done + 1}/{total}] simulating {description}")
-
-    paths = simulate_campaign(
-        camp, st.layout(), run_ids=run or None, progress=progress, studies=studies,
-        parameters=parameters.value,
-    )  # fmt: skip
+    with progress_bar(st.show_progress) as tick:
+        paths = simulate_campaign(
+            camp, st.layout(), run_ids=run or None, progress=tick, studies=studies,
+            parameters=parameters.value,
+        )  # fmt: skip
     for path in paths:
         st.info(f"wrote {path}")
     if not paths:
