@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import os
 import textwrap
 from pathlib import Path
 
 import pytest
 
-REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "real-data"
+# The real recordings live beside the project (../shared/real-data); APTMD_REAL_DATA points
+# elsewhere. Tests that need them skip with the reason when the folder is absent.
+REAL_DATA = Path(
+    os.environ.get("APTMD_REAL_DATA")
+    or Path(__file__).resolve().parents[1].parent / "shared" / "real-data"
+)
 
 CAMPAIGN_TOML = """\
 [campaign]

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REAL_DATA
 from nptdms import ChannelObject, TdmsWriter
 from typer.testing import CliRunner
 
@@ -122,7 +123,7 @@ def test_missing_file(tmp_path: Path) -> None:
 
 REAL = sorted(
     p.relative_to(p.parents[1]).as_posix()
-    for p in Path(__file__).resolve().parents[2].joinpath("shared", "real-data").glob("*/*")
+    for p in REAL_DATA.glob("*/*")
     if p.suffix != ".md" and "NEGATIVE" not in p.name
 )
 
