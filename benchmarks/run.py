@@ -27,11 +27,14 @@ EXAMPLE = PROJECT / "campaigns" / "paper-5hz.toml"
 
 def aptmd(root: Path, *args: str) -> float:
     """Run one aptmd command in a fresh process; return its wall-clock time in seconds."""
+    # A user's machine keeps compiled bytecode; without it every start recompiles the imports.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     started = time.perf_counter()
     subprocess.run(
         [sys.executable, "-m", "pipeline.cli", "--root", str(root), *args],
         check=True,
         stdout=subprocess.DEVNULL,
+        env=env,
     )
     return time.perf_counter() - started
 
