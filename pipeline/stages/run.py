@@ -141,6 +141,22 @@ def _serial(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step
             yield step, exc
 
 
+def _as_they_finish(
+    submit: Callable[[Callable[[Step], Any], Step], Any], as_completed: Callable[[Any], Any]
+) -> Mapper:
+    """A mapper over a pool's futures (concurrent.futures or Dask), yielding as steps end."""
+
+    def mapper(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
+        futures = {submit(fn, step): step for step in steps}
+        for future in as_completed(futures):
+            try:
+                yield futures[future], future.result()
+            except Exception as exc:  # recorded against its campaign, the others go on
+                yield futures[future], exc
+
+    return mapper
+
+
 @contextmanager
 def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
     """A mapper over steps: serial, a process pool of ``jobs`` workers, or a Dask cluster."""
@@ -154,16 +170,7 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
         except (OSError, TimeoutError) as exc:
             raise StageError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
         with client:
-
-            def dask_map(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[Any]:
-                futures = {client.submit(fn, s, pure=False): s for s in steps}
-                for future in as_completed(futures):
-                    try:
-                        yield futures[future], future.result()
-                    except Exception as exc:
-                        yield futures[future], exc
-
-            yield dask_map
+            yield _as_they_finish(lambda fn, s: client.submit(fn, s, pure=False), as_completed)
         return
     if jobs <= 1:
         yield _serial
@@ -173,16 +180,7 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
 
     ctx = multiprocessing.get_context("forkserver")
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-
-        def pool_map(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[Any]:
-            futures = {pool.submit(fn, s): s for s in steps}
-            for future in as_completed(futures):
-                try:
-                    yield futures[future], future.result()
-                except Exception as exc:
-                    yield futures[future], exc
-
-        yield pool_map
+        yield _as_they_finish(pool.submit, as_completed)
 
 
 @contextmanager
