@@ -2,13 +2,17 @@
 
 The HTML is one self-contained file (inline SVG, embedded CSS, no network). The PDF is the same
 document through WeasyPrint with the print rules of the stylesheet (A4, running header, page
-numbers). The document's dates come from the data (see ``inputs.source_date_epoch``); WeasyPrint
-may fetch nothing.
+numbers), each inline figure handed over as an SVG image (``data:`` URL): the same vector drawing
+and text, without WeasyPrint parsing thousands of SVG elements as HTML and styling them with the
+document's CSS (half of its time). The document's dates come from the data (see
+``inputs.source_date_epoch``); WeasyPrint may fetch nothing.
 """
 
 from __future__ import annotations
 
+import base64
 import hashlib
+import re
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +40,31 @@ def render_html(context: dict[str, Any]) -> str:
     return environment().get_template("report.html.j2").render(**context)
 
 
+_INLINE_SVG = re.compile(r"<svg\b.*?</svg>", re.DOTALL)
+SVG_NAMESPACE = "http://www.w3.org/2000/svg"
+
+
+def _svg_image(match: re.Match[str]) -> str:
+    """An inline figure as an ``<img>`` of the same SVG; the figure stays inline when it is not
+    a standalone SVG document (no namespace, not well-formed XML), so it is never lost."""
+    import xml.etree.ElementTree as ET
+
+    svg = match.group(0)
+    try:
+        root = ET.fromstring(svg)
+    except ET.ParseError:
+        return svg
+    if root.tag != f"{{{SVG_NAMESPACE}}}svg":
+        return svg
+    data = base64.b64encode(svg.encode("utf-8")).decode("ascii")
+    return f'<img alt="" src="data:image/svg+xml;base64,{data}">'
+
+
+def print_html(html: str) -> str:
+    """The HTML WeasyPrint renders: the report with each inline SVG figure as an image."""
+    return _INLINE_SVG.sub(_svg_image, html)
+
+
 def render_pdf(html: str) -> bytes:
     """The report as PDF (WeasyPrint, print CSS). Its only dates are the document's
     ``dcterms.created`` / ``modified`` (pinned by the context); WeasyPrint adds none, and its
@@ -49,6 +78,6 @@ def render_pdf(html: str) -> bytes:
     logging.getLogger("fontTools").setLevel(logging.ERROR)
     # A report is self-contained: WeasyPrint may resolve data: URLs and nothing else.
     fetcher = URLFetcher(allowed_protocols=("data",))
-    document = weasyprint.HTML(string=html, url_fetcher=fetcher, base_url=None)
+    document = weasyprint.HTML(string=print_html(html), url_fetcher=fetcher, base_url=None)
     identifier = hashlib.sha256(html.encode("utf-8")).hexdigest()[:32].encode()
     return document.write_pdf(pdf_identifier=identifier, uncompressed_pdf=False)
