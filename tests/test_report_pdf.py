@@ -3,7 +3,9 @@ output from separate processes (different hash seeds)."""
 
 from __future__ import annotations
 
+import base64
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -14,7 +16,7 @@ import numpy as np
 import pytest
 from test_report_fixtures import shared_context, shared_html, shared_store  # noqa: F401
 
-from pipeline.report.render import render_pdf
+from pipeline.report.render import print_html, render_pdf
 
 
 @pytest.fixture(scope="module")
@@ -71,6 +73,28 @@ def test_pdf_pages_render_to_png(pdf: bytes, tmp_path: Path) -> None:
         pixels = imread(page)
         ink = np.mean(pixels[..., :3] < 0.5)
         assert 0.002 < ink < 0.5, (page.name, ink)  # neither blank nor black
+
+
+def test_pdf_gets_each_inline_figure_as_the_same_svg_image(shared_html) -> None:  # noqa: F811
+    svg = re.compile(r"<svg\b.*?</svg>", flags=re.DOTALL)
+    inline = svg.findall(shared_html)
+    printed = print_html(shared_html)
+    images = re.findall(r'<img alt="" src="data:image/svg\+xml;base64,([^"]+)">', printed)
+    assert len(inline) == 7 and "<svg" not in printed
+    assert [base64.b64decode(data).decode("utf-8") for data in images] == inline
+    assert re.sub(r"<img [^>]*>", "", printed) == svg.sub("", shared_html)  # nothing else
+
+
+def test_a_figure_that_is_not_a_standalone_svg_stays_inline() -> None:
+    html = '<p>a</p><svg width="1"><path d="M 0 0"/></svg><svg xmlns="http://www.w3.org/2000/svg"><b></svg>'
+    assert print_html(html) == html
+
+
+@pytest.mark.slow
+def test_pdf_figures_keep_their_text_as_text(pdf: bytes) -> None:
+    text = "\n".join(page.extract_text() for page in _reader(pdf).pages)
+    for label in ("Time (s)", "Frequency (Hz)", "Pendulum length (cm)", "transient"):
+        assert label in text, label
 
 
 SCRIPT = """
