@@ -4,8 +4,8 @@ The HTML is one self-contained file (inline SVG, embedded CSS, no network). The 
 document through WeasyPrint with the print rules of the stylesheet (A4, running header, page
 numbers), each inline figure handed over as an SVG image (``data:`` URL): the same vector drawing
 and text, without WeasyPrint parsing thousands of SVG elements as HTML and styling them with the
-document's CSS (half of its time). The document's dates come from the data (see
-``inputs.source_date_epoch``); WeasyPrint may fetch nothing.
+document's CSS (a fifth to a third of the PDF time on the example campaign). The document's
+dates come from the data (see ``inputs.source_date_epoch``); WeasyPrint may fetch nothing.
 """
 
 from __future__ import annotations
