@@ -63,7 +63,8 @@ def test_report_of_ingested_real_recordings(real_data: Path, tmp_path: Path) -> 
     process_campaign(campaign, layout)
     html = render_html(build_context(campaign, layout))
     plain = re.sub(r"<[^>]+>", "", html)
-    assert "Run with: no simulated matching case yet." in plain
+    assert "Run without: no simulated matching case yet." in plain
+    assert "Run with: foreign data (no length_m, pendulum not absent or locked)" in plain
     assert "irregular sampling" in plain  # the ingest's warning, shown once per run
     assert 'id="fig-th-without"' in html and 'id="fig-th-with"' in html
     rows = re.findall(r'<td class="num" data-value="([^"]+)">', html)

@@ -146,7 +146,12 @@ def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
             inputs.missing.append(f"Run {item.run.id}: no recording in raw/ yet.")
         elif item.raw_meta.get("status") == "partial":
             inputs.missing.append(f"Run {item.run.id}: the recording is partial.")
-        if item.has_raw and item.sim_meta is None:
+        if item.has_raw and not item.run.has_damper_setting:
+            inputs.missing.append(
+                f"Run {item.run.id}: foreign data (no length_m, pendulum not absent or locked), "
+                "so the model has no matching case to simulate."
+            )
+        elif item.has_raw and item.sim_meta is None:
             inputs.missing.append(f"Run {item.run.id}: no simulated matching case yet.")
         inputs.missing.extend(f"Run {item.run.id}: {p}" for p in item.problems)
     return inputs
