@@ -179,8 +179,28 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("forkserver")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+    with _single_threaded_workers(), ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
         yield _as_they_finish(pool.submit, as_completed)
+
+
+@contextmanager
+def _single_threaded_workers() -> Iterator[None]:
+    """One thread of numerical work per worker process: the pool already uses the cores, and
+    Arrow's and OpenBLAS's own thread pools on top would oversubscribe them. Workers inherit
+    the environment when the pool starts them; the parent's is restored afterwards."""
+    import os
+
+    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {name: os.environ.get(name) for name in names}
+    os.environ.update(dict.fromkeys(names, "1"))
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 @contextmanager
