@@ -71,16 +71,23 @@ def main() -> None:
         print(f"example campaign end to end: {full:6.1f} s   (target < 30 s)")
         print(f"no-change re-run:            {again:6.2f} s   (target < 1 s)")
 
-        timings = {}
+        scratches = {}
         for jobs in ("1", "2"):
             scratch = Path(tmp) / f"eight-{jobs}"
             (scratch / "campaigns").mkdir(parents=True)
             (scratch / "campaigns" / "eight.toml").write_text(eight_runs(args.duration))
             aptmd(scratch, "acquire", "eight", "--yes")  # recorded once, not timed
-            timings[jobs] = aptmd(scratch, "run", "--jobs", jobs)
+            scratches[jobs] = scratch
+        subprocess.run(["sync"], check=False)  # no write-back of the new raw files in the timings
+        timings = {"1": float("inf"), "2": float("inf")}
+        for _ in range(2):  # alternated, best of two each
+            for jobs, scratch in scratches.items():
+                for folder in ("processed", "reports"):
+                    shutil.rmtree(scratch / folder, ignore_errors=True)
+                timings[jobs] = min(timings[jobs], aptmd(scratch, "run", "--jobs", jobs))
         ratio = timings["1"] / timings["2"]
-        print(f"8 runs, serial:              {timings['1']:6.1f} s")
-        print(f"8 runs, --jobs 2:            {timings['2']:6.1f} s")
+        print(f"8 runs, serial (best of 2):  {timings['1']:6.1f} s")
+        print(f"8 runs, --jobs 2 (best of 2):{timings['2']:6.1f} s")
         print(
             f"speed-up --jobs 2 / serial:  {ratio:6.2f} x  (target >= 1.6 x, "
             f"{os.cpu_count()} cores)"
