@@ -28,18 +28,16 @@ import time
 from pathlib import Path
 
 import numpy as np
+from common import STAND_TOML
 
-CAMPAIGN = """\
+CAMPAIGN = (
+    """\
 [campaign]
 id = "bench"
 
-[stand]
-frame_mass_kg = 0.7
-pendulum_mass_kg = 0.1
-frame_stiffness_n_per_m = 690.8723
-frame_damping_n_s_per_m = 1.759292
-pendulum_damping_n_m_s = 3.543558e-4
-
+"""
+    + STAND_TOML
+    + """
 [acquisition]
 backend = "virtual"
 sample_rate_hz = 12800
@@ -62,6 +60,7 @@ id = "l020"
 length_m = 0.02
 excitation_hz = 5.0
 """
+)
 
 
 class ScriptedSource:

@@ -15,22 +15,20 @@ import time
 from pathlib import Path
 
 import numpy as np
+from common import STAND_TOML
 
 RATE_HZ = 12_800.0
 DURATION_S = 100.0
 REPEATS = 7
 
-CAMPAIGN = """\
+CAMPAIGN = (
+    """\
 [campaign]
 id = "bench"
 
-[stand]
-frame_mass_kg = 0.7
-pendulum_mass_kg = 0.1
-frame_stiffness_n_per_m = 690.8723
-frame_damping_n_s_per_m = 1.759292
-pendulum_damping_n_m_s = 3.543558e-4
-
+"""
+    + STAND_TOML
+    + """
 [acquisition]
 sample_rate_hz = 12800
 duration_s = 100
@@ -52,6 +50,7 @@ id = "r"
 source = "rec.tdms"
 columns = { table = "/'Accel'/'ai0'", frame = "/'Accel'/'ai1'", pendulum = "/'Accel'/'ai2'" }
 """
+)
 
 
 def write_source(path: Path) -> None:

@@ -15,12 +15,8 @@ REAL_DATA = Path(
     or Path(__file__).resolve().parents[1].parent / "shared" / "real-data"
 )
 
-CAMPAIGN_TOML = """\
-[campaign]
-id = "demo"
-title = "Demo series"
-notes = "a <b>note</b>"
-
+# The consistent stand of design/physics.md (frame alone at 5.000 Hz, damping ratio 0.04).
+STAND_TOML = """\
 [stand]
 frame_mass_kg = 0.7
 pendulum_mass_kg = 0.1
@@ -28,7 +24,18 @@ frame_stiffness_n_per_m = 690.8723
 frame_damping_n_s_per_m = 1.759292
 pendulum_damping_n_m_s = 3.543558e-4
 gravity_m_per_s2 = 9.81
+"""
 
+CAMPAIGN_TOML = (
+    """\
+[campaign]
+id = "demo"
+title = "Demo series"
+notes = "a <b>note</b>"
+
+"""
+    + STAND_TOML
+    + """
 [acquisition]
 backend = "virtual"
 sample_rate_hz = 1000
@@ -65,6 +72,7 @@ length_m = 0.02
 excitation_hz = 5.0
 reference = "ref"
 """
+)
 
 
 def write_campaign(root: Path, text: str = CAMPAIGN_TOML, name: str = "demo") -> Path:

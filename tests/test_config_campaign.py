@@ -6,28 +6,24 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from conftest import CAMPAIGN_TOML, write_campaign
+from conftest import CAMPAIGN_TOML, STAND_TOML, write_campaign
 
 from pipeline.config import load_campaign, resolve_campaign, validate_id
 from pipeline.errors import ConfigError
 from pipeline.layout import Layout
 
 # The example of design/architecture.md, key for key.
-CONTRACT = """\
+CONTRACT = (
+    """\
 [campaign]
 id = "paper-5hz"
 title = "APTMD shake-table series at 5 Hz"
 operator = "lab"
 notes = "notes"
 
-[stand]
-frame_mass_kg = 0.7
-pendulum_mass_kg = 0.1
-frame_stiffness_n_per_m = 690.8723
-frame_damping_n_s_per_m = 1.759292
-pendulum_damping_n_m_s = 3.543558e-4
-gravity_m_per_s2 = 9.81
-
+"""
+    + STAND_TOML
+    + """
 [acquisition]
 backend = "virtual"
 sample_rate_hz = 12800
@@ -94,6 +90,7 @@ excitation_hz = 5.0
 activation_s = [0.0, 30.0, 60.0, 90.0]
 duration_s = 90.0
 """
+)
 
 
 def load(tmp_path: Path, text: str, name: str = "demo"):

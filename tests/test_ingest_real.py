@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from conftest import write_campaign
+from conftest import STAND_TOML, write_campaign
 from nptdms import TdmsFile
 
 from pipeline.config import load_campaign
@@ -23,17 +23,14 @@ from pipeline.stages.ingest import ingest_file, sha256_file
 G0 = 9.80665
 LBF_N = 4.4482216152605
 
-CAMPAIGN = """\
+CAMPAIGN = (
+    """\
 [campaign]
 id = "foreign"
 
-[stand]
-frame_mass_kg = 0.7
-pendulum_mass_kg = 0.1
-frame_stiffness_n_per_m = 690.8723
-frame_damping_n_s_per_m = 1.759292
-pendulum_damping_n_m_s = 3.543558e-4
-
+"""
+    + STAND_TOML
+    + """
 [acquisition]
 sample_rate_hz = 12800
 duration_s = 100
@@ -55,6 +52,7 @@ role = "other"
 id = "r"
 source = "../recordings/r.tdms"
 """
+)
 
 # file: (columns, units, rate_hz, {channel: (first value in file units, factor, SI unit)},
 #        samples, actual rate or None for irregular)

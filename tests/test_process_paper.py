@@ -6,7 +6,7 @@ from __future__ import annotations
 import hashlib
 
 import pytest
-from conftest import write_campaign
+from conftest import STAND_TOML, write_campaign
 
 from pipeline.config import load_campaign
 from pipeline.layout import Layout
@@ -15,17 +15,14 @@ from pipeline.stages.fit import fit_campaign
 from pipeline.stages.process import process_campaign
 from pipeline.stages.simulate import simulate_campaign
 
-SERIES = """\
+SERIES = (
+    """\
 [campaign]
 id = "paper-5hz"
 
-[stand]
-frame_mass_kg = 0.7
-pendulum_mass_kg = 0.1
-frame_stiffness_n_per_m = 690.8723
-frame_damping_n_s_per_m = 1.759292
-pendulum_damping_n_m_s = 3.543558e-4
-
+"""
+    + STAND_TOML
+    + """
 [acquisition]
 backend = "virtual"
 sample_rate_hz = 2560
@@ -77,6 +74,7 @@ excitation_hz = 5.0
 reference = "ref"
 activation_s = 12.0
 """
+)
 
 
 @pytest.fixture(scope="module")

@@ -4,24 +4,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import write_campaign
+from conftest import STAND_TOML, write_campaign
 
 from pipeline.config import load_campaign
 from pipeline.layout import Layout
 from pipeline.stages.ingest import ingest_campaign
 from pipeline.stages.process import process_campaign
 
-CAMPAIGN = """\
+CAMPAIGN = (
+    """\
 [campaign]
 id = "real"
 
-[stand]
-frame_mass_kg = 0.7
-pendulum_mass_kg = 0.1
-frame_stiffness_n_per_m = 690.8723
-frame_damping_n_s_per_m = 1.759292
-pendulum_damping_n_m_s = 3.543558e-4
-
+"""
+    + STAND_TOML
+    + """
 [acquisition]
 backend = "virtual"
 sample_rate_hz = 1000
@@ -58,6 +55,7 @@ source = "{data}/csv/iitgn_tmd_model_without_tmd.csv"
 columns = {{ frame = "Acceleration", table = "Acceleration" }}
 units = {{ frame = "m/s^2", table = "m/s^2" }}
 """
+)
 
 
 @pytest.fixture(scope="module")

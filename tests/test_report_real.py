@@ -7,25 +7,22 @@ import re
 from pathlib import Path
 
 import pytest
-from conftest import write_campaign
+from conftest import STAND_TOML, write_campaign
 
 from pipeline.config import load_campaign
 from pipeline.layout import Layout
 from pipeline.report.context import build_context
 from pipeline.report.render import render_html
 
-CAMPAIGN = """\
+CAMPAIGN = (
+    """\
 [campaign]
 id = "iitgn"
 title = "Model building, free decay with and without a TMD"
 
-[stand]
-frame_mass_kg = 0.7
-pendulum_mass_kg = 0.1
-frame_stiffness_n_per_m = 690.8723
-frame_damping_n_s_per_m = 1.759292
-pendulum_damping_n_m_s = 3.543558e-4
-
+"""
+    + STAND_TOML
+    + """
 [acquisition]
 backend = "virtual"
 sample_rate_hz = 20
@@ -49,6 +46,7 @@ columns = {{ frame = "With TMD (m/s^2)" }}
 time_column = "Timed"
 reference = "without"
 """
+)
 
 
 @pytest.mark.slow
