@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from pipeline.store import write_json_atomic
+from pipeline.store import sha256_file, write_json_atomic
 
 MANIFEST_VERSION = 1
 
@@ -27,14 +27,6 @@ def fingerprint(value: Any) -> str:
         value = dataclasses.asdict(value)
     text = json.dumps(value, sort_keys=True, default=str, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def sha256_file(path: Path, chunk_bytes: int = 1 << 22) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while block := fh.read(chunk_bytes):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 class Manifest:

@@ -5,7 +5,6 @@ pieces (metadata, tables, file hashes) and the readers.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -13,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import DataError
+from pipeline.store import sha256_file
 
 
 @dataclass
@@ -59,14 +59,6 @@ class ReportInputs:
             return Path(path).resolve().relative_to(self.layout.root).as_posix()
         except ValueError:
             return Path(path).as_posix()
-
-
-def sha256_file(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] | None:

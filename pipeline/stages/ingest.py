@@ -14,7 +14,6 @@ ingesting the same source again is a no-op (same sha256), a different source is 
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +35,7 @@ from pipeline.store import (
     read_run_schema,
     run_metadata,
 )
+from pipeline.store import sha256_file as store_sha256
 from pipeline.units import to_si
 
 Progress = Callable[[str, int, int], None]
@@ -61,8 +61,8 @@ class IngestResult:
 
 def sha256_file(path: Path) -> str:
     """The sha256 of a file's bytes (hex), or a DataError naming it."""
-    with reading(path), open(path, "rb") as fh:
-        return hashlib.file_digest(fh, "sha256").hexdigest()
+    with reading(path):
+        return store_sha256(path)
 
 
 def ingest_campaign(
