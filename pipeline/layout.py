@@ -9,6 +9,7 @@ processed/<id>/sim/<run>.parquet           simulated matching cases
 processed/<id>/studies/<kind>/...          simulation-only studies
 processed/<id>/metrics.parquet|.csv, errors.parquet, spectra.parquet, fitted_parameters.json
 processed/<id>/manifest.json               what each stage consumed (incremental runs)
+processed/<id>/clean/.<run>.summary.pickle, .figures/<run>.pickle   caches of `aptmd run`
 reports/<id>/report.html, report.pdf
 ```
 Every id is validated again here, so no path can escape the root.
@@ -51,6 +52,10 @@ class Layout:
     def clean_summary(self, cid: str, rid: str) -> Path:
         """What processing one run produced for the campaign tables (an internal cache)."""
         return self.processed_dir(cid) / "clean" / f".{validate_id(rid, 'run id')}.summary.pickle"
+
+    def run_figures(self, cid: str, rid: str) -> Path:
+        """One run's report figures, built by ``aptmd run`` in a step of its own (a cache)."""
+        return self.processed_dir(cid) / ".figures" / f"{validate_id(rid, 'run id')}.pickle"
 
     def sim_run(self, cid: str, rid: str) -> Path:
         return self.processed_dir(cid) / "sim" / f"{validate_id(rid, 'run id')}.parquet"

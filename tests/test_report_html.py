@@ -125,7 +125,10 @@ def test_every_figure_has_labelled_axes_with_units(shared_context) -> None:  # n
 def test_figures_and_tables_are_numbered_in_reading_order(shared_html) -> None:  # noqa: F811
     html = shared_html
     figures = [
-        int(n) for n in re.findall(r'<figure id="[^"]+" class="figure" data-number="(\d+)"', html)
+        int(n)
+        for n in re.findall(
+            r'<figure id="[^"]+" class="figure(?: rows)?" data-number="(\d+)"', html
+        )
     ]
     tables = [int(n) for n in re.findall(r'<table id="[^"]+" data-number="(\d+)"', html)]
     assert figures == list(range(1, len(figures) + 1)) and len(figures) == 7
@@ -150,7 +153,7 @@ def test_html_is_self_contained(shared_html) -> None:  # noqa: F811
     assert "http://" not in without_namespaces and "https://" not in without_namespaces
     assert not re.search(r"<(script|link|img|iframe|object)\b", html)
     assert "@import" not in html and "url(http" not in html
-    assert html.count("<svg") == 7 and "<style>" in html
+    assert html.count("<svg") == 8 and "<style>" in html  # 7 figures, one of them in 2 rows
 
 
 HOSTILE = '<script>alert("x")</script> & <img src=x onerror=alert(1)> $5 {{ 7*7 }}'

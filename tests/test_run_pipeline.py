@@ -87,7 +87,33 @@ def test_a_changed_raw_run_redoes_only_what_depends_on_it(built: Path, tmp_path:
     assert steps["simulate/ref"] == "skipped"
     assert steps["process"] == "done" and steps["clean/l020"] == "done"
     assert steps["clean/ref"] == "skipped"
+    assert steps["figures/l020"] == "done" and steps["figures/ref"] == "skipped"
     assert steps["report"] == "done"
+
+
+def test_the_report_from_kept_figures_is_the_one_aptmd_report_draws(
+    built: Path, tmp_path: Path
+) -> None:
+    """`aptmd run` draws each run's figures in a step of its own and the report step assembles
+    them; `aptmd report` draws them itself: the same bytes."""
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    assert layout.run_figures("demo", "l020").exists()
+    made = [p.read_bytes() for p in (layout.report_html("demo"), layout.report_pdf("demo"))]
+    code, _, err = aptmd(root, "report", "demo")
+    assert code == 0, err
+    assert [p.read_bytes() for p in (layout.report_html("demo"), layout.report_pdf("demo"))] == made
+
+
+def test_a_damaged_kept_figure_is_drawn_again_by_the_report(built: Path, tmp_path: Path) -> None:
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    html = layout.report_html("demo").read_bytes()
+    layout.run_figures("demo", "l020").write_bytes(b"not a pickle")
+    layout.report_html("demo").unlink()  # the report is redone, its inputs did not change
+    steps = statuses(run_json(root))
+    assert steps["report"] == "done" and steps["figures/l020"] == "skipped"
+    assert layout.report_html("demo").read_bytes() == html
 
 
 def test_a_processing_key_change_reprocesses_without_resimulating(

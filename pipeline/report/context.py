@@ -85,24 +85,43 @@ def _settings(campaign: Any) -> list[tuple[str, str]]:
     ]
 
 
-def safely(missing: list[str], what: str, build: Callable[..., Any], *args: Any) -> Any:
+def safely(
+    missing: list[str], what: str, build: Callable[..., Any], *args: Any, **kwargs: Any
+) -> Any:
     """Build one part of the report; a failure becomes a statement in the report, not a crash
     (the rest of the report is still worth having)."""
     try:
-        return build(*args)
+        return build(*args, **kwargs)
     except Exception as exc:  # any failure of one part: stated, the other parts go on
         missing.append(f"The {what} could not be made ({type(exc).__name__}: {exc}).")
         return None
 
 
-def _run_figures(inputs: ReportInputs) -> list[sections.RunReduction]:
+def _run_figures(
+    inputs: ReportInputs, cached: dict[str, sections.RunFigures]
+) -> list[sections.RunFigures]:
+    """Each run's figures: those ``aptmd run`` built in its per-run steps, else made here.
+
+    The per-run steps leave out the amplitude spectra, so they serve only when the process
+    stage's spectra table is there (the spectra figure then draws its PSDs)."""
     frames = tables.frame_rows(inputs.metrics, inputs.campaign)
+    has_table_spectra = bool(sections.table_spectra(inputs))
     out = []
     for item in inputs.runs:
+        if has_table_spectra and item.run.id in cached:
+            out.append(cached[item.run.id])
+            continue
         settling = tables.number(frames.get(item.run.id, {}).get("settling_time_s"))
-        what = f"figures of run {item.run.id}"
-        reduced = safely(inputs.missing, what, sections.reduce_run, inputs, item, settling)
-        out.append(reduced or sections.RunReduction(item))
+        figures = safely(
+            inputs.missing,
+            f"figures of run {item.run.id}",
+            sections.reduce_run,
+            inputs.campaign,
+            item,
+            settling,
+            spectrum=not has_table_spectra,
+        )
+        out.append(figures or sections.RunFigures(item.run.id))
     return out
 
 
@@ -129,20 +148,20 @@ def _number(context: dict[str, Any]) -> None:
                 item.number = fig_no
 
 
-def _parts(inputs: ReportInputs, view: Any, reductions: list, frames: dict) -> dict[str, Any]:
+def _parts(inputs: ReportInputs, view: Any, run_figs: list, frames: dict) -> dict[str, Any]:
     """Every figure and table after the summary, each built on its own (see ``safely``)."""
     campaign, missing = inputs.campaign, inputs.missing
     curves = safely(missing, "model curves", model_view.transmissibility_curves, campaign, view)
     parts = {
         "spectra": safely(
-            missing, "spectra figure", sections.spectra_entry, inputs, reductions, curves or [],
+            missing, "spectra figure", sections.spectra_entry, inputs, run_figs, curves or [],
             frames,
         ),
         "length": safely(
             missing, "length figure", model_view.length_entry, campaign, inputs.metrics, view
         ),
         "overlays": safely(
-            missing, "model-against-measurement figure", sections.overlay_entry, reductions
+            missing, "model-against-measurement figure", sections.overlay_entry, run_figs
         ),
         "error_tables": safely(
             missing, "error table", details.error_table, inputs.errors,
@@ -167,13 +186,16 @@ def _utc(epoch: int, pattern: str) -> str | None:
     return datetime.fromtimestamp(epoch, UTC).strftime(pattern) if epoch else None
 
 
-def build_context(campaign: Any, layout: Any) -> dict[str, Any]:
-    """The template context of a campaign's report."""
+def build_context(
+    campaign: Any, layout: Any, run_figures: dict[str, sections.RunFigures] | None = None
+) -> dict[str, Any]:
+    """The template context of a campaign's report; ``run_figures`` are per-run figures
+    already built from the same store (by ``aptmd run``), keyed by run id."""
     inputs = load_inputs(campaign, layout)
     view = model_view.model_view(campaign, inputs.fitted, inputs.missing)
-    reductions = _run_figures(inputs)
+    run_figs = _run_figures(inputs, run_figures or {})
     frames = tables.frame_rows(inputs.metrics, campaign)
-    parts = _parts(inputs, view, reductions, frames)
+    parts = _parts(inputs, view, run_figs, frames)
     prov = details.provenance(inputs)
     epoch = source_date_epoch(inputs)
     context = {
@@ -184,7 +206,7 @@ def build_context(campaign: Any, layout: Any) -> dict[str, Any]:
         "settings": _settings(campaign),
         "summary": _summary(campaign, inputs.metrics, view),
         "summary_tables": [tables.headline_table(campaign, inputs.metrics)],
-        "time_histories": [r.time_history for r in reductions if r.time_history],
+        "time_histories": [r.time_history for r in run_figs if r.time_history],
         **parts,
         "provenance_tables": [prov["raw_files"]],
         "provenance": prov,

@@ -42,9 +42,10 @@ STYLE = {
     "path.simplify": True,
 }
 BAND_MIN_SAMPLES_PER_BIN = 16
-BAND_BINS = 800
-DETAIL_BINS = 300
+BAND_BINS = 400
+DETAIL_BINS = 150
 SPECTRUM_BINS = 600
+OVERLAY_ROW_IN = 1.3
 PALETTE = ("#1f5fa8", "#d9661a", "#2a9d5b", "#a23b72", "#6b4c9a", "#8c6d1f", "#17becf")
 
 
@@ -243,29 +244,27 @@ def length_figure(
     return fig
 
 
-def overlay_figure(rows: Sequence[tuple[str, Sequence[tuple[Trace, Trace]]]]) -> Any:
-    """Simulated over measured frame acceleration, one row per run, one column per window
-    (just after activation, end of the run); each pair is (measured, simulated), already cut."""
+def overlay_row_figure(label: str, windows: Sequence[tuple[Trace, Trace]]) -> Any:
+    """One run's row of the model-against-measurement figure: simulated over measured frame
+    acceleration, one panel per window (just after activation, end of the run) on one scale;
+    each pair is (measured, simulated), already cut. Rows are drawn one run at a time (in
+    parallel under ``aptmd run --jobs``) and stacked by the report."""
     from matplotlib.figure import Figure
 
-    ncols = max(len(windows) for _, windows in rows)
-    fig = Figure(figsize=(WIDTH_IN, 0.65 + 0.95 * len(rows)))
-    axes = fig.subplots(len(rows), ncols, squeeze=False, sharey="row")
-    fit_margins(fig, len(rows), ncols, top_in=0.3, gap_in=0.3, hgap_in=0.45)
-    for r, (label, windows) in enumerate(rows):
-        for c, (measured, simulated) in enumerate(windows):
-            ax = axes[r, c]
-            for trace, colour in ((measured, FRAME_COLOUR), (simulated, SIM_COLOUR)):
-                t, v = signals.envelope_line(trace.time_s, trace.values, DETAIL_BINS)
-                ax.plot(t, v, color=colour, label=trace.label)
-            ax.set_xlabel(TIME)
-            if c == 0:
-                ax.set_ylabel(f"{label}: a (m/s²)")
-            else:
-                ax.tick_params(labelleft=False)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    if handles:
-        fig.legend(handles, labels, loc="upper center", ncols=2, frameon=False)
+    fig = Figure(figsize=(WIDTH_IN, OVERLAY_ROW_IN))
+    axes = fig.subplots(1, len(windows), squeeze=False, sharey="row")[0]
+    fit_margins(fig, 1, len(windows), top_in=0.24, gap_in=0.3)
+    titles = (f"{label}: after activation", "end of the run")
+    for c, (measured, simulated) in enumerate(windows):
+        ax = axes[c]
+        for trace, colour in ((measured, FRAME_COLOUR), (simulated, SIM_COLOUR)):
+            ax.plot(*signals.envelope_line(trace.time_s, trace.values, DETAIL_BINS), color=colour)
+        ax.set_title(titles[min(c, 1)], loc="left", fontsize=STYLE["axes.labelsize"])
+        ax.set_xlabel(TIME)
+        if c == 0:
+            ax.set_ylabel("a (m/s²)")
+        else:
+            ax.tick_params(labelleft=False)
     return fig
 
 

@@ -74,7 +74,8 @@ def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] |
     return meta
 
 
-def _run_inputs(campaign: Any, layout: Any, run: Any) -> RunInputs:
+def run_inputs(campaign: Any, layout: Any, run: Any, *, hash_raw: bool = True) -> RunInputs:
+    """One run's files and their metadata (and the raw file's SHA-256 for the provenance)."""
     item = RunInputs(
         run=run,
         raw_path=layout.raw_run(campaign.id, run.id),
@@ -82,7 +83,7 @@ def _run_inputs(campaign: Any, layout: Any, run: Any) -> RunInputs:
         sim_path=layout.sim_run(campaign.id, run.id),
     )
     item.raw_meta = _schema_meta(item.raw_path, item.problems, "raw run")
-    if item.raw_meta is not None:
+    if item.raw_meta is not None and hash_raw:
         item.raw_sha256 = sha256_file(item.raw_path)
     item.clean_meta = _schema_meta(item.clean_path, item.problems, "cleaned run")
     item.sim_meta = _schema_meta(item.sim_path, item.problems, "simulated run")
@@ -115,7 +116,7 @@ def _fitted(path: Path, missing: list[str]) -> dict[str, Any] | None:
 
 def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
     """Read every small piece the report needs; absent pieces become statements in ``missing``."""
-    runs = [_run_inputs(campaign, layout, run) for run in campaign.runs]
+    runs = [run_inputs(campaign, layout, run) for run in campaign.runs]
     inputs = ReportInputs(campaign=campaign, layout=layout, runs=runs)
     cid = campaign.id
     inputs.metrics = _table(

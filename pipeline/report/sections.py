@@ -28,6 +28,7 @@ class FigureEntry:
     svg: str = ""
     number: int = 0
     axis_labels: list[tuple[str, str]] = field(default_factory=list)
+    rows: bool = False  # several images, one per row, that may break across pages
 
 
 def plain(text: str) -> str:
@@ -57,12 +58,14 @@ def channel_name(campaign: Any, role: str) -> str | None:
 
 
 @dataclass
-class RunReduction:
-    """What the report keeps of one run's signals once they are read."""
+class RunFigures:
+    """What the report keeps of one run's signals once they are read: its time-history figure,
+    its row of the model-against-measurement figure and its amplitude spectrum. Plain data, so
+    that ``aptmd run`` can build it in a step of its own, one run per worker, and keep it."""
 
-    item: RunInputs
+    run_id: str
     time_history: FigureEntry | None = None
-    overlay: tuple[str, list[tuple[fg.Trace, fg.Trace]]] | None = None
+    overlay: FigureEntry | None = None
     spectrum: tuple[str, np.ndarray, np.ndarray] | None = None
 
 
@@ -84,16 +87,22 @@ def _traces(campaign: Any, path: Any) -> tuple[Any, fg.Trace | None, fg.Trace | 
     return data, tr_table, tr_frame
 
 
-def reduce_run(inputs: ReportInputs, item: RunInputs, settling_s: float | None) -> RunReduction:
-    """Read one run (cleaned if processed, else raw) and its simulation; build its figures."""
-    out = RunReduction(item)
+def reduce_run(
+    campaign: Any, item: RunInputs, settling_s: float | None, *, spectrum: bool = True
+) -> RunFigures:
+    """Read one run (cleaned if processed, else raw) and its simulation; build its figures.
+
+    ``spectrum=False`` leaves out the amplitude spectrum, which the report draws only when the
+    process stage's spectra table is absent.
+    """
+    run = item.run
+    out = RunFigures(run.id)
     path = item.signal_path
     if path is None:
         return out
-    data, table, frame = _traces(inputs.campaign, path)
+    data, table, frame = _traces(campaign, path)
     if data is None or (table is None and frame is None):
         return out
-    run = item.run
     start_s, end_s = float(data.time_s[0]), float(data.time_s[-1])
     act = min(max(run.activation_s, start_s), end_s)
     span = min(max(TRANSIENT_MIN_S, 1.5 * (settling_s or 0.0)), TRANSIENT_MAX_S)
@@ -115,13 +124,12 @@ def reduce_run(inputs: ReportInputs, item: RunInputs, settling_s: float | None) 
         + f". Middle: the first seconds after activation; right: the last {DETAIL_S:g} s."
     )
     out.time_history = render(f"th-{run.id}", f"Time histories, run {run.id}", caption, fig)
-    rate = data.sample_rate_hz or _rate_of(data.time_s)
     if frame is not None:
-        if not _table_spectra(inputs):  # the process stage's PSD is preferred when present
-            f_max = _spectrum_max_hz(inputs.campaign)
-            f, a = signals.amplitude_spectrum(frame.values, rate, f_max)
+        if spectrum:
+            rate = data.sample_rate_hz or _rate_of(data.time_s)
+            f, a = signals.amplitude_spectrum(frame.values, rate, _spectrum_max_hz(campaign))
             out.spectrum = (run_label(run), f, a)
-        out.overlay = _overlay(inputs, item, frame, end_s)
+        out.overlay = _overlay(campaign, item, frame, end_s)
     return out
 
 
@@ -138,12 +146,13 @@ def _spectrum_max_hz(campaign: Any) -> float:
 
 
 def _overlay(
-    inputs: ReportInputs, item: RunInputs, measured: fg.Trace, end_s: float
-) -> tuple[str, list[tuple[fg.Trace, fg.Trace]]] | None:
-    """The measured and simulated frame signal cut to the overlay windows (small arrays)."""
+    campaign: Any, item: RunInputs, measured: fg.Trace, end_s: float
+) -> FigureEntry | None:
+    """The run's row of the model-against-measurement figure: measured and simulated frame
+    signal over the overlay windows."""
     if item.sim_meta is None:
         return None
-    _, _, sim = _traces(inputs.campaign, item.sim_path)
+    _, _, sim = _traces(campaign, item.sim_path)
     if sim is None:
         return None
     run = item.run
@@ -156,24 +165,31 @@ def _overlay(
                 fg.Trace("model", *signals.window(sim.time_s, sim.values, a, b)),
             )
         )
-    return run.id, pairs
+    fig = fg.styled(fg.overlay_row_figure, run_label(run), pairs)
+    return render(f"overlay-{run.id}", f"Model against measurement, run {run.id}", "", fig)
 
 
-def overlay_entry(reductions: list[RunReduction]) -> FigureEntry | None:
-    """One figure: model over measurement for every run with a simulated matching case."""
-    rows = [r.overlay for r in reductions if r.overlay is not None]
+def overlay_entry(runs: list[RunFigures]) -> FigureEntry | None:
+    """One figure: model over measurement, one row per run with a simulated matching case."""
+    rows = [r.overlay for r in runs if r.overlay is not None]
     if not rows:
         return None
-    fig = fg.styled(fg.overlay_figure, rows)
     caption = (
         f"Measured (blue) and simulated (orange) frame acceleration, one row per run: the first "
         f"{OVERLAY_S:g} s after the activation (left) and the last {OVERLAY_S:g} s of the run "
         "(right). The simulation is driven by the run's measured table acceleration."
     )
-    return render("overlays", "Model against measurement", caption, fig)
+    return FigureEntry(
+        "overlays",
+        "Model against measurement",
+        caption,
+        "".join(row.svg for row in rows),
+        axis_labels=[labels for row in rows for labels in row.axis_labels],
+        rows=True,
+    )
 
 
-def _table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """The process stage's Welch PSD of the frame channel, per run in campaign order."""
     df, frame = inputs.spectra, channel_name(inputs.campaign, "frame")
     needed = {"run", "channel", "kind", "frequency_hz", "value"}
@@ -205,17 +221,17 @@ def _peaks_text(campaign: Any, frames: dict[str, Any]) -> str:
 
 def spectra_entry(
     inputs: ReportInputs,
-    reductions: list[RunReduction],
+    runs: list[RunFigures],
     model_curves: list[Any],
     frames: dict[str, Any],
 ) -> FigureEntry | None:
-    measured = _table_spectra(inputs)
+    measured = table_spectra(inputs)
     from_table = bool(measured)
     if not from_table:
-        measured = [r.spectrum for r in reductions if r.spectrum is not None]
+        measured = [r.spectrum for r in runs if r.spectrum is not None]
     if not measured and not model_curves:
         return None
-    freqs = [r.item.run.excitation_hz for r in reductions if r.item.run.excitation_hz]
+    freqs = [r.excitation_hz for r in inputs.campaign.runs if r.excitation_hz]
     excitation = freqs[0] if freqs and len(set(freqs)) == 1 else None
     ylabel = "PSD ((m/s²)²/Hz)" if from_table else "Amplitude (m/s²)"
     fig = fg.styled(fg.spectra_figure, measured, model_curves, excitation, ylabel)

@@ -25,7 +25,7 @@ WAVES = ("record", "derive", "process", "report")
 @dataclass(frozen=True)
 class Step:
     """One unit of work: ``kind`` is acquire | ingest | simulate | studies | clean | process |
-    report."""
+    figures | report."""
 
     campaign_id: str
     campaign_path: Path
@@ -48,6 +48,7 @@ class Step:
             "simulate": "derive",
             "studies": "derive",
             "clean": "derive",
+            "figures": "process",
         }
         return waves.get(self.kind, self.kind)
 
@@ -246,7 +247,34 @@ def _process(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) ->
     step = Step(
         **_base(campaign, layout), kind="process", inputs=inputs, outputs=(layout.metrics(cid),)
     )
-    return [step], []
+    return [step, *_figures(campaign, layout, manifest)], []
+
+
+def _figures(campaign: Campaign, layout: Layout, manifest: Manifest) -> list[Step]:
+    """Each run's report figures, drawn beside the campaign tables (they need only the run's
+    own files), so that the report step just assembles them."""
+    cid, steps = campaign.id, []
+    for run in campaign.runs:
+        raw = layout.raw_run(cid, run.id)
+        if not raw.exists():
+            continue
+        files = (raw, layout.clean_run(cid, run.id), layout.clean_summary(cid, run.id))
+        inputs = {
+            "campaign": campaign.sha256,
+            "files": [manifest.file_hash(p) for p in files],
+            "sim": manifest.file_hash(layout.sim_run(cid, run.id)),
+            "aptmd": pipeline.__version__,
+        }
+        steps.append(
+            Step(
+                **_base(campaign, layout),
+                kind="figures",
+                run_id=run.id,
+                inputs=inputs,
+                outputs=(layout.run_figures(cid, run.id),),
+            )
+        )
+    return steps
 
 
 def _report(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:

@@ -24,15 +24,28 @@ def check_formats(formats: str | tuple[str, ...]) -> tuple[str, ...]:
 
 
 def report_campaign(
-    campaign: Any, layout: Any, formats: str | tuple[str, ...] = "all"
+    campaign: Any,
+    layout: Any,
+    formats: str | tuple[str, ...] = "all",
+    *,
+    kept_figures: bool = False,
 ) -> list[Path]:
-    """Render the campaign's report; return the paths written (HTML first)."""
+    """Render the campaign's report; return the paths written (HTML first).
+
+    ``kept_figures``: use the per-run figures ``aptmd run`` built in its ``figures/<run>``
+    steps (see :mod:`pipeline.report.cache`) instead of drawing them again.
+    """
     from pipeline.report.context import build_context
     from pipeline.report.render import render_html, render_pdf
     from pipeline.store import write_bytes_atomic
 
     wanted = check_formats(formats)
-    context = build_context(campaign, layout)
+    run_figures = None
+    if kept_figures:
+        from pipeline.report.cache import read_run_figures
+
+        run_figures = read_run_figures(campaign, layout)
+    context = build_context(campaign, layout, run_figures)
     html = render_html(context)
     written = []
     if "html" in wanted:

@@ -101,10 +101,14 @@ def execute_step(step: Step) -> tuple[str, float, list[str]]:
         write_bytes_atomic(layout.clean_summary(campaign.id, run.id), pickle.dumps(data))
     elif step.kind == "process":
         _write_tables(campaign, layout)
+    elif step.kind == "figures":
+        from pipeline.report.cache import build_run_figures
+
+        build_run_figures(campaign, layout, step.run_id)
     elif step.kind == "report":
         from pipeline.stages.report import report_campaign
 
-        report_campaign(campaign, layout, formats=("html", "pdf"))
+        report_campaign(campaign, layout, formats=("html", "pdf"), kept_figures=True)
     else:  # pragma: no cover - plan.py only makes the kinds above
         raise StageError(f"unknown step kind {step.kind!r}")
     return step.key, time.perf_counter() - started, [str(p) for p in step.outputs]
@@ -179,8 +183,40 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("forkserver")
-    with _single_threaded_workers(), ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
-        yield _as_they_finish(pool.submit, as_completed)
+    with _single_threaded_workers():
+        _start_forkserver(ctx)
+        with ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
+            yield _as_they_finish(pool.submit, as_completed)
+
+
+# Imported once by the fork server, before it forks the workers: each worker starts with them
+# instead of paying the imports itself, and the server imports them while this process plans.
+WORKER_PRELOAD = (
+    "pandas",
+    "pyarrow.dataset",
+    "pyarrow.parquet",
+    "scipy.integrate",
+    "scipy.linalg",
+    "scipy.ndimage",
+    "scipy.optimize",
+    "scipy.signal",
+    "scipy.stats",
+    "matplotlib.figure",
+    "matplotlib.backends.backend_svg",
+    "jinja2",
+    "weasyprint",
+    "pipeline.stages.process",
+    "pipeline.stages.simulate",
+    "pipeline.stages.report",
+    "pipeline.report.cache",
+)
+
+
+def _start_forkserver(ctx: Any) -> None:
+    from multiprocessing import forkserver
+
+    ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+    forkserver.ensure_running()
 
 
 @contextmanager
