@@ -29,6 +29,25 @@ def fingerprint(value: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def file_record(path: Path) -> dict[str, Any]:
+    """A file's size, mtime and content hash: the cache entry of :meth:`Manifest.file_hash`.
+    The stat is taken before the content is read, so a file changed meanwhile is hashed
+    again next time."""
+    st = Path(path).stat()
+    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "sha256": sha256_file(path)}
+
+
+def output_records(outputs: tuple[Path, ...] | list[Path]) -> dict[str, dict[str, Any]]:
+    """:func:`file_record` of every file among ``outputs`` (folders are walked)."""
+    files = []
+    for path in map(Path, outputs):
+        if path.is_dir():
+            files.extend(sorted(p for p in path.rglob("*") if p.is_file()))
+        elif path.is_file():
+            files.append(path)
+    return {str(p): file_record(p) for p in files}
+
+
 class Manifest:
     """The per-campaign record of executed steps, with a file-hash cache."""
 
@@ -56,9 +75,14 @@ class Manifest:
         cached = self._hashes.get(key)
         if cached and cached["size"] == st.st_size and cached["mtime_ns"] == st.st_mtime_ns:
             return cached["sha256"]
-        digest = sha256_file(path)
-        self._hashes[key] = {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "sha256": digest}
-        return digest
+        record = file_record(path)
+        self._hashes[key] = record
+        return record["sha256"]
+
+    def remember(self, records: dict[str, dict[str, Any]]) -> None:
+        """Take file hashes computed elsewhere (by the step that wrote the files, in its own
+        worker, instead of here when the next step is planned)."""
+        self._hashes.update(records)
 
     def is_fresh(self, key: str, inputs: dict[str, Any], outputs: list[Path]) -> bool:
         entry = self.steps.get(key)

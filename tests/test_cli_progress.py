@@ -21,3 +21,18 @@ def test_progress_bar_shows_what_and_how_far_and_can_be_off() -> None:
     text = out.getvalue()
     assert "simulating l050" in text
     assert "50%" in text
+
+
+def test_blas_runs_single_threaded_unless_the_environment_says_otherwise() -> None:
+    """aptmd's small matrices make BLAS threads pure overhead; a user's own setting wins."""
+    import os
+    import subprocess
+    import sys
+
+    probe = "import os, pipeline.cli; print(os.environ['OPENBLAS_NUM_THREADS'])"
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "1", out.stderr
+    env["OPENBLAS_NUM_THREADS"] = "4"
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "4", out.stderr

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pipeline.incremental import Manifest, fingerprint, sha256_file
+from pipeline.incremental import Manifest, fingerprint, output_records, sha256_file
 
 
 def test_fingerprint_is_stable_and_order_free() -> None:
@@ -43,6 +43,25 @@ def test_file_hash_cache_notices_content_changes(tmp_path: Path) -> None:
     os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
     assert m.file_hash(f) == sha256_file(f) != first
     assert m.file_hash(tmp_path / "absent") is None
+
+
+def test_hashes_taken_from_the_writing_step_are_used_and_still_checked(tmp_path: Path) -> None:
+    """A step hashes what it wrote (in its worker); the planner uses those hashes while the
+    files keep their size and mtime, and hashes again when they change."""
+    folder = tmp_path / "study"
+    folder.mkdir()
+    (folder / "a.parquet").write_bytes(b"a")
+    single = tmp_path / "sim.parquet"
+    single.write_bytes(b"sim")
+    records = output_records([single, folder, tmp_path / "never-written"])
+    assert sorted(records) == [str(single), str(folder / "a.parquet")]
+    m = Manifest(tmp_path / "manifest.json")
+    m.remember(records)
+    assert m.file_hash(single) == sha256_file(single)
+    m.remember({str(single): {**records[str(single)], "sha256": "taken from the step"}})
+    assert m.file_hash(single) == "taken from the step"  # same size and mtime: not re-read
+    single.write_bytes(b"changed")
+    assert m.file_hash(single) == sha256_file(single)
 
 
 def test_damaged_manifest_means_everything_reruns(tmp_path: Path) -> None:

@@ -2,9 +2,19 @@
 
 One module per command; importing it registers the command on ``app``. ``--help`` lists them in
 the pipeline's order (``app.COMMAND_ORDER``).
+
+BLAS runs single-threaded unless the environment says otherwise: aptmd's numerical work is long
+vectors and 4x4 state-space matrices, where BLAS threads only add overhead (``aptmd run`` on
+eight runs: 20.3 s and 26 s of CPU with them, 18.4 s and 18.4 s without). The variables must
+be set before numpy loads its BLAS, hence here, before any command module is imported.
 """
 
-from pipeline.cli import (  # noqa: F401
+import os
+
+for _name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+from pipeline.cli import (  # noqa: E402, F401
     acquire,
     devices,
     fit,
@@ -17,6 +27,6 @@ from pipeline.cli import (  # noqa: F401
     tune,
     version,
 )
-from pipeline.cli.app import app
+from pipeline.cli.app import app  # noqa: E402
 
 __all__ = ["app"]

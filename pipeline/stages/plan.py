@@ -244,8 +244,12 @@ def _process(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) ->
         "stand": _stand_print(campaign, layout, manifest),
         "aptmd": pipeline.__version__,
     }
+    tables = (layout.metrics(cid), layout.errors(cid), layout.spectra(cid))
     step = Step(
-        **_base(campaign, layout), kind="process", inputs=inputs, outputs=(layout.metrics(cid),)
+        **_base(campaign, layout),
+        kind="process",
+        inputs=inputs,
+        outputs=(*tables, layout.metrics(cid).with_suffix(".csv")),
     )
     return [step, *_figures(campaign, layout, manifest)], []
 

@@ -21,7 +21,7 @@ from typing import Any
 
 from pipeline.config import Campaign, load_campaign
 from pipeline.errors import AptmdError, StageError
-from pipeline.incremental import Manifest
+from pipeline.incremental import Manifest, output_records
 from pipeline.layout import Layout
 from pipeline.stages.plan import WAVES, Notice, Step, plan_wave, why
 from pipeline.store import write_bytes_atomic
@@ -58,8 +58,10 @@ class CampaignResult:
         }
 
 
-def execute_step(step: Step) -> tuple[str, float, list[str]]:
-    """Run one step (in this process, a pool worker or a Dask worker); return its timing.
+def execute_step(step: Step) -> tuple[str, float, dict[str, Any]]:
+    """Run one step (in this process, a pool worker or a Dask worker); return its key, its
+    timing and the hash records of the files it wrote (hashed here, in parallel, rather than
+    by the planner of the next wave).
 
     Raises the stage's error, which the caller records against the campaign.
     """
@@ -111,7 +113,7 @@ def execute_step(step: Step) -> tuple[str, float, list[str]]:
         report_campaign(campaign, layout, formats=("html", "pdf"), kept_figures=True)
     else:  # pragma: no cover - plan.py only makes the kinds above
         raise StageError(f"unknown step kind {step.kind!r}")
-    return step.key, time.perf_counter() - started, [str(p) for p in step.outputs]
+    return step.key, time.perf_counter() - started, output_records(step.outputs)
 
 
 def _write_tables(campaign: Campaign, layout: Layout) -> None:
@@ -402,8 +404,10 @@ def _run_wave(
             results[cid].error = f"{step.key}: {message}"
             manifests[cid].forget(step.key)
             continue
-        _, seconds, outputs = outcome
+        _, seconds, written = outcome
+        manifests[cid].remember(written)
         manifests[cid].record(step.key, step.inputs, list(step.outputs))
+        outputs = [str(p) for p in step.outputs]
         note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs))
 
 
