@@ -6,12 +6,16 @@ touched) it times, each as a fresh ``aptmd`` process as a user or a scheduler wo
 1. the shipped example campaign from empty raw/, processed/ and reports/ (target: under 30 s);
 2. a re-run with nothing changed (target: under 1 s);
 3. an 8-run campaign (the example's stand, lengths 1-8 cm) processed from recorded raw runs,
-   serial against ``--jobs 2`` (target: at least 1.6x).
+   serial against ``--jobs 2`` (target: at least 1.6x), with where the serial time goes: the
+   per-run steps (what ``--jobs`` spreads over the workers), the campaign's single steps (tables,
+   report) and the rest (start-up, imports, planning), and the speed-up two workers could reach
+   if they split the per-run steps perfectly and nothing else changed (Amdahl's law).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import shutil
@@ -25,18 +29,27 @@ PROJECT = Path(__file__).resolve().parents[1]
 EXAMPLE = PROJECT / "campaigns" / "paper-5hz.toml"
 
 
-def aptmd(root: Path, *args: str) -> float:
-    """Run one aptmd command in a fresh process; return its wall-clock time in seconds."""
+def aptmd(root: Path, *args: str) -> tuple[float, str]:
+    """Run one aptmd command in a fresh process; return its wall-clock time in seconds and
+    what it printed."""
     # A user's machine keeps compiled bytecode; without it every start recompiles the imports.
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     started = time.perf_counter()
-    subprocess.run(
+    done = subprocess.run(
         [sys.executable, "-m", "pipeline.cli", "--root", str(root), *args],
         check=True,
-        stdout=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        text=True,
         env=env,
     )
-    return time.perf_counter() - started
+    return time.perf_counter() - started, done.stdout
+
+
+def step_seconds(summary: str) -> tuple[float, float]:
+    """Seconds spent in per-run steps and in campaign-level steps, from ``aptmd run --json``."""
+    steps = [s for c in json.loads(summary)["campaigns"] for s in c["steps"]]
+    per_run = sum(s["seconds"] for s in steps if "/" in s["key"])
+    return per_run, sum(s["seconds"] for s in steps if "/" not in s["key"])
 
 
 def eight_runs(duration_s: float) -> str:
@@ -66,8 +79,8 @@ def main() -> None:
         root = Path(tmp) / "example"
         (root / "campaigns").mkdir(parents=True)
         shutil.copy(EXAMPLE, root / "campaigns")
-        full = aptmd(root, "run")
-        again = aptmd(root, "run")
+        full, _ = aptmd(root, "run")
+        again, _ = aptmd(root, "run")
         print(f"example campaign end to end: {full:6.1f} s   (target < 30 s)")
         print(f"no-change re-run:            {again:6.2f} s   (target < 1 s)")
 
@@ -84,14 +97,25 @@ def main() -> None:
             for jobs, scratch in scratches.items():
                 for folder in ("processed", "reports"):
                     shutil.rmtree(scratch / folder, ignore_errors=True)
-                timings[jobs] = min(timings[jobs], aptmd(scratch, "run", "--jobs", jobs))
+                seconds, out = aptmd(scratch, "run", "--jobs", jobs, "--json")
+                if seconds < timings[jobs]:
+                    timings[jobs] = seconds
+                    if jobs == "1":
+                        per_run, single = step_seconds(out)
         ratio = timings["1"] / timings["2"]
+        rest = timings["1"] - per_run - single
+        ceiling = timings["1"] / (timings["1"] - per_run / 2)
         print(f"8 runs, serial (best of 2):  {timings['1']:6.1f} s")
         print(f"8 runs, --jobs 2 (best of 2):{timings['2']:6.1f} s")
         print(
             f"speed-up --jobs 2 / serial:  {ratio:6.2f} x  (target >= 1.6 x, "
             f"{os.cpu_count()} cores)"
         )
+        print(
+            f"serial time: per-run steps {per_run:.1f} s, campaign steps (tables, report) "
+            f"{single:.1f} s, start-up/imports/planning {rest:.1f} s"
+        )
+        print(f"ceiling with the per-run steps split perfectly over 2 workers: {ceiling:.2f} x")
 
 
 if __name__ == "__main__":

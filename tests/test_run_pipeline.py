@@ -236,3 +236,10 @@ def test_dask_local_cluster_gives_the_same_results(built: Path, tmp_path: Path) 
         read_raw_run(a.sim_run("demo", "l020")).channels["frame"],
         read_raw_run(b.sim_run("demo", "l020")).channels["frame"],
     )
+
+
+def test_a_library_that_cannot_be_imported_does_not_stop_the_worker_preload() -> None:
+    from pipeline.stages.worker_imports import LIBRARIES, preload
+
+    assert preload(("json", "no_such_library_anywhere")) == ["no_such_library_anywhere"]
+    assert "weasyprint" in LIBRARIES and "pipeline.stages.process" in LIBRARIES

@@ -191,33 +191,12 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
             yield _as_they_finish(pool.submit, as_completed)
 
 
-# Imported once by the fork server, before it forks the workers: each worker starts with them
-# instead of paying the imports itself, and the server imports them while this process plans.
-WORKER_PRELOAD = (
-    "pandas",
-    "pyarrow.dataset",
-    "pyarrow.parquet",
-    "scipy.integrate",
-    "scipy.linalg",
-    "scipy.ndimage",
-    "scipy.optimize",
-    "scipy.signal",
-    "scipy.stats",
-    "matplotlib.figure",
-    "matplotlib.backends.backend_svg",
-    "jinja2",
-    "weasyprint",
-    "pipeline.stages.process",
-    "pipeline.stages.simulate",
-    "pipeline.stages.report",
-    "pipeline.report.cache",
-)
-
-
 def _start_forkserver(ctx: Any) -> None:
+    """Start the fork server now, with the workers' libraries (see ``worker_imports``): it
+    imports them while this process plans the first waves."""
     from multiprocessing import forkserver
 
-    ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+    ctx.set_forkserver_preload(["pipeline.stages.worker_imports"])
     forkserver.ensure_running()
 
 

@@ -1,0 +1,46 @@
+"""Imported once by the fork server of ``aptmd run --jobs`` before it forks the workers: each
+worker starts with the libraries every step needs instead of importing them itself (about
+2.5 s each), and the server imports them while the main process plans.
+
+A library that fails to import (WeasyPrint without Pango, say) is left out here; the step that
+needs it then fails with its own clear error, as it would in a serial run.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+LIBRARIES = (
+    "pandas",
+    "pyarrow.dataset",
+    "pyarrow.parquet",
+    "scipy.integrate",
+    "scipy.linalg",
+    "scipy.ndimage",
+    "scipy.optimize",
+    "scipy.signal",
+    "scipy.stats",
+    "matplotlib.figure",
+    "matplotlib.backends.backend_svg",
+    "jinja2",
+    "weasyprint",
+    "pipeline.stages.process",
+    "pipeline.stages.simulate",
+    "pipeline.stages.report",
+    "pipeline.report.context",
+    "pipeline.report.cache",
+)
+
+
+def preload(names: tuple[str, ...] = LIBRARIES) -> list[str]:
+    """Import ``names``; return those that failed (their steps will say why)."""
+    failed = []
+    for name in names:
+        try:
+            importlib.import_module(name)
+        except Exception:  # a missing library or system library: reported by its step
+            failed.append(name)
+    return failed
+
+
+preload()
