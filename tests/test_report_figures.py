@@ -90,3 +90,19 @@ def test_svg_is_deterministic_with_prefixed_ids_and_no_date() -> None:
     ids = re.findall(r'\bid="([^"]+)"', first)
     assert ids and all(i.startswith("fig-x-") for i in ids)
     assert "a &lt;b&gt;" in first  # text from a campaign stays text
+
+
+def test_groups_that_carry_only_an_id_are_dropped_and_nothing_else() -> None:
+    from pipeline.report.figures import _without_bare_groups
+
+    svg = (
+        '<svg xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink">'
+        '<g id="figure_1"><g id="axes_1" clip-path="url(#p1)"><g id="line2d_1">'
+        '<path d="M 0 0 1 1"/></g></g><g id="text_1"><text x="1">Time (s)</text></g>'
+        '<use xlink:href="#m1"/></g></svg>'
+    )
+    out = _without_bare_groups(svg)
+    assert 'id="figure_1"' not in out and 'id="line2d_1"' not in out and 'id="text_1"' not in out
+    assert '<g id="axes_1" clip-path="url(#p1)"><path d="M 0 0 1 1" /></g>' in out
+    assert out.index("<path") < out.index("Time (s)") < out.index('xlink:href="#m1"')
+    assert out.startswith('<svg xmlns="http://www.w3.org/2000/svg"')

@@ -313,6 +313,8 @@ def activation_spectra_figure(
     return fig
 
 
+SVG_NS = "http://www.w3.org/2000/svg"
+XLINK_NS = "http://www.w3.org/1999/xlink"
 _ID = re.compile(r'(\bid="|url\(#|href="#)([^")]+)')
 
 
@@ -355,7 +357,32 @@ def figure_svg(fig: Any, prefix: str) -> str:
     text = text[text.index("<svg") :]
     text = re.sub(r"<metadata>.*?</metadata>", "", text, flags=re.DOTALL)
     text = _PATH.sub(lambda m: m.group(1) + _compact_path(m.group(2)) + '"', text)
-    return _ID.sub(lambda m: f"{m.group(1)}{prefix}-{m.group(2)}", text)
+    return _ID.sub(lambda m: f"{m.group(1)}{prefix}-{m.group(2)}", _without_bare_groups(text))
+
+
+def _without_bare_groups(svg: str) -> str:
+    """The SVG without the groups that carry nothing but an id (matplotlib wraps every artist,
+    tick and label in one; nothing refers to them): the same drawing with half the elements,
+    which is what WeasyPrint's time for a figure goes with."""
+    import xml.etree.ElementTree as ET
+
+    ET.register_namespace("", SVG_NS)
+    ET.register_namespace("xlink", XLINK_NS)
+    root = ET.fromstring(svg)
+    group = f"{{{SVG_NS}}}g"
+
+    def splice(element: Any) -> None:
+        children = []
+        for child in element:
+            splice(child)
+            if child.tag == group and set(child.attrib) <= {"id"}:
+                children.extend(child)
+            else:
+                children.append(child)
+        element[:] = children
+
+    splice(root)
+    return ET.tostring(root, encoding="unicode")
 
 
 def styled(builder: Any, *args: Any, **kwargs: Any) -> Any:
