@@ -27,6 +27,7 @@ from pathlib import Path
 
 PROJECT = Path(__file__).resolve().parents[1]
 EXAMPLE = PROJECT / "campaigns" / "paper-5hz.toml"
+ROUNDS = 3
 
 
 def aptmd(root: Path, *args: str) -> tuple[float, str]:
@@ -93,7 +94,7 @@ def main() -> None:
             scratches[jobs] = scratch
         subprocess.run(["sync"], check=False)  # no write-back of the new raw files in the timings
         timings = {"1": float("inf"), "2": float("inf")}
-        for _ in range(2):  # alternated, best of two each
+        for _ in range(ROUNDS):  # alternated, best of ROUNDS each (the machine is noisy)
             for jobs, scratch in scratches.items():
                 for folder in ("processed", "reports"):
                     shutil.rmtree(scratch / folder, ignore_errors=True)
@@ -105,8 +106,8 @@ def main() -> None:
         ratio = timings["1"] / timings["2"]
         rest = timings["1"] - per_run - single
         ceiling = timings["1"] / (timings["1"] - per_run / 2)
-        print(f"8 runs, serial (best of 2):  {timings['1']:6.1f} s")
-        print(f"8 runs, --jobs 2 (best of 2):{timings['2']:6.1f} s")
+        print(f"8 runs, serial (best of {ROUNDS}):  {timings['1']:6.1f} s")
+        print(f"8 runs, --jobs 2 (best of {ROUNDS}):{timings['2']:6.1f} s")
         print(
             f"speed-up --jobs 2 / serial:  {ratio:6.2f} x  (target >= 1.6 x, "
             f"{os.cpu_count()} cores)"
