@@ -243,3 +243,24 @@ def test_a_library_that_cannot_be_imported_does_not_stop_the_worker_preload() ->
 
     assert preload(("json", "no_such_library_anywhere")) == ["no_such_library_anywhere"]
     assert "weasyprint" in LIBRARIES and "pipeline.stages.process" in LIBRARIES
+
+
+def test_the_pool_falls_back_to_spawned_workers_where_there_is_no_fork_server(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Windows (the usual NI-DAQmx lab PC) has neither fork nor a fork server."""
+    import multiprocessing
+
+    from pipeline.stages import run
+    from pipeline.stages.plan import Step
+    from pipeline.stages.run import executor
+
+    def no_fork_server(ctx: object) -> None:
+        raise AssertionError("a fork server was asked for")
+
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
+    monkeypatch.setattr(run, "_start_forkserver", no_fork_server)
+    steps = [Step("demo", Path("demo.toml"), Path("."), "clean", run_id=r) for r in ("a", "b")]
+    with executor(jobs=2) as mapper:
+        done = {step.run_id: out for step, out in mapper(repr, steps)}
+    assert done == {step.run_id: repr(step) for step in steps}

@@ -184,9 +184,12 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    ctx = multiprocessing.get_context("forkserver")
     with _single_threaded_workers():
-        _start_forkserver(ctx)
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            ctx = multiprocessing.get_context("forkserver")
+            _start_forkserver(ctx)
+        else:  # Windows: fresh interpreters, each importing what its steps need
+            ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
             yield _as_they_finish(pool.submit, as_completed)
 
