@@ -264,3 +264,22 @@ def test_the_pool_falls_back_to_spawned_workers_where_there_is_no_fork_server(
     with executor(jobs=2) as mapper:
         done = {step.run_id: out for step, out in mapper(repr, steps)}
     assert done == {step.run_id: repr(step) for step in steps}
+
+
+def test_jobs_0_means_one_worker_per_core(
+    built: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+
+    from pipeline.stages import run
+
+    asked = {}
+
+    def fake_pipeline(paths: list[Path], root: Path, **options: object) -> list:
+        asked.update(options)
+        return []
+
+    monkeypatch.setattr(run, "run_pipeline", fake_pipeline)
+    code, _, err = aptmd(copy_root(built, tmp_path / "r"), "run", "--jobs", "0")
+    assert code == 0, err
+    assert asked["jobs"] == os.cpu_count()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 from pathlib import Path
 from typing import Annotated
 
@@ -39,7 +40,9 @@ def run(
         list[str] | None,
         typer.Argument(help="Campaign files or ids under campaigns/ (default: all of them)."),
     ] = None,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Worker processes.")] = 1,
+    jobs: Annotated[
+        int, typer.Option("--jobs", "-j", min=0, help="Worker processes (0: one per core).")
+    ] = 1,
     scheduler: Annotated[
         str | None, typer.Option(help="Address of a Dask scheduler (tcp://host:8786).")
     ] = None,
@@ -74,6 +77,7 @@ def run(
 
     st = state(ctx)
     paths = _campaign_paths(st, campaigns or [])
+    jobs = jobs or os.cpu_count() or 1
     if check:
         problems = check_reports(paths, st.root, jobs=jobs, scheduler=scheduler)
         for line in problems:
