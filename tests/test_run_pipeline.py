@@ -283,3 +283,51 @@ def test_jobs_0_means_one_worker_per_core(
     code, _, err = aptmd(copy_root(built, tmp_path / "r"), "run", "--jobs", "0")
     assert code == 0, err
     assert asked["jobs"] == os.cpu_count()
+
+
+def test_ctrl_c_stops_a_parallel_run_promptly_and_cleanly(built: Path, tmp_path: Path) -> None:
+    """Ctrl-C (SIGINT to the terminal's process group) during `aptmd run --jobs 2`: one error
+    line, exit 130, the queued steps cancelled, no worker left behind, no temporary file; the
+    next run completes."""
+    import os
+    import signal
+    import time
+
+    root = copy_root(built, tmp_path / "r")
+    cmd = [sys.executable, "-m", "pipeline.cli", "--root", str(root), "run", "--force"]
+    proc = subprocess.Popen(
+        [*cmd, "--jobs", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal gives it
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    assert proc.stdout is not None
+    for line in proc.stdout:  # interrupt once the first step is done
+        if " done " in line:
+            break
+    os.killpg(proc.pid, signal.SIGINT)
+    started = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err.strip().splitlines()[-1] == "Error: interrupted", err
+    assert time.monotonic() - started < 10
+    assert _group_ends(proc.pid, within_s=10)  # the whole group, workers included
+    assert not [p for p in root.rglob("*") if ".tmp" in p.name]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+
+
+def _group_ends(pgid: int, within_s: float) -> bool:
+    """Whether every process of the group has ended (and been reaped) within the time."""
+    import os
+    import time
+
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.1)
+    return False

@@ -190,8 +190,13 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
             _start_forkserver(ctx)
         else:  # Windows: fresh interpreters, each importing what its steps need
             ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(jobs, mp_context=ctx)
+        try:
             yield _as_they_finish(pool.submit, as_completed)
+        except BaseException:  # interrupted: the queued steps must not run on
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
 
 
 def _start_forkserver(ctx: Any) -> None:
