@@ -331,3 +331,36 @@ def _group_ends(pgid: int, within_s: float) -> bool:
             return True
         time.sleep(0.1)
     return False
+
+
+def test_a_worker_killed_by_the_system_fails_the_run_with_a_clear_message(
+    built: Path, tmp_path: Path
+) -> None:
+    """A worker process killed (the out-of-memory killer, say): the run ends with exit status
+    1 and says what happened, no traceback; the next run completes."""
+    import os
+    import signal
+
+    root = copy_root(built, tmp_path / "r")
+    cmd = [sys.executable, "-m", "pipeline.cli", "--root", str(root), "run", "--force"]
+    proc = subprocess.Popen(
+        [*cmd, "--jobs", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if " done " in line:
+            break
+    ps = ["ps", "-o", "pid=,ppid=,args=", "-g", str(proc.pid)]
+    rows = [r.split(None, 2) for r in subprocess.check_output(ps, text=True).splitlines()]
+    server = next(int(pid) for pid, ppid, args in rows if "forkserver" in args)
+    worker = next(int(pid) for pid, ppid, _ in rows if int(ppid) == server)
+    os.kill(worker, signal.SIGKILL)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert "a worker process died" in err and "Traceback" not in err
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr

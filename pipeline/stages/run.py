@@ -153,7 +153,12 @@ def _as_they_finish(
     """A mapper over a pool's futures (concurrent.futures or Dask), yielding as steps end."""
 
     def mapper(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
-        futures = {submit(fn, step): step for step in steps}
+        futures = {}
+        for step in steps:
+            try:
+                futures[submit(fn, step)] = step
+            except Exception as exc:  # a broken pool (a worker died) takes no more work
+                yield step, exc
         for future in as_completed(futures):
             try:
                 yield futures[future], future.result()
@@ -381,11 +386,7 @@ def _run_wave(
     for step, outcome in mapper(execute_step, todo):
         cid = step.campaign_id
         if isinstance(outcome, BaseException):
-            message = (
-                str(outcome)
-                if isinstance(outcome, AptmdError)
-                else (f"{type(outcome).__name__}: {outcome}")
-            )
+            message = _failure(outcome)
             note(cid, StepResult(step.key, "failed", message))
             results[cid].status = "failed"
             results[cid].error = f"{step.key}: {message}"
@@ -396,6 +397,20 @@ def _run_wave(
         manifests[cid].record(step.key, step.inputs, list(step.outputs))
         outputs = [str(p) for p in step.outputs]
         note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs))
+
+
+def _failure(exc: BaseException) -> str:
+    """A failed step's message: the stage's own error, or what happened to the worker."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    if isinstance(exc, AptmdError):
+        return str(exc)
+    if isinstance(exc, BrokenProcessPool):
+        return (
+            "a worker process died (killed by the system, out of memory?) before this step "
+            "finished; the steps that did finish are kept: run aptmd run again"
+        )
+    return f"{type(exc).__name__}: {exc}"
 
 
 def _notice(n: Notice) -> StepResult:
