@@ -61,10 +61,10 @@ def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
         )
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
     tmp = Path(tmp_name)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are for everyone to read
-    try:
+    try:  # from here on, an interrupt (Ctrl-C) leaves no temporary file behind
+        os.close(fd)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are for everyone
         yield tmp
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())

@@ -290,11 +290,14 @@ def test_ctrl_c_stops_a_parallel_run_promptly_and_cleanly(built: Path, tmp_path:
     line, exit 130, the queued steps cancelled, no worker left behind, no temporary file; the
     next run completes."""
     import os
+    import shutil
     import signal
     import time
 
     root = copy_root(built, tmp_path / "r")
-    cmd = [sys.executable, "-m", "pipeline.cli", "--root", str(root), "run", "--force"]
+    for folder in ("processed", "reports"):  # the raw runs stay: everything else is to do
+        shutil.rmtree(root / folder)
+    cmd = [sys.executable, "-m", "pipeline.cli", "--root", str(root), "run"]
     proc = subprocess.Popen(
         [*cmd, "--jobs", "2"],
         stdout=subprocess.PIPE,
@@ -306,6 +309,7 @@ def test_ctrl_c_stops_a_parallel_run_promptly_and_cleanly(built: Path, tmp_path:
     assert proc.stdout is not None
     for line in proc.stdout:  # interrupt once the first step is done
         if " done " in line:
+            finished = line.split()[1]
             break
     os.killpg(proc.pid, signal.SIGINT)
     started = time.monotonic()
@@ -313,9 +317,13 @@ def test_ctrl_c_stops_a_parallel_run_promptly_and_cleanly(built: Path, tmp_path:
     assert proc.returncode == 130 and err.strip().splitlines()[-1] == "Error: interrupted", err
     assert time.monotonic() - started < 10
     assert _group_ends(proc.pid, within_s=10)  # the whole group, workers included
-    assert not [p for p in root.rglob("*") if ".tmp" in p.name]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    left = [p for p in root.rglob("*") if ".tmp" in p.name]
+    assert not left, left
+    manifest = json.loads(Layout(root).manifest("demo").read_text())
+    assert finished in manifest["steps"], sorted(manifest["steps"])  # not redone next time
+    done = subprocess.run([*cmd, "--json"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
+    assert statuses(json.loads(done.stdout))[finished] == "skipped"
 
 
 def _group_ends(pgid: int, within_s: float) -> bool:

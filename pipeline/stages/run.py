@@ -289,19 +289,21 @@ def run_pipeline(
             results[campaign.id] = result
         mapper = stack.enter_context(executor(jobs, scheduler))
         for wave in WAVES:
-            _run_wave(
-                wave,
-                campaigns,
-                layout,
-                manifests,
-                results,
-                mapper,
-                force,
-                acquire_hardware,
-                on_step,
-            )
-            for manifest in manifests.values():
-                manifest.save()
+            try:
+                _run_wave(
+                    wave,
+                    campaigns,
+                    layout,
+                    manifests,
+                    results,
+                    mapper,
+                    force,
+                    acquire_hardware,
+                    on_step,
+                )
+            finally:  # interrupted too: the steps that finished are not redone next time
+                for manifest in manifests.values():
+                    manifest.save()
         for cid in campaigns:
             if results[cid].status == "ok":
                 results[cid].reports = [
