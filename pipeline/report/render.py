@@ -16,6 +16,8 @@ import re
 from pathlib import Path
 from typing import Any
 
+from pipeline.report.figures import SVG_NS
+
 TEMPLATES = Path(__file__).with_name("templates")
 
 
@@ -41,7 +43,6 @@ def render_html(context: dict[str, Any]) -> str:
 
 
 _INLINE_SVG = re.compile(r"<svg\b.*?</svg>", re.DOTALL)
-SVG_NAMESPACE = "http://www.w3.org/2000/svg"
 
 
 def _svg_image(match: re.Match[str]) -> str:
@@ -54,7 +55,7 @@ def _svg_image(match: re.Match[str]) -> str:
         root = ET.fromstring(svg)
     except ET.ParseError:
         return svg
-    if root.tag != f"{{{SVG_NAMESPACE}}}svg":
+    if root.tag != f"{{{SVG_NS}}}svg":
         return svg
     data = base64.b64encode(svg.encode("utf-8")).decode("ascii")
     return f'<img alt="" src="data:image/svg+xml;base64,{data}">'
