@@ -306,14 +306,17 @@ def test_ctrl_c_stops_a_parallel_run_promptly_and_cleanly(built: Path, tmp_path:
         start_new_session=True,  # its own process group, as a terminal gives it
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    assert proc.stdout is not None
-    for line in proc.stdout:  # interrupt once the first step is done
-        if " done " in line:
-            finished = line.split()[1]
-            break
-    os.killpg(proc.pid, signal.SIGINT)
-    started = time.monotonic()
-    _, err = proc.communicate(timeout=60)
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:  # interrupt once the first step is done
+            if " done " in line:
+                finished = line.split()[1]
+                break
+        os.killpg(proc.pid, signal.SIGINT)
+        started = time.monotonic()
+        _, err = proc.communicate(timeout=60)
+    finally:  # a failed step of the test must not leave the run behind
+        _kill_session(proc)
     assert proc.returncode == 130 and err.strip().splitlines()[-1] == "Error: interrupted", err
     assert time.monotonic() - started < 10
     assert _group_ends(proc.pid, within_s=10)  # the whole group, workers included
@@ -358,17 +361,43 @@ def test_a_worker_killed_by_the_system_fails_the_run_with_a_clear_message(
         text=True,
         start_new_session=True,
     )
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        if " done " in line:
-            break
-    ps = ["ps", "-o", "pid=,ppid=,args=", "-g", str(proc.pid)]
-    rows = [r.split(None, 2) for r in subprocess.check_output(ps, text=True).splitlines()]
-    server = next(int(pid) for pid, ppid, args in rows if "forkserver" in args)
-    worker = next(int(pid) for pid, ppid, _ in rows if int(ppid) == server)
-    os.kill(worker, signal.SIGKILL)
-    _, err = proc.communicate(timeout=120)
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if " done " in line:
+                break
+        rows = _session_processes(proc.pid)
+        server = next(pid for pid, _, args in rows if "multiprocessing.forkserver" in args)
+        worker = next(pid for pid, ppid, _ in rows if ppid == server)
+        os.kill(worker, signal.SIGKILL)
+        _, err = proc.communicate(timeout=120)
+    finally:  # a failed step of the test must not leave the run behind
+        _kill_session(proc)
     assert proc.returncode == 1, err
     assert "a worker process died" in err and "Traceback" not in err
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
+
+
+def _kill_session(proc: subprocess.Popen[str]) -> None:
+    import os
+    import signal
+
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+
+
+def _session_processes(sid: int) -> list[tuple[int, int, str]]:
+    """(pid, parent pid, command line) of every process of the session, read from /proc (ps
+    truncates command lines to the terminal width, COLUMNS, even when piped)."""
+    rows = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            args = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:  # ended meanwhile
+            continue
+        if int(fields[3]) == sid:  # after the name: state, ppid, pgrp, session
+            rows.append((int(stat.parent.name), int(fields[1]), args))
+    return rows
