@@ -8,6 +8,10 @@ from pathlib import Path
 
 import pytest
 
+# Help and error panels wrap at the terminal width (COLUMNS); the tests read them at the width
+# a command has without a terminal, whatever the width of the one that started pytest.
+os.environ["COLUMNS"] = "80"
+
 # The real recordings live beside the project (../shared/real-data); APTMD_REAL_DATA points
 # elsewhere. Tests that need them skip with the reason when the folder is absent.
 REAL_DATA = Path(

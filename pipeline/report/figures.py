@@ -318,7 +318,7 @@ XLINK_NS = "http://www.w3.org/1999/xlink"
 _ID = re.compile(r'(\bid="|url\(#|href="#)([^")]+)')
 
 
-_PATH = re.compile(r'(<path d=")([^"]*)"')
+_PATH = re.compile(r'(<path\b[^>]*?\sd=")([^"]*)"')  # lines, and collections' paths (with ids)
 _TOKEN = re.compile(r"[A-Za-z]|-?\d+(?:\.\d+)?(?:e-?\d+)?")
 
 
