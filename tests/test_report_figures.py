@@ -78,7 +78,6 @@ def test_compact_path_keeps_the_geometry() -> None:
     assert compact == "M 1.23 0 3 4 5 6 C 1 2 3 4 5 6 L 7 8 z M 9 9 10 10"
 
 
-
 def test_every_path_in_a_figure_is_compacted_filled_bands_too() -> None:
     """A filled band (a collection, whose path matplotlib defines with an id) is rounded like a
     line: no coordinate in the SVG keeps matplotlib's six decimals."""
@@ -89,6 +88,7 @@ def test_every_path_in_a_figure_is_compacted_filled_bands_too() -> None:
     data = re.findall(r'<path\b[^>]*?\sd="([^"]*)"', svg)
     assert any(" L " not in d and len(d) > 2000 for d in data)  # the band is there
     assert not any(re.search(r"\d\.\d{3}", d) for d in data)
+
 
 def test_svg_is_deterministic_with_prefixed_ids_and_no_date() -> None:
     def build() -> str:
