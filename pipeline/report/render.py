@@ -11,8 +11,11 @@ dates come from the data (see ``inputs.source_date_epoch``); WeasyPrint may fetc
 from __future__ import annotations
 
 import base64
+import gc
 import hashlib
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +82,21 @@ def render_pdf(html: str) -> bytes:
     logging.getLogger("fontTools").setLevel(logging.ERROR)
     # A report is self-contained: WeasyPrint may resolve data: URLs and nothing else.
     fetcher = URLFetcher(allowed_protocols=("data",))
-    document = weasyprint.HTML(string=print_html(html), url_fetcher=fetcher, base_url=None)
     identifier = hashlib.sha256(html.encode("utf-8")).hexdigest()[:32].encode()
-    return document.write_pdf(pdf_identifier=identifier, uncompressed_pdf=False)
+    with _collector_paused():
+        document = weasyprint.HTML(string=print_html(html), url_fetcher=fetcher, base_url=None)
+        return document.write_pdf(pdf_identifier=identifier, uncompressed_pdf=False)
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Python's cycle collector paused: WeasyPrint allocates millions of small objects and
+    leaves almost no cyclic garbage, so the collector's passes over them were a fifth of the
+    PDF time (the example campaign: 2.3 -> 1.8 s, 4 MB more at the peak)."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
