@@ -8,8 +8,10 @@ touched) it times, each as a fresh ``aptmd`` process as a user or a scheduler wo
 3. an 8-run campaign (the example's stand, lengths 1-8 cm) processed from recorded raw runs,
    serial against ``--jobs 2`` (target: at least 1.6x), with where the serial time goes: the
    per-run steps (what ``--jobs`` spreads over the workers), the campaign's single steps (tables,
-   report) and the rest (start-up, imports, planning), and the speed-up two workers could reach
-   if they split the per-run steps perfectly and nothing else changed (Amdahl's law).
+   report) and the rest (start-up, planning), and the speed-up two workers could reach if they
+   split the per-run steps perfectly and nothing else changed (Amdahl's law). The libraries'
+   one-time imports, paid inside the first per-run steps of a serial run, are counted as the
+   serial work they are: a parallel run pays them once too, in its workers' fork server.
 """
 
 from __future__ import annotations
@@ -27,23 +29,40 @@ from pathlib import Path
 
 PROJECT = Path(__file__).resolve().parents[1]
 EXAMPLE = PROJECT / "campaigns" / "paper-5hz.toml"
-ROUNDS = 3
+ROUNDS = 5
+
+
+def user_env() -> dict[str, str]:
+    """This environment as on a user's machine, which keeps compiled bytecode (without it every
+    start recompiles the imports)."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
 def aptmd(root: Path, *args: str) -> tuple[float, str]:
     """Run one aptmd command in a fresh process; return its wall-clock time in seconds and
     what it printed."""
-    # A user's machine keeps compiled bytecode; without it every start recompiles the imports.
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     started = time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-m", "pipeline.cli", "--root", str(root), *args],
         check=True,
         stdout=subprocess.PIPE,
         text=True,
-        env=env,
+        env=user_env(),
     )
     return time.perf_counter() - started, done.stdout
+
+
+def import_seconds() -> float:
+    """The one-time imports of the libraries the steps use (what the fork server preloads),
+    measured in a fresh interpreter as the difference from a bare start."""
+
+    def seconds(code: str) -> float:
+        started = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True, env=user_env())
+        return time.perf_counter() - started
+
+    bare = min(seconds("pass") for _ in range(3))
+    return min(seconds("import pipeline.stages.worker_imports") for _ in range(3)) - bare
 
 
 def step_seconds(summary: str) -> tuple[float, float]:
@@ -105,7 +124,8 @@ def main() -> None:
                         per_run, single = step_seconds(out)
         ratio = timings["1"] / timings["2"]
         rest = timings["1"] - per_run - single
-        ceiling = timings["1"] / (timings["1"] - per_run / 2)
+        imports = import_seconds()
+        ceiling = timings["1"] / (timings["1"] - max(per_run - imports, 0.0) / 2)
         print(f"8 runs, serial (best of {ROUNDS}):  {timings['1']:6.1f} s")
         print(f"8 runs, --jobs 2 (best of {ROUNDS}):{timings['2']:6.1f} s")
         print(
@@ -113,8 +133,9 @@ def main() -> None:
             f"{os.cpu_count()} cores)"
         )
         print(
-            f"serial time: per-run steps {per_run:.1f} s, campaign steps (tables, report) "
-            f"{single:.1f} s, start-up/imports/planning {rest:.1f} s"
+            f"serial time: per-run steps {per_run:.1f} s (of which one-time library imports "
+            f"{imports:.1f} s), campaign steps (tables, report) {single:.1f} s, "
+            f"start-up/planning {rest:.1f} s"
         )
         print(f"ceiling with the per-run steps split perfectly over 2 workers: {ceiling:.2f} x")
 
