@@ -90,6 +90,32 @@ def test_a_figure_that_is_not_a_standalone_svg_stays_inline() -> None:
     assert print_html(html) == html
 
 
+def test_rendering_leaves_the_cycle_collector_as_it_found_it(monkeypatch) -> None:
+    """The collector is paused while WeasyPrint renders, and running again afterwards, also
+    when rendering fails; a caller that had paused it keeps it paused."""
+    import gc
+
+    import weasyprint
+
+    assert render_pdf("<p>a</p>").startswith(b"%PDF-") and gc.isenabled()
+
+    def fail(*args, **kwargs):
+        assert not gc.isenabled()
+        raise RuntimeError("broken")
+
+    monkeypatch.setattr(weasyprint.HTML, "write_pdf", fail)
+    with pytest.raises(RuntimeError, match="broken"):
+        render_pdf("<p>a</p>")
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        with pytest.raises(RuntimeError):
+            render_pdf("<p>a</p>")
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+
+
 @pytest.mark.slow
 def test_pdf_figures_keep_their_text_as_text(pdf: bytes) -> None:
     text = "\n".join(page.extract_text() for page in _reader(pdf).pages)

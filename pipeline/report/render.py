@@ -92,7 +92,7 @@ def render_pdf(html: str) -> bytes:
 def _collector_paused() -> Iterator[None]:
     """Python's cycle collector paused: WeasyPrint allocates millions of small objects and
     leaves almost no cyclic garbage, so the collector's passes over them were a fifth of the
-    PDF time (the example campaign: 2.3 -> 1.8 s, 4 MB more at the peak)."""
+    PDF time (an 8-run campaign: about 2.1 -> 1.75 s, for 4 MB more at the peak)."""
     was_enabled = gc.isenabled()
     gc.disable()
     try:
