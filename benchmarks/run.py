@@ -53,16 +53,21 @@ def aptmd(root: Path, *args: str) -> tuple[float, str]:
 
 
 def import_seconds() -> float:
-    """The one-time imports of the libraries the steps use (what the fork server preloads),
-    measured in a fresh interpreter as the difference from a bare start."""
+    """The one-time imports of the libraries the per-run steps use: what the fork server
+    preloads, less WeasyPrint and Jinja2 (a serial run imports those in its report step), each
+    measured in fresh interpreters as the difference from a bare start."""
 
     def seconds(code: str) -> float:
         started = time.perf_counter()
         subprocess.run([sys.executable, "-c", code], check=True, env=user_env())
         return time.perf_counter() - started
 
-    bare = min(seconds("pass") for _ in range(3))
-    return min(seconds("import pipeline.stages.worker_imports") for _ in range(3)) - bare
+    def best(code: str) -> float:
+        return min(seconds(code) for _ in range(3))
+
+    bare = best("pass")
+    preload = best("import pipeline.stages.worker_imports") - bare
+    return preload - (best("import weasyprint, jinja2") - bare)
 
 
 def step_seconds(summary: str) -> tuple[float, float]:
