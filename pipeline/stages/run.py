@@ -113,7 +113,8 @@ def execute_step(step: Step) -> tuple[str, float, dict[str, Any]]:
         report_campaign(campaign, layout, formats=("html", "pdf"), kept_figures=True)
     else:  # pragma: no cover - plan.py only makes the kinds above
         raise StageError(f"unknown step kind {step.kind!r}")
-    return step.key, time.perf_counter() - started, output_records(step.outputs)
+    written = output_records(step.outputs)
+    return step.key, time.perf_counter() - started, written
 
 
 def _write_tables(campaign: Campaign, layout: Layout) -> None:
