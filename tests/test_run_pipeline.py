@@ -285,14 +285,24 @@ def test_jobs_0_means_one_worker_per_core(
     assert asked["jobs"] == os.cpu_count()
 
 
-def test_ctrl_c_stops_a_parallel_run_promptly_and_cleanly(built: Path, tmp_path: Path) -> None:
-    """Ctrl-C (SIGINT to the terminal's process group) during `aptmd run --jobs 2`: one error
-    line, exit 130, the queued steps cancelled, no worker left behind, no temporary file; the
-    next run completes."""
+@pytest.mark.parametrize(
+    ("signame", "status", "message"),
+    [("SIGINT", 130, "Error: interrupted"), ("SIGTERM", 143, "Error: terminated")],
+    ids=["ctrl-c", "systemctl stop"],
+)
+def test_a_signal_stops_a_parallel_run_promptly_and_cleanly(
+    built: Path, tmp_path: Path, signame: str, status: int, message: str
+) -> None:
+    """Ctrl-C (SIGINT to the terminal's process group), or SIGTERM to every process (as
+    systemd stops a service), during `aptmd run --jobs 2`: one error line, exit 130 or 143, the
+    queued steps cancelled, no worker left behind, no temporary file, the finished steps
+    recorded; the next run completes."""
     import os
     import shutil
     import signal
     import time
+
+    signum = getattr(signal, signame)
 
     root = copy_root(built, tmp_path / "r")
     for folder in ("processed", "reports"):  # the raw runs stay: everything else is to do
@@ -312,12 +322,12 @@ def test_ctrl_c_stops_a_parallel_run_promptly_and_cleanly(built: Path, tmp_path:
             if " done " in line:
                 finished = line.split()[1]
                 break
-        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, signum)
         started = time.monotonic()
         _, err = proc.communicate(timeout=60)
     finally:  # a failed step of the test must not leave the run behind
         _kill_session(proc)
-    assert proc.returncode == 130 and err.strip().splitlines()[-1] == "Error: interrupted", err
+    assert proc.returncode == status and err.strip().splitlines()[-1] == message, err
     assert time.monotonic() - started < 10
     assert _group_ends(proc.pid, within_s=10)  # the whole group, workers included
     left = [p for p in root.rglob("*") if ".tmp" in p.name]

@@ -7,7 +7,10 @@ exit status 1; usage errors exit 2 (Typer's own handling).
 
 from __future__ import annotations
 
+import signal
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
@@ -33,6 +36,25 @@ COMMAND_ORDER = (
 )
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (systemd stopping the service, a scheduler's time limit) inside
+    ``sigterm_stops``: the command stops as it does on Ctrl-C."""
+
+
+@contextmanager
+def sigterm_stops() -> Iterator[None]:
+    """Within this block SIGTERM raises ``Terminated``, so that clean-up code runs."""
+
+    def handler(_signum: int, _frame: Any) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 class _AptmdGroup(TyperGroup):
     def invoke(self, ctx: click.Context) -> Any:
         try:
@@ -40,6 +62,9 @@ class _AptmdGroup(TyperGroup):
         except AptmdError as exc:
             typer.echo(f"Error: {exc}", err=True)
             raise typer.Exit(1) from None
+        except Terminated:
+            typer.echo("Error: terminated", err=True)
+            raise typer.Exit(128 + signal.SIGTERM) from None
         except KeyboardInterrupt:
             typer.echo("Error: interrupted", err=True)
             raise typer.Exit(130) from None

@@ -23,6 +23,7 @@ from pipeline.config import Campaign, load_campaign
 from pipeline.errors import AptmdError, StageError
 from pipeline.incremental import Manifest, output_records
 from pipeline.layout import Layout
+from pipeline.stages import worker
 from pipeline.stages.plan import WAVES, Notice, Step, plan_wave, why
 from pipeline.store import write_bytes_atomic
 
@@ -196,9 +197,9 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
             _start_forkserver(ctx)
         else:  # Windows: fresh interpreters, each importing what its steps need
             ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(jobs, mp_context=ctx)
+        pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=worker.init)
         try:
-            yield _as_they_finish(pool.submit, as_completed)
+            yield _as_they_finish(lambda fn, s: pool.submit(worker.call, fn, s), as_completed)
         except BaseException:  # interrupted: the queued steps must not run on
             pool.shutdown(wait=True, cancel_futures=True)
             raise

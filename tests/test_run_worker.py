@@ -1,0 +1,92 @@
+"""A pool worker of `aptmd run --jobs` under Ctrl-C and SIGTERM: a step unwinds, its temporary
+files go, and a second signal cannot cut the clean-up short (pipeline.stages.worker)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from pipeline.stages import worker
+from pipeline.store import atomic_path
+
+CTX = multiprocessing.get_context("fork")
+
+
+def _slow_to_clean_up_step(folder: Path) -> None:
+    """Writes an output, then waits; being interrupted, it takes 0.5 s to clean up."""
+    with atomic_path(folder / "out.parquet") as tmp:
+        tmp.write_bytes(b"partial")
+        (folder / "ready").touch()
+        try:
+            time.sleep(30)
+        finally:
+            time.sleep(0.5)
+
+
+def _worker(folder: Path, install: bool) -> None:
+    if install:
+        worker.init()
+    worker.call(_slow_to_clean_up_step, folder)
+
+
+def _start(folder: Path, install: bool = True) -> multiprocessing.Process:
+    proc = CTX.Process(target=_worker, args=(folder, install))
+    proc.start()
+    deadline = time.monotonic() + 10
+    while not (folder / "ready").exists():
+        assert time.monotonic() < deadline and proc.is_alive(), "the step did not start"
+        time.sleep(0.01)
+    return proc
+
+
+def _leftovers(folder: Path) -> list[Path]:
+    return [p for p in folder.iterdir() if p.name != "ready"]
+
+
+@pytest.mark.parametrize("install", [True, False], ids=["aptmd worker", "default handlers"])
+def test_sigterm_during_the_clean_up_after_ctrl_c_waits_for_it(
+    tmp_path: Path, install: bool
+) -> None:
+    """What the pool does after Ctrl-C has ended an idle worker: SIGTERM to the others while
+    they are still unwinding. The clean-up finishes, then the worker ends with 143."""
+    proc = _start(tmp_path, install)
+    os.kill(proc.pid, signal.SIGINT)
+    time.sleep(0.1)  # inside the step's clean-up
+    os.kill(proc.pid, signal.SIGTERM)
+    proc.join(10)
+    if install:
+        assert proc.exitcode == worker.TERMINATED
+        assert _leftovers(tmp_path) == []
+    else:  # the failure this guards against: killed mid clean-up, its temporary file left
+        assert proc.exitcode == -signal.SIGTERM
+        assert [p.suffix for p in _leftovers(tmp_path)] == [".tmp"]
+
+
+def test_sigterm_unwinds_a_running_step_and_ends_the_worker(tmp_path: Path) -> None:
+    proc = _start(tmp_path)
+    os.kill(proc.pid, signal.SIGTERM)
+    proc.join(10)
+    assert proc.exitcode == worker.TERMINATED
+    assert _leftovers(tmp_path) == []
+
+
+def _idle_worker(ready: Path) -> None:
+    worker.init()
+    worker.call(lambda p: p.touch(), ready)
+    time.sleep(30)
+
+
+def test_an_idle_worker_ends_at_once_on_sigterm(tmp_path: Path) -> None:
+    proc = CTX.Process(target=_idle_worker, args=(tmp_path / "ready",))
+    proc.start()
+    while not (tmp_path / "ready").exists():
+        time.sleep(0.01)
+    started = time.monotonic()
+    os.kill(proc.pid, signal.SIGTERM)
+    proc.join(10)
+    assert proc.exitcode == worker.TERMINATED and time.monotonic() - started < 5
