@@ -90,3 +90,27 @@ def test_an_idle_worker_ends_at_once_on_sigterm(tmp_path: Path) -> None:
     os.kill(proc.pid, signal.SIGTERM)
     proc.join(10)
     assert proc.exitcode == worker.TERMINATED and time.monotonic() - started < 5
+
+
+def _interrupted_then_given_a_step(folder: Path) -> None:
+    worker.init()
+    try:
+        worker.call(_slow_to_clean_up_step, folder)
+    except KeyboardInterrupt:
+        pass
+    try:  # what the pool had already queued for this worker
+        worker.call(lambda p: p.touch(), folder / "next-step-ran")
+    except KeyboardInterrupt:
+        os._exit(7)
+
+
+def test_after_ctrl_c_a_worker_starts_no_further_step(tmp_path: Path) -> None:
+    """Ctrl-C stops a run within a second, not after the steps already queued to the pool."""
+    proc = CTX.Process(target=_interrupted_then_given_a_step, args=(tmp_path,))
+    proc.start()
+    while not (tmp_path / "ready").exists():
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGINT)
+    proc.join(10)
+    assert proc.exitcode == 7
+    assert _leftovers(tmp_path) == []  # its output unwritten, the next step not run

@@ -6,7 +6,7 @@ terminates its workers with SIGTERM when one of them has died (the out-of-memory
 idle worker ended by that Ctrl-C); a step being run then unwinds too. A signal that arrives
 while a step is already unwinding waits until the unwinding is done (before this, the pool's
 SIGTERM could kill a worker in the middle of deleting its temporary file), and a worker told to
-terminate exits as soon as its step has unwound.
+terminate exits as soon as its step has unwound. An interrupted worker starts no further step.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any
 
 TERMINATED = 128 + signal.SIGTERM  # the exit status of a process ended by SIGTERM
 
-_state = {"in_step": False, "unwinding": False, "terminated": False}
+_state = {"in_step": False, "unwinding": False, "interrupted": False, "terminated": False}
 
 
 def init() -> None:
@@ -28,7 +28,10 @@ def init() -> None:
 
 
 def call(fn: Callable[[Any], Any], arg: Any) -> Any:
-    """``fn(arg)`` as a step: a signal unwinds it (once), and SIGTERM then ends the worker."""
+    """``fn(arg)`` as a step: a signal unwinds it (once), and SIGTERM then ends the worker.
+    After Ctrl-C the worker starts no step (the pool has queued some before it is shut down)."""
+    if _state["interrupted"]:
+        raise KeyboardInterrupt
     _state.update(in_step=True, unwinding=False)
     try:
         return fn(arg)
@@ -39,8 +42,7 @@ def call(fn: Callable[[Any], Any], arg: Any) -> Any:
 
 
 def _on_signal(signum: int, _frame: Any) -> None:
-    if signum == signal.SIGTERM:
-        _state["terminated"] = True
+    _state["terminated" if signum == signal.SIGTERM else "interrupted"] = True
     if not _state["in_step"]:  # idle: end as the default handlers would
         if signum == signal.SIGTERM:
             os._exit(TERMINATED)
