@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -37,17 +38,21 @@ COMMAND_ORDER = (
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM (systemd stopping the service, a scheduler's time limit) inside
-    ``sigterm_stops``: the command stops as it does on Ctrl-C."""
+    """SIGTERM (systemd stopping the service, a scheduler's time limit): a command stops as
+    it does on Ctrl-C, with exit status 143 (``aptmd acquire`` ends its run cleanly)."""
 
 
 @contextmanager
 def sigterm_stops() -> Iterator[None]:
-    """Within this block SIGTERM raises ``Terminated``, so that clean-up code runs."""
+    """Within this block SIGTERM raises ``Terminated``, so that clean-up code runs (only the
+    main thread can handle signals; elsewhere this does nothing)."""
 
     def handler(_signum: int, _frame: Any) -> None:
         raise Terminated
 
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
     previous = signal.signal(signal.SIGTERM, handler)
     try:
         yield
@@ -58,7 +63,8 @@ def sigterm_stops() -> Iterator[None]:
 class _AptmdGroup(TyperGroup):
     def invoke(self, ctx: click.Context) -> Any:
         try:
-            return super().invoke(ctx)
+            with sigterm_stops():  # clean-up code runs: no temporary file is left behind
+                return super().invoke(ctx)
         except AptmdError as exc:
             typer.echo(f"Error: {exc}", err=True)
             raise typer.Exit(1) from None

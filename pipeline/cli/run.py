@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from pipeline.cli.app import State, app, sigterm_stops, state
+from pipeline.cli.app import State, app, state
 
 
 def _campaign_paths(st: State, campaigns: list[str]) -> list[Path]:
@@ -79,8 +79,7 @@ def run(
     paths = _campaign_paths(st, campaigns or [])
     jobs = jobs or os.cpu_count() or 1
     if check:
-        with sigterm_stops():
-            problems = check_reports(paths, st.root, jobs=jobs, scheduler=scheduler)
+        problems = check_reports(paths, st.root, jobs=jobs, scheduler=scheduler)
         for line in problems:
             typer.echo(f"Error: {line}", err=True)
         if problems:
@@ -95,17 +94,16 @@ def run(
             extra = f" in {item.seconds:.2f} s" if item.status == "done" else ""
             typer.echo(f"{cid}: {item.key:<18} {item.status:<8} {item.reason}{extra}")
 
-    with sigterm_stops():  # a stopped scheduled run keeps the record of the steps it finished
-        results = run_pipeline(
-            paths,
-            st.root,
-            jobs=jobs,
-            scheduler=scheduler,
-            force=force,
-            acquire_hardware=acquire,
-            wait_s=wait,
-            on_step=on_step,
-        )
+    results = run_pipeline(
+        paths,
+        st.root,
+        jobs=jobs,
+        scheduler=scheduler,
+        force=force,
+        acquire_hardware=acquire,
+        wait_s=wait,
+        on_step=on_step,
+    )
     if as_json:
         doc = {
             "ok": all(r.status == "ok" for r in results),
