@@ -327,7 +327,7 @@ def test_a_signal_stops_a_parallel_run_promptly_and_cleanly(
         _, err = proc.communicate(timeout=60)
     finally:  # a failed step of the test must not leave the run behind
         _kill_session(proc)
-    assert proc.returncode == status and err.strip().splitlines()[-1] == message, err
+    assert proc.returncode == status and err.strip() == message, err  # no worker traceback
     assert time.monotonic() - started < 5  # about half a second here
     assert _group_ends(proc.pid, within_s=10)  # the whole group, workers included
     left = [p for p in root.rglob("*") if ".tmp" in p.name]

@@ -114,3 +114,26 @@ def test_after_ctrl_c_a_worker_starts_no_further_step(tmp_path: Path) -> None:
     proc.join(10)
     assert proc.exitcode == 7
     assert _leftovers(tmp_path) == []  # its output unwritten, the next step not run
+
+
+def _idle_when_interrupted(folder: Path) -> None:
+    worker.init()
+    worker.call(lambda p: p.touch(), folder / "ready")
+    time.sleep(1)  # idle: Ctrl-C arrives now
+    try:
+        worker.call(lambda p: p.touch(), folder / "next-step-ran")
+    except KeyboardInterrupt:
+        os._exit(7)
+
+
+def test_ctrl_c_leaves_an_idle_worker_to_the_pool_shutdown(tmp_path: Path) -> None:
+    """An idle worker neither dies of Ctrl-C (a dead worker breaks the pool, which then
+    SIGTERMs the others) nor starts a step afterwards."""
+    proc = CTX.Process(target=_idle_when_interrupted, args=(tmp_path,))
+    proc.start()
+    while not (tmp_path / "ready").exists():
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGINT)
+    proc.join(10)
+    assert proc.exitcode == 7
+    assert _leftovers(tmp_path) == []

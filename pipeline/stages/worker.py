@@ -1,12 +1,12 @@
 """How a process-pool worker of ``aptmd run --jobs`` takes Ctrl-C and SIGTERM.
 
 Ctrl-C reaches every process of the terminal's group, workers included: a step being run is
-interrupted and unwinds, so that its ``atomic_path`` removes its temporary files. The pool
-terminates its workers with SIGTERM when one of them has died (the out-of-memory killer, or an
-idle worker ended by that Ctrl-C); a step being run then unwinds too. A signal that arrives
-while a step is already unwinding waits until the unwinding is done (before this, the pool's
-SIGTERM could kill a worker in the middle of deleting its temporary file), and a worker told to
-terminate exits as soon as its step has unwound. An interrupted worker starts no further step.
+interrupted and unwinds, so that its ``atomic_path`` removes its temporary files; an idle worker
+waits for the main process to shut the pool down; and an interrupted worker starts none of the
+steps the pool had already queued to it. SIGTERM (``systemctl stop``, or the pool ending its
+workers after one of them died) unwinds the step being run, then ends the worker. A signal that
+arrives while a step is unwinding waits until the unwinding is done, so that a clean-up is never
+cut short.
 """
 
 from __future__ import annotations
@@ -43,10 +43,10 @@ def call(fn: Callable[[Any], Any], arg: Any) -> Any:
 
 def _on_signal(signum: int, _frame: Any) -> None:
     _state["terminated" if signum == signal.SIGTERM else "interrupted"] = True
-    if not _state["in_step"]:  # idle: end as the default handlers would
+    if not _state["in_step"]:
         if signum == signal.SIGTERM:
             os._exit(TERMINATED)
-        raise KeyboardInterrupt
+        return  # Ctrl-C: the main process shuts the pool down
     if _state["unwinding"]:  # the step's clean-up runs to its end first
         return
     _state["unwinding"] = True
