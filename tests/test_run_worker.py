@@ -8,6 +8,7 @@ import os
 import signal
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -28,18 +29,19 @@ def _slow_to_clean_up_step(folder: Path) -> None:
             time.sleep(0.5)
 
 
-def _worker(folder: Path, install: bool) -> None:
+def _worker(folder: Path, install: bool = True) -> None:
     if install:
         worker.init()
     worker.call(_slow_to_clean_up_step, folder)
 
 
-def _start(folder: Path, install: bool = True) -> multiprocessing.Process:
-    proc = CTX.Process(target=_worker, args=(folder, install))
+def _start(folder: Path, target: Any = _worker, *args: Any) -> multiprocessing.Process:
+    """Start ``target(folder, *args)`` in a forked process; return once it made folder/ready."""
+    proc = CTX.Process(target=target, args=(folder, *args))
     proc.start()
     deadline = time.monotonic() + 10
     while not (folder / "ready").exists():
-        assert time.monotonic() < deadline and proc.is_alive(), "the step did not start"
+        assert time.monotonic() < deadline and proc.is_alive(), "the worker did not get ready"
         time.sleep(0.01)
     return proc
 
@@ -52,9 +54,10 @@ def _leftovers(folder: Path) -> list[Path]:
 def test_sigterm_during_the_clean_up_after_ctrl_c_waits_for_it(
     tmp_path: Path, install: bool
 ) -> None:
-    """What the pool does after Ctrl-C has ended an idle worker: SIGTERM to the others while
-    they are still unwinding. The clean-up finishes, then the worker ends with 143."""
-    proc = _start(tmp_path, install)
+    """What the pool does when a worker has died (the out-of-memory killer, say) while the
+    others unwind from Ctrl-C: SIGTERM to them. The clean-up finishes, then the worker ends
+    with 143."""
+    proc = _start(tmp_path, _worker, install)
     os.kill(proc.pid, signal.SIGINT)
     time.sleep(0.1)  # inside the step's clean-up
     os.kill(proc.pid, signal.SIGTERM)
@@ -75,17 +78,18 @@ def test_sigterm_unwinds_a_running_step_and_ends_the_worker(tmp_path: Path) -> N
     assert _leftovers(tmp_path) == []
 
 
-def _idle_worker(ready: Path) -> None:
+def _idle_for_a_second(folder: Path) -> None:
     worker.init()
-    worker.call(lambda p: p.touch(), ready)
-    time.sleep(30)
+    worker.call(lambda p: p.touch(), folder / "ready")
+    time.sleep(1)  # idle: the signal arrives now
+    try:
+        worker.call(lambda p: p.touch(), folder / "next-step-ran")
+    except KeyboardInterrupt:
+        os._exit(7)
 
 
 def test_an_idle_worker_ends_at_once_on_sigterm(tmp_path: Path) -> None:
-    proc = CTX.Process(target=_idle_worker, args=(tmp_path / "ready",))
-    proc.start()
-    while not (tmp_path / "ready").exists():
-        time.sleep(0.01)
+    proc = _start(tmp_path, _idle_for_a_second)
     started = time.monotonic()
     os.kill(proc.pid, signal.SIGTERM)
     proc.join(10)
@@ -106,33 +110,17 @@ def _interrupted_then_given_a_step(folder: Path) -> None:
 
 def test_after_ctrl_c_a_worker_starts_no_further_step(tmp_path: Path) -> None:
     """Ctrl-C stops a run within a second, not after the steps already queued to the pool."""
-    proc = CTX.Process(target=_interrupted_then_given_a_step, args=(tmp_path,))
-    proc.start()
-    while not (tmp_path / "ready").exists():
-        time.sleep(0.01)
+    proc = _start(tmp_path, _interrupted_then_given_a_step)
     os.kill(proc.pid, signal.SIGINT)
     proc.join(10)
     assert proc.exitcode == 7
     assert _leftovers(tmp_path) == []  # its output unwritten, the next step not run
 
 
-def _idle_when_interrupted(folder: Path) -> None:
-    worker.init()
-    worker.call(lambda p: p.touch(), folder / "ready")
-    time.sleep(1)  # idle: Ctrl-C arrives now
-    try:
-        worker.call(lambda p: p.touch(), folder / "next-step-ran")
-    except KeyboardInterrupt:
-        os._exit(7)
-
-
 def test_ctrl_c_leaves_an_idle_worker_to_the_pool_shutdown(tmp_path: Path) -> None:
     """An idle worker neither dies of Ctrl-C (a dead worker breaks the pool, which then
     SIGTERMs the others) nor starts a step afterwards."""
-    proc = CTX.Process(target=_idle_when_interrupted, args=(tmp_path,))
-    proc.start()
-    while not (tmp_path / "ready").exists():
-        time.sleep(0.01)
+    proc = _start(tmp_path, _idle_for_a_second)
     os.kill(proc.pid, signal.SIGINT)
     proc.join(10)
     assert proc.exitcode == 7
