@@ -23,6 +23,25 @@ def test_progress_bar_shows_what_and_how_far_and_can_be_off() -> None:
     assert "50%" in text
 
 
+def test_the_run_bar_counts_the_steps_of_each_wave_under_a_field_name() -> None:
+    from pipeline.cli.progress import steps_bar
+
+    with steps_bar(False) as bar:
+        assert bar is None
+    out = io.StringIO()
+    with steps_bar(
+        True, console=Console(file=out, force_terminal=True, width=100, color_system=None)
+    ) as bar:
+        assert bar is not None
+        bar.wave("record", 0)  # nothing to record: the bar stays as it was
+        bar.wave("derive", 16)
+        for _ in range(3):
+            bar.step_ended()
+    text = out.getvalue()
+    assert "simulating and cleaning" in text and "3/16 steps" in text
+    assert "recording" not in text
+
+
 def test_blas_runs_single_threaded_unless_the_environment_says_otherwise() -> None:
     """aptmd's small matrices make BLAS threads pure overhead; a user's own setting wins."""
     import os

@@ -141,6 +141,29 @@ def test_force_redoes_everything_but_recording(built: Path, tmp_path: Path) -> N
     assert not any(k.startswith("acquire") for k in steps)
 
 
+def test_each_wave_announces_the_steps_it_then_runs(built: Path, tmp_path: Path) -> None:
+    """What the progress bar counts: every step of a wave is announced before it runs."""
+    from pipeline.stages.run import run_pipeline
+
+    root = copy_root(built, tmp_path / "r")
+    events: list[tuple[str, int]] = []
+    ended: dict[str, int] = {}
+
+    def on_wave(wave: str, steps: int) -> None:
+        events.append((wave, steps))
+        ended[wave] = 0
+
+    def on_step(cid: str, item: object) -> None:
+        if item.status == "done":  # type: ignore[attr-defined]
+            ended[events[-1][0]] += 1
+
+    results = run_pipeline([root / "campaigns" / "demo.toml"], root, force=True,
+                           on_step=on_step, on_wave=on_wave)  # fmt: skip
+    assert [r.status for r in results] == ["ok"]
+    assert [w for w, _ in events] == ["record", "derive", "process", "report"]
+    assert dict(events) == ended and ended["report"] == 1 and ended["derive"] >= 4
+
+
 def test_a_failing_campaign_does_not_stop_the_others(built: Path, tmp_path: Path) -> None:
     root = copy_root(built, tmp_path / "r")
     bad = CAMPAIGN_TOML.replace('id = "demo"', 'id = "broken"').replace(

@@ -29,3 +29,55 @@ def progress_bar(enabled: bool, console: Any = None) -> Iterator[Tick | None]:
             bar.update(task, description=description, completed=done, total=total)
 
         yield tick
+
+
+WAVE_NAMES = {"record": "recording", "derive": "simulating and cleaning",
+              "process": "tables and figures", "report": "reports"}  # fmt: skip
+
+
+class StepsBar:
+    """The bar of ``aptmd run``: the steps of the current wave done of planned, over every
+    campaign and worker, with the time elapsed; the step lines print above it."""
+
+    def __init__(self, bar: Any) -> None:
+        self._bar = bar
+        self._task = bar.add_task("planning", total=None)
+
+    def wave(self, wave: str, steps: int) -> None:
+        if steps:  # the elapsed time runs on from the start
+            self._bar.update(self._task, description=WAVE_NAMES[wave], total=steps, completed=0)
+
+    def step_ended(self) -> None:
+        self._bar.advance(self._task)
+
+
+@contextlib.contextmanager
+def steps_bar(enabled: bool, console: Any = None) -> Iterator[StepsBar | None]:
+    """Yield a ``StepsBar`` on stderr, or None when disabled. While it shows, what the command
+    prints to stdout goes above it if stdout is the same terminal (and straight on if not)."""
+    if not enabled:
+        yield None
+        return
+    import sys
+
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("steps"),
+        TimeElapsedColumn(),
+    )
+    console = console or Console(stderr=True)
+    with Progress(
+        *columns, console=console, transient=True, redirect_stdout=sys.stdout.isatty()
+    ) as bar:
+        yield StepsBar(bar)

@@ -11,6 +11,7 @@ from typing import Annotated
 import typer
 
 from pipeline.cli.app import State, app, state
+from pipeline.cli.progress import steps_bar
 
 
 def _campaign_paths(st: State, campaigns: list[str]) -> list[Path]:
@@ -89,21 +90,26 @@ def run(
     if st.verbosity > 0:
         logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
 
-    def on_step(cid: str, item: StepResult) -> None:
-        if not as_json and st.verbosity >= 0:
-            extra = f" in {item.seconds:.2f} s" if item.status == "done" else ""
-            typer.echo(f"{cid}: {item.key:<18} {item.status:<8} {item.reason}{extra}")
+    with steps_bar(st.show_progress and not as_json) as bar:
 
-    results = run_pipeline(
-        paths,
-        st.root,
-        jobs=jobs,
-        scheduler=scheduler,
-        force=force,
-        acquire_hardware=acquire,
-        wait_s=wait,
-        on_step=on_step,
-    )
+        def on_step(cid: str, item: StepResult) -> None:
+            if not as_json and st.verbosity >= 0:
+                extra = f" in {item.seconds:.2f} s" if item.status == "done" else ""
+                typer.echo(f"{cid}: {item.key:<18} {item.status:<8} {item.reason}{extra}")
+            if bar and item.status in ("done", "failed"):
+                bar.step_ended()
+
+        results = run_pipeline(
+            paths,
+            st.root,
+            jobs=jobs,
+            scheduler=scheduler,
+            force=force,
+            acquire_hardware=acquire,
+            wait_s=wait,
+            on_step=on_step,
+            on_wave=bar.wave if bar else None,
+        )
     if as_json:
         doc = {
             "ok": all(r.status == "ok" for r in results),

@@ -266,9 +266,14 @@ def run_pipeline(
     acquire_hardware: bool = False,
     wait_s: float = 0.0,
     on_step: Callable[[str, StepResult], None] | None = None,
+    on_wave: Callable[[str, int], None] | None = None,
 ) -> list[CampaignResult]:
     """Run every stage for each campaign; return one result per campaign (never raises for
-    a campaign's failure: it is recorded in its result)."""
+    a campaign's failure: it is recorded in its result).
+
+    ``on_wave(wave, steps)`` is told how many steps a wave will run, once it is planned;
+    ``on_step(campaign_id, result)`` of each step as it ends (and of each skipped one).
+    """
     layout = Layout(root)
     results: dict[str, CampaignResult] = {}
     campaigns: dict[str, Campaign] = {}
@@ -302,6 +307,7 @@ def run_pipeline(
                     force,
                     acquire_hardware,
                     on_step,
+                    on_wave,
                 )
             finally:  # interrupted too: the steps that finished are not redone next time
                 for manifest in manifests.values():
@@ -367,6 +373,7 @@ def _run_wave(
     force: bool,
     acquire_hardware: bool,
     on_step: Callable[[str, StepResult], None] | None,
+    on_wave: Callable[[str, int], None] | None,
 ) -> None:
     def note(cid: str, item: StepResult) -> None:
         results[cid].steps.append(item)
@@ -387,6 +394,8 @@ def _run_wave(
         for step in steps:
             reasons[step] = why(step, manifests[cid], force)
         todo.extend(steps)
+    if on_wave:
+        on_wave(wave, len(todo))
     for step, outcome in mapper(execute_step, todo):
         cid = step.campaign_id
         if isinstance(outcome, BaseException):
