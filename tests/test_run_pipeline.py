@@ -143,7 +143,7 @@ def test_force_redoes_everything_but_recording(built: Path, tmp_path: Path) -> N
 
 def test_each_wave_announces_the_steps_it_then_runs(built: Path, tmp_path: Path) -> None:
     """What the progress bar counts: every step of a wave is announced before it runs."""
-    from pipeline.stages.run import run_pipeline
+    from pipeline.stages.run import StepResult, run_pipeline
 
     root = copy_root(built, tmp_path / "r")
     events: list[tuple[str, int]] = []
@@ -153,8 +153,8 @@ def test_each_wave_announces_the_steps_it_then_runs(built: Path, tmp_path: Path)
         events.append((wave, steps))
         ended[wave] = 0
 
-    def on_step(cid: str, item: object) -> None:
-        if item.status == "done":  # type: ignore[attr-defined]
+    def on_step(cid: str, item: StepResult) -> None:
+        if item.status == "done":
             ended[events[-1][0]] += 1
 
     results = run_pipeline([root / "campaigns" / "demo.toml"], root, force=True,
