@@ -268,6 +268,54 @@ def test_a_library_that_cannot_be_imported_does_not_stop_the_worker_preload() ->
     assert "weasyprint" in LIBRARIES and "pipeline.stages.process" in LIBRARIES
 
 
+def test_the_worker_preload_stops_when_the_run_that_started_it_has_ended(
+    tmp_path: Path,
+) -> None:
+    """A no-change `aptmd run --jobs 2` ends in half a second; its fork server must not go on
+    importing every library (2 s of CPU) after it."""
+    import time
+
+    log = tmp_path / "imports.log"
+    preload = [sys.executable, "-X", "importtime", "-c", "import pipeline.stages.worker_imports"]
+    starter = (  # starts the preload as aptmd run starts its fork server, then ends at once
+        "import os, subprocess, sys; os.environ['APTMD_RUN_PID'] = str(os.getpid()); "
+        f"p = subprocess.Popen({preload!r}, stdout=subprocess.DEVNULL, "
+        f"stderr=open({str(log)!r}, 'w')); print(p.pid)"
+    )
+    pid = int(subprocess.run([sys.executable, "-c", starter], capture_output=True,
+                             text=True, check=True).stdout)  # fmt: skip
+    deadline = time.monotonic() + 30
+    while _alive(pid):
+        assert time.monotonic() < deadline, "the orphaned preload went on"
+        time.sleep(0.05)
+    imported = log.read_text()
+    assert "pipeline.stages" in imported and "weasyprint" not in imported  # began, stopped
+
+
+def test_the_main_process_does_not_preload_the_workers_libraries() -> None:
+    """Starting the pool (its fork server) does not import the workers' libraries in the
+    main process: a no-change `aptmd run --jobs 2` stays as quick as a serial one."""
+    probe = (
+        "import sys\n"
+        "from pipeline.stages.run import executor\n"
+        "with executor(2):\n"
+        "    pass\n"
+        "print(sorted(m for m in ('pipeline.stages.worker_imports', 'weasyprint', 'pandas')"
+        " if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert out.stdout.strip() == "[]", out.stderr
+
+
+def _alive(pid: int) -> bool:
+    """Whether the process runs (a zombie that nobody reaps has ended)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
 def test_the_pool_falls_back_to_spawned_workers_where_there_is_no_fork_server(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

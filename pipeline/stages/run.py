@@ -209,10 +209,15 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
 def _start_forkserver(ctx: Any) -> None:
     """Start the fork server now, with the workers' libraries (see ``worker_imports``): it
     imports them while this process plans the first waves."""
+    import os
     from multiprocessing import forkserver
 
     ctx.set_forkserver_preload(["pipeline.stages.worker_imports"])
-    forkserver.ensure_running()
+    os.environ[worker.RUN_PID] = str(os.getpid())  # its preload stops if this process ends
+    try:
+        forkserver.ensure_running()
+    finally:
+        del os.environ[worker.RUN_PID]
 
 
 @contextmanager

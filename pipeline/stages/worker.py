@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 TERMINATED = 128 + signal.SIGTERM  # the exit status of a process ended by SIGTERM
+RUN_PID = "APTMD_RUN_PID"  # set for the fork server: the aptmd run whose workers it makes
 
 _state = {"in_step": False, "unwinding": False, "interrupted": False, "terminated": False}
 

@@ -9,6 +9,9 @@ needs it then fails with its own clear error, as it would in a serial run.
 from __future__ import annotations
 
 import importlib
+import os
+
+from pipeline.stages.worker import RUN_PID
 
 LIBRARIES = (
     "pandas",
@@ -33,9 +36,16 @@ LIBRARIES = (
 
 
 def preload(names: tuple[str, ...] = LIBRARIES) -> list[str]:
-    """Import ``names``; return those that failed (their steps will say why)."""
+    """Import ``names``; return those that failed (their steps will say why).
+
+    Stops at once when the ``aptmd run`` that started this fork server (``RUN_PID``) has
+    ended: a run that found nothing to do leaves no process importing libraries after it.
+    """
+    run_pid = int(os.environ.get(RUN_PID, "0")) or os.getppid()
     failed = []
     for name in names:
+        if os.getppid() != run_pid:
+            os._exit(0)
         try:
             importlib.import_module(name)
         except Exception:  # a missing library or system library: reported by its step
