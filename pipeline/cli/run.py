@@ -90,7 +90,7 @@ def run(
     if st.verbosity > 0:
         logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
 
-    with steps_bar(st.show_progress and not as_json) as bar:
+    with steps_bar(st.show_progress and not as_json and st.verbosity == 0) as bar:  # -v logs
 
         def on_step(cid: str, item: StepResult) -> None:
             if not as_json and st.verbosity >= 0:
