@@ -97,3 +97,4 @@ def test_time_history_fit_recovers_known_parameters(processed: Path) -> None:
         # within four uncertainties, plus the first-order-hold discretisation (1e-4)
         assert abs(doc["stand"][key] - truth) < 4 * doc["uncertainty"][key] + 1e-4 * truth
     assert set(doc["start"]) == set(TRUE)
+    assert doc["uncertainty_note"].startswith("lower bounds")

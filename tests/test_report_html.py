@@ -253,6 +253,18 @@ def test_fitted_parameters_are_tabled_and_drive_the_model_curves(tmp_path: Path)
     assert "Runs used: l020, ref." in plain
 
 
+def test_the_fitted_table_says_when_its_uncertainties_are_lower_bounds(tmp_path: Path) -> None:
+    import json
+
+    campaign, layout = build_store(write_campaign(tmp_path), fitted=True)
+    path = layout.fitted_parameters(campaign.id)
+    doc = json.loads(path.read_text())
+    doc["uncertainty_note"] = "lower bounds: they leave out the table noise"
+    path.write_text(json.dumps(doc))
+    plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
+    assert "Uncertainties: lower bounds: they leave out the table noise." in plain
+
+
 def test_sample_rate_coercion_is_warned(store) -> None:  # noqa: F811
     from pipeline.store import read_raw_run, write_run
 

@@ -55,4 +55,6 @@ def fit(
     for key, item in doc["derived"].items():
         std = "n/a" if item["std"] is None else f"{item['std']:.3g}"
         st.info(f"  {key:<34} {item['value']:.6g} +- {std}")
+    if "uncertainty_note" in doc:
+        st.info(f"  uncertainties: {doc['uncertainty_note']}")
     st.info(f"wrote {st.layout().fitted_parameters(camp.id)}")

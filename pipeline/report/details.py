@@ -110,6 +110,8 @@ def fitted_table(doc: dict[str, Any] | None, stand: Any) -> Table | None:
     note = f"Method: {method}" + (f", on the {doc['data']}" if doc.get("data") else "") + "."
     if isinstance(runs, list) and runs:
         note += f" Runs used: {', '.join(str(r) for r in runs)}."
+    if isinstance(doc.get("uncertainty_note"), str):
+        note += f" Uncertainties: {doc['uncertainty_note']}."
     columns = ["Parameter", "Fitted value", "Standard uncertainty", "Campaign value"]
     return Table("fit", "Fitted stand parameters", columns, rows, note.strip())
 

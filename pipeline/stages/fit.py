@@ -355,4 +355,8 @@ def _time_fit(campaign: Any, layout: Any, metrics: Any) -> dict[str, Any]:
         "transmissibility fit"
     )
     doc["start"] = {k: start_doc["stand"][k] for k in keys}
+    doc["uncertainty_note"] = (
+        "lower bounds: they leave out the noise of the measured table that drives the model "
+        "and the model's discretisation"
+    )
     return doc
