@@ -37,3 +37,12 @@ def test_fit_before_process_is_one_error_line(tmp_path: Path) -> None:
     assert lines[0].startswith("Error: ") and "run the stage that produces it first" in lines[0]
     bad = runner.invoke(app, ["--root", str(tmp_path), "fit", "demo", "--method", "magic"])
     assert bad.exit_code == 2
+
+
+def test_bootstrap_without_the_time_method_is_one_error_line(tmp_path: Path) -> None:
+    write_campaign(tmp_path)
+    result = runner.invoke(app, ["--root", str(tmp_path), "fit", "demo", "--bootstrap", "5"])
+    assert result.exit_code == 1
+    assert result.stderr.strip() == (
+        "Error: --bootstrap applies to the time method only, not 'stepwise'"
+    )

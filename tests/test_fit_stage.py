@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import CAMPAIGN_TOML, write_campaign
 from test_process_stage import make_runs
@@ -98,3 +99,46 @@ def test_time_history_fit_recovers_known_parameters(processed: Path) -> None:
         assert abs(doc["stand"][key] - truth) < 4 * doc["uncertainty"][key] + 1e-4 * truth
     assert set(doc["start"]) == set(TRUE)
     assert doc["uncertainty_note"].startswith("lower bounds")
+
+
+def test_white_noise_level_is_read_off_a_recording_beside_its_signal() -> None:
+    from pipeline.stages.fit import white_noise_std
+
+    fs, rng = 12_800.0, np.random.default_rng(7)
+    t = np.arange(round(60 * fs)) / fs
+    signal = 5.0 * np.sin(2 * np.pi * 5.0 * t) + 0.8 * np.sin(2 * np.pi * 15.0 * t)
+    x = signal + rng.normal(0.0, 0.02, t.size)
+    x[::5000] += 3.0  # spikes left in: a robust scale
+    assert white_noise_std(x) == pytest.approx(0.02, rel=0.02)
+
+
+def test_bootstrap_uncertainties_cover_the_truth_and_exceed_the_lower_bounds(
+    processed: Path,
+) -> None:
+    """The time fit's bootstrap: the stand's true values lie within three of its standard
+    uncertainties, which are at least the Jacobian's lower bounds; seeded, so reproducible."""
+    from pipeline.layout import Layout
+
+    start = load_campaign(write_campaign(processed, _perturbed(SERIES), name="start"))
+    doc = fit_campaign(start, Layout(processed), "time", bootstrap=12)
+    boot = doc["bootstrap"]
+    assert boot["refits"] == 12 and doc["uncertainty_note"].startswith("parametric bootstrap")
+    for run, level in boot["noise_m_s2"].items():  # the virtual-like runs carry 0.02 m/s^2
+        assert level["frame"] == pytest.approx(0.02, rel=0.1), run
+    for key, truth in TRUE.items():
+        sigma = doc["uncertainty"][key]
+        assert sigma >= boot["jacobian_uncertainty"][key], key
+        assert abs(doc["stand"][key] - truth) < 3 * sigma, key
+    for item in doc["derived"].values():
+        assert item["std"] > 0
+    again = fit_campaign(start, Layout(processed), "time", bootstrap=12)
+    assert again["uncertainty"] == doc["uncertainty"]
+
+
+def test_bootstrap_is_for_the_time_method_only(processed: Path) -> None:
+    from pipeline.errors import ConfigError
+    from pipeline.layout import Layout
+
+    campaign = load_campaign(processed / "campaigns" / "demo.toml")
+    with pytest.raises(ConfigError, match="time method only"):
+        fit_campaign(campaign, Layout(processed), "stepwise", bootstrap=5)

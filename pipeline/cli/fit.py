@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from pipeline.cli.app import app, state
+from pipeline.cli.progress import progress_bar
 
 
 class Method(StrEnum):
@@ -29,6 +30,14 @@ def fit(
             "time histories."
         ),
     ] = Method.stepwise,
+    bootstrap: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="time method: uncertainties from this many refits to synthetic runs "
+            "(about a second each; 0: the lower bounds from the Jacobian).",
+        ),
+    ] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Print the fitted document.")] = False,
 ) -> None:
     """Fit frame stiffness, frame damping and pendulum damping to the measured runs.
@@ -43,7 +52,8 @@ def fit(
 
     st = state(ctx)
     camp = st.campaign(campaign)
-    doc = fit_campaign(camp, st.layout(), method.value)
+    with progress_bar(st.show_progress and not as_json) as tick:
+        doc = fit_campaign(camp, st.layout(), method.value, bootstrap=bootstrap, progress=tick)
     if as_json:
         typer.echo(json.dumps(doc, indent=2, sort_keys=True))
         return
