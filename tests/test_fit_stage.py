@@ -142,3 +142,5 @@ def test_bootstrap_is_for_the_time_method_only(processed: Path) -> None:
     campaign = load_campaign(processed / "campaigns" / "demo.toml")
     with pytest.raises(ConfigError, match="time method only"):
         fit_campaign(campaign, Layout(processed), "stepwise", bootstrap=5)
+    with pytest.raises(ConfigError, match="at least 2 refits"):
+        fit_campaign(campaign, Layout(processed), "time", bootstrap=1)

@@ -256,6 +256,8 @@ def fit_campaign(
 
     if bootstrap and method != "time":
         raise ConfigError(f"--bootstrap applies to the time method only, not {method!r}")
+    if bootstrap == 1:
+        raise ConfigError("--bootstrap needs at least 2 refits to give a spread")
     metrics = read_table(layout.metrics(campaign.id))
     if method == "time":
         doc = _time_fit(campaign, layout, metrics, bootstrap, progress)
