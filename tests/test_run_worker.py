@@ -80,8 +80,9 @@ def test_sigterm_unwinds_a_running_step_and_ends_the_worker(tmp_path: Path) -> N
 
 def _idle_for_a_second(folder: Path) -> None:
     worker.init()
-    worker.call(lambda p: p.touch(), folder / "ready")
-    time.sleep(1)  # idle: the signal arrives now
+    worker.call(lambda p: p.touch(), folder / "first-step-ran")
+    (folder / "ready").touch()  # after the step: the signal finds the worker idle
+    time.sleep(1)
     try:
         worker.call(lambda p: p.touch(), folder / "next-step-ran")
     except KeyboardInterrupt:
@@ -124,4 +125,4 @@ def test_ctrl_c_leaves_an_idle_worker_to_the_pool_shutdown(tmp_path: Path) -> No
     os.kill(proc.pid, signal.SIGINT)
     proc.join(10)
     assert proc.exitcode == 7
-    assert _leftovers(tmp_path) == []
+    assert [p.name for p in _leftovers(tmp_path)] == ["first-step-ran"]
