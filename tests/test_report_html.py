@@ -244,13 +244,30 @@ def test_fitted_parameters_are_tabled_and_drive_the_model_curves(tmp_path: Path)
     html = render_html(build_context(campaign, layout))
     rows = {r[0][0]: [c[0] for c in r[1:]] for r in tables_of(html)["table-fit"][1:]}
     assert rows["frame_stiffness_n_per_m"] == ["701.5", "3.2", "690.9"]
-    assert rows["frame_damping_n_s_per_m"] == ["1.81", "0.07", "1.759"]
-    assert rows["frame_frequency_hz (derived)"][:2] == ["5.038", "0.0115"]
+    assert rows["frame_damping_n_s_per_m"] == ["1.810", "0.070", "1.759"]
+    assert rows["frame_frequency_hz (derived)"][:2] == ["5.038", "0.011"]
     mu = 0.1 / 0.7
     design_cm = 100 * 9.81 * (1 + mu) ** 2 * 0.7 / 701.5  # Den Hartog with the fitted k
     plain = re.sub(r"<[^>]+>", "", html)
     assert f"the fitted stand parameters): {design_cm:.2f} cm" in plain
     assert "Runs used: l020, ref." in plain
+
+
+@pytest.mark.parametrize(
+    ("value", "sigma", "shown"),
+    [
+        (690.878012, 0.003825, ("690.8780", "0.0038")),
+        (3.54315e-4, 2.846e-8, ("3.54315e-04", "2.8e-08")),
+        (12345.0, 1234.0, ("12300", "1200")),
+        (1.0, None, ("1", "–")),
+    ],
+)
+def test_a_fitted_value_is_written_to_the_precision_of_its_uncertainty(
+    value: float, sigma: float | None, shown: tuple[str, str]
+) -> None:
+    from pipeline.report.details import with_uncertainty
+
+    assert with_uncertainty(value, sigma) == shown
 
 
 def test_the_fitted_table_says_when_its_uncertainties_are_lower_bounds(tmp_path: Path) -> None:

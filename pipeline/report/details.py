@@ -4,6 +4,7 @@ warnings met in the pipeline, and provenance (versions, hashes, sources, solver)
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict
 from typing import Any
 
@@ -97,11 +98,12 @@ def fitted_table(doc: dict[str, Any] | None, stand: Any) -> Table | None:
     nominal = asdict(stand)
     rows = []
     for name, value, sigma in entries:
+        value_text, sigma_text = with_uncertainty(value, sigma)
         rows.append(
             [
                 text_cell(name),
-                Cell(_sig(value), number(value), True),
-                Cell(_sig(sigma), number(sigma), True),
+                Cell(value_text, number(value), True),
+                Cell(sigma_text, number(sigma), True),
                 Cell(_sig(nominal.get(name)), number(nominal.get(name)), True),
             ]
         )
@@ -114,6 +116,24 @@ def fitted_table(doc: dict[str, Any] | None, stand: Any) -> Table | None:
         note += f" Uncertainties: {doc['uncertainty_note']}."
     columns = ["Parameter", "Fitted value", "Standard uncertainty", "Campaign value"]
     return Table("fit", "Fitted stand parameters", columns, rows, note.strip())
+
+
+def with_uncertainty(value: Any, sigma: Any) -> tuple[str, str]:
+    """A value and its standard uncertainty as written in measurement reports: the
+    uncertainty to two significant digits, the value to the same last decimal place
+    (690.8780 and 0.0038; 3.54315e-04 and 2.8e-08)."""
+    x, u = number(value), number(sigma)
+    if x is None or u is None or u <= 0:
+        return _sig(value), _sig(sigma)
+    exponent = math.floor(math.log10(u)) - 1  # the place of the uncertainty's second digit
+    if exponent < -5 or exponent > 3:
+        u_text = f"{u:.1e}"
+    else:
+        u_text = f"{round(u, -exponent):.{max(0, -exponent)}f}"
+    if x != 0 and (abs(x) < 1e-3 or abs(x) >= 1e6):
+        digits = max(0, math.floor(math.log10(abs(x))) - exponent)
+        return f"{x:.{digits}e}", u_text
+    return f"{round(x, -exponent):.{max(0, -exponent)}f}", u_text
 
 
 def _sig(value: Any) -> str:
