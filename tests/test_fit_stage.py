@@ -102,7 +102,7 @@ def test_time_history_fit_recovers_known_parameters(processed: Path) -> None:
 
 
 def test_white_noise_level_is_read_off_a_recording_beside_its_signal() -> None:
-    from pipeline.stages.fit import white_noise_std
+    from pipeline.stages.fit_time import white_noise_std
 
     fs, rng = 12_800.0, np.random.default_rng(7)
     t = np.arange(round(60 * fs)) / fs
