@@ -220,6 +220,33 @@ def test_too_small_outlier_window_is_warned(tmp_path: Path) -> None:
     )
 
 
+def test_more_outliers_than_noise_explains_is_warned(tmp_path: Path) -> None:
+    campaign, layout, _ = make_runs(tmp_path, LONG)
+    raw = store.read_raw_run(layout.raw_run("demo", "l020"))
+    rng = np.random.default_rng(5)
+    chans = dict(raw.channels)
+    chans["table"] = chans["table"] + 0.05 * rng.standard_cauchy(raw.time_s.size)
+    cmeta = {c.name: store.channel_metadata(c) for c in campaign.acquisition.channels}
+    store.write_run(layout.raw_run("demo", "l020"), raw.time_s, chans, cmeta, raw.meta,
+                    replace=True)  # fmt: skip
+    result = process_campaign(campaign, layout)
+    flagged = [w for w in result.warnings if "flagged as outliers" in w]
+    assert len(flagged) == 1, result.warnings  # the heavy-tailed channel only
+    rate = 100 * hampel_noise_rate(campaign)
+    assert flagged[0].startswith("l020: table: ")
+    assert f"the {rate:.2f}% that white noise alone gives with this 11-sample window" in flagged[0]
+    frame = result.metrics.set_index(["run", "channel"])
+    assert "flagged as outliers" in frame.at[("l020", "table"), "warnings"]
+    assert "flagged as outliers" not in frame.at[("ref", "table"), "warnings"]
+
+
+def hampel_noise_rate(campaign: object) -> float:
+    from pipeline.signal import noise_flag_rate
+
+    proc = campaign.processing
+    return noise_flag_rate(window_samples(proc.outlier_window_s, 1000.0), proc.outlier_threshold)
+
+
 def test_very_short_run_gives_warnings_not_errors(tmp_path: Path) -> None:
     text = CAMPAIGN_TOML.replace("duration_s = 4", "duration_s = 0.3")
     campaign, layout, _ = make_runs(tmp_path, text, spikes=1, status="partial")

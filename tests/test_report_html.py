@@ -211,7 +211,10 @@ def test_partial_run_and_rate_coercion_are_warned(store) -> None:  # noqa: F811
     assert "l020: recording: clipping on frame at 3 samples" in plain
     assert "cleaning: clipping" not in plain  # the cleaned run repeats it: shown once
     assert "ref: processing: steady window shorter than asked" in plain
-    assert "5 outlier samples removed" in plain
+    # flagged samples are no warning by themselves: the settings say what noise alone gives
+    assert "outlier samples" not in plain
+    assert re.search(r"Outlier filter\s*[\d.]+ ms window \(\d+ samples at [\d.]+ Hz\), "
+                     r"3 σ; in white noise alone it flags \d\.\d %", plain)  # fmt: skip
 
 
 def test_rendering_twice_gives_identical_html(shared_store, shared_html) -> None:  # noqa: F811

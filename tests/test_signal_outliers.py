@@ -7,7 +7,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.signal import HampelStream, InsufficientSignalError, hampel, window_samples
+from pipeline.signal import (
+    HampelStream,
+    InsufficientSignalError,
+    hampel,
+    noise_flag_rate,
+    window_samples,
+)
 from pipeline.signal.outliers import MAD_TO_SIGMA
 
 FS = 12800.0
@@ -86,6 +92,25 @@ def test_clean_sample_replacement_rates_as_documented() -> None:
     # ... each by a value a few noise sigmas away
     moved = np.abs(result.cleaned - noise)[result.outlier]
     assert np.median(moved) < 4.0
+
+
+def test_noise_flag_rate_is_the_false_alarm_rate_on_white_noise() -> None:
+    from scipy.stats import norm
+
+    # a wide window knows sigma: the rate tends to the Gaussian tail beyond 3 sigma (0.27 %)
+    tail = 2 * norm.sf(3.0)
+    standard_error = np.sqrt(tail / 2**18)
+    assert abs(noise_flag_rate(2001, 3.0) - tail) < 4 * standard_error
+    # a 25-sample window: as fresh noise of another seed gives it (README: about 1.2 %)
+    fresh = hampel(np.random.default_rng(99).standard_normal(2**19), 25, 3.0).outlier.mean()
+    assert noise_flag_rate(25, 3.0) == pytest.approx(fresh, rel=0.06)
+    assert 0.011 < noise_flag_rate(25, 3.0) < 0.013
+    # fewer flags for a wider window or a higher threshold; the same value every time
+    assert noise_flag_rate(9, 3.0) > noise_flag_rate(25, 3.0) > noise_flag_rate(101, 3.0)
+    assert noise_flag_rate(25, 3.0) > noise_flag_rate(25, 4.0)
+    assert noise_flag_rate.__wrapped__(25, 3.0) == noise_flag_rate(25, 3.0)
+    # the stand's frame signal gets fewer flags than noise alone
+    assert hampel(_noisy_sine(200_000, 7), 25, 3.0).outlier.mean() < noise_flag_rate(25, 3.0)
 
 
 def test_edges_handled_without_nan() -> None:

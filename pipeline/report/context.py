@@ -59,6 +59,21 @@ def _channel_text(channel: Any) -> str:
     return f"{channel.name} ({', '.join(parts)})"
 
 
+def _outlier_filter_text(proc: Any, rate_hz: float) -> str:
+    """The filter's settings, and how many samples it flags in white noise alone (so that a
+    reader can tell its false alarms from gross errors)."""
+    from pipeline.signal.outliers import noise_flag_rate, window_samples
+
+    window = window_samples(proc.outlier_window_s, rate_hz)
+    noise = noise_flag_rate(window, proc.outlier_threshold)
+    return (
+        f"{proc.outlier_window_s * 1000:g} ms window ({window} samples at {rate_hz:g} Hz), "
+        f"{proc.outlier_threshold:g} σ; "
+        f"in white noise alone it flags {100 * noise:.1f} % of the samples, each replaced by the "
+        "window median"
+    )
+
+
 def _settings(campaign: Any) -> list[tuple[str, str]]:
     acq, proc, stand = campaign.acquisition, campaign.processing, campaign.stand
     channels = "; ".join(_channel_text(c) for c in acq.channels)
@@ -67,10 +82,7 @@ def _settings(campaign: Any) -> list[tuple[str, str]]:
         ("Sample rate", f"{acq.sample_rate_hz:g} Hz"),
         ("Planned duration", f"{acq.duration_s:g} s"),
         ("Channels", channels),
-        (
-            "Outlier filter",
-            f"{proc.outlier_window_s * 1000:g} ms window, {proc.outlier_threshold:g} σ",
-        ),
+        ("Outlier filter", _outlier_filter_text(proc, acq.sample_rate_hz)),
         ("Steady window", f"last {proc.steady_window_s:g} s"),
         ("Settling band", f"{100 * proc.settling_band:g} % of the steady amplitude"),
         (

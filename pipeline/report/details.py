@@ -143,7 +143,8 @@ def _sig(value: Any) -> str:
 
 def pipeline_warnings(inputs: Any, frames: dict[str, dict[str, Any]]) -> list[tuple[str, str]]:
     """(run, message) for every warning met on the way: recording, cleaning, simulation,
-    processing, and the outliers removed. Each message once per run."""
+    processing (among them a channel with more outliers than noise alone explains). Each
+    message once per run."""
     out: list[tuple[str, str]] = []
     for item in inputs.runs:
         rid = item.run.id
@@ -154,9 +155,6 @@ def pipeline_warnings(inputs: Any, frames: dict[str, dict[str, Any]]) -> list[tu
         processing = frames.get(rid, {}).get("warnings")
         if isinstance(processing, str) and processing:
             messages += [f"processing: {w}" for w in processing.split("; ")]
-        outliers = _outliers(inputs.metrics, rid)
-        if outliers:
-            messages.append(f"{int(outliers)} outlier samples removed (all channels)")
         seen: set[str] = set()
         for text in messages:
             core = text.split(": ", 1)[-1]
@@ -178,14 +176,6 @@ def _recording_warnings(meta: dict[str, Any]) -> list[str]:
         elif req is not None and rate.get("actual") is None:
             out.append("irregular sampling (no single actual rate)")
     return out
-
-
-def _outliers(metrics: Any, run_id: str) -> float | None:
-    if metrics is None or "outliers" not in metrics.columns or "run" not in metrics.columns:
-        return None
-    values = [number(v) for v in metrics.loc[metrics["run"] == run_id, "outliers"]]
-    values = [v for v in values if v is not None]
-    return sum(values) if values else None
 
 
 def _versions() -> dict[str, str]:

@@ -21,7 +21,13 @@ from pipeline.signal.metrics import (
     rms,
     steady_amplitude,
 )
-from pipeline.signal.outliers import HampelResult, HampelStream, hampel, window_samples
+from pipeline.signal.outliers import (
+    HampelResult,
+    HampelStream,
+    hampel,
+    noise_flag_rate,
+    window_samples,
+)
 from pipeline.signal.settling import (
     forced_settling_time_s,
     free_decay_settling_time_s,
@@ -58,6 +64,7 @@ __all__ = [
     "hampel",
     "hilbert_envelope",
     "interpolated_peak_hz",
+    "noise_flag_rate",
     "peak",
     "peak_to_peak",
     "remove_dc",

@@ -18,6 +18,7 @@ get the exact MAD. The result is identical to evaluating the exact MAD at every 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from pipeline.signal._checks import as_signal, check_positive
 
 MAD_TO_SIGMA = 1.4826
 """Consistency factor: 1.4826 x MAD estimates the standard deviation of Gaussian noise."""
+
+NOISE_RATE_SAMPLES = 2**18
+NOISE_RATE_SEED = 20261213
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,29 @@ def hampel(x: np.ndarray, window: int, threshold: float = 3.0) -> HampelResult:
     thr = check_positive(threshold, "threshold")
     cleaned, outlier = _hampel_core(arr, w, thr)
     return HampelResult(cleaned, outlier)
+
+
+@lru_cache(maxsize=64)
+def noise_flag_rate(window: int, threshold: float = 3.0) -> float:
+    """The fraction of samples the filter flags in white Gaussian noise alone: its false-alarm
+    rate at this window and threshold.
+
+    A window judges the noise from its own few samples, so the rate is well above the 0.27 % of
+    a known sigma at 3 sigma: about 1.2 % for 25 samples, 3.5 % for 9. A signal that changes
+    within the window widens its MAD and gets fewer flags (0.1-0.3 % on the stand's frame
+    signal). Estimated on ``NOISE_RATE_SAMPLES`` samples of seeded noise (a relative standard
+    error of about 2 % at 25 samples and 3 sigma), so the same settings always give the same
+    value.
+
+    Parameters
+    ----------
+    window : int
+        Odd window length in samples (see :func:`window_samples`).
+    threshold : float
+        Flag threshold in robust standard deviations.
+    """
+    noise = np.random.default_rng(NOISE_RATE_SEED).standard_normal(NOISE_RATE_SAMPLES)
+    return hampel(noise, window, threshold).count / NOISE_RATE_SAMPLES
 
 
 def _check_window(window: int) -> int:

@@ -23,13 +23,14 @@ import numpy as np
 from pipeline.errors import DataError, StageError
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, ChannelSummary, SteadyResult, steady_analysis
-from pipeline.signal.outliers import HampelResult, hampel, window_samples
+from pipeline.signal.outliers import HampelResult, hampel, noise_flag_rate, window_samples
 from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
 MIN_GOOD_WINDOW = 7  # samples: below this the window MAD is too noisy to judge outliers
+FLAGS_OVER_NOISE = 2.0  # warn when a channel has this many times the flags of white noise alone
 DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
 Progress = Callable[[str, int, int], None]
 
@@ -253,8 +254,17 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
     split = start + window // 2 if start > window else src.samples
     _stream_to_clean(src, streams, clean_path, campaign, results, window, split, tails)
     summaries = {name: s.summary() for name, s in streams.items()}
+    noise_rate = noise_flag_rate(window, proc.outlier_threshold)
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
+        flagged = s.outliers / max(src.samples, 1)
+        if s.outliers >= 20 and flagged > FLAGS_OVER_NOISE * noise_rate:
+            warnings.append(
+                f"{name}: {flagged:.2%} of the samples flagged as outliers, more than "
+                f"{FLAGS_OVER_NOISE:g} times the {noise_rate:.2%} that white noise alone gives "
+                f"with this {window}-sample window at {proc.outlier_threshold:g} sigma: spikes in "
+                "bursts, dropouts or non-Gaussian noise? Look at the raw signal"
+            )
         if s.clipped_runs:
             warnings.append(
                 f"{name}: clipped: {s.clipped_samples} samples in {s.clipped_runs} runs at the "
