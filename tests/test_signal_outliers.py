@@ -101,6 +101,7 @@ def test_noise_flag_rate_is_the_false_alarm_rate_on_white_noise() -> None:
     tail = 2 * norm.sf(3.0)
     standard_error = np.sqrt(tail / 2**18)
     assert abs(noise_flag_rate(2001, 3.0) - tail) < 4 * standard_error
+    assert noise_flag_rate(2003, 3.0) == pytest.approx(tail, rel=1e-12)  # wider: the tail itself
     # a 25-sample window: as fresh noise of another seed gives it (README: about 1.2 %)
     fresh = hampel(np.random.default_rng(99).standard_normal(2**19), 25, 3.0).outlier.mean()
     assert noise_flag_rate(25, 3.0) == pytest.approx(fresh, rel=0.06)
@@ -111,6 +112,18 @@ def test_noise_flag_rate_is_the_false_alarm_rate_on_white_noise() -> None:
     assert noise_flag_rate.__wrapped__(25, 3.0) == noise_flag_rate(25, 3.0)
     # the stand's frame signal gets fewer flags than noise alone
     assert hampel(_noisy_sine(200_000, 7), 25, 3.0).outlier.mean() < noise_flag_rate(25, 3.0)
+
+
+def test_exact_mads_in_blocks_give_the_same_flags(monkeypatch: pytest.MonkeyPatch) -> None:
+    from pipeline.signal import outliers
+
+    x = np.random.default_rng(4).standard_t(df=3, size=50_000)
+    whole = hampel(x, 101, 3.0)
+    monkeypatch.setattr(outliers, "MAD_BLOCK_VALUES", 101 * 7)  # 7 candidates at a time
+    blocked = hampel(x, 101, 3.0)
+    assert whole.count > 100
+    np.testing.assert_array_equal(blocked.outlier, whole.outlier)
+    np.testing.assert_array_equal(blocked.cleaned, whole.cleaned)
 
 
 def test_edges_handled_without_nan() -> None:

@@ -27,8 +27,10 @@ from pipeline.signal._checks import as_signal, check_positive
 MAD_TO_SIGMA = 1.4826
 """Consistency factor: 1.4826 x MAD estimates the standard deviation of Gaussian noise."""
 
+MAD_BLOCK_VALUES = 2**21  # window values held at once for the exact MADs (16 MB)
 NOISE_RATE_SAMPLES = 2**18
 NOISE_RATE_SEED = 20261213
+KNOWN_SIGMA_WINDOW = 2001
 
 
 @dataclass(frozen=True)
@@ -87,8 +89,12 @@ def _hampel_core(x: np.ndarray, w: int, threshold: float) -> tuple[np.ndarray, n
     outlier = np.zeros(x.size, dtype=bool)
     if cand.size:
         padded = np.pad(x, h, mode="symmetric")  # mirrored ends, as the filters above
-        windows = np.lib.stride_tricks.sliding_window_view(padded, w)[cand]
-        mad = np.partition(np.abs(windows - med[cand, None]), h, axis=1)[:, h]
+        windows = np.lib.stride_tricks.sliding_window_view(padded, w)
+        mad = np.empty(cand.size)
+        block = max(1, MAD_BLOCK_VALUES // w)  # candidates at a time: bounded memory
+        for i in range(0, cand.size, block):
+            c = cand[i : i + block]
+            mad[i : i + block] = np.partition(np.abs(windows[c] - med[c, None]), h, axis=1)[:, h]
         flagged = cand[dev[cand] > limit * mad]
         outlier[flagged] = True
         cleaned = x.copy()
@@ -139,7 +145,8 @@ def noise_flag_rate(window: int, threshold: float = 3.0) -> float:
     within the window widens its MAD and gets fewer flags (0.1-0.3 % on the stand's frame
     signal). Estimated on ``NOISE_RATE_SAMPLES`` samples of seeded noise (a relative standard
     error of about 2 % at 25 samples and 3 sigma), so the same settings always give the same
-    value.
+    value. A window of over ``KNOWN_SIGMA_WINDOW`` samples knows sigma as well as that estimate
+    can tell: its rate is the Gaussian tail, ``2 Phi(-threshold)``.
 
     Parameters
     ----------
@@ -148,6 +155,10 @@ def noise_flag_rate(window: int, threshold: float = 3.0) -> float:
     threshold : float
         Flag threshold in robust standard deviations.
     """
+    if _check_window(window) > KNOWN_SIGMA_WINDOW:
+        from scipy.stats import norm
+
+        return float(2 * norm.sf(check_positive(threshold, "threshold")))
     noise = np.random.default_rng(NOISE_RATE_SEED).standard_normal(NOISE_RATE_SAMPLES)
     return hampel(noise, window, threshold).count / NOISE_RATE_SAMPLES
 
