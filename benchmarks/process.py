@@ -13,7 +13,6 @@ Usage: ``uv run python benchmarks/process.py [--skip-hour]``
 from __future__ import annotations
 
 import argparse
-import resource
 import subprocess
 import sys
 import tempfile
@@ -209,7 +208,11 @@ t0 = time.perf_counter()
 d = process_run(c, c.run("l020"), root / "raw/bench/l020.parquet",
                 root / "processed/bench/clean/l020.parquet")
 dt = time.perf_counter() - t0
-rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+# VmHWM is this process's own peak; ru_maxrss would give the parent's when that was larger
+# (Linux keeps the high-water mark of the memory that execve replaces)
+status = Path("/proc/self/status")
+hwm = [l.split()[1] for l in status.read_text().splitlines() if l.startswith("VmHWM")]
+rss = int(hwm[0]) / 1024 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(f"{d.samples} samples x 3 channels in {dt:.1f} s; peak RSS {rss:.0f} MiB")
 """
 
@@ -228,7 +231,7 @@ def bench_hour() -> None:
             capture_output=True, text=True, check=True,
         )  # fmt: skip
         print("  streamed: " + out.stdout.strip())
-        child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        child = float(out.stdout.split("peak RSS")[1].split()[0])
         print(f"  target (peak memory < 1024 MiB): {'met' if child < 1024 else 'NOT met'}")
 
 
