@@ -27,8 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from common import STAND_TOML  # isort: skip (first: BLAS on one thread)
 import numpy as np
-from common import STAND_TOML
 
 CAMPAIGN = (
     """\

@@ -1,4 +1,9 @@
-"""What the benchmark scripts share."""
+"""What the benchmark scripts share. Imported first: BLAS then runs on one thread, as in the
+``aptmd`` command (``pipeline/blas.py``), so that the benchmarks time what users run."""
+
+from pipeline.blas import one_thread
+
+one_thread()
 
 # The consistent stand of design/physics.md (frame alone at 5.000 Hz, damping ratio 0.04).
 STAND_TOML = """\

@@ -14,8 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from common import STAND_TOML  # isort: skip (first: BLAS on one thread)
 import numpy as np
-from common import STAND_TOML
 
 RATE_HZ = 12_800.0
 DURATION_S = 100.0

@@ -20,8 +20,8 @@ import textwrap
 import time
 from pathlib import Path
 
+from common import STAND_TOML  # isort: skip (first: BLAS on one thread)
 import numpy as np
-from common import STAND_TOML
 
 FS = 12800.0
 CAMPAIGN = (

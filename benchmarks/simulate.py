@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import common  # noqa: F401  # isort: skip (first: BLAS on one thread, as in aptmd)
 import numpy as np
 
 from pipeline.model import Sampled, Sine, SmoothLength, StandParameters, simulate, simulate_base
