@@ -31,6 +31,7 @@ from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
 MIN_GOOD_WINDOW = 7  # samples: below this the window MAD is too noisy to judge outliers
 FLAGS_OVER_NOISE = 2.0  # warn when a channel has this many times the flags of white noise alone
+MIN_FLAGS_TO_WARN = 20  # and at least this many: fewer flags are never a pattern
 DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
 Progress = Callable[[str, int, int], None]
 
@@ -258,7 +259,7 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
         flagged = s.outliers / max(src.samples, 1)
-        if s.outliers >= 20 and flagged > FLAGS_OVER_NOISE * noise_rate:
+        if s.outliers >= MIN_FLAGS_TO_WARN and flagged > FLAGS_OVER_NOISE * noise_rate:
             warnings.append(
                 f"{name}: {flagged:.2%} of the samples flagged as outliers, more than "
                 f"{FLAGS_OVER_NOISE:g} times the {noise_rate:.2%} that white noise alone gives "
