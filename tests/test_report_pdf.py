@@ -153,3 +153,36 @@ def test_separate_processes_give_identical_html_and_pdf(shared_store, tmp_path) 
     assert outputs[0][0] == outputs[1][0]
     assert outputs[0][1] == outputs[1][1]
     assert outputs[0][1].startswith(b"%PDF-")
+
+
+def test_missing_pango_is_one_clear_error(
+    shared_store,  # noqa: F811
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import importlib.abc
+
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    class NoPango(importlib.abc.MetaPathFinder):  # as WeasyPrint fails without Pango
+        def find_spec(self, name, path, target=None):
+            if name == "weasyprint":
+                print("WeasyPrint could not import some external libraries.")  # its banner
+                raise OSError("cannot load library 'libgobject-2.0-0'")
+            return None
+
+    for name in [m for m in sys.modules if m == "weasyprint" or m.startswith("weasyprint.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setattr(sys, "meta_path", [NoPango(), *sys.meta_path])
+    campaign, layout = shared_store
+    result = CliRunner().invoke(app, ["--root", str(layout.root), "report", campaign.id])
+    assert result.exit_code == 1
+    assert result.output.strip().splitlines() == [
+        "Error: a PDF needs WeasyPrint's system libraries (Pango 1.44 or newer, with HarfBuzz "
+        "and fontconfig), which did not load (cannot load library 'libgobject-2.0-0'); install "
+        "them (Debian or Ubuntu: apt install libpango-1.0-0 libpangoft2-1.0-0; Windows and "
+        "macOS: https://doc.courtbouillon.org/weasyprint/stable/first_steps.html), or write "
+        "the HTML report only (aptmd report CAMPAIGN --format html)"
+    ]
+    assert layout.report_html(campaign.id).exists()  # the HTML is written all the same

@@ -80,7 +80,9 @@ def run(
     paths = _campaign_paths(st, campaigns or [])
     jobs = jobs or os.cpu_count() or 1
     if check:
-        problems = check_reports(paths, st.root, jobs=jobs, scheduler=scheduler)
+        problems, notes = check_reports(paths, st.root, jobs=jobs, scheduler=scheduler)
+        for line in notes:
+            st.info(line)
         for line in problems:
             typer.echo(f"Error: {line}", err=True)
         if problems:

@@ -69,23 +69,65 @@ def print_html(html: str) -> str:
     return _INLINE_SVG.sub(_svg_image, html)
 
 
+def source_id(html: str) -> str:
+    """The id a report's PDF carries as the first part of its document id: the first 32 hex
+    digits of the sha256 of the report's HTML, so that a PDF names the HTML it was drawn from."""
+    return hashlib.sha256(html.encode("utf-8")).hexdigest()[:32]
+
+
+_PDF_ID = re.compile(rb"/ID \[\(([0-9a-f]{32})\)")
+
+
+def pdf_source_id(pdf: bytes) -> str | None:
+    """The :func:`source_id` a PDF written by :func:`render_pdf` carries (None for another
+    PDF). Two PDFs with the same one were drawn from the same HTML, whatever their bytes."""
+    found = _PDF_ID.findall(pdf)
+    return found[-1].decode("ascii") if found else None
+
+
 def render_pdf(html: str) -> bytes:
     """The report as PDF (WeasyPrint, print CSS). Its only dates are the document's
     ``dcterms.created`` / ``modified`` (pinned by the context); WeasyPrint adds none, and its
-    document id is derived from the content, so the same HTML gives the same bytes."""
+    document id is the HTML's :func:`source_id` and a hash of the content, so the same HTML
+    gives the same bytes with the same fonts and libraries."""
     import logging
 
-    import weasyprint
+    weasyprint = _weasyprint()
     from weasyprint.urls import URLFetcher
 
     logging.getLogger("weasyprint").setLevel(logging.ERROR)
     logging.getLogger("fontTools").setLevel(logging.ERROR)
     # A report is self-contained: WeasyPrint may resolve data: URLs and nothing else.
     fetcher = URLFetcher(allowed_protocols=("data",))
-    identifier = hashlib.sha256(html.encode("utf-8")).hexdigest()[:32].encode()
+    identifier = source_id(html).encode("ascii")
     with _collector_paused():
         document = weasyprint.HTML(string=print_html(html), url_fetcher=fetcher, base_url=None)
         return document.write_pdf(pdf_identifier=identifier, uncompressed_pdf=False)
+
+
+NO_PANGO = (
+    "a PDF needs WeasyPrint's system libraries (Pango 1.44 or newer, with HarfBuzz and "
+    "fontconfig), which did not load ({error}); install them (Debian or Ubuntu: apt install "
+    "libpango-1.0-0 libpangoft2-1.0-0; Windows and macOS: "
+    "https://doc.courtbouillon.org/weasyprint/stable/first_steps.html), or write the HTML "
+    "report only (aptmd report CAMPAIGN --format html)"
+)
+
+
+def _weasyprint() -> Any:
+    """WeasyPrint, or one clear error when its system libraries are missing (it raises OSError
+    from loading them, after printing its own banner, which is kept off the output)."""
+    import io
+    from contextlib import redirect_stdout
+
+    from pipeline.errors import StageError
+
+    try:
+        with redirect_stdout(io.StringIO()):
+            import weasyprint
+    except OSError as exc:
+        raise StageError(NO_PANGO.format(error=exc)) from None
+    return weasyprint
 
 
 @contextmanager

@@ -325,14 +325,24 @@ def run_pipeline(
     return list(results.values())
 
 
-def check_reports(campaign_paths: Iterable[Path], root: Path, **options: Any) -> list[str]:
-    """Regenerate every report in a temporary root from the same campaign files and raw data,
-    and list the committed reports that differ from what the data and code produce."""
+def check_reports(
+    campaign_paths: Iterable[Path], root: Path, **options: Any
+) -> tuple[list[str], list[str]]:
+    """Regenerate every report in a temporary root from the same campaign files and raw data;
+    return the committed reports that differ from what the data and code produce, and notes.
+
+    The HTML must be identical byte for byte. A PDF whose bytes differ passes, with a note,
+    when it was drawn from the identical HTML (its document id says so): only the fonts or the
+    versions of WeasyPrint and its system libraries on the machine that wrote it differ, as
+    between a lab's Windows PC and a Linux CI runner.
+    """
     import shutil
     import tempfile
 
+    from pipeline.report.render import pdf_source_id
+
     layout = Layout(root)
-    problems = []
+    problems, notes = [], []
     with tempfile.TemporaryDirectory(prefix="aptmd-check-") as tmp:
         scratch = Layout(Path(tmp))
         paths = [Path(p) for p in campaign_paths]
@@ -352,9 +362,18 @@ def check_reports(campaign_paths: Iterable[Path], root: Path, **options: Any) ->
                 committed = layout.reports_dir(result.id) / made.name
                 if not committed.exists():
                     problems.append(f"{committed}: no committed report to check")
-                elif committed.read_bytes() != made.read_bytes():
+                    continue
+                ours, theirs = made.read_bytes(), committed.read_bytes()
+                if ours == theirs:
+                    continue
+                if made.suffix == ".pdf" and pdf_source_id(theirs) == pdf_source_id(ours):
+                    notes.append(
+                        f"{committed}: drawn from the same HTML report with other fonts or "
+                        "library versions (its bytes differ; its content does not)"
+                    )
+                else:
                     problems.append(f"{committed}: differs from what the data and code produce")
-    return problems
+    return problems, notes
 
 
 def _link_or_copy(src: Path, dst: Path) -> None:
