@@ -9,7 +9,9 @@ needs it then fails with its own clear error, as it would in a serial run.
 from __future__ import annotations
 
 import importlib
+import io
 import os
+from contextlib import redirect_stdout
 
 from pipeline.stages.worker import RUN_PID
 
@@ -47,7 +49,8 @@ def preload(names: tuple[str, ...] = LIBRARIES) -> list[str]:
         if os.getppid() != run_pid:
             os._exit(0)
         try:
-            importlib.import_module(name)
+            with redirect_stdout(io.StringIO()):  # WeasyPrint prints a banner when it fails
+                importlib.import_module(name)
         except Exception:  # a missing library or system library: reported by its step
             failed.append(name)
     return failed
