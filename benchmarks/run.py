@@ -11,7 +11,9 @@ touched) it times, each as a fresh ``aptmd`` process as a user or a scheduler wo
    report) and the rest (start-up, planning), and the speed-up two workers could reach if they
    split the per-run steps perfectly and nothing else changed (Amdahl's law). The libraries'
    one-time imports, paid inside the first per-run steps of a serial run, are counted as the
-   serial work they are: a parallel run pays them once too, in its workers' fork server.
+   serial work they are: a parallel run pays them once too, in its workers' fork server. The
+   parallel run's timeline (from the steps' start times in the summary) shows where its own
+   time goes.
 """
 
 from __future__ import annotations
@@ -77,6 +79,17 @@ def step_seconds(summary: str) -> tuple[float, float]:
     return per_run, sum(s["seconds"] for s in steps if "/" not in s["key"])
 
 
+def parallel_timeline(summary: str) -> tuple[float, float, float]:
+    """From ``aptmd run --json``: when the first step began, when the last step before the
+    report ended, and how long the report took (the campaign's one report step)."""
+    steps = [s for c in json.loads(summary)["campaigns"] for s in c["steps"]]
+    done = [s for s in steps if s["status"] == "done"]
+    before = [s for s in done if s["key"] != "report"]
+    report = sum(s["seconds"] for s in done if s["key"] == "report")
+    first = min(s["started_s"] for s in done)
+    return first, max(s["started_s"] + s["seconds"] for s in before), report
+
+
 def eight_runs(duration_s: float) -> str:
     """The example campaign with eight damper runs (1-8 cm) and no study."""
     text = EXAMPLE.read_text()
@@ -127,6 +140,8 @@ def main() -> None:
                     timings[jobs] = seconds
                     if jobs == "1":
                         per_run, single = step_seconds(out)
+                    else:
+                        timeline = parallel_timeline(out)
         ratio = timings["1"] / timings["2"]
         rest = timings["1"] - per_run - single
         imports = import_seconds()
@@ -143,6 +158,12 @@ def main() -> None:
             f"start-up/planning {rest:.1f} s"
         )
         print(f"ceiling with the per-run steps split perfectly over 2 workers: {ceiling:.2f} x")
+        first, last, report = timeline
+        print(
+            f"--jobs 2 timeline, after the command's start-up: the first step at {first:.1f} s "
+            f"(the fork server importing the libraries), the others until {last:.1f} s, then "
+            f"the report alone for {report:.1f} s"
+        )
 
 
 if __name__ == "__main__":

@@ -213,6 +213,24 @@ def test_two_concurrent_runs_on_one_campaign(tmp_path: Path) -> None:
     assert sorted(acquired) == ["acquire/l020", "acquire/ref"]  # each run recorded once
 
 
+WAVE_OF_KIND = {"acquire": 0, "ingest": 0, "simulate": 1, "studies": 1, "clean": 1,
+                "process": 2, "figures": 2, "report": 3}  # fmt: skip
+
+
+def assert_waves_in_order(steps: list[dict], serial: bool) -> None:
+    """The summary's timeline: every step that ran says when it began (from the start of the
+    run), no wave starts before the previous one ended, and a serial run overlaps nothing."""
+    done = [s for s in steps if s["status"] == "done"]
+    assert done and all(s["started_s"] is not None and s["started_s"] >= 0 for s in done)
+    assert all(s["started_s"] is None for s in steps if s["status"] != "done")
+    slack = 0.005  # rounding of the times to the millisecond
+    for a in done:
+        for b in done:
+            wave_a, wave_b = (WAVE_OF_KIND[s["key"].split("/")[0]] for s in (a, b))
+            if wave_a < wave_b or (serial and a["started_s"] < b["started_s"]):
+                assert a["started_s"] + a["seconds"] <= b["started_s"] + slack, (a, b)
+
+
 def test_jobs_2_gives_the_same_files_as_serial(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -220,7 +238,9 @@ def test_jobs_2_gives_the_same_files_as_serial(
     roots = [tmp_path / "serial", tmp_path / "parallel"]
     for root, jobs in zip(roots, ("1", "2"), strict=True):
         write_campaign(root)
-        assert run_json(root, "--jobs", jobs)["ok"]
+        summary = run_json(root, "--jobs", jobs)
+        assert summary["ok"]
+        assert_waves_in_order(summary["campaigns"][0]["steps"], serial=jobs == "1")
     a, b = (Layout(r) for r in roots)
     for rid in ("ref", "l020"):
         assert a.raw_run("demo", rid).read_bytes() == b.raw_run("demo", rid).read_bytes()

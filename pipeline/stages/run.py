@@ -37,6 +37,7 @@ class StepResult:
     reason: str
     seconds: float = 0.0
     outputs: list[str] = field(default_factory=list)
+    started_s: float | None = None  # when the step began, from the start of the run
 
 
 @dataclass
@@ -59,13 +60,14 @@ class CampaignResult:
         }
 
 
-def execute_step(step: Step) -> tuple[str, float, dict[str, Any]]:
+def execute_step(step: Step) -> tuple[str, float, dict[str, Any], float]:
     """Run one step (in this process, a pool worker or a Dask worker); return its key, its
-    timing and the hash records of the files it wrote (hashed here, in parallel, rather than
-    by the planner of the next wave).
+    duration, the hash records of the files it wrote (hashed here, in parallel, rather than
+    by the planner of the next wave) and when it began (``time.time()``).
 
     Raises the stage's error, which the caller records against the campaign.
     """
+    began = time.time()
     started = time.perf_counter()
     campaign = load_campaign(step.campaign_path)
     layout = Layout(step.root)
@@ -115,7 +117,7 @@ def execute_step(step: Step) -> tuple[str, float, dict[str, Any]]:
     else:  # pragma: no cover - plan.py only makes the kinds above
         raise StageError(f"unknown step kind {step.kind!r}")
     written = output_records(step.outputs)
-    return step.key, time.perf_counter() - started, written
+    return step.key, time.perf_counter() - started, written, began
 
 
 def _write_tables(campaign: Campaign, layout: Layout) -> None:
@@ -279,6 +281,7 @@ def run_pipeline(
     ``on_wave(wave, steps)`` is told how many steps a wave will run, once it is planned;
     ``on_step(campaign_id, result)`` of each step as it ends (and of each skipped one).
     """
+    began = time.time()
     layout = Layout(root)
     results: dict[str, CampaignResult] = {}
     campaigns: dict[str, Campaign] = {}
@@ -313,6 +316,7 @@ def run_pipeline(
                     acquire_hardware,
                     on_step,
                     on_wave,
+                    began,
                 )
             finally:  # interrupted too: the steps that finished are not redone next time
                 for manifest in manifests.values():
@@ -398,6 +402,7 @@ def _run_wave(
     acquire_hardware: bool,
     on_step: Callable[[str, StepResult], None] | None,
     on_wave: Callable[[str, int], None] | None,
+    began: float,
 ) -> None:
     def note(cid: str, item: StepResult) -> None:
         results[cid].steps.append(item)
@@ -429,11 +434,12 @@ def _run_wave(
             results[cid].error = f"{step.key}: {message}"
             manifests[cid].forget(step.key)
             continue
-        _, seconds, written = outcome
+        _, seconds, written, started = outcome
         manifests[cid].remember(written)
         manifests[cid].record(step.key, step.inputs, list(step.outputs))
         outputs = [str(p) for p in step.outputs]
-        note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs))
+        at = round(started - began, 3)
+        note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs, at))
 
 
 def _failure(exc: BaseException) -> str:
