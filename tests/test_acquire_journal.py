@@ -118,6 +118,27 @@ def test_complete_run_is_exact_and_journal_removed(setup) -> None:
     assert not layout.journal_dir("demo", "l020").parent.exists()
 
 
+def test_journal_folder_removed_by_another_run_ending_is_made_again(
+    setup, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # `aptmd run --jobs 2` records two runs at once: one ending removes the then empty
+    # .journal/ (remove_journal) just after the other made it and before it made its own folder
+    layout, campaign, run = setup
+    base = layout.journal_dir("demo", run.id).parent
+    real_mkdir = Path.mkdir
+    removed = []
+
+    def mkdir(self: Path, *args, **kwargs) -> None:
+        real_mkdir(self, *args, **kwargs)
+        if self == base and not removed:
+            removed.append(True)
+            self.rmdir()  # the other worker's remove_journal
+
+    monkeypatch.setattr(Path, "mkdir", mkdir)
+    result = record_run(layout, campaign, run, ScriptedSource(campaign, _chunks(2)))
+    assert removed and result.status == "complete" and result.samples == 14
+
+
 def test_driver_error_mid_run_keeps_what_was_read(setup) -> None:
     layout, campaign, run = setup
     source = ScriptedSource(campaign, _chunks(3), fail_with=HardwareError("boom -200279"), total=70)

@@ -42,6 +42,7 @@ from pipeline.store import (
 )
 
 ChunkCallback = Callable[[Chunk, int], None]
+JOURNAL_MKDIR_TRIES = 100  # each lost only to another run's recording ending at that instant
 
 
 @dataclass
@@ -99,12 +100,20 @@ def _claim(folder: Path, raw_path: Path, campaign: Any, run: Any, replace: bool)
             f"{folder}: an interrupted recording of run {run.id!r} is waiting; finalise it "
             f"with `aptmd acquire {campaign.id} --recover` first"
         )
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        folder.mkdir()  # exclusive: two processes cannot record the same run
-    except FileExistsError:
-        raise StageError(f"{folder}: another recording of run {run.id!r} started first") from None
-    fsync_dir(folder.parent)  # the new folder survives a power cut
+    for _ in range(JOURNAL_MKDIR_TRIES):
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            folder.mkdir()  # exclusive: two processes cannot record the same run
+            break
+        except FileExistsError:
+            raise StageError(
+                f"{folder}: another recording of run {run.id!r} started first"
+            ) from None
+        except FileNotFoundError:  # a recording of another run that just ended removed
+            continue  # the then empty .journal/ (remove_journal): make it again
+    else:
+        raise StageError(f"{folder.parent}: keeps disappearing; cannot start the journal")
+    fsync_dir(folder.parent)  # the new folder survives a power cut (and keeps .journal/)
     fsync_dir(folder.parent.parent)
 
 
