@@ -72,6 +72,43 @@ def test_length_curve_reference_matches_the_closed_form_single_degree_of_freedom
     assert model_view(campaign, fitted, []).params.frame_stiffness_n_per_m == 700.0
 
 
+def test_many_spectra_get_their_own_colours_and_legends_below_the_curves() -> None:
+    f = np.linspace(0.1, 15.0, 300)
+    curves = [(f"l{k:03d} ({k / 10:g} cm)", f, 1.0 / (1.0 + (f - 5.0) ** 2) + k) for k in range(20)]
+    fig = fg.spectra_figure(curves, curves[:12], 5.0)
+    fig.canvas.draw()
+    for ax, n in zip(fig.axes, (20, 12), strict=True):
+        colours = {tuple(np.round(matplotlib_rgba(line.get_color()), 6)) for line in ax.lines[:n]}
+        assert len(colours) == n  # no colour serves two curves
+        legend, box = ax.get_legend().get_window_extent(), ax.get_window_extent()
+        assert legend.y1 < box.y0  # below the axes, over none of the curves
+        assert len(ax.get_legend().get_texts()) == n
+    few = fg.spectra_figure(curves[:4], curves[:4], 5.0)  # the paper's four: inside, palette
+    few.canvas.draw()
+    assert few.axes[0].lines[1].get_color() == fg.PALETTE[1]
+    assert few.axes[0].get_legend().get_window_extent().y1 > few.axes[0].get_window_extent().y0
+
+
+def matplotlib_rgba(colour: object) -> tuple[float, ...]:
+    from matplotlib.colors import to_rgba
+
+    return to_rgba(colour)
+
+
+def test_reduction_panel_says_why_it_is_empty_and_shares_the_lengths() -> None:
+    lengths = np.linspace(0.005, 0.14, 50)
+    curve = (lengths, 1.0 + lengths * 50, np.full(lengths.size, np.nan))  # no reference
+    measured = [(0.01, 4.0, None), (0.05, 10.0, None)]
+    fig = fg.length_figure(measured, curve, (None, None), 0.013)
+    ax, ax_red = fig.axes
+    assert ax_red.get_xlim() == ax.get_xlim()
+    assert [t.get_text() for t in ax_red.texts] == [
+        "No reductions:\nno reference run\nto compare with"
+    ]
+    with_reference = fg.length_figure([(0.01, 4.0, 60.0)], None, (10.0, None), 0.013)
+    assert not with_reference.axes[1].texts
+
+
 def test_compact_path_keeps_the_geometry() -> None:
     d = "M 1.234567 -0.001 L 3 4.005 L 5 6 C 1 2 3 4 5 6 L 7 8 z M 9 9 L 10 10"
     compact = fg._compact_path(d)

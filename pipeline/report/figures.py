@@ -64,6 +64,7 @@ def new_figure(
     width_ratios: Sequence[float] | None = None,
     *,
     top_in: float = 0.32,
+    bottom_in: float = 0.46,
 ) -> tuple[Any, list[Any]]:
     """A Figure with a row of axes, built without pyplot (no global state).
 
@@ -74,7 +75,8 @@ def new_figure(
 
     fig = Figure(figsize=(WIDTH_IN, height_in))
     axes = fig.subplots(1, ncols, squeeze=False, width_ratios=width_ratios)[0]
-    fit_margins(fig, 1, ncols, top_in=top_in, gap_in=0.75 if ncols < 3 else 0.25)
+    gap_in = 0.75 if ncols < 3 else 0.25
+    fit_margins(fig, 1, ncols, top_in=top_in, bottom_in=bottom_in, gap_in=gap_in)
     return fig, list(axes)
 
 
@@ -84,12 +86,13 @@ def fit_margins(
     ncols: int = 1,
     *,
     top_in: float = 0.32,
+    bottom_in: float = 0.46,
     gap_in: float = 0.75,
     hgap_in: float = 0.32,
 ) -> None:
     """Fixed margins and gaps in inches: room for tick labels, axis labels, titles, legends."""
     width, height = fig.get_size_inches()
-    left, right, bottom = 0.62, 0.12, 0.46
+    left, right, bottom = 0.62, 0.12, bottom_in
     axes_w = (width - left - right - gap_in * (ncols - 1)) / ncols
     axes_h = (height - bottom - top_in - hgap_in * (nrows - 1)) / nrows
     fig.subplots_adjust(
@@ -179,6 +182,21 @@ def time_history_figure(
     return fig
 
 
+def line_colours(n: int) -> list[Any]:
+    """Colours for n curves: the palette while it lasts; beyond it a sequential map in the
+    curves' order (a length sweep reads from dark to light), so that no two curves share one."""
+    if n <= len(PALETTE):
+        return list(PALETTE[:n])
+    from matplotlib import colormaps
+
+    return [colormaps["viridis"](x) for x in np.linspace(0.0, 0.9, n)]
+
+
+LEGEND_COLUMNS = 2  # per panel, for the legends below the panels when there are many curves
+LEGEND_ROW_IN = 0.155  # at LEGEND_SMALL_PT
+LEGEND_SMALL_PT = 6.5
+
+
 def spectra_figure(
     measured: Sequence[tuple[str, np.ndarray, np.ndarray]],
     model: Sequence[tuple[str, np.ndarray, np.ndarray]],
@@ -186,14 +204,20 @@ def spectra_figure(
     ylabel: str = "Amplitude (m/s²)",
 ) -> Any:
     """Left: measured frame amplitude spectra per run; right: the model's transmissibility per
-    configuration, where the reference's single resonance splits into two with the damper."""
-    fig, (ax, ax_model) = new_figure(2.7, 2)
-    for i, (label, f, a) in enumerate(measured):
+    configuration, where the reference's single resonance splits into two with the damper.
+    More curves than the palette has colours get sequential colours and their legends below
+    the panels, where they cover no curve."""
+    many = max(len(measured), len(model)) > len(PALETTE)
+    rows = -(-max(len(measured), len(model)) // LEGEND_COLUMNS) if many else 0
+    fig, (ax, ax_model) = new_figure(
+        2.7 + rows * LEGEND_ROW_IN, 2, bottom_in=0.46 + (rows * LEGEND_ROW_IN + 0.1 if many else 0)
+    )
+    for (label, f, a), colour in zip(measured, line_colours(len(measured)), strict=True):
         f, a = signals.envelope_line(f, np.maximum(a, 1e-12), SPECTRUM_BINS)
-        ax.semilogy(f, a, color=PALETTE[i % len(PALETTE)], label=label)
+        ax.semilogy(f, a, color=colour, label=label)
     ax.set(xlabel="Frequency (Hz)", ylabel=ylabel, title="Measured frame spectra")
-    for i, (label, f, t) in enumerate(model):
-        ax_model.plot(f, t, color=PALETTE[i % len(PALETTE)], label=label)
+    for (label, f, t), colour in zip(model, line_colours(len(model)), strict=True):
+        ax_model.plot(f, t, color=colour, label=label)
     ax_model.set_ylim(bottom=0.0)
     ax_model.set(
         xlabel="Frequency (Hz)",
@@ -203,7 +227,12 @@ def spectra_figure(
     for axis in (ax, ax_model):
         if excitation_hz is not None:
             axis.axvline(excitation_hz, color="black", linestyle=":", linewidth=0.8)
-        _legend(axis, loc="upper right", frameon=False)
+        if many:
+            below = {"loc": "upper center", "bbox_to_anchor": (0.5, -0.2), "borderaxespad": 0}
+            compact = {"handlelength": 1.4, "columnspacing": 1.0, "fontsize": LEGEND_SMALL_PT}
+            _legend(axis, ncols=LEGEND_COLUMNS, frameon=False, **below, **compact)
+        else:
+            _legend(axis, loc="upper right", frameon=False)
     return fig
 
 
@@ -241,6 +270,14 @@ def length_figure(
     ax.set(ylabel="Frame/table transmissibility (-)")
     ax.set_ylim(bottom=0.0, top=1.12 * max([ax.get_ylim()[1], *[r for r in reference if r]]))
     ax_red.set(ylabel="Reduction against reference (%)")
+    ax_red.set_xlim(ax.get_xlim())  # the same lengths on both panels
+    reductions = [m[2] for m in measured if m[2] is not None]
+    if curve is not None:
+        reductions += list(curve[2][np.isfinite(curve[2])])
+    if not reductions:
+        ax_red.tick_params(axis="y", left=False, labelleft=False)
+        ax_red.text(0.5, 0.5, "No reductions:\nno reference run\nto compare with",
+                    transform=ax_red.transAxes, ha="center", va="center", color="0.35")  # fmt: skip
     return fig
 
 
