@@ -139,6 +139,26 @@ def test_journal_folder_removed_by_another_run_ending_is_made_again(
     assert removed and result.status == "complete" and result.samples == 14
 
 
+def test_journal_folder_removed_by_another_run_ending_at_the_same_time(
+    setup, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the other worker's remove_journal takes the emptied .journal/ between this one's two steps
+    from pipeline.acquire import recorder
+
+    layout, campaign, run = setup
+    real_rmtree = recorder.shutil.rmtree
+
+    def rmtree(path: Path) -> None:
+        real_rmtree(path)
+        Path(path).parent.rmdir()
+
+    monkeypatch.setattr(recorder.shutil, "rmtree", rmtree)
+    result = record_run(layout, campaign, run, ScriptedSource(campaign, _chunks(2)))
+    assert result.status == "complete" and result.samples == 14
+    assert read_raw_run(layout.raw_run("demo", run.id)).meta["status"] == "complete"
+    assert not layout.journal_dir("demo", run.id).parent.exists()
+
+
 def test_driver_error_mid_run_keeps_what_was_read(setup) -> None:
     layout, campaign, run = setup
     source = ScriptedSource(campaign, _chunks(3), fail_with=HardwareError("boom -200279"), total=70)

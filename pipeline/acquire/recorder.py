@@ -318,15 +318,18 @@ def _holds_recording(raw_path: Path, manifest: dict[str, Any], contents: Journal
 
 
 def remove_journal(folder: Path) -> None:
-    """Delete a finalised journal folder (and ``.journal/`` once empty), durably."""
+    """Delete a finalised journal folder (and ``.journal/`` once empty), durably. Another
+    run's recording may end at the same time and remove the emptied ``.journal/`` first."""
     shutil.rmtree(folder)
     parent = folder.parent
-    fsync_dir(parent)
     try:
+        fsync_dir(parent)
         parent.rmdir()
-        fsync_dir(parent.parent)
+    except FileNotFoundError:
+        pass  # removed by the other run's recording, as this one would have
     except OSError:
-        pass  # other journals are still there
+        return  # other journals are still there
+    fsync_dir(parent.parent)
 
 
 def pending_journals(layout: Any, campaign_id: str) -> list[Path]:
