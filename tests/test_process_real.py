@@ -50,6 +50,13 @@ source = "{data}/csv/iitgn_tmd_model_with_tmd.csv"
 columns = {{ frame = "With TMD (m/s^2)", table = "With TMD (m/s^2)" }}
 
 [[runs]]
+id = "daqmx"
+excitation_hz = 5.0
+source = "{data}/tdms/nptdms_raw1_daqmx_raw_scaled.tdms"
+columns = {{ table = "/'Layer Data'/'First  Channel'", frame = "/'Layer Data'/'Second Chan'" }}
+units = {{ table = "g", frame = "g" }}
+
+[[runs]]
 id = "without-tmd"
 source = "{data}/csv/iitgn_tmd_model_without_tmd.csv"
 columns = {{ frame = "Acceleration", table = "Acceleration" }}
@@ -97,3 +104,17 @@ def test_irregular_phone_records_are_resampled_and_compared(processed: tuple) ->
     assert "samples per cycle" in with_tmd["warnings"]
     assert "irregular sampling: resampled" in with_tmd["warnings"]
     assert any(w.startswith("with-tmd: ") for w in result.warnings)
+
+
+def test_a_very_short_daqmx_record_gives_metrics_and_warnings(processed: tuple) -> None:
+    # 0.04 s at 50 kHz (2000 samples): a fifth of one 5 Hz cycle, Welch bins 25 Hz wide
+    result, m = processed
+    frame = m.loc[("daqmx", "frame")]
+    assert frame["sample_rate_hz"] == pytest.approx(50_000)
+    # DC-coupled: the peak is the largest excursion from the mean (aptmd inspect on the raw
+    # run: 5.4021 to 12.301 m/s^2)
+    dc = frame["dc_offset_m_s2"]
+    assert frame["peak_m_s2"] == pytest.approx(max(12.301 - dc, dc - 5.4021), rel=1e-4)
+    assert np.isnan(frame["psd_peak_1_hz"]) and np.isnan(frame["steady_amplitude_m_s2"])
+    assert "the window holds 0.20 cycles of 5 Hz" in frame["warnings"]
+    assert any(w.startswith("daqmx: ") for w in result.warnings)

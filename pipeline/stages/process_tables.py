@@ -262,9 +262,13 @@ def metrics_row(
 
 
 def _psd_peaks(s: Any) -> tuple[float, float]:
+    """The two largest PSD peaks up to ``SPECTRUM_MAX_HZ``; NaN where the spectrum has too few
+    bins there (a short run at a high rate has bins tens of Hz wide)."""
     if s.psd.size < 8:
         return float("nan"), float("nan")
     keep = (s.psd_hz > 2 * s.psd_hz[1]) & (s.psd_hz <= SPECTRUM_MAX_HZ)
+    if np.count_nonzero(keep) < 3:
+        return float("nan"), float("nan")
     f, _ = spectral_peaks(s.psd_hz[keep], s.psd[keep], max_peaks=2)
     f = list(f) + [float("nan")] * 2
     return float(f[0]), float(f[1])
