@@ -249,6 +249,37 @@ def test_jobs_2_gives_the_same_files_as_serial(
     assert a.report_html("demo").read_bytes() == b.report_html("demo").read_bytes()
 
 
+KILLED_AFTER_ONE_STEP = """
+import os, sys
+from pathlib import Path
+from pipeline.stages import run
+run.SAVE_EVERY_S = 0.0
+def on_step(cid, item):
+    if item.status == "done":
+        print(item.key, flush=True)
+        os._exit(9)  # as the kernel kills a process: no clean-up, no finally
+root = Path(sys.argv[1])
+run.run_pipeline([root / "campaigns" / "demo.toml"], root, on_step=on_step)
+"""
+
+
+def test_a_killed_run_keeps_the_steps_it_finished(built: Path, tmp_path: Path) -> None:
+    root = copy_root(built, tmp_path / "r")
+    campaign = root / "campaigns" / "demo.toml"
+    text = campaign.read_text()
+    campaign.write_text(text.replace("steady_window_s = 2.0", "steady_window_s = 1.5"))
+    killed = subprocess.run(
+        [sys.executable, "-c", KILLED_AFTER_ONE_STEP, str(root)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert killed.returncode == 9, killed.stderr
+    finished = killed.stdout.strip()
+    assert finished in ("clean/ref", "clean/l020")  # the wave of the changed processing key
+    steps = statuses(run_json(root))
+    other = "clean/l020" if finished == "clean/ref" else "clean/ref"
+    assert steps[finished] == "skipped" and steps[other] == "done", steps
+
+
 def test_check_passes_on_fresh_reports_and_fails_on_stale_ones(built: Path, tmp_path: Path) -> None:
     root = copy_root(built, tmp_path / "r")
     code, _out, err = aptmd(root, "run", "--check")

@@ -28,6 +28,7 @@ from pipeline.stages.plan import WAVES, Notice, Step, plan_wave, why
 from pipeline.store import write_bytes_atomic
 
 log = logging.getLogger("aptmd.run")
+SAVE_EVERY_S = 1.0  # a manifest is saved this often while steps finish (and after each wave)
 
 
 @dataclass
@@ -425,6 +426,7 @@ def _run_wave(
         todo.extend(steps)
     if on_wave:
         on_wave(wave, len(todo))
+    saved, unsaved = time.monotonic(), set()
     for step, outcome in mapper(execute_step, todo):
         cid = step.campaign_id
         if isinstance(outcome, BaseException):
@@ -437,6 +439,11 @@ def _run_wave(
         _, seconds, written, started = outcome
         manifests[cid].remember(written)
         manifests[cid].record(step.key, step.inputs, list(step.outputs))
+        unsaved.add(cid)
+        if time.monotonic() - saved >= SAVE_EVERY_S:  # a killed run keeps most of a long wave
+            for name in unsaved:
+                manifests[name].save()
+            saved, unsaved = time.monotonic(), set()
         outputs = [str(p) for p in step.outputs]
         at = round(started - began, 3)
         note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs, at))
