@@ -207,11 +207,10 @@ def spectra_figure(
     configuration, where the reference's single resonance splits into two with the damper.
     More curves than the palette has colours get sequential colours and their legends below
     the panels, where they cover no curve."""
-    many = max(len(measured), len(model)) > len(PALETTE)
-    rows = -(-max(len(measured), len(model)) // LEGEND_COLUMNS) if many else 0
-    fig, (ax, ax_model) = new_figure(
-        2.7 + rows * LEGEND_ROW_IN, 2, bottom_in=0.46 + (rows * LEGEND_ROW_IN + 0.1 if many else 0)
-    )
+    curves = max(len(measured), len(model))
+    many = curves > len(PALETTE)
+    legend_in = -(-curves // LEGEND_COLUMNS) * LEGEND_ROW_IN + 0.1 if many else 0.0
+    fig, (ax, ax_model) = new_figure(2.7 + legend_in, 2, bottom_in=0.46 + legend_in)
     for (label, f, a), colour in zip(measured, line_colours(len(measured)), strict=True):
         f, a = signals.envelope_line(f, np.maximum(a, 1e-12), SPECTRUM_BINS)
         ax.semilogy(f, a, color=colour, label=label)
