@@ -11,6 +11,7 @@ import pytest
 
 from pipeline.config import load_campaign
 from pipeline.report import figures as fg
+from pipeline.report import svg as svg_text
 from pipeline.report.model_view import _length_curve, main_group, model_view
 from pipeline.report.sections import _label
 
@@ -111,7 +112,7 @@ def test_reduction_panel_says_why_it_is_empty_and_shares_the_lengths() -> None:
 
 def test_compact_path_keeps_the_geometry() -> None:
     d = "M 1.234567 -0.001 L 3 4.005 L 5 6 C 1 2 3 4 5 6 L 7 8 z M 9 9 L 10 10"
-    compact = fg._compact_path(d)
+    compact = svg_text._compact_path(d)
     assert compact == "M 1.23 0 3 4 5 6 C 1 2 3 4 5 6 L 7 8 z M 9 9 10 10"
 
 
@@ -121,7 +122,7 @@ def test_every_path_in_a_figure_is_compacted_filled_bands_too() -> None:
     t = np.linspace(0.0, 100.0, 50_000)
     trace = fg.Trace("frame", t, np.sin(31.4 * t) * np.exp(-t / 30))
     fig = fg.styled(fg.time_history_figure, None, trace)
-    svg = fg.figure_svg(fig, "th")
+    svg = svg_text.figure_svg(fig, "th")
     data = re.findall(r'<path\b[^>]*?\sd="([^"]*)"', svg)
     assert any(" L " not in d and len(d) > 2000 for d in data)  # the band is there
     assert not any(re.search(r"\d\.\d{3}", d) for d in data)
@@ -131,7 +132,7 @@ def test_svg_is_deterministic_with_prefixed_ids_and_no_date() -> None:
     def build() -> str:
         t = np.linspace(0, 1, 500)
         fig = fg.styled(fg.activation_figure, [fg.Trace("a <b>", t, np.sin(9 * t))], [0.5])
-        return fg.figure_svg(fig, "fig-x")
+        return svg_text.figure_svg(fig, "fig-x")
 
     first, second = build(), build()
     assert first == second
@@ -142,7 +143,7 @@ def test_svg_is_deterministic_with_prefixed_ids_and_no_date() -> None:
 
 
 def test_groups_that_carry_only_an_id_are_dropped_and_nothing_else() -> None:
-    from pipeline.report.figures import _without_bare_groups
+    from pipeline.report.svg import _without_bare_groups
 
     svg = (
         '<svg xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink">'

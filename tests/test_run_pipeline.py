@@ -376,7 +376,7 @@ def test_the_main_process_does_not_preload_the_workers_libraries() -> None:
     main process: a no-change `aptmd run --jobs 2` stays as quick as a serial one."""
     probe = (
         "import sys\n"
-        "from pipeline.stages.run import executor\n"
+        "from pipeline.stages.pool import executor\n"
         "with executor(2):\n"
         "    pass\n"
         "print(sorted(m for m in ('pipeline.stages.worker_imports', 'weasyprint', 'pandas')"
@@ -401,15 +401,15 @@ def test_the_pool_falls_back_to_spawned_workers_where_there_is_no_fork_server(
     """Windows (the usual NI-DAQmx lab PC) has neither fork nor a fork server."""
     import multiprocessing
 
-    from pipeline.stages import run
+    from pipeline.stages import pool
     from pipeline.stages.plan import Step
-    from pipeline.stages.run import executor
+    from pipeline.stages.pool import executor
 
     def no_fork_server(ctx: object) -> None:
         raise AssertionError("a fork server was asked for")
 
     monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
-    monkeypatch.setattr(run, "_start_forkserver", no_fork_server)
+    monkeypatch.setattr(pool, "_start_forkserver", no_fork_server)
     steps = [Step("demo", Path("demo.toml"), Path("."), "clean", run_id=r) for r in ("a", "b")]
     with executor(jobs=2) as mapper:
         done = {step.run_id: out for step, out in mapper(repr, steps)}

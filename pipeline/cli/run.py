@@ -74,7 +74,8 @@ def run(
 
     Example: aptmd run paper-5hz --jobs 2
     """
-    from pipeline.stages.run import StepResult, check_reports, run_pipeline
+    from pipeline.stages.check import check_reports
+    from pipeline.stages.run import StepResult, run_pipeline
 
     st = state(ctx)
     paths = _campaign_paths(st, campaigns or [])

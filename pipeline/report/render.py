@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from pipeline.report.figures import SVG_NS
+from pipeline.report.svg import SVG_NS
 
 TEMPLATES = Path(__file__).with_name("templates")
 

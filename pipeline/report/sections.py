@@ -12,6 +12,7 @@ import numpy as np
 from pipeline.report import figures as fg
 from pipeline.report import signals
 from pipeline.report.inputs import ReportInputs, RunInputs, read_signals
+from pipeline.report.svg import figure_svg
 from pipeline.report.tables import number
 
 DETAIL_S = 1.0
@@ -49,7 +50,7 @@ def _label(ax: Any, which: str) -> str:
 
 def render(key: str, title: str, caption: str, fig: Any) -> FigureEntry:
     labels = [(_label(ax, "x"), _label(ax, "y")) for ax in fig.axes]
-    return FigureEntry(key, title, caption, fg.figure_svg(fig, key), axis_labels=labels)
+    return FigureEntry(key, title, caption, figure_svg(fig, key), axis_labels=labels)
 
 
 def channel_name(campaign: Any, role: str) -> str | None:

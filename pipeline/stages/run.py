@@ -23,8 +23,8 @@ from pipeline.config import Campaign, load_campaign
 from pipeline.errors import AptmdError, StageError
 from pipeline.incremental import Manifest, output_records
 from pipeline.layout import Layout
-from pipeline.stages import worker
 from pipeline.stages.plan import WAVES, Notice, Step, plan_wave, why
+from pipeline.stages.pool import Mapper, executor
 from pipeline.store import write_bytes_atomic
 
 log = logging.getLogger("aptmd.run")
@@ -141,108 +141,6 @@ def _write_tables(campaign: Campaign, layout: Layout) -> None:
     write_campaign_tables(campaign, layout, done, paths, skipped)
 
 
-Mapper = Callable[[Callable[[Step], Any], list[Step]], Iterator[tuple[Step, Any]]]
-
-
-def _serial(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
-    for step in steps:
-        try:
-            yield step, fn(step)
-        except Exception as exc:  # recorded against its campaign, the others go on
-            yield step, exc
-
-
-def _as_they_finish(
-    submit: Callable[[Callable[[Step], Any], Step], Any], as_completed: Callable[[Any], Any]
-) -> Mapper:
-    """A mapper over a pool's futures (concurrent.futures or Dask), yielding as steps end."""
-
-    def mapper(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
-        futures = {}
-        for step in steps:
-            try:
-                futures[submit(fn, step)] = step
-            except Exception as exc:  # a broken pool (a worker died) takes no more work
-                yield step, exc
-        for future in as_completed(futures):
-            try:
-                yield futures[future], future.result()
-            except Exception as exc:  # recorded against its campaign, the others go on
-                yield futures[future], exc
-
-    return mapper
-
-
-@contextmanager
-def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
-    """A mapper over steps: serial, a process pool of ``jobs`` workers, or a Dask cluster."""
-    if scheduler:
-        try:
-            from distributed import Client, as_completed
-        except ImportError:
-            raise StageError("--scheduler needs Dask: pip install 'aptmd[dask]'") from None
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise StageError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
-        with client:
-            yield _as_they_finish(lambda fn, s: client.submit(fn, s, pure=False), as_completed)
-        return
-    if jobs <= 1:
-        yield _serial
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    with _single_threaded_workers():
-        if "forkserver" in multiprocessing.get_all_start_methods():
-            ctx = multiprocessing.get_context("forkserver")
-            _start_forkserver(ctx)
-        else:  # Windows: fresh interpreters, each importing what its steps need
-            ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=worker.init)
-        try:
-            yield _as_they_finish(lambda fn, s: pool.submit(worker.call, fn, s), as_completed)
-        except BaseException:  # interrupted: the queued steps must not run on
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
-        pool.shutdown(wait=True)
-
-
-def _start_forkserver(ctx: Any) -> None:
-    """Start the fork server now, with the workers' libraries (see ``worker_imports``): it
-    imports them while this process plans the first waves."""
-    import os
-    from multiprocessing import forkserver
-
-    ctx.set_forkserver_preload(["pipeline.stages.worker_imports"])
-    os.environ[worker.RUN_PID] = str(os.getpid())  # its preload stops if this process ends
-    try:
-        forkserver.ensure_running()
-    finally:
-        del os.environ[worker.RUN_PID]
-
-
-@contextmanager
-def _single_threaded_workers() -> Iterator[None]:
-    """One thread of numerical work per worker process: the pool already uses the cores, and
-    Arrow's and OpenBLAS's own thread pools on top would oversubscribe them. Workers inherit
-    the environment when the pool starts them; the parent's is restored afterwards."""
-    import os
-
-    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-    saved = {name: os.environ.get(name) for name in names}
-    os.environ.update(dict.fromkeys(names, "1"))
-    try:
-        yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
-
-
 @contextmanager
 def campaign_lock(layout: Layout, campaign_id: str, wait_s: float) -> Iterator[None]:
     """One aptmd run per campaign at a time: the second waits ``wait_s`` then gives up."""
@@ -328,68 +226,6 @@ def run_pipeline(
                     str(p) for p in (layout.report_html(cid), layout.report_pdf(cid)) if p.exists()
                 ]
     return list(results.values())
-
-
-def check_reports(
-    campaign_paths: Iterable[Path], root: Path, **options: Any
-) -> tuple[list[str], list[str]]:
-    """Regenerate every report in a temporary root from the same campaign files and raw data;
-    return the committed reports that differ from what the data and code produce, and notes.
-
-    The HTML must be identical byte for byte. A PDF whose bytes differ passes, with a note,
-    when it was drawn from the identical HTML (its document id says so): only the fonts or the
-    versions of WeasyPrint and its system libraries on the machine that wrote it differ, as
-    between a lab's Windows PC and a Linux CI runner.
-    """
-    import shutil
-    import tempfile
-
-    from pipeline.report.render import pdf_source_id
-
-    layout = Layout(root)
-    problems, notes = [], []
-    with tempfile.TemporaryDirectory(prefix="aptmd-check-") as tmp:
-        scratch = Layout(Path(tmp))
-        paths = [Path(p) for p in campaign_paths]
-        for path in paths:
-            cid = load_campaign(path).id
-            for src in sorted(layout.raw_dir(cid).glob("*.parquet")):
-                _link_or_copy(src, scratch.raw_run(cid, src.stem))
-            fitted = layout.fitted_parameters(cid)
-            if fitted.exists():
-                scratch.processed_dir(cid).mkdir(parents=True, exist_ok=True)
-                shutil.copy2(fitted, scratch.fitted_parameters(cid))
-        for result in run_pipeline(paths, scratch.root, force=True, **options):
-            if result.status != "ok":
-                problems.append(f"{result.id}: could not regenerate ({result.error})")
-                continue
-            for made in (scratch.report_html(result.id), scratch.report_pdf(result.id)):
-                committed = layout.reports_dir(result.id) / made.name
-                if not committed.exists():
-                    problems.append(f"{committed}: no committed report to check")
-                    continue
-                ours, theirs = made.read_bytes(), committed.read_bytes()
-                if ours == theirs:
-                    continue
-                if made.suffix == ".pdf" and pdf_source_id(theirs) == pdf_source_id(ours):
-                    notes.append(
-                        f"{committed}: drawn from the same HTML report with other fonts or "
-                        "library versions (its bytes differ; its content does not)"
-                    )
-                else:
-                    problems.append(f"{committed}: differs from what the data and code produce")
-    return problems, notes
-
-
-def _link_or_copy(src: Path, dst: Path) -> None:
-    import os
-    import shutil
-
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        os.link(src, dst)
-    except OSError:
-        shutil.copy2(src, dst)
 
 
 def _run_wave(

@@ -1,0 +1,73 @@
+"""``aptmd run --check``: regenerate every report from the committed data and compare."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from pipeline.config import load_campaign
+from pipeline.layout import Layout
+from pipeline.stages.run import run_pipeline
+
+
+def check_reports(
+    campaign_paths: Iterable[Path], root: Path, **options: Any
+) -> tuple[list[str], list[str]]:
+    """Regenerate every report in a temporary root from the same campaign files and raw data;
+    return the committed reports that differ from what the data and code produce, and notes.
+
+    The HTML must be identical byte for byte. A PDF whose bytes differ passes, with a note,
+    when it was drawn from the identical HTML (its document id says so): only the fonts or the
+    versions of WeasyPrint and its system libraries on the machine that wrote it differ, as
+    between a lab's Windows PC and a Linux CI runner.
+    """
+    import shutil
+    import tempfile
+
+    from pipeline.report.render import pdf_source_id
+
+    layout = Layout(root)
+    problems, notes = [], []
+    with tempfile.TemporaryDirectory(prefix="aptmd-check-") as tmp:
+        scratch = Layout(Path(tmp))
+        paths = [Path(p) for p in campaign_paths]
+        for path in paths:
+            cid = load_campaign(path).id
+            for src in sorted(layout.raw_dir(cid).glob("*.parquet")):
+                _link_or_copy(src, scratch.raw_run(cid, src.stem))
+            fitted = layout.fitted_parameters(cid)
+            if fitted.exists():
+                scratch.processed_dir(cid).mkdir(parents=True, exist_ok=True)
+                shutil.copy2(fitted, scratch.fitted_parameters(cid))
+        for result in run_pipeline(paths, scratch.root, force=True, **options):
+            if result.status != "ok":
+                problems.append(f"{result.id}: could not regenerate ({result.error})")
+                continue
+            for made in (scratch.report_html(result.id), scratch.report_pdf(result.id)):
+                committed = layout.reports_dir(result.id) / made.name
+                if not committed.exists():
+                    problems.append(f"{committed}: no committed report to check")
+                    continue
+                ours, theirs = made.read_bytes(), committed.read_bytes()
+                if ours == theirs:
+                    continue
+                if made.suffix == ".pdf" and pdf_source_id(theirs) == pdf_source_id(ours):
+                    notes.append(
+                        f"{committed}: drawn from the same HTML report with other fonts or "
+                        "library versions (its bytes differ; its content does not)"
+                    )
+                else:
+                    problems.append(f"{committed}: differs from what the data and code produce")
+    return problems, notes
+
+
+def _link_or_copy(src: Path, dst: Path) -> None:
+    import os
+    import shutil
+
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)

@@ -1,0 +1,118 @@
+"""Where the steps of a wave run: serially, in a process pool, or on a Dask cluster.
+
+A mapper takes the function that runs a step and the wave's steps, and yields each step with
+its outcome (the result, or the exception it raised) as steps end. The pool's workers are forked
+by a fork server that imports their libraries once (``worker_imports``) and take signals as
+``worker`` says; on Windows they are spawned fresh interpreters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from pipeline.errors import StageError
+from pipeline.stages import worker
+from pipeline.stages.plan import Step
+
+Mapper = Callable[[Callable[[Step], Any], list[Step]], Iterator[tuple[Step, Any]]]
+
+
+def _serial(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
+    for step in steps:
+        try:
+            yield step, fn(step)
+        except Exception as exc:  # recorded against its campaign, the others go on
+            yield step, exc
+
+
+def _as_they_finish(
+    submit: Callable[[Callable[[Step], Any], Step], Any], as_completed: Callable[[Any], Any]
+) -> Mapper:
+    """A mapper over a pool's futures (concurrent.futures or Dask), yielding as steps end."""
+
+    def mapper(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
+        futures = {}
+        for step in steps:
+            try:
+                futures[submit(fn, step)] = step
+            except Exception as exc:  # a broken pool (a worker died) takes no more work
+                yield step, exc
+        for future in as_completed(futures):
+            try:
+                yield futures[future], future.result()
+            except Exception as exc:  # recorded against its campaign, the others go on
+                yield futures[future], exc
+
+    return mapper
+
+
+@contextmanager
+def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
+    """A mapper over steps: serial, a process pool of ``jobs`` workers, or a Dask cluster."""
+    if scheduler:
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise StageError("--scheduler needs Dask: pip install 'aptmd[dask]'") from None
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise StageError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+        with client:
+            yield _as_they_finish(lambda fn, s: client.submit(fn, s, pure=False), as_completed)
+        return
+    if jobs <= 1:
+        yield _serial
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with _single_threaded_workers():
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            ctx = multiprocessing.get_context("forkserver")
+            _start_forkserver(ctx)
+        else:  # Windows: fresh interpreters, each importing what its steps need
+            ctx = multiprocessing.get_context("spawn")
+        pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=worker.init)
+        try:
+            yield _as_they_finish(lambda fn, s: pool.submit(worker.call, fn, s), as_completed)
+        except BaseException:  # interrupted: the queued steps must not run on
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+
+
+def _start_forkserver(ctx: Any) -> None:
+    """Start the fork server now, with the workers' libraries (see ``worker_imports``): it
+    imports them while this process plans the first waves."""
+    import os
+    from multiprocessing import forkserver
+
+    ctx.set_forkserver_preload(["pipeline.stages.worker_imports"])
+    os.environ[worker.RUN_PID] = str(os.getpid())  # its preload stops if this process ends
+    try:
+        forkserver.ensure_running()
+    finally:
+        del os.environ[worker.RUN_PID]
+
+
+@contextmanager
+def _single_threaded_workers() -> Iterator[None]:
+    """One thread of numerical work per worker process: the pool already uses the cores, and
+    Arrow's and OpenBLAS's own thread pools on top would oversubscribe them. Workers inherit
+    the environment when the pool starts them; the parent's is restored afterwards."""
+    import os
+
+    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {name: os.environ.get(name) for name in names}
+    os.environ.update(dict.fromkeys(names, "1"))
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
