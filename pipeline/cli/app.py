@@ -7,6 +7,7 @@ exit status 1; usage errors exit 2 (Typer's own handling).
 
 from __future__ import annotations
 
+import inspect
 import signal
 import sys
 import threading
@@ -60,6 +61,23 @@ def sigterm_stops() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def plain_help(command: click.Command) -> None:
+    """Help texts shown as written: brackets (``[stand]``, ``[[studies]]``) kept rather than read
+    as Rich markup, and the docstrings' line breaks inside a paragraph joined, so that the
+    terminal's width wraps them."""
+    from rich.markup import escape
+
+    if getattr(command, "_aptmd_plain", False):
+        return
+    if command.help:
+        paragraphs = inspect.cleandoc(command.help).split("\n\n")
+        command.help = "\n\n".join(escape(" ".join(p.split("\n"))) for p in paragraphs)
+    for param in command.params:
+        if getattr(param, "help", None):
+            param.help = escape(param.help)  # type: ignore[attr-defined]
+    command._aptmd_plain = True  # type: ignore[attr-defined]
+
+
 class _AptmdGroup(TyperGroup):
     def invoke(self, ctx: click.Context) -> Any:
         try:
@@ -74,6 +92,16 @@ class _AptmdGroup(TyperGroup):
         except KeyboardInterrupt:
             typer.echo("Error: interrupted", err=True)
             raise typer.Exit(130) from None
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        command = super().get_command(ctx, name)
+        if command is not None:
+            plain_help(command)
+        return command
+
+    def format_help(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        plain_help(self)
+        super().format_help(ctx, formatter)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         # the pipeline's order, not alphabetical
