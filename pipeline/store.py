@@ -308,6 +308,23 @@ def read_raw_run(path: Path, columns: list[str] | None = None) -> RawRun:
     return RawRun(Path(path), time_s, data, {k: fields[k] for k in data}, meta)
 
 
+def run_rows(path: Path) -> int:
+    """The number of samples in a run file, from its footer."""
+    import pyarrow.parquet as pq
+
+    return int(pq.ParquetFile(path).metadata.num_rows)
+
+
+def run_time_bounds(path: Path) -> tuple[float, float]:
+    """The first and last sample times of a run file (two row groups read, not the run)."""
+    import pyarrow.parquet as pq
+
+    pf = pq.ParquetFile(path)
+    first = pf.read_row_group(0, columns=[TIME_COLUMN]).column(0)
+    last = pf.read_row_group(pf.num_row_groups - 1, columns=[TIME_COLUMN]).column(0)
+    return float(first[0].as_py()), float(last[-1].as_py())
+
+
 def iter_run_blocks(
     path: Path, columns: list[str] | None = None
 ) -> Iterator[dict[str, np.ndarray]]:

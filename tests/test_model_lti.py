@@ -162,3 +162,28 @@ def test_metadata_records_parameters_and_solver() -> None:
     assert run.metadata["equations"] == "correct"
     assert "exact discretisation" in run.metadata["solver"]
     assert "tolerance" in run.metadata
+
+
+@pytest.mark.parametrize("pendulum", ["free", "locked"])
+def test_late_stretch_of_an_hour_long_run_is_still_a_uniform_grid(pendulum: str) -> None:
+    """The time stamps of an hour-long 12.8 kHz run carry round-off of their own magnitude
+    (4.5e-13 s at 3000 s, 6e-9 of a step): its late stretches are still a uniform grid, solved
+    exactly (the test of 1e-9 of a step alone sent them to the ODE solver, or refused a locked
+    pendulum), and the step is the grid's mean one."""
+    from pipeline.model.excitation import uniform_step
+
+    fs = 12800.0
+    t = np.arange(38_400_000, 38_400_000 + 5000) / fs  # 3000 s on
+    assert np.abs(np.diff(t) - 1 / fs).max() > 1e-9 / fs  # what the strict test saw
+    assert uniform_step(t) == pytest.approx(1 / fs, rel=1e-12)
+    u = 0.383 * np.sin(2 * np.pi * 5.0 * t)
+    length = 0.02 if pendulum == "free" else None
+    late = simulate(STAND, t, excitation=Sampled(u, fs, start_s=t[0]), length=length,
+                    pendulum=pendulum)  # fmt: skip
+    assert late.metadata["solver"].startswith("exact discretisation")
+    clean = np.arange(t.size) / fs
+    early = simulate(STAND, clean, excitation=Sampled(u, fs), length=length, pendulum=pendulum)
+    np.testing.assert_allclose(late.frame_accel_m_s2, early.frame_accel_m_s2, rtol=0, atol=1e-9)
+    jittered = t.copy()
+    jittered[100] += 1e-7 / fs
+    assert uniform_step(jittered) is None

@@ -156,3 +156,38 @@ def test_groups_that_carry_only_an_id_are_dropped_and_nothing_else() -> None:
     assert '<g id="axes_1" clip-path="url(#p1)"><path d="M 0 0 1 1" /></g>' in out
     assert out.index("<path") < out.index("Time (s)") < out.index('xlink:href="#m1"')
     assert out.startswith('<svg xmlns="http://www.w3.org/2000/svg"')
+
+
+def test_a_run_read_in_one_pass_draws_what_the_whole_run_draws(
+    campaign_file, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The report reads each run row group by row group, keeping only its envelope and the
+    windows it draws in detail: the time-history and overlay figures are the ones drawn from
+    the whole signals, byte for byte (a 20 s run in row groups of 677 samples, so that the
+    envelope's bins straddle them)."""
+    import pyarrow.parquet as pq
+    from test_report_fixtures import write_raw, write_sim
+
+    from pipeline.layout import Layout
+    from pipeline.report import sections
+    from pipeline.report.inputs import read_signals, run_inputs
+
+    campaign = load_campaign(campaign_file)
+    layout = Layout(campaign_file.parent.parent)
+    run = campaign.run("l020")
+    t, ch = write_raw(layout, campaign, run, duration_s=20.0)
+    write_sim(layout, campaign, run, t, ch)
+    for path in (layout.clean_run(campaign.id, run.id), layout.sim_run(campaign.id, run.id)):
+        pq.write_table(pq.read_table(path), path, row_group_size=677)
+    item = run_inputs(campaign, layout, run)
+    streamed = sections.reduce_run(campaign, item, 0.8, spectrum=False)
+
+    def whole(campaign, path, spans):
+        data = read_signals(path, ["table", "frame"])
+        return tuple(fg.Trace(n, data.time_s, data.channels[n]) for n in ("table", "frame"))
+
+    monkeypatch.setattr(sections, "_traces", whole)
+    expected = sections.reduce_run(campaign, item, 0.8, spectrum=False)
+    assert streamed.time_history.svg == expected.time_history.svg
+    assert streamed.overlay.svg == expected.overlay.svg
+    assert "<path" in streamed.time_history.svg

@@ -212,3 +212,71 @@ def test_matching_case_reproduces_a_noise_free_virtual_stand(tmp_path: Path) -> 
         # step plus the table's, which drives the model and passes to the frame
         lsb = 2 * DEFAULT_RANGE_G * G_M_S2 / 2**ADC_BITS
         assert np.abs(sim.channels["frame"] - raw.channels["frame"]).max() < 3 * lsb
+
+
+CHUNKED_RUNS = """
+[[runs]]
+id = "locked"
+pendulum = "locked"
+excitation_hz = 5.0
+
+[[runs]]
+id = "late"
+length_m = 0.02
+excitation_hz = 5.0
+activation_s = 2.0005
+
+[[runs]]
+id = "edge"
+length_m = 0.03
+excitation_hz = 4.5
+activation_s = 1.0
+
+[[runs]]
+id = "nominal"
+length_m = 0.02
+excitation_hz = 5.0
+activation_s = 1.2
+"""
+
+
+@pytest.mark.parametrize("chunk", [500, 333])
+def test_a_run_simulated_in_chunks_is_the_run_simulated_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, chunk: int
+) -> None:
+    """Long runs are simulated chunk by chunk (bounded memory), each chunk continuing from the
+    state the one before ended in: the file is the one a whole-run simulation writes, to
+    round-off, for every pendulum mode, a release inside a chunk or on a chunk's first sample
+    (500: the "edge" run's release at sample 1000), a nominal-sine drive, and raw files read in
+    several row groups (the outlier filter carried across them)."""
+    import pyarrow.parquet as pq
+
+    from pipeline.stages import drive
+    from pipeline.stages.acquire import acquire
+
+    campaign = load_campaign(write_campaign(tmp_path, CAMPAIGN_TOML + CHUNKED_RUNS))
+    layout = Layout(tmp_path)
+    acquire(layout, campaign)
+    layout.raw_run(campaign.id, "nominal").unlink()
+    for run in campaign.runs[:-1]:
+        path = layout.raw_run(campaign.id, run.id)
+        pq.write_table(pq.read_table(path), path, row_group_size=700)
+    whole = {}
+    for size in (10**9, chunk):
+        monkeypatch.setattr(drive, "CHUNK_SAMPLES", size)
+        simulate_campaign(campaign, layout, studies=False)
+        sims = {r.id: read_raw_run(layout.sim_run(campaign.id, r.id)) for r in campaign.runs}
+        whole = whole or sims
+    for run_id, sim in sims.items():
+        assert sim.meta == whole[run_id].meta, run_id
+        np.testing.assert_array_equal(sim.time_s, whole[run_id].time_s)
+        np.testing.assert_array_equal(sim.channels["table"], whole[run_id].channels["table"])
+        for name, values in sim.channels.items():
+            expected = whole[run_id].channels[name]
+            scale = np.abs(expected).max()
+            np.testing.assert_allclose(values, expected, rtol=0, atol=1e-9 * scale, err_msg=name)
+    released = sims["edge"].channels["phi_rad"]
+    assert np.all(released[:1000] == 0) and abs(released[1000]) < 1e-15  # released at sample
+    assert abs(released[1001]) > 1e-9  # 1000, hanging straight down
+    assert sims["late"].meta["model"]["activation"]["activation_s"] == 2.001  # the next sample
+    assert sims["nominal"].meta["source"]["drive"]["kind"] == "nominal sine"

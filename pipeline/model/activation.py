@@ -36,6 +36,7 @@ def simulate_activation(
     activation_s: float,
     before: str = "absent",
     kind: str = "base",
+    initial_state: np.ndarray | None = None,
 ) -> SimResult:
     """Simulate with the damper inactive until ``activation_s``, then free at ``length_m``.
 
@@ -54,6 +55,9 @@ def simulate_activation(
     before : {"absent", "locked"}
         The inactive damper: no pendulum mass, or the mass locked to the frame.
     kind : {"base", "force"}
+    initial_state : array_like, shape (4,), optional
+        [x, phi, x', phi'] at ``t_s[0]`` (zero by default), to continue an earlier stretch;
+        phi and phi' must be 0 while the damper is inactive.
 
     Returns
     -------
@@ -67,7 +71,7 @@ def simulate_activation(
     t0 = float(activation_s)
     if isinstance(excitation, Sampled) and t_s[0] < t0 < t_s[-1]:
         t0 = float(t_s[int(np.searchsorted(t_s, t0 - 1e-9 * (t_s[1] - t_s[0])))])
-    common = {"excitation": excitation, "kind": kind}
+    common = {"excitation": excitation, "kind": kind, "initial_state": initial_state}
     if t0 <= t_s[0]:
         result = simulate(params, t_s, length=length_m, **common)
     elif t0 >= t_s[-1]:
@@ -79,8 +83,8 @@ def simulate_activation(
         first = simulate(params, first_grid, pendulum=before, **common)
         x, _, xd, _ = first.final_state()
         second_grid = t_s[split:] if on_grid else np.insert(t_s[split:], 0, t0)
-        released = [x, 0.0, xd, 0.0]
-        second = simulate(params, second_grid, length=length_m, initial_state=released, **common)
+        common["initial_state"] = [x, 0.0, xd, 0.0]  # released: hanging straight down
+        second = simulate(params, second_grid, length=length_m, **common)
         result = join_results([first, second], drop_shared=not on_grid)
         result.metadata["solver"] = second.metadata["solver"]
     result.metadata["activation"] = {"activation_s": t0, "before": before, "length_m": length_m}

@@ -25,6 +25,19 @@ def check_hold(hold: str) -> str:
     return hold
 
 
+def uniform_step(t_s: np.ndarray) -> float | None:
+    """The step of a uniform time grid (its mean step), or None when the steps differ by more
+    than 1e-9 of a step plus the round-off of the time stamps themselves: float64 times carry
+    half an ulp of their magnitude each, which at 1000 s is already 1e-9 of a 12.8 kHz step."""
+    t_s = np.asarray(t_s, dtype=float)
+    if t_s.size < 2:
+        return None
+    steps = np.diff(t_s)
+    step = float(t_s[-1] - t_s[0]) / steps.size
+    slack = 4 * np.finfo(float).eps * max(abs(float(t_s[0])), abs(float(t_s[-1])))
+    return step if step > 0 and np.all(np.abs(steps - step) <= 1e-9 * step + slack) else None
+
+
 @dataclasses.dataclass(frozen=True)
 class Sine:
     """u(t) = amplitude * sin(2 pi frequency_hz t + phase_rad)."""

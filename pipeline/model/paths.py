@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.model.equations import accelerations
-from pipeline.model.excitation import Sampled, Sine
+from pipeline.model.excitation import Sampled, Sine, uniform_step
 from pipeline.model.parameters import StandParameters
 from pipeline.model.result import SimResult
 from pipeline.model.schedules import ConstantLength, LengthSchedule
@@ -178,7 +178,7 @@ def simulate_exact(
         solver = "exact closed form (harmonic particular + modal free response)"
     else:
         u_grid = excitation(t_s)
-        dt = float(t_s[1] - t_s[0])
+        dt = uniform_step(t_s) or float(t_s[1] - t_s[0])
         states, how = propagate_sampled(
             a, b, u_grid, dt, hold=excitation.hold, initial_state=s0, with_accelerations=True
         )

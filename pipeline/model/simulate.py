@@ -8,7 +8,7 @@ import numpy as np
 
 from pipeline.errors import ConfigError
 from pipeline.model.equations import check_equations, check_kind
-from pipeline.model.excitation import Sampled, Sine, check_hold
+from pipeline.model.excitation import Sampled, Sine, check_hold, uniform_step
 from pipeline.model.parameters import StandParameters, check_length, check_pendulum_mode
 from pipeline.model.paths import (
     lti_result,
@@ -37,11 +37,6 @@ def _check_samples(values: Any, name: str) -> np.ndarray:
     if bad.size:
         raise ConfigError(f"{name} holds {array[bad[0]]!r} at sample {bad[0]}; clean it first")
     return array
-
-
-def _is_uniform(t_s: np.ndarray) -> bool:
-    steps = np.diff(t_s)
-    return bool(steps[0] > 0 and np.allclose(steps, steps[0], rtol=1e-9, atol=0.0))
 
 
 def simulate_base(
@@ -132,7 +127,7 @@ def _applicable(
     nonlinear: bool,
 ) -> dict[str, bool]:
     """Which solvers apply, in the order ``solver="auto"`` prefers them."""
-    uniform = _is_uniform(t_s)
+    uniform = uniform_step(t_s) is not None
     sampled_ok = uniform or not isinstance(excitation, Sampled)
     linear_free = not nonlinear and not rigid and schedule is not None
     constant = rigid or (schedule is not None and schedule.is_constant)

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.model.equations import load_vector_array
-from pipeline.model.excitation import Sampled, Sine
+from pipeline.model.excitation import Sampled, Sine, uniform_step
 from pipeline.model.parameters import StandParameters
 from pipeline.model.schedules import LengthSchedule
 
@@ -140,7 +140,7 @@ def propagate_magnus(
     initial_state: np.ndarray,
 ) -> np.ndarray:
     """States [x, phi, x', phi'] at the uniform times ``t_s``, shape (4, N)."""
-    h = float(t_s[1] - t_s[0])
+    h = uniform_step(t_s) or float(t_s[1] - t_s[0])
     states = np.empty((t_s.size, 4))
     states[0] = initial_state
     if isinstance(excitation, Sine):

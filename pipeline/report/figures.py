@@ -38,8 +38,8 @@ STYLE = {
     "svg.hashsalt": "aptmd",
     "path.simplify": True,
 }
-BAND_MIN_SAMPLES_PER_BIN = 16
 BAND_BINS = 400
+BAND_MIN_SAMPLES = 16 * BAND_BINS  # fewer: drawn as a line through every bin's extremes
 DETAIL_BINS = 150
 SPECTRUM_BINS = 600
 OVERLAY_ROW_IN = 1.3
@@ -48,11 +48,14 @@ PALETTE = ("#1f5fa8", "#d9661a", "#2a9d5b", "#a23b72", "#6b4c9a", "#8c6d1f", "#1
 
 @dataclass(frozen=True)
 class Trace:
-    """A labelled signal to draw: time in s and values in m/s^2."""
+    """A labelled signal to draw: time in s and values in m/s^2. ``band``: its min/max
+    envelope when computed already (:class:`~pipeline.report.signals.Reduction`), ``time_s``
+    and ``values`` then holding only the samples drawn in detail."""
 
     label: str
     time_s: np.ndarray
     values: np.ndarray
+    band: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def new_figure(
@@ -110,15 +113,17 @@ def _legend(ax: Any, **kwargs: Any) -> None:
 
 def _envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> None:
     """A filled min/max band for long signals, a peak-keeping line for short ones."""
-    if trace.values.size < BAND_MIN_SAMPLES_PER_BIN * BAND_BINS:
+    band = trace.band
+    if band is None and trace.values.size >= BAND_MIN_SAMPLES:
+        band = signals.envelope(trace.time_s, trace.values, BAND_BINS)
+    if band is None:
         ax.plot(
             *signals.envelope_line(trace.time_s, trace.values, BAND_BINS),
             color=colour,
             label=trace.label,
         )
         return
-    t, lo, hi = signals.envelope(trace.time_s, trace.values, BAND_BINS)
-    ax.fill_between(t, lo, hi, color=colour, alpha=alpha, linewidth=0, label=trace.label)
+    ax.fill_between(*band, color=colour, alpha=alpha, linewidth=0, label=trace.label)
 
 
 def _mark_activation(ax: Any, activation_s: float | None, settling_time_s: float | None) -> None:

@@ -161,6 +161,27 @@ def read_signals(path: Path, names: list[str]) -> Any:
         return None
 
 
+def read_reduced(
+    path: Path, names: list[str], spans: list[tuple[float, float]], n_bins: int, keep_all_below: int
+) -> dict[str, Any] | None:
+    """The given columns of a run file (those present) reduced in one pass over its row
+    groups (:class:`~pipeline.report.signals.Reduction`); None when it cannot be read."""
+    from pipeline.report.signals import Reduction
+    from pipeline.store import iter_run_blocks, read_run_schema, run_rows
+
+    try:
+        _, fields = read_run_schema(path)
+        present = [n for n in names if n in fields]
+        samples = run_rows(path)
+        out = {n: Reduction(samples, n_bins, spans, keep_all_below) for n in present}
+        for block in iter_run_blocks(path, present):
+            for name, reduction in out.items():
+                reduction.push(block["time_s"], block[name])
+    except Exception:  # a damaged file: the report states its problem (run_inputs)
+        return None
+    return out
+
+
 def source_date_epoch(inputs: ReportInputs) -> int:
     """The report's pinned timestamp: ``SOURCE_DATE_EPOCH`` when set (the reproducible-builds
     convention), else the newest raw run's start time, else 0 (no date shown)."""

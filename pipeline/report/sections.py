@@ -11,9 +11,10 @@ import numpy as np
 
 from pipeline.report import figures as fg
 from pipeline.report import signals
-from pipeline.report.inputs import ReportInputs, RunInputs, read_signals
+from pipeline.report.inputs import ReportInputs, RunInputs, read_reduced, read_signals
 from pipeline.report.svg import figure_svg
 from pipeline.report.tables import number
+from pipeline.store import run_time_bounds
 
 DETAIL_S = 1.0
 TRANSIENT_MIN_S = 2.0
@@ -77,15 +78,22 @@ def run_label(run: Any) -> str:
     return plain(f"{run.id} ({100 * run.length_m:g} cm)" if run.length_m else run.id)
 
 
-def _traces(campaign: Any, path: Any) -> tuple[Any, fg.Trace | None, fg.Trace | None]:
-    table, frame = channel_name(campaign, "table"), channel_name(campaign, "frame")
-    data = read_signals(path, [n for n in (table, frame) if n])
+def _traces(
+    campaign: Any, path: Any, spans: list[tuple[float, float]]
+) -> tuple[fg.Trace | None, fg.Trace | None]:
+    """The table and frame signals of a run file, reduced in one pass: the envelope of the
+    whole run and the samples inside ``spans`` (or, for a short run, all of them)."""
+    names = {"table": channel_name(campaign, "table"), "frame": channel_name(campaign, "frame")}
+    data = read_reduced(path, [n for n in names.values() if n], spans, fg.BAND_BINS,
+                        fg.BAND_MIN_SAMPLES)  # fmt: skip
     if data is None:
-        return None, None, None
-    t = data.time_s
-    tr_table = fg.Trace("table", t, data.channels[table]) if table in data.channels else None
-    tr_frame = fg.Trace("frame", t, data.channels[frame]) if frame in data.channels else None
-    return data, tr_table, tr_frame
+        return None, None
+    traces = []
+    for role, name in names.items():
+        reduction = data.get(name) if name else None
+        traces.append(None if reduction is None else fg.Trace(role, *reduction.kept(),
+                                                             band=reduction.band()))  # fmt: skip
+    return traces[0], traces[1]
 
 
 def reduce_run(
@@ -94,27 +102,33 @@ def reduce_run(
     """Read one run (cleaned if processed, else raw) and its simulation; build its figures.
 
     ``spectrum=False`` leaves out the amplitude spectrum, which the report draws only when the
-    process stage's spectra table is absent.
+    process stage's spectra table is absent (and reads the whole frame signal for).
     """
     run = item.run
     out = RunFigures(run.id)
     path = item.signal_path
     if path is None:
         return out
-    data, table, frame = _traces(campaign, path)
-    if data is None or (table is None and frame is None):
+    try:
+        start_s, end_s = run_time_bounds(path)
+    except Exception:  # unreadable: the report states the run's problem (run_inputs)
         return out
-    start_s, end_s = float(data.time_s[0]), float(data.time_s[-1])
     act = min(max(run.activation_s, start_s), end_s)
     span = min(max(TRANSIENT_MIN_S, 1.5 * (settling_s or 0.0)), TRANSIENT_MAX_S)
+    transient = (max(act - 0.1 * span, start_s), min(act + span, end_s))
+    steady = (max(end_s - DETAIL_S, start_s), end_s)
+    overlay = _overlay_spans(run, start_s, end_s)
+    table, frame = _traces(campaign, path, [transient, steady, *overlay])
+    if table is None and frame is None:
+        return out
     fig = fg.styled(
         fg.time_history_figure,
         table,
         frame,
         activation_s=run.activation_s,
         settling_time_s=settling_s,
-        transient_s=(max(act - 0.1 * span, start_s), min(act + span, end_s)),
-        steady_s=(max(end_s - DETAIL_S, start_s), end_s),
+        transient_s=transient,
+        steady_s=steady,
     )
     kind = "cleaned" if path == item.clean_path else "raw (not yet cleaned)"
     caption = (
@@ -127,11 +141,20 @@ def reduce_run(
     out.time_history = render(f"th-{run.id}", f"Time histories, run {run.id}", caption, fig)
     if frame is not None:
         if spectrum:
-            rate = data.sample_rate_hz or _rate_of(data.time_s)
-            f, a = signals.amplitude_spectrum(frame.values, rate, _spectrum_max_hz(campaign))
-            out.spectrum = (run_label(run), f, a)
-        out.overlay = _overlay(campaign, item, frame, end_s)
+            out.spectrum = _spectrum(campaign, run, path)
+        out.overlay = _overlay(campaign, item, frame, overlay)
     return out
+
+
+def _spectrum(campaign: Any, run: Any, path: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
+    """The frame's amplitude spectrum over the whole run."""
+    name = channel_name(campaign, "frame")
+    data = read_signals(path, [name] if name else [])
+    if data is None or name not in data.channels:
+        return None
+    rate = data.sample_rate_hz or _rate_of(data.time_s)
+    f, a = signals.amplitude_spectrum(data.channels[name], rate, _spectrum_max_hz(campaign))
+    return run_label(run), f, a
 
 
 def _rate_of(time_s: np.ndarray) -> float:
@@ -146,26 +169,30 @@ def _spectrum_max_hz(campaign: Any) -> float:
     return float(max([3.0 * max(freqs, default=0.0), 2.5 * frame_hz, 10.0]))
 
 
+def _overlay_spans(run: Any, start_s: float, end_s: float) -> list[tuple[float, float]]:
+    """The overlay's windows: the first and the last seconds after the activation."""
+    start = max(run.activation_s, start_s)
+    return [(start, start + OVERLAY_S), (max(end_s - OVERLAY_S, start), end_s + 1e-9)]
+
+
 def _overlay(
-    campaign: Any, item: RunInputs, measured: fg.Trace, end_s: float
+    campaign: Any, item: RunInputs, measured: fg.Trace, spans: list[tuple[float, float]]
 ) -> FigureEntry | None:
     """The run's row of the model-against-measurement figure: measured and simulated frame
     signal over the overlay windows."""
     if item.sim_meta is None:
         return None
-    _, _, sim = _traces(campaign, item.sim_path)
+    _, sim = _traces(campaign, item.sim_path, spans)
     if sim is None:
         return None
     run = item.run
-    start = max(run.activation_s, float(measured.time_s[0]))
-    pairs = []
-    for a, b in ((start, start + OVERLAY_S), (max(end_s - OVERLAY_S, start), end_s + 1e-9)):
-        pairs.append(
-            (
-                fg.Trace("measured", *signals.window(measured.time_s, measured.values, a, b)),
-                fg.Trace("model", *signals.window(sim.time_s, sim.values, a, b)),
-            )
+    pairs = [
+        (
+            fg.Trace("measured", *signals.window(measured.time_s, measured.values, a, b)),
+            fg.Trace("model", *signals.window(sim.time_s, sim.values, a, b)),
         )
+        for a, b in spans
+    ]
     fig = fg.styled(fg.overlay_row_figure, run_label(run), pairs)
     return render(f"overlay-{run.id}", f"Model against measurement, run {run.id}", "", fig)
 

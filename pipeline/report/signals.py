@@ -103,3 +103,61 @@ def amplitude_spectrum(
         keep = frequency_hz <= max_frequency_hz
         frequency_hz, amplitude = frequency_hz[keep], amplitude[keep]
     return frequency_hz, amplitude
+
+
+class Reduction:
+    """What the report draws of a long signal, taken block by block in one pass: its min/max
+    envelope over ``n_bins`` equal-count bins (what :func:`envelope` gives on the whole signal)
+    and its samples inside the time spans ``[start, stop)`` drawn in detail. A signal of fewer
+    than ``keep_all_below`` samples is kept whole (no envelope).
+
+    Memory is the envelope and the kept samples, whatever the length of the signal.
+    """
+
+    def __init__(
+        self, samples: int, n_bins: int, spans: list[tuple[float, float]], keep_all_below: int
+    ) -> None:
+        self.keep_all = samples < keep_all_below
+        self._starts = np.linspace(0, samples, n_bins + 1).astype(np.int64)[:-1]
+        self._t = np.full(n_bins, np.nan)
+        self._lo = np.full(n_bins, np.inf)
+        self._hi = np.full(n_bins, -np.inf)
+        self._spans = spans
+        self._kept: list[tuple[np.ndarray, np.ndarray]] = []
+        self._offset = 0
+
+    def push(self, time_s: np.ndarray, values: np.ndarray) -> None:
+        """Add the next block of samples."""
+        time_s = np.asarray(time_s, dtype=np.float64)
+        values = np.asarray(values, dtype=np.float64)
+        if self.keep_all:
+            keep = np.ones(time_s.size, dtype=bool)
+        else:
+            keep = np.zeros(time_s.size, dtype=bool)
+            for start, stop in self._spans:
+                keep |= (time_s >= start) & (time_s < stop)
+            self._envelope(time_s, values)
+        if keep.any():
+            self._kept.append((time_s[keep], values[keep]))
+        self._offset += time_s.size
+
+    def _envelope(self, time_s: np.ndarray, values: np.ndarray) -> None:
+        lo, hi = self._offset, self._offset + time_s.size
+        first = int(np.searchsorted(self._starts, lo, side="right")) - 1
+        last = int(np.searchsorted(self._starts, hi, side="left"))
+        local = np.maximum(self._starts[first:last] - lo, 0)
+        bins = slice(first, last)
+        self._lo[bins] = np.minimum(self._lo[bins], np.minimum.reduceat(values, local))
+        self._hi[bins] = np.maximum(self._hi[bins], np.maximum.reduceat(values, local))
+        begins = (self._starts >= lo) & (self._starts < hi)
+        self._t[begins] = time_s[self._starts[begins] - lo]
+
+    def band(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Bin start times, minima and maxima (None for a signal kept whole)."""
+        return None if self.keep_all else (self._t, self._lo, self._hi)
+
+    def kept(self) -> tuple[np.ndarray, np.ndarray]:
+        """The kept samples, in time order: times and values."""
+        if not self._kept:
+            return np.zeros(0), np.zeros(0)
+        return tuple(np.concatenate(parts) for parts in zip(*self._kept, strict=True))  # type: ignore[return-value]

@@ -18,15 +18,18 @@ frame, locked, before its release, as on the stand (and in the virtual stand). I
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+import itertools
+import math
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pipeline.errors import ConfigError, DataError
-from pipeline.model import Sampled, Sine, StandParameters, simulate, simulate_activation
+from pipeline.model import Sine, StandParameters, simulate, simulate_activation
 from pipeline.model.result import SimResult
+from pipeline.stages.drive import Drive, measured_drive, nominal_drive
 
 Progress = Callable[[str, int, int], None]
 """progress(description, done, total): called as the stage advances."""
@@ -35,19 +38,6 @@ RUN_BEFORE_ACTIVATION = "locked"
 STUDY_BEFORE_ACTIVATION = "absent"
 STATE_COLUMNS = ("x_m", "phi_rad", "xd_m_s", "phid_rad_s")
 SPECTRUM_MAX_HZ = 50.0
-
-
-@dataclasses.dataclass(frozen=True)
-class Drive:
-    """What drives a matching case: the table acceleration on a uniform grid."""
-
-    time_s: np.ndarray
-    sample_rate_hz: float
-    excitation: Sine | Sampled
-    table_m_s2: np.ndarray
-    description: dict[str, Any]
-    start_time: str | None
-    warnings: tuple[str, ...] = ()
 
 
 PARAMETER_SOURCES = ("auto", "campaign", "fitted")
@@ -136,10 +126,14 @@ def simulate_run(campaign: Any, layout: Any, run: Any, parameters: str = "auto")
     if drive is None:
         return None
     params, origin = stand_parameters(campaign, layout, parameters)
-    result = matching_case(params, run, drive)
     path = layout.sim_run(campaign.id, run.id)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return write_simulation(path, campaign, run, drive, result, {"parameters_source": origin})
+    if drive.samples < 2:
+        raise DataError(f"run {run.id!r}: {drive.samples} sample(s) to drive it; at least 2 needed")
+    pieces = matching_case(params, run, drive)
+    first = next(pieces)
+    extra = {"model": case_metadata(params, run, drive, first), "parameters_source": origin}
+    return write_simulation(path, campaign, run, drive, itertools.chain([first], pieces), extra)
 
 
 def run_drive(campaign: Any, layout: Any, run: Any) -> Drive | None:
@@ -152,67 +146,60 @@ def run_drive(campaign: Any, layout: Any, run: Any) -> Drive | None:
     if run.excitation_hz is None:
         return None
     fs = float(acq.sample_rate_hz)
-    t = np.arange(round(acq.duration_s * fs)) / fs
     sine = Sine(campaign.table_amplitude_m_s2(run), float(run.excitation_hz))
     warnings = ()
     if raw_path.exists():
         warnings = ("the campaign declares no table channel: driven by the nominal sine",)
-    description = {"kind": "nominal sine", **sine.describe()}
-    return Drive(t, fs, sine, sine(t), description, None, warnings)
+    return nominal_drive(sine, fs, round(acq.duration_s * fs), warnings)
 
 
-def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
-    """The table channel of a raw run, gross errors removed, on its uniform time grid."""
-    from pipeline.signal.outliers import hampel, window_samples
-    from pipeline.store import read_raw_run, read_run_schema
-
-    _, fields = read_run_schema(raw_path)
-    if table_name not in fields:
-        raise DataError(f"{raw_path}: no table column {table_name!r} to drive the simulation")
-    raw = read_raw_run(raw_path, columns=[table_name])
-    t, values = raw.time_s, raw.channels[table_name].astype(float)
-    warnings: list[str] = []
-    offset = 0.0
-    if raw.channel_meta[table_name].get("coupling") == "dc":  # as the process stage does
-        offset = float(np.mean(values))
-        values = values - offset
-    fs = raw.sample_rate_hz
-    if fs is None or not np.allclose(np.diff(t), 1.0 / fs, rtol=1e-6, atol=0):
-        fs = 1.0 / float(np.median(np.diff(t)))
-        uniform = t[0] + np.arange(t.size) / fs
-        values = np.interp(uniform, t, values)
-        t = uniform
-        warnings.append(f"irregular sampling: the table signal was resampled at {fs:.6g} Hz")
-    proc = campaign.processing
-    window = window_samples(proc.outlier_window_s, fs)
-    replaced = 0
-    if values.size >= window:
-        cleaned = hampel(values, window, proc.outlier_threshold)
-        values, replaced = cleaned.cleaned, cleaned.count
-    description = {
-        "kind": "measured table",
-        "file": raw_path.name,
-        "channel": table_name,
-        "outliers_replaced": replaced,
-        "offset_removed_m_s2": offset,
-        "hold": "foh",
-    }
-    excitation = Sampled(values, float(fs), start_s=float(t[0]))
-    start = raw.meta.get("start_time")
-    return Drive(t, float(fs), excitation, values, description, start, tuple(warnings))
+Piece = tuple[np.ndarray, SimResult]
+"""The table acceleration over a stretch of a simulated run and the simulation there."""
 
 
-def matching_case(params: StandParameters, run: Any, drive: Drive) -> SimResult:
-    """Simulate one run's damper setting under its drive."""
-    t = drive.time_s
+def matching_case(params: StandParameters, run: Any, drive: Drive) -> Iterator[Piece]:
+    """Simulate one run's damper setting under its drive, chunk by chunk: each chunk continues
+    from the state the one before ended in (consecutive chunks share their boundary sample)."""
+    state = None
+    released = None
+    for t, table in drive.chunks():
+        excitation = drive.excitation(t, table)
+        if released is None:
+            released = run.pendulum == "free" and float(run.activation_s or 0.0) > t[0]
+        if released:
+            result = simulate_activation(
+                params, t, excitation=excitation, length_m=run.length_m,
+                activation_s=run.activation_s, before=RUN_BEFORE_ACTIVATION, initial_state=state,
+            )  # fmt: skip
+        else:
+            result = simulate(params, t, excitation=excitation, length=run.length_m,
+                              pendulum=run.pendulum, initial_state=state)  # fmt: skip
+        state = result.final_state()
+        yield table, result
+
+
+def case_metadata(params: StandParameters, run: Any, drive: Drive, first: Piece) -> dict:
+    """The model's metadata for a run's matching case, known before its chunks are simulated:
+    that of the model after the release (a two-sample probe on the first chunk's grid), and
+    the release time, which a sampled drive moves to the first sample at or after it."""
+    table, result = first
+    t = result.time_s
     activation = float(run.activation_s or 0.0)
-    if run.pendulum == "free" and activation > t[0]:
-        return simulate_activation(
-            params, t, excitation=drive.excitation, length_m=run.length_m,
-            activation_s=activation, before=RUN_BEFORE_ACTIVATION,
-        )  # fmt: skip
-    return simulate(params, t, excitation=drive.excitation, length=run.length_m,
-                    pendulum=run.pendulum)  # fmt: skip
+    if run.pendulum != "free" or activation <= t[0]:
+        return model_metadata(result)
+    probe = simulate(params, t[:2], excitation=drive.excitation(t[:2], table[:2]),
+                     length=run.length_m)  # fmt: skip
+    model = model_metadata(probe)
+    last = t[0] + (drive.samples - 1) / drive.sample_rate_hz
+    if drive.sine is None and activation < last:
+        steps = math.ceil((activation - t[0]) * drive.sample_rate_hz - 1e-9)
+        activation = float(t[0] + steps / drive.sample_rate_hz)
+    model["activation"] = {
+        "activation_s": activation,
+        "before": RUN_BEFORE_ACTIVATION,
+        "length_m": run.length_m,
+    }
+    return model
 
 
 def write_simulation(
@@ -220,35 +207,61 @@ def write_simulation(
     campaign: Any,
     run: Any,
     drive: Drive,
-    result: SimResult,
+    pieces: Iterable[Piece],
     extra_meta: dict[str, Any] | None = None,
 ) -> Path:
-    """Write a simulated run in the raw format (channels by role) plus the model's states."""
-    from pipeline.store import channel_metadata, run_metadata, write_run
+    """Write a simulated run piece by piece in the raw format (channels by role) plus the
+    model's states. A piece's last sample is the next piece's first: it is written once, from
+    the later piece (which has the pendulum released, at a release on that sample)."""
+    from pipeline.store import RunWriter, channel_metadata, run_metadata
 
-    by_role = {
-        "table": drive.table_m_s2,
-        "frame": result.frame_accel_m_s2,
-        "pendulum": result.pendulum_accel_m_s2,
-    }
-    channels, channel_meta = {}, {}
-    for channel in campaign.acquisition.channels:
-        values = by_role.get(channel.role)
-        if values is None or not np.all(np.isfinite(values)):
-            continue  # "other" channels, or no pendulum to carry a pendulum accelerometer
-        channels[channel.name] = values
-        channel_meta[channel.name] = channel_metadata(channel, source="simulation")
-    extra = {name: getattr(result, name) for name in STATE_COLUMNS}
-    if np.all(np.isfinite(result.length_m)) and np.ptp(result.length_m) > 0:
-        extra["length_m"] = result.length_m  # a free pendulum whose length varies
-    source = {"kind": "simulation", "drive": drive.description}
+    pieces = iter(pieces)
+    table, result = next(pieces)
+    channels = [
+        c for c in campaign.acquisition.channels if _role_values(c.role, table, result) is not None
+    ]
+    names = [c.name for c in channels]
+    channel_meta = {c.name: channel_metadata(c, source="simulation") for c in channels}
     meta = run_metadata(
-        campaign, run, source=source, status="complete", requested_hz=drive.sample_rate_hz,
-        actual_hz=drive.sample_rate_hz, start_time=drive.start_time, warnings=list(drive.warnings),
+        campaign, run, source={"kind": "simulation", "drive": drive.description},
+        status="complete", requested_hz=drive.sample_rate_hz, actual_hz=drive.sample_rate_hz,
+        start_time=drive.start_time, warnings=list(drive.warnings),
     )  # fmt: skip
     meta["model"] = model_metadata(result)
     meta.update(extra_meta or {})
-    return write_run(path, drive.time_s, channels, channel_meta, meta, replace=True, extra=extra)
+    states = dict.fromkeys(STATE_COLUMNS, pa_float64())
+    with RunWriter(path, names, channel_meta, meta, replace=True, extra_columns=states) as writer:
+        while True:
+            following = next(pieces, None)
+            rows = slice(None, -1 if following is not None else None)
+            columns = {"time_s": result.time_s[rows]}
+            for channel in channels:
+                values = _role_values(channel.role, table, result)
+                if values is None:
+                    raise DataError(f"{path}: no {channel.role} signal in a later stretch")
+                columns[channel.name] = values[rows]
+            columns.update({name: getattr(result, name)[rows] for name in STATE_COLUMNS})
+            writer.write(columns)
+            if following is None:
+                return path
+            table, result = following
+
+
+def _role_values(role: str, table: np.ndarray, result: SimResult) -> np.ndarray | None:
+    """What a channel of this role reads in the simulation (None: nothing, e.g. the pendulum
+    accelerometer of an absent pendulum, or an "other" channel)."""
+    values = {
+        "table": table,
+        "frame": result.frame_accel_m_s2,
+        "pendulum": result.pendulum_accel_m_s2,
+    }.get(role)
+    return values if values is not None and np.all(np.isfinite(values)) else None
+
+
+def pa_float64() -> Any:
+    import pyarrow as pa
+
+    return pa.float64()
 
 
 def model_metadata(result: SimResult) -> dict[str, Any]:
@@ -300,7 +313,7 @@ def activation_study(
     amplitude = campaign.acquisition.virtual.table_accel_amplitude_m_per_s2
     sine = Sine(amplitude, float(study.excitation_hz))
     params, origin = parameters or stand_parameters(campaign, layout, "campaign")
-    drive = Drive(t, fs, sine, sine(t), {"kind": "nominal sine", **sine.describe()}, None)
+    drive = nominal_drive(sine, fs, t.size)
     run = _study_run(study)
     written, spectra = [], []
     for i, t0 in enumerate(study.activation_s):
@@ -314,7 +327,8 @@ def activation_study(
         info["activation_s"] = float(t0)
         path = folder / f"{_study_names(campaign, index, t0)}.parquet"
         extra = {"study": info, "activation_s": float(t0), "parameters_source": origin}
-        written.append(write_simulation(path, campaign, run(t0), drive, result, extra))
+        pieces = [(drive.sine(t), result)]
+        written.append(write_simulation(path, campaign, run(t0), drive, pieces, extra))
         spectra.append(_spectrum(result.frame_accel_m_s2, fs, float(t0)))
     table = pd.concat(spectra, ignore_index=True)
     prefix = f"{index}-" if len(campaign.studies) > 1 else ""

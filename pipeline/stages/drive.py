@@ -1,0 +1,174 @@
+"""What drives a run's matching case: its measured table acceleration, or the nominal sine,
+delivered chunk by chunk so that an hour-long run is simulated in bounded memory.
+
+A measured drive is the raw run's table channel with its gross errors removed by the
+campaign's outlier filter (:class:`~pipeline.signal.outliers.HampelStream`, identical to the
+whole-signal filter), its DC offset removed when the channel is DC-coupled, on the raw run's
+own time grid. A raw run without a uniform grid is resampled, in memory, at its median step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import DataError
+from pipeline.model import Sampled, Sine
+
+CHUNK_SAMPLES = 1 << 17
+"""Samples per simulated chunk (10 s at 12.8 kHz): a chunk's simulation holds about 50 MB."""
+
+Blocks = Iterator[tuple[np.ndarray, np.ndarray]]
+"""Consecutive (time_s, table acceleration) blocks of a whole run."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Drive:
+    """The table acceleration that drives a matching case, on a uniform grid.
+
+    ``blocks()`` reads it afresh each time it is called, as consecutive blocks; ``sine`` is the
+    nominal sine when that is the drive (a measured drive is held first-order between samples).
+    """
+
+    sample_rate_hz: float
+    samples: int
+    blocks: Callable[[], Blocks]
+    description: dict[str, Any]
+    start_time: str | None
+    warnings: tuple[str, ...] = ()
+    sine: Sine | None = None
+
+    def excitation(self, time_s: np.ndarray, table: np.ndarray) -> Sine | Sampled:
+        """The excitation over one chunk of the grid."""
+        if self.sine is not None:
+            return self.sine
+        return Sampled(table, self.sample_rate_hz, start_s=float(time_s[0]))
+
+    def chunks(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """The drive as chunks of ``CHUNK_SAMPLES + 1`` samples (fewer in the last one), each
+        starting on the last sample of the one before, so that a simulation continued from a
+        chunk's final state covers the whole run."""
+        size = CHUNK_SAMPLES
+        bounds = [(lo, min(lo + size, self.samples - 1)) for lo in range(0, self.samples - 1, size)]
+        return _regroup(self.blocks(), bounds)
+
+
+def _regroup(blocks: Blocks, bounds: list[tuple[int, int]]) -> Iterator[tuple[np.ndarray, ...]]:
+    """The samples ``lo..hi`` (inclusive) of a stream of blocks, for each of ``bounds``
+    (increasing, consecutive ones may share a sample)."""
+    held: list[tuple[np.ndarray, ...]] = []  # blocks from absolute index ``start`` on
+    start, end = 0, 0
+    for lo, hi in bounds:
+        while end <= hi:
+            block = next(blocks)
+            held.append(block)
+            end += block[0].size
+        joined = tuple(np.concatenate(parts) for parts in zip(*held, strict=True))
+        yield tuple(a[lo - start : hi - start + 1] for a in joined)
+        held, start = [tuple(a[hi - start :] for a in joined)], hi
+
+
+def nominal_drive(sine: Sine, sample_rate_hz: float, samples: int, warnings: tuple = ()) -> Drive:
+    """The nominal sine on the grid k / sample_rate_hz, k = 0 .. samples - 1."""
+
+    def blocks() -> Blocks:
+        for lo in range(0, samples, CHUNK_SAMPLES):
+            t = np.arange(lo, min(lo + CHUNK_SAMPLES, samples)) / sample_rate_hz
+            yield t, sine(t)
+
+    description = {"kind": "nominal sine", **sine.describe()}
+    return Drive(sample_rate_hz, samples, blocks, description, None, warnings, sine)
+
+
+def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
+    """The table channel of a raw run, gross errors removed, on its uniform time grid."""
+    from pipeline.signal.outliers import window_samples
+    from pipeline.store import iter_run_blocks, read_run_schema, run_rows
+
+    meta, fields = read_run_schema(raw_path)
+    if table_name not in fields:
+        raise DataError(f"{raw_path}: no table column {table_name!r} to drive the simulation")
+
+    def raw_blocks() -> Blocks:
+        for block in iter_run_blocks(raw_path, [table_name]):
+            yield block["time_s"], block[table_name].astype(float)
+
+    fs = (meta.get("sample_rate_hz") or {}).get("actual")
+    samples = run_rows(raw_path)
+    warnings: list[str] = []
+    if fs is None or not _uniform(raw_path, float(fs)):
+        t, values = (np.concatenate(a) for a in zip(*raw_blocks(), strict=True))
+        fs = 1.0 / float(np.median(np.diff(t)))
+        uniform = t[0] + np.arange(t.size) / fs
+        resampled = (uniform, np.interp(uniform, t, values))
+        samples = uniform.size
+        raw_blocks = lambda: iter([resampled])  # noqa: E731 (the same signature)
+        warnings.append(f"irregular sampling: the table signal was resampled at {fs:.6g} Hz")
+    offset = 0.0
+    if fields[table_name].get("coupling") == "dc":  # as the process stage does
+        offset = sum(float(np.sum(v)) for _, v in raw_blocks()) / samples
+    proc = campaign.processing
+    window = window_samples(proc.outlier_window_s, fs)
+
+    def blocks(count: list[int] | None = None) -> Blocks:
+        shifted = ((t, v - offset) for t, v in raw_blocks())
+        if samples < window:
+            yield from shifted
+        else:
+            yield from _cleaned(shifted, window, proc.outlier_threshold, count)
+
+    replaced = [0]
+    for _ in blocks(replaced):  # a first pass counts the replaced samples for the metadata
+        pass
+    description = {
+        "kind": "measured table",
+        "file": raw_path.name,
+        "channel": table_name,
+        "outliers_replaced": replaced[0],
+        "offset_removed_m_s2": offset,
+        "hold": "foh",
+    }
+    start = meta.get("start_time")
+    return Drive(float(fs), samples, blocks, description, start, tuple(warnings))
+
+
+def _uniform(path: Path, sample_rate_hz: float) -> bool:
+    """Whether the run's consecutive times step by 1 / rate throughout (to 1e-6 of a step)."""
+    from pipeline.store import iter_run_blocks
+
+    step, last = 1.0 / sample_rate_hz, None
+    for block in iter_run_blocks(path, []):
+        t = block["time_s"]
+        steps = np.diff(t if last is None else np.concatenate([[last], t]))
+        if not np.allclose(steps, step, rtol=1e-6, atol=0):
+            return False
+        last = t[-1]
+    return True
+
+
+def _cleaned(blocks: Iterable[tuple[np.ndarray, np.ndarray]], window: int, threshold: float,
+             count: list[int] | None) -> Blocks:  # fmt: skip
+    """The blocks through the Hampel filter (the times held back with the samples the filter
+    holds back); the number of replaced samples is added to ``count[0]``."""
+    from pipeline.signal.outliers import HampelStream
+
+    stream = HampelStream(window, threshold)
+    pending: list[np.ndarray] = []
+
+    def aligned(result: Any) -> Blocks:
+        k = result.cleaned.size
+        if count is not None:
+            count[0] += int(np.count_nonzero(result.outlier))
+        if k:
+            t = np.concatenate(pending)
+            pending[:] = [t[k:]]
+            yield t[:k], result.cleaned
+
+    for t, v in blocks:
+        pending.append(t)
+        yield from aligned(stream.push(v))
+    yield from aligned(stream.finish())
