@@ -280,3 +280,41 @@ def test_a_run_simulated_in_chunks_is_the_run_simulated_whole(
     assert abs(released[1001]) > 1e-9  # 1000, hanging straight down
     assert sims["late"].meta["model"]["activation"]["activation_s"] == 2.001  # the next sample
     assert sims["nominal"].meta["source"]["drive"]["kind"] == "nominal sine"
+
+
+def test_an_irregular_dc_coupled_table_is_resampled_and_its_offset_removed(setup: tuple) -> None:
+    """A raw run off a uniform grid (an ingested file with jitter) is resampled at its median
+    step before it drives the model, and a DC-coupled table channel loses its mean: the drive
+    is exactly the resampled, offset-free, cleaned table, and the metadata says so."""
+    import pyarrow.parquet as pq
+
+    campaign, layout = setup
+    fs, n = 1000.0, 5000
+    rng = np.random.default_rng(7)
+    t = np.arange(n) / fs + rng.uniform(-1e-3, 1e-3, n) / fs  # a thousandth of a step
+    table = 0.5 + 0.383 * np.sin(2 * np.pi * 5.0 * t)
+    table[1234] += 40.0
+    run = campaign.run("l020")
+    meta = run_metadata(
+        campaign, run, source={"kind": "csv"}, status="complete", requested_hz=None,
+        actual_hz=None, start_time=None, warnings=[],
+    )  # fmt: skip
+    cmeta = {c.name: channel_metadata(c) for c in campaign.acquisition.channels}
+    cmeta["table"]["coupling"] = "dc"
+    path = layout.raw_run(campaign.id, "l020")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_run(path, t, {"table": table, "frame": np.zeros(n)}, cmeta, meta)
+    pq.write_table(pq.read_table(path), path, row_group_size=700)
+    (sim_path,) = simulate_campaign(campaign, layout, run_ids=["l020"])
+    sim = read_raw_run(sim_path)
+    step = float(np.median(np.diff(t)))
+    uniform = t[0] + np.arange(n) / (1 / step)
+    resampled = np.interp(uniform, t, table)
+    offset = resampled.mean()
+    expected = hampel(resampled - offset, window_samples(0.01, 1 / step), 3.0)
+    np.testing.assert_array_equal(sim.time_s, uniform)
+    np.testing.assert_array_equal(sim.channels["table"], expected.cleaned)
+    drive = sim.meta["source"]["drive"]
+    assert drive["offset_removed_m_s2"] == pytest.approx(0.5, abs=0.01)
+    assert drive["outliers_replaced"] == expected.count >= 1
+    assert any("irregular sampling" in w for w in sim.meta["warnings"])

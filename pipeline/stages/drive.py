@@ -87,39 +87,30 @@ def nominal_drive(sine: Sine, sample_rate_hz: float, samples: int, warnings: tup
 def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
     """The table channel of a raw run, gross errors removed, on its uniform time grid."""
     from pipeline.signal.outliers import window_samples
-    from pipeline.store import iter_run_blocks, read_run_schema, run_rows
+    from pipeline.store import read_run_schema, run_rows
 
     meta, fields = read_run_schema(raw_path)
     if table_name not in fields:
         raise DataError(f"{raw_path}: no table column {table_name!r} to drive the simulation")
-
-    def raw_blocks() -> Blocks:
-        for block in iter_run_blocks(raw_path, [table_name]):
-            yield block["time_s"], block[table_name].astype(float)
-
     fs = (meta.get("sample_rate_hz") or {}).get("actual")
     samples = run_rows(raw_path)
-    warnings: list[str] = []
-    if fs is None or not _uniform(raw_path, float(fs)):
-        t, values = (np.concatenate(a) for a in zip(*raw_blocks(), strict=True))
-        fs = 1.0 / float(np.median(np.diff(t)))
-        uniform = t[0] + np.arange(t.size) / fs
-        resampled = (uniform, np.interp(uniform, t, values))
-        samples = uniform.size
-        raw_blocks = lambda: iter([resampled])  # noqa: E731 (the same signature)
-        warnings.append(f"irregular sampling: the table signal was resampled at {fs:.6g} Hz")
+    warnings: tuple[str, ...] = ()
+    if fs is not None and _uniform(raw_path, float(fs)):
+        raw = _file_blocks(raw_path, table_name)
+    else:
+        raw, fs = _resampled(raw_path, table_name)
+        warnings = (f"irregular sampling: the table signal was resampled at {fs:.6g} Hz",)
     offset = 0.0
     if fields[table_name].get("coupling") == "dc":  # as the process stage does
-        offset = sum(float(np.sum(v)) for _, v in raw_blocks()) / samples
+        offset = sum(float(np.sum(v)) for _, v in raw()) / samples
     proc = campaign.processing
     window = window_samples(proc.outlier_window_s, fs)
 
     def blocks(count: list[int] | None = None) -> Blocks:
-        shifted = ((t, v - offset) for t, v in raw_blocks())
+        shifted = ((t, v - offset) for t, v in raw())
         if samples < window:
-            yield from shifted
-        else:
-            yield from _cleaned(shifted, window, proc.outlier_threshold, count)
+            return shifted
+        return _cleaned(shifted, window, proc.outlier_threshold, count)
 
     replaced = [0]
     for _ in blocks(replaced):  # a first pass counts the replaced samples for the metadata
@@ -133,7 +124,27 @@ def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
         "hold": "foh",
     }
     start = meta.get("start_time")
-    return Drive(float(fs), samples, blocks, description, start, tuple(warnings))
+    return Drive(float(fs), samples, blocks, description, start, warnings)
+
+
+def _file_blocks(path: Path, name: str) -> Callable[[], Blocks]:
+    """The (time, channel) row groups of a run file, read afresh at each call."""
+    from pipeline.store import iter_run_blocks
+
+    def blocks() -> Blocks:
+        for block in iter_run_blocks(path, [name]):
+            yield block["time_s"], block[name].astype(float)
+
+    return blocks
+
+
+def _resampled(path: Path, name: str) -> tuple[Callable[[], Blocks], float]:
+    """A run without a uniform grid, resampled (in memory) at its median step."""
+    t, values = (np.concatenate(parts) for parts in zip(*_file_blocks(path, name)(), strict=True))
+    fs = 1.0 / float(np.median(np.diff(t)))
+    uniform = t[0] + np.arange(t.size) / fs
+    resampled = (uniform, np.interp(uniform, t, values))
+    return lambda: iter([resampled]), fs
 
 
 def _uniform(path: Path, sample_rate_hz: float) -> bool:

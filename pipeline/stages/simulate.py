@@ -213,6 +213,8 @@ def write_simulation(
     """Write a simulated run piece by piece in the raw format (channels by role) plus the
     model's states. A piece's last sample is the next piece's first: it is written once, from
     the later piece (which has the pendulum released, at a release on that sample)."""
+    import pyarrow as pa
+
     from pipeline.store import RunWriter, channel_metadata, run_metadata
 
     pieces = iter(pieces)
@@ -229,7 +231,7 @@ def write_simulation(
     )  # fmt: skip
     meta["model"] = model_metadata(result)
     meta.update(extra_meta or {})
-    states = dict.fromkeys(STATE_COLUMNS, pa_float64())
+    states = dict.fromkeys(STATE_COLUMNS, pa.float64())
     with RunWriter(path, names, channel_meta, meta, replace=True, extra_columns=states) as writer:
         while True:
             following = next(pieces, None)
@@ -256,12 +258,6 @@ def _role_values(role: str, table: np.ndarray, result: SimResult) -> np.ndarray 
         "pendulum": result.pendulum_accel_m_s2,
     }.get(role)
     return values if values is not None and np.all(np.isfinite(values)) else None
-
-
-def pa_float64() -> Any:
-    import pyarrow as pa
-
-    return pa.float64()
 
 
 def model_metadata(result: SimResult) -> dict[str, Any]:
