@@ -3,14 +3,15 @@ delivered chunk by chunk so that an hour-long run is simulated in bounded memory
 
 A measured drive is the raw run's table channel with its gross errors removed by the
 campaign's outlier filter (:class:`~pipeline.signal.outliers.HampelStream`, identical to the
-whole-signal filter), its DC offset removed when the channel is DC-coupled, on the raw run's
-own time grid. A raw run without a uniform grid is resampled, in memory, at its median step.
+whole-signal filter; one pass finds the samples it replaces, which the drive then patches as it
+reads the run), its DC offset removed when the channel is DC-coupled, on the raw run's own time
+grid. A raw run without a uniform grid is resampled, in memory, at its median step.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -106,20 +107,21 @@ def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
     proc = campaign.processing
     window = window_samples(proc.outlier_window_s, fs)
 
-    def blocks(count: list[int] | None = None) -> Blocks:
-        shifted = ((t, v - offset) for t, v in raw())
-        if samples < window:
-            return shifted
-        return _cleaned(shifted, window, proc.outlier_threshold, count)
+    def shifted() -> Blocks:
+        return ((t, v - offset) for t, v in raw())
 
-    replaced = [0]
-    for _ in blocks(replaced):  # a first pass counts the replaced samples for the metadata
-        pass
+    patch = (np.zeros(0, dtype=np.int64), np.zeros(0))
+    if samples >= window:  # one pass of the filter: which samples it replaces, and by what
+        patch = _patch(shifted(), window, proc.outlier_threshold)
+
+    def blocks() -> Blocks:
+        return _patched(shifted(), *patch)
+
     description = {
         "kind": "measured table",
         "file": raw_path.name,
         "channel": table_name,
-        "outliers_replaced": replaced[0],
+        "outliers_replaced": int(patch[0].size),
         "offset_removed_m_s2": offset,
         "hold": "foh",
     }
@@ -161,25 +163,34 @@ def _uniform(path: Path, sample_rate_hz: float) -> bool:
     return True
 
 
-def _cleaned(blocks: Iterable[tuple[np.ndarray, np.ndarray]], window: int, threshold: float,
-             count: list[int] | None) -> Blocks:  # fmt: skip
-    """The blocks through the Hampel filter (the times held back with the samples the filter
-    holds back); the number of replaced samples is added to ``count[0]``."""
+def _patch(blocks: Blocks, window: int, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """The samples the Hampel filter replaces in a stream of blocks (indices from the start)
+    and their replacements (the window medians): a few percent of the samples at most."""
     from pipeline.signal.outliers import HampelStream
 
     stream = HampelStream(window, threshold)
-    pending: list[np.ndarray] = []
+    indices, values, done = [], [], 0
 
-    def aligned(result: Any) -> Blocks:
-        k = result.cleaned.size
-        if count is not None:
-            count[0] += int(np.count_nonzero(result.outlier))
-        if k:
-            t = np.concatenate(pending)
-            pending[:] = [t[k:]]
-            yield t[:k], result.cleaned
+    def keep(result: Any) -> None:
+        nonlocal done
+        flagged = np.flatnonzero(result.outlier)
+        indices.append(done + flagged)
+        values.append(result.cleaned[flagged])
+        done += result.outlier.size
 
+    for _, v in blocks:
+        keep(stream.push(v))
+    keep(stream.finish())
+    return np.concatenate(indices), np.concatenate(values)
+
+
+def _patched(blocks: Blocks, indices: np.ndarray, values: np.ndarray) -> Blocks:
+    """The blocks with the samples at ``indices`` replaced by ``values``."""
+    start = 0
     for t, v in blocks:
-        pending.append(t)
-        yield from aligned(stream.push(v))
-    yield from aligned(stream.finish())
+        lo, hi = np.searchsorted(indices, [start, start + v.size])
+        if hi > lo:
+            v = v.copy()
+            v[indices[lo:hi] - start] = values[lo:hi]
+        yield t, v
+        start += v.size
