@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from pipeline.config import load_campaign
@@ -94,15 +95,18 @@ def test_measured_drive_is_cleaned_and_keeps_the_raw_grid(setup: tuple) -> None:
     t = np.arange(int(5 * fs)) / fs
     table = 0.383 * np.sin(2 * np.pi * 5.02 * t)
     table[3000] += 50.0  # a gross error
-    write_raw(campaign, layout, "l020", table, fs)
+    table[3107:3109] -= 30.0  # two more, across a row-group boundary of the file
+    raw = write_raw(campaign, layout, "l020", table, fs)
+    pq.write_table(pq.read_table(raw), raw, row_group_size=777)  # read in 13 blocks
     (path,) = simulate_campaign(campaign, layout, run_ids=["l020"])
     sim = read_raw_run(path)
     np.testing.assert_array_equal(sim.time_s, t)
     assert sim.meta["sample_rate_hz"]["actual"] == fs
-    assert sim.meta["source"]["drive"]["outliers_replaced"] >= 1
     assert sim.meta["start_time"] == "2026-01-01T00:00:00Z"
-    cleaned = hampel(table, window_samples(0.01, fs), 3.0).cleaned
-    np.testing.assert_array_equal(sim.channels["table"], cleaned)
+    whole = hampel(table, window_samples(0.01, fs), 3.0)
+    assert sim.meta["source"]["drive"]["outliers_replaced"] == whole.count >= 3
+    np.testing.assert_array_equal(sim.channels["table"], whole.cleaned)
+    cleaned = whole.cleaned
     params, _ = stand_parameters(campaign)
     direct = simulate_base(params, 0.02, cleaned, fs)
     np.testing.assert_allclose(sim.channels["frame"], direct.frame_accel_m_s2, rtol=0, atol=1e-12)
@@ -249,7 +253,6 @@ def test_a_run_simulated_in_chunks_is_the_run_simulated_whole(
     round-off, for every pendulum mode, a release inside a chunk or on a chunk's first sample
     (500: the "edge" run's release at sample 1000), a nominal-sine drive, and raw files read in
     several row groups (the outlier filter carried across them)."""
-    import pyarrow.parquet as pq
 
     from pipeline.stages import drive
     from pipeline.stages.acquire import acquire
@@ -286,7 +289,6 @@ def test_an_irregular_dc_coupled_table_is_resampled_and_its_offset_removed(setup
     """A raw run off a uniform grid (an ingested file with jitter) is resampled at its median
     step before it drives the model, and a DC-coupled table channel loses its mean: the drive
     is exactly the resampled, offset-free, cleaned table, and the metadata says so."""
-    import pyarrow.parquet as pq
 
     campaign, layout = setup
     fs, n = 1000.0, 5000
