@@ -39,6 +39,7 @@ from pipeline.store import (
     fsync_dir,
     read_run_schema,
     run_metadata,
+    run_rows,
 )
 
 ChunkCallback = Callable[[Chunk, int], None]
@@ -301,11 +302,9 @@ def _blocks(folder: Path, samples: int) -> Any:
 
 
 def _holds_recording(raw_path: Path, manifest: dict[str, Any], contents: JournalContents) -> bool:
-    import pyarrow.parquet as pq
-
     try:
         meta, _ = read_run_schema(raw_path)
-        rows = pq.ParquetFile(raw_path).metadata.num_rows
+        rows = run_rows(raw_path)
     except (DataError, OSError):
         return False
     return (

@@ -34,6 +34,7 @@ from pipeline.store import (
     channel_metadata,
     read_run_schema,
     run_metadata,
+    run_rows,
 )
 from pipeline.store import sha256_file as store_sha256
 from pipeline.units import to_si
@@ -245,9 +246,7 @@ def _unchanged(out: Path, run: Run, digest: str) -> IngestResult | None:
     source = meta.get("source", {})
     if source.get("kind") != "ingest" or source.get("sha256") != digest:
         return None
-    import pyarrow.parquet as pq
-
-    rows = pq.ParquetFile(out).metadata.num_rows
+    rows = run_rows(out)
     rate = meta.get("sample_rate_hz", {}).get("actual")
     status = meta.get("status", "")
     return IngestResult(run.id, out, "unchanged", tuple(fields), rows, rate, status, ())
