@@ -1,5 +1,6 @@
-"""The report's figures, section by section. Signals are read one run at a time and reduced
-(envelopes, spectra) before the next run is read, so memory stays bounded by one run.
+"""The report's figures, section by section. A run's signals are read in one pass, row group by
+row group, and only what the figures draw is kept (the envelope of the whole run, the samples
+of the windows drawn in detail), so memory does not grow with the length of a run.
 """
 
 from __future__ import annotations

@@ -130,6 +130,8 @@ class Reduction:
         """Add the next block of samples."""
         time_s = np.asarray(time_s, dtype=np.float64)
         values = np.asarray(values, dtype=np.float64)
+        if time_s.size == 0:
+            return
         if self.keep_all:
             keep = np.ones(time_s.size, dtype=bool)
         else:
