@@ -191,3 +191,21 @@ def test_a_run_read_in_one_pass_draws_what_the_whole_run_draws(
     assert streamed.time_history.svg == expected.time_history.svg
     assert streamed.overlay.svg == expected.overlay.svg
     assert "<path" in streamed.time_history.svg
+
+
+def test_late_times_are_labelled_in_full_not_as_an_offset() -> None:
+    """The last second of an hour-long run is labelled 3599.2, 3599.6 ... : no axis carries
+    matplotlib's offset text ("+3.599e3"), which sat on the axis label."""
+    t = np.arange(0.0, 3600.0, 0.01)
+    trace = fg.Trace("frame", t, np.sin(2 * np.pi * 5.0 * t))
+    fig = fg.styled(
+        fg.time_history_figure, None, trace, activation_s=10.0, settling_time_s=1.2,
+        transient_s=(9.8, 12.0), steady_s=(3599.0, 3600.0),
+    )  # fmt: skip
+    fig.canvas.draw()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            assert axis.get_offset_text().get_text() == ""
+    steady = fig.axes[2]
+    assert all(3599.0 <= tick <= 3600.0 for tick in steady.get_xticks()[1:-1])
+    assert "3599" in "".join(label.get_text() for label in steady.get_xticklabels())

@@ -37,6 +37,7 @@ STYLE = {
     "svg.fonttype": SVG_FONTTYPE,
     "svg.hashsalt": "aptmd",
     "path.simplify": True,
+    "axes.formatter.useoffset": False,  # 3599.5 s, not 0.5 and "+3.599e3" beside the label
 }
 BAND_BINS = 400
 BAND_MIN_SAMPLES = 16 * BAND_BINS  # fewer: drawn as a line through every bin's extremes
