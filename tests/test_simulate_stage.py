@@ -320,3 +320,11 @@ def test_an_irregular_dc_coupled_table_is_resampled_and_its_offset_removed(setup
     assert drive["offset_removed_m_s2"] == pytest.approx(0.5, abs=0.01)
     assert drive["outliers_replaced"] == expected.count >= 1
     assert any("irregular sampling" in w for w in sim.meta["warnings"])
+
+
+def test_a_raw_run_of_one_sample_is_one_clear_error_naming_it(setup: tuple) -> None:
+    campaign, layout = setup
+    raw = write_raw(campaign, layout, "l020", np.array([0.1]), 1000.0)
+    with pytest.raises(DataError, match=rf"{raw.name}: 1 sample\(s\); a simulation needs"):
+        simulate_campaign(campaign, layout, run_ids=["l020"])
+    assert not layout.sim_run(campaign.id, "l020").exists()

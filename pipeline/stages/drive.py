@@ -95,6 +95,8 @@ def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
         raise DataError(f"{raw_path}: no table column {table_name!r} to drive the simulation")
     fs = (meta.get("sample_rate_hz") or {}).get("actual")
     samples = run_rows(raw_path)
+    if samples < 2:
+        raise DataError(f"{raw_path}: {samples} sample(s); a simulation needs at least 2")
     warnings: tuple[str, ...] = ()
     if fs is not None and _uniform(raw_path, float(fs)):
         raw = _file_blocks(raw_path, table_name)

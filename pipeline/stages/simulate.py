@@ -128,8 +128,11 @@ def simulate_run(campaign: Any, layout: Any, run: Any, parameters: str = "auto")
     params, origin = stand_parameters(campaign, layout, parameters)
     path = layout.sim_run(campaign.id, run.id)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if drive.samples < 2:
-        raise DataError(f"run {run.id!r}: {drive.samples} sample(s) to drive it; at least 2 needed")
+    if drive.samples < 2:  # a nominal drive of a duration shorter than two samples
+        raise ConfigError(
+            f"{campaign.path}: run {run.id!r} would be simulated over {drive.samples} sample(s) "
+            "(duration_s x sample_rate_hz); at least 2 are needed"
+        )
     pieces = matching_case(params, run, drive)
     first = next(pieces)
     extra = {"model": case_metadata(params, run, drive, first), "parameters_source": origin}
