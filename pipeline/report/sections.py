@@ -84,17 +84,18 @@ def _traces(
 ) -> tuple[fg.Trace | None, fg.Trace | None]:
     """The table and frame signals of a run file, reduced in one pass: the envelope of the
     whole run and the samples inside ``spans`` (or, for a short run, all of them)."""
-    names = {"table": channel_name(campaign, "table"), "frame": channel_name(campaign, "frame")}
-    data = read_reduced(path, [n for n in names.values() if n], spans, fg.BAND_BINS,
-                        fg.BAND_MIN_SAMPLES)  # fmt: skip
+    names = [channel_name(campaign, "table"), channel_name(campaign, "frame")]
+    data = read_reduced(path, [n for n in names if n], spans, fg.BAND_BINS, fg.BAND_MIN_SAMPLES)
     if data is None:
         return None, None
-    traces = []
-    for role, name in names.items():
+
+    def trace(role: str, name: str | None) -> fg.Trace | None:
         reduction = data.get(name) if name else None
-        traces.append(None if reduction is None else fg.Trace(role, *reduction.kept(),
-                                                             band=reduction.band()))  # fmt: skip
-    return traces[0], traces[1]
+        if reduction is None:
+            return None
+        return fg.Trace(role, *reduction.kept(), band=reduction.band())
+
+    return trace("table", names[0]), trace("frame", names[1])
 
 
 def reduce_run(
