@@ -158,6 +158,11 @@ def main() -> None:
             f"start-up/planning {rest:.1f} s"
         )
         print(f"ceiling with the per-run steps split perfectly over 2 workers: {ceiling:.2f} x")
+        if ratio > 1.02 * ceiling:
+            print(
+                "  the speed-up exceeds its ceiling: the serial runs were slowed by other load "
+                "on the machine, so neither figure is to be trusted; run the benchmark again"
+            )
         first, last, report = timeline
         print(
             f"--jobs 2 timeline, after the command's start-up: the first step at {first:.1f} s "
