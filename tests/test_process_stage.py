@@ -137,6 +137,21 @@ def test_streamed_by_small_row_groups_equals_whole(
     pd.testing.assert_frame_equal(whole, chunked)
 
 
+def test_progress_moves_within_a_run_read_by_row_groups(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An hour-long run takes half a minute to clean: the bar moves with each block read,
+    labelled with the run and its place among the runs, and ends full."""
+    monkeypatch.setattr(store, "ROW_GROUP_ROWS", 1000)
+    monkeypatch.setattr(process_module, "IN_MEMORY_ROWS", 0)  # read by row groups
+    campaign, layout, _ = make_runs(tmp_path)
+    calls: list[tuple[str, int, int]] = []
+    process_campaign(campaign, layout, progress=lambda *call: calls.append(call))
+    ref = [(done, total) for label, done, total in calls if label == "ref (1 of 2)"]
+    assert ref == [(0, 1), (1000, 4000), (2000, 4000), (3000, 4000), (4000, 4000)]
+    assert any(label == "l020 (2 of 2)" for label, _, _ in calls)
+
+
 def test_model_error_with_delayed_simulation(tmp_path: Path) -> None:
     campaign, layout, _ = make_runs(tmp_path, sims=True, sim_delay=7)
     result = process_campaign(campaign, layout)

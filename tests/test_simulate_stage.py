@@ -328,3 +328,20 @@ def test_a_raw_run_of_one_sample_is_one_clear_error_naming_it(setup: tuple) -> N
     with pytest.raises(DataError, match=rf"{raw.name}: 1 sample\(s\); a simulation needs"):
         simulate_campaign(campaign, layout, run_ids=["l020"])
     assert not layout.sim_run(campaign.id, "l020").exists()
+
+
+def test_progress_moves_within_a_long_run(setup: tuple, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An hour-long run takes half a minute to simulate: the bar moves chunk by chunk, labelled
+    with the run and its place among the runs, and ends full."""
+    from pipeline.stages import drive
+
+    campaign, layout = setup
+    monkeypatch.setattr(drive, "CHUNK_SAMPLES", 7000)
+    calls: list[tuple[str, int, int]] = []
+    simulate_campaign(campaign, layout, run_ids=["ref", "l020"],
+                      progress=lambda *call: calls.append(call))  # fmt: skip
+    l020 = [(done, total) for label, done, total in calls if label == "l020 (2 of 2)"]
+    assert l020[0] == (0, 1) and l020[-1] == (30_000, 30_000)  # 30 s at 1 kHz
+    moves = [done for done, total in l020[1:]]
+    assert len(moves) == 5 and moves == sorted(moves)  # 30 000 samples in chunks of 7000
+    assert any(label == "ref (1 of 2)" for label, _, _ in calls)

@@ -27,6 +27,7 @@ from pipeline.formats import read_recording
 from pipeline.formats.base import Recording, SourceChannel, reading
 from pipeline.formats.timebase import TimeBase, time_base
 from pipeline.layout import Layout
+from pipeline.stages.progress import Progress
 from pipeline.store import (
     ROW_GROUP_ROWS,
     TIME_COLUMN,
@@ -39,8 +40,6 @@ from pipeline.store import (
 from pipeline.store import sha256_file as store_sha256
 from pipeline.units import to_si
 
-Progress = Callable[[str, int, int], None]
-"""progress(description, done, total): called as an ingest advances."""
 Confirm = Callable[[str], bool]
 """confirm(question) -> True to go ahead: asked before an existing raw run is replaced."""
 

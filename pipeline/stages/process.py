@@ -13,7 +13,7 @@ definitions: README, section "Metrics".
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,6 +26,7 @@ from pipeline.signal.channel import ChannelStream, ChannelSummary, SteadyResult,
 from pipeline.signal.outliers import HampelResult, hampel, noise_flag_rate, window_samples
 from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces
+from pipeline.stages.progress import Advance, Progress, run_progress
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
@@ -33,7 +34,6 @@ MIN_GOOD_WINDOW = 7  # samples: below this the window MAD is too noisy to judge 
 FLAGS_OVER_NOISE = 2.0  # warn when a channel has this many times the flags of white noise alone
 MIN_FLAGS_TO_WARN = 20  # and at least this many: fewer flags are never a pattern
 DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
-Progress = Callable[[str, int, int], None]
 
 
 @dataclass
@@ -144,13 +144,13 @@ def process_campaign(campaign: Any, layout: Any, progress: Progress | None = Non
     paths: list[Path] = []
     runs = campaign.runs
     for i, run in enumerate(runs):
-        if progress is not None:
-            progress(run.id, i, len(runs))
+        advance = run_progress(progress, run, i, len(runs))
         raw = layout.raw_run(campaign.id, run.id)
         if not raw.exists():
             skipped.append(f"{run.id}: no raw file at {raw}; acquire or ingest it first")
             continue
-        done.append(process_run(campaign, run, raw, layout.clean_run(campaign.id, run.id)))
+        clean = layout.clean_run(campaign.id, run.id)
+        done.append(process_run(campaign, run, raw, clean, advance))
         paths.append(layout.clean_run(campaign.id, run.id))
     if progress is not None:
         progress("", len(runs), len(runs))
@@ -223,8 +223,12 @@ def _wants_dc_removal(fields: dict, x: np.ndarray, name: str, warnings: list[str
     return False
 
 
-def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData:
-    """Clean and measure one run; write its cleaned signals to ``clean_path``."""
+def process_run(
+    campaign: Any, run: Any, raw: Path, clean_path: Path, advance: Advance | None = None
+) -> RunData:
+    """Clean and measure one run; write its cleaned signals to ``clean_path``.
+
+    ``advance(done, total)``: samples streamed so far, called after each block."""
     proc = campaign.processing
     src = RunSource(raw)
     warnings = list(src.warnings)
@@ -253,7 +257,7 @@ def process_run(campaign: Any, run: Any, raw: Path, clean_path: Path) -> RunData
     streams = _channel_streams(src, proc, run, f_exc, results, window, table)
     # the steady window is cleaned already: the filter stops where it starts
     split = start + window // 2 if start > window else src.samples
-    _stream_to_clean(src, streams, clean_path, campaign, results, window, split, tails)
+    _stream_to_clean(src, streams, clean_path, campaign, results, window, split, tails, advance)
     summaries = {name: s.summary() for name, s in streams.items()}
     noise_rate = noise_flag_rate(window, proc.outlier_threshold)
     for name, s in summaries.items():
@@ -321,6 +325,7 @@ def _stream_to_clean(
     window: int,
     split: int,
     tails: dict[str, HampelResult],
+    advance: Advance | None,
 ) -> None:
     """Stream the run through the channels' filters into the clean file. Rows from ``split``
     on only feed the clipping check: their cleaned values are ``tails`` (unless ``split`` is
@@ -356,6 +361,8 @@ def _stream_to_clean(
                     streams[n].push_raw_only(block[n][cut:])
             _write_block(w, pending_t, outs)
             seen += size
+            if advance is not None:
+                advance(seen, src.samples)
         last = {n: streams[n].finish(tails[n] if use_tails else None) for n in src.names}
         _write_block(w, pending_t, last)
 

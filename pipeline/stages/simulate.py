@@ -30,9 +30,7 @@ from pipeline.errors import ConfigError, DataError
 from pipeline.model import Sine, StandParameters, simulate, simulate_activation
 from pipeline.model.result import SimResult
 from pipeline.stages.drive import Drive, measured_drive, nominal_drive
-
-Progress = Callable[[str, int, int], None]
-"""progress(description, done, total): called as the stage advances."""
+from pipeline.stages.progress import Advance, Progress, run_progress
 
 RUN_BEFORE_ACTIVATION = "locked"
 STUDY_BEFORE_ACTIVATION = "absent"
@@ -108,9 +106,8 @@ def simulate_campaign(
         runs = [run for run in campaign.runs if run.has_damper_setting]
     written = []
     for i, run in enumerate(runs):
-        if progress is not None:
-            progress(run.id, i, len(runs))
-        path = simulate_run(campaign, layout, run, parameters)
+        advance = run_progress(progress, run, i, len(runs))
+        path = simulate_run(campaign, layout, run, parameters, advance)
         if path is not None:
             written.append(path)
     if progress is not None:
@@ -120,8 +117,11 @@ def simulate_campaign(
     return written
 
 
-def simulate_run(campaign: Any, layout: Any, run: Any, parameters: str = "auto") -> Path | None:
-    """Write the matching case of one run; None when nothing can drive it (no raw, no sine)."""
+def simulate_run(
+    campaign: Any, layout: Any, run: Any, parameters: str = "auto", advance: Advance | None = None
+) -> Path | None:
+    """Write the matching case of one run; None when nothing can drive it (no raw, no sine).
+    ``advance(done, total)``: samples simulated so far, called after each chunk."""
     drive = run_drive(campaign, layout, run)
     if drive is None:
         return None
@@ -133,7 +133,7 @@ def simulate_run(campaign: Any, layout: Any, run: Any, parameters: str = "auto")
             f"{campaign.path}: run {run.id!r} would be simulated over {drive.samples} sample(s) "
             "(duration_s x sample_rate_hz); at least 2 are needed"
         )
-    pieces = matching_case(params, run, drive)
+    pieces = _advancing(matching_case(params, run, drive), drive.samples, advance)
     first = next(pieces)
     extra = {"model": case_metadata(params, run, drive, first), "parameters_source": origin}
     return write_simulation(path, campaign, run, drive, itertools.chain([first], pieces), extra)
@@ -179,6 +179,16 @@ def matching_case(params: StandParameters, run: Any, drive: Drive) -> Iterator[P
                               pendulum=run.pendulum, initial_state=state)  # fmt: skip
         state = result.final_state()
         yield table, result
+
+
+def _advancing(pieces: Iterator[Piece], total: int, advance: Advance | None) -> Iterator[Piece]:
+    """The pieces, telling ``advance`` how many samples each brought the run to."""
+    done = 0
+    for table, result in pieces:
+        yield table, result
+        done += result.time_s.size - 1  # the last sample is the next piece's first
+        if advance is not None:
+            advance(min(done + 1, total), total)
 
 
 def case_metadata(params: StandParameters, run: Any, drive: Drive, first: Piece) -> dict:
