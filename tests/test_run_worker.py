@@ -70,9 +70,13 @@ def test_sigterm_during_the_clean_up_after_ctrl_c_waits_for_it(
         assert [p.suffix for p in _leftovers(tmp_path)] == [".tmp"]
 
 
-def test_sigterm_unwinds_a_running_step_and_ends_the_worker(tmp_path: Path) -> None:
+@pytest.mark.parametrize("signum", worker.STOPS, ids=lambda s: signal.Signals(s).name)
+def test_a_stop_signal_unwinds_a_running_step_and_ends_the_worker(
+    tmp_path: Path, signum: int
+) -> None:
+    """SIGTERM, or SIGHUP when the terminal closes: the step's temporary file goes."""
     proc = _start(tmp_path)
-    os.kill(proc.pid, signal.SIGTERM)
+    os.kill(proc.pid, signum)
     proc.join(10)
     assert proc.exitcode == worker.TERMINATED
     assert _leftovers(tmp_path) == []

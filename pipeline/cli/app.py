@@ -38,27 +38,39 @@ COMMAND_ORDER = (
 )
 
 
+# SIGTERM: systemd stopping the service, a scheduler's time limit. SIGHUP: the terminal or the
+# ssh session closed (not on Windows).
+STOP_SIGNALS = {signal.SIGTERM: "terminated"}
+if hasattr(signal, "SIGHUP"):
+    STOP_SIGNALS[signal.SIGHUP] = "hangup (the terminal closed)"
+
+
 class Terminated(KeyboardInterrupt):
-    """SIGTERM (systemd stopping the service, a scheduler's time limit): a command stops as
-    it does on Ctrl-C, with exit status 143 (``aptmd acquire`` ends its run cleanly)."""
+    """A stop signal (``STOP_SIGNALS``): a command stops as it does on Ctrl-C, with exit status
+    128 + the signal's number (``aptmd acquire`` ends its run cleanly)."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 @contextmanager
 def sigterm_stops() -> Iterator[None]:
-    """Within this block SIGTERM raises ``Terminated``, so that clean-up code runs (only the
-    main thread can handle signals; elsewhere this does nothing)."""
+    """Within this block a stop signal raises ``Terminated``, so that clean-up code runs (only
+    the main thread can handle signals; elsewhere this does nothing)."""
 
-    def handler(_signum: int, _frame: Any) -> None:
-        raise Terminated
+    def handler(signum: int, _frame: Any) -> None:
+        raise Terminated(signum)
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous = {signum: signal.signal(signum, handler) for signum in STOP_SIGNALS}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, before in previous.items():
+            signal.signal(signum, before)
 
 
 def plain_help(command: click.Command) -> None:
@@ -86,9 +98,9 @@ class _AptmdGroup(TyperGroup):
         except AptmdError as exc:
             typer.echo(f"Error: {exc}", err=True)
             raise typer.Exit(1) from None
-        except Terminated:
-            typer.echo("Error: terminated", err=True)
-            raise typer.Exit(128 + signal.SIGTERM) from None
+        except Terminated as stop:
+            typer.echo(f"Error: {STOP_SIGNALS[stop.signum]}", err=True)
+            raise typer.Exit(128 + stop.signum) from None
         except KeyboardInterrupt:
             typer.echo("Error: interrupted", err=True)
             raise typer.Exit(130) from None

@@ -4,7 +4,8 @@ Ctrl-C reaches every process of the terminal's group, workers included: a step b
 interrupted and unwinds, so that its ``atomic_path`` removes its temporary files; an idle worker
 waits for the main process to shut the pool down; and an interrupted worker starts none of the
 steps the pool had already queued to it. SIGTERM (``systemctl stop``, or the pool ending its
-workers after one of them died) unwinds the step being run, then ends the worker. A signal that
+workers after one of them died) and SIGHUP (the terminal closed) unwind the step being run,
+then end the worker. A signal that
 arrives while a step is unwinding waits until the unwinding is done, so that a clean-up is never
 cut short.
 """
@@ -22,9 +23,13 @@ RUN_PID = "APTMD_RUN_PID"  # set for the fork server: the aptmd run whose worker
 _state = {"in_step": False, "unwinding": False, "interrupted": False, "terminated": False}
 
 
+STOPS = (signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
+"""Signals that end a worker: SIGTERM, and SIGHUP (the terminal closed) where there is one."""
+
+
 def init() -> None:
-    """The pool's initializer: install the handler for SIGINT and SIGTERM."""
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    """The pool's initializer: install the handler for SIGINT and the stop signals."""
+    for signum in (signal.SIGINT, *STOPS):
         signal.signal(signum, _on_signal)
 
 
@@ -43,9 +48,9 @@ def call(fn: Callable[[Any], Any], arg: Any) -> Any:
 
 
 def _on_signal(signum: int, _frame: Any) -> None:
-    _state["terminated" if signum == signal.SIGTERM else "interrupted"] = True
+    _state["terminated" if signum in STOPS else "interrupted"] = True
     if not _state["in_step"]:
-        if signum == signal.SIGTERM:
+        if signum in STOPS:
             os._exit(TERMINATED)
         return  # Ctrl-C: the main process shuts the pool down
     if _state["unwinding"]:  # the step's clean-up runs to its end first
