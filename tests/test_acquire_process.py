@@ -83,8 +83,11 @@ def test_sigkill_mid_run_then_recover_keeps_every_fsynced_sample(tmp_path: Path)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_sigint_and_sigterm_stop_cleanly_into_a_partial_run(tmp_path: Path, signum: int) -> None:
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_stop_signal_ends_the_recording_cleanly_in_a_partial_run(
+    tmp_path: Path, signum: int
+) -> None:
+    """Ctrl-C, SIGTERM, or SIGHUP when the terminal closes."""
     write_campaign(tmp_path, LONG)
     layout = Layout(tmp_path)
     process = _start(tmp_path)

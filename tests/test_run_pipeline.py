@@ -437,8 +437,12 @@ def test_jobs_0_means_one_worker_per_core(
 
 @pytest.mark.parametrize(
     ("signame", "status", "message"),
-    [("SIGINT", 130, "Error: interrupted"), ("SIGTERM", 143, "Error: terminated")],
-    ids=["ctrl-c", "systemctl stop"],
+    [
+        ("SIGINT", 130, "Error: interrupted"),
+        ("SIGTERM", 143, "Error: terminated"),
+        ("SIGHUP", 129, "Error: hangup (the terminal closed)"),
+    ],
+    ids=["ctrl-c", "systemctl stop", "terminal closed"],
 )
 def test_a_signal_stops_a_parallel_run_promptly_and_cleanly(
     built: Path, tmp_path: Path, signame: str, status: int, message: str

@@ -193,7 +193,7 @@ def _record_loop(
             write_manifest(folder, manifest)
             while True:
                 if stop is not None and stop.is_set():
-                    return "interrupted by the operator (Ctrl-C or SIGTERM)", None
+                    return "interrupted by the operator (Ctrl-C, SIGTERM or SIGHUP)", None
                 chunk = source.read()
                 if chunk is None:
                     return None, None

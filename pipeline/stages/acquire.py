@@ -118,8 +118,10 @@ def open_source(
 
 @contextlib.contextmanager
 def stop_on_signals(stop: threading.Event) -> Iterator[None]:
-    """While recording, SIGINT and SIGTERM set ``stop`` (the run ends cleanly at the next
-    read); a second SIGINT raises KeyboardInterrupt (the journal still holds every chunk)."""
+    """While recording, SIGINT, SIGTERM and SIGHUP set ``stop`` (the run ends cleanly at the
+    next read); a second SIGINT raises KeyboardInterrupt (the journal still holds every chunk)."""
+    from pipeline.stages.worker import STOPS
+
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -129,7 +131,7 @@ def stop_on_signals(stop: threading.Event) -> Iterator[None]:
             raise KeyboardInterrupt
         stop.set()
 
-    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, *STOPS)}
     try:
         yield
     finally:

@@ -86,16 +86,29 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
 
 def _start_forkserver(ctx: Any) -> None:
     """Start the fork server now, with the workers' libraries (see ``worker_imports``): it
-    imports them while this process plans the first waves."""
+    imports them while this process plans the first waves.
+
+    It and multiprocessing's resource tracker start with SIGHUP ignored (as the tracker ignores
+    SIGINT and SIGTERM itself): when the terminal closes, the workers unwind their steps and
+    these helpers end with the run instead of dying noisily first."""
     import os
-    from multiprocessing import forkserver
+    import signal
+    import threading
+    from multiprocessing import forkserver, resource_tracker
 
     ctx.set_forkserver_preload(["pipeline.stages.worker_imports"])
     os.environ[worker.RUN_PID] = str(os.getpid())  # its preload stops if this process ends
+    hangup = getattr(signal, "SIGHUP", None)
+    if threading.current_thread() is not threading.main_thread():
+        hangup = None
+    previous = signal.signal(hangup, signal.SIG_IGN) if hangup else None
     try:
+        resource_tracker.ensure_running()
         forkserver.ensure_running()
     finally:
         del os.environ[worker.RUN_PID]
+        if hangup:
+            signal.signal(hangup, previous)
 
 
 @contextmanager
