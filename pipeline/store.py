@@ -76,6 +76,31 @@ def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+STALE_AFTER_S = 600.0
+"""A temporary file of ``atomic_path`` untouched this long belongs to a process that died: its
+writers touch it at least every few seconds."""
+
+
+def remove_stale_temporaries(folder: Path, *, recursive: bool = False) -> tuple[int, int]:
+    """Remove the temporary files a killed process (SIGKILL, a power cut) left in ``folder``
+    (and below, with ``recursive``); return how many and their bytes."""
+    import time
+
+    if not folder.is_dir():
+        return 0, 0
+    count = size = 0
+    now = time.time()
+    for tmp in folder.rglob(".*.tmp") if recursive else folder.glob(".*.tmp"):
+        try:
+            stat = tmp.stat()
+            if tmp.is_file() and now - stat.st_mtime > STALE_AFTER_S:
+                tmp.unlink()
+                count, size = count + 1, size + stat.st_size
+        except FileNotFoundError:  # its writer finished or removed it meanwhile
+            continue
+    return count, size
+
+
 @functools.cache
 def _umask() -> int:
     """The process's umask, read once (reading it means setting it, which races threads)."""

@@ -75,6 +75,39 @@ def test_a_rerun_with_no_change_skips_everything(built: Path, tmp_path: Path) ->
     assert "up to date" in out and "report.pdf" in out
 
 
+def test_temporary_files_of_a_killed_run_are_removed_by_the_next(
+    built: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """SIGKILL or a power cut while a step writes leaves its hidden temporary file (hundreds of
+    MB for a long run). The next `aptmd run` removes those untouched for ten minutes, and
+    leaves the recent ones (a writer may still be at them) and everything else."""
+    import logging
+    import os
+    import time
+
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    old = time.time() - 3600
+    stale = [
+        layout.sim_run("demo", "l020").with_name(".l020.parquet.k1ll3d.tmp"),
+        layout.raw_dir("demo") / ".ref.parquet.p0wer.tmp",
+        layout.reports_dir("demo") / ".report.pdf.cut.tmp",
+    ]
+    fresh = layout.clean_run("demo", "ref").with_name(".ref.parquet.writing.tmp")
+    for path in [*stale, fresh]:
+        path.write_bytes(b"x" * 1000)
+    for path in stale:
+        os.utime(path, (old, old))
+    kept = sorted(p for p in root.rglob("*") if p.is_file() and p not in stale)
+    with caplog.at_level(logging.INFO, logger="aptmd.run"):
+        assert set(statuses(run_json(root)).values()) == {"skipped"}
+    assert sorted(p for p in root.rglob("*") if p.is_file() and p.name != "manifest.json") == [
+        p for p in kept if p.name != "manifest.json"
+    ]
+    assert not any(p.exists() for p in stale) and fresh.exists()
+    assert "removed 1 temporary file(s) of 0.0 MB left by a killed process" in caplog.text
+
+
 def test_a_changed_raw_run_redoes_only_what_depends_on_it(built: Path, tmp_path: Path) -> None:
     root = copy_root(built, tmp_path / "r")
     layout = Layout(root)

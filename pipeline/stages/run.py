@@ -162,6 +162,20 @@ def campaign_lock(layout: Layout, campaign_id: str, wait_s: float) -> Iterator[N
         lock.release()
 
 
+def _sweep(layout: Layout, cid: str) -> None:
+    """Remove the temporary files an aptmd killed while writing left in the campaign's folders
+    (under the campaign's lock, so no aptmd run is writing them)."""
+    from pipeline.store import remove_stale_temporaries
+
+    folders = ((layout.raw_dir(cid), False), (layout.processed_dir(cid), True),
+               (layout.reports_dir(cid), False))  # fmt: skip
+    for folder, recursive in folders:
+        count, size = remove_stale_temporaries(folder, recursive=recursive)
+        if count:
+            log.info("%s: removed %d temporary file(s) of %.1f MB left by a killed process in %s",
+                     cid, count, size / 1e6, folder)  # fmt: skip
+
+
 def run_pipeline(
     campaign_paths: Iterable[Path],
     root: Path,
@@ -194,6 +208,7 @@ def run_pipeline(
                 if campaign.id in campaigns:
                     raise StageError(f"{path}: campaign id {campaign.id!r} is used twice")
                 stack.enter_context(campaign_lock(layout, campaign.id, wait_s))
+                _sweep(layout, campaign.id)
             except AptmdError as exc:
                 result.status, result.error = "failed", str(exc)
                 results[f"{path}"] = result
