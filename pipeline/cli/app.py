@@ -22,6 +22,7 @@ import typer
 from typer.core import TyperGroup
 
 from pipeline.errors import AptmdError
+from pipeline.stages.worker import STOPS
 
 COMMAND_ORDER = (
     "acquire",
@@ -38,15 +39,8 @@ COMMAND_ORDER = (
 )
 
 
-# SIGTERM: systemd stopping the service, a scheduler's time limit. SIGHUP: the terminal or the
-# ssh session closed (not on Windows).
-STOP_SIGNALS = {signal.SIGTERM: "terminated"}
-if hasattr(signal, "SIGHUP"):
-    STOP_SIGNALS[signal.SIGHUP] = "hangup (the terminal closed)"
-
-
 class Terminated(KeyboardInterrupt):
-    """A stop signal (``STOP_SIGNALS``): a command stops as it does on Ctrl-C, with exit status
+    """A stop signal (``worker.STOPS``): a command stops as it does on Ctrl-C, with exit status
     128 + the signal's number (``aptmd acquire`` ends its run cleanly)."""
 
     def __init__(self, signum: int = signal.SIGTERM) -> None:
@@ -65,7 +59,7 @@ def sigterm_stops() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {signum: signal.signal(signum, handler) for signum in STOP_SIGNALS}
+    previous = {signum: signal.signal(signum, handler) for signum in STOPS}
     try:
         yield
     finally:
@@ -99,7 +93,7 @@ class _AptmdGroup(TyperGroup):
             typer.echo(f"Error: {exc}", err=True)
             raise typer.Exit(1) from None
         except Terminated as stop:
-            typer.echo(f"Error: {STOP_SIGNALS[stop.signum]}", err=True)
+            typer.echo(f"Error: {STOPS[stop.signum]}", err=True)
             raise typer.Exit(128 + stop.signum) from None
         except KeyboardInterrupt:
             typer.echo("Error: interrupted", err=True)

@@ -23,8 +23,12 @@ RUN_PID = "APTMD_RUN_PID"  # set for the fork server: the aptmd run whose worker
 _state = {"in_step": False, "unwinding": False, "interrupted": False, "terminated": False}
 
 
-STOPS = (signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
-"""Signals that end a worker: SIGTERM, and SIGHUP (the terminal closed) where there is one."""
+STOPS = {signal.SIGTERM: "terminated"}
+"""The signals that stop aptmd as Ctrl-C does, with what a command says of them: SIGTERM
+(systemd stopping the service, a scheduler's time limit) and, where there is one, SIGHUP (the
+terminal or the ssh session closed)."""
+if hasattr(signal, "SIGHUP"):
+    STOPS[signal.SIGHUP] = "hangup (the terminal closed)"
 
 
 def init() -> None:
