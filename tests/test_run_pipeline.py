@@ -73,6 +73,7 @@ def test_a_rerun_with_no_change_skips_everything(built: Path, tmp_path: Path) ->
     code, out, _ = aptmd(root, "run")
     assert code == 0
     assert "up to date" in out and "report.pdf" in out
+    assert runner.invoke(app, ["--root", str(root), "-q", "run"]).output == ""  # only errors
 
 
 def test_temporary_files_of_a_killed_run_are_removed_by_the_next(

@@ -124,7 +124,7 @@ def run(
             if r.status == "ok":
                 wrote = any(s.key == "report" and s.status == "done" for s in r.steps)
                 for path in r.reports:
-                    typer.echo(f"{r.id}: {'wrote' if wrote else 'up to date'} {_shown(path)}")
+                    st.info(f"{r.id}: {'wrote' if wrote else 'up to date'} {_shown(path)}")
             else:
                 typer.echo(f"Error: {r.id}: {r.error}", err=True)
     if any(r.status != "ok" for r in results):
