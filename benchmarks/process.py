@@ -133,7 +133,7 @@ def pandas_process(path: Path, window: int, threshold: float, f_hz: float) -> di
             "fit": fit,
         }
     # written as durably as aptmd writes its clean files (temporary file, fsync, rename)
-    from pipeline.store import atomic_path
+    from pipeline.atomic import atomic_path
 
     with atomic_path(path.with_name("pandas_clean.parquet")) as tmp:
         df.assign(**{f"{k}_outlier": v["flags"] for k, v in out.items()}).to_parquet(tmp)

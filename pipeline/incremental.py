@@ -16,7 +16,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from pipeline.store import sha256_file, write_json_atomic
+from pipeline.atomic import write_json_atomic
+from pipeline.store import sha256_file
 
 MANIFEST_VERSION = 1
 

@@ -12,8 +12,8 @@ from typing import Any
 
 import pytest
 
+from pipeline.atomic import atomic_path
 from pipeline.stages import worker
-from pipeline.store import atomic_path
 
 CTX = multiprocessing.get_context("fork")
 

@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.atomic import fsync_dir, write_json_atomic
 from pipeline.errors import DataError, StageError
-from pipeline.store import fsync_dir, write_json_atomic
 
 LOCK_NAME = "lock"
 MANIFEST_NAME = "manifest.json"

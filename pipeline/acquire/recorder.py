@@ -30,13 +30,13 @@ from pipeline.acquire.journal import (
     scan_journal,
     write_manifest,
 )
+from pipeline.atomic import fsync_dir
 from pipeline.errors import DataError, HardwareError, RunExistsError, StageError
 from pipeline.store import (
     ROW_GROUP_ROWS,
     TIME_COLUMN,
     RunWriter,
     channel_metadata,
-    fsync_dir,
     read_run_schema,
     run_metadata,
     run_rows,

@@ -11,9 +11,9 @@ from __future__ import annotations
 import pickle
 from typing import Any
 
+from pipeline.atomic import write_bytes_atomic
 from pipeline.report import sections, tables
 from pipeline.report.inputs import run_inputs
-from pipeline.store import write_bytes_atomic
 
 
 def _settling_s(layout: Any, campaign: Any, run: Any) -> float | None:

@@ -248,8 +248,9 @@ def fit_campaign(
     uncertainties come from N refits to synthetic runs; ``progress(description, done, total)``
     is told of each.
     """
+    from pipeline.atomic import write_json_atomic
     from pipeline.errors import ConfigError
-    from pipeline.store import read_table, write_json_atomic
+    from pipeline.store import read_table
 
     if bootstrap and method != "time":
         raise ConfigError(f"--bootstrap applies to the time method only, not {method!r}")

@@ -9,13 +9,14 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.atomic import atomic_path
 from pipeline.errors import DataError
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.compare import interval_errors, nrmse, phase_shift_s, shift_signal
 from pipeline.signal.metrics import steady_amplitude
 from pipeline.signal.spectra import spectral_peaks
 from pipeline.signal.streaming import CyclePeakStream
-from pipeline.store import atomic_path, iter_run_blocks, read_run_schema, write_table
+from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 SPECTRUM_MAX_HZ = 100.0
 ERROR_COLUMNS = [

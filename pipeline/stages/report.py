@@ -35,9 +35,9 @@ def report_campaign(
     ``kept_figures``: use the per-run figures ``aptmd run`` built in its ``figures/<run>``
     steps (see :mod:`pipeline.report.cache`) instead of drawing them again.
     """
+    from pipeline.atomic import write_bytes_atomic
     from pipeline.report.context import build_context
     from pipeline.report.render import render_html, render_pdf
-    from pipeline.store import write_bytes_atomic
 
     wanted = check_formats(formats)
     run_figures = None

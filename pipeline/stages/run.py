@@ -19,13 +19,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline.atomic import write_bytes_atomic
 from pipeline.config import Campaign, load_campaign
 from pipeline.errors import AptmdError, StageError
 from pipeline.incremental import Manifest, output_records
 from pipeline.layout import Layout
 from pipeline.stages.plan import WAVES, Notice, Step, plan_wave, why
 from pipeline.stages.pool import Mapper, executor
-from pipeline.store import write_bytes_atomic
 
 log = logging.getLogger("aptmd.run")
 SAVE_EVERY_S = 1.0  # a manifest is saved this often while steps finish (and after each wave)
@@ -165,7 +165,7 @@ def campaign_lock(layout: Layout, campaign_id: str, wait_s: float) -> Iterator[N
 def _sweep(layout: Layout, cid: str) -> None:
     """Remove the temporary files an aptmd killed while writing left in the campaign's folders
     (under the campaign's lock, so no aptmd run is writing them)."""
-    from pipeline.store import remove_stale_temporaries
+    from pipeline.atomic import remove_stale_temporaries
 
     folders = ((layout.raw_dir(cid), False), (layout.processed_dir(cid), True),
                (layout.reports_dir(cid), False))  # fmt: skip

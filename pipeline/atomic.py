@@ -1,0 +1,96 @@
+"""Files written atomically: a temporary file beside the target, fsynced and renamed, so that
+a reader never sees half a file and an interrupted writer leaves nothing behind (a killed one
+leaves its temporary file, which :func:`remove_stale_temporaries` clears)."""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import RunExistsError
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success fsync it and rename it into place.
+
+    On any exception the temporary file is removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    if not replace and path.exists():
+        raise RunExistsError(
+            f"{path}: already exists; a recorded run is never overwritten unless you ask for it "
+            "explicitly (--replace)"
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = Path(tmp_name)
+    try:  # from here on, an interrupt (Ctrl-C) leaves no temporary file behind
+        os.close(fd)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are for everyone
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        if not replace and path.exists():
+            raise RunExistsError(f"{path}: appeared while it was being written; nothing replaced")
+        os.replace(tmp, path)
+        fsync_dir(path.parent)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+STALE_AFTER_S = 600.0
+"""A temporary file of ``atomic_path`` untouched this long belongs to a process that died: its
+writers touch it at least every few seconds."""
+
+
+def remove_stale_temporaries(folder: Path, *, recursive: bool = False) -> tuple[int, int]:
+    """Remove the temporary files a killed process (SIGKILL, a power cut) left in ``folder``
+    (and below, with ``recursive``); return how many and their bytes."""
+    import time
+
+    if not folder.is_dir():
+        return 0, 0
+    count = size = 0
+    now = time.time()
+    for tmp in folder.rglob(".*.tmp") if recursive else folder.glob(".*.tmp"):
+        try:
+            stat = tmp.stat()
+            if tmp.is_file() and now - stat.st_mtime > STALE_AFTER_S:
+                tmp.unlink()
+                count, size = count + 1, size + stat.st_size
+        except FileNotFoundError:  # its writer finished or removed it meanwhile
+            continue
+    return count, size
+
+
+@functools.cache
+def _umask() -> int:
+    """The process's umask, read once (reading it means setting it, which races threads)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def fsync_dir(folder: Path) -> None:
+    """Make a rename in ``folder`` durable."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def write_json_atomic(path: Path, doc: Any) -> None:
+    write_bytes_atomic(path, (json.dumps(doc, indent=2, sort_keys=True) + "\n").encode())
