@@ -94,7 +94,7 @@ def _start_forkserver(ctx: Any) -> None:
     import os
     import signal
     import threading
-    from multiprocessing import forkserver, resource_tracker
+    from multiprocessing import forkserver
 
     ctx.set_forkserver_preload(["pipeline.stages.worker_imports"])
     os.environ[worker.RUN_PID] = str(os.getpid())  # its preload stops if this process ends
@@ -103,8 +103,7 @@ def _start_forkserver(ctx: Any) -> None:
         hangup = None
     previous = signal.signal(hangup, signal.SIG_IGN) if hangup else None
     try:
-        resource_tracker.ensure_running()
-        forkserver.ensure_running()
+        forkserver.ensure_running()  # starts the resource tracker first
     finally:
         del os.environ[worker.RUN_PID]
         if hangup:
