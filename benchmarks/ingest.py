@@ -4,13 +4,23 @@ The baseline is the least any ingest must do: ``TdmsFile.read`` and one ``pyarro
 write of the same columns (time + 3 channels) with the store's settings. aptmd's ingest adds
 the source's sha256, unit conversion, checks (finite data, increasing time), the metadata
 documents, block-wise writing with progress, fsync and the atomic rename. Target: at most
-1.5x the baseline (best of 7 interleaved runs each). Run: ``uv run python benchmarks/ingest.py``.
+1.5x the baseline (best of 7 interleaved runs each).
+
+Then an hour-long recording (3 channels at 12.8 kHz in one-second segments, as DAQmx logs it:
+1.1 GB) ingested in a fresh process, against the same bare baseline in another: aptmd reads the
+file block by block, so its peak memory stays bounded (target: under 500 MiB) where reading the
+file whole needs more than the file's size.
+
+Run: ``uv run python benchmarks/ingest.py [--skip-hour]``.
 """
 
 from __future__ import annotations
 
+import argparse
+import subprocess
 import sys
 import tempfile
+import textwrap
 import time
 from pathlib import Path
 
@@ -53,25 +63,30 @@ columns = { table = "/'Accel'/'ai0'", frame = "/'Accel'/'ai1'", pendulum = "/'Ac
 )
 
 
-def write_source(path: Path) -> None:
+def write_source(
+    path: Path, duration_s: float = DURATION_S, segment_s: float | None = None
+) -> None:
+    """The recording: one segment, or one per ``segment_s`` seconds."""
     from nptdms import ChannelObject, TdmsWriter
 
-    n = int(RATE_HZ * DURATION_S)
-    t = np.arange(n) / RATE_HZ
+    n = int(RATE_HZ * duration_s)
+    step = n if segment_s is None else int(RATE_HZ * segment_s)
     rng = np.random.default_rng(1)
     props = {"wf_increment": 1 / RATE_HZ, "wf_start_offset": 0.0, "unit_string": "g"}
     with TdmsWriter(path) as writer:
-        writer.write_segment(
-            [
-                ChannelObject(
-                    "Accel",
-                    f"ai{k}",
-                    0.04 * np.sin(2 * np.pi * 5 * t + k) + 0.002 * rng.standard_normal(n),
-                    properties=props,
-                )
-                for k in range(3)
-            ]
-        )
+        for start in range(0, n, step):
+            t = np.arange(start, min(start + step, n)) / RATE_HZ
+            writer.write_segment(
+                [
+                    ChannelObject(
+                        "Accel",
+                        f"ai{k}",
+                        0.04 * np.sin(2 * np.pi * 5 * t + k) + 0.002 * rng.standard_normal(t.size),
+                        properties=props if start == 0 else {},
+                    )
+                    for k in range(3)
+                ]
+            )
 
 
 def bare(source: Path, out: Path) -> None:
@@ -92,7 +107,8 @@ def bare(source: Path, out: Path) -> None:
     )
 
 
-def main() -> int:
+def bench_100s() -> bool:
+    """The 100 s recording, aptmd against the bare baseline; True when the target is met."""
     from pipeline.config import load_campaign
     from pipeline.layout import Layout
     from pipeline.stages.ingest import ingest_campaign
@@ -119,7 +135,63 @@ def main() -> int:
         print(f"bare npTDMS read + pyarrow write: {b * 1e3:.0f} ms (best of {REPEATS})")
         print(f"aptmd ingest, end to end:        {i * 1e3:.0f} ms (best of {REPEATS})")
         print(f"ratio: {i / b:.2f} (target <= 1.5)")
-        return 0 if i / b <= 1.5 else 1
+        return i / b <= 1.5
+
+
+PEAK = """
+import resource, sys, time
+from pathlib import Path
+sys.path.insert(0, {benchmarks!r})
+import ingest
+root = Path(sys.argv[1])
+t0 = time.perf_counter()
+if sys.argv[2] == "bare":
+    ingest.bare(root / "campaigns" / "rec.tdms", root / "bare.parquet")
+else:
+    from pipeline.config import load_campaign
+    from pipeline.layout import Layout
+    from pipeline.stages.ingest import ingest_campaign
+    ingest_campaign(load_campaign(root / "campaigns" / "bench.toml"), Layout(root), replace=True)
+dt = time.perf_counter() - t0
+# VmHWM is this process's own peak (ru_maxrss may be the parent's, which execve replaced)
+hwm = [l.split()[1] for l in Path("/proc/self/status").read_text().splitlines()
+       if l.startswith("VmHWM")]
+rss = int(hwm[0]) / 1024 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(f"{{dt:.1f}} {{rss:.0f}}")
+"""
+
+
+def bench_hour() -> bool:
+    """The hour-long recording, each way in a fresh process; True when the target is met."""
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        source = root / "campaigns" / "rec.tdms"
+        source.parent.mkdir()
+        (root / "campaigns" / "bench.toml").write_text(CAMPAIGN)
+        write_source(source, 3600.0, segment_s=1.0)
+        print(f"one hour: {source.stat().st_size / 2**20:.0f} MiB TDMS in 3600 segments")
+        child = textwrap.dedent(PEAK.format(benchmarks=str(Path(__file__).parent)))
+        peaks = {}
+        for how in ("bare", "aptmd"):
+            out = subprocess.run(
+                [sys.executable, "-c", child, str(root), how],
+                capture_output=True, text=True, check=True,
+            )  # fmt: skip
+            seconds, peaks[how] = (float(x) for x in out.stdout.split())
+            print(f"  {how:5s}: {seconds:5.1f} s, peak RSS {peaks[how]:5.0f} MiB")
+        print(f"  aptmd / bare peak memory: {peaks['aptmd'] / peaks['bare']:.2f} "
+              f"(target: under 500 MiB)")  # fmt: skip
+        return peaks["aptmd"] < 500
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--skip-hour", action="store_true", help="only the 100 s benchmark")
+    args = parser.parse_args()
+    met = bench_100s()
+    if not args.skip_hour:
+        met = bench_hour() and met
+    return 0 if met else 1
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -313,3 +314,67 @@ def test_a_bad_file_is_reported_before_an_existing_run(setup: tuple, tmp_path: P
     with pytest.raises(DataError, match=r"bad\.tdms: corrupt TDMS file, cannot be read"):
         ingest_file(campaign, layout, "old", bad)
     assert first.path.read_bytes() == before
+
+
+def long_tdms(path: Path, table: np.ndarray, frame: np.ndarray, segments: int = 7) -> Path:
+    """A recording longer than a few row groups, in several segments, as DAQmx logs it."""
+    props = {"wf_increment": 1 / RATE_HZ, "wf_start_offset": 0.0, "unit_string": "g"}
+    edges = np.linspace(0, table.size, segments + 1).astype(int)
+    with TdmsWriter(path) as writer:
+        for a, b in itertools.pairwise(edges):
+            writer.write_segment(
+                [
+                    ChannelObject("Accel", "table", table[a:b], properties=props),
+                    ChannelObject("Accel", "frame", frame[a:b], properties=props),
+                ]
+            )
+    return path
+
+
+def test_a_long_tdms_recording_is_read_block_by_block(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from nptdms import TdmsFile
+    from nptdms.tdms import TdmsChannel
+
+    from pipeline.store import ROW_GROUP_ROWS
+
+    n = 3 * ROW_GROUP_ROWS + 1234
+    rng = np.random.default_rng(3)
+    table, frame = rng.standard_normal(n), rng.standard_normal(n)
+    src = long_tdms(tmp_path / "long.tdms", table, frame)
+    whole = {c.name: c[:] for c in TdmsFile.read(src)["Accel"].channels()}  # npTDMS's own read
+    reads: list[int | None] = []
+    real_read = TdmsChannel.read_data
+
+    def read_data(self: TdmsChannel, offset: int = 0, length: int | None = None, scaled=True):
+        reads.append(length)
+        return real_read(self, offset, length, scaled)
+
+    monkeypatch.setattr(TdmsChannel, "read_data", read_data)
+    monkeypatch.setattr(TdmsChannel, "__getitem__", None)  # no whole-channel read either
+    result = ingest_file(campaign_with(tmp_path), Layout(tmp_path), "l020", src)
+    assert result.samples == n
+    assert reads and None not in reads and max(reads) <= ROW_GROUP_ROWS
+    run = read_raw_run(result.path)
+    np.testing.assert_array_equal(run.channels["table"], whole["table"] * G0)
+    np.testing.assert_array_equal(run.channels["frame"], whole["frame"] * G0)
+    np.testing.assert_array_equal(run.time_s, np.arange(n) / RATE_HZ)
+
+
+def test_a_bad_sample_late_in_a_long_recording_writes_nothing(tmp_path: Path) -> None:
+    from pipeline.store import ROW_GROUP_ROWS
+
+    n = 3 * ROW_GROUP_ROWS + 1234
+    table, frame = np.zeros(n), np.zeros(n)
+    first = 2 * ROW_GROUP_ROWS + 17
+    frame[[first, first + 5, n - 1]] = [np.nan, np.inf, np.nan]
+    src = long_tdms(tmp_path / "long.tdms", table, frame)
+    layout = Layout(tmp_path)
+    with pytest.raises(DataError) as err:
+        ingest_file(campaign_with(tmp_path), layout, "l020", src)
+    assert str(err.value) == (
+        f"{src}: column \"/'Accel'/'frame'\" (channel frame): 3 NaN, infinite or empty samples "
+        f"(first at sample {first}); fix the file or cut it before that sample"
+    )
+    assert written(layout) == []

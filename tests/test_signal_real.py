@@ -80,12 +80,13 @@ def test_shaker_sine_frequency_and_transmissibility(real_data: Path) -> None:
 
 
 def test_dc_coupled_sensor_gravity_offset(real_data: Path) -> None:
-    ch = read_recording(real_data / "tdms/owi_scb_acc_250Hz_plus_ambient_20220604.tdms")
-    x_axis = ch.channels[0]
-    assert x_axis.unit == "g"
-    y, offset = S.remove_dc(x_axis.data * G)
+    with read_recording(real_data / "tdms/owi_scb_acc_250Hz_plus_ambient_20220604.tdms") as rec:
+        x_axis = rec.channels[0]
+        assert x_axis.unit == "g"
+        accel = np.asarray(x_axis.data) * G
+    y, offset = S.remove_dc(accel)
     assert offset == pytest.approx(0.97 * G, abs=0.1)  # gravity on a tilted axis
-    assert S.rms(y) < 1e-2 < S.rms(x_axis.data * G)
+    assert S.rms(y) < 1e-2 < S.rms(accel)
 
 
 def test_clipping_flags_rails_not_sensors(real_data: Path) -> None:
@@ -99,6 +100,7 @@ def test_clipping_flags_rails_not_sensors(real_data: Path) -> None:
         "tdms/owi_offshore_wt_acc_30Hz_20200409_220000.tdms",
     ]
     for name in files:
-        for ch in read_recording(real_data / name).channels:
-            if "acc" in ch.name.lower() or ch.name.startswith("m_"):
-                assert not S.detect_clipping(ch.data).clipped, (name, ch.name)
+        with read_recording(real_data / name) as rec:
+            for ch in rec.channels:
+                if "acc" in ch.name.lower() or ch.name.startswith("m_"):
+                    assert not S.detect_clipping(np.asarray(ch.data)).clipped, (name, ch.name)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,52 @@ TIME_NAMES = re.compile(
 # of times printed with six decimals (LabVIEW's and most exporters' default).
 REGULAR_REL_TOL = 1e-3
 REGULAR_ABS_TOL_S = 1.5e-6
+
+
+class SampleSource:
+    """A channel's samples read from the file on demand (a recording may be larger than memory):
+    ``data[a:b]`` reads those samples as float64, ``np.asarray(data)`` reads them all. ``read``
+    is ``read(offset, count) -> float64 array`` and raises DataError naming the file."""
+
+    dtype = np.dtype(np.float64)
+    ndim = 1
+
+    def __init__(self, size: int, read: Callable[[int, int], np.ndarray]) -> None:
+        self.size = int(size)
+        self._read = read
+
+    @property
+    def shape(self) -> tuple[int]:
+        return (self.size,)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, key: Any) -> Any:
+        if isinstance(key, slice):
+            start, stop, step = key.indices(self.size)
+            if step == 1:
+                return self._read(start, max(stop - start, 0))
+        elif isinstance(key, int | np.integer):
+            index = int(key) + self.size if key < 0 else int(key)
+            if not 0 <= index < self.size:
+                raise IndexError(f"sample {key} of {self.size}")
+            return self._read(index, 1)[0]
+        return np.asarray(self)[key]
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        values = self._read(0, self.size)
+        return values if dtype is None else values.astype(dtype, copy=False)
+
+
+Samples = np.ndarray | SampleSource
+"""A channel's data: in memory, or read from the file block by block."""
+
+
+def blocks(total: int, size: int) -> Iterator[tuple[int, int]]:
+    """``(start, stop)`` of consecutive blocks of at most ``size`` over ``total`` samples."""
+    for start in range(0, total, size):
+        yield start, min(start + size, total)
 
 
 @dataclass
@@ -61,7 +107,10 @@ class SourceChannel:
 
 @dataclass
 class Recording:
-    """A file's channels with their data, units and time bases, and what the reader met."""
+    """A file's channels with their data, units and time bases, and what the reader met.
+
+    A reader that reads samples on demand keeps the file open: use the recording as a context
+    manager (or call :meth:`close`) once its data has been read."""
 
     path: Path
     format: str
@@ -72,6 +121,18 @@ class Recording:
     partial: bool = False
     time_columns: dict[str, np.ndarray] = field(default_factory=dict)
     properties: dict[str, Any] = field(default_factory=dict)
+    closers: list[Callable[[], None]] = field(default_factory=list, repr=False)
+
+    def close(self) -> None:
+        """Close what the reader kept open (a no-op for data read whole)."""
+        while self.closers:
+            self.closers.pop()()
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def channel(self, name: str) -> SourceChannel:
         """The channel a user names: exact address first, then an alias, case-insensitively."""
@@ -90,7 +151,7 @@ class Recording:
         what = "several columns match" if hits else "no such column"
         raise DataError(f"{self.path}: column {name!r}: {what}; the file holds: {known}")
 
-    def time_column(self, name: str) -> tuple[str, np.ndarray]:
+    def time_column(self, name: str) -> tuple[str, Samples]:
         """A column holding time (s): one the reader recognised, or a data channel."""
         for key, values in self.time_columns.items():
             if key == name or key.casefold() == name.strip().casefold():

@@ -5,6 +5,12 @@ alias when it is unique. Data comes back scaled (DAQmx raw-data files included).
 is ``wf_increment``; ``wf_start_time`` + ``wf_start_offset`` give the start. ``wf_samples`` is
 not trusted (DAQmx writes 1, other writers the size of one write): the data is, and a
 disagreement is reported. A file cut off mid-segment is read up to the cut and marked partial.
+
+The file is opened, not read: its metadata is read at once, its samples as they are used
+(:class:`~pipeline.formats.base.SampleSource`), so an hour-long recording never has to fit in
+memory. The first sample of each channel is read at once (and the last, when the file is cut
+off), which meets what npTDMS says about the data's scaling and a cut-off last segment while it
+can still be reported.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import DataError
-from pipeline.formats.base import Recording, SourceChannel
+from pipeline.formats.base import Recording, SampleSource, SourceChannel
 
 MAGIC = b"TDSm"
 
@@ -66,14 +72,33 @@ def _plain(value: Any) -> Any:
     return value if isinstance(value, str | int | float | bool) else str(value)
 
 
-def _channel(ch: Any, group: str, problems: list[str], path: Path) -> SourceChannel | None:
+def _samples(ch: Any, path: Path, partial: bool) -> SampleSource:
+    """The channel's scaled samples as float64, read on demand (npTDMS's log kept off the
+    console: what it says about the data was met when the file was opened)."""
+
+    def read(offset: int, count: int) -> np.ndarray:
+        try:
+            with _captured_nptdms_log():
+                return np.asarray(ch.read_data(offset, count), dtype=np.float64)
+        except Exception as exc:  # damaged scaling properties or data chunks
+            raise DataError(f"{path}: channel {ch.path} cannot be read ({exc!r})") from None
+
+    data = SampleSource(len(ch), read)
+    if data.size:  # the scaling, and a cut-off last segment, met now (see the docstring)
+        _ = data[0], data[-1] if partial else None
+    return data
+
+
+def _channel(
+    ch: Any, group: str, problems: list[str], path: Path, partial: bool
+) -> SourceChannel | None:
     props = dict(ch.properties)
     address = ch.path
     if ch.dtype is None or not np.issubdtype(np.dtype(ch.dtype), np.number):
         if ch.dtype is not None:
             problems.append(f"{address}: holds {ch.dtype} values, not numbers; left out")
         return None
-    data = np.asarray(ch[:], dtype=np.float64)
+    data = _samples(ch, path, partial)
     increment = props.get("wf_increment")
     rate = None
     if isinstance(increment, int | float | np.number) and float(increment) > 0:
@@ -100,7 +125,8 @@ def _channel(ch: Any, group: str, problems: list[str], path: Path) -> SourceChan
 
 
 def read_tdms(path: Path, **hints: Any) -> Recording:
-    """Read a TDMS file into a Recording (data in file units, scaled)."""
+    """Open a TDMS file as a Recording (data in file units, scaled, read on demand: close the
+    recording when done)."""
     from nptdms import TdmsFile
 
     path = Path(path)
@@ -112,23 +138,36 @@ def read_tdms(path: Path, **hints: Any) -> Recording:
         raise DataError(f"{path}: a TDMS index file; give the .tdms data file beside it")
     if head != MAGIC:
         raise DataError(f"{path}: not a TDMS file (it does not start with {MAGIC!r})")
-    with _captured_nptdms_log() as log:
-        try:
-            tdms = TdmsFile.read(path)
-        except Exception as exc:  # npTDMS raises ValueError, KeyError, struct.error...
-            raise DataError(f"{path}: corrupt TDMS file, cannot be read ({exc})") from None
+    fh = open(path, "rb")  # closed with the recording (npTDMS leaves it open on errors)
+    try:
+        with _captured_nptdms_log() as log:
+            try:
+                tdms = TdmsFile.open(fh)
+            except Exception as exc:  # npTDMS raises ValueError, KeyError, struct.error...
+                raise DataError(f"{path}: corrupt TDMS file, cannot be read ({exc})") from None
+            rec = _recording(tdms, path, log)
+    except BaseException:
+        fh.close()
+        raise
+    rec.closers.append(fh.close)
+    return rec
+
+
+def _recording(tdms: Any, path: Path, log: list[str]) -> Recording:
     problems: list[str] = []
     channels = []
+    status = tdms.file_status
+    partial = bool(status.incomplete_final_segment)
     for group in tdms.groups():
         for ch in group.channels():
             try:
-                source = _channel(ch, group.name, problems, path)
+                source = _channel(ch, group.name, problems, path, partial)
+            except DataError:
+                raise
             except Exception as exc:  # damaged scaling properties or data chunks
                 raise DataError(f"{path}: channel {ch.path} cannot be read ({exc!r})") from None
             if source is not None:
                 channels.append(source)
-    status = tdms.file_status
-    partial = bool(status.incomplete_final_segment)
     if partial:
         problems.append("the file ends inside a segment (truncated): read up to the cut")
     for address, seg in sorted((status.channel_statuses or {}).items()):

@@ -18,15 +18,22 @@ from pipeline.formats.base import Recording, SourceChannel, first_non_increasing
 
 @dataclass
 class TimeBase:
-    """Seconds from the run start, the samples kept, the declared and measured rates (None
-    when irregular), the time column used, and that column's first value."""
+    """The samples kept, the declared and measured rates (None when irregular), the time
+    column used, that column's first value, and its seconds from the run start (None without
+    a time column: then sample i is at i / rate, made block by block)."""
 
-    time_s: np.ndarray
     samples: int
     requested_hz: float | None
     actual_hz: float | None
     column: str | None
     offset_s: float
+    time_s: np.ndarray | None = None
+
+    def block(self, start: int, stop: int) -> np.ndarray:
+        """Seconds from the run start of samples ``start`` to ``stop``."""
+        if self.time_s is not None:
+            return self.time_s[start:stop]
+        return np.arange(start, stop, dtype=np.float64) / self.actual_hz
 
 
 def time_base(
@@ -77,7 +84,7 @@ def time_base(
         )
     declared = [s.properties.get("declared_rate_hz") for s in sources]
     requested = declared[0] if declared and declared[0] else actual
-    return TimeBase(time - time[0], samples, requested, actual, name, float(time[0]))
+    return TimeBase(samples, requested, actual, name, float(time[0]), time - time[0])
 
 
 def shared_time(
@@ -126,5 +133,4 @@ def rate_time_base(
         )
     else:
         rate = float(known[0])
-    time = np.arange(samples, dtype=np.float64) / rate
-    return TimeBase(time, samples, rate, rate, None, 0.0)
+    return TimeBase(samples, rate, rate, None, 0.0)

@@ -15,7 +15,10 @@ ingesting the same source again is a no-op (same sha256), a different source is 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from concurrent.futures import Future
+from contextlib import ExitStack
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +27,7 @@ import numpy as np
 from pipeline.config import Campaign, Channel, Run
 from pipeline.errors import ConfigError, DataError, RunExistsError
 from pipeline.formats import read_recording
-from pipeline.formats.base import Recording, SourceChannel, reading
+from pipeline.formats.base import Recording, SourceChannel, blocks, reading
 from pipeline.formats.timebase import TimeBase, time_base
 from pipeline.layout import Layout
 from pipeline.stages.progress import Progress
@@ -163,56 +166,55 @@ def _ingest(
     confirm: Confirm | None = None,
 ) -> IngestResult:
     out = layout.raw_run(campaign.id, run.id)
-    hashing = None
     if out.exists() and not replace:
         same = _unchanged(out, run, sha256_file(file))
         if same is not None:
             return same
-    else:  # hash while the file is read and converted (both release the GIL)
-        from concurrent.futures import ThreadPoolExecutor
-
-        pool = ThreadPoolExecutor(1)
-        hashing = pool.submit(sha256_file, file)
-        pool.shutdown(wait=False)
     if out.exists() and replace and confirm and not confirm(f"Replace the raw run {out}?"):
         return IngestResult(run.id, out, "kept", (), 0, None, "", ())
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(1)  # hash while the file is read and converted (both free the GIL)
+    hashing = pool.submit(sha256_file, file)
+    pool.shutdown(wait=False)
     tick = progress or (lambda desc, done, total: None)
     tick(f"{run.id}: reading {file.name}", 0, 1)
     time_column = time_column or run.time_column
-    rec = read_recording(file, time_column=time_column)  # a bad file is reported first
-    tick(f"{run.id}: reading {file.name}", 1, 1)
-    if out.exists() and not replace:
-        raise _exists_error(out, run, file)
-    pairs, warnings = _map_channels(campaign, run, rec, {**run.columns, **columns})
-    sources = [src for _, src in pairs]
-    base = time_base(rec, sources, time_column, rate_hz or run.sample_rate_hz, warnings)
-    data, meta_by_channel = _convert(
-        campaign, rec, pairs, {**run.units, **units}, base.samples, warnings
-    )
-    warnings[:0] = _relevant_problems(rec, pairs)
-    digest = sha256_file(file) if hashing is None else hashing.result()
-    if rec.partial:
-        warnings.append("the source file is truncated: the run is partial")
-    starts = [s.start_time for _, s in pairs if s.start_time] or [rec.start_time]
-    meta = run_metadata(
-        campaign,
-        run,
-        source=_source_document(file, digest, rec, pairs, base),
-        status="partial" if rec.partial else "complete",
-        requested_hz=base.requested_hz,
-        actual_hz=base.actual_hz,
-        start_time=min((s for s in starts if s), default=None),
-        warnings=warnings,
-    )
-    _write(out, base, data, meta_by_channel, meta, replace, tick, run.id)
+    with read_recording(file, time_column=time_column) as rec:  # a bad file is reported first
+        tick(f"{run.id}: reading {file.name}", 1, 1)
+        if out.exists() and not replace:
+            raise _exists_error(out, run, file)
+        pairs, warnings = _map_channels(campaign, run, rec, {**run.columns, **columns})
+        sources = [src for _, src in pairs]
+        base = time_base(rec, sources, time_column, rate_hz or run.sample_rate_hz, warnings)
+        columns_out = _columns(campaign, rec, pairs, {**run.units, **units}, warnings)
+        warnings[:0] = _relevant_problems(rec, pairs)
+        if rec.partial:
+            warnings.append("the source file is truncated: the run is partial")
+        status = "partial" if rec.partial else "complete"
+        starts = [s.start_time for _, s in pairs if s.start_time] or [rec.start_time]
+
+        def meta_of(digest: str) -> dict[str, Any]:
+            return run_metadata(
+                campaign,
+                run,
+                source=_source_document(file, digest, rec, pairs, base),
+                status=status,
+                requested_hz=base.requested_hz,
+                actual_hz=base.actual_hz,
+                start_time=min((s for s in starts if s), default=None),
+                warnings=warnings,
+            )
+
+        _write(out, base, columns_out, meta_of, hashing, replace, tick, run.id)
     return IngestResult(
         run.id,
         out,
         "written",
-        tuple(data),
+        tuple(c.name for c in columns_out),
         base.samples,
         base.actual_hz,
-        meta["status"],
+        status,
         tuple(warnings),
     )
 
@@ -295,15 +297,43 @@ def _map_channels(
     )
 
 
-def _convert(
+@dataclass(frozen=True)
+class _Column:
+    """One channel of the run: the file's column it comes from and how it becomes SI."""
+
+    name: str
+    source: SourceChannel
+    convert: Callable[[np.ndarray], Any]  # to_si for this column's unit
+    where: str
+    meta: dict[str, Any]
+
+    def si(self, start: int, stop: int, samples: int) -> np.ndarray:
+        """Samples ``start`` to ``stop`` in SI units; a DataError names the first sample that
+        is not a number (and how many of the ``samples`` are not)."""
+        values = self.source.data[start:stop]
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            rest = sum(self._bad(a, b) for a, b in blocks(samples, ROW_GROUP_ROWS) if a >= stop)
+            raise DataError(
+                f"{self.where}: {bad.size + rest} NaN, infinite or empty samples (first at "
+                f"sample {start + int(bad[0])}); fix the file or cut it before that sample"
+            )
+        return self.convert(values).values
+
+    def _bad(self, start: int, stop: int) -> int:
+        return int(np.count_nonzero(~np.isfinite(self.source.data[start:stop])))
+
+
+def _columns(
     campaign: Campaign,
     rec: Recording,
     pairs: list[tuple[Channel, SourceChannel]],
     units: dict[str, str],
-    samples: int,
     warnings: list[str],
-) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-    data, metas = {}, {}
+) -> list[_Column]:
+    """The run's channels with their units checked (the samples are converted as they are
+    written); appends the conversions' notes to ``warnings``."""
+    out = []
     declared = _declared_channel_keys(campaign)
     for ch, src in pairs:
         where = f"{rec.path}: column {src.name!r} (channel {ch.name})"
@@ -315,26 +345,24 @@ def _convert(
             )
         if units.get(ch.name) and src.unit and units[ch.name] != src.unit:
             warnings.append(f"{ch.name}: the file says {src.unit!r}; {units[ch.name]!r} is used")
-        values = src.data[:samples]
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            raise DataError(
-                f"{where}: {bad.size} NaN, infinite or empty samples (first at sample "
-                f"{int(bad[0])}); fix the file or cut it before that sample"
-            )
-        conv = to_si(
-            values, unit, role=ch.role, sensitivity_mv_per_g=ch.sensitivity_mv_per_g, where=where
+        convert = partial(
+            to_si,
+            unit_text=unit,
+            role=ch.role,
+            sensitivity_mv_per_g=ch.sensitivity_mv_per_g,
+            where=where,
         )
+        conv = convert(np.empty(0))  # the unit's checks and notes, before any sample is read
         warnings.extend(w.replace(f"{rec.path}: ", "") for w in conv.warnings)
-        data[ch.name] = conv.values
-        metas[ch.name] = channel_metadata(
+        meta = channel_metadata(
             ch,
             unit=conv.unit,
             source_column=src.name,
             source_unit=conv.source_unit,
             **_undeclared_hardware(ch, declared),
         )
-    return data, metas
+        out.append(_Column(ch.name, src, convert, where, meta))
+    return out
 
 
 HARDWARE_KEYS = ("sensitivity_mv_per_g", "range_g", "coupling", "iepe_current_ma")
@@ -357,21 +385,35 @@ def _relevant_problems(rec: Recording, pairs: list[tuple[Channel, SourceChannel]
     return [p for p in rec.problems if not any(p.startswith(f"{o}: ") for o in others)]
 
 
+HELD_BLOCKS = 8
+"""Blocks converted while the source's sha256 (named in the run's metadata, which opens the
+file) is still being computed: they wait in memory, at most this many (64 MB for 3 channels)."""
+
+
 def _write(
     out: Path,
     base: TimeBase,
-    data: dict[str, np.ndarray],
-    channel_meta: dict[str, dict[str, Any]],
-    meta: dict[str, Any],
+    columns: list[_Column],
+    meta_of: Callable[[str], dict[str, Any]],
+    digest: Future[str],
     replace: bool,
     tick: Progress,
     run_id: str,
 ) -> None:
+    """The run file, block by block: each block read from the file, checked, converted and
+    written (a recording never has to fit in memory); a bad sample leaves no file behind.
+    The file is opened once the source's ``digest`` is known (see ``HELD_BLOCKS``)."""
     total = base.samples
-    with RunWriter(out, list(data), channel_meta, meta, replace=replace) as writer:
-        for start in range(0, total, ROW_GROUP_ROWS):
-            stop = min(start + ROW_GROUP_ROWS, total)
-            block = {TIME_COLUMN: base.time_s[start:stop]}
-            block.update({k: v[start:stop] for k, v in data.items()})
-            writer.write(block)
+    names = [c.name for c in columns]
+    held: list[dict[str, np.ndarray]] = []
+    with ExitStack() as stack:
+        writer = None
+        for start, stop in blocks(total, ROW_GROUP_ROWS):
+            held.append({TIME_COLUMN: base.block(start, stop)})
+            held[-1].update({c.name: c.si(start, stop, total) for c in columns})
+            if writer is None and (digest.done() or len(held) == HELD_BLOCKS or stop == total):
+                meta, metas = meta_of(digest.result()), {c.name: c.meta for c in columns}
+                writer = stack.enter_context(RunWriter(out, names, metas, meta, replace=replace))
+            while writer is not None and held:
+                writer.write(held.pop(0))
             tick(f"{run_id}: writing {out.name}", stop, total)

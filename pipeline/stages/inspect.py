@@ -13,15 +13,20 @@ from typing import Any
 import numpy as np
 
 from pipeline.formats import read_recording
-from pipeline.formats.base import Recording, SourceChannel
+from pipeline.formats.base import Recording, Samples, SourceChannel, blocks
 from pipeline.stages.ingest import sha256_file
+from pipeline.store import ROW_GROUP_ROWS
 from pipeline.units import parse_unit
 
 
 def inspect_file(path: str | Path, time_column: str | None = None) -> dict[str, Any]:
     """Summarise a recording (TDMS, LVM, CSV or Parquet) without writing anything."""
     path = Path(path)
-    rec = read_recording(path, time_column=time_column)
+    with read_recording(path, time_column=time_column) as rec:
+        return _summary(path, rec)
+
+
+def _summary(path: Path, rec: Recording) -> dict[str, Any]:
     return {
         "file": str(path),
         "format": rec.format,
@@ -38,11 +43,16 @@ def inspect_file(path: str | Path, time_column: str | None = None) -> dict[str, 
     }
 
 
-def _finite_range(values: np.ndarray) -> tuple[float | None, float | None]:
-    finite = values[np.isfinite(values)]
-    if not finite.size:
-        return None, None
-    return float(finite.min()), float(finite.max())
+def _finite_range(values: Samples) -> tuple[float | None, float | None]:
+    """The least and greatest finite value, read block by block (a TDMS channel is read from
+    the file as it goes)."""
+    low, high = np.inf, -np.inf
+    for start, stop in blocks(values.size, ROW_GROUP_ROWS):
+        block = np.asarray(values[start:stop])
+        finite = block[np.isfinite(block)]
+        if finite.size:
+            low, high = min(low, float(finite.min())), max(high, float(finite.max()))
+    return (None, None) if low > high else (low, high)
 
 
 def _time_summary(name: str, time_s: np.ndarray) -> dict[str, Any]:
