@@ -6,10 +6,11 @@ the source's sha256, unit conversion, checks (finite data, increasing time), the
 documents, block-wise writing with progress, fsync and the atomic rename. Target: at most
 1.5x the baseline (best of 7 interleaved runs each).
 
-Then an hour-long recording (3 channels at 12.8 kHz in one-second segments, as DAQmx logs it:
-1.1 GB) ingested in a fresh process, against the same bare baseline in another: aptmd reads the
-file block by block, so its peak memory stays bounded (target: under 500 MiB) where reading the
-file whole needs more than the file's size.
+Then the peak memory, each way in a fresh process: a 300 s CSV export (147 MiB) against pandas
+reading it and writing Parquet (target: at most 1.5x pandas' own), and an hour-long TDMS
+recording (3 channels at 12.8 kHz in one-second segments, as DAQmx logs it: 1.1 GB) against the
+bare baseline above: aptmd reads TDMS block by block, so its peak stays bounded (target: under
+500 MiB) where reading the file whole needs more than the file's size.
 
 Run: ``uv run python benchmarks/ingest.py [--skip-hour]``.
 """
@@ -143,10 +144,13 @@ import resource, sys, time
 from pathlib import Path
 sys.path.insert(0, {benchmarks!r})
 import ingest
-root = Path(sys.argv[1])
+root, source, how = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]
 t0 = time.perf_counter()
-if sys.argv[2] == "bare":
-    ingest.bare(root / "campaigns" / "rec.tdms", root / "bare.parquet")
+if how == "bare" and source.suffix == ".tdms":
+    ingest.bare(source, root / "bare.parquet")
+elif how == "bare":
+    import pandas as pd
+    pd.read_csv(source).to_parquet(root / "bare.parquet")
 else:
     from pipeline.config import load_campaign
     from pipeline.layout import Layout
@@ -161,8 +165,22 @@ print(f"{{dt:.1f}} {{rss:.0f}}")
 """
 
 
+def peaks(root: Path, source: Path) -> dict[str, float]:
+    """Peak memory (MiB) of the bare baseline and of aptmd's ingest, each in a fresh process."""
+    child = textwrap.dedent(PEAK.format(benchmarks=str(Path(__file__).parent)))
+    out = {}
+    for how in ("bare", "aptmd"):
+        done = subprocess.run(
+            [sys.executable, "-c", child, str(root), str(source), how],
+            capture_output=True, text=True, check=True,
+        )  # fmt: skip
+        seconds, out[how] = (float(x) for x in done.stdout.split())
+        print(f"  {how:5s}: {seconds:5.1f} s, peak RSS {out[how]:5.0f} MiB")
+    return out
+
+
 def bench_hour() -> bool:
-    """The hour-long recording, each way in a fresh process; True when the target is met."""
+    """The hour-long TDMS recording; True when the target is met."""
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         source = root / "campaigns" / "rec.tdms"
@@ -170,18 +188,37 @@ def bench_hour() -> bool:
         (root / "campaigns" / "bench.toml").write_text(CAMPAIGN)
         write_source(source, 3600.0, segment_s=1.0)
         print(f"one hour: {source.stat().st_size / 2**20:.0f} MiB TDMS in 3600 segments")
-        child = textwrap.dedent(PEAK.format(benchmarks=str(Path(__file__).parent)))
-        peaks = {}
-        for how in ("bare", "aptmd"):
-            out = subprocess.run(
-                [sys.executable, "-c", child, str(root), how],
-                capture_output=True, text=True, check=True,
-            )  # fmt: skip
-            seconds, peaks[how] = (float(x) for x in out.stdout.split())
-            print(f"  {how:5s}: {seconds:5.1f} s, peak RSS {peaks[how]:5.0f} MiB")
-        print(f"  aptmd / bare peak memory: {peaks['aptmd'] / peaks['bare']:.2f} "
+        peak = peaks(root, source)
+        print(f"  aptmd / bare peak memory: {peak['aptmd'] / peak['bare']:.2f} "
               f"(target: under 500 MiB)")  # fmt: skip
-        return peaks["aptmd"] < 500
+        return peak["aptmd"] < 500
+
+
+def bench_csv() -> bool:
+    """A 300 s CSV export, against pandas reading it and writing Parquet; True when aptmd's
+    peak memory is at most 1.5x pandas' own."""
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        source = root / "campaigns" / "rec.csv"
+        source.parent.mkdir()
+        columns = 'columns = { table = "ai0", frame = "ai1", pendulum = "ai2" }'
+        text = CAMPAIGN.replace("rec.tdms", "rec.csv").splitlines()
+        text = [columns if line.startswith("columns") else line for line in text]
+        (root / "campaigns" / "bench.toml").write_text("\n".join(text) + "\n")
+        n = int(RATE_HZ * 300)
+        rng = np.random.default_rng(1)
+        t = np.arange(n) / RATE_HZ
+        data = [
+            0.04 * np.sin(2 * np.pi * 5 * t + k) + 0.002 * rng.standard_normal(n) for k in range(3)
+        ]
+        with open(source, "w") as fh:
+            fh.write("time (s),ai0 (g),ai1 (g),ai2 (g)\n")
+            np.savetxt(fh, np.column_stack([t, *data]), fmt="%.6f", delimiter=",")
+        print(f"300 s CSV export: {source.stat().st_size / 2**20:.0f} MiB, 4 columns")
+        peak = peaks(root, source)
+        ratio = peak["aptmd"] / peak["bare"]
+        print(f"  aptmd / pandas peak memory: {ratio:.2f} (target <= 1.5)")
+        return ratio <= 1.5
 
 
 def main() -> int:
@@ -189,6 +226,7 @@ def main() -> int:
     parser.add_argument("--skip-hour", action="store_true", help="only the 100 s benchmark")
     args = parser.parse_args()
     met = bench_100s()
+    met = bench_csv() and met
     if not args.skip_hour:
         met = bench_hour() and met
     return 0 if met else 1

@@ -191,3 +191,34 @@ def test_quoted_headings_and_time_s(tmp_path: Path) -> None:
     ch = rec.channel("Accel, x (g)")
     assert ch.unit == "g" and ch.time_column == "time_s"
     assert ch.sample_rate_hz == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize(
+    ("encoding", "note"),
+    [
+        ("utf-8", None),
+        ("utf-8-sig", "UTF-8 byte-order mark removed"),
+        ("utf-16", "UTF-16 byte-order mark: decoded as UTF-16"),
+        ("cp1252", "not UTF-8: decoded as Windows-1252"),
+    ],
+)
+def test_a_large_file_is_parsed_from_the_file_itself(
+    tmp_path: Path, encoding: str, note: str | None
+) -> None:
+    from pipeline.formats.csv import SAMPLE_BYTES
+
+    n = 3 * SAMPLE_BYTES // 20  # more than twice the sampled bytes: head and tail are sampled
+    t = np.arange(n) / 1000.0
+    a = np.round(np.sin(t), 6)
+    rows = "".join(f"{x:.3f},{y:.6f}\n" for x, y in zip(t, a, strict=True))
+    # a comment and a blank line above the header; the last row gains a column (ragged: the
+    # column count comes from the sampled tail); a non-UTF-8 byte only in the last line
+    last = "9e9,0,7\n" if encoding != "cp1252" else "9e9,0,7,µ\n"
+    text = f"# exported\n\ntime (s),acc (g),z\n{rows}{last}"
+    rec = read_csv(write(tmp_path, text, encoding=encoding))
+    assert (tmp_path / "r.csv").stat().st_size > 2 * SAMPLE_BYTES
+    acc = rec.channel("acc")
+    np.testing.assert_array_equal(acc.data, [*a, 0.0])
+    np.testing.assert_array_equal(rec.time_columns["time (s)"], [*t, 9e9])
+    assert rec.channel("z").data.size == n + 1 and rec.channel("z").data[-1] == 7
+    assert [n for n in rec.notes if "column" not in n] == ([note] if note else [])

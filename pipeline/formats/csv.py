@@ -15,8 +15,8 @@ they are and reported.
 
 from __future__ import annotations
 
+import codecs
 import csv
-import io
 import re
 from pathlib import Path
 from typing import Any
@@ -29,7 +29,7 @@ from pipeline.formats.base import (
     SourceChannel,
     first_non_increasing,
     looks_like_time,
-    read_bytes,
+    reading,
     regular_rate_hz,
     unique_names,
 )
@@ -40,18 +40,52 @@ _NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$|^[+-]?(nan|
 _DECIMAL_COMMA = re.compile(r"^[+-]?\d*,\d+([eE][+-]?\d+)?$")
 
 
-def _decode(data: bytes, notes: list[str]) -> str:
-    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
-        notes.append("UTF-16 byte-order mark: decoded as UTF-16")
-        return data.decode("utf-16")
-    if data.startswith(b"\xef\xbb\xbf"):
-        notes.append("UTF-8 byte-order mark removed")
-        return data[3:].decode("utf-8", errors="replace")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError:
-        notes.append("not UTF-8: decoded as Windows-1252")
-        return data.decode("cp1252", errors="replace")
+SAMPLE_BYTES = 1 << 20
+"""The reader looks at this much of the file's start and end (its header, delimiter, decimal
+mark and column count); pandas parses the data rows from the file itself."""
+
+
+def _encoding(path: Path, notes: list[str]) -> str:
+    """The file's text encoding: a byte-order mark's, else UTF-8 when every byte decodes as
+    UTF-8 (checked block by block), else Windows-1252."""
+    with reading(path), open(path, "rb") as fh:
+        head = fh.read(3)
+        if head.startswith((b"\xff\xfe", b"\xfe\xff")):
+            notes.append("UTF-16 byte-order mark: decoded as UTF-16")
+            return "utf-16"
+        if head.startswith(b"\xef\xbb\xbf"):
+            notes.append("UTF-8 byte-order mark removed")
+            return "utf-8-sig"
+        fh.seek(0)
+        decoder = codecs.getincrementaldecoder("utf-8")()
+        try:
+            for block in iter(lambda: fh.read(SAMPLE_BYTES), b""):
+                decoder.decode(block)
+            decoder.decode(b"", final=True)
+        except UnicodeDecodeError:
+            notes.append("not UTF-8: decoded as Windows-1252")
+            return "cp1252"
+    return "utf-8"
+
+
+def _sample(path: Path, encoding: str) -> tuple[list[str], list[str] | None]:
+    """The file's lines when it is small; else its first lines and its last lines (the lines
+    cut at the sample's edges left out)."""
+    size = path.stat().st_size
+    with reading(path), open(path, "rb") as fh:
+        if size <= 2 * SAMPLE_BYTES:
+            return fh.read().decode(encoding, errors="replace").splitlines(), None
+        head = fh.read(SAMPLE_BYTES)
+        start = size - SAMPLE_BYTES
+        fh.seek(start - start % 2)  # UTF-16 code units are 2 bytes
+        tail = fh.read()
+    tail_codec = encoding
+    if encoding == "utf-16":  # the byte-order mark is at the file's start only
+        tail_codec = "utf-16-le" if head.startswith(b"\xff\xfe") else "utf-16-be"
+    elif encoding == "utf-8-sig":
+        tail_codec = "utf-8"
+    head_lines = head.decode(encoding, errors="replace").splitlines()[:-1]
+    return head_lines, tail.decode(tail_codec, errors="replace").splitlines()[1:]
 
 
 def _sniff_delimiter(lines: list[str]) -> str:
@@ -110,24 +144,38 @@ def _decimal(lines: list[str], delim: str) -> str:
     return "," if comma and comma >= sum("." in c for c in cells) else "."
 
 
-def _table(path: Path, lines: list[str], skip: int, delim: str, decimal: str) -> Any:
+def _table(
+    path: Path,
+    encoding: str,
+    skip: int,
+    body: list[str],
+    tail: list[str] | None,
+    delim: str,
+    decimal: str,
+) -> Any:
+    """The data rows, parsed by pandas from the file after its first ``skip`` lines (``body``
+    and ``tail`` are the sampled lines of those rows: their first and last)."""
     import pandas as pd
 
-    body = lines[skip:]
-    if not any(line.strip() for line in body):
+    last = body if tail is None else tail
+    if not any(line.strip() for line in body + last):
         raise DataError(f"{path}: the file holds a header but no data rows")
-    ncols = max(len(_split(line, delim)) for line in body[:1000] + body[-1000:])
+    ncols = max(len(_split(line, delim)) for line in body[:1000] + last[-1000:])
     try:
-        frame = pd.read_csv(
-            io.StringIO("\n".join(body)),
-            sep=delim,
-            header=None,
-            names=list(range(ncols)),
-            decimal=decimal,
-            skip_blank_lines=True,
-            low_memory=False,
-            engine="c",
-        )
+        with reading(path):
+            frame = pd.read_csv(
+                path,
+                skiprows=skip,
+                encoding=encoding,
+                encoding_errors="replace",
+                sep=delim,
+                header=None,
+                names=list(range(ncols)),
+                decimal=decimal,
+                skip_blank_lines=True,
+                low_memory=False,
+                engine="c",
+            )
     except (ValueError, pd.errors.ParserError) as exc:
         raise DataError(f"{path}: the data rows cannot be parsed ({exc})") from None
     return frame
@@ -158,10 +206,12 @@ def read_csv(path: Path, **hints: Any) -> Recording:
     """
     path = Path(path)
     rec = Recording(path=path, format="csv", channels=[])
-    text = _decode(read_bytes(path), rec.notes)
-    lines = text.splitlines()
-    while lines and (not lines[0].strip() or lines[0].lstrip().startswith("#")):
-        lines.pop(0)
+    encoding = _encoding(path, rec.notes)
+    lines, tail = _sample(path, encoding)
+    lead = 0  # blank and comment lines above the header
+    while lead < len(lines) and (not lines[lead].strip() or lines[lead].lstrip()[:1] == "#"):
+        lead += 1
+    lines = lines[lead:]
     if not lines:
         raise DataError(f"{path}: the file is empty")
     delim = _sniff_delimiter(lines)
@@ -169,7 +219,8 @@ def read_csv(path: Path, **hints: Any) -> Recording:
     decimal = _decimal(lines[1 if heading else 0 :], delim)
     if decimal == ",":
         rec.notes.append("decimal commas")
-    frame = _table(path, lines, (heading is not None) + (units_row is not None), delim, decimal)
+    skip = (heading is not None) + (units_row is not None)
+    frame = _table(path, encoding, lead + skip, lines[skip:], tail, delim, decimal)
     rec.properties = {"delimiter": "whitespace" if delim == r"\s+" else delim, "decimal": decimal}
     _columns(rec, frame, heading, units_row, hints.get("time_column"))
     if not any(ch.data.size for ch in rec.channels):
