@@ -6,8 +6,9 @@ the source's sha256, unit conversion, checks (finite data, increasing time), the
 documents, block-wise writing with progress, fsync and the atomic rename. Target: at most
 1.5x the baseline (best of 7 interleaved runs each).
 
-Then the peak memory, each way in a fresh process: a 300 s CSV export (147 MiB) against pandas
-reading it and writing Parquet (target: at most 1.5x pandas' own), and an hour-long TDMS
+Then the peak memory, each way in a fresh process: a 300 s CSV export and the same as LVM (143
+MiB each) against pandas reading their numbers and writing Parquet (target: at most 1.5x
+pandas' own), and an hour-long TDMS
 recording (3 channels at 12.8 kHz in one-second segments, as DAQmx logs it: 1.1 GB) against the
 bare baseline above: aptmd reads TDMS block by block, so its peak stays bounded (target: under
 500 MiB) where reading the file whole needs more than the file's size.
@@ -148,9 +149,10 @@ root, source, how = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]
 t0 = time.perf_counter()
 if how == "bare" and source.suffix == ".tdms":
     ingest.bare(source, root / "bare.parquet")
-elif how == "bare":
+elif how == "bare":  # pandas on the numbers alone (an LVM file's headers skipped)
     import pandas as pd
-    pd.read_csv(source).to_parquet(root / "bare.parquet")
+    sep, skip = ingest.TEXT_LAYOUT[source.suffix]
+    pd.read_csv(source, sep=sep, skiprows=skip).to_parquet(root / "bare.parquet")
 else:
     from pipeline.config import load_campaign
     from pipeline.layout import Layout
@@ -194,15 +196,30 @@ def bench_hour() -> bool:
         return peak["aptmd"] < 500
 
 
-def bench_csv() -> bool:
-    """A 300 s CSV export, against pandas reading it and writing Parquet; True when aptmd's
-    peak memory is at most 1.5x pandas' own."""
+LVM_HEADER = """LabVIEW Measurement\t
+Separator\tTab
+Decimal_Separator\t.
+X_Columns\tOne
+***End_of_Header***\t
+Channels\t3\t\t\t
+Y_Unit_Label\tg\tg\tg\t
+Delta_X\t0.000078125\t0.000078125\t0.000078125\t
+***End_of_Header***\t
+"""
+
+
+TEXT_LAYOUT = {".csv": (",", 0), ".lvm": ("\t", LVM_HEADER.count("\n"))}  # sep, header lines
+
+
+def bench_text(fmt: str) -> bool:
+    """A 300 s CSV or LVM export against pandas reading its numbers and writing Parquet; True
+    when aptmd's peak memory is at most 1.5x pandas' own."""
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        source = root / "campaigns" / "rec.csv"
+        source = root / "campaigns" / f"rec.{fmt}"
         source.parent.mkdir()
         columns = 'columns = { table = "ai0", frame = "ai1", pendulum = "ai2" }'
-        text = CAMPAIGN.replace("rec.tdms", "rec.csv").splitlines()
+        text = CAMPAIGN.replace("rec.tdms", source.name).splitlines()
         text = [columns if line.startswith("columns") else line for line in text]
         (root / "campaigns" / "bench.toml").write_text("\n".join(text) + "\n")
         n = int(RATE_HZ * 300)
@@ -211,10 +228,17 @@ def bench_csv() -> bool:
         data = [
             0.04 * np.sin(2 * np.pi * 5 * t + k) + 0.002 * rng.standard_normal(n) for k in range(3)
         ]
+        sep = "\t" if fmt == "lvm" else ","
         with open(source, "w") as fh:
-            fh.write("time (s),ai0 (g),ai1 (g),ai2 (g)\n")
-            np.savetxt(fh, np.column_stack([t, *data]), fmt="%.6f", delimiter=",")
-        print(f"300 s CSV export: {source.stat().st_size / 2**20:.0f} MiB, 4 columns")
+            fh.write(LVM_HEADER if fmt == "lvm" else "")
+            names = (
+                ["X_Value", "ai0", "ai1", "ai2"]
+                if fmt == "lvm"
+                else ["time (s)", "ai0 (g)", "ai1 (g)", "ai2 (g)"]
+            )
+            fh.write(sep.join(names) + "\n")
+            np.savetxt(fh, np.column_stack([t, *data]), fmt="%.6f", delimiter=sep)
+        print(f"300 s {fmt.upper()} export: {source.stat().st_size / 2**20:.0f} MiB, 4 columns")
         peak = peaks(root, source)
         ratio = peak["aptmd"] / peak["bare"]
         print(f"  aptmd / pandas peak memory: {ratio:.2f} (target <= 1.5)")
@@ -226,7 +250,8 @@ def main() -> int:
     parser.add_argument("--skip-hour", action="store_true", help="only the 100 s benchmark")
     args = parser.parse_args()
     met = bench_100s()
-    met = bench_csv() and met
+    met = bench_text("csv") and met
+    met = bench_text("lvm") and met
     if not args.skip_hour:
         met = bench_hour() and met
     return 0 if met else 1

@@ -229,3 +229,27 @@ def test_real_file_with_empty_channels(real_data: Path) -> None:
     assert [c.samples for c in rec.channels] == [7, 7, 0, 0, 0, 0, 7]
     assert rec.channel("Dev0/Ai0").unit is None
     assert "Untitled 3: the channel is empty" in rec.problems
+
+
+def test_a_large_file_is_read_as_it_goes(tmp_path: Path) -> None:
+    """Data rows parsed from the file (more than the sampled first and last megabyte), a row
+    in the middle wider than those, a line of separators only, and many segments."""
+    from pipeline.formats.lvm import CHUNK_BYTES
+
+    rows = 3 * CHUNK_BYTES // 24
+    text = lvm_text(rows=rows, samples=str(rows))
+    lines = text.splitlines(keepends=True)
+    middle = len(lines) - rows // 2
+    lines[middle] = lines[middle].rstrip("\n") + "\t7\t8\n"  # two fields more than the rest
+    lines.insert(middle + 1, "\t\t\t\n")
+    header = FILE_HEADER.format(s="\t", sep_name="Tab", dec=".", x="One")
+    path = write(tmp_path, "".join(lines) + lvm_text(segments=300)[len(header) :])
+    rec = read_lvm(path)
+    a = rec.channel("a")
+    assert a.samples == rows + 300 * 5
+    np.testing.assert_allclose(a.data[:rows], np.arange(rows) * 0.5)
+    np.testing.assert_allclose(a.data[rows:], np.arange(300 * 5) * 0.5)
+    assert a.time_s is not None and np.all(np.diff(a.time_s) > 0)  # restarts continued
+    np.testing.assert_allclose(
+        rec.channel("b").data[rows - 3 : rows + 2], [-rows + 3, -rows + 2, -rows + 1, 0, -1]
+    )

@@ -12,12 +12,18 @@ Real files disagree with themselves: ``Samples`` and ``Delta_X`` may not match t
 may be ragged or empty, segments may restart their time. The data's own time column is trusted
 and every disagreement is reported. Dates and times are local (LVM stores no time zone): they
 are kept as ``local_start_time``, not as a UTC start time.
+
+The file is read as it goes, never whole: the headers line by line, and each segment's data
+rows (found by the next line that starts a segment header) parsed by pandas straight from the
+file, so the memory needed is the parsed numbers, not the text.
 """
 
 from __future__ import annotations
 
+import codecs
 import io
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,7 +36,7 @@ from pipeline.formats.base import (
     SourceChannel,
     first_non_increasing,
     looks_like_time,
-    read_bytes,
+    reading,
     regular_rate_hz,
 )
 
@@ -54,23 +60,100 @@ SEGMENT_KEYS = {
     "UUT_S/N",
 }
 RATE_DISAGREEMENT = 0.01
+CHUNK_BYTES = 1 << 20
 
 
 @dataclass
 class _Segment:
     header: dict[str, list[str]] = field(default_factory=dict)
     names: list[str] | None = None
-    rows: list[str] = field(default_factory=list)
+    rows: tuple[int, int] | None = None  # the data rows' byte range in the file
     first_line: int = 0
+    sample: list[str] = field(default_factory=list)  # the first and last rows, as text
 
 
-def _decode(data: bytes) -> str:
+def _encoding(path: Path) -> str:
+    """UTF-8 (with or without a byte-order mark) when every byte decodes as such, else
+    Windows-1252, else Latin-1 (which decodes anything), checked block by block."""
     for encoding in ("utf-8-sig", "cp1252"):
+        decoder = codecs.getincrementaldecoder(encoding)()
         try:
-            return data.decode(encoding)
+            with open(path, "rb") as fh:
+                for block in iter(lambda: fh.read(CHUNK_BYTES), b""):
+                    decoder.decode(block)
+            decoder.decode(b"", final=True)
         except UnicodeDecodeError:
             continue
-    return data.decode("latin-1")
+        return encoding
+    return "latin-1"
+
+
+class _File:
+    """The file read line by line from a byte offset, and searched block by block."""
+
+    def __init__(self, fh: Any, encoding: str) -> None:
+        self.fh, self.encoding = fh, encoding
+        self.size = fh.seek(0, io.SEEK_END)
+        fh.seek(0)
+
+    def lines(self, offset: int) -> Iterator[tuple[int, str, int]]:
+        """(offset, text without its line break, offset of the next line) from ``offset``."""
+        self.fh.seek(offset)
+        while offset < self.size:
+            raw = self.fh.readline()
+            start, offset = offset, offset + len(raw)
+            text = raw.decode(self.encoding, errors="replace").rstrip("\r\n")
+            yield start, text, offset
+            self.fh.seek(offset)
+
+    def find_line(self, pattern: re.Pattern[bytes], offset: int) -> tuple[int, int]:
+        """The offset of the first line from ``offset`` that matches ``pattern`` (the file's
+        size when none does), and how many lines come before it."""
+        lines = 0
+        self.fh.seek(offset)
+        while offset < self.size:
+            block = self.fh.read(CHUNK_BYTES)
+            cut = block.rfind(b"\n") + 1 if len(block) == CHUNK_BYTES else len(block)
+            block = block[: cut or len(block)]
+            match = pattern.search(block)
+            if match:
+                return offset + match.start(), lines + block.count(b"\n", 0, match.start())
+            lines += block.count(b"\n")
+            offset += len(block)
+            self.fh.seek(offset)
+        return self.size, lines
+
+    def sample(self, start: int, end: int) -> list[str]:
+        """The first and last lines of the bytes ``start`` to ``end`` (all of them when few)."""
+        self.fh.seek(start)
+        if end - start <= 2 * CHUNK_BYTES:
+            return self._decode(self.fh.read(end - start)).splitlines()
+        head = self._decode(self.fh.read(CHUNK_BYTES)).splitlines()[:-1]
+        self.fh.seek(end - CHUNK_BYTES)
+        return head + self._decode(self.fh.read(CHUNK_BYTES)).splitlines()[1:]
+
+    def _decode(self, data: bytes) -> str:
+        return data.decode(self.encoding.replace("-sig", ""), errors="replace")
+
+
+class _Range(io.RawIOBase):
+    """Bytes ``start`` to ``end`` of an open file, as a file of their own (for pandas)."""
+
+    def __init__(self, fh: Any, start: int, end: int) -> None:
+        self.fh, self.pos, self.end = fh, start, end
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        count = min(len(buffer), self.end - self.pos)
+        if count <= 0:
+            return 0
+        self.fh.seek(self.pos)
+        data = self.fh.read(count)
+        buffer[: len(data)] = data
+        self.pos += len(data)
+        return len(data)
 
 
 def _separator(lines: list[str]) -> str:
@@ -81,45 +164,66 @@ def _separator(lines: list[str]) -> str:
     return "\t" if any("\t" in line for line in lines[:40]) else ","
 
 
-def _file_header(path: Path, lines: list[str], sep: str) -> tuple[dict[str, str], int]:
+def _file_header(path: Path, file: _File, sep: str) -> tuple[dict[str, str], int, int]:
+    """The file header's keys, and the byte offset and line number where it ends."""
     header: dict[str, str] = {}
-    for i, line in enumerate(lines):
+    for line_no, (_, line, after) in enumerate(file.lines(0), start=1):
         fields = line.split(sep)
         if fields[0].strip() == END:
-            return header, i + 1
+            return header, after, line_no
         if len(fields) > 1:
             header[fields[0].strip()] = fields[1].strip()
     raise DataError(f"{path}: LVM file header never ends (no {END} line): the file is truncated")
 
 
-def _segments(lines: list[str], start: int, sep: str) -> list[_Segment]:
+def _key_lines(sep: str) -> re.Pattern[bytes]:
+    """A line whose first field is a segment-header key: the end of a segment's data rows."""
+    keys = b"|".join(re.escape(k.encode()) for k in sorted(SEGMENT_KEYS))
+    lead = rb"[ ]*" if sep == "\t" else rb"[ \t]*"  # a leading tab is a field of its own
+    return re.compile(rb"^" + lead + rb"(?:" + keys + rb")[ \t]*(?:" + re.escape(sep.encode())
+                      + rb"|\r?$)", re.MULTILINE)  # fmt: skip
+
+
+def _segments(file: _File, start: int, line_no: int, sep: str) -> list[_Segment]:
+    """The segments after the file header (which ends at byte ``start``, line ``line_no``):
+    headers read line by line, data rows located (up to the next line that starts a segment
+    header) and sampled, not read."""
     segments: list[_Segment] = []
     current: _Segment | None = None
     in_header = False
-    for i in range(start, len(lines)):
-        line = lines[i]
-        fields = line.split(sep)
-        key = fields[0].strip()
-        if not line.strip(sep + " \r"):
-            continue
-        if key == END:
-            in_header = False
-            continue
-        if (key in SEGMENT_KEYS or in_header) and not _numeric(key) and key != "X_Value":
-            if not in_header:
-                current = _Segment(first_line=i + 1)
+    key_lines = _key_lines(sep)
+    offset = start
+    while offset < file.size:
+        for at, line, _ in file.lines(offset):
+            line_no += 1
+            fields = line.split(sep)
+            key = fields[0].strip()
+            if not line.strip(sep + " \r"):
+                continue
+            if key == END:
+                in_header = False
+                continue
+            if (key in SEGMENT_KEYS or in_header) and not _numeric(key) and key != "X_Value":
+                if not in_header:
+                    current = _Segment(first_line=line_no)
+                    segments.append(current)
+                    in_header = True
+                current.header[key] = [f.strip() for f in fields[1:]]
+                continue
+            if current is None or current.rows is not None:  # data without a channel header
+                current = _Segment(first_line=line_no)
                 segments.append(current)
-                in_header = True
-            current.header[key] = [f.strip() for f in fields[1:]]
-            continue
-        if current is None:  # data without a channel header
-            current = _Segment(first_line=i + 1)
-            segments.append(current)
-        in_header = False
-        if current.names is None and not current.rows and _is_names_line(fields):
-            current.names = [f.strip() for f in fields]
-            continue
-        current.rows.append(line)
+            in_header = False
+            if current.names is None and _is_names_line(fields):
+                current.names = [f.strip() for f in fields]
+                continue
+            offset, count = file.find_line(key_lines, at)
+            current.rows = (at, offset)
+            current.sample = [r for r in file.sample(at, offset) if r.strip(sep + " \r")]
+            line_no += count - 1
+            break
+        else:
+            break
     return segments
 
 
@@ -136,24 +240,37 @@ def _numeric(text: str) -> bool:
     return True
 
 
-def _parse_rows(path: Path, seg: _Segment, sep: str, decimal: str) -> np.ndarray:
+def _parse_rows(path: Path, file: _File, seg: _Segment, sep: str, decimal: str) -> np.ndarray:
     """The segment's data as a float array (rows x columns); empty cells are NaN."""
     import pandas as pd
 
-    ncols = max(line.count(sep) for line in seg.rows) + 1
-    try:
-        frame = pd.read_csv(
-            io.StringIO("\n".join(seg.rows)),
-            sep=sep,
-            header=None,
-            names=list(range(ncols)),
-            decimal=decimal,
-            skip_blank_lines=True,
-            engine="c",
-            low_memory=False,
-        )
-    except (ValueError, pd.errors.ParserError) as exc:
-        raise DataError(f"{path}: LVM data from line {seg.first_line} unreadable ({exc})") from None
+    ncols = max(line.count(sep) for line in seg.sample) + 1
+    start, end = seg.rows
+    for attempt in range(2):
+        try:
+            frame = pd.read_csv(
+                io.BufferedReader(_Range(file.fh, start, end), CHUNK_BYTES),
+                encoding=file.encoding.replace("-sig", ""),
+                encoding_errors="replace",
+                sep=sep,
+                header=None,
+                names=list(range(ncols)),
+                decimal=decimal,
+                skip_blank_lines=True,
+                engine="c",
+                low_memory=False,
+            )
+            break
+        except (ValueError, pd.errors.ParserError) as exc:
+            wider = _field_count(file, seg, sep) if attempt == 0 else ncols
+            if wider <= ncols:
+                raise DataError(
+                    f"{path}: LVM data from line {seg.first_line} unreadable ({exc})"
+                ) from None
+            ncols = wider  # a row in the middle has more fields than the first and last
+    blank = frame.isna().all(axis=1)  # a line of separators only is no row
+    if blank.any():
+        frame = frame[~blank.to_numpy()]
     out = np.empty((len(frame), ncols))
     for c in range(ncols):
         column = frame[c]
@@ -161,6 +278,14 @@ def _parse_rows(path: Path, seg: _Segment, sep: str, decimal: str) -> np.ndarray
             column = pd.to_numeric(column.astype(str).str.strip(), errors="coerce")
         out[:, c] = column.to_numpy(dtype=np.float64, na_value=np.nan)
     return out
+
+
+def _field_count(file: _File, seg: _Segment, sep: str) -> int:
+    """The most fields any of the segment's rows holds (the whole range read block by block)."""
+    start, end = seg.rows
+    reader = io.BufferedReader(_Range(file.fh, start, end), CHUNK_BYTES)
+    separator = sep.encode()
+    return max((line.count(separator) for line in reader), default=0) + 1
 
 
 def _trim(values: np.ndarray) -> np.ndarray:
@@ -345,18 +470,26 @@ def read_lvm(path: Path, **hints: Any) -> Recording:
     ``time_column`` (hint) names a channel holding time when the file has no X column.
     """
     path = Path(path)
-    text = _decode(read_bytes(path))
-    lines = text.splitlines()
-    if not lines[0].startswith(MAGIC):
+    with reading(path):
+        encoding = _encoding(path)
+        with open(path, "rb") as fh:
+            return _read(path, _File(fh, encoding), hints)
+
+
+def _read(path: Path, file: _File, hints: dict[str, Any]) -> Recording:
+    head = [line for _, (_, line, _) in zip(range(40), file.lines(0), strict=False)]
+    if not any(line.strip() for line in head):
+        raise DataError(f"{path}: the file is empty")
+    if not head[0].startswith(MAGIC):
         raise DataError(f"{path}: not an LVM file (the first line is not {MAGIC!r})")
-    sep = _separator(lines)
-    header, start = _file_header(path, lines, sep)
+    sep = _separator(head)
+    header, start, line_no = _file_header(path, file, sep)
     decimal = "," if header.get("Decimal_Separator", ".") == "," else "."
     x_columns = header.get("X_Columns", "One").strip().lower()
-    segments = [s for s in _segments(lines, start, sep) if s.rows]
+    segments = [s for s in _segments(file, start, line_no, sep) if s.rows]
     if not segments:
         raise DataError(f"{path}: the LVM file holds a header but no data rows")
-    tables = [_parse_rows(path, seg, sep, decimal) for seg in segments]
+    tables = [_parse_rows(path, file, seg, sep, decimal) for seg in segments]
     rec = Recording(path=path, format="lvm", channels=[])
     rec.properties = {k: v for k, v in header.items() if k != "Separator"}
     rec.properties["local_start_time"] = _local_time(header.get("Date"), header.get("Time"))
