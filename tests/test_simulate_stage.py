@@ -345,3 +345,39 @@ def test_progress_moves_within_a_long_run(setup: tuple, monkeypatch: pytest.Monk
     moves = [done for done, total in l020[1:]]
     assert len(moves) == 5 and moves == sorted(moves)  # 30 000 samples in chunks of 7000
     assert any(label == "ref (1 of 2)" for label, _, _ in calls)
+
+
+@pytest.mark.parametrize("chunk", [500, 333])
+def test_the_activation_study_simulated_in_chunks_is_the_study_simulated_whole(
+    setup: tuple, monkeypatch: pytest.MonkeyPatch, chunk: int
+) -> None:
+    """A study's cases are simulated chunk by chunk too: the files and spectra are those of
+    whole-case simulations, to round-off, with the same metadata, for a release in the first
+    chunk, inside a later one or on a chunk's first sample (500: t0 = 10 s is sample 10000),
+    and one never within the study (t0 = 20 s)."""
+    from pipeline.stages import drive
+    from pipeline.stages.simulate import simulate_studies
+
+    campaign, layout = setup
+    folder = layout.study_dir(campaign.id, "activation")
+    cases = []
+    for size in (10**9, chunk):
+        monkeypatch.setattr(drive, "CHUNK_SAMPLES", size)
+        simulate_studies(campaign, layout)
+        cases.append({p.name: read_raw_run(p) for p in sorted(folder.glob("t0-*.parquet"))})
+        cases[-1]["spectra"] = read_table(folder / "spectra.parquet")
+    whole, chunked = cases
+    assert len(whole) == 4
+    for name, case in chunked.items():
+        if name == "spectra":
+            np.testing.assert_allclose(case["amplitude_m_s2"], whole[name]["amplitude_m_s2"],
+                                       rtol=0, atol=1e-12)  # fmt: skip
+            continue
+        assert case.meta == whole[name].meta, name
+        np.testing.assert_array_equal(case.time_s, whole[name].time_s)
+        for channel, values in case.channels.items():
+            expected = whole[name].channels[channel]
+            scale = np.abs(expected).max()
+            np.testing.assert_allclose(values, expected, rtol=0, atol=1e-9 * scale)
+    assert chunked["t0-20s.parquet"].meta["model"]["pendulum"] == "absent"  # never released
+    assert chunked["t0-10s.parquet"].meta["model"]["pendulum"] == "free"

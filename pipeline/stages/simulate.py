@@ -310,7 +310,9 @@ def activation_study(
     progress: Progress | None = None,
     parameters: tuple[StandParameters, dict[str, Any]] | None = None,
 ) -> list[Path]:
-    """The paper's activation-time study: released at each activation time, nominal sine."""
+    """The paper's activation-time study: released at each activation time, nominal sine.
+    Each case is simulated and written chunk by chunk; only its frame acceleration is held,
+    for its spectrum."""
     import pandas as pd
 
     from pipeline.store import write_table
@@ -318,33 +320,77 @@ def activation_study(
     folder = layout.study_dir(campaign.id, study.kind)
     folder.mkdir(parents=True, exist_ok=True)
     fs = float(campaign.acquisition.sample_rate_hz)
-    t = np.arange(round(study.duration_s * fs)) / fs
     amplitude = campaign.acquisition.virtual.table_accel_amplitude_m_per_s2
     sine = Sine(amplitude, float(study.excitation_hz))
     params, origin = parameters or stand_parameters(campaign, layout, "campaign")
-    drive = nominal_drive(sine, fs, t.size)
+    drive = nominal_drive(sine, fs, round(study.duration_s * fs))
     run = _study_run(study)
     written, spectra = [], []
     for i, t0 in enumerate(study.activation_s):
         if progress is not None:
             progress(f"{study.kind} t0 = {t0:g} s", i, len(study.activation_s))
-        result = simulate_activation(
-            params, t, excitation=sine, length_m=study.length_m, activation_s=t0,
-            before=STUDY_BEFORE_ACTIVATION,
-        )  # fmt: skip
         info = {**dataclasses.asdict(study), "index": index, "before": STUDY_BEFORE_ACTIVATION}
         info["activation_s"] = float(t0)
         path = folder / f"{_study_names(campaign, index, t0)}.parquet"
-        extra = {"study": info, "activation_s": float(t0), "parameters_source": origin}
-        pieces = [(drive.sine(t), result)]
-        written.append(write_simulation(path, campaign, run(t0), drive, pieces, extra))
-        spectra.append(_spectrum(result.frame_accel_m_s2, fs, float(t0)))
+        frame: list[np.ndarray] = []
+        pieces = _kept_frame(study_case(params, study, drive, float(t0)), frame)
+        first = next(pieces)
+        extra = {
+            "model": _released_metadata(params, study, drive, first, float(t0)),
+            "study": info, "activation_s": float(t0), "parameters_source": origin,
+        }  # fmt: skip
+        written.append(write_simulation(path, campaign, run(t0), drive,
+                                        itertools.chain([first], pieces), extra))  # fmt: skip
+        spectra.append(_spectrum(np.concatenate(frame), fs, float(t0)))
     table = pd.concat(spectra, ignore_index=True)
     prefix = f"{index}-" if len(campaign.studies) > 1 else ""
     spectra_path = folder / f"{prefix}spectra.parquet"
     written.append(write_table(spectra_path, table, {"study": dataclasses.asdict(study)}))
     _remove_stale(folder, written, prefix)
     return written
+
+
+def study_case(params: StandParameters, study: Any, drive: Drive, t0: float) -> Iterator[Piece]:
+    """One case of the activation study, chunk by chunk (as :func:`matching_case`): without
+    the pendulum mass until ``t0``, then released at the study's length."""
+    state = None
+    for t, table in drive.chunks():
+        result = simulate_activation(
+            params, t, excitation=drive.excitation(t, table), length_m=study.length_m,
+            activation_s=t0, before=STUDY_BEFORE_ACTIVATION, initial_state=state,
+        )  # fmt: skip
+        state = result.final_state()
+        yield table, result
+
+
+def _kept_frame(pieces: Iterator[Piece], frame: list[np.ndarray]) -> Iterator[Piece]:
+    """The pieces, their frame acceleration appended to ``frame`` (boundary samples once)."""
+    for table, result in pieces:
+        frame.append(result.frame_accel_m_s2[1:] if frame else result.frame_accel_m_s2)
+        yield table, result
+
+
+def _released_metadata(
+    params: StandParameters, study: Any, drive: Drive, first: Piece, t0: float
+) -> dict[str, Any]:
+    """A study case's model metadata: that of the model after the release (a two-sample probe
+    when the first chunk ends before it; none when the release is never within the study)
+    and the activation."""
+    _, result = first
+    t = result.time_s
+    never = t0 >= (drive.samples - 1) / drive.sample_rate_hz
+    if t0 < t[-1] or never:
+        model = model_metadata(result)
+    else:
+        probe = simulate_activation(
+            params, t[:2], excitation=drive.sine, length_m=study.length_m, activation_s=t[0],
+            before=STUDY_BEFORE_ACTIVATION,
+        )  # fmt: skip
+        model = model_metadata(probe)
+    model["activation"] = {
+        "activation_s": t0, "before": STUDY_BEFORE_ACTIVATION, "length_m": study.length_m,
+    }  # fmt: skip
+    return model
 
 
 def _study_run(study: Any) -> Callable[[float], Any]:
