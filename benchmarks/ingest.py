@@ -19,11 +19,13 @@ Run: ``uv run python benchmarks/ingest.py [--skip-hour]``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import subprocess
 import sys
 import tempfile
 import textwrap
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from common import STAND_TOML  # isort: skip (first: BLAS on one thread)
@@ -109,17 +111,23 @@ def bare(source: Path, out: Path) -> None:
     )
 
 
+@contextlib.contextmanager
+def scratch(source_name: str = "rec.tdms", campaign: str = CAMPAIGN) -> Iterator[Path]:
+    """A scratch root with the campaign file; yields where its recording goes."""
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "campaigns").mkdir()
+        (Path(tmp) / "campaigns" / "bench.toml").write_text(campaign)
+        yield Path(tmp) / "campaigns" / source_name
+
+
 def bench_100s() -> bool:
     """The 100 s recording, aptmd against the bare baseline; True when the target is met."""
     from pipeline.config import load_campaign
     from pipeline.layout import Layout
     from pipeline.stages.ingest import ingest_campaign
 
-    with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp)
-        source = root / "campaigns" / "rec.tdms"
-        source.parent.mkdir()
-        (root / "campaigns" / "bench.toml").write_text(CAMPAIGN)
+    with scratch() as source:
+        root = source.parents[1]
         write_source(source)
         campaign, layout = load_campaign(root / "campaigns" / "bench.toml"), Layout(root)
         bare_s, ingest_s = [], []
@@ -183,11 +191,8 @@ def peaks(root: Path, source: Path) -> dict[str, float]:
 
 def bench_hour() -> bool:
     """The hour-long TDMS recording; True when the target is met."""
-    with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp)
-        source = root / "campaigns" / "rec.tdms"
-        source.parent.mkdir()
-        (root / "campaigns" / "bench.toml").write_text(CAMPAIGN)
+    with scratch() as source:
+        root = source.parents[1]
         write_source(source, 3600.0, segment_s=1.0)
         print(f"one hour: {source.stat().st_size / 2**20:.0f} MiB TDMS in 3600 segments")
         peak = peaks(root, source)
@@ -214,21 +219,18 @@ TEXT_LAYOUT = {".csv": (",", 0), ".lvm": ("\t", LVM_HEADER.count("\n"))}  # sep,
 def bench_text(fmt: str) -> bool:
     """A 300 s CSV or LVM export against pandas reading its numbers and writing Parquet; True
     when aptmd's peak memory is at most 1.5x pandas' own."""
-    with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp)
-        source = root / "campaigns" / f"rec.{fmt}"
-        source.parent.mkdir()
-        columns = 'columns = { table = "ai0", frame = "ai1", pendulum = "ai2" }'
-        text = CAMPAIGN.replace("rec.tdms", source.name).splitlines()
-        text = [columns if line.startswith("columns") else line for line in text]
-        (root / "campaigns" / "bench.toml").write_text("\n".join(text) + "\n")
+    columns = 'columns = { table = "ai0", frame = "ai1", pendulum = "ai2" }'
+    lines = CAMPAIGN.replace("rec.tdms", f"rec.{fmt}").splitlines()
+    text = "\n".join(columns if line.startswith("columns") else line for line in lines) + "\n"
+    with scratch(f"rec.{fmt}", text) as source:
+        root = source.parents[1]
         n = int(RATE_HZ * 300)
         rng = np.random.default_rng(1)
         t = np.arange(n) / RATE_HZ
         data = [
             0.04 * np.sin(2 * np.pi * 5 * t + k) + 0.002 * rng.standard_normal(n) for k in range(3)
         ]
-        sep = "\t" if fmt == "lvm" else ","
+        sep, _ = TEXT_LAYOUT[source.suffix]
         with open(source, "w") as fh:
             fh.write(LVM_HEADER if fmt == "lvm" else "")
             names = (

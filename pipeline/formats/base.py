@@ -223,6 +223,29 @@ def reading(path: Path) -> Iterator[None]:
         raise DataError(f"{path}: cannot read it ({exc.strerror})") from None
 
 
+def parse_rows(
+    source: Any, *, sep: str, ncols: int, decimal: str, encoding: str, skip: int = 0
+) -> Any:
+    """Delimited data rows as a DataFrame of columns 0 .. ncols - 1, parsed by pandas's C
+    parser from a path or a binary file (blank lines skipped, bytes that do not decode
+    replaced). Raises pandas's ValueError or ParserError."""
+    import pandas as pd
+
+    return pd.read_csv(
+        source,
+        skiprows=skip,
+        encoding=encoding,
+        encoding_errors="replace",
+        sep=sep,
+        header=None,
+        names=list(range(ncols)),
+        decimal=decimal,
+        skip_blank_lines=True,
+        low_memory=False,
+        engine="c",
+    )
+
+
 def read_bytes(path: Path) -> bytes:
     """The file's bytes, or a DataError naming it (missing, a folder, empty, unreadable)."""
     path = Path(path)

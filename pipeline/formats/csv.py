@@ -29,6 +29,7 @@ from pipeline.formats.base import (
     SourceChannel,
     first_non_increasing,
     looks_like_time,
+    parse_rows,
     reading,
     regular_rate_hz,
     unique_names,
@@ -155,28 +156,16 @@ def _table(
 ) -> Any:
     """The data rows, parsed by pandas from the file after its first ``skip`` lines (``body``
     and ``tail`` are the sampled lines of those rows: their first and last)."""
-    import pandas as pd
-
     last = body if tail is None else tail
     if not any(line.strip() for line in body + last):
         raise DataError(f"{path}: the file holds a header but no data rows")
     ncols = max(len(_split(line, delim)) for line in body[:1000] + last[-1000:])
     try:
         with reading(path):
-            frame = pd.read_csv(
-                path,
-                skiprows=skip,
-                encoding=encoding,
-                encoding_errors="replace",
-                sep=delim,
-                header=None,
-                names=list(range(ncols)),
-                decimal=decimal,
-                skip_blank_lines=True,
-                low_memory=False,
-                engine="c",
+            frame = parse_rows(
+                path, sep=delim, ncols=ncols, decimal=decimal, encoding=encoding, skip=skip
             )
-    except (ValueError, pd.errors.ParserError) as exc:
+    except ValueError as exc:  # pandas's ParserError is one
         raise DataError(f"{path}: the data rows cannot be parsed ({exc})") from None
     return frame
 

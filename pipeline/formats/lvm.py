@@ -36,6 +36,7 @@ from pipeline.formats.base import (
     SourceChannel,
     first_non_increasing,
     looks_like_time,
+    parse_rows,
     reading,
     regular_rate_hz,
 )
@@ -107,15 +108,15 @@ class _File:
             self.fh.seek(offset)
 
     def find_line(self, pattern: re.Pattern[bytes], offset: int) -> tuple[int, int]:
-        """The offset of the first line from ``offset`` that matches ``pattern`` (the file's
-        size when none does), and how many lines come before it."""
+        """The offset of the first line from ``offset`` that ``pattern`` matches from the line
+        break before it (the file's size when none does), and how many lines come before it."""
         lines = 0
         self.fh.seek(offset)
         while offset < self.size:
             block = self.fh.read(CHUNK_BYTES)
             cut = block.rfind(b"\n") + 1 if len(block) == CHUNK_BYTES else len(block)
             block = block[: cut or len(block)]
-            match = pattern.search(block)
+            match = pattern.search(b"\n" + block)  # the block starts a line
             if match:
                 return offset + match.start(), lines + block.count(b"\n", 0, match.start())
             lines += block.count(b"\n")
@@ -180,7 +181,8 @@ def _key_lines(sep: str) -> re.Pattern[bytes]:
     """A line whose first field is a segment-header key: the end of a segment's data rows."""
     keys = b"|".join(re.escape(k.encode()) for k in sorted(SEGMENT_KEYS))
     lead = rb"[ ]*" if sep == "\t" else rb"[ \t]*"  # a leading tab is a field of its own
-    return re.compile(rb"^" + lead + rb"(?:" + keys + rb")[ \t]*(?:" + re.escape(sep.encode())
+    # from the line break before the line: a literal start is searched for fast (4x ^)
+    return re.compile(rb"\n" + lead + rb"(?:" + keys + rb")[ \t]*(?:" + re.escape(sep.encode())
                       + rb"|\r?$)", re.MULTILINE)  # fmt: skip
 
 
@@ -248,20 +250,11 @@ def _parse_rows(path: Path, file: _File, seg: _Segment, sep: str, decimal: str) 
     start, end = seg.rows
     for attempt in range(2):
         try:
-            frame = pd.read_csv(
-                io.BufferedReader(_Range(file.fh, start, end), CHUNK_BYTES),
-                encoding=file.encoding.replace("-sig", ""),
-                encoding_errors="replace",
-                sep=sep,
-                header=None,
-                names=list(range(ncols)),
-                decimal=decimal,
-                skip_blank_lines=True,
-                engine="c",
-                low_memory=False,
-            )
+            rows = io.BufferedReader(_Range(file.fh, start, end), CHUNK_BYTES)
+            encoding = file.encoding.replace("-sig", "")
+            frame = parse_rows(rows, sep=sep, ncols=ncols, decimal=decimal, encoding=encoding)
             break
-        except (ValueError, pd.errors.ParserError) as exc:
+        except ValueError as exc:  # pandas's ParserError is one
             wider = _field_count(file, seg, sep) if attempt == 0 else ncols
             if wider <= ncols:
                 raise DataError(
