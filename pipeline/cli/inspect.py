@@ -40,7 +40,7 @@ def _render(summary: dict[str, Any]) -> None:
         console.print(f"groups: {listed}")
     for t in summary["time_columns"]:
         span = f"{_num(t['start_s'])} .. {_num(t['end_s'])} s"
-        console.print(f"time column {escape(repr(t['name']))}: {t['samples']} samples, {span}")
+        console.print(f"time column {escape(repr(t['name']))}: {t['samples']:,} samples, {span}")
     console.print(f"{len(summary['channels'])} channels:")
     table = Table()
     table.add_column("channel", overflow="fold")
@@ -52,7 +52,7 @@ def _render(summary: dict[str, Any]) -> None:
         table.add_row(
             escape(ch["name"]),
             escape(ch["unit"] or "?"),
-            str(ch["samples"]),
+            f"{ch['samples']:,}",
             rate,
             span,
             _num(ch["min"], ".5g"),

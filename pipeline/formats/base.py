@@ -163,19 +163,38 @@ class Recording:
 def regular_rate_hz(time_s: np.ndarray) -> float | None:
     """The sample rate of a time column when its steps are regular, else None.
 
-    The rate is the mean over the whole column, (n - 1) / (t[-1] - t[0]), which is immune to
-    the rounding of printed times. Callers check monotonicity first.
+    Regular: every step within the tolerance (``REGULAR_REL_TOL`` of the median step, or
+    ``REGULAR_ABS_TOL_S``) of the median step. The rate is the mean over the whole column,
+    (n - 1) / (t[-1] - t[0]), which is immune to the rounding of printed times. Callers check
+    monotonicity first. The steps' least and greatest, found block by block, decide without
+    the median unless their spread lies between one and two tolerances.
     """
     if time_s.size < 3:
         return None
-    steps = np.diff(time_s)
-    median = float(np.median(steps))
-    if median <= 0:
-        return None
-    tol = max(REGULAR_REL_TOL * median, REGULAR_ABS_TOL_S)
-    if float(np.max(np.abs(steps - median))) > tol:
+    low, high = np.inf, -np.inf
+    for start in range(0, time_s.size - 1, _STEP_BLOCK):
+        steps = np.diff(time_s[start : start + _STEP_BLOCK + 1])
+        low, high = min(low, float(steps.min())), max(high, float(steps.max()))
+    if low <= 0:  # the median is then found, and judged, as before
+        median = float(np.median(np.diff(time_s)))
+        if median <= 0:
+            return None
+    elif high - low <= _tolerance(low):
+        median = low  # any value in [low, high] is within tolerance of every step
+    elif high - low > 2 * _tolerance(high):
+        return None  # no value is within tolerance of both the least and the greatest step
+    else:
+        median = float(np.median(np.diff(time_s)))
+    if max(high - median, median - low) > _tolerance(median):
         return None
     return (time_s.size - 1) / float(time_s[-1] - time_s[0])
+
+
+_STEP_BLOCK = 1 << 20
+
+
+def _tolerance(step: float) -> float:
+    return max(REGULAR_REL_TOL * step, REGULAR_ABS_TOL_S)
 
 
 def first_non_increasing(time_s: np.ndarray) -> int | None:

@@ -1,7 +1,9 @@
 """Parquet files, for ``inspect``: a raw run of the store, or any Parquet table of numbers.
 
 A run file's channels carry their field metadata (unit, role, source column...) and the file's
-``aptmd`` document; any other Parquet file is read column by column like a CSV export.
+``aptmd`` document; any other Parquet file is read column by column like a CSV export. The
+channels are read row group by row group as they are used, so an hour-long run is never held
+whole; its time column is (8 bytes a sample).
 """
 
 from __future__ import annotations
@@ -12,13 +14,20 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import DataError
-from pipeline.formats.base import Recording, SourceChannel, regular_rate_hz
+from pipeline.formats.base import (
+    Recording,
+    SampleSource,
+    SourceChannel,
+    blocks,
+    regular_rate_hz,
+)
 
 MAGIC = b"PAR1"
 
 
 def read_parquet(path: Path, **hints: Any) -> Recording:
-    """Read a Parquet file into a Recording (float columns; ``time_s`` as the time)."""
+    """Open a Parquet file as a Recording (float columns, read row group by row group as they
+    are used; ``time_s``, read whole, as the time). Close the recording when done."""
     import pyarrow.parquet as pq
 
     from pipeline.store import TIME_COLUMN, read_run_schema
@@ -26,24 +35,27 @@ def read_parquet(path: Path, **hints: Any) -> Recording:
     path = Path(path)
     meta, fields = read_run_schema(path)
     try:
-        table = pq.read_table(path)
+        pf = pq.ParquetFile(path)
     except Exception as exc:  # pyarrow raises several types for a damaged file
         raise DataError(f"{path}: not a readable Parquet file ({exc})") from None
     rec = Recording(path=path, format="parquet", channels=[], properties={"aptmd": meta})
-    time_s = None
-    if TIME_COLUMN in table.column_names:
-        time_s = table.column(TIME_COLUMN).to_numpy().astype(np.float64)
+    rec.closers.append(pf.close)
+    try:
+        time_s = _time(pf, path) if TIME_COLUMN in pf.schema_arrow.names else None
+    except DataError:
+        rec.close()
+        raise
+    if time_s is not None:
         rec.time_columns[TIME_COLUMN] = time_s
     rate = regular_rate_hz(time_s) if time_s is not None else None
-    for name in table.column_names:
-        column = table.column(name)
-        if name == TIME_COLUMN or not (column.type.num_fields == 0 and _numeric(column.type)):
+    for field in pf.schema_arrow:
+        if field.name == TIME_COLUMN or not (field.type.num_fields == 0 and _numeric(field.type)):
             continue
-        info = fields.get(name, {})
+        info = fields.get(field.name, {})
         rec.channels.append(
             SourceChannel(
-                name=name,
-                data=column.to_numpy().astype(np.float64),
+                name=field.name,
+                data=_column(pf, field.name, path),
                 unit=info.get("unit"),
                 sample_rate_hz=rate,
                 time_s=time_s,
@@ -55,6 +67,49 @@ def read_parquet(path: Path, **hints: Any) -> Recording:
     rec.partial = meta.get("status") == "partial"
     rec.problems.extend(meta.get("warnings", []))
     return rec
+
+
+def _time(pf: Any, path: Path) -> np.ndarray:
+    """The time column, whole (what it is judged by needs all of it), filled row group by row
+    group so that it is never held twice."""
+    from pipeline.store import ROW_GROUP_ROWS, TIME_COLUMN
+
+    time = _column(pf, TIME_COLUMN, path)
+    out = np.empty(time.size)
+    for start, stop in blocks(time.size, ROW_GROUP_ROWS):
+        out[start:stop] = time[start:stop]
+    return out
+
+
+def _column(pf: Any, name: str, path: Path) -> SampleSource:
+    """A column as float64, read by the row groups a block spans (the last one decoded kept,
+    so that a file written in a few large row groups is still read once)."""
+    sizes = [pf.metadata.row_group(i).num_rows for i in range(pf.num_row_groups)]
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    kept: dict[int, np.ndarray] = {}
+
+    def group(i: int) -> np.ndarray:
+        if i not in kept:
+            kept.clear()
+            try:
+                values = pf.read_row_group(i, columns=[name]).column(0).to_numpy()
+            except Exception as exc:  # pyarrow raises several types for a damaged file
+                raise DataError(f"{path}: column {name!r} cannot be read ({exc})") from None
+            kept[i] = values.astype(np.float64)
+        return kept[i]
+
+    def read(offset: int, count: int) -> np.ndarray:
+        stop = min(offset + count, int(starts[-1]))
+        first = int(np.searchsorted(starts, offset, side="right")) - 1
+        parts = []
+        for i in range(max(first, 0), len(sizes)):
+            if starts[i] >= stop:
+                break
+            lo, hi = max(offset, int(starts[i])), min(stop, int(starts[i + 1]))
+            parts.append(group(i)[lo - starts[i] : hi - starts[i]])
+        return np.concatenate(parts) if parts else np.empty(0)
+
+    return SampleSource(int(starts[-1]), read)
 
 
 def _numeric(dtype: Any) -> bool:
