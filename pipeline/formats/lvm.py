@@ -181,7 +181,8 @@ def _key_lines(sep: str) -> re.Pattern[bytes]:
     """A line whose first field is a segment-header key: the end of a segment's data rows."""
     keys = b"|".join(re.escape(k.encode()) for k in sorted(SEGMENT_KEYS))
     lead = rb"[ ]*" if sep == "\t" else rb"[ \t]*"  # a leading tab is a field of its own
-    # from the line break before the line: a literal start is searched for fast (4x ^)
+    # matched from the line break before the line: a pattern that starts with a literal is
+    # searched for about 4 times faster than one anchored with ^
     return re.compile(rb"\n" + lead + rb"(?:" + keys + rb")[ \t]*(?:" + re.escape(sep.encode())
                       + rb"|\r?$)", re.MULTILINE)  # fmt: skip
 

@@ -166,17 +166,20 @@ def _ingest(
     confirm: Confirm | None = None,
 ) -> IngestResult:
     out = layout.raw_run(campaign.id, run.id)
+    hashing: Future[str] = Future()
     if out.exists() and not replace:
-        same = _unchanged(out, run, sha256_file(file))
+        hashing.set_result(sha256_file(file))
+        same = _unchanged(out, run, hashing.result())
         if same is not None:
             return same
     if out.exists() and replace and confirm and not confirm(f"Replace the raw run {out}?"):
         return IngestResult(run.id, out, "kept", (), 0, None, "", ())
-    from concurrent.futures import ThreadPoolExecutor
+    if not hashing.done():  # hashed while the file is read and converted (both free the GIL)
+        from concurrent.futures import ThreadPoolExecutor
 
-    pool = ThreadPoolExecutor(1)  # hash while the file is read and converted (both free the GIL)
-    hashing = pool.submit(sha256_file, file)
-    pool.shutdown(wait=False)
+        pool = ThreadPoolExecutor(1)
+        hashing = pool.submit(sha256_file, file)
+        pool.shutdown(wait=False)
     tick = progress or (lambda desc, done, total: None)
     tick(f"{run.id}: reading {file.name}", 0, 1)
     time_column = time_column or run.time_column
