@@ -263,13 +263,3 @@ def parse_rows(
         low_memory=False,
         engine="c",
     )
-
-
-def read_bytes(path: Path) -> bytes:
-    """The file's bytes, or a DataError naming it (missing, a folder, empty, unreadable)."""
-    path = Path(path)
-    with reading(path):
-        data = path.read_bytes()
-    if not data.strip():
-        raise DataError(f"{path}: the file is empty")
-    return data
