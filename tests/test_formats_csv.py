@@ -202,8 +202,9 @@ def test_quoted_headings_and_time_s(tmp_path: Path) -> None:
         ("cp1252", "not UTF-8: decoded as Windows-1252"),
     ],
 )
+@pytest.mark.parametrize("newline", ["\n", "\r\n"])
 def test_a_large_file_is_parsed_from_the_file_itself(
-    tmp_path: Path, encoding: str, note: str | None
+    tmp_path: Path, encoding: str, note: str | None, newline: str
 ) -> None:
     from pipeline.formats.csv import SAMPLE_BYTES
 
@@ -215,7 +216,7 @@ def test_a_large_file_is_parsed_from_the_file_itself(
     # column count comes from the sampled tail); a non-UTF-8 byte only in the last line
     last = "9e9,0,7\n" if encoding != "cp1252" else "9e9,0,7,µ\n"
     text = f"# exported\n\ntime (s),acc (g),z\n{rows}{last}"
-    rec = read_csv(write(tmp_path, text, encoding=encoding))
+    rec = read_csv(write(tmp_path, text.replace("\n", newline), encoding=encoding))
     assert (tmp_path / "r.csv").stat().st_size > 2 * SAMPLE_BYTES
     acc = rec.channel("acc")
     np.testing.assert_array_equal(acc.data, [*a, 0.0])

@@ -231,9 +231,11 @@ def test_real_file_with_empty_channels(real_data: Path) -> None:
     assert "Untitled 3: the channel is empty" in rec.problems
 
 
-def test_a_large_file_is_read_as_it_goes(tmp_path: Path) -> None:
+@pytest.mark.parametrize("newline", ["\n", "\r\n"])
+def test_a_large_file_is_read_as_it_goes(tmp_path: Path, newline: str) -> None:
     """Data rows parsed from the file (more than the sampled first and last megabyte), a row
-    in the middle wider than those, a line of separators only, and many segments."""
+    in the middle wider than those, a line of separators only, and many segments, with the
+    line breaks of Linux and of Windows (LabVIEW's)."""
     from pipeline.formats.lvm import CHUNK_BYTES
 
     rows = 3 * CHUNK_BYTES // 24
@@ -243,7 +245,9 @@ def test_a_large_file_is_read_as_it_goes(tmp_path: Path) -> None:
     lines[middle] = lines[middle].rstrip("\n") + "\t7\t8\n"  # two fields more than the rest
     lines.insert(middle + 1, "\t\t\t\n")
     header = FILE_HEADER.format(s="\t", sep_name="Tab", dec=".", x="One")
-    path = write(tmp_path, "".join(lines) + lvm_text(segments=300)[len(header) :])
+    text = "".join(lines) + lvm_text(segments=300)[len(header) :]
+    path = tmp_path / "m.lvm"
+    path.write_bytes(text.replace("\n", newline).encode())
     rec = read_lvm(path)
     a = rec.channel("a")
     assert a.samples == rows + 300 * 5
