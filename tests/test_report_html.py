@@ -118,7 +118,8 @@ def test_every_figure_has_labelled_axes_with_units(shared_context) -> None:  # n
         assert entry.axis_labels, entry.key
         for xlabel, ylabel in entry.axis_labels:
             for label in (xlabel, ylabel):
-                assert re.search(r"\((s|Hz|cm|m/s²|%|-)\)$", label), (entry.key, label)
+                units = r"s|Hz|cm|m/s²|\(m/s²\)²/Hz|%|-"
+                assert re.search(rf"\(({units})\)$", label), (entry.key, label)
             assert xlabel in entry.svg and ylabel in entry.svg
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from pipeline.report import figures as fg
 from pipeline.report import signals
-from pipeline.report.inputs import ReportInputs, RunInputs, read_reduced, read_signals
+from pipeline.report.inputs import ReportInputs, RunInputs, read_reduced
 from pipeline.report.svg import figure_svg
 from pipeline.report.tables import number
 from pipeline.store import run_time_bounds
@@ -63,7 +63,7 @@ def channel_name(campaign: Any, role: str) -> str | None:
 @dataclass
 class RunFigures:
     """What the report keeps of one run's signals once they are read: its time-history figure,
-    its row of the model-against-measurement figure and its amplitude spectrum. Plain data, so
+    its row of the model-against-measurement figure and its frame PSD. Plain data, so
     that ``aptmd run`` can build it in a step of its own, one run per worker, and keep it."""
 
     run_id: str
@@ -103,8 +103,8 @@ def reduce_run(
 ) -> RunFigures:
     """Read one run (cleaned if processed, else raw) and its simulation; build its figures.
 
-    ``spectrum=False`` leaves out the amplitude spectrum, which the report draws only when the
-    process stage's spectra table is absent (and reads the whole frame signal for).
+    ``spectrum=False`` leaves out the frame's PSD, which the report computes only when the
+    process stage's spectra table is absent (streamed, as the process stage computes it).
     """
     run = item.run
     out = RunFigures(run.id)
@@ -149,14 +149,28 @@ def reduce_run(
 
 
 def _spectrum(campaign: Any, run: Any, path: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
-    """The frame's amplitude spectrum over the whole run."""
+    """The frame's Welch PSD over the whole run, as the process stage computes it for its
+    spectra table (10 s Hann segments, 50 % overlap), streamed row group by row group."""
+    from pipeline.signal.channel import WELCH_SEGMENT_S
+    from pipeline.signal.spectra import WelchStream
+    from pipeline.store import iter_run_blocks, read_run_schema, run_rows
+
     name = channel_name(campaign, "frame")
-    data = read_signals(path, [name] if name else [])
-    if data is None or name not in data.channels:
+    meta, fields = read_run_schema(path)
+    samples = run_rows(path)
+    if name not in fields or samples < 8:
         return None
-    rate = data.sample_rate_hz or _rate_of(data.time_s)
-    f, a = signals.amplitude_spectrum(data.channels[name], rate, _spectrum_max_hz(campaign))
-    return run_label(run), f, a
+    rate = meta.get("sample_rate_hz")
+    rate = rate.get("actual") if isinstance(rate, dict) else rate
+    if not rate:  # irregular times: the mean rate
+        start_s, end_s = run_time_bounds(path)
+        rate = (samples - 1) / (end_s - start_s)
+    welch = WelchStream(float(rate), max(8, min(round(WELCH_SEGMENT_S * rate), samples)))
+    for block in iter_run_blocks(path, [name]):
+        welch.push(block[name])
+    f, psd = welch.result()
+    keep = (f > 0) & (f <= _spectrum_max_hz(campaign))
+    return run_label(run), f[keep], psd[keep]
 
 
 def _rate_of(time_s: np.ndarray) -> float:
@@ -255,24 +269,15 @@ def spectra_entry(
     model_curves: list[Any],
     frames: dict[str, Any],
 ) -> FigureEntry | None:
-    measured = table_spectra(inputs)
-    from_table = bool(measured)
-    if not from_table:
-        measured = [r.spectrum for r in runs if r.spectrum is not None]
+    measured = table_spectra(inputs) or [r.spectrum for r in runs if r.spectrum is not None]
     if not measured and not model_curves:
         return None
     freqs = [r.excitation_hz for r in inputs.campaign.runs if r.excitation_hz]
     excitation = freqs[0] if freqs and len(set(freqs)) == 1 else None
-    ylabel = "PSD ((m/s²)²/Hz)" if from_table else "Amplitude (m/s²)"
-    fig = fg.styled(fg.spectra_figure, measured, model_curves, excitation, ylabel)
-    left = (
-        "Welch power spectral density of the measured frame acceleration over each run"
-        if from_table
-        else "amplitude spectra of the measured frame acceleration over each whole run (Hann "
-        "window)"
-    )
+    fig = fg.styled(fg.spectra_figure, measured, model_curves, excitation, "PSD ((m/s²)²/Hz)")
     caption = (
-        f"Left: {left}; the forced response sits at the excitation frequency (dotted), the "
+        "Left: Welch power spectral density of the measured frame acceleration over each run; "
+        "the forced response sits at the excitation frequency (dotted), the "
         "transient and the noise show the system's modes. Right: the model's frame/table "
         "transmissibility for each configuration and for the design length: the free pendulum "
         "lowers and reshapes the reference's single resonance peak, splitting it in two when "
