@@ -206,9 +206,9 @@ def test_quoted_headings_and_time_s(tmp_path: Path) -> None:
 def test_a_large_file_is_parsed_from_the_file_itself(
     tmp_path: Path, encoding: str, note: str | None, newline: str
 ) -> None:
-    from pipeline.formats.csv import SAMPLE_BYTES
+    from pipeline.formats.textfile import CHUNK_BYTES
 
-    n = 3 * SAMPLE_BYTES // 20  # more than twice the sampled bytes: head and tail are sampled
+    n = 3 * CHUNK_BYTES // 20  # more than twice the sampled bytes: head and tail are sampled
     t = np.arange(n) / 1000.0
     a = np.round(np.sin(t), 6)
     rows = "".join(f"{x:.3f},{y:.6f}\n" for x, y in zip(t, a, strict=True))
@@ -217,7 +217,7 @@ def test_a_large_file_is_parsed_from_the_file_itself(
     last = "9e9,0,7\n" if encoding != "cp1252" else "9e9,0,7,µ\n"
     text = f"# exported\n\ntime (s),acc (g),z\n{rows}{last}"
     rec = read_csv(write(tmp_path, text.replace("\n", newline), encoding=encoding))
-    assert (tmp_path / "r.csv").stat().st_size > 2 * SAMPLE_BYTES
+    assert (tmp_path / "r.csv").stat().st_size > 2 * CHUNK_BYTES
     acc = rec.channel("acc")
     np.testing.assert_array_equal(acc.data, [*a, 0.0])
     np.testing.assert_array_equal(rec.time_columns["time (s)"], [*t, 9e9])

@@ -236,7 +236,7 @@ def test_a_large_file_is_read_as_it_goes(tmp_path: Path, newline: str) -> None:
     """Data rows parsed from the file (more than the sampled first and last megabyte), a row
     in the middle wider than those, a line of separators only, and many segments, with the
     line breaks of Linux and of Windows (LabVIEW's)."""
-    from pipeline.formats.lvm import CHUNK_BYTES
+    from pipeline.formats.textfile import CHUNK_BYTES
 
     rows = 3 * CHUNK_BYTES // 24
     text = lvm_text(rows=rows, samples=str(rows))

@@ -11,11 +11,13 @@ Columns named like time (``Time``, ``t [s]``, ``Timed``...) are time columns, an
 column takes the nearest time column on its left (several runs side by side in one file keep
 their own time); the ``time_column`` hint overrides that. Irregular time columns are kept as
 they are and reported.
+
+The reader looks at the file's first and last megabyte only (header, delimiter, decimal mark,
+column count); pandas parses the data rows from the file itself, so no text is held whole.
 """
 
 from __future__ import annotations
 
-import codecs
 import csv
 import re
 from pathlib import Path
@@ -34,6 +36,7 @@ from pipeline.formats.base import (
     regular_rate_hz,
     unique_names,
 )
+from pipeline.formats.textfile import TextFile, decodes
 from pipeline.units import parse_unit, split_unit_suffix
 
 DELIMITERS = (",", ";", "\t", "|")
@@ -41,52 +44,20 @@ _NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$|^[+-]?(nan|
 _DECIMAL_COMMA = re.compile(r"^[+-]?\d*,\d+([eE][+-]?\d+)?$")
 
 
-SAMPLE_BYTES = 1 << 20
-"""The reader looks at this much of the file's start and end (its header, delimiter, decimal
-mark and column count); pandas parses the data rows from the file itself."""
-
-
-def _encoding(path: Path, notes: list[str]) -> str:
+def _encoding(fh: Any, notes: list[str]) -> str:
     """The file's text encoding: a byte-order mark's, else UTF-8 when every byte decodes as
-    UTF-8 (checked block by block), else Windows-1252."""
-    with reading(path), open(path, "rb") as fh:
-        head = fh.read(3)
-        if head.startswith((b"\xff\xfe", b"\xfe\xff")):
-            notes.append("UTF-16 byte-order mark: decoded as UTF-16")
-            return "utf-16"
-        if head.startswith(b"\xef\xbb\xbf"):
-            notes.append("UTF-8 byte-order mark removed")
-            return "utf-8-sig"
-        fh.seek(0)
-        decoder = codecs.getincrementaldecoder("utf-8")()
-        try:
-            for block in iter(lambda: fh.read(SAMPLE_BYTES), b""):
-                decoder.decode(block)
-            decoder.decode(b"", final=True)
-        except UnicodeDecodeError:
-            notes.append("not UTF-8: decoded as Windows-1252")
-            return "cp1252"
-    return "utf-8"
-
-
-def _sample(path: Path, encoding: str) -> tuple[list[str], list[str] | None]:
-    """The file's lines when it is small; else its first lines and its last lines (the lines
-    cut at the sample's edges left out)."""
-    size = path.stat().st_size
-    with reading(path), open(path, "rb") as fh:
-        if size <= 2 * SAMPLE_BYTES:
-            return fh.read().decode(encoding, errors="replace").splitlines(), None
-        head = fh.read(SAMPLE_BYTES)
-        start = size - SAMPLE_BYTES
-        fh.seek(start - start % 2)  # UTF-16 code units are 2 bytes
-        tail = fh.read()
-    tail_codec = encoding
-    if encoding == "utf-16":  # the byte-order mark is at the file's start only
-        tail_codec = "utf-16-le" if head.startswith(b"\xff\xfe") else "utf-16-be"
-    elif encoding == "utf-8-sig":
-        tail_codec = "utf-8"
-    head_lines = head.decode(encoding, errors="replace").splitlines()[:-1]
-    return head_lines, tail.decode(tail_codec, errors="replace").splitlines()[1:]
+    UTF-8, else Windows-1252."""
+    head = fh.read(3)
+    if head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        notes.append("UTF-16 byte-order mark: decoded as UTF-16")
+        return "utf-16"
+    if head.startswith(b"\xef\xbb\xbf"):
+        notes.append("UTF-8 byte-order mark removed")
+        return "utf-8-sig"
+    if decodes(fh, "utf-8"):
+        return "utf-8"
+    notes.append("not UTF-8: decoded as Windows-1252")
+    return "cp1252"
 
 
 def _sniff_delimiter(lines: list[str]) -> str:
@@ -195,8 +166,9 @@ def read_csv(path: Path, **hints: Any) -> Recording:
     """
     path = Path(path)
     rec = Recording(path=path, format="csv", channels=[])
-    encoding = _encoding(path, rec.notes)
-    lines, tail = _sample(path, encoding)
+    with reading(path), open(path, "rb") as fh:
+        encoding = _encoding(fh, rec.notes)
+        lines, tail = TextFile(fh, encoding).sample(0, path.stat().st_size)
     lead = 0  # blank and comment lines above the header
     while lead < len(lines) and (not lines[lead].strip() or lines[lead].lstrip()[:1] == "#"):
         lead += 1

@@ -20,10 +20,7 @@ file, so the memory needed is the parsed numbers, not the text.
 
 from __future__ import annotations
 
-import codecs
-import io
 import re
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +37,7 @@ from pipeline.formats.base import (
     reading,
     regular_rate_hz,
 )
+from pipeline.formats.textfile import TextFile, decodes
 
 MAGIC = "LabVIEW Measurement"
 END = "***End_of_Header***"
@@ -61,7 +59,6 @@ SEGMENT_KEYS = {
     "UUT_S/N",
 }
 RATE_DISAGREEMENT = 0.01
-CHUNK_BYTES = 1 << 20
 
 
 @dataclass
@@ -73,88 +70,10 @@ class _Segment:
     sample: list[str] = field(default_factory=list)  # the first and last rows, as text
 
 
-def _encoding(path: Path) -> str:
+def _encoding(fh: Any) -> str:
     """UTF-8 (with or without a byte-order mark) when every byte decodes as such, else
-    Windows-1252, else Latin-1 (which decodes anything), checked block by block."""
-    for encoding in ("utf-8-sig", "cp1252"):
-        decoder = codecs.getincrementaldecoder(encoding)()
-        try:
-            with open(path, "rb") as fh:
-                for block in iter(lambda: fh.read(CHUNK_BYTES), b""):
-                    decoder.decode(block)
-            decoder.decode(b"", final=True)
-        except UnicodeDecodeError:
-            continue
-        return encoding
-    return "latin-1"
-
-
-class _File:
-    """The file read line by line from a byte offset, and searched block by block."""
-
-    def __init__(self, fh: Any, encoding: str) -> None:
-        self.fh, self.encoding = fh, encoding
-        self.size = fh.seek(0, io.SEEK_END)
-        fh.seek(0)
-
-    def lines(self, offset: int) -> Iterator[tuple[int, str, int]]:
-        """(offset, text without its line break, offset of the next line) from ``offset``."""
-        self.fh.seek(offset)
-        while offset < self.size:
-            raw = self.fh.readline()
-            start, offset = offset, offset + len(raw)
-            text = raw.decode(self.encoding, errors="replace").rstrip("\r\n")
-            yield start, text, offset
-            self.fh.seek(offset)
-
-    def find_line(self, pattern: re.Pattern[bytes], offset: int) -> tuple[int, int]:
-        """The offset of the first line from ``offset`` that ``pattern`` matches from the line
-        break before it (the file's size when none does), and how many lines come before it."""
-        lines = 0
-        self.fh.seek(offset)
-        while offset < self.size:
-            block = self.fh.read(CHUNK_BYTES)
-            cut = block.rfind(b"\n") + 1 if len(block) == CHUNK_BYTES else len(block)
-            block = block[: cut or len(block)]
-            match = pattern.search(b"\n" + block)  # the block starts a line
-            if match:
-                return offset + match.start(), lines + block.count(b"\n", 0, match.start())
-            lines += block.count(b"\n")
-            offset += len(block)
-            self.fh.seek(offset)
-        return self.size, lines
-
-    def sample(self, start: int, end: int) -> list[str]:
-        """The first and last lines of the bytes ``start`` to ``end`` (all of them when few)."""
-        self.fh.seek(start)
-        if end - start <= 2 * CHUNK_BYTES:
-            return self._decode(self.fh.read(end - start)).splitlines()
-        head = self._decode(self.fh.read(CHUNK_BYTES)).splitlines()[:-1]
-        self.fh.seek(end - CHUNK_BYTES)
-        return head + self._decode(self.fh.read(CHUNK_BYTES)).splitlines()[1:]
-
-    def _decode(self, data: bytes) -> str:
-        return data.decode(self.encoding.replace("-sig", ""), errors="replace")
-
-
-class _Range(io.RawIOBase):
-    """Bytes ``start`` to ``end`` of an open file, as a file of their own (for pandas)."""
-
-    def __init__(self, fh: Any, start: int, end: int) -> None:
-        self.fh, self.pos, self.end = fh, start, end
-
-    def readable(self) -> bool:
-        return True
-
-    def readinto(self, buffer: Any) -> int:
-        count = min(len(buffer), self.end - self.pos)
-        if count <= 0:
-            return 0
-        self.fh.seek(self.pos)
-        data = self.fh.read(count)
-        buffer[: len(data)] = data
-        self.pos += len(data)
-        return len(data)
+    Windows-1252, else Latin-1 (which decodes anything)."""
+    return next((e for e in ("utf-8-sig", "cp1252") if decodes(fh, e)), "latin-1")
 
 
 def _separator(lines: list[str]) -> str:
@@ -165,7 +84,7 @@ def _separator(lines: list[str]) -> str:
     return "\t" if any("\t" in line for line in lines[:40]) else ","
 
 
-def _file_header(path: Path, file: _File, sep: str) -> tuple[dict[str, str], int, int]:
+def _file_header(path: Path, file: TextFile, sep: str) -> tuple[dict[str, str], int, int]:
     """The file header's keys, and the byte offset and line number where it ends."""
     header: dict[str, str] = {}
     for line_no, (_, line, after) in enumerate(file.lines(0), start=1):
@@ -187,7 +106,7 @@ def _key_lines(sep: str) -> re.Pattern[bytes]:
                       + rb"|\r?$)", re.MULTILINE)  # fmt: skip
 
 
-def _segments(file: _File, start: int, line_no: int, sep: str) -> list[_Segment]:
+def _segments(file: TextFile, start: int, line_no: int, sep: str) -> list[_Segment]:
     """The segments after the file header (which ends at byte ``start``, line ``line_no``):
     headers read line by line, data rows located (up to the next line that starts a segment
     header) and sampled, not read."""
@@ -222,7 +141,8 @@ def _segments(file: _File, start: int, line_no: int, sep: str) -> list[_Segment]
                 continue
             offset, count = file.find_line(key_lines, at)
             current.rows = (at, offset)
-            current.sample = [r for r in file.sample(at, offset) if r.strip(sep + " \r")]
+            head, tail = file.sample(at, offset)
+            current.sample = [r for r in head + (tail or []) if r.strip(sep + " \r")]
             line_no += count - 1
             break
         else:
@@ -243,7 +163,7 @@ def _numeric(text: str) -> bool:
     return True
 
 
-def _parse_rows(path: Path, file: _File, seg: _Segment, sep: str, decimal: str) -> np.ndarray:
+def _parse_rows(path: Path, file: TextFile, seg: _Segment, sep: str, decimal: str) -> np.ndarray:
     """The segment's data as a float array (rows x columns); empty cells are NaN."""
     import pandas as pd
 
@@ -251,8 +171,7 @@ def _parse_rows(path: Path, file: _File, seg: _Segment, sep: str, decimal: str) 
     start, end = seg.rows
     for attempt in range(2):
         try:
-            rows = io.BufferedReader(_Range(file.fh, start, end), CHUNK_BYTES)
-            encoding = file.encoding.replace("-sig", "")
+            rows, encoding = file.range(start, end), file.tail_codec
             frame = parse_rows(rows, sep=sep, ncols=ncols, decimal=decimal, encoding=encoding)
             break
         except ValueError as exc:  # pandas's ParserError is one
@@ -274,12 +193,10 @@ def _parse_rows(path: Path, file: _File, seg: _Segment, sep: str, decimal: str) 
     return out
 
 
-def _field_count(file: _File, seg: _Segment, sep: str) -> int:
+def _field_count(file: TextFile, seg: _Segment, sep: str) -> int:
     """The most fields any of the segment's rows holds (the whole range read block by block)."""
-    start, end = seg.rows
-    reader = io.BufferedReader(_Range(file.fh, start, end), CHUNK_BYTES)
     separator = sep.encode()
-    return max((line.count(separator) for line in reader), default=0) + 1
+    return max((line.count(separator) for line in file.range(*seg.rows)), default=0) + 1
 
 
 def _trim(values: np.ndarray) -> np.ndarray:
@@ -464,13 +381,11 @@ def read_lvm(path: Path, **hints: Any) -> Recording:
     ``time_column`` (hint) names a channel holding time when the file has no X column.
     """
     path = Path(path)
-    with reading(path):
-        encoding = _encoding(path)
-        with open(path, "rb") as fh:
-            return _read(path, _File(fh, encoding), hints)
+    with reading(path), open(path, "rb") as fh:
+        return _read(path, TextFile(fh, _encoding(fh)), hints)
 
 
-def _read(path: Path, file: _File, hints: dict[str, Any]) -> Recording:
+def _read(path: Path, file: TextFile, hints: dict[str, Any]) -> Recording:
     head = [line for _, (_, line, _) in zip(range(40), file.lines(0), strict=False)]
     if not any(line.strip() for line in head):
         raise DataError(f"{path}: the file is empty")
