@@ -167,20 +167,22 @@ def _parse_rows(path: Path, file: TextFile, seg: _Segment, sep: str, decimal: st
     """The segment's data as a float array (rows x columns); empty cells are NaN."""
     import pandas as pd
 
-    ncols = max(line.count(sep) for line in seg.sample) + 1
-    start, end = seg.rows
-    for attempt in range(2):
+    def parse(ncols: int) -> Any:
         try:
-            rows, encoding = file.range(start, end), file.tail_codec
-            frame = parse_rows(rows, sep=sep, ncols=ncols, decimal=decimal, encoding=encoding)
-            break
+            return parse_rows(file.range(*seg.rows), sep=sep, ncols=ncols, decimal=decimal,
+                              encoding=file.tail_codec)  # fmt: skip
         except ValueError as exc:  # pandas's ParserError is one
-            wider = _field_count(file, seg, sep) if attempt == 0 else ncols
-            if wider <= ncols:
-                raise DataError(
-                    f"{path}: LVM data from line {seg.first_line} unreadable ({exc})"
-                ) from None
-            ncols = wider  # a row in the middle has more fields than the first and last
+            message = f"{path}: LVM data from line {seg.first_line} unreadable ({exc})"
+            raise DataError(message) from None
+
+    ncols = max(line.count(sep) for line in seg.sample) + 1
+    try:
+        frame = parse(ncols)
+    except DataError:  # a row in the middle may have more fields than the first and last
+        wider = _field_count(file, seg, sep)
+        if wider <= ncols:
+            raise
+        ncols, frame = wider, parse(wider)
     blank = frame.isna().all(axis=1)  # a line of separators only is no row
     if blank.any():
         frame = frame[~blank.to_numpy()]

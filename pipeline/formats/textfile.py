@@ -40,9 +40,7 @@ class TextFile:
         self.head_codec = encoding
         self.tail_codec = encoding.replace("-sig", "")  # a byte-order mark is at the start only
         if encoding == "utf-16":
-            fh.seek(0)
-            bom = fh.read(2)
-            self.tail_codec = "utf-16-le" if bom == b"\xff\xfe" else "utf-16-be"
+            self.tail_codec = "utf-16-le" if fh.read(2) == b"\xff\xfe" else "utf-16-be"
             fh.seek(0)
 
     def lines(self, offset: int) -> Iterator[tuple[int, str, int]]:
