@@ -7,13 +7,13 @@ touched) it times, each as a fresh ``aptmd`` process as a user or a scheduler wo
 2. a re-run with nothing changed (target: under 1 s);
 3. an 8-run campaign (the example's stand, lengths 1-8 cm) processed from recorded raw runs,
    serial against ``--jobs 2`` (target: at least 1.6x), with where the serial time goes: the
-   per-run steps (what ``--jobs`` spreads over the workers), the campaign's single steps (tables,
-   report) and the rest (start-up, planning), and the speed-up two workers could reach if they
-   split the per-run steps perfectly and nothing else changed (Amdahl's law). The libraries'
-   one-time imports, paid inside the first per-run steps of a serial run, are counted as the
-   serial work they are: a parallel run pays them once too, in its workers' fork server. The
-   parallel run's timeline (from the steps' start times in the summary) shows where its own
-   time goes.
+   per-run steps (what ``--jobs`` spreads over two processes), the campaign's single steps
+   (tables, report) and the rest (start-up, planning), and the speed-up that two processes
+   could reach if they split the per-run steps and the tables perfectly (Amdahl's law). A
+   parallel run also pays its fork server's imports of the libraries (while the main process
+   runs the first steps itself, on the other core, paying its own), and its report step
+   runs alone on a worker that has them already; the ceiling counts both. The parallel run's
+   timeline (from the steps' start times in the summary) shows where its own time goes.
 """
 
 from __future__ import annotations
@@ -54,10 +54,10 @@ def aptmd(root: Path, *args: str) -> tuple[float, str]:
     return time.perf_counter() - started, done.stdout
 
 
-def import_seconds() -> float:
-    """The one-time imports of the libraries the per-run steps use: what the fork server
-    preloads, less WeasyPrint and Jinja2 (a serial run imports those in its report step), each
-    measured in fresh interpreters as the difference from a bare start."""
+def import_seconds() -> tuple[float, float]:
+    """The fork server's one-time imports of the workers' libraries, and the share of
+    WeasyPrint and Jinja2 in them (which a serial run pays in its report step), each measured
+    in fresh interpreters as the difference from a bare start."""
 
     def seconds(code: str) -> float:
         started = time.perf_counter()
@@ -68,15 +68,20 @@ def import_seconds() -> float:
         return min(seconds(code) for _ in range(3))
 
     bare = best("pass")
-    preload = best("import pipeline.stages.worker_imports") - bare
-    return preload - (best("import weasyprint, jinja2") - bare)
+    return best("import pipeline.stages.worker_imports") - bare, best(
+        "import weasyprint, jinja2"
+    ) - bare
 
 
-def step_seconds(summary: str) -> tuple[float, float]:
-    """Seconds spent in per-run steps and in campaign-level steps, from ``aptmd run --json``."""
+def step_seconds(summary: str) -> dict[str, float]:
+    """Seconds spent in per-run steps, the campaign tables and the report, from
+    ``aptmd run --json``."""
     steps = [s for c in json.loads(summary)["campaigns"] for s in c["steps"]]
-    per_run = sum(s["seconds"] for s in steps if "/" in s["key"])
-    return per_run, sum(s["seconds"] for s in steps if "/" not in s["key"])
+    return {
+        "per_run": sum(s["seconds"] for s in steps if "/" in s["key"]),
+        "tables": sum(s["seconds"] for s in steps if s["key"] == "process"),
+        "report": sum(s["seconds"] for s in steps if s["key"] == "report"),
+    }
 
 
 def parallel_timeline(summary: str) -> tuple[float, float, float]:
@@ -139,13 +144,16 @@ def main() -> None:
                 if seconds < timings[jobs]:
                     timings[jobs] = seconds
                     if jobs == "1":
-                        per_run, single = step_seconds(out)
+                        serial = step_seconds(out)
                     else:
                         timeline = parallel_timeline(out)
         ratio = timings["1"] / timings["2"]
-        rest = timings["1"] - per_run - single
-        imports = import_seconds()
-        ceiling = timings["1"] / (timings["1"] - max(per_run - imports, 0.0) / 2)
+        per_run, tables = serial["per_run"], serial["tables"]
+        rest = timings["1"] - per_run - tables - serial["report"]
+        preload, weasyprint = import_seconds()
+        first, last, report = timeline
+        alone = rest + serial["report"] - weasyprint  # a worker has imported WeasyPrint
+        ceiling = timings["1"] / (alone + (per_run + tables + preload) / 2)
         print(f"8 runs, serial (best of {ROUNDS}):  {timings['1']:6.1f} s")
         print(f"8 runs, --jobs 2 (best of {ROUNDS}):{timings['2']:6.1f} s")
         print(
@@ -153,21 +161,24 @@ def main() -> None:
             f"{os.cpu_count()} cores)"
         )
         print(
-            f"serial time: per-run steps {per_run:.1f} s (of which one-time library imports "
-            f"{imports:.1f} s), campaign steps (tables, report) {single:.1f} s, "
-            f"start-up/planning {rest:.1f} s"
+            f"serial time: per-run steps {per_run:.1f} s, campaign tables {tables:.1f} s, "
+            f"report {serial['report']:.1f} s (of which importing WeasyPrint and Jinja2 "
+            f"{weasyprint:.1f} s), start-up/planning {rest:.1f} s; the fork server's imports "
+            f"{preload:.1f} s"
         )
-        print(f"ceiling with the per-run steps split perfectly over 2 workers: {ceiling:.2f} x")
+        print(
+            f"ceiling with the per-run steps, the tables and the fork server's imports split "
+            f"perfectly over 2 processes: {ceiling:.2f} x"
+        )
         if ratio > 1.02 * ceiling:
             print(
                 "  the speed-up exceeds its ceiling: the serial runs were slowed by other load "
                 "on the machine, so neither figure is to be trusted; run the benchmark again"
             )
-        first, last, report = timeline
         print(
             f"--jobs 2 timeline, after the command's start-up: the first step at {first:.1f} s "
-            f"(the fork server importing the libraries), the others until {last:.1f} s, then "
-            f"the report alone for {report:.1f} s"
+            f"(in the main process, while the fork server imports the libraries), the others "
+            f"until {last:.1f} s, then the report alone for {report:.1f} s"
         )
 
 

@@ -429,6 +429,63 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+STEP_PROBE = """\
+import os, time
+
+
+def timed(step):
+    began = time.time()
+    time.sleep(float(step.backend))
+    return step.run_id, os.getpid(), began, time.time()
+"""
+
+
+def _probe_pool(tmp_path: Path, seconds: list[float]) -> tuple[list, list]:
+    """Steps that sleep ``seconds`` through ``executor(2)`` in a fresh process (its fork
+    server imports the workers' libraries, as in `aptmd run --jobs 2`); returns the
+    (run id, pid, start, end) of the steps the main process ran and of those the pool ran."""
+    (tmp_path / "probe_steps.py").write_text(STEP_PROBE)
+    script = (
+        "import json, os, sys\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "from pathlib import Path\n"
+        "from probe_steps import timed\n"
+        "from pipeline.stages.plan import Step\n"
+        "from pipeline.stages.pool import executor\n"
+        f"steps = [Step('demo', Path('demo.toml'), Path('.'), 'clean', run_id=f'r{{i}}', "
+        f"backend=str(s)) for i, s in enumerate({seconds!r})]\n"
+        "with executor(2) as mapper:\n"
+        "    out = [outcome for _, outcome in mapper(timed, steps)]\n"
+        "print(json.dumps({'main': os.getpid(), 'steps': out}))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(done.stdout)
+    assert sorted(r[0] for r in doc["steps"]) == sorted(f"r{i}" for i in range(len(seconds)))
+    events = sorted([(r[2], 1) for r in doc["steps"]] + [(r[3], -1) for r in doc["steps"]])
+    running = [sum(change for _, change in events[: i + 1]) for i in range(len(events))]
+    assert max(running) <= 2  # never more steps at once than --jobs
+    here = [r for r in doc["steps"] if r[1] == doc["main"]]
+    return here, [r for r in doc["steps"] if r[1] != doc["main"]]
+
+
+def test_the_main_process_runs_steps_while_the_pool_starts(tmp_path: Path) -> None:
+    """`--jobs 2`: while the fork server imports the workers' libraries (seconds), the main
+    process runs the first steps itself; once the pool is up it takes no new step."""
+    here, pool = _probe_pool(tmp_path, [0.2] * 20)
+    assert here and pool
+    assert max(r[2] for r in here) < min(r[2] for r in pool)
+
+
+def test_the_pool_takes_steps_while_the_main_process_runs_a_long_one(tmp_path: Path) -> None:
+    """A first step longer than the pool's start (an hour-long run, say) does not hold the
+    others back: the pool runs them beside it, one at a time (the main process's step holds
+    one of the 2 places)."""
+    here, pool = _probe_pool(tmp_path, [7.0] + [0.2] * 6)
+    assert [r[0] for r in here] == ["r0"]
+    assert max(r[3] for r in pool) < here[0][3]  # all done while r0 ran
+
+
 def test_the_pool_falls_back_to_spawned_workers_where_there_is_no_fork_server(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -543,15 +600,18 @@ def _group_ends(pgid: int, within_s: float) -> bool:
 
 
 def test_a_worker_killed_by_the_system_fails_the_run_with_a_clear_message(
-    built: Path, tmp_path: Path
+    tmp_path: Path,
 ) -> None:
-    """A worker process killed (the out-of-memory killer, say): the run ends with exit status
-    1 and says what happened, no traceback; the next run completes."""
+    """A worker process killed in the middle of a step (the out-of-memory killer, say): the run
+    ends with exit status 1 and says what happened, no traceback; the next run completes."""
     import os
     import signal
 
-    root = copy_root(built, tmp_path / "r")
-    cmd = [sys.executable, "-m", "pipeline.cli", "--root", str(root), "run", "--force"]
+    root = tmp_path / "r"
+    longer = CAMPAIGN_TOML.replace("sample_rate_hz = 1000", "sample_rate_hz = 5000")
+    write_campaign(root, longer.replace("duration_s = 4", "duration_s = 60"))
+    assert aptmd(root, "acquire", "demo", "--yes")[0] == 0
+    cmd = [sys.executable, "-m", "pipeline.cli", "--root", str(root), "run"]
     proc = subprocess.Popen(
         [*cmd, "--jobs", "2"],
         stdout=subprocess.PIPE,
@@ -560,14 +620,7 @@ def test_a_worker_killed_by_the_system_fails_the_run_with_a_clear_message(
         start_new_session=True,
     )
     try:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            if " done " in line:
-                break
-        rows = _session_processes(proc.pid)
-        server = next(pid for pid, _, args in rows if "multiprocessing.forkserver" in args)
-        worker = next(pid for pid, ppid, _ in rows if ppid == server)
-        os.kill(worker, signal.SIGKILL)
+        os.kill(_busy_worker(proc.pid, within_s=60), signal.SIGKILL)
         _, err = proc.communicate(timeout=120)
     finally:  # a failed step of the test must not leave the run behind
         _kill_session(proc)
@@ -575,6 +628,34 @@ def test_a_worker_killed_by_the_system_fails_the_run_with_a_clear_message(
     assert "a worker process died" in err and "Traceback" not in err
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
+
+
+def _busy_worker(sid: int, within_s: float) -> int:
+    """The pid of a pool worker of the session (a child of the fork server) once it is
+    running a step: it has used 0.1 s of processor time since it was forked."""
+    import time
+
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        rows = _session_processes(sid)
+        servers = {pid for pid, _, args in rows if "multiprocessing.forkserver" in args}
+        for pid, ppid, _ in rows:
+            if ppid in servers and _cpu_s(pid) >= 0.1:
+                return pid
+        time.sleep(0.01)
+    raise AssertionError("no pool worker ran a step")
+
+
+def _cpu_s(pid: int) -> float:
+    """A process's processor time (user and system, its own since it was forked) in
+    seconds; 0 once it has ended."""
+    import os
+
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _kill_session(proc: subprocess.Popen[str]) -> None:

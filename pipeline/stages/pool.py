@@ -3,13 +3,18 @@
 A mapper takes the function that runs a step and the wave's steps, and yields each step with
 its outcome (the result, or the exception it raised) as steps end. The pool's workers are forked
 by a fork server that imports their libraries once (``worker_imports``) and take signals as
-``worker`` says; on Windows they are spawned fresh interpreters.
+``worker`` says; on Windows they are spawned fresh interpreters. While the fork server imports,
+this process runs the first steps itself.
 """
 
 from __future__ import annotations
 
+import queue
+import threading
+from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from functools import partial
 from typing import Any
 
 from pipeline.errors import StageError
@@ -67,7 +72,7 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
         yield _serial
         return
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
 
     with _single_threaded_workers():
         if "forkserver" in multiprocessing.get_all_start_methods():
@@ -77,11 +82,99 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
             ctx = multiprocessing.get_context("spawn")
         pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=worker.init)
         try:
-            yield _as_they_finish(lambda fn, s: pool.submit(worker.call, fn, s), as_completed)
+            yield _Helped(pool, jobs)
         except BaseException:  # interrupted: the queued steps must not run on
             pool.shutdown(wait=True, cancel_futures=True)
             raise
         pool.shutdown(wait=True)
+
+
+class _Helped:
+    """A mapper over a process pool of ``jobs`` workers, in which this process runs steps
+    itself, one at a time, until the pool has started.
+
+    Starting the pool takes as long as its fork server needs to import the workers'
+    libraries (2-3 s), and the pool's ``submit`` waits for that. A thread (``feed``) waits
+    instead and then hands the steps to the pool, while this process works on the core the
+    server leaves free. ``jobs`` places bound the steps running at once, this process's
+    included: its step holds one place until it ends, so the pool takes one step fewer
+    meanwhile. Once the pool is up this process takes no new step.
+    """
+
+    def __init__(self, pool: Any, jobs: int) -> None:
+        self.pool, self.jobs = pool, jobs
+        self.up = threading.Event()
+        self.starting = threading.Lock()
+
+    def start(self) -> None:
+        """Start the pool's workers (a first ``submit`` of nothing), once."""
+        with self.starting:
+            if not self.up.is_set():
+                try:
+                    self.pool.submit(int)
+                except Exception:  # a broken pool: the steps' own submits say so
+                    pass
+                self.up.set()
+
+    def __call__(self, fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
+        pending = deque(steps)
+        places = threading.Semaphore(self.jobs)
+        ended: queue.SimpleQueue[tuple[Step, Any]] = queue.SimpleQueue()
+        closed = threading.Event()
+
+        def done(step: Step, future: Any) -> None:
+            places.release()
+            ended.put((step, future))
+
+        def feed() -> None:
+            self.start()
+            while not closed.is_set():
+                places.acquire()
+                try:
+                    step = pending.popleft()
+                except IndexError:  # all handed out
+                    places.release()
+                    return
+                try:
+                    future = self.pool.submit(worker.call, fn, step)
+                except Exception as exc:  # a broken pool (a worker died) takes no more work
+                    done(step, exc)
+                    continue
+                future.add_done_callback(partial(done, step))
+
+        if steps:
+            threading.Thread(target=feed, name="aptmd-pool-feed", daemon=True).start()
+        try:
+            for _ in steps:
+                step = self._step_here(pending, places)
+                if step is not None:
+                    try:
+                        outcome = fn(step)
+                    except Exception as exc:  # recorded against its campaign, the others go on
+                        outcome = exc
+                    finally:
+                        places.release()
+                    yield step, outcome
+                    continue
+                step, outcome = ended.get()
+                if not isinstance(outcome, BaseException):
+                    try:
+                        outcome = outcome.result()
+                    except Exception as exc:  # recorded against its campaign, the others go on
+                        outcome = exc
+                yield step, outcome
+        finally:  # the wave is over, or interrupted: the feed hands out nothing more
+            closed.set()
+
+    def _step_here(self, pending: deque[Step], places: threading.Semaphore) -> Step | None:
+        """The next step, with a place, for this process to run while the pool starts."""
+        if self.up.is_set() or not places.acquire(blocking=False):
+            return None
+        try:
+            return pending.popleft()
+        except IndexError:
+            places.release()
+            return None
 
 
 def _start_forkserver(ctx: Any) -> None:

@@ -11,9 +11,10 @@ from __future__ import annotations
 import importlib
 import io
 import os
+import signal
 from contextlib import redirect_stdout
 
-from pipeline.stages.worker import RUN_PID
+from pipeline.stages.worker import RUN_PID, STOPS
 
 LIBRARIES = (
     "pandas",
@@ -41,9 +42,13 @@ def preload(names: tuple[str, ...] = LIBRARIES) -> list[str]:
     """Import ``names``; return those that failed (their steps will say why).
 
     Stops at once when the ``aptmd run`` that started this fork server (``RUN_PID``) has
-    ended: a run that found nothing to do leaves no process importing libraries after it.
+    ended, so that a run that found nothing to do leaves no process importing libraries after
+    it, and quietly on Ctrl-C or a stop signal: no worker has started yet, and the run, which
+    works on while this server imports, is stopping too.
     """
     run_pid = int(os.environ.get(RUN_PID, "0")) or os.getppid()
+    stops = (signal.SIGINT, *STOPS)
+    previous = {signum: signal.signal(signum, _stop) for signum in stops}
     failed = []
     for name in names:
         if os.getppid() != run_pid:
@@ -53,7 +58,13 @@ def preload(names: tuple[str, ...] = LIBRARIES) -> list[str]:
                 importlib.import_module(name)
         except Exception:  # a missing library or system library: reported by its step
             failed.append(name)
+    for signum, handler in previous.items():
+        signal.signal(signum, handler)
     return failed
+
+
+def _stop(signum: int, _frame: object) -> None:
+    os._exit(128 + signum)
 
 
 preload()
