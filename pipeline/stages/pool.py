@@ -107,11 +107,12 @@ class _Helped:
         self.starting = threading.Lock()
 
     def start(self) -> None:
-        """Start the pool's workers (a first ``submit`` of nothing), once."""
+        """Start the pool's workers, once: a ``submit`` of nothing forks each of them."""
         with self.starting:
             if not self.up.is_set():
                 try:
-                    self.pool.submit(int)
+                    for _ in range(self.jobs):
+                        self.pool.submit(int)
                 except Exception:  # a broken pool: the steps' own submits say so
                     pass
                 self.up.set()
