@@ -354,3 +354,38 @@ def test_a_damaged_table_is_stated(store) -> None:  # noqa: F811
     plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
     assert "The metrics table could not be read" in plain
     assert "No tuned-length result yet: the runs are not processed." in plain
+
+
+def test_raw_hashes_come_from_the_manifest_while_the_file_is_unchanged(
+    store,  # noqa: F811
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The provenance table's SHA-256 of each raw run: what `aptmd run` recorded in the
+    manifest for the file's size and modification time, without reading the file again; once
+    the file changes, read again."""
+    import hashlib
+    import os
+
+    from pipeline import incremental
+    from pipeline.incremental import Manifest
+    from pipeline.report.inputs import load_inputs
+
+    campaign, layout = store
+    manifest = Manifest(layout.manifest(campaign.id))
+    raws = [layout.raw_run(campaign.id, run.id) for run in campaign.runs]
+    for raw in raws:
+        manifest.file_hash(raw)
+    manifest.save()
+    real = {raw: hashlib.sha256(raw.read_bytes()).hexdigest() for raw in raws}
+
+    def no_reading(path: Path) -> str:
+        raise AssertionError(f"{path} was read again")
+
+    monkeypatch.setattr(incremental, "sha256_file", no_reading)
+    assert {item.raw_path: item.raw_sha256 for item in load_inputs(campaign, layout).runs} == real
+    read = []
+    monkeypatch.setattr(incremental, "sha256_file", lambda path: read.append(path) or "new")
+    changed = raws[0]
+    os.utime(changed, ns=(0, changed.stat().st_mtime_ns + 1))  # touched: maybe rewritten
+    hashes = [item.raw_sha256 for item in load_inputs(campaign, layout).runs]
+    assert read == [changed] and hashes == ["new", *(real[raw] for raw in raws[1:])]

@@ -30,7 +30,7 @@ def _settling_s(layout: Any, campaign: Any, run: Any) -> float | None:
 def build_run_figures(campaign: Any, layout: Any, run_id: str) -> None:
     """Draw one run's figures (the PSDs come from the spectra table) and keep them."""
     run = campaign.run(run_id)
-    item = run_inputs(campaign, layout, run, hash_raw=False)  # problems: stated by the report
+    item = run_inputs(campaign, layout, run, hash_file=None)  # problems: stated by the report
     figures = sections.reduce_run(
         campaign, item, _settling_s(layout, campaign, run), spectrum=False
     )

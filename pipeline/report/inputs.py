@@ -6,6 +6,7 @@ pieces (metadata, tables, file hashes) and the readers.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -74,8 +75,15 @@ def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] |
     return meta
 
 
-def run_inputs(campaign: Any, layout: Any, run: Any, *, hash_raw: bool = True) -> RunInputs:
-    """One run's files and their metadata (and the raw file's SHA-256 for the provenance)."""
+def run_inputs(
+    campaign: Any,
+    layout: Any,
+    run: Any,
+    *,
+    hash_file: Callable[[Path], str | None] | None = sha256_file,
+) -> RunInputs:
+    """One run's files and their metadata (and, with ``hash_file``, the raw file's SHA-256 for
+    the provenance)."""
     item = RunInputs(
         run=run,
         raw_path=layout.raw_run(campaign.id, run.id),
@@ -83,8 +91,8 @@ def run_inputs(campaign: Any, layout: Any, run: Any, *, hash_raw: bool = True) -
         sim_path=layout.sim_run(campaign.id, run.id),
     )
     item.raw_meta = _schema_meta(item.raw_path, item.problems, "raw run")
-    if item.raw_meta is not None and hash_raw:
-        item.raw_sha256 = sha256_file(item.raw_path)
+    if item.raw_meta is not None and hash_file is not None:
+        item.raw_sha256 = hash_file(item.raw_path)
     item.clean_meta = _schema_meta(item.clean_path, item.problems, "cleaned run")
     item.sim_meta = _schema_meta(item.sim_path, item.problems, "simulated run")
     return item
@@ -115,8 +123,15 @@ def _fitted(path: Path, missing: list[str]) -> dict[str, Any] | None:
 
 
 def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
-    """Read every small piece the report needs; absent pieces become statements in ``missing``."""
-    runs = [run_inputs(campaign, layout, run) for run in campaign.runs]
+    """Read every small piece the report needs; absent pieces become statements in ``missing``.
+
+    The raw files' hashes come from the campaign's manifest where it has them for the file's
+    size and modification time (``aptmd run`` hashed each file when it planned), else from
+    reading the file."""
+    from pipeline.incremental import Manifest
+
+    known = Manifest(layout.manifest(campaign.id))
+    runs = [run_inputs(campaign, layout, run, hash_file=known.file_hash) for run in campaign.runs]
     inputs = ReportInputs(campaign=campaign, layout=layout, runs=runs)
     cid = campaign.id
     inputs.metrics = _table(
