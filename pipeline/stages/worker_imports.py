@@ -8,6 +8,7 @@ needs it then fails with its own clear error, as it would in a serial run.
 
 from __future__ import annotations
 
+import gc
 import importlib
 import io
 import os
@@ -68,3 +69,7 @@ def _stop(signum: int, _frame: object) -> None:
 
 
 preload()
+# The imported objects live as long as the workers: frozen, the workers' cycle collections skip
+# them and so do not write to (and copy) the pages they share with this server.
+gc.collect()
+gc.freeze()
