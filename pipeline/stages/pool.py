@@ -35,7 +35,8 @@ def _serial(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step
 def _as_they_finish(
     submit: Callable[[Callable[[Step], Any], Step], Any], as_completed: Callable[[Any], Any]
 ) -> Mapper:
-    """A mapper over a pool's futures (concurrent.futures or Dask), yielding as steps end."""
+    """A mapper over a Dask cluster's futures, yielding as steps end (the cluster's workers
+    are up already)."""
 
     def mapper(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
         futures = {}
@@ -180,7 +181,7 @@ class _Helped:
 
 def _start_forkserver(ctx: Any) -> None:
     """Start the fork server now, with the workers' libraries (see ``worker_imports``): it
-    imports them while this process plans the first waves.
+    imports them while this process plans the first waves and runs their first steps.
 
     It and multiprocessing's resource tracker start with SIGHUP ignored (as the tracker ignores
     SIGINT and SIGTERM itself): when the terminal closes, the workers unwind their steps and

@@ -1,6 +1,7 @@
 """Imported once by the fork server of ``aptmd run --jobs`` before it forks the workers: each
 worker starts with the libraries every step needs instead of importing them itself (about
-2.5 s each), and the server imports them while the main process plans.
+2.5 s each), and the server imports them while the main process plans and runs the first
+steps itself.
 
 A library that fails to import (WeasyPrint without Pango, say) is left out here; the step that
 needs it then fails with its own clear error, as it would in a serial run.
