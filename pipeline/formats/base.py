@@ -190,7 +190,7 @@ def regular_rate_hz(time_s: np.ndarray) -> float | None:
     return (time_s.size - 1) / float(time_s[-1] - time_s[0])
 
 
-_STEP_BLOCK = 1 << 20
+_STEP_BLOCK = 1 << 18  # the store's row group: a Parquet time column is read a group at a time
 
 
 def _tolerance(step: float) -> float:

@@ -2,8 +2,8 @@
 
 A run file's channels carry their field metadata (unit, role, source column...) and the file's
 ``aptmd`` document; any other Parquet file is read column by column like a CSV export. The
-channels are read row group by row group as they are used, so an hour-long run is never held
-whole; its time column is (8 bytes a sample).
+channels and the time column are read row group by row group as they are used, so an hour-long
+run is never held whole.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from pipeline.formats.base import (
     Recording,
     SampleSource,
     SourceChannel,
-    blocks,
     regular_rate_hz,
 )
 
@@ -26,8 +25,8 @@ MAGIC = b"PAR1"
 
 
 def read_parquet(path: Path, **hints: Any) -> Recording:
-    """Open a Parquet file as a Recording (float columns, read row group by row group as they
-    are used; ``time_s``, read whole, as the time). Close the recording when done."""
+    """Open a Parquet file as a Recording (float columns, and ``time_s`` as the time, read row
+    group by row group as they are used). Close the recording when done."""
     import pyarrow.parquet as pq
 
     from pipeline.store import TIME_COLUMN, read_run_schema
@@ -40,14 +39,14 @@ def read_parquet(path: Path, **hints: Any) -> Recording:
         raise DataError(f"{path}: not a readable Parquet file ({exc})") from None
     rec = Recording(path=path, format="parquet", channels=[], properties={"aptmd": meta})
     rec.closers.append(pf.close)
+    time_s = _column(pf, TIME_COLUMN, path) if TIME_COLUMN in pf.schema_arrow.names else None
     try:
-        time_s = _time(pf, path) if TIME_COLUMN in pf.schema_arrow.names else None
+        rate = regular_rate_hz(time_s) if time_s is not None else None
     except DataError:
         rec.close()
         raise
     if time_s is not None:
         rec.time_columns[TIME_COLUMN] = time_s
-    rate = regular_rate_hz(time_s) if time_s is not None else None
     for field in pf.schema_arrow:
         if field.name == TIME_COLUMN or not (field.type.num_fields == 0 and _numeric(field.type)):
             continue
@@ -67,18 +66,6 @@ def read_parquet(path: Path, **hints: Any) -> Recording:
     rec.partial = meta.get("status") == "partial"
     rec.problems.extend(meta.get("warnings", []))
     return rec
-
-
-def _time(pf: Any, path: Path) -> np.ndarray:
-    """The time column, whole (what it is judged by needs all of it), filled row group by row
-    group so that it is never held twice."""
-    from pipeline.store import ROW_GROUP_ROWS, TIME_COLUMN
-
-    time = _column(pf, TIME_COLUMN, path)
-    out = np.empty(time.size)
-    for start, stop in blocks(time.size, ROW_GROUP_ROWS):
-        out[start:stop] = time[start:stop]
-    return out
 
 
 def _column(pf: Any, name: str, path: Path) -> SampleSource:

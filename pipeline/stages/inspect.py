@@ -27,6 +27,8 @@ def inspect_file(path: str | Path, time_column: str | None = None) -> dict[str, 
 
 
 def _summary(path: Path, rec: Recording) -> dict[str, Any]:
+    times = rec.time_columns
+    spans = {name: _finite_range(values) for name, values in times.items()}  # one pass each
     return {
         "file": str(path),
         "format": rec.format,
@@ -35,19 +37,19 @@ def _summary(path: Path, rec: Recording) -> dict[str, Any]:
         "start_time": rec.start_time,
         "local_start_time": rec.properties.get("local_start_time"),
         "partial": rec.partial,
-        "time_columns": [_time_summary(name, t) for name, t in rec.time_columns.items()],
-        "channels": [_channel_summary(ch) for ch in rec.channels],
+        "time_columns": [_time_summary(name, t, spans[name]) for name, t in times.items()],
+        "channels": [_channel_summary(ch, times, spans) for ch in rec.channels],
         "problems": list(rec.problems),
         "notes": list(rec.notes),
         "properties": _properties(rec),
     }
 
 
-def _finite_range(values: Samples) -> tuple[float | None, float | None]:
-    """The least and greatest finite value, read block by block (a TDMS channel is read from
-    the file as it goes)."""
+def _finite_range(values: Samples, count: int | None = None) -> tuple[float | None, float | None]:
+    """The least and greatest finite value (of the first ``count``), read block by block (a
+    TDMS channel or a Parquet column is read from the file as it goes)."""
     low, high = np.inf, -np.inf
-    for start, stop in blocks(values.size, ROW_GROUP_ROWS):
+    for start, stop in blocks(values.size if count is None else count, ROW_GROUP_ROWS):
         block = np.asarray(values[start:stop])
         finite = block[np.isfinite(block)]
         if finite.size:
@@ -55,16 +57,17 @@ def _finite_range(values: Samples) -> tuple[float | None, float | None]:
     return (None, None) if low > high else (low, high)
 
 
-def _time_summary(name: str, time_s: np.ndarray) -> dict[str, Any]:
-    first, last = _finite_range(time_s)
-    return {"name": name, "samples": int(time_s.size), "start_s": first, "end_s": last}
+def _time_summary(name: str, time_s: Samples, span: tuple[Any, Any]) -> dict[str, Any]:
+    return {"name": name, "samples": int(time_s.size), "start_s": span[0], "end_s": span[1]}
 
 
-def _channel_summary(ch: SourceChannel) -> dict[str, Any]:
+def _channel_summary(
+    ch: SourceChannel, time_columns: dict[str, Samples], spans: dict[str, tuple[Any, Any]]
+) -> dict[str, Any]:
     low, high = _finite_range(ch.data)
     start_s = end_s = None
     if ch.time_s is not None and ch.data.size:
-        start_s, end_s = _finite_range(ch.time_s[: ch.data.size])
+        start_s, end_s = _time_span(ch, time_columns, spans)
     elif ch.sample_rate_hz and ch.data.size:
         start_s, end_s = 0.0, (ch.data.size - 1) / ch.sample_rate_hz
     unit = parse_unit(ch.unit)
@@ -82,6 +85,17 @@ def _channel_summary(ch: SourceChannel) -> dict[str, Any]:
         "min": low,
         "max": high,
     }
+
+
+def _time_span(
+    ch: SourceChannel, time_columns: dict[str, Samples], spans: dict[str, tuple[Any, Any]]
+) -> tuple[Any, Any]:
+    """A channel's first and last time: its time column's span when the channel covers the
+    column, else that of the channel's samples."""
+    name = ch.time_column or ""
+    if time_columns.get(name) is ch.time_s and ch.data.size >= ch.time_s.size:
+        return spans[name]
+    return _finite_range(ch.time_s, min(ch.data.size, ch.time_s.size))
 
 
 def _properties(rec: Recording) -> dict[str, Any]:
