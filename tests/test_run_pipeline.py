@@ -431,29 +431,48 @@ def _alive(pid: int) -> bool:
 
 STEP_PROBE = """\
 import os, time
+from pathlib import Path
+
+MAIN = int(os.environ["PROBE_MAIN"])
+DONE = Path(os.environ["PROBE_DONE"])
 
 
 def timed(step):
+    # a step of the main process takes 0.2 s, one of a worker 0.02 s; a step named "wait"
+    # lasts until the pool has finished the others (or 60 s)
     began = time.time()
-    time.sleep(float(step.backend))
-    return step.run_id, os.getpid(), began, time.time()
+    if step.backend == "wait":
+        others = int(os.environ["PROBE_OTHERS"])
+        while len(list(DONE.iterdir())) < others and time.time() < began + 60:
+            time.sleep(0.01)
+    else:
+        time.sleep(0.2 if os.getpid() == MAIN else 0.02)
+    ended = time.time()
+    if os.getpid() != MAIN:
+        (DONE / step.run_id).touch()
+    return step.run_id, os.getpid(), began, ended
 """
 
 
-def _probe_pool(tmp_path: Path, seconds: list[float]) -> tuple[list, list]:
-    """Steps that sleep ``seconds`` through ``executor(2)`` in a fresh process (its fork
-    server imports the workers' libraries, as in `aptmd run --jobs 2`); returns the
-    (run id, pid, start, end) of the steps the main process ran and of those the pool ran."""
+def _probe_pool(tmp_path: Path, kinds: list[str]) -> tuple[list, list]:
+    """Steps of the probe above through ``executor(2)`` in a fresh process (its fork server
+    imports the workers' libraries, as in `aptmd run --jobs 2`, however long that takes);
+    returns the (run id, pid, start, end) of the steps the main process ran and of those the
+    pool ran."""
     (tmp_path / "probe_steps.py").write_text(STEP_PROBE)
+    (tmp_path / "done").mkdir()
     script = (
         "import json, os, sys\n"
         f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "os.environ['PROBE_MAIN'] = str(os.getpid())\n"
+        f"os.environ['PROBE_DONE'] = {str(tmp_path / 'done')!r}\n"
+        f"os.environ['PROBE_OTHERS'] = '{kinds.count('short')}'\n"
         "from pathlib import Path\n"
         "from probe_steps import timed\n"
         "from pipeline.stages.plan import Step\n"
         "from pipeline.stages.pool import executor\n"
         f"steps = [Step('demo', Path('demo.toml'), Path('.'), 'clean', run_id=f'r{{i}}', "
-        f"backend=str(s)) for i, s in enumerate({seconds!r})]\n"
+        f"backend=kind) for i, kind in enumerate({kinds!r})]\n"
         "with executor(2) as mapper:\n"
         "    out = [outcome for _, outcome in mapper(timed, steps)]\n"
         "print(json.dumps({'main': os.getpid(), 'steps': out}))\n"
@@ -461,7 +480,7 @@ def _probe_pool(tmp_path: Path, seconds: list[float]) -> tuple[list, list]:
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     doc = json.loads(done.stdout)
-    assert sorted(r[0] for r in doc["steps"]) == sorted(f"r{i}" for i in range(len(seconds)))
+    assert sorted(r[0] for r in doc["steps"]) == sorted(f"r{i}" for i in range(len(kinds)))
     events = sorted([(r[2], 1) for r in doc["steps"]] + [(r[3], -1) for r in doc["steps"]])
     running = [sum(change for _, change in events[: i + 1]) for i in range(len(events))]
     assert max(running) <= 2  # never more steps at once than --jobs
@@ -472,7 +491,7 @@ def _probe_pool(tmp_path: Path, seconds: list[float]) -> tuple[list, list]:
 def test_the_main_process_runs_steps_while_the_pool_starts(tmp_path: Path) -> None:
     """`--jobs 2`: while the fork server imports the workers' libraries (seconds), the main
     process runs the first steps itself; once the pool is up it takes no new step."""
-    here, pool = _probe_pool(tmp_path, [0.2] * 20)
+    here, pool = _probe_pool(tmp_path, ["short"] * 150)  # up to 30 s of steps here
     assert here and pool
     assert max(r[2] for r in here) < min(r[2] for r in pool)
 
@@ -481,9 +500,10 @@ def test_the_pool_takes_steps_while_the_main_process_runs_a_long_one(tmp_path: P
     """A first step longer than the pool's start (an hour-long run, say) does not hold the
     others back: the pool runs them beside it, one at a time (the main process's step holds
     one of the 2 places)."""
-    here, pool = _probe_pool(tmp_path, [7.0] + [0.2] * 6)
-    assert [r[0] for r in here] == ["r0"]
-    assert max(r[3] for r in pool) < here[0][3]  # all done while r0 ran
+    here, pool = _probe_pool(tmp_path, ["wait"] + ["short"] * 6)
+    (long,) = here
+    assert long[0] == "r0" and long[3] - long[2] < 50  # it did not wait 60 s for them
+    assert len(pool) == 6 and max(r[3] for r in pool) <= long[3]
 
 
 def test_the_pool_falls_back_to_spawned_workers_where_there_is_no_fork_server(
@@ -609,7 +629,11 @@ def test_a_worker_killed_by_the_system_fails_the_run_with_a_clear_message(
 
     root = tmp_path / "r"
     longer = CAMPAIGN_TOML.replace("sample_rate_hz = 1000", "sample_rate_hz = 5000")
-    write_campaign(root, longer.replace("duration_s = 4", "duration_s = 60"))
+    longer = longer.replace("duration_s = 4", "duration_s = 60")
+    more = "".join(
+        f'\n[[runs]]\nid = "l0{cm}0"\nlength_m = 0.0{cm}\nexcitation_hz = 5.0\n' for cm in (3, 5)
+    )
+    write_campaign(root, longer + more)  # steps enough for the pool to get some
     assert aptmd(root, "acquire", "demo", "--yes")[0] == 0
     cmd = [sys.executable, "-m", "pipeline.cli", "--root", str(root), "run"]
     proc = subprocess.Popen(
