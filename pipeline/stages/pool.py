@@ -13,7 +13,7 @@ import queue
 import threading
 from collections import deque
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from functools import partial
 from typing import Any
 
@@ -111,11 +111,9 @@ class _Helped:
         """Start the pool's workers, once: a ``submit`` of nothing forks each of them."""
         with self.starting:
             if not self.up.is_set():
-                try:
+                with suppress(Exception):  # a broken pool: the steps' own submits say so
                     for _ in range(self.jobs):
                         self.pool.submit(int)
-                except Exception:  # a broken pool: the steps' own submits say so
-                    pass
                 self.up.set()
 
     def __call__(self, fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
