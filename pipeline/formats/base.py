@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import DataError
+from pipeline.store import ROW_GROUP_ROWS
 
 TIME_NAMES = re.compile(
     r"^(time|timed|times|t|time_s|t_s|time_sec|x_value|seconds|sec|secs|elapsed|elapsed time"
@@ -190,7 +191,7 @@ def regular_rate_hz(time_s: np.ndarray) -> float | None:
     return (time_s.size - 1) / float(time_s[-1] - time_s[0])
 
 
-_STEP_BLOCK = 1 << 18  # the store's row group: a Parquet time column is read a group at a time
+_STEP_BLOCK = ROW_GROUP_ROWS  # a Parquet time column is read a row group at a time
 
 
 def _tolerance(step: float) -> float:
