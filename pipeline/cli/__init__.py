@@ -7,6 +7,8 @@ BLAS runs on one thread unless the environment says otherwise (:mod:`pipeline.bl
 before any command module imports numpy.
 """
 
+import gc
+
 from pipeline.blas import one_thread
 
 one_thread()
@@ -26,4 +28,16 @@ from pipeline.cli import (  # noqa: E402, F401
 )
 from pipeline.cli.app import app  # noqa: E402
 
-__all__ = ["app"]
+__all__ = ["app", "main"]
+
+
+def main() -> None:
+    """The ``aptmd`` command (and ``python -m pipeline.cli``): the app, then an exit without
+    the cycle collector's passes over what the command leaves (pandas', matplotlib's and
+    WeasyPrint's objects, millions after a report). Frozen, they are skipped; the rest of
+    Python's teardown (exit handlers, closing files and processes) runs as before. That took
+    0.5-1.5 s at the end of a serial ``aptmd run`` of eight runs, and takes 0.1-0.2 s now."""
+    try:
+        app(prog_name="aptmd")
+    finally:
+        gc.freeze()

@@ -1,5 +1,5 @@
 """``python -m pipeline.cli`` runs the aptmd command line."""
 
-from pipeline.cli import app
+from pipeline.cli import main
 
-app(prog_name="aptmd")
+main()
