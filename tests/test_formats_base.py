@@ -1,8 +1,13 @@
-"""What every reader shares: the regularity of a time column."""
+"""What every reader shares: the regularity of a time column, and the text readers' rows
+parsed into columns chunk by chunk."""
 
 from __future__ import annotations
 
+import io
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 
 def median_rule(time_s: np.ndarray) -> float | None:
@@ -40,3 +45,98 @@ def test_regularity_from_the_steps_spread_is_the_median_rule() -> None:
         assert regular_rate_hz(t) == expected, (n, step, jitter)
         answers.add(expected is None)
     assert answers == {True, False}  # both regular and irregular columns were met
+
+
+ROWS = """0.0,1.5,a
+0.1,2.5,
+,,
+0.2,3.5,4
+0.3,x,5
+0.4,"6.5",6
+0.5,7.5,
+"""
+
+
+@pytest.mark.parametrize(("chunk", "hint"), [(1, 1), (2, 3), (3, 100), (1000, 7)])
+def test_rows_parsed_a_chunk_at_a_time_are_the_whole_columns(
+    monkeypatch: pytest.MonkeyPatch, chunk: int, hint: int
+) -> None:
+    """Whatever the chunk, and however many rows were set aside, the same columns: empty
+    cells and text NaN, the text cells counted over every chunk, quotes around a number
+    ignored, a column that is text in one chunk and numbers in another read as numbers; a row
+    of separators dropped only on request."""
+    import pipeline.formats.base as base
+
+    monkeypatch.setattr(base, "PARSE_ROWS", chunk)
+
+    def parse(**kw: bool) -> base.Columns:
+        source = io.BytesIO(ROWS.encode())
+        return base.parse_columns(
+            source, sep=",", ncols=3, decimal=".", encoding="utf-8", rows_hint=hint, **kw
+        )
+
+    nan = np.nan
+    kept = parse()
+    assert kept.rows == 7
+    np.testing.assert_array_equal(kept.values[0], [0.0, 0.1, nan, 0.2, 0.3, 0.4, 0.5])
+    np.testing.assert_array_equal(kept.values[1], [1.5, 2.5, nan, 3.5, nan, 6.5, 7.5])
+    np.testing.assert_array_equal(kept.values[2], [nan, nan, nan, 4, 5, 6, nan])
+    assert kept.text == [0, 1, 1]
+    dropped = parse(drop_blank_rows=True)
+    assert dropped.rows == 6
+    np.testing.assert_array_equal(dropped.values[1], [1.5, 2.5, 3.5, nan, 6.5, 7.5])
+
+
+PEAK = """
+import sys
+from pathlib import Path
+import pandas  # imported before the count starts
+import pipeline.formats.base as base
+
+def status(key):
+    line = next(x for x in Path("/proc/self/status").read_text().splitlines() if x.startswith(key))
+    return int(line.split()[1]) * 1024
+
+base.PARSE_ROWS = 50_000
+with open(sys.argv[1]) as fh:
+    lines = [next(fh) for _ in range(100)]
+hint = base.rows_at_most(Path(sys.argv[1]).stat().st_size, lines)
+before = status("VmRSS")
+table = base.parse_columns(
+    sys.argv[1], sep=",", ncols=4, decimal=".", encoding="utf-8", rows_hint=hint
+)
+print(table.rows, status("VmHWM") - before)
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads Linux's VmHWM")
+def test_parsed_columns_cost_about_their_numbers(tmp_path: Path) -> None:
+    """A 4-column file of 600,000 rows (19 MB of float64) parses, in a process of its own, with
+    a peak below twice its numbers: each chunk of text becomes numbers at once (pandas' frame
+    of the whole file peaked at 3.8x the numbers)."""
+    import subprocess
+    import sys
+
+    n = 600_000
+    t = np.arange(n) / 1000.0
+    path = tmp_path / "r.csv"
+    np.savetxt(path, np.column_stack([t, np.sin(t), np.cos(t), t % 1]), fmt="%.6f", delimiter=",")
+    done = subprocess.run(
+        [sys.executable, "-c", PEAK, str(path)], capture_output=True, text=True, check=True
+    )
+    rows, peak = (int(x) for x in done.stdout.split())
+    assert rows == n
+    assert peak < 2 * (4 * n * 8)
+
+
+def test_a_ragged_column_ends_at_its_last_value() -> None:
+    from pipeline.formats.base import ragged_end
+
+    nan = np.nan
+    values = np.array([1.0, nan, 2.0, nan, nan])
+    end = ragged_end(values)
+    np.testing.assert_array_equal(end, [1.0, nan, 2.0])
+    assert np.shares_memory(end, values)
+    assert ragged_end(np.array([1.0, 2.0])).size == 2
+    assert ragged_end(np.array([nan, nan])).size == 0
+    assert ragged_end(np.empty(0)).size == 0

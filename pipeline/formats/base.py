@@ -243,15 +243,52 @@ def reading(path: Path) -> Iterator[None]:
         raise DataError(f"{path}: cannot read it ({exc.strerror})") from None
 
 
-def parse_rows(
-    source: Any, *, sep: str, ncols: int, decimal: str, encoding: str, skip: int = 0
-) -> Any:
-    """Delimited data rows as a DataFrame of columns 0 .. ncols - 1, parsed by pandas's C
-    parser from a path or a binary file (blank lines skipped, bytes that do not decode
-    replaced). Raises pandas's ValueError or ParserError."""
+PARSE_ROWS = ROW_GROUP_ROWS
+"""Rows pandas parses at a time: a text recording costs its numbers (8 bytes a cell) and one
+such chunk of text, instead of pandas' whole frame (about 4x the numbers)."""
+
+
+@dataclass
+class Columns:
+    """Delimited data rows parsed into columns: ``values[c]`` float64 (empty cells and cells
+    that are not numbers NaN) and ``text[c]``, how many cells of column c held text that is
+    not a number."""
+
+    values: list[np.ndarray]
+    text: list[int]
+
+    @property
+    def rows(self) -> int:
+        return int(self.values[0].size) if self.values else 0
+
+
+def rows_at_most(nbytes: int, sample: list[str]) -> int:
+    """How many rows ``nbytes`` of text can hold, judged by the shortest of the sampled rows
+    (numbers printed alike have lines alike): what :func:`parse_columns` sets aside."""
+    shortest = min((len(line) + 1 for line in sample if line.strip()), default=2)
+    return nbytes // shortest + 1
+
+
+def parse_columns(
+    source: Any,
+    *,
+    sep: str,
+    ncols: int,
+    decimal: str,
+    encoding: str,
+    rows_hint: int,
+    skip: int = 0,
+    drop_blank_rows: bool = False,
+) -> Columns:
+    """Delimited data rows as :class:`Columns` 0 .. ncols - 1, parsed by pandas's C parser
+    from a path or a binary file, ``PARSE_ROWS`` rows at a time, each chunk written as float64
+    into columns set aside for ``rows_hint`` rows (memory the rows do not fill is never
+    touched; more rows than that grow them). Blank lines are skipped and bytes that do not
+    decode replaced; with ``drop_blank_rows`` a row of empty cells (a line of separators) is
+    no row. Raises pandas's ValueError or ParserError."""
     import pandas as pd
 
-    return pd.read_csv(
+    reader = pd.read_csv(
         source,
         skiprows=skip,
         encoding=encoding,
@@ -261,6 +298,52 @@ def parse_rows(
         names=list(range(ncols)),
         decimal=decimal,
         skip_blank_lines=True,
-        low_memory=False,
         engine="c",
+        chunksize=PARSE_ROWS,
+        low_memory=False,  # each chunk typed whole (no mixed-type warning inside a chunk)
     )
+    columns = [np.empty(max(rows_hint, 1)) for _ in range(ncols)]
+    text = [0] * ncols
+    rows = 0
+    with reader:
+        for frame in reader:
+            if drop_blank_rows:
+                blank = frame.isna().all(axis=1).to_numpy()
+                if blank.any():
+                    frame = frame[~blank]
+            end = rows + len(frame)
+            if columns and end > columns[0].size:
+                columns = [_grown(col, max(2 * col.size, end), rows) for col in columns]
+            for c in range(ncols):
+                values, bad = _numbers(frame[c])
+                columns[c][rows:end] = values
+                text[c] += bad
+            rows = end
+    return Columns([col[:rows] for col in columns], text)
+
+
+def _grown(values: np.ndarray, size: int, used: int) -> np.ndarray:
+    out = np.empty(size)
+    out[:used] = values[:used]
+    return out
+
+
+def ragged_end(values: np.ndarray) -> np.ndarray:
+    """A column without the empty cells after its last value (a ragged column's end), as a
+    view; the search costs a byte a sample, not an index array."""
+    empty = np.isnan(values[::-1])
+    last = values.size - int(empty.argmin()) if values.size and not empty.all() else 0
+    return values[:last]
+
+
+def _numbers(column: Any) -> tuple[np.ndarray, int]:
+    """A parsed column as float64 (empty cells NaN) and how many cells held text that is not
+    a number (read as NaN; quotes around a number are ignored)."""
+    import pandas as pd
+
+    if column.dtype.kind in "fiub":
+        return column.to_numpy(dtype=np.float64, na_value=np.nan), 0
+    cells = column.astype("string").str.strip()
+    numbers = pd.to_numeric(cells.str.replace('"', "", regex=False), errors="coerce")
+    bad = int((numbers.isna() & cells.notna() & (cells != "")).sum())
+    return numbers.to_numpy(dtype=np.float64, na_value=np.nan), bad

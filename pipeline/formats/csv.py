@@ -13,7 +13,8 @@ their own time); the ``time_column`` hint overrides that. Irregular time columns
 they are and reported.
 
 The reader looks at the file's first and last megabyte only (header, delimiter, decimal mark,
-column count); pandas parses the data rows from the file itself, so no text is held whole.
+column count); pandas parses the data rows from the file itself, a chunk of rows at a time
+(``base.parse_columns``), so no text is held whole and the file costs its numbers.
 """
 
 from __future__ import annotations
@@ -27,13 +28,16 @@ import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.formats.base import (
+    Columns,
     Recording,
     SourceChannel,
     first_non_increasing,
     looks_like_time,
-    parse_rows,
+    parse_columns,
+    ragged_end,
     reading,
     regular_rate_hz,
+    rows_at_most,
     unique_names,
 )
 from pipeline.formats.textfile import TextFile, decodes
@@ -124,39 +128,22 @@ def _table(
     tail: list[str] | None,
     delim: str,
     decimal: str,
-) -> Any:
+) -> Columns:
     """The data rows, parsed by pandas from the file after its first ``skip`` lines (``body``
     and ``tail`` are the sampled lines of those rows: their first and last)."""
     last = body if tail is None else tail
     if not any(line.strip() for line in body + last):
         raise DataError(f"{path}: the file holds a header but no data rows")
     ncols = max(len(_split(line, delim)) for line in body[:1000] + last[-1000:])
+    rows = rows_at_most(path.stat().st_size, body + last)
     try:
         with reading(path):
-            frame = parse_rows(
-                path, sep=delim, ncols=ncols, decimal=decimal, encoding=encoding, skip=skip
-            )
+            return parse_columns(
+                path, sep=delim, ncols=ncols, decimal=decimal, encoding=encoding, skip=skip,
+                rows_hint=rows,
+            )  # fmt: skip
     except ValueError as exc:  # pandas's ParserError is one
         raise DataError(f"{path}: the data rows cannot be parsed ({exc})") from None
-    return frame
-
-
-def _column(frame: Any, c: int) -> tuple[np.ndarray, int]:
-    """Column ``c`` as float64 (empty cells NaN) and how many cells held non-numbers."""
-    import pandas as pd
-
-    column = frame[c]
-    if column.dtype.kind not in "fiub":
-        text = column.astype("string").str.strip()
-        numbers = pd.to_numeric(text.str.replace('"', "", regex=False), errors="coerce")
-        bad = int((numbers.isna() & text.notna() & (text != "")).sum())
-        return numbers.to_numpy(dtype=np.float64, na_value=np.nan), bad
-    return column.to_numpy(dtype=np.float64, na_value=np.nan), 0
-
-
-def _trim(values: np.ndarray) -> np.ndarray:
-    finite = np.flatnonzero(~np.isnan(values))
-    return values[: finite[-1] + 1] if finite.size else values[:0]
 
 
 def read_csv(path: Path, **hints: Any) -> Recording:
@@ -181,9 +168,9 @@ def read_csv(path: Path, **hints: Any) -> Recording:
     if decimal == ",":
         rec.notes.append("decimal commas")
     skip = (heading is not None) + (units_row is not None)
-    frame = _table(path, encoding, lead + skip, lines[skip:], tail, delim, decimal)
+    table = _table(path, encoding, lead + skip, lines[skip:], tail, delim, decimal)
     rec.properties = {"delimiter": "whitespace" if delim == r"\s+" else delim, "decimal": decimal}
-    _columns(rec, frame, heading, units_row, hints.get("time_column"))
+    _columns(rec, table, heading, units_row, hints.get("time_column"))
     if not any(ch.data.size for ch in rec.channels):
         raise DataError(f"{path}: no numeric column with data")
     return rec
@@ -202,17 +189,16 @@ def _names(heading: list[str] | None, ncols: int, rec: Recording) -> list[str]:
 
 def _columns(
     rec: Recording,
-    frame: Any,
+    table: Columns,
     heading: list[str] | None,
     units_row: list[str] | None,
     time_hint: str | None,
 ) -> None:
-    ncols = frame.shape[1]
+    ncols = len(table.values)
     names = _names(heading, ncols, rec)
     parsed: list[tuple[str, str, str | None, np.ndarray]] = []
     for c in range(ncols):
-        values, bad = _column(frame, c)
-        values = _trim(values)
+        values, bad = ragged_end(table.values[c]), table.text[c]
         name = names[c] or f"column {c + 1}"
         if not names[c] and not values.size:
             rec.notes.append(f"blank column {c + 1} dropped")
@@ -247,7 +233,7 @@ def _bind_time(
     for i, (name, base, unit, values) in enumerate(parsed):
         if _is_time(name, base, unit, hint):
             factor = parse_unit(unit).factor if parse_unit(unit) else 1.0
-            rec.time_columns[name] = values * factor
+            rec.time_columns[name] = values * factor if factor != 1.0 else values
             times.append((i, name))
     if hint and not times:
         known = ", ".join(repr(p[0]) for p in parsed)

@@ -33,9 +33,11 @@ from pipeline.formats.base import (
     SourceChannel,
     first_non_increasing,
     looks_like_time,
-    parse_rows,
+    parse_columns,
+    ragged_end,
     reading,
     regular_rate_hz,
+    rows_at_most,
 )
 from pipeline.formats.textfile import TextFile, decodes
 
@@ -163,48 +165,36 @@ def _numeric(text: str) -> bool:
     return True
 
 
-def _parse_rows(path: Path, file: TextFile, seg: _Segment, sep: str, decimal: str) -> np.ndarray:
-    """The segment's data as a float array (rows x columns); empty cells are NaN."""
-    import pandas as pd
+def _parse_rows(
+    path: Path, file: TextFile, seg: _Segment, sep: str, decimal: str
+) -> list[np.ndarray]:
+    """The segment's data as float columns (empty cells NaN); a line of separators only is
+    no row."""
 
-    def parse(ncols: int) -> Any:
+    def parse(ncols: int) -> list[np.ndarray]:
         try:
-            return parse_rows(file.range(*seg.rows), sep=sep, ncols=ncols, decimal=decimal,
-                              encoding=file.tail_codec)  # fmt: skip
+            return parse_columns(file.range(*seg.rows), sep=sep, ncols=ncols, decimal=decimal,
+                                 encoding=file.tail_codec, rows_hint=rows,
+                                 drop_blank_rows=True).values  # fmt: skip
         except ValueError as exc:  # pandas's ParserError is one
             message = f"{path}: LVM data from line {seg.first_line} unreadable ({exc})"
             raise DataError(message) from None
 
     ncols = max(line.count(sep) for line in seg.sample) + 1
+    rows = rows_at_most(seg.rows[1] - seg.rows[0], seg.sample)
     try:
-        frame = parse(ncols)
+        return parse(ncols)
     except DataError:  # a row in the middle may have more fields than the first and last
         wider = _field_count(file, seg, sep)
         if wider <= ncols:
             raise
-        ncols, frame = wider, parse(wider)
-    blank = frame.isna().all(axis=1)  # a line of separators only is no row
-    if blank.any():
-        frame = frame[~blank.to_numpy()]
-    out = np.empty((len(frame), ncols))
-    for c in range(ncols):
-        column = frame[c]
-        if column.dtype == object or str(column.dtype).startswith(("str", "string")):
-            column = pd.to_numeric(column.astype(str).str.strip(), errors="coerce")
-        out[:, c] = column.to_numpy(dtype=np.float64, na_value=np.nan)
-    return out
+        return parse(wider)
 
 
 def _field_count(file: TextFile, seg: _Segment, sep: str) -> int:
     """The most fields any of the segment's rows holds (the whole range read block by block)."""
     separator = sep.encode()
     return max((line.count(separator) for line in file.range(*seg.rows)), default=0) + 1
-
-
-def _trim(values: np.ndarray) -> np.ndarray:
-    """Drop the empty cells after a ragged column's last value."""
-    finite = np.flatnonzero(~np.isnan(values))
-    return values[: finite[-1] + 1] if finite.size else values[:0]
 
 
 def _local_time(date: str | None, time: str | None) -> str | None:
@@ -247,22 +237,22 @@ def _channel_columns(seg: _Segment, x_columns: str, ncols: int) -> list[int]:
 
 
 def _segment_columns(
-    seg: _Segment, table: np.ndarray, x_columns: str, names: list[str] | None
+    seg: _Segment, table: list[np.ndarray], x_columns: str, names: list[str] | None
 ) -> list[tuple[int, str, np.ndarray, np.ndarray | None]]:
     """(column, name, values, own time or None) of each channel column in one segment."""
     out = []
-    for c in _channel_columns(seg, x_columns, table.shape[1]):
+    for c in _channel_columns(seg, x_columns, len(table)):
         name = names[c].strip() if names and c < len(names) else ""
         if name == "Comment":
             continue
-        values = _trim(table[:, c])
+        values = ragged_end(table[c])
         if not name and not values.size:
             continue  # the empty field after a trailing separator
         time = None
         if x_columns == "one":
-            time = table[: values.size, 0]
+            time = table[0][: values.size]
         elif x_columns == "multi":
-            time = table[: values.size, c - 1]
+            time = table[c - 1][: values.size]
         out.append((c, name or f"column {c}", values, time))
     return out
 
@@ -279,13 +269,18 @@ def _join_time(parts: list[np.ndarray], problems: list[str], name: str) -> np.nd
                 f"{name}: segment {k} restarts its time; appended after segment {k - 1}"
             )
         out.append(part)
-    return np.concatenate(out)
+    return _joined(out)
+
+
+def _joined(parts: list[np.ndarray]) -> np.ndarray:
+    """Segments' samples end to end (a single segment's as they are, not copied)."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 def _build_channels(
     rec: Recording,
     segments: list[_Segment],
-    tables: list[np.ndarray],
+    tables: list[list[np.ndarray]],
     x_columns: str,
     decimal: str,
 ) -> None:
@@ -300,7 +295,7 @@ def _build_channels(
     first = segments[0]
     for c, entry in joined.items():
         name = entry["name"]
-        data = np.concatenate(entry["data"])
+        data = _joined(entry["data"])
         delta_x = _float(_header_value(first, "Delta_X", c), decimal)
         declared = 1.0 / delta_x if delta_x and delta_x > 0 else None
         time = None
