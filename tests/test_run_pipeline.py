@@ -176,26 +176,54 @@ def test_force_redoes_everything_but_recording(built: Path, tmp_path: Path) -> N
 
 
 def test_each_wave_announces_the_steps_it_then_runs(built: Path, tmp_path: Path) -> None:
-    """What the progress bar counts: every step of a wave is announced before it runs."""
+    """What the progress bar counts: every step of a wave is announced before it runs; the
+    derive wave announces again the steps that join it as they become ready (a run's figures
+    once it is cleaned and simulated, the tables once every run is), which leaves the process
+    wave nothing to do."""
     from pipeline.stages.run import StepResult, run_pipeline
 
     root = copy_root(built, tmp_path / "r")
     events: list[tuple[str, int]] = []
     ended: dict[str, int] = {}
+    kinds: dict[str, list[str]] = {}
 
     def on_wave(wave: str, steps: int) -> None:
+        if events and events[-1][0] == wave:
+            assert steps > events[-1][1]
+        else:
+            ended[wave] = 0
         events.append((wave, steps))
-        ended[wave] = 0
 
     def on_step(cid: str, item: StepResult) -> None:
         if item.status == "done":
-            ended[events[-1][0]] += 1
+            wave, announced = events[-1]
+            ended[wave] += 1
+            assert ended[wave] <= announced
+            kinds.setdefault(wave, []).append(item.key.split("/")[0])
 
     results = run_pipeline([root / "campaigns" / "demo.toml"], root, force=True,
                            on_step=on_step, on_wave=on_wave)  # fmt: skip
     assert [r.status for r in results] == ["ok"]
-    assert [w for w, _ in events] == ["record", "derive", "process", "report"]
+    assert list(dict.fromkeys(w for w, _ in events)) == ["record", "derive", "process", "report"]
     assert dict(events) == ended and ended["report"] == 1 and ended["derive"] >= 4
+    assert {"clean", "simulate", "figures", "process"} <= set(kinds["derive"])
+    assert ended["process"] == 0 and "process" not in kinds
+
+
+def test_the_tables_and_figures_start_as_soon_as_what_they_need_has_ended(
+    built: Path, tmp_path: Path
+) -> None:
+    """A run's figures are planned once its clean and simulate steps have ended, behind the
+    steps waiting already; the campaign tables once every derive step has ended, ahead of
+    the figures still waiting (they are the longer step, and the report needs both)."""
+    root = copy_root(built, tmp_path / "r")
+    doc = run_json(root, "--force")["campaigns"][0]
+    order = [s["key"] for s in doc["steps"] if s["status"] == "done"]
+    kinds = [k.split("/")[0] for k in order]
+    tables = kinds.index("process")
+    assert {"clean", "simulate"} <= set(kinds[:tables]) <= {"clean", "simulate", "studies"}
+    assert set(kinds[tables + 1 : -1]) == {"figures"} and order[-1] == "report"
+    assert kinds.count("figures") == kinds.count("clean")
 
 
 def test_a_failing_campaign_does_not_stop_the_others(built: Path, tmp_path: Path) -> None:

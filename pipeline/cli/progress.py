@@ -31,7 +31,7 @@ def progress_bar(enabled: bool, console: Any = None) -> Iterator[Tick | None]:
         yield tick
 
 
-WAVE_NAMES = {"record": "recording", "derive": "simulating and cleaning",
+WAVE_NAMES = {"record": "recording", "derive": "simulating, cleaning, figures",
               "process": "tables and figures", "report": "reports"}  # fmt: skip
 
 
@@ -42,9 +42,14 @@ class StepsBar:
     def __init__(self, bar: Any) -> None:
         self._bar = bar
         self._task = bar.add_task("planning", total=None)
+        self._wave: str | None = None
 
     def wave(self, wave: str, steps: int) -> None:
-        if steps:  # the elapsed time runs on from the start
+        """A wave of ``steps`` begins; told again, its steps have grown to ``steps``."""
+        if wave == self._wave:
+            self._bar.update(self._task, total=steps)
+        elif steps:  # the elapsed time runs on from the start
+            self._wave = wave
             self._bar.update(self._task, description=WAVE_NAMES[wave], total=steps, completed=0)
 
     def step_ended(self) -> None:

@@ -77,14 +77,24 @@ def plan_wave(
     *,
     acquire_hardware: bool = False,
     force: bool = False,
+    planned: set[str] | frozenset[str] = frozenset(),
 ) -> tuple[list[Step], list[Notice]]:
-    """The steps of one wave that must run, and notices for those that need not.
+    """The steps of one wave that must run, and notices for those that need not, leaving out
+    the keys ``planned`` already (by :func:`early_steps`).
 
     Waves are planned one after the other, once the previous wave has run, so that each step's
     fingerprints hash the files the previous wave actually wrote.
     """
     planners = {"record": _record, "derive": _derive, "process": _process, "report": _report}
     steps, notices = planners[wave](campaign, layout, manifest, acquire_hardware)
+    steps = [s for s in steps if s.key not in planned]
+    return _stale(steps, manifest, force, notices)
+
+
+def _stale(
+    steps: list[Step], manifest: Manifest, force: bool, notices: list[Notice]
+) -> tuple[list[Step], list[Notice]]:
+    """The steps that must run; a notice for each of the others."""
     todo = []
     for step in steps:
         if (
@@ -96,6 +106,42 @@ def plan_wave(
         else:
             notices.append(Notice(step.key, "skipped", "inputs unchanged"))
     return todo, notices
+
+
+def early_steps(
+    wave: str,
+    campaign: Campaign,
+    layout: Layout,
+    manifest: Manifest,
+    running: set[str],
+    planned: set[str],
+    *,
+    force: bool = False,
+) -> tuple[list[Step], list[Notice]]:
+    """Steps of the next wave that can start within ``wave``, now that none of ``running``
+    (this wave's steps that have not ended) is one they need, leaving out those ``planned``
+    already: during the derive wave, a run's figures once its clean and simulate steps have
+    ended, and the campaign tables (first) once every derive step has, so that they fill the
+    cores while other runs are still being simulated instead of waiting for the wave's end.
+    They are planned from the files those steps wrote, as the next wave would plan them."""
+    if wave != "derive":
+        return [], []
+    steps = []
+    if "process" not in planned and not any(k.split("/")[0] in DERIVED for k in running):
+        steps.append(_tables_step(campaign, layout, manifest))
+    ready = [
+        run
+        for run in campaign.runs
+        if f"figures/{run.id}" not in planned
+        and not {f"clean/{run.id}", f"simulate/{run.id}"} & running
+        and layout.raw_run(campaign.id, run.id).exists()
+    ]
+    steps += [_figure_step(campaign, layout, manifest, run) for run in ready]
+    return _stale(steps, manifest, force, [])
+
+
+DERIVED = ("clean", "simulate", "studies")
+"""The derive wave's step kinds, all of which the campaign tables need."""
 
 
 def _base(campaign: Campaign, layout: Layout) -> dict[str, Any]:
@@ -232,6 +278,11 @@ def _hash_tree(manifest: Manifest, folder: Path, skip: tuple[Path, ...] = ()) ->
 
 
 def _process(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:
+    """The campaign tables, and each run's report figures."""
+    return [_tables_step(campaign, layout, manifest), *_figures(campaign, layout, manifest)], []
+
+
+def _tables_step(campaign: Campaign, layout: Layout, manifest: Manifest) -> Step:
     """The campaign tables: metrics, reductions, model-vs-experiment errors, spectra."""
     cid = campaign.id
     inputs = {
@@ -245,40 +296,41 @@ def _process(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) ->
         "aptmd": pipeline.__version__,
     }
     tables = (layout.metrics(cid), layout.errors(cid), layout.spectra(cid))
-    step = Step(
+    return Step(
         **_base(campaign, layout),
         kind="process",
         inputs=inputs,
         outputs=(*tables, layout.metrics(cid).with_suffix(".csv")),
     )
-    return [step, *_figures(campaign, layout, manifest)], []
 
 
 def _figures(campaign: Campaign, layout: Layout, manifest: Manifest) -> list[Step]:
     """Each run's report figures, drawn beside the campaign tables (they need only the run's
     own files), so that the report step just assembles them."""
-    cid, steps = campaign.id, []
-    for run in campaign.runs:
-        raw = layout.raw_run(cid, run.id)
-        if not raw.exists():
-            continue
-        files = (raw, layout.clean_run(cid, run.id), layout.clean_summary(cid, run.id))
-        inputs = {
-            "campaign": campaign.sha256,
-            "files": [manifest.file_hash(p) for p in files],
-            "sim": manifest.file_hash(layout.sim_run(cid, run.id)),
-            "aptmd": pipeline.__version__,
-        }
-        steps.append(
-            Step(
-                **_base(campaign, layout),
-                kind="figures",
-                run_id=run.id,
-                inputs=inputs,
-                outputs=(layout.run_figures(cid, run.id),),
-            )
-        )
-    return steps
+    return [
+        _figure_step(campaign, layout, manifest, run)
+        for run in campaign.runs
+        if layout.raw_run(campaign.id, run.id).exists()
+    ]
+
+
+def _figure_step(campaign: Campaign, layout: Layout, manifest: Manifest, run: Run) -> Step:
+    cid = campaign.id
+    raw, clean = layout.raw_run(cid, run.id), layout.clean_run(cid, run.id)
+    files = (raw, clean, layout.clean_summary(cid, run.id))
+    inputs = {
+        "campaign": campaign.sha256,
+        "files": [manifest.file_hash(p) for p in files],
+        "sim": manifest.file_hash(layout.sim_run(cid, run.id)),
+        "aptmd": pipeline.__version__,
+    }
+    return Step(
+        **_base(campaign, layout),
+        kind="figures",
+        run_id=run.id,
+        inputs=inputs,
+        outputs=(layout.run_figures(cid, run.id),),
+    )
 
 
 def _report(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:

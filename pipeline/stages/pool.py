@@ -1,7 +1,8 @@
 """Where the steps of a wave run: serially, in a process pool, or on a Dask cluster.
 
 A mapper takes the function that runs a step and the wave's steps, and yields each step with
-its outcome (the result, or the exception it raised) as steps end. The pool's workers are forked
+its outcome (the result, or the exception it raised) as steps end; steps that become ready
+meanwhile can be added to the wave. The pool's workers are forked
 by a fork server that imports their libraries once (``worker_imports``) and take signals as
 ``worker`` says; on Windows they are spawned fresh interpreters. While the fork server imports,
 this process runs the first steps itself.
@@ -15,43 +16,86 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from functools import partial
-from typing import Any
+from typing import Any, Protocol
 
 from pipeline.errors import StageError
 from pipeline.stages import worker
 from pipeline.stages.plan import Step
 
-Mapper = Callable[[Callable[[Step], Any], list[Step]], Iterator[tuple[Step, Any]]]
+
+class Steps(Protocol):
+    """The steps of one wave as they run: iterate for each step with its outcome (the result,
+    or the exception it raised) as steps end; ``add`` a step that became ready meanwhile (it
+    is yielded too, before the iteration ends), ahead of the steps still waiting when
+    ``first``."""
+
+    def __iter__(self) -> Iterator[tuple[Step, Any]]: ...
+
+    def add(self, step: Step, first: bool = False) -> None: ...
 
 
-def _serial(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
-    for step in steps:
-        try:
-            yield step, fn(step)
-        except Exception as exc:  # recorded against its campaign, the others go on
-            yield step, exc
+Mapper = Callable[[Callable[[Step], Any], list[Step]], Steps]
 
 
-def _as_they_finish(
-    submit: Callable[[Callable[[Step], Any], Step], Any], as_completed: Callable[[Any], Any]
-) -> Mapper:
-    """A mapper over a Dask cluster's futures, yielding as steps end (the cluster's workers
-    are up already)."""
+class _Serial:
+    """Each step in this process, in order."""
 
-    def mapper(fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
-        futures = {}
-        for step in steps:
+    def __init__(self, fn: Callable[[Step], Any], steps: list[Step]) -> None:
+        self.fn, self.pending = fn, deque(steps)
+
+    def add(self, step: Step, first: bool = False) -> None:
+        if first:
+            self.pending.appendleft(step)
+        else:
+            self.pending.append(step)
+
+    def __iter__(self) -> Iterator[tuple[Step, Any]]:
+        while self.pending:
+            step = self.pending.popleft()
             try:
-                futures[submit(fn, step)] = step
-            except Exception as exc:  # a broken pool (a worker died) takes no more work
-                yield step, exc
-        for future in as_completed(futures):
-            try:
-                yield futures[future], future.result()
+                yield step, self.fn(step)
             except Exception as exc:  # recorded against its campaign, the others go on
-                yield futures[future], exc
+                yield step, exc
 
-    return mapper
+
+class _Futures:
+    """The steps as futures of a Dask cluster (its workers are up already), yielded as they
+    end."""
+
+    def __init__(
+        self,
+        submit: Callable[[Callable[[Step], Any], Step], Any],
+        as_completed: Any,
+        fn: Callable[[Step], Any],
+        steps: list[Step],
+    ) -> None:
+        self.submit, self.fn = submit, fn
+        self.futures: dict[Any, Step] = {}
+        self.refused: deque[tuple[Step, BaseException]] = deque()
+        self.ending = as_completed()
+        for step in steps:
+            self.add(step)
+
+    def add(self, step: Step, first: bool = False) -> None:  # the cluster orders its work
+        try:
+            future = self.submit(self.fn, step)
+        except Exception as exc:  # a broken pool (a worker died) takes no more work
+            self.refused.append((step, exc))
+            return
+        self.futures[future] = step
+        self.ending.add(future)
+
+    def __iter__(self) -> Iterator[tuple[Step, Any]]:
+        while self.refused or not self.ending.is_empty():
+            if self.refused:
+                yield self.refused.popleft()
+                continue
+            future = next(self.ending)
+            step = self.futures.pop(future)
+            try:
+                yield step, future.result()
+            except Exception as exc:  # recorded against its campaign, the others go on
+                yield step, exc
 
 
 @contextmanager
@@ -67,10 +111,10 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Mapper]:
         except (OSError, TimeoutError) as exc:
             raise StageError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
         with client:
-            yield _as_they_finish(lambda fn, s: client.submit(fn, s, pure=False), as_completed)
+            yield partial(_Futures, lambda fn, s: client.submit(fn, s, pure=False), as_completed)
         return
     if jobs <= 1:
-        yield _serial
+        yield _Serial
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
@@ -116,65 +160,108 @@ class _Helped:
                         self.pool.submit(int)
                 self.up.set()
 
-    def __call__(self, fn: Callable[[Step], Any], steps: list[Step]) -> Iterator[tuple[Step, Any]]:
-        pending = deque(steps)
-        places = threading.Semaphore(self.jobs)
-        ended: queue.SimpleQueue[tuple[Step, Any]] = queue.SimpleQueue()
-        closed = threading.Event()
+    def __call__(self, fn: Callable[[Step], Any], steps: list[Step]) -> Steps:
+        return _PoolSteps(self, fn, steps)
 
-        def done(step: Step, future: Any) -> None:
-            places.release()
-            ended.put((step, future))
 
-        def feed() -> None:
-            self.start()
-            while not closed.is_set():
-                places.acquire()
-                try:
-                    step = pending.popleft()
-                except IndexError:  # all handed out
-                    places.release()
-                    return
-                try:
-                    future = self.pool.submit(worker.call, fn, step)
-                except Exception as exc:  # a broken pool (a worker died) takes no more work
-                    done(step, exc)
-                    continue
-                future.add_done_callback(partial(done, step))
+class _PoolSteps:
+    """One wave's steps on a :class:`_Helped` pool. ``waiting`` counts the steps not yet
+    handed out; the feed thread holds a place while it waits for one. A pool step's place is
+    given back once its outcome has been taken and the steps it made ready added (so that the
+    feed hands out the one that goes first), or at once while this process runs a step of its
+    own and takes no outcome."""
 
-        if steps:
-            threading.Thread(target=feed, name="aptmd-pool-feed", daemon=True).start()
+    def __init__(self, helped: _Helped, fn: Callable[[Step], Any], steps: list[Step]) -> None:
+        self.helped, self.fn = helped, fn
+        self.pending = deque(steps)
+        self.count = len(steps)  # steps of this wave, yielded or not
+        self.waiting = threading.Semaphore(len(steps))
+        self.places = threading.Semaphore(helped.jobs)
+        self.ended: queue.SimpleQueue[tuple[Step, Any]] = queue.SimpleQueue()
+        self.closed = threading.Event()
+        self.feeding = False
+        self.lock = threading.Lock()
+        self.here = False  # this process is running a step itself
+
+    def add(self, step: Step, first: bool = False) -> None:
+        if first:
+            self.pending.appendleft(step)
+        else:
+            self.pending.append(step)
+        self.count += 1
+        self.waiting.release()
+        self._feed()
+
+    def _feed(self) -> None:
+        if not self.feeding:
+            self.feeding = True
+            threading.Thread(target=self._hand_out, name="aptmd-pool-feed", daemon=True).start()
+
+    def _done(self, step: Step, future: Any) -> None:
+        with self.lock:
+            freed = self.here  # nobody takes outcomes while this process runs a step
+            if freed:
+                self.places.release()
+        self.ended.put((step, future, freed))
+
+    def _hand_out(self) -> None:
+        self.helped.start()
+        while True:
+            self.places.acquire()
+            self.waiting.acquire()
+            if self.closed.is_set():  # the wave is over, or interrupted
+                self.places.release()
+                return
+            step = self.pending.popleft()
+            try:
+                future = self.helped.pool.submit(worker.call, self.fn, step)
+            except Exception as exc:  # a broken pool (a worker died) takes no more work
+                self._done(step, exc)
+                continue
+            future.add_done_callback(partial(self._done, step))
+
+    def __iter__(self) -> Iterator[tuple[Step, Any]]:
+        if self.count:
+            self._feed()
+        yielded = 0
         try:
-            for _ in steps:
-                step = self._step_here(pending, places)
+            while yielded < self.count:
+                yielded += 1
+                step = self._step_here()
                 if step is not None:
                     try:
-                        outcome = fn(step)
-                    except Exception as exc:  # recorded against its campaign, the others go on
+                        outcome = self.fn(step)
+                    except Exception as exc:  # recorded against its campaign
                         outcome = exc
                     finally:
-                        places.release()
+                        with self.lock:
+                            self.here = False
+                        self.places.release()
                     yield step, outcome
                     continue
-                step, outcome = ended.get()
+                step, outcome, freed = self.ended.get()
                 if not isinstance(outcome, BaseException):
                     try:
                         outcome = outcome.result()
-                    except Exception as exc:  # recorded against its campaign, the others go on
+                    except Exception as exc:  # recorded against its campaign
                         outcome = exc
                 yield step, outcome
-        finally:  # the wave is over, or interrupted: the feed hands out nothing more
-            closed.set()
+                if not freed:  # free once the steps its end made ready have been added, so
+                    self.places.release()  # that the feed hands out the one to go first
+        finally:  # the feed hands out nothing more, and stops waiting for steps
+            self.closed.set()
+            self.waiting.release()
 
-    def _step_here(self, pending: deque[Step], places: threading.Semaphore) -> Step | None:
+    def _step_here(self) -> Step | None:
         """The next step, with a place, for this process to run while the pool starts."""
-        if self.up.is_set() or not places.acquire(blocking=False):
-            return None
-        try:
-            return pending.popleft()
-        except IndexError:
-            places.release()
-            return None
+        with self.lock:
+            if self.helped.up.is_set() or not self.places.acquire(blocking=False):
+                return None
+            if not self.waiting.acquire(blocking=False):
+                self.places.release()
+                return None
+            self.here = True
+            return self.pending.popleft()
 
 
 def _start_forkserver(ctx: Any) -> None:

@@ -24,7 +24,7 @@ from pipeline.config import Campaign, load_campaign
 from pipeline.errors import AptmdError, StageError
 from pipeline.incremental import Manifest, output_records
 from pipeline.layout import Layout
-from pipeline.stages.plan import WAVES, Notice, Step, plan_wave, why
+from pipeline.stages.plan import WAVES, Notice, Step, early_steps, plan_wave, why
 from pipeline.stages.pool import Mapper, executor
 
 log = logging.getLogger("aptmd.run")
@@ -217,6 +217,7 @@ def run_pipeline(
             manifests[campaign.id] = Manifest(layout.manifest(campaign.id))
             results[campaign.id] = result
         mapper = stack.enter_context(executor(jobs, scheduler))
+        early: dict[str, set[str]] = {cid: set() for cid in campaigns}
         for wave in WAVES:
             try:
                 _run_wave(
@@ -231,6 +232,7 @@ def run_pipeline(
                     on_step,
                     on_wave,
                     began,
+                    early,
                 )
             finally:  # interrupted too: the steps that finished are not redone next time
                 for manifest in manifests.values():
@@ -255,31 +257,63 @@ def _run_wave(
     on_step: Callable[[str, StepResult], None] | None,
     on_wave: Callable[[str, int], None] | None,
     began: float,
+    early: dict[str, set[str]],
 ) -> None:
+    """Run one wave's steps, and the next wave's steps that become ready within it
+    (``plan.early_steps``; their keys are added to ``early``, which later waves leave out)."""
+
     def note(cid: str, item: StepResult) -> None:
         results[cid].steps.append(item)
         log.info("%s: %s %s (%s)", cid, item.key, item.status, item.reason)
         if on_step:
             on_step(cid, item)
 
-    todo: list[Step] = []
+    running: dict[str, set[str]] = {cid: set() for cid in campaigns}
     reasons: dict[Step, str] = {}
-    for cid, campaign in campaigns.items():
-        if results[cid].status != "ok":
-            continue
-        steps, notices = plan_wave(
-            wave, campaign, layout, manifests[cid], acquire_hardware=acquire_hardware, force=force
-        )
+
+    def planned(cid: str, steps: list[Step], notices: list[Notice]) -> list[Step]:
         for n in notices:
             note(cid, _notice(n))
         for step in steps:
             reasons[step] = why(step, manifests[cid], force)
-        todo.extend(steps)
+            running[cid].add(step.key)
+        return steps
+
+    def ready(cid: str) -> list[Step]:
+        """The next wave's steps of campaign ``cid`` that can start now."""
+        if results[cid].status != "ok":
+            return []
+        steps, notices = early_steps(
+            wave, campaigns[cid], layout, manifests[cid], running[cid], early[cid], force=force
+        )
+        early[cid].update(s.key for s in steps)
+        early[cid].update(n.key for n in notices)
+        return planned(cid, steps, notices)
+
+    todo: list[Step] = []
+    for cid, campaign in campaigns.items():
+        if results[cid].status != "ok":
+            continue
+        steps, notices = plan_wave(
+            wave,
+            campaign,
+            layout,
+            manifests[cid],
+            acquire_hardware=acquire_hardware,
+            force=force,
+            planned=early[cid],
+        )
+        todo.extend(planned(cid, steps, notices))
+    for cid in campaigns:
+        todo.extend(ready(cid))
+    total = len(todo)
     if on_wave:
-        on_wave(wave, len(todo))
+        on_wave(wave, total)
     saved, unsaved = time.monotonic(), set()
-    for step, outcome in mapper(execute_step, todo):
+    work = mapper(execute_step, todo)
+    for step, outcome in work:
         cid = step.campaign_id
+        running[cid].discard(step.key)
         if isinstance(outcome, BaseException):
             message = _failure(outcome)
             note(cid, StepResult(step.key, "failed", message))
@@ -298,6 +332,12 @@ def _run_wave(
         outputs = [str(p) for p in step.outputs]
         at = round(started - began, 3)
         note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs, at))
+        more = ready(cid)
+        for follow in more:  # the tables go first: the longest last step, the report's wait
+            work.add(follow, first=follow.kind == "process")
+        if more and on_wave:
+            total += len(more)
+            on_wave(wave, total)
 
 
 def _failure(exc: BaseException) -> str:
