@@ -177,7 +177,7 @@ class _PoolSteps:
         self.count = len(steps)  # steps of this wave, yielded or not
         self.waiting = threading.Semaphore(len(steps))
         self.places = threading.Semaphore(helped.jobs)
-        self.ended: queue.SimpleQueue[tuple[Step, Any]] = queue.SimpleQueue()
+        self.ended: queue.SimpleQueue[tuple[Step, Any, bool]] = queue.SimpleQueue()
         self.closed = threading.Event()
         self.feeding = False
         self.lock = threading.Lock()
