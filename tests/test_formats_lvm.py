@@ -198,6 +198,23 @@ def test_real_lvm_files(real_data: Path, name: str) -> None:
     assert all(np.isfinite(c.data).all() for c in rec.channels)
 
 
+@pytest.mark.parametrize("name", sorted(REAL))
+def test_real_lvm_files_with_classic_mac_line_breaks(
+    real_data: Path, tmp_path: Path, name: str
+) -> None:
+    """The same file with each line ending in a carriage return alone reads the same."""
+    original = read_recording(real_data / "lvm" / name)
+    text = (real_data / "lvm" / name).read_bytes().replace(b"\r\n", b"\n")
+    path = tmp_path / name
+    path.write_bytes(text.replace(b"\n", b"\r"))
+    rec = read_recording(path)
+    assert [c.name for c in rec.channels] == [c.name for c in original.channels]
+    for got, want in zip(rec.channels, original.channels, strict=True):
+        np.testing.assert_array_equal(got.data, want.data)
+        assert got.unit == want.unit and got.sample_rate_hz == want.sample_rate_hz
+    assert rec.problems == original.problems
+
+
 def test_real_decimal_comma_values(real_data: Path) -> None:
     rec = read_recording(real_data / "lvm" / "ladisk_short_decimal_comma.lvm")
     assert rec.channel("Response (Trigger)").data[:2].tolist() == [1.204792, 1.208403]
@@ -231,11 +248,11 @@ def test_real_file_with_empty_channels(real_data: Path) -> None:
     assert "Untitled 3: the channel is empty" in rec.problems
 
 
-@pytest.mark.parametrize("newline", ["\n", "\r\n"])
+@pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"])
 def test_a_large_file_is_read_as_it_goes(tmp_path: Path, newline: str) -> None:
     """Data rows parsed from the file (more than the sampled first and last megabyte), a row
     in the middle wider than those, a line of separators only, and many segments, with the
-    line breaks of Linux and of Windows (LabVIEW's)."""
+    line breaks of Linux, of Windows (LabVIEW's) and of classic Mac OS."""
     from pipeline.formats.textfile import CHUNK_BYTES
 
     rows = 3 * CHUNK_BYTES // 24

@@ -39,7 +39,7 @@ from pipeline.formats.base import (
     regular_rate_hz,
     rows_at_most,
 )
-from pipeline.formats.textfile import TextFile, decodes
+from pipeline.formats.textfile import TextFile, decodes, lines_by_line_feed
 
 MAGIC = "LabVIEW Measurement"
 END = "***End_of_Header***"
@@ -378,7 +378,8 @@ def read_lvm(path: Path, **hints: Any) -> Recording:
     ``time_column`` (hint) names a channel holding time when the file has no X column.
     """
     path = Path(path)
-    with reading(path), open(path, "rb") as fh:
+    with reading(path), open(path, "rb") as raw:
+        fh = lines_by_line_feed(raw)
         return _read(path, TextFile(fh, _encoding(fh)), hints)
 
 

@@ -1,6 +1,7 @@
 """Text recordings (CSV, LVM) read as they go: an encoding checked block by block, lines read
 from a byte offset, a line searched for block by block, the first and last lines of a byte
 range, and a byte range handed to pandas as a file of its own. No text file is held whole.
+Lines that end in a carriage return alone (classic Mac OS) can be read as line feeds.
 """
 
 from __future__ import annotations
@@ -106,3 +107,40 @@ class _Range(io.RawIOBase):
         buffer[: len(data)] = data
         self.pos += len(data)
         return len(data)
+
+
+class _CarriageReturns(io.RawIOBase):
+    """An open binary file with each carriage return read as a line feed: the same bytes at
+    the same offsets otherwise."""
+
+    def __init__(self, fh: Any) -> None:
+        self.fh = fh
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def seek(self, offset: int, whence: int = io.SEEK_SET) -> int:
+        return int(self.fh.seek(offset, whence))
+
+    def tell(self) -> int:
+        return int(self.fh.tell())
+
+    def readinto(self, buffer: Any) -> int:
+        data = self.fh.read(len(buffer)).replace(b"\r", b"\n")
+        buffer[: len(data)] = data
+        return len(data)
+
+
+def lines_by_line_feed(fh: Any) -> Any:
+    """The open binary file as it is, or, when its lines end in a carriage return alone (its
+    first megabyte holds carriage returns and no line feed; LabVIEW on classic Mac OS), read
+    with line feeds instead, so that lines, offsets and pandas see the usual line breaks.
+    UTF-16 files are left as they are (a carriage return byte may belong to a character)."""
+    head = fh.read(CHUNK_BYTES)
+    fh.seek(0)
+    if b"\n" in head or b"\r" not in head or head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return fh
+    return io.BufferedReader(_CarriageReturns(fh), CHUNK_BYTES)
