@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import logging
 import os
+import time
+from collections import Counter
 from pathlib import Path
 from typing import Annotated
 
@@ -24,6 +26,13 @@ def _campaign_paths(st: State, campaigns: list[str]) -> list[Path]:
     if not found:
         raise ConfigError(f"{st.root / 'campaigns'}: no campaign files (*.toml) to run")
     return found
+
+
+def _tally(steps: list) -> str:
+    """How many steps ended each way: ``9 done, 17 skipped``."""
+    counts = Counter(s.status for s in steps)
+    order = ("done", "skipped", "blocked", "failed")
+    return ", ".join(f"{counts[k]} {k}" for k in order if counts[k]) or "nothing to do"
 
 
 def _shown(path: str) -> str:
@@ -102,6 +111,7 @@ def run(
             if bar and item.status in ("done", "failed"):
                 bar.step_ended()
 
+        began = time.monotonic()
         results = run_pipeline(
             paths,
             st.root,
@@ -121,11 +131,14 @@ def run(
         typer.echo(json.dumps(doc, indent=2))
     else:
         for r in results:
+            st.info(f"{r.id}: {_tally(r.steps)}")
             if r.status == "ok":
                 wrote = any(s.key == "report" and s.status == "done" for s in r.steps)
                 for path in r.reports:
                     st.info(f"{r.id}: {'wrote' if wrote else 'up to date'} {_shown(path)}")
             else:
                 typer.echo(f"Error: {r.id}: {r.error}", err=True)
+        n = len(results)
+        st.info(f"{n} campaign{'s' * (n != 1)} in {time.monotonic() - began:.2f} s")
     if any(r.status != "ok" for r in results):
         raise typer.Exit(1)
