@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -75,7 +74,7 @@ def test_a_rerun_with_no_change_skips_everything(built: Path, tmp_path: Path) ->
     assert code == 0
     assert "up to date" in out and "report.pdf" in out
     assert f"demo: {len(steps)} skipped\n" in out
-    assert re.search(r"\n1 campaign in \d+\.\d\d s\n$", out)
+    assert out.endswith("report.pdf\n")  # the report paths come last
     assert runner.invoke(app, ["--root", str(root), "-q", "run"]).output == ""  # only errors
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import time
 from collections import Counter
 from pathlib import Path
 from typing import Annotated
@@ -111,7 +110,6 @@ def run(
             if bar and item.status in ("done", "failed"):
                 bar.step_ended()
 
-        began = time.monotonic()
         results = run_pipeline(
             paths,
             st.root,
@@ -138,7 +136,5 @@ def run(
                     st.info(f"{r.id}: {'wrote' if wrote else 'up to date'} {_shown(path)}")
             else:
                 typer.echo(f"Error: {r.id}: {r.error}", err=True)
-        n = len(results)
-        st.info(f"{n} campaign{'s' * (n != 1)} in {time.monotonic() - began:.2f} s")
     if any(r.status != "ok" for r in results):
         raise typer.Exit(1)
