@@ -140,3 +140,23 @@ def test_a_ragged_column_ends_at_its_last_value() -> None:
     assert ragged_end(np.array([1.0, 2.0])).size == 2
     assert ragged_end(np.array([nan, nan])).size == 0
     assert ragged_end(np.empty(0)).size == 0
+
+
+def test_the_first_non_increasing_sample_is_found_across_blocks() -> None:
+    """Block by block, the same sample as the whole-array rule: a step back or a repeat in
+    a block, at a block's first step, or nowhere."""
+    from pipeline.formats.base import _STEP_BLOCK, first_non_increasing
+
+    def whole(t: np.ndarray) -> int | None:
+        bad = np.flatnonzero(~(np.diff(t) > 0))
+        return None if bad.size == 0 else int(bad[0]) + 1
+
+    n = 2 * _STEP_BLOCK + 10
+    for at in (None, 1, 17, _STEP_BLOCK - 1, _STEP_BLOCK, _STEP_BLOCK + 1, n - 1):
+        for kind in ("back", "repeat"):
+            t = np.arange(n, dtype=np.float64)
+            if at is not None:
+                t[at] = t[at - 1] - 1.0 if kind == "back" else t[at - 1]
+            assert first_non_increasing(t) == whole(t) == at
+    assert first_non_increasing(np.array([1.0])) is None
+    assert first_non_increasing(np.empty(0)) is None

@@ -198,10 +198,15 @@ def _tolerance(step: float) -> float:
     return max(REGULAR_REL_TOL * step, REGULAR_ABS_TOL_S)
 
 
-def first_non_increasing(time_s: np.ndarray) -> int | None:
-    """Index of the first sample whose time is not after its predecessor, or None."""
-    bad = np.flatnonzero(~(np.diff(time_s) > 0))
-    return None if bad.size == 0 else int(bad[0]) + 1
+def first_non_increasing(time_s: Samples) -> int | None:
+    """Index of the first sample whose time is not after its predecessor, or None (the steps
+    found block by block, as in :func:`regular_rate_hz`)."""
+    for start in range(0, time_s.size - 1, _STEP_BLOCK):
+        steps = np.diff(np.asarray(time_s[start : start + _STEP_BLOCK + 1]))
+        bad = np.flatnonzero(~(steps > 0))
+        if bad.size:
+            return start + int(bad[0]) + 1
+    return None
 
 
 def looks_like_time(name: str) -> bool:

@@ -19,8 +19,9 @@ from pipeline.formats.base import Recording, SourceChannel, first_non_increasing
 @dataclass
 class TimeBase:
     """The samples kept, the declared and measured rates (None when irregular), the time
-    column used, that column's first value, and its seconds from the run start (None without
-    a time column: then sample i is at i / rate, made block by block)."""
+    column used, that column's first value, and the column itself (None without a time
+    column: then sample i is at i / rate). Seconds from the run start are made block by
+    block."""
 
     samples: int
     requested_hz: float | None
@@ -32,7 +33,7 @@ class TimeBase:
     def block(self, start: int, stop: int) -> np.ndarray:
         """Seconds from the run start of samples ``start`` to ``stop``."""
         if self.time_s is not None:
-            return self.time_s[start:stop]
+            return self.time_s[start:stop] - self.offset_s
         return np.arange(start, stop, dtype=np.float64) / self.actual_hz
 
 
@@ -84,7 +85,7 @@ def time_base(
         )
     declared = [s.properties.get("declared_rate_hz") for s in sources]
     requested = declared[0] if declared and declared[0] else actual
-    return TimeBase(samples, requested, actual, name, float(time[0]), time - time[0])
+    return TimeBase(samples, requested, actual, name, float(time[0]), time)
 
 
 def shared_time(
