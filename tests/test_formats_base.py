@@ -160,3 +160,31 @@ def test_the_first_non_increasing_sample_is_found_across_blocks() -> None:
             assert first_non_increasing(t) == whole(t) == at
     assert first_non_increasing(np.array([1.0])) is None
     assert first_non_increasing(np.empty(0)) is None
+
+
+def test_a_time_column_read_on_demand_is_checked_and_shifted_block_by_block() -> None:
+    """A Parquet source's time column stays on disk: the time base checks it (finite,
+    increasing, regular) and shifts it to the run start a row group at a time, never reading
+    it whole, and gives the same seconds as the whole column would."""
+    from pipeline.formats.base import Recording, SampleSource, SourceChannel, blocks
+    from pipeline.formats.timebase import time_base
+    from pipeline.store import ROW_GROUP_ROWS
+
+    n = 3 * ROW_GROUP_ROWS + 5
+    t = 12.5 + np.arange(n) / 1000.0
+    reads: list[int] = []
+
+    def read(offset: int, count: int) -> np.ndarray:
+        reads.append(count)
+        return t[offset : offset + count].copy()
+
+    source = SampleSource(n, read)
+    ch = SourceChannel(name="a", data=np.zeros(n - 2), time_s=source, time_column="t")
+    rec = Recording(path=Path("r.parquet"), format="parquet", channels=[ch])
+    rec.time_columns["t"] = source
+    base = time_base(rec, [ch], "t", None, [])
+    assert base.samples == n - 2 and base.offset_s == 12.5
+    assert base.actual_hz == pytest.approx(1000.0, rel=1e-9)
+    shifted = np.concatenate([base.block(a, b) for a, b in blocks(n - 2, ROW_GROUP_ROWS)])
+    np.testing.assert_array_equal(shifted, t[: n - 2] - t[0])
+    assert max(reads) <= ROW_GROUP_ROWS + 1

@@ -64,6 +64,10 @@ class SampleSource:
             return self._read(index, 1)[0]
         return np.asarray(self)[key]
 
+    def head(self, count: int) -> SampleSource:
+        """The first ``count`` samples, still read on demand."""
+        return SampleSource(min(count, self.size), self._read)
+
     def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
         values = self._read(0, self.size)
         return values if dtype is None else values.astype(dtype, copy=False)

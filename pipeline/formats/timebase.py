@@ -13,7 +13,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.errors import DataError
-from pipeline.formats.base import Recording, SourceChannel, first_non_increasing, regular_rate_hz
+from pipeline.formats.base import (
+    Recording,
+    Samples,
+    SampleSource,
+    SourceChannel,
+    blocks,
+    first_non_increasing,
+    regular_rate_hz,
+)
+from pipeline.store import ROW_GROUP_ROWS
 
 
 @dataclass
@@ -28,7 +37,7 @@ class TimeBase:
     actual_hz: float | None
     column: str | None
     offset_s: float
-    time_s: np.ndarray | None = None
+    time_s: Samples | None = None
 
     def block(self, start: int, stop: int) -> np.ndarray:
         """Seconds from the run start of samples ``start`` to ``stop``."""
@@ -69,8 +78,11 @@ def time_base(
     if time.size < samples:
         warnings.append(f"time column {name!r} holds only {time.size} samples: the run keeps them")
         samples = time.size
-    time = np.asarray(time[:samples], dtype=np.float64)
-    if not np.all(np.isfinite(time)):
+    if isinstance(time, SampleSource):  # a Parquet source's: kept on disk, read by blocks
+        time = time.head(samples)
+    else:
+        time = np.asarray(time[:samples], dtype=np.float64)
+    if not all(np.isfinite(time[a:b]).all() for a, b in blocks(time.size, ROW_GROUP_ROWS)):
         raise DataError(f"{rec.path}: time column {name!r} has empty or non-finite cells")
     bad = first_non_increasing(time)
     if bad is not None:
