@@ -165,7 +165,7 @@ class Recording:
         return ch.name, ch.data
 
 
-def regular_rate_hz(time_s: np.ndarray) -> float | None:
+def regular_rate_hz(time_s: Samples) -> float | None:
     """The sample rate of a time column when its steps are regular, else None.
 
     Regular: every step within the tolerance (``REGULAR_REL_TOL`` of the median step, or
