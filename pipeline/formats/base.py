@@ -165,8 +165,38 @@ class Recording:
         return ch.name, ch.data
 
 
-def regular_rate_hz(time_s: Samples) -> float | None:
-    """The sample rate of a time column when its steps are regular, else None.
+@dataclass(frozen=True)
+class TimeSteps:
+    """What one pass over a time column finds, block by block: whether every value is
+    finite, the first sample not after its predecessor (None when it only increases), and the
+    least and greatest step."""
+
+    finite: bool
+    first_non_increasing: int | None
+    low: float
+    high: float
+
+
+def time_steps(time_s: Samples) -> TimeSteps:
+    """:class:`TimeSteps` of a time column in memory or read on demand (a row group at a
+    time, each read once)."""
+    finite, first, low, high = True, None, np.inf, -np.inf
+    for start in range(0, max(time_s.size - 1, 1), _STEP_BLOCK):
+        block = np.asarray(time_s[start : start + _STEP_BLOCK + 1])
+        finite = finite and bool(np.isfinite(block).all())
+        steps = np.diff(block)
+        if not steps.size:
+            continue
+        if first is None:
+            bad = np.flatnonzero(~(steps > 0))
+            first = start + int(bad[0]) + 1 if bad.size else None
+        low, high = min(low, float(steps.min())), max(high, float(steps.max()))
+    return TimeSteps(finite, first, low, high)
+
+
+def regular_rate_hz(time_s: Samples, steps: TimeSteps | None = None) -> float | None:
+    """The sample rate of a time column when its steps are regular, else None (``steps``:
+    its :func:`time_steps`, when the caller has them).
 
     Regular: every step within the tolerance (``REGULAR_REL_TOL`` of the median step, or
     ``REGULAR_ABS_TOL_S``) of the median step. The rate is the mean over the whole column,
@@ -176,10 +206,8 @@ def regular_rate_hz(time_s: Samples) -> float | None:
     """
     if time_s.size < 3:
         return None
-    low, high = np.inf, -np.inf
-    for start in range(0, time_s.size - 1, _STEP_BLOCK):
-        steps = np.diff(time_s[start : start + _STEP_BLOCK + 1])
-        low, high = min(low, float(steps.min())), max(high, float(steps.max()))
+    steps = steps or time_steps(time_s)
+    low, high = steps.low, steps.high
     if low <= 0:  # the median is then found, and judged, as before
         median = float(np.median(np.diff(time_s)))
         if median <= 0:
@@ -203,14 +231,8 @@ def _tolerance(step: float) -> float:
 
 
 def first_non_increasing(time_s: Samples) -> int | None:
-    """Index of the first sample whose time is not after its predecessor, or None (the steps
-    found block by block, as in :func:`regular_rate_hz`)."""
-    for start in range(0, time_s.size - 1, _STEP_BLOCK):
-        steps = np.diff(np.asarray(time_s[start : start + _STEP_BLOCK + 1]))
-        bad = np.flatnonzero(~(steps > 0))
-        if bad.size:
-            return start + int(bad[0]) + 1
-    return None
+    """Index of the first sample whose time is not after its predecessor, or None."""
+    return time_steps(time_s).first_non_increasing
 
 
 def looks_like_time(name: str) -> bool:

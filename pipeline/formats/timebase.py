@@ -18,11 +18,9 @@ from pipeline.formats.base import (
     Samples,
     SampleSource,
     SourceChannel,
-    blocks,
-    first_non_increasing,
     regular_rate_hz,
+    time_steps,
 )
-from pipeline.store import ROW_GROUP_ROWS
 
 
 @dataclass
@@ -82,15 +80,16 @@ def time_base(
         time = time.head(samples)
     else:
         time = np.asarray(time[:samples], dtype=np.float64)
-    if not all(np.isfinite(time[a:b]).all() for a, b in blocks(time.size, ROW_GROUP_ROWS)):
+    steps = time_steps(time)  # one pass: a Parquet source's column is read once here
+    if not steps.finite:
         raise DataError(f"{rec.path}: time column {name!r} has empty or non-finite cells")
-    bad = first_non_increasing(time)
+    bad = steps.first_non_increasing
     if bad is not None:
         raise DataError(
             f"{rec.path}: time column {name!r} is not increasing at sample {bad} "
             f"({time[bad - 1]:.9g} s then {time[bad]:.9g} s); fix or cut the file there"
         )
-    actual = regular_rate_hz(time)
+    actual = regular_rate_hz(time, steps)
     if actual is None and not any("irregular sampling" in p for p in rec.problems):
         warnings.append(
             f"irregular sampling in {name!r}: the real time column is kept, nothing resampled"
