@@ -8,8 +8,9 @@ touched) it times, each as a fresh ``aptmd`` process as a user or a scheduler wo
 3. an 8-run campaign (the example's stand, lengths 1-8 cm) processed from recorded raw runs,
    serial against ``--jobs 2`` (target: at least 1.6x), with where the serial time goes: the
    per-run steps (what ``--jobs`` spreads over two processes), the campaign's single steps
-   (tables, report) and the rest (start-up, planning), and the speed-up that two processes
-   could reach if they split the per-run steps and the tables perfectly (Amdahl's law). A
+   (tables and the figures drawn from them, report) and the rest (start-up, planning), and
+   the speed-up that two processes could reach if they split the per-run steps and the
+   campaign's tables and figures perfectly (Amdahl's law). A
    parallel run also pays its fork server's imports of the libraries (while the main process
    runs the first steps itself, on the other core, paying its own), and its report step
    runs alone on a worker that has them already; the ceiling counts both. The parallel run's
@@ -32,6 +33,7 @@ from pathlib import Path
 PROJECT = Path(__file__).resolve().parents[1]
 EXAMPLE = PROJECT / "campaigns" / "paper-5hz.toml"
 ROUNDS = 5
+CAMPAIGN_STEPS = ("process", "campaign-figures")  # the tables, and the figures drawn from them
 
 
 def user_env() -> dict[str, str]:
@@ -74,12 +76,12 @@ def import_seconds() -> tuple[float, float]:
 
 
 def step_seconds(summary: str) -> dict[str, float]:
-    """Seconds spent in per-run steps, the campaign tables and the report, from
+    """Seconds spent in per-run steps, the campaign tables and figures and the report, from
     ``aptmd run --json``."""
     steps = [s for c in json.loads(summary)["campaigns"] for s in c["steps"]]
     return {
         "per_run": sum(s["seconds"] for s in steps if "/" in s["key"]),
-        "tables": sum(s["seconds"] for s in steps if s["key"] == "process"),
+        "tables": sum(s["seconds"] for s in steps if s["key"] in CAMPAIGN_STEPS),
         "report": sum(s["seconds"] for s in steps if s["key"] == "report"),
     }
 
@@ -161,13 +163,15 @@ def main() -> None:
             f"{os.cpu_count()} cores)"
         )
         print(
-            f"serial time: per-run steps {per_run:.1f} s, campaign tables {tables:.1f} s, "
+            f"serial time: per-run steps {per_run:.1f} s, campaign tables and figures "
+            f"{tables:.1f} s, "
             f"report {serial['report']:.1f} s (of which importing WeasyPrint and Jinja2 "
             f"{weasyprint:.1f} s), start-up/planning {rest:.1f} s; the fork server's imports "
             f"{preload:.1f} s"
         )
         print(
-            f"ceiling with the per-run steps, the tables and the fork server's imports split "
+            f"ceiling with the per-run steps, the campaign tables and figures and the fork "
+            f"server's imports split "
             f"perfectly over 2 processes: {ceiling:.2f} x"
         )
         if ratio > 1.02 * ceiling:

@@ -57,6 +57,11 @@ class Layout:
         """One run's report figures, built by ``aptmd run`` in a step of its own (a cache)."""
         return self.processed_dir(cid) / ".figures" / f"{validate_id(rid, 'run id')}.pickle"
 
+    def campaign_figures(self, cid: str) -> Path:
+        """The campaign's report figures drawn from its tables, built by ``aptmd run`` in a
+        step of its own (a cache)."""
+        return self.processed_dir(cid) / ".campaign-figures.pickle"
+
     def sim_run(self, cid: str, rid: str) -> Path:
         return self.processed_dir(cid) / "sim" / f"{validate_id(rid, 'run id')}.parquet"
 

@@ -124,7 +124,7 @@ def test_a_changed_raw_run_redoes_only_what_depends_on_it(built: Path, tmp_path:
     assert steps["process"] == "done" and steps["clean/l020"] == "done"
     assert steps["clean/ref"] == "skipped"
     assert steps["figures/l020"] == "done" and steps["figures/ref"] == "skipped"
-    assert steps["report"] == "done"
+    assert steps["campaign-figures"] == "done" and steps["report"] == "done"
 
 
 def test_the_report_from_kept_figures_is_the_one_aptmd_report_draws(
@@ -216,16 +216,41 @@ def test_the_tables_and_figures_start_as_soon_as_what_they_need_has_ended(
     built: Path, tmp_path: Path
 ) -> None:
     """A run's figures are planned once its clean and simulate steps have ended, behind the
-    steps waiting already; the campaign tables once every derive step has ended, ahead of
-    the figures still waiting (they are the longer step, and the report needs both)."""
+    steps waiting already; the campaign tables once every derive step has ended, and the
+    campaign figures once the tables are written, each ahead of the run figures still waiting
+    (they are the longer steps, and the report needs them all)."""
     root = copy_root(built, tmp_path / "r")
     doc = run_json(root, "--force")["campaigns"][0]
     order = [s["key"] for s in doc["steps"] if s["status"] == "done"]
     kinds = [k.split("/")[0] for k in order]
     tables = kinds.index("process")
     assert {"clean", "simulate"} <= set(kinds[:tables]) <= {"clean", "simulate", "studies"}
-    assert set(kinds[tables + 1 : -1]) == {"figures"} and order[-1] == "report"
+    assert kinds[tables + 1] == "campaign-figures"
+    assert set(kinds[tables + 2 : -1]) == {"figures"} and order[-1] == "report"
     assert kinds.count("figures") == kinds.count("clean")
+
+
+def test_kept_campaign_figures_serve_only_the_tables_they_were_drawn_from(
+    built: Path, tmp_path: Path
+) -> None:
+    """The report uses the campaign figures of the `campaign-figures` step only while the
+    tables, the fitted parameters and the campaign are those they were drawn from; otherwise
+    it draws them itself (a kept figure never shows other data than the report's tables)."""
+    from pipeline.config import load_campaign
+    from pipeline.report.cache import read_campaign_figures
+
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    campaign = load_campaign(root / "campaigns" / "demo.toml")
+    kept = read_campaign_figures(campaign, layout)
+    assert kept is not None and kept.spectra is not None and kept.length is not None
+    assert kept.spectra.svg in layout.report_html("demo").read_text(encoding="utf-8")
+
+    metrics = layout.metrics("demo")
+    metrics.write_bytes(metrics.read_bytes() + b"\n")  # not the file they were drawn from
+    assert read_campaign_figures(campaign, layout) is None
+    layout.campaign_figures("demo").write_bytes(b"not a pickle")
+    assert read_campaign_figures(campaign, layout) is None
 
 
 def test_a_failing_campaign_does_not_stop_the_others(built: Path, tmp_path: Path) -> None:
@@ -277,21 +302,37 @@ def test_two_concurrent_runs_on_one_campaign(tmp_path: Path) -> None:
     assert sorted(acquired) == ["acquire/l020", "acquire/ref"]  # each run recorded once
 
 
-WAVE_OF_KIND = {"acquire": 0, "ingest": 0, "simulate": 1, "studies": 1, "clean": 1,
-                "process": 2, "figures": 2, "report": 3}  # fmt: skip
+RECORD, DERIVE = {"acquire", "ingest"}, {"simulate", "studies", "clean"}
 
 
-def assert_waves_in_order(steps: list[dict], serial: bool) -> None:
+def needs(later: str, earlier: str) -> bool:
+    """Whether step ``later`` needs step ``earlier`` to have ended (keys ``kind[/run]``)."""
+    kind, _, run = later.partition("/")
+    first, _, first_run = earlier.partition("/")
+    if kind == "report":
+        return first != "report"
+    if first in RECORD:
+        return kind not in RECORD
+    if kind == "figures":
+        return first in ("clean", "simulate") and first_run == run
+    if kind == "process":
+        return first in DERIVE
+    if kind == "campaign-figures":
+        return first in DERIVE | {"process"}
+    return False
+
+
+def assert_steps_in_order(steps: list[dict], serial: bool) -> None:
     """The summary's timeline: every step that ran says when it began (from the start of the
-    run), no wave starts before the previous one ended, and a serial run overlaps nothing."""
+    run), no step starts before those it needs have ended, and a serial run overlaps
+    nothing."""
     done = [s for s in steps if s["status"] == "done"]
     assert done and all(s["started_s"] is not None and s["started_s"] >= 0 for s in done)
     assert all(s["started_s"] is None for s in steps if s["status"] != "done")
     slack = 0.005  # rounding of the times to the millisecond
     for a in done:
         for b in done:
-            wave_a, wave_b = (WAVE_OF_KIND[s["key"].split("/")[0]] for s in (a, b))
-            if wave_a < wave_b or (serial and a["started_s"] < b["started_s"]):
+            if needs(b["key"], a["key"]) or (serial and a["started_s"] < b["started_s"]):
                 assert a["started_s"] + a["seconds"] <= b["started_s"] + slack, (a, b)
 
 
@@ -304,7 +345,7 @@ def test_jobs_2_gives_the_same_files_as_serial(
         write_campaign(root)
         summary = run_json(root, "--jobs", jobs)
         assert summary["ok"]
-        assert_waves_in_order(summary["campaigns"][0]["steps"], serial=jobs == "1")
+        assert_steps_in_order(summary["campaigns"][0]["steps"], serial=jobs == "1")
     a, b = (Layout(r) for r in roots)
     for rid in ("ref", "l020"):
         assert a.raw_run("demo", rid).read_bytes() == b.raw_run("demo", rid).read_bytes()

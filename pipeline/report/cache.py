@@ -1,19 +1,24 @@
-"""One run's report figures built ahead of the report, so that ``aptmd run`` can draw them in
-parallel (a ``figures/<run>`` step per run) and the report step only assembles them.
+"""Report figures built ahead of the report, so that ``aptmd run`` can draw them in parallel
+(a ``figures/<run>`` step per run, and a ``campaign-figures`` step once the campaign tables
+are written) and the report step only assembles them.
 
-The figures are the same ones the report would draw itself (:func:`sections.reduce_run`); the
-run manifest re-runs a run's step whenever its raw, cleaned or simulated file or the campaign
-changes, so a kept file always matches the store. ``aptmd report`` does not use them.
+The figures are the same ones the report would draw itself (:func:`sections.reduce_run`,
+:func:`context.campaign_figures`). The run manifest re-runs a step whenever the files it
+draws from or the campaign change, so a kept file matches the store; the campaign figures
+also carry the fingerprint of the files they were drawn from, and the report draws them
+itself when the store's differs. ``aptmd report`` does not use kept figures.
 """
 
 from __future__ import annotations
 
 import pickle
+from dataclasses import dataclass, field
 from typing import Any
 
 from pipeline.atomic import write_bytes_atomic
-from pipeline.report import sections, tables
-from pipeline.report.inputs import run_inputs
+from pipeline.report import model_view, sections, tables
+from pipeline.report.context import campaign_figures
+from pipeline.report.inputs import load_tables, run_inputs
 
 
 def _settling_s(layout: Any, campaign: Any, run: Any) -> float | None:
@@ -50,3 +55,58 @@ def read_run_figures(campaign: Any, layout: Any) -> dict[str, sections.RunFigure
         if isinstance(figures, sections.RunFigures) and figures.run_id == run.id:
             out[run.id] = figures
     return out
+
+
+@dataclass
+class CampaignFigures:
+    """The campaign figures drawn from its tables and the model (None: nothing to draw), the
+    statements of those that could not be made, and the fingerprint of what they were drawn
+    from (:func:`campaign_source`)."""
+
+    source: str
+    spectra: sections.FigureEntry | None = None
+    length: sections.FigureEntry | None = None
+    missing: list[str] = field(default_factory=list)
+
+
+def campaign_source(campaign: Any, layout: Any) -> str:
+    """What the campaign figures are drawn from: the campaign file, its metrics and spectra
+    tables, the fitted parameters and the aptmd version (small files, hashed here)."""
+    import pipeline
+    from pipeline.incremental import fingerprint
+    from pipeline.store import sha256_file
+
+    cid = campaign.id
+    files = (layout.metrics(cid), layout.spectra(cid), layout.fitted_parameters(cid))
+    return fingerprint(
+        {
+            "campaign": campaign.sha256,
+            "files": [sha256_file(p) if p.exists() else None for p in files],
+            "aptmd": pipeline.__version__,
+        }
+    )
+
+
+def build_campaign_figures(campaign: Any, layout: Any) -> None:
+    """Draw the campaign figures from the tables (the PSDs from the spectra table) and keep
+    them."""
+    source = campaign_source(campaign, layout)
+    inputs = load_tables(campaign, layout)  # what is absent: stated by the report itself
+    view = model_view.model_view(campaign, inputs.fitted, [])
+    frames = tables.frame_rows(inputs.metrics, campaign)
+    missing: list[str] = []
+    figures = campaign_figures(inputs, view, [], frames, missing)
+    kept = CampaignFigures(source, figures["spectra"], figures["length"], missing)
+    write_bytes_atomic(layout.campaign_figures(campaign.id), pickle.dumps(kept))
+
+
+def read_campaign_figures(campaign: Any, layout: Any) -> CampaignFigures | None:
+    """The kept campaign figures, when they were drawn from what the store holds now (None
+    when absent, damaged or drawn from other files: the report then draws them itself)."""
+    try:
+        kept = pickle.loads(layout.campaign_figures(campaign.id).read_bytes())
+    except Exception:  # absent or damaged
+        return None
+    if isinstance(kept, CampaignFigures) and kept.source == campaign_source(campaign, layout):
+        return kept
+    return None

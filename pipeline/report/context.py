@@ -110,17 +110,14 @@ def safely(
 
 
 def _run_figures(
-    inputs: ReportInputs, cached: dict[str, sections.RunFigures]
+    inputs: ReportInputs, cached: dict[str, sections.RunFigures], table_psd: bool
 ) -> list[sections.RunFigures]:
-    """Each run's figures: those ``aptmd run`` built in its per-run steps, else made here.
-
-    The per-run steps leave out the amplitude spectra, so they serve only when the process
-    stage's spectra table is there (the spectra figure then draws its PSDs)."""
+    """Each run's figures: those ``aptmd run`` built in its per-run steps (without the PSD,
+    so only when the spectra table has it: ``table_psd``), else made here."""
     frames = tables.frame_rows(inputs.metrics, inputs.campaign)
-    has_table_spectra = bool(sections.table_spectra(inputs))
     out = []
     for item in inputs.runs:
-        if has_table_spectra and item.run.id in cached:
+        if table_psd and item.run.id in cached:
             out.append(cached[item.run.id])
             continue
         settling = tables.number(frames.get(item.run.id, {}).get("settling_time_s"))
@@ -131,10 +128,29 @@ def _run_figures(
             inputs.campaign,
             item,
             settling,
-            spectrum=not has_table_spectra,
+            spectrum=not table_psd,
         )
         out.append(figures or sections.RunFigures(item.run.id))
     return out
+
+
+def campaign_figures(
+    inputs: ReportInputs, view: Any, run_figs: list, frames: dict, missing: list[str]
+) -> dict[str, Any]:
+    """The figures drawn from the campaign tables and the model: the spectra and the response
+    against length (None where there is nothing to draw; a failure is stated in ``missing``).
+    ``run_figs`` give the runs' PSDs where the process stage's spectra table has none."""
+    campaign = inputs.campaign
+    curves = safely(missing, "model curves", model_view.transmissibility_curves, campaign, view)
+    return {
+        "spectra": safely(
+            missing, "spectra figure", sections.spectra_entry, inputs, run_figs, curves or [],
+            frames,
+        ),
+        "length": safely(
+            missing, "length figure", model_view.length_entry, campaign, inputs.metrics, view
+        ),
+    }  # fmt: skip
 
 
 def _number(context: dict[str, Any]) -> None:
@@ -160,18 +176,19 @@ def _number(context: dict[str, Any]) -> None:
                 item.number = fig_no
 
 
-def _parts(inputs: ReportInputs, view: Any, run_figs: list, frames: dict) -> dict[str, Any]:
-    """Every figure and table after the summary, each built on its own (see ``safely``)."""
+def _parts(
+    inputs: ReportInputs, view: Any, run_figs: list, frames: dict, kept: Any
+) -> dict[str, Any]:
+    """Every figure and table after the summary, each built on its own (see ``safely``);
+    ``kept``: the campaign figures ``aptmd run`` built in a step of their own, or None."""
     campaign, missing = inputs.campaign, inputs.missing
-    curves = safely(missing, "model curves", model_view.transmissibility_curves, campaign, view)
+    if kept is None:
+        figures = campaign_figures(inputs, view, run_figs, frames, missing)
+    else:
+        figures = {"spectra": kept.spectra, "length": kept.length}
+        missing.extend(kept.missing)
     parts = {
-        "spectra": safely(
-            missing, "spectra figure", sections.spectra_entry, inputs, run_figs, curves or [],
-            frames,
-        ),
-        "length": safely(
-            missing, "length figure", model_view.length_entry, campaign, inputs.metrics, view
-        ),
+        **figures,
         "overlays": safely(
             missing, "model-against-measurement figure", sections.overlay_entry, run_figs
         ),
@@ -199,15 +216,21 @@ def _utc(epoch: int, pattern: str) -> str | None:
 
 
 def build_context(
-    campaign: Any, layout: Any, run_figures: dict[str, sections.RunFigures] | None = None
+    campaign: Any,
+    layout: Any,
+    run_figures: dict[str, sections.RunFigures] | None = None,
+    campaign_figures: Any = None,
 ) -> dict[str, Any]:
-    """The template context of a campaign's report; ``run_figures`` are per-run figures
-    already built from the same store (by ``aptmd run``), keyed by run id."""
+    """The template context of a campaign's report; ``run_figures`` (per-run figures, keyed by
+    run id) and ``campaign_figures`` are figures already built from the same store by
+    ``aptmd run``. They leave out the runs' PSDs, which come from the process stage's
+    spectra table, so they serve only when that table has them."""
     inputs = load_inputs(campaign, layout)
     view = model_view.model_view(campaign, inputs.fitted, inputs.missing)
-    run_figs = _run_figures(inputs, run_figures or {})
+    table_psd = bool(sections.table_spectra(inputs))
+    run_figs = _run_figures(inputs, run_figures or {}, table_psd)
     frames = tables.frame_rows(inputs.metrics, campaign)
-    parts = _parts(inputs, view, run_figs, frames)
+    parts = _parts(inputs, view, run_figs, frames, campaign_figures if table_psd else None)
     prov = details.provenance(inputs)
     epoch = source_date_epoch(inputs)
     context = {

@@ -122,17 +122,9 @@ def _fitted(path: Path, missing: list[str]) -> dict[str, Any] | None:
     return doc if isinstance(doc, dict) else None
 
 
-def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
-    """Read every small piece the report needs; absent pieces become statements in ``missing``.
-
-    The raw files' hashes come from the campaign's manifest where it has them for the file's
-    size and modification time (``aptmd run`` hashed each file when it planned), else from
-    reading the file."""
-    from pipeline.incremental import Manifest
-
-    known = Manifest(layout.manifest(campaign.id))
-    runs = [run_inputs(campaign, layout, run, hash_file=known.file_hash) for run in campaign.runs]
-    inputs = ReportInputs(campaign=campaign, layout=layout, runs=runs)
+def load_tables(campaign: Any, layout: Any, runs: list[RunInputs] | None = None) -> ReportInputs:
+    """The campaign tables and the fitted parameters (``runs``: the runs' inputs, if read)."""
+    inputs = ReportInputs(campaign=campaign, layout=layout, runs=runs or [])
     cid = campaign.id
     inputs.metrics = _table(
         layout.metrics(cid), inputs.missing, "metrics table", f"run `aptmd process {cid}`"
@@ -146,6 +138,21 @@ def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
     if layout.spectra(cid).exists():
         inputs.spectra = _table(layout.spectra(cid), inputs.missing, "spectra table", "")
     inputs.fitted = _fitted(layout.fitted_parameters(cid), inputs.missing)
+    return inputs
+
+
+def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
+    """Read every small piece the report needs; absent pieces become statements in ``missing``.
+
+    The raw files' hashes come from the campaign's manifest where it has them for the file's
+    size and modification time (``aptmd run`` hashed each file when it planned), else from
+    reading the file."""
+    from pipeline.incremental import Manifest
+
+    known = Manifest(layout.manifest(campaign.id))
+    runs = [run_inputs(campaign, layout, run, hash_file=known.file_hash) for run in campaign.runs]
+    inputs = load_tables(campaign, layout, runs)
+    cid = campaign.id
     if campaign.studies:
         folder = layout.study_dir(cid, "activation")
         inputs.study_files = sorted(folder.rglob("*.parquet")) if folder.is_dir() else []

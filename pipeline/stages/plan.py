@@ -25,7 +25,7 @@ WAVES = ("record", "derive", "process", "report")
 @dataclass(frozen=True)
 class Step:
     """One unit of work: ``kind`` is acquire | ingest | simulate | studies | clean | process |
-    figures | report."""
+    figures | campaign-figures | report."""
 
     campaign_id: str
     campaign_path: Path
@@ -49,6 +49,7 @@ class Step:
             "studies": "derive",
             "clean": "derive",
             "figures": "process",
+            "campaign-figures": "process",
         }
         return waves.get(self.kind, self.kind)
 
@@ -120,15 +121,22 @@ def early_steps(
 ) -> tuple[list[Step], list[Notice]]:
     """Steps of the next wave that can start within ``wave``, now that none of ``running``
     (this wave's steps that have not ended) is one they need, leaving out those ``planned``
-    already: during the derive wave, a run's figures once its clean and simulate steps have
-    ended, and the campaign tables (first) once every derive step has, so that they fill the
-    cores while other runs are still being simulated instead of waiting for the wave's end.
-    They are planned from the files those steps wrote, as the next wave would plan them."""
+    already. During the derive wave:
+
+    - a run's figures once its clean and simulate steps have ended;
+    - the campaign tables once every derive step has;
+    - the campaign figures once the tables have been written (or found up to date).
+
+    They fill the cores while other runs are still being simulated instead of waiting for the
+    wave's end, and are planned from the files those steps wrote, as the next wave would plan
+    them."""
     if wave != "derive":
         return [], []
     steps = []
     if "process" not in planned and not any(k.split("/")[0] in DERIVED for k in running):
         steps.append(_tables_step(campaign, layout, manifest))
+    if "campaign-figures" not in planned and "process" in planned and "process" not in running:
+        steps.append(_campaign_figures_step(campaign, layout, manifest))
     ready = [
         run
         for run in campaign.runs
@@ -278,8 +286,10 @@ def _hash_tree(manifest: Manifest, folder: Path, skip: tuple[Path, ...] = ()) ->
 
 
 def _process(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> Any:
-    """The campaign tables, and each run's report figures."""
-    return [_tables_step(campaign, layout, manifest), *_figures(campaign, layout, manifest)], []
+    """The campaign tables, each run's report figures and the campaign figures (these three
+    normally join the derive wave, see :func:`early_steps`)."""
+    steps = [_tables_step(campaign, layout, manifest), *_figures(campaign, layout, manifest)]
+    return [*steps, _campaign_figures_step(campaign, layout, manifest)], []
 
 
 def _tables_step(campaign: Campaign, layout: Layout, manifest: Manifest) -> Step:
@@ -330,6 +340,24 @@ def _figure_step(campaign: Campaign, layout: Layout, manifest: Manifest, run: Ru
         run_id=run.id,
         inputs=inputs,
         outputs=(layout.run_figures(cid, run.id),),
+    )
+
+
+def _campaign_figures_step(campaign: Campaign, layout: Layout, manifest: Manifest) -> Step:
+    """The campaign figures drawn from the tables (spectra, response against length), so that
+    the report step just assembles them."""
+    cid = campaign.id
+    files = (layout.metrics(cid), layout.spectra(cid), layout.fitted_parameters(cid))
+    inputs = {
+        "campaign": campaign.sha256,
+        "files": [manifest.file_hash(p) for p in files],
+        "aptmd": pipeline.__version__,
+    }
+    return Step(
+        **_base(campaign, layout),
+        kind="campaign-figures",
+        inputs=inputs,
+        outputs=(layout.campaign_figures(cid),),
     )
 
 

@@ -32,20 +32,22 @@ def report_campaign(
 ) -> list[Path]:
     """Render the campaign's report; return the paths written (HTML first).
 
-    ``kept_figures``: use the per-run figures ``aptmd run`` built in its ``figures/<run>``
-    steps (see :mod:`pipeline.report.cache`) instead of drawing them again.
+    ``kept_figures``: use the figures ``aptmd run`` built in its ``figures/<run>`` and
+    ``campaign-figures`` steps (see :mod:`pipeline.report.cache`) instead of drawing them
+    again.
     """
     from pipeline.atomic import write_bytes_atomic
     from pipeline.report.context import build_context
     from pipeline.report.render import render_html, render_pdf
 
     wanted = check_formats(formats)
-    run_figures = None
+    run_figures, campaign_figures = None, None
     if kept_figures:
-        from pipeline.report.cache import read_run_figures
+        from pipeline.report.cache import read_campaign_figures, read_run_figures
 
         run_figures = read_run_figures(campaign, layout)
-    context = build_context(campaign, layout, run_figures)
+        campaign_figures = read_campaign_figures(campaign, layout)
+    context = build_context(campaign, layout, run_figures, campaign_figures)
     html = render_html(context)
     written = []
     if "html" in wanted:

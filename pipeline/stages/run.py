@@ -111,6 +111,10 @@ def execute_step(step: Step) -> tuple[str, float, dict[str, Any], float]:
         from pipeline.report.cache import build_run_figures
 
         build_run_figures(campaign, layout, step.run_id)
+    elif step.kind == "campaign-figures":
+        from pipeline.report.cache import build_campaign_figures
+
+        build_campaign_figures(campaign, layout)
     elif step.kind == "report":
         from pipeline.stages.report import report_campaign
 
@@ -333,8 +337,8 @@ def _run_wave(
         at = round(started - began, 3)
         note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs, at))
         more = ready(cid)
-        for follow in more:  # the tables go first: the longest last step, the report's wait
-            work.add(follow, first=follow.kind == "process")
+        for follow in more:  # the campaign's tables and figures go first: the report waits
+            work.add(follow, first=follow.run_id is None)  # for them, and they are the longest
         if more and on_wave:
             total += len(more)
             on_wave(wave, total)
