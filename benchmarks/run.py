@@ -6,15 +6,21 @@ touched) it times, each as a fresh ``aptmd`` process as a user or a scheduler wo
 1. the shipped example campaign from empty raw/, processed/ and reports/ (target: under 30 s);
 2. a re-run with nothing changed (target: under 1 s);
 3. an 8-run campaign (the example's stand, lengths 1-8 cm) processed from recorded raw runs,
-   serial against ``--jobs 2`` (target: at least 1.6x), with where the serial time goes: the
-   per-run steps (what ``--jobs`` spreads over two processes), the campaign's single steps
-   (tables and the figures drawn from them, report) and the rest (start-up, planning), and
-   the speed-up that two processes could reach if they split the per-run steps and the
-   campaign's tables and figures perfectly (Amdahl's law). A
-   parallel run also pays its fork server's imports of the libraries (while the main process
-   runs the first steps itself, on the other core, paying its own), and its report step
-   runs alone on a worker that has them already; the ceiling counts both. The parallel run's
-   timeline (from the steps' start times in the summary) shows where its own time goes.
+   serial against ``--jobs 2`` (target: at least 1.6x), each the best of ``ROUNDS`` runs:
+   the machine's speed drifts from one minute to the next (a virtual machine on a shared
+   host), and other load only adds time.
+   Serial and parallel runs alternate, and the ratios of the pairs timed back to back are
+   shown too.
+
+For the best serial run it shows where the serial time goes: the per-run steps (what ``--jobs``
+spreads over two processes), the campaign's single steps (the tables and the figures drawn
+from them, the report) and the rest (start-up, planning). From these follows the speed-up
+that two processes could reach if they split the per-run steps and the campaign's tables and
+figures perfectly (Amdahl's law). A parallel run also pays its fork server's imports of the
+libraries (while the main process runs the first steps itself, on the other core, paying its
+own), and its report step runs alone on a worker that has them already; the ceiling counts
+both. The parallel run's timeline (from the steps' start times in the summary) shows where
+its own time goes.
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ from pathlib import Path
 
 PROJECT = Path(__file__).resolve().parents[1]
 EXAMPLE = PROJECT / "campaigns" / "paper-5hz.toml"
-ROUNDS = 5
+ROUNDS = 8
 CAMPAIGN_STEPS = ("process", "campaign-figures")  # the tables, and the figures drawn from them
 
 
@@ -137,42 +143,43 @@ def main() -> None:
             aptmd(scratch, "acquire", "eight", "--yes")  # recorded once, not timed
             scratches[jobs] = scratch
         subprocess.run(["sync"], check=False)  # no write-back of the new raw files in the timings
-        timings = {"1": float("inf"), "2": float("inf")}
-        for _ in range(ROUNDS):  # alternated, best of ROUNDS each (the machine is noisy)
-            for jobs, scratch in scratches.items():
+        pairs = []  # (serial, parallel) runs timed back to back, in alternating order
+        for i in range(ROUNDS):
+            pair = {}
+            for jobs in ("1", "2") if i % 2 == 0 else ("2", "1"):
+                scratch = scratches[jobs]
                 for folder in ("processed", "reports"):
                     shutil.rmtree(scratch / folder, ignore_errors=True)
-                seconds, out = aptmd(scratch, "run", "--jobs", jobs, "--json")
-                if seconds < timings[jobs]:
-                    timings[jobs] = seconds
-                    if jobs == "1":
-                        serial = step_seconds(out)
-                    else:
-                        timeline = parallel_timeline(out)
-        ratio = timings["1"] / timings["2"]
-        per_run, tables = serial["per_run"], serial["tables"]
-        rest = timings["1"] - per_run - tables - serial["report"]
+                pair[jobs] = aptmd(scratch, "run", "--jobs", jobs, "--json")
+            pairs.append((pair["1"], pair["2"]))
         preload, weasyprint = import_seconds()
-        first, last, report = timeline
+        ratios = sorted(s / p for (s, _), (p, _) in pairs)
+        (serial_s, serial_out), (parallel_s, parallel_out) = (
+            min((pair[k] for pair in pairs), key=lambda run: run[0]) for k in (0, 1)
+        )
+        ratio = serial_s / parallel_s
+        serial = step_seconds(serial_out)
+        per_run, tables = serial["per_run"], serial["tables"]
+        rest = serial_s - per_run - tables - serial["report"]
+        first, last, report = parallel_timeline(parallel_out)
         alone = rest + serial["report"] - weasyprint  # a worker has imported WeasyPrint
-        ceiling = timings["1"] / (alone + (per_run + tables + preload) / 2)
-        print(f"8 runs, serial (best of {ROUNDS}):  {timings['1']:6.1f} s")
-        print(f"8 runs, --jobs 2 (best of {ROUNDS}):{timings['2']:6.1f} s")
+        ceiling = serial_s / (alone + (per_run + tables + preload) / 2)
+        print(f"8 runs, serial (best of {ROUNDS}):  {serial_s:6.1f} s")
+        print(f"8 runs, --jobs 2 (best of {ROUNDS}):{parallel_s:6.1f} s")
         print(
             f"speed-up --jobs 2 / serial:  {ratio:6.2f} x  (target >= 1.6 x, "
-            f"{os.cpu_count()} cores)"
+            f"{os.cpu_count()} cores); the pairs timed back to back gave "
+            f"{ratios[0]:.2f}-{ratios[-1]:.2f} x, {ratios[len(ratios) // 2]:.2f} in the middle"
         )
         print(
             f"serial time: per-run steps {per_run:.1f} s, campaign tables and figures "
-            f"{tables:.1f} s, "
-            f"report {serial['report']:.1f} s (of which importing WeasyPrint and Jinja2 "
-            f"{weasyprint:.1f} s), start-up/planning {rest:.1f} s; the fork server's imports "
-            f"{preload:.1f} s"
+            f"{tables:.1f} s, report {serial['report']:.1f} s (of which importing WeasyPrint "
+            f"and Jinja2 {weasyprint:.1f} s), start-up/planning {rest:.1f} s; the fork "
+            f"server's imports {preload:.1f} s"
         )
         print(
             f"ceiling with the per-run steps, the campaign tables and figures and the fork "
-            f"server's imports split "
-            f"perfectly over 2 processes: {ceiling:.2f} x"
+            f"server's imports split perfectly over 2 processes: {ceiling:.2f} x"
         )
         if ratio > 1.02 * ceiling:
             print(
