@@ -40,7 +40,7 @@ def test_the_run_bar_counts_the_steps_of_each_wave_under_a_field_name() -> None:
         bar.wave("derive", 20)  # steps of the next wave joined it: the count goes on
         bar.step_ended()
     text = out.getvalue()
-    assert "simulating, cleaning, figures" in text and "4/20 steps" in text
+    assert "simulating, cleaning, reporting" in text and "4/20 steps" in text
     assert "recording" not in text
 
 

@@ -180,8 +180,9 @@ def test_force_redoes_everything_but_recording(built: Path, tmp_path: Path) -> N
 def test_each_wave_announces_the_steps_it_then_runs(built: Path, tmp_path: Path) -> None:
     """What the progress bar counts: every step of a wave is announced before it runs; the
     derive wave announces again the steps that join it as they become ready (a run's figures
-    once it is cleaned and simulated, the tables once every run is), which leaves the process
-    wave nothing to do."""
+    once it is cleaned and simulated, the tables once every run is, the campaign figures once
+    the tables are written, the report once all of these are done), which leaves the process
+    and report waves nothing to do."""
     from pipeline.stages.run import StepResult, run_pipeline
 
     root = copy_root(built, tmp_path / "r")
@@ -207,9 +208,12 @@ def test_each_wave_announces_the_steps_it_then_runs(built: Path, tmp_path: Path)
                            on_step=on_step, on_wave=on_wave)  # fmt: skip
     assert [r.status for r in results] == ["ok"]
     assert list(dict.fromkeys(w for w, _ in events)) == ["record", "derive", "process", "report"]
-    assert dict(events) == ended and ended["report"] == 1 and ended["derive"] >= 4
-    assert {"clean", "simulate", "figures", "process"} <= set(kinds["derive"])
-    assert ended["process"] == 0 and "process" not in kinds
+    assert dict(events) == ended and ended["derive"] >= 4
+    assert {"clean", "simulate", "figures", "process", "campaign-figures", "report"} <= set(
+        kinds["derive"]
+    )
+    assert kinds["derive"][-1] == "report" and kinds["derive"].count("report") == 1
+    assert ended["process"] == ended["report"] == 0 and not {"process", "report"} & set(kinds)
 
 
 def test_the_tables_and_figures_start_as_soon_as_what_they_need_has_ended(

@@ -31,7 +31,7 @@ def progress_bar(enabled: bool, console: Any = None) -> Iterator[Tick | None]:
         yield tick
 
 
-WAVE_NAMES = {"record": "recording", "derive": "simulating, cleaning, figures",
+WAVE_NAMES = {"record": "recording", "derive": "simulating, cleaning, reporting",
               "process": "tables and figures", "report": "reports"}  # fmt: skip
 
 

@@ -125,13 +125,16 @@ def early_steps(
 
     - a run's figures once its clean and simulate steps have ended;
     - the campaign tables once every derive step has;
-    - the campaign figures once the tables have been written (or found up to date).
+    - the campaign figures once the tables have been written (or found up to date);
+    - the report once all of these have ended.
 
-    They fill the cores while other runs are still being simulated instead of waiting for the
-    wave's end, and are planned from the files those steps wrote, as the next wave would plan
-    them."""
+    They fill the cores while other runs (of this campaign or another) are still being
+    simulated instead of waiting for the wave's end, and are planned from the files those
+    steps wrote, as the next wave would plan them."""
     if wave != "derive":
         return [], []
+    if "report" not in planned and "campaign-figures" in planned and not running:
+        return _stale(_report(campaign, layout, manifest, False)[0], manifest, force, [])
     steps = []
     if "process" not in planned and not any(k.split("/")[0] in DERIVED for k in running):
         steps.append(_tables_step(campaign, layout, manifest))

@@ -337,8 +337,8 @@ def _run_wave(
         at = round(started - began, 3)
         note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs, at))
         more = ready(cid)
-        for follow in more:  # the campaign's tables and figures go first: the report waits
-            work.add(follow, first=follow.run_id is None)  # for them, and they are the longest
+        for follow in more:  # the campaign's tables, figures and report go first: they are
+            work.add(follow, first=follow.run_id is None)  # the longest, and end the campaign
         if more and on_wave:
             total += len(more)
             on_wave(wave, total)
