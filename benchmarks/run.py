@@ -6,7 +6,7 @@ touched) it times, each as a fresh ``aptmd`` process as a user or a scheduler wo
 1. the shipped example campaign from empty raw/, processed/ and reports/ (target: under 30 s);
 2. a re-run with nothing changed (target: under 1 s);
 3. an 8-run campaign (the example's stand, lengths 1-8 cm) processed from recorded raw runs,
-   serial against ``--jobs 2`` (target: at least 1.6x), each the best of ``ROUNDS`` runs:
+   serial against ``--jobs 2`` (target: at least 1.6x), each the best of 8 runs (``--rounds``):
    the machine's speed drifts from one minute to the next (a virtual machine on a shared
    host), and other load only adds time.
    Serial and parallel runs alternate, and the ratios of the pairs timed back to back are
@@ -124,6 +124,12 @@ def main() -> None:
         default=100.0,
         help="run length of the 8-run campaign in s (default 100)",
     )
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=ROUNDS,
+        help=f"serial and parallel runs of the 8-run campaign, each (default {ROUNDS})",
+    )
     args = parser.parse_args()
     os.environ.setdefault("SOURCE_DATE_EPOCH", "1700000000")
     with tempfile.TemporaryDirectory(prefix="aptmd-bench-") as tmp:
@@ -144,7 +150,7 @@ def main() -> None:
             scratches[jobs] = scratch
         subprocess.run(["sync"], check=False)  # no write-back of the new raw files in the timings
         pairs = []  # (serial, parallel) runs timed back to back, in alternating order
-        for i in range(ROUNDS):
+        for i in range(args.rounds):
             pair = {}
             for jobs in ("1", "2") if i % 2 == 0 else ("2", "1"):
                 scratch = scratches[jobs]
@@ -164,8 +170,8 @@ def main() -> None:
         first, last, report = parallel_timeline(parallel_out)
         alone = rest + serial["report"] - weasyprint  # a worker has imported WeasyPrint
         ceiling = serial_s / (alone + (per_run + tables + preload) / 2)
-        print(f"8 runs, serial (best of {ROUNDS}):  {serial_s:6.1f} s")
-        print(f"8 runs, --jobs 2 (best of {ROUNDS}):{parallel_s:6.1f} s")
+        print(f"8 runs, serial (best of {args.rounds}):  {serial_s:6.1f} s")
+        print(f"8 runs, --jobs 2 (best of {args.rounds}):{parallel_s:6.1f} s")
         print(
             f"speed-up --jobs 2 / serial:  {ratio:6.2f} x  (target >= 1.6 x, "
             f"{os.cpu_count()} cores); the pairs timed back to back gave "
