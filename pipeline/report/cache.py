@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import pickle
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from pipeline.atomic import write_bytes_atomic
@@ -69,15 +70,21 @@ class CampaignFigures:
     missing: list[str] = field(default_factory=list)
 
 
+def campaign_figure_files(campaign: Any, layout: Any) -> tuple[Path, ...]:
+    """The files the campaign figures are drawn from, besides the campaign file: the metrics
+    and spectra tables and the fitted parameters."""
+    cid = campaign.id
+    return (layout.metrics(cid), layout.spectra(cid), layout.fitted_parameters(cid))
+
+
 def campaign_source(campaign: Any, layout: Any) -> str:
-    """What the campaign figures are drawn from: the campaign file, its metrics and spectra
-    tables, the fitted parameters and the aptmd version (small files, hashed here)."""
+    """The fingerprint of what the campaign figures are drawn from: the campaign file, the
+    :func:`campaign_figure_files` (small files, hashed here) and the aptmd version."""
     import pipeline
     from pipeline.incremental import fingerprint
     from pipeline.store import sha256_file
 
-    cid = campaign.id
-    files = (layout.metrics(cid), layout.spectra(cid), layout.fitted_parameters(cid))
+    files = campaign_figure_files(campaign, layout)
     return fingerprint(
         {
             "campaign": campaign.sha256,

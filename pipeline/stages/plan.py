@@ -349,11 +349,12 @@ def _figure_step(campaign: Campaign, layout: Layout, manifest: Manifest, run: Ru
 def _campaign_figures_step(campaign: Campaign, layout: Layout, manifest: Manifest) -> Step:
     """The campaign figures drawn from the tables (spectra, response against length), so that
     the report step just assembles them."""
+    from pipeline.report.cache import campaign_figure_files
+
     cid = campaign.id
-    files = (layout.metrics(cid), layout.spectra(cid), layout.fitted_parameters(cid))
     inputs = {
         "campaign": campaign.sha256,
-        "files": [manifest.file_hash(p) for p in files],
+        "files": [manifest.file_hash(p) for p in campaign_figure_files(campaign, layout)],
         "aptmd": pipeline.__version__,
     }
     return Step(
