@@ -31,13 +31,13 @@ from pipeline.formats.base import (
     Columns,
     Recording,
     SourceChannel,
-    first_non_increasing,
     looks_like_time,
     parse_columns,
     ragged_end,
     reading,
     regular_rate_hz,
     rows_at_most,
+    time_steps,
     unique_names,
 )
 from pipeline.formats.textfile import TextFile, decodes
@@ -260,13 +260,13 @@ def _bind_time(
 
 def _check_time(rec: Recording, ch: SourceChannel) -> None:
     time_s = ch.time_s[: ch.data.size]
-    if np.isnan(time_s).any() or first_non_increasing(time_s) is not None:
+    steps = time_steps(time_s)
+    if np.isnan(time_s).any() or steps.first_non_increasing is not None:
         return  # the ingest refuses it, naming the sample
-    ch.sample_rate_hz = regular_rate_hz(time_s)
+    ch.sample_rate_hz = regular_rate_hz(time_s, steps)
     if ch.sample_rate_hz is None and time_s.size >= 3:
-        steps = np.diff(time_s)
         rec.problems.append(
-            f"{ch.name}: irregular sampling (steps {steps.min():.6g} to {steps.max():.6g} s, "
+            f"{ch.name}: irregular sampling (steps {steps.low:.6g} to {steps.high:.6g} s, "
             f"mean rate {(time_s.size - 1) / (time_s[-1] - time_s[0]):.6g} Hz); the real "
             f"time column {ch.time_column!r} is kept, nothing is resampled"
         )

@@ -38,6 +38,7 @@ from pipeline.formats.base import (
     reading,
     regular_rate_hz,
     rows_at_most,
+    time_steps,
 )
 from pipeline.formats.textfile import TextFile, decodes, lines_by_line_feed
 
@@ -341,9 +342,10 @@ def _check_channel(rec: Recording, ch: SourceChannel, declared_samples: int) -> 
 def _check_rate(rec: Recording, ch: SourceChannel, time_s: np.ndarray) -> None:
     """Compare a header's Delta_X with the time column; the time column wins."""
     declared = ch.properties.get("declared_rate_hz")
-    if first_non_increasing(time_s) is not None:
+    steps = time_steps(time_s)
+    if steps.first_non_increasing is not None:
         return  # the ingest refuses it, naming the sample
-    measured = regular_rate_hz(time_s)
+    measured = regular_rate_hz(time_s, steps)
     ch.sample_rate_hz = measured
     if measured is None:
         rec.problems.append(f"{ch.name}: irregular sampling; the real time column is kept")
