@@ -7,7 +7,9 @@ both equations. The paper's printed linearised equations are ``equations="paper"
 
 - :class:`StandParameters` (the campaign's ``[stand]`` keys), length schedules
   (:class:`ConstantLength`, :class:`StepLength`, :class:`RampLength`, :class:`SmoothLength`,
-  :class:`FunctionLength`) and excitations (:class:`Sine`, :class:`Sampled`);
+  :class:`FunctionLength`), frame drift schedules k(t), c(t) (:class:`RampCoefficient`,
+  :class:`StepCoefficient`) and excitations (:class:`Sine`, :class:`Sampled`; the adaptive
+  scenarios of :mod:`pipeline.model.scenarios`);
 - :func:`simulate_base` (constant length, sampled table signal: exact, fast),
   :func:`simulate` (everything, solver chosen automatically), :func:`simulate_activation`;
 - :func:`frequency_response`, :func:`transmissibility`, :func:`natural_frequencies`;
@@ -36,6 +38,13 @@ from pipeline.model.design import (
     pure_absorber_length_m,
     tuned_length_m,
 )
+from pipeline.model.drift import (
+    CoefficientSchedule,
+    ConstantCoefficient,
+    FrameDrift,
+    RampCoefficient,
+    StepCoefficient,
+)
 from pipeline.model.excitation import Sampled, Sine
 from pipeline.model.frequency import (
     FrequencyResponse,
@@ -57,17 +66,22 @@ from pipeline.model.schedules import (
 from pipeline.model.simulate import simulate, simulate_base
 
 __all__ = [
+    "CoefficientSchedule",
+    "ConstantCoefficient",
     "ConstantLength",
+    "FrameDrift",
     "FrequencyResponse",
     "FunctionLength",
     "LengthSchedule",
     "Modes",
+    "RampCoefficient",
     "RampLength",
     "Sampled",
     "SimResult",
     "Sine",
     "SmoothLength",
     "StandParameters",
+    "StepCoefficient",
     "StepLength",
     "den_hartog_fixed_frequencies_hz",
     "den_hartog_length_m",

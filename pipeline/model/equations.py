@@ -121,6 +121,7 @@ def accelerations(
     *,
     equations: str = "correct",
     nonlinear: bool = False,
+    frame: tuple[Array, Array] | None = None,
 ) -> tuple[Array, Array]:
     """Accelerations (x'', phi'') of the model, broadcasting over arrays.
 
@@ -131,6 +132,9 @@ def accelerations(
     force_n : force on the trolley, N (force excitation).
     table_accel_m_s2 : table acceleration a_g, m/s^2 (base excitation, relative coordinates).
     equations, nonlinear : the model variant (see the module docstring).
+    frame : (k_n_per_m, c_n_s_per_m), optional
+        Frame stiffness and damping at these times (a drifting structure, k(t) x and c(t) x'),
+        in place of the constant ones of ``params``.
 
     Returns
     -------
@@ -146,6 +150,8 @@ def accelerations(
         params.frame_stiffness_n_per_m,
         params.gravity_m_per_s2,
     )
+    if frame is not None:
+        k, c = frame
     ag = table_accel_m_s2
     if nonlinear:
         cos, sin = np.cos(phi), np.sin(phi)
@@ -177,12 +183,18 @@ def jacobian(
     *,
     equations: str = "correct",
     nonlinear: bool = False,
+    frame: tuple[float, float] | None = None,
 ) -> np.ndarray:
     """Analytic Jacobian d[x', phi', x'', phi''] / d[x, phi, x', phi'], shape (4, 4).
 
     In the nonlinear model the inputs enter through cos(phi) and the phi-dependent mass matrix.
+    ``frame``: (k, c) at this time, as in :func:`accelerations`.
     """
     check_equations(equations, nonlinear)
+    if frame is not None:
+        params = params.replace(
+            frame_stiffness_n_per_m=float(frame[0]), frame_damping_n_s_per_m=float(frame[1])
+        )
     mt, mp = params.frame_mass_kg, params.pendulum_mass_kg
     c, cp, k, g = (
         params.frame_damping_n_s_per_m,
@@ -237,9 +249,11 @@ def energy_terms(
     params: StandParameters,
     state: tuple[Array, Array, Array, Array],
     length: tuple[Array, Array, Array],
+    stiffness_n_per_m: Array | None = None,
 ) -> dict[str, Array]:
     """Kinetic energy split by velocity order and potential energy, J (force coordinates).
 
+    ``stiffness_n_per_m``: k(t) at these times for a drifting frame (V = k(t) x^2 / 2).
     Returns a dict with ``T2`` (quadratic in the velocities), ``T1`` (m_p l' sin(phi) x'),
     ``T0`` (m_p l'^2 / 2), ``V`` (spring + gravity), ``energy`` = T + V and the Jacobi function
     ``jacobi`` = T2 - T0 + V.
@@ -250,7 +264,8 @@ def energy_terms(
     t2 = 0.5 * (mt + mp) * xd**2 + 0.5 * mp * l**2 * phid**2 + mp * l * np.cos(phi) * xd * phid
     t1 = mp * ld * np.sin(phi) * xd
     t0 = 0.5 * mp * ld**2
-    v = 0.5 * params.frame_stiffness_n_per_m * x**2
+    k = params.frame_stiffness_n_per_m if stiffness_n_per_m is None else stiffness_n_per_m
+    v = 0.5 * k * x**2
     v = v - mp * params.gravity_m_per_s2 * l * np.cos(phi)
     return {"T2": t2, "T1": t1, "T0": t0, "V": v, "energy": t2 + t1 + t0 + v, "jacobi": t2 - t0 + v}
 
@@ -260,17 +275,26 @@ def jacobi_rate(
     state: tuple[Array, Array, Array, Array],
     length: tuple[Array, Array, Array],
     force_n: Array = 0.0,
+    frame: tuple[Array, Array, Array] | None = None,
 ) -> Array:
-    """Exact rate of the Jacobi function: -dL/dt|explicit + F x' - c x'^2 - c_p phi'^2, W."""
-    _, phi, xd, phid = state
+    """Exact rate of the Jacobi function: -dL/dt|explicit + F x' - c x'^2 - c_p phi'^2, W.
+
+    ``frame``: (k, k', c) at these times for a drifting frame; V = k(t) x^2 / 2 then adds
+    -dL/dt|explicit = +k'(t) x^2 / 2 (physics.md, adaptive retuning).
+    """
+    x, phi, xd, phid = state
     l, ld, ldd = length  # noqa: E741 (l is the cable length, as in the equations)
     mp, g = params.pendulum_mass_kg, params.gravity_m_per_s2
     cos, sin = np.cos(phi), np.sin(phi)
     dl_dl = mp * l * phid**2 + mp * cos * xd * phid + mp * g * cos
     dl_dld = mp * ld + mp * sin * xd
     explicit = dl_dl * ld + dl_dld * ldd
-    dissipation = params.frame_damping_n_s_per_m * xd**2 + params.pendulum_damping_n_m_s * phid**2
-    return -explicit + force_n * xd - dissipation
+    c, stiffening = params.frame_damping_n_s_per_m, 0.0
+    if frame is not None:
+        _, k_rate, c = frame
+        stiffening = 0.5 * k_rate * x**2
+    dissipation = c * xd**2 + params.pendulum_damping_n_m_s * phid**2
+    return -explicit + stiffening + force_n * xd - dissipation
 
 
 def damping_stiffness_arrays(
@@ -279,15 +303,22 @@ def damping_stiffness_arrays(
     ld: Any,
     ldd: Any,
     equations: str = "correct",
+    frame: tuple[Any, Any] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """C and K of :func:`linear_matrices` for arrays of l, l', l'': shapes (N, 2, 2)."""
+    """C and K of :func:`linear_matrices` for arrays of l, l', l'': shapes (N, 2, 2).
+
+    ``frame``: (k, c) arrays (or floats) of a drifting frame in place of those of ``params``.
+    """
     check_equations(equations, nonlinear=False)
     mp = params.pendulum_mass_kg
     n = np.size(l)
+    k, c = (
+        (params.frame_stiffness_n_per_m, params.frame_damping_n_s_per_m) if frame is None else frame
+    )
     damping, stiffness = np.zeros((n, 2, 2)), np.zeros((n, 2, 2))
-    damping[:, 0, 0] = params.frame_damping_n_s_per_m
+    damping[:, 0, 0] = c
     damping[:, 1, 1] = params.pendulum_damping_n_m_s + 2 * mp * l * ld
-    stiffness[:, 0, 0] = params.frame_stiffness_n_per_m
+    stiffness[:, 0, 0] = k
     stiffness[:, 1, 1] = mp * params.gravity_m_per_s2 * l
     if equations == "correct":
         damping[:, 0, 1] = 2 * mp * ld

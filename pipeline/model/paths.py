@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.model.drift import FrameDrift
 from pipeline.model.equations import accelerations
 from pipeline.model.excitation import Sampled, Sine, uniform_step
 from pipeline.model.parameters import StandParameters
@@ -197,13 +198,14 @@ def simulate_ode(
     nonlinear: bool,
     state0: np.ndarray,
     options: dict[str, Any],
+    drift: FrameDrift | None = None,
 ) -> SimResult:
     states, stats = propagate_ode(
         params, t_s, schedule=schedule, excitation=excitation, kind=kind, equations=equations,
-        nonlinear=nonlinear, initial_state=state0, **options,
+        nonlinear=nonlinear, initial_state=state0, drift=drift, **options,
     )  # fmt: skip
     model = (kind, equations, nonlinear)
-    result = _varying_result(params, t_s, states, excitation, schedule, model)
+    result = _varying_result(params, t_s, states, excitation, schedule, model, drift)
     result.metadata["solver"] = f"solve_ivp {options['method']}"
     result.metadata["tolerance"] = {"rtol": options["rtol"], "atol": options["atol"]}
     result.metadata["solver_stats"] = stats
@@ -218,12 +220,14 @@ def simulate_magnus(
     kind: str,
     equations: str,
     state0: np.ndarray,
+    drift: FrameDrift | None = None,
 ) -> SimResult:
     states = propagate_magnus(
         params, t_s, schedule=schedule, excitation=excitation, kind=kind, equations=equations,
-        initial_state=state0,
+        initial_state=state0, drift=drift,
     )  # fmt: skip
-    result = _varying_result(params, t_s, states, excitation, schedule, (kind, equations, False))
+    model = (kind, equations, False)
+    result = _varying_result(params, t_s, states, excitation, schedule, model, drift)
     hold = "sine exact" if isinstance(excitation, Sine) else f"{excitation.hold} input"
     result.metadata["solver"] = f"Magnus order 4 per sample ({hold})"
     result.metadata["tolerance"] = "local error O(h^5) in the length variation"
@@ -238,8 +242,9 @@ def _varying_result(
     excitation: Sine | Sampled,
     schedule: LengthSchedule,
     model: tuple[str, str, bool],
+    drift: FrameDrift | None = None,
 ) -> SimResult:
-    """Outputs of a varying-length solution from its states."""
+    """Outputs of a varying-length (or drifting-frame) solution from its states."""
     kind, equations, nonlinear = model
     x, phi, xd, phid = states
     l, ld, ldd = schedule(t_s)  # noqa: E741 (l is the cable length, as in the equations)
@@ -248,7 +253,7 @@ def _varying_result(
     force, table = (u, zeros) if kind == "force" else (zeros, u)
     xdd, phidd = accelerations(
         params, (x, phi, xd, phid), (l, ld, ldd), force, table,
-        equations=equations, nonlinear=nonlinear,
+        equations=equations, nonlinear=nonlinear, frame=None if drift is None else drift.at(t_s),
     )  # fmt: skip
     frame = xdd + table
     if nonlinear:
@@ -258,6 +263,8 @@ def _varying_result(
         bob = frame + l * phidd + 2 * ld * phid + ldd * phi
     metadata = _metadata(params, kind, "free", equations, nonlinear, excitation, "")
     metadata["length"] = schedule.describe()
+    if drift is not None:
+        metadata["frame_drift"] = drift.describe()
     return SimResult(
         time_s=t_s, x_m=x, phi_rad=phi, xd_m_s=xd, phid_rad_s=phid, frame_accel_m_s2=frame,
         pendulum_accel_m_s2=bob, length_m=np.asarray(l, dtype=float), table_accel_m_s2=table,

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError
+from pipeline.model.drift import CoefficientSchedule, FrameDrift
 from pipeline.model.equations import check_equations, check_kind
 from pipeline.model.excitation import Sampled, Sine, check_hold, uniform_step
 from pipeline.model.parameters import StandParameters, check_length, check_pendulum_mode
@@ -153,6 +154,8 @@ def simulate(
     method: str = "LSODA",
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
+    stiffness: float | CoefficientSchedule | None = None,
+    damping: float | CoefficientSchedule | None = None,
 ) -> SimResult:
     """Simulate the frame-plus-pendulum model on the time grid ``t_s``.
 
@@ -184,6 +187,11 @@ def simulate(
     initial_state : array_like, shape (4,), optional
         [x (m), phi (rad), x' (m/s), phi' (rad/s)] at ``t_s[0]``; zero by default.
     method, rtol, atol : ODE method and tolerances (ODE path only).
+    stiffness, damping : float or CoefficientSchedule, optional
+        The frame's stiffness k(t) (N/m) and damping c(t) (N s/m) in place of those of
+        ``params`` (:mod:`pipeline.model.drift`): a drifting structure. Constant values take
+        the exact paths; a varying one needs a free pendulum and the linear model on a uniform
+        grid ("magnus", chosen by "auto" when the length has no ramp corners) or "ode".
 
     Returns
     -------
@@ -191,17 +199,34 @@ def simulate(
     """
     t_s, state0 = _check_inputs(t_s, kind, pendulum, equations, nonlinear, solver, excitation,
                                 initial_state)  # fmt: skip
+    drift = None
+    if stiffness is not None or damping is not None:
+        drift = FrameDrift.of(params, stiffness, damping)
+        drift.check_on(t_s)
+        if drift.is_constant:
+            k, c = drift.at(float(t_s[0]))
+            params = params.replace(
+                frame_stiffness_n_per_m=float(k), frame_damping_n_s_per_m=float(c)
+            )
+            drift = None
     rigid = pendulum != "free" or params.pendulum_mass_kg == 0
+    if drift is not None and rigid:
+        raise ConfigError(
+            "a drifting frame (stiffness or damping schedule) needs a free pendulum; give "
+            "constant values for a locked or absent pendulum"
+        )
     schedule = as_schedule(length) if not (rigid and length is None) else None
     if schedule is not None:
         check_positive_on(schedule, t_s)
     allowed = _applicable(t_s, excitation, schedule, rigid, nonlinear)
+    if drift is not None:
+        allowed["exact"] = allowed["piecewise"] = False
     if not allowed.get(solver, True):
         raise ConfigError(
             f"solver = {solver!r} needs the linear model and a uniform time grid (for a sampled "
             "input, or always for 'magnus', which also refuses ramp corners), and a constant "
-            "length ('exact') or one that varies only over a finite interval ('piecewise'); "
-            "use solver='ode' or 'auto'"
+            "length ('exact') or one that varies only over a finite interval ('piecewise'), and "
+            "for both a constant frame stiffness and damping; use solver='ode' or 'auto'"
         )
     if solver == "auto":
         solver = next((name for name, ok in allowed.items() if ok), "ode")
@@ -218,8 +243,8 @@ def simulate(
             params, t_s, excitation, schedule, kind, equations, state0, options
         )
     if solver == "magnus":
-        return simulate_magnus(params, t_s, excitation, schedule, kind, equations, state0)
+        return simulate_magnus(params, t_s, excitation, schedule, kind, equations, state0, drift)
     del options["magnus"]
     return simulate_ode(
-        params, t_s, excitation, schedule, kind, equations, nonlinear, state0, options
+        params, t_s, excitation, schedule, kind, equations, nonlinear, state0, options, drift
     )

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.model.drift import FrameDrift
 from pipeline.model.equations import load_vector_array
 from pipeline.model.excitation import Sampled, Sine, uniform_step
 from pipeline.model.parameters import StandParameters
@@ -35,9 +36,15 @@ GAUSS = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
 
 
 def _system(
-    params: StandParameters, t: np.ndarray, schedule: LengthSchedule, kind: str, equations: str
+    params: StandParameters,
+    t: np.ndarray,
+    schedule: LengthSchedule,
+    kind: str,
+    equations: str,
+    drift: FrameDrift | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """A(t) (N, 4, 4) and B(t) (N, 4) of the linearised model at the times ``t``."""
+    """A(t) (N, 4, 4) and B(t) (N, 4) of the linearised model at the times ``t`` (with the
+    frame's k(t), c(t) of ``drift`` when given)."""
     from pipeline.model.equations import damping_stiffness_arrays
 
     l, ld, ldd = schedule(t)  # noqa: E741 (l is the cable length, as in the equations)
@@ -46,7 +53,8 @@ def _system(
     inverse = np.empty((t.size, 2, 2))
     inverse[:, 0, 0], inverse[:, 0, 1] = mp * l**2 / det, -mp * l / det
     inverse[:, 1, 0], inverse[:, 1, 1] = -mp * l / det, (mt + mp) / det
-    damping, stiffness = damping_stiffness_arrays(params, l, ld, ldd, equations)
+    frame = None if drift is None else drift.at(t)
+    damping, stiffness = damping_stiffness_arrays(params, l, ld, ldd, equations, frame)
     a = np.zeros((t.size, 4, 4))
     a[:, 0, 2] = a[:, 1, 3] = 1.0
     a[:, 2:, :2] = -inverse @ stiffness
@@ -64,8 +72,9 @@ def _augmented(
     equations: str,
     excitation: Sine | Sampled,
     h: float,
+    drift: FrameDrift | None = None,
 ) -> np.ndarray:
-    a, b = _system(params, t, schedule, kind, equations)
+    a, b = _system(params, t, schedule, kind, equations, drift)
     big = np.zeros((t.size, 6, 6))
     big[:, :4, :4] = a
     big[:, :4, 4] = b
@@ -138,8 +147,10 @@ def propagate_magnus(
     kind: str,
     equations: str,
     initial_state: np.ndarray,
+    drift: FrameDrift | None = None,
 ) -> np.ndarray:
-    """States [x, phi, x', phi'] at the uniform times ``t_s``, shape (4, N)."""
+    """States [x, phi, x', phi'] at the uniform times ``t_s``, shape (4, N); ``drift``: the
+    frame's k(t) and c(t) (evaluated at the Gauss points like the length)."""
     h = uniform_step(t_s) or float(t_s[1] - t_s[0])
     states = np.empty((t_s.size, 4))
     states[0] = initial_state
@@ -156,7 +167,7 @@ def propagate_magnus(
     for lo in range(0, t_s.size - 1, CHUNK):
         hi = min(lo + CHUNK, t_s.size - 1)
         start = t_s[lo:hi]
-        args = (params, None, schedule, kind, equations, excitation, h)
+        args = (params, None, schedule, kind, equations, excitation, h, drift)
         a1 = _augmented(*_with_times(args, start + GAUSS[0] * h))
         a2 = _augmented(*_with_times(args, start + GAUSS[1] * h))
         omega = 0.5 * h * (a1 + a2) + (math.sqrt(3) * h**2 / 12) * (a2 @ a1 - a1 @ a2)

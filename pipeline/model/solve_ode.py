@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError, StageError
+from pipeline.model.drift import FrameDrift
 from pipeline.model.equations import accelerations, jacobian
 from pipeline.model.parameters import StandParameters
 from pipeline.model.schedules import LengthSchedule
@@ -75,17 +76,28 @@ def _rhs_and_jacobian(
     excitation: Any,
     kind: str,
     options: dict[str, Any],
+    drift: FrameDrift | None = None,
 ) -> tuple[Callable, Callable]:
     """The right-hand side f(t, s) and its analytic Jacobian, on scalars (fast paths)."""
     force, table = _inputs(kind, excitation)
 
+    def frame(t: float) -> tuple[float, float] | None:
+        if drift is None:
+            return None
+        k, c = drift.at(t)
+        return float(k), float(c)
+
     def rhs(t: float, s: np.ndarray) -> np.ndarray:
         state = (float(s[0]), float(s[1]), float(s[2]), float(s[3]))
-        xdd, phidd = accelerations(params, state, schedule.scalar(t), force(t), table(t), **options)
+        xdd, phidd = accelerations(
+            params, state, schedule.scalar(t), force(t), table(t), frame=frame(t), **options
+        )
         return np.array([state[2], state[3], xdd, phidd])
 
     def jac(t: float, s: np.ndarray) -> np.ndarray:
-        return jacobian(params, tuple(s), schedule.scalar(t), force(t), table(t), **options)
+        return jacobian(
+            params, tuple(s), schedule.scalar(t), force(t), table(t), frame=frame(t), **options
+        )
 
     return rhs, jac
 
@@ -104,19 +116,22 @@ def propagate_ode(
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     max_step_s: float = np.inf,
+    drift: FrameDrift | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
-    """States [x, phi, x', phi'] at ``t_s`` (shape (4, N)) and solver statistics."""
+    """States [x, phi, x', phi'] at ``t_s`` (shape (4, N)) and solver statistics; ``drift``:
+    the frame's k(t) and c(t) (integration also restarts at its breakpoints)."""
     from scipy.integrate import solve_ivp
 
     if method not in ODE_METHODS:
         raise ConfigError(f"ode method = {method!r}; expected one of {', '.join(ODE_METHODS)}")
     options = {"equations": equations, "nonlinear": nonlinear}
-    rhs, jac = _rhs_and_jacobian(params, schedule, excitation, kind, options)
+    rhs, jac = _rhs_and_jacobian(params, schedule, excitation, kind, options, drift)
     t_start, t_end = float(t_s[0]), float(t_s[-1])
     # times closer than this to an edge are the edge (no sliver segments for the solver)
     snap = 1e-9 * max(1.0, abs(t_start), abs(t_end))
     jumps = {_snap(t, t_start, t_end, snap): dl for t, dl in schedule.kinks}
-    cuts = {_snap(t, t_start, t_end, snap) for t in (*schedule.breakpoints, *jumps)}
+    drift_breaks = drift.breakpoints if drift is not None else ()
+    cuts = {_snap(t, t_start, t_end, snap) for t in (*schedule.breakpoints, *jumps, *drift_breaks)}
     edges = [t_start, *sorted(t for t in cuts if t_start < t < t_end), t_end]
     states = np.empty((4, t_s.size))
     state = np.asarray(initial_state, dtype=float).copy()
