@@ -112,27 +112,29 @@ def expm_batched(x: np.ndarray) -> np.ndarray:
 
 
 def _scan(phi: np.ndarray, w: np.ndarray, s0: np.ndarray) -> np.ndarray:
-    """States s[0..N] of s[k+1] = phi[k] s[k] + w[k], blocked over ``BLOCK`` steps."""
+    """States s[0..N] of s[k+1] = phi[k] s[k] + w[k], blocked over ``BLOCK`` steps (fewer
+    for a short stretch, so that its cost stays proportional to its length)."""
     n = phi.shape[0]
-    blocks = -(-n // BLOCK)
-    pad = blocks * BLOCK - n
+    size = max(1, min(BLOCK, n))
+    blocks = -(-n // size)
+    pad = blocks * size - n
     if pad:
         phi = np.concatenate([phi, np.broadcast_to(np.eye(4), (pad, 4, 4))])
         w = np.concatenate([w, np.zeros((pad, 4))])
-    phi = phi.reshape(blocks, BLOCK, 4, 4)
-    w = w.reshape(blocks, BLOCK, 4)
+    phi = phi.reshape(blocks, size, 4, 4)
+    w = w.reshape(blocks, size, 4)
     x = np.zeros((blocks, 4))
     product = np.broadcast_to(np.eye(4), (blocks, 4, 4)).copy()
-    for j in range(BLOCK):  # each block from rest, and its transition matrix
+    for j in range(size):  # each block from rest, and its transition matrix
         x = np.einsum("bij,bj->bi", phi[:, j], x) + w[:, j]
         product = phi[:, j] @ product
     starts = np.empty((blocks, 4))
     starts[0] = s0
     for i in range(1, blocks):
         starts[i] = product[i - 1] @ starts[i - 1] + x[i - 1]
-    out = np.empty((blocks, BLOCK + 1, 4))
+    out = np.empty((blocks, size + 1, 4))
     out[:, 0] = starts
-    for j in range(BLOCK):
+    for j in range(size):
         out[:, j + 1] = np.einsum("bij,bj->bi", phi[:, j], out[:, j]) + w[:, j]
     states = np.concatenate([out[:, :-1].reshape(-1, 4), out[-1:, -1]])
     return states[: n + 1]
