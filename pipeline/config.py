@@ -21,7 +21,7 @@ from pipeline.errors import ConfigError
 ROLES = ("table", "frame", "pendulum", "other")
 PENDULUM_STATES = ("free", "absent", "locked")
 BACKENDS = ("virtual", "daqmx")
-STUDY_KINDS = ("activation",)
+STUDY_KINDS = ("activation", "adaptive")
 
 
 @dataclass(frozen=True)
@@ -125,7 +125,7 @@ class Campaign:
     acquisition: Acquisition
     processing: Processing
     runs: tuple[Run, ...]
-    studies: tuple[Study, ...]
+    studies: tuple[Any, ...]  # Study, or AdaptiveStudy (pipeline.config_adaptive)
     document: Mapping[str, Any] = field(repr=False, compare=False, default_factory=dict)
 
     def run(self, run_id: str) -> Run:
@@ -350,6 +350,11 @@ def _load_studies(path: Path, items: Any) -> tuple[Study, ...]:
     studies = []
     for i, item in enumerate(items):
         s = Section(path, f"studies[{i}]", item)
+        if item.get("kind") == "adaptive":
+            from pipeline.config_adaptive import load_adaptive_study
+
+            studies.append(load_adaptive_study(s, path, i))
+            continue
         times = s.get("activation_s", "list", [0.0])
         if (
             not isinstance(times, list)

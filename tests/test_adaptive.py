@@ -9,7 +9,15 @@ import numpy as np
 import pytest
 
 from pipeline.adaptive.actuator import Actuator, CableState
-from pipeline.adaptive.policies import Context, FixedLength, Oracle, PeakPicking, ZeroCrossing
+from pipeline.adaptive.policies import (
+    Command,
+    Context,
+    FixedLength,
+    Oracle,
+    PeakPicking,
+    Policy,
+    ZeroCrossing,
+)
 from pipeline.adaptive.runner import run_policy
 from pipeline.adaptive.scenario import Scenario
 from pipeline.adaptive.solver import QuadraticMotion
@@ -68,13 +76,25 @@ def test_actuator_respects_its_limits_and_its_derivatives_are_consistent() -> No
         Actuator(min_length_m=0.05, max_length_m=0.01)
 
 
+class Hold(Policy):
+    """A constant command through the chunk loop (FixedLength is solved in one piece)."""
+
+    name = "hold"
+
+    def start(self, context: Context) -> Command:
+        return Command(0.014)
+
+    def step(self, t_s: np.ndarray, frame_m_s2: np.ndarray) -> Command:
+        return Command(0.014)
+
+
 def test_chunked_solver_matches_the_exact_model_with_drift_and_motion() -> None:
-    """A fixed-length run through a -20 % stiffness ramp and a moving-cable run, against the
+    """A constant command through a -20 % stiffness ramp and a moving-cable run, against the
     Magnus solution with k(t) at the Gauss points and the actuator's exact length."""
     scenario = Scenario(excitation="follow", stiffness_change=-0.2, change_s=1.0,
                         change_duration_s=8.0)  # fmt: skip
     act = Actuator(dead_band_m=0.0, lag_s=0.2)
-    run = run_policy(STAND, scenario, FixedLength(0.014), act, 10.0, FS)
+    run = run_policy(STAND, scenario, Hold(), act, 10.0, FS)
     t = run.time_s
     drift = scenario.frame_drift(STAND)
     exact = simulate(STAND, t, excitation=Sampled(run.table_m_s2, FS), length=0.014,
@@ -133,3 +153,13 @@ def test_identification_finds_a_noisy_sine(policy) -> None:
     assert command.identified_hz == pytest.approx(4.47, abs=0.02)
     # taken as the frame's resonance: k = m_t w^2 = 0.8 k, for which the best length is 1.57 cm
     assert command.length_m == pytest.approx(0.0157, abs=3e-4)
+
+
+def test_a_fixed_length_is_solved_in_one_piece_and_agrees_with_the_loop() -> None:
+    scenario = Scenario(excitation="follow", stiffness_change=-0.2, change_s=1.0,
+                        change_duration_s=8.0)  # fmt: skip
+    fixed = run_policy(STAND, scenario, FixedLength(0.014), Actuator(), 10.0, FS)
+    looped = run_policy(STAND, scenario, Hold(), Actuator(), 10.0, FS)
+    assert "Magnus" in fixed.stats["solver"]
+    scale = np.max(np.abs(fixed.frame_m_s2))
+    assert np.max(np.abs(fixed.frame_m_s2 - looped.frame_m_s2)) < 2e-3 * scale

@@ -97,13 +97,15 @@ Truth = Callable[[float], tuple[float, float]]
 
 @dataclasses.dataclass
 class Oracle(Policy):
-    """Retuned at every chunk to the true current structure and excitation (``truth``).
+    """Retuned at every chunk to the true current structure and excitation (``truth``, and
+    ``stand`` for the true stand's other parameters).
 
     For a sine: the length minimising |T(f; k, l)|; for broadband excitation (NaN frequency):
     Den Hartog's optimum for the true k.
     """
 
     truth: Truth
+    stand: StandParameters | None = None  # the true stand (default: the context's)
     name: str = "oracle"
 
     def start(self, context: Context) -> Command:
@@ -112,14 +114,14 @@ class Oracle(Policy):
 
     def _at(self, t_s: float) -> Command:
         ctx = self._context
+        stand = self.stand or ctx.stand
         k, f = self.truth(t_s)
         if math.isnan(f):
-            stand = ctx.stand
             mu = stand.pendulum_mass_kg / stand.frame_mass_kg
             length = stand.gravity_m_per_s2 * (1 + mu) ** 2 * stand.frame_mass_kg / k
             length = min(max(length, ctx.min_length_m), ctx.max_length_m)
         else:
-            length = best_length_m(ctx.stand, k, f, ctx.min_length_m, ctx.max_length_m)
+            length = best_length_m(stand, k, f, ctx.min_length_m, ctx.max_length_m)
         return Command(length, f)
 
     def step(self, t_s: np.ndarray, frame_m_s2: np.ndarray) -> Command:

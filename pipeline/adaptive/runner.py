@@ -6,7 +6,7 @@ answers with a length command; the actuator moves the cable towards it over the 
 the model (:class:`~pipeline.adaptive.solver.ChunkSolver`) advances the structure with the
 length the cable actually takes. The command therefore acts one chunk late, as on hardware.
 Nothing here is random apart from the seeded sensor noise: a run repeated gives the same
-samples, bit for bit.
+samples, bit for bit. A fixed length has nothing to step: it is solved in one piece.
 """
 
 from __future__ import annotations
@@ -20,11 +20,11 @@ from typing import Any
 import numpy as np
 
 from pipeline.adaptive.actuator import Actuator, CableState, Motion
-from pipeline.adaptive.policies import Context, Policy
+from pipeline.adaptive.policies import Context, FixedLength, Policy
 from pipeline.adaptive.scenario import Scenario
 from pipeline.adaptive.solver import ChunkSolver
 from pipeline.errors import ConfigError
-from pipeline.model import StandParameters
+from pipeline.model import Sampled, StandParameters, simulate
 from pipeline.model.solve_lti import propagate_sampled, state_space
 
 
@@ -50,6 +50,34 @@ def _absent_chunk(params: StandParameters, u: np.ndarray, h: float, state: np.nd
     a, b = state_space(params, math.nan, kind="base", pendulum="absent")
     out, _ = propagate_sampled(a, b, u, h, initial_state=state, with_accelerations=True)
     return out[:2], out[2] + u
+
+
+def _fixed_run(
+    stand: StandParameters,
+    scenario: Scenario,
+    policy: FixedLength,
+    actuator: Actuator,
+    t: np.ndarray,
+    table: np.ndarray,
+    excitation_hz: np.ndarray,
+) -> AdaptiveRun:
+    """A fixed length needs no loop: the model's own paths solve the whole run at once (exact
+    LTI without drift; with drift, Magnus with k(t) and c(t) at the Gauss points)."""
+    began = time.perf_counter()
+    drift = scenario.frame_drift(stand)
+    fs = 1.0 / (t[1] - t[0])
+    length = actuator.clip(policy.length_m)
+    options = {} if drift.is_constant else {"stiffness": drift.stiffness, "damping": drift.damping}
+    result = simulate(stand, t, excitation=Sampled(table, fs), length=length, **options)
+    full = np.full(t.size, length)
+    return AdaptiveRun(
+        policy=policy.name, time_s=t, table_m_s2=table, frame_m_s2=result.frame_accel_m_s2,
+        commanded_length_m=full, length_m=full.copy(), rate_m_s=np.zeros(t.size),
+        identified_hz=np.full(t.size, np.nan), excitation_hz=excitation_hz,
+        frame_hz=scenario.true_frame_hz(stand, t),
+        stats={"solver": result.metadata["solver"], "compute_s": time.perf_counter() - began,
+               "policy_s": 0.0},
+    )  # fmt: skip
 
 
 def run_policy(
@@ -88,6 +116,8 @@ def run_policy(
     t = np.arange(n) * h
     table, excitation_hz = scenario.table(stand, t)
     drift = scenario.frame_drift(stand)
+    if isinstance(policy, FixedLength):
+        return _fixed_run(stand, scenario, policy, actuator, t, table, excitation_hz)
     solver = ChunkSolver(stand, drift, sample_rate_hz)
     frame = np.empty(n)
     length, rate, commanded = np.full(n, np.nan), np.zeros(n), np.full(n, np.nan)

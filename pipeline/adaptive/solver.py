@@ -85,7 +85,7 @@ class ChunkSolver:
         n = t_s.size - 1
         if self.drift is None or self.drift.is_constant:
             return [(0, n, self.params)]
-        k, c = self.drift.at(t_s)
+        k, c = self.drift.at(np.array([t_s[0], t_s[-1]]))  # the schedules are monotone
         change = max(
             float(np.ptp(k)) / float(np.min(k)),
             float(np.ptp(c)) / max(float(np.max(c)), 1e-300),

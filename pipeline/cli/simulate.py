@@ -41,8 +41,9 @@ def simulate(
     Each run is driven by its measured table acceleration when its raw file exists (gross
     errors removed), otherwise by the nominal sine at its excitation_hz; the model is the
     correct linear one, solved exactly. Outputs: processed/<id>/sim/<run>.parquet in the raw
-    format plus the model's states, and processed/<id>/studies/activation/ (time histories per
-    activation time and spectra.parquet).
+    format plus the model's states, processed/<id>/studies/activation/ (time histories per
+    activation time and spectra.parquet) and processed/<id>/studies/adaptive/ (each retuning
+    policy's run and the metrics, interval, search and robustness tables).
 
     Example: aptmd simulate paper-5hz --run l020
     """

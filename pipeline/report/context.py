@@ -12,6 +12,7 @@ from typing import Any
 
 from pipeline.report import details, model_view, sections, tables
 from pipeline.report import study as study_view
+from pipeline.report.adaptive import adaptive_section
 from pipeline.report.inputs import ReportInputs, load_inputs, source_date_epoch
 
 
@@ -164,6 +165,7 @@ def _number(context: dict[str, Any]) -> None:
         "overlays",
         "error_tables",
         "study",
+        "adaptive_items",
         "fit_tables",
         "provenance_tables",
     ):
@@ -204,7 +206,7 @@ def _parts(
     out: dict[str, Any] = {key: [value] if value else [] for key, value in parts.items()}
     out["study"] = safely(missing, "activation-study figures", study_view.study_entries, inputs)
     out["study"] = out["study"] or []
-    if campaign.studies and not out["study"]:
+    if any(s.kind == "activation" for s in campaign.studies) and not out["study"]:
         missing.append(
             f"No activation-time study results yet (run `aptmd simulate {campaign.id}`)."
         )
@@ -231,6 +233,7 @@ def build_context(
     run_figs = _run_figures(inputs, run_figures or {}, table_psd)
     frames = tables.frame_rows(inputs.metrics, campaign)
     parts = _parts(inputs, view, run_figs, frames, campaign_figures if table_psd else None)
+    adaptive = adaptive_section(campaign, layout, inputs.missing)
     prov = details.provenance(inputs)
     epoch = source_date_epoch(inputs)
     context = {
@@ -243,6 +246,8 @@ def build_context(
         "summary_tables": [tables.headline_table(campaign, inputs.metrics)],
         "time_histories": [r.time_history for r in run_figs if r.time_history],
         **parts,
+        "adaptive": adaptive,
+        "adaptive_items": [item for view in adaptive for item in view.items],
         "provenance_tables": [prov["raw_files"]],
         "provenance": prov,
         "model_source": view.source if view else None,

@@ -287,18 +287,30 @@ def model_metadata(result: SimResult) -> dict[str, Any]:
 def simulate_studies(
     campaign: Any, layout: Any, progress: Progress | None = None, parameters: str = "auto"
 ) -> list[Path]:
-    """Every ``[[studies]]`` entry: time histories per activation time and their spectra."""
+    """Every ``[[studies]]`` entry: time histories per activation time and their spectra, and
+    the adaptive studies' tables (:mod:`pipeline.stages.adaptive`)."""
     written: list[Path] = []
     params = stand_parameters(campaign, layout, parameters)
     for index, study in enumerate(campaign.studies):
+        if study.kind == "adaptive":
+            from pipeline.stages.adaptive import adaptive_study
+
+            written.extend(adaptive_study(campaign, layout, study, index, progress, params))
+            continue
         if study.kind != "activation":
             raise ConfigError(f"{campaign.path}: studies[{index}].kind = {study.kind!r} unknown")
         written.extend(activation_study(campaign, layout, study, index, progress, params))
     return written
 
 
+def _activation_prefix(campaign: Any, index: int) -> str:
+    """ "<index>-" when the campaign has more than one activation study, else ""."""
+    several = sum(s.kind == "activation" for s in campaign.studies) > 1
+    return f"{index}-" if several else ""
+
+
 def _study_names(campaign: Any, index: int, activation_s: float) -> str:
-    prefix = f"{index}-" if len(campaign.studies) > 1 else ""
+    prefix = _activation_prefix(campaign, index)
     return f"{prefix}t0-{activation_s:g}s"
 
 
@@ -343,7 +355,7 @@ def activation_study(
                                         itertools.chain([first], pieces), extra))  # fmt: skip
         spectra.append(_spectrum(np.concatenate(frame), fs, float(t0)))
     table = pd.concat(spectra, ignore_index=True)
-    prefix = f"{index}-" if len(campaign.studies) > 1 else ""
+    prefix = _activation_prefix(campaign, index)
     spectra_path = folder / f"{prefix}spectra.parquet"
     written.append(write_table(spectra_path, table, {"study": dataclasses.asdict(study)}))
     _remove_stale(folder, written, prefix)
