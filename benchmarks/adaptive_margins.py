@@ -49,11 +49,14 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--rate", type=float, default=500.0)
     parser.add_argument("--samples", type=int, default=6)
+    parser.add_argument("--only", type=int, default=None, help="run only scenario N (from 0)")
     args = parser.parse_args()
     names = ("nominal", "best-fixed", "oracle", "peak-picking", "zero-crossing")
     print(f"{args.seconds:g} s at {args.rate:g} Hz; steady amplitude (m/s^2) over the last 10 s,")
     print("and in brackets how much lower than the best fixed length's (%)")
     for i, (label, settings) in enumerate(scenarios(args.seconds).items()):
+        if args.only is not None and i != args.only:
+            continue
         samples = args.samples if i == 0 else 0
         study = AdaptiveStudy(kind="adaptive", duration_s=args.seconds, sample_rate_hz=args.rate,
                               robustness_samples=samples, **settings)  # fmt: skip
