@@ -1,0 +1,97 @@
+"""The virtual stand with a cable actuator and a retuning policy in the loop.
+
+:func:`controlled_virtual_source` builds a virtual-stand run whose cable length is set by a
+policy while the run records: the stand's frame and pendulum respond through the
+variable-length model (:class:`~pipeline.adaptive.solver.ChunkSolver`: exact while the cable
+stands, Magnus while it moves) to the length an :class:`~pipeline.adaptive.actuator.Actuator`
+actually produces from the policy's commands, and the policy is stepped with each chunk the
+stand delivers (:class:`~pipeline.acquire.length_output.ControlledSource`), exactly as on
+hardware with :class:`~pipeline.acquire.length_output.DaqmxLengthOutput`. The produced length
+is kept per sample (``length_m``), the trace a cable-length sensor would record.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from pipeline.acquire.length_output import ControlledSource
+from pipeline.acquire.virtual import VirtualSource
+from pipeline.adaptive.actuator import Actuator, CableState
+from pipeline.adaptive.policies import Context, Policy
+from pipeline.adaptive.solver import ChunkSolver
+from pipeline.model import StandParameters
+
+
+class CabledStructure:
+    """The virtual stand's structure with a moving cable (the interface of ``_Structure``)."""
+
+    def __init__(self, params: StandParameters, actuator: Actuator, length_m: float,
+                 rate_hz: float) -> None:  # fmt: skip
+        self.params = params
+        self.cable = CableState(actuator, length_m)
+        self.solver = ChunkSolver(params, None, rate_hz)
+        self.dt_s = 1.0 / rate_hz
+        self.state = np.zeros(4)
+        self.length_m: list[np.ndarray] = []
+        self._last_table: float | None = None
+
+    def response(self, table: np.ndarray, first: int) -> tuple[np.ndarray, np.ndarray]:
+        """Absolute frame and bob accelerations for the table samples from ``first``."""
+        from pipeline.model.equations import accelerations
+
+        # the chunk joined to the previous one by its last sample, as the solver expects
+        joined = table if self._last_table is None else np.concatenate([[self._last_table], table])
+        motion = self.cable.advance(joined.size - 1, self.dt_s)
+        t = (first - (joined.size - table.size) + np.arange(joined.size)) * self.dt_s
+        out = self.solver.advance(t, joined, motion, self.state)
+        self.state = out.states[:, -1]
+        l, ld, ldd = motion.at_samples()  # noqa: E741 (l is the cable length)
+        _, phidd = accelerations(self.params, tuple(out.states), (l, ld, ldd), 0.0, joined)
+        _, phi, _, phid = out.states
+        bob = out.frame_m_s2 + l * phidd + 2 * ld * phid + ldd * phi
+        keep = slice(joined.size - table.size, None)
+        self._last_table = float(table[-1])
+        self.length_m.append(l[keep])
+        return out.frame_m_s2[keep], bob[keep]
+
+
+@dataclasses.dataclass
+class VirtualCableOutput:
+    """The policy's command to the virtual stand's actuator (the role of the NI output)."""
+
+    structure: CabledStructure
+    last_length_m: float | None = None
+
+    def open(self, length_m: float) -> None:
+        self.write(length_m)
+
+    def write(self, length_m: float) -> None:
+        self.structure.cable.command(length_m)
+        self.last_length_m = length_m
+
+    def hold(self) -> None:
+        """Stop retuning: the cable goes on to the last commanded length and stays there."""
+
+
+def controlled_virtual_source(
+    campaign: Any,
+    run: Any,
+    policy: Policy,
+    actuator: Actuator,
+    *,
+    realtime: bool = False,
+    chunk: int | None = None,
+) -> ControlledSource:
+    """A virtual-stand run of ``run`` with ``policy`` retuning the cable through ``actuator``
+    (the run's ``length_m``, or the actuator's range midpoint, to begin with)."""
+    source = VirtualSource(campaign, run, realtime=realtime, chunk=chunk)
+    params = StandParameters(**dataclasses.asdict(campaign.stand))
+    start = run.length_m or 0.5 * (actuator.min_length_m + actuator.max_length_m)
+    structure = CabledStructure(params, actuator, start, source.actual_rate_hz)
+    source._structure = structure  # the virtual stand's structure, now with a moving cable
+    frame = next(i for i, c in enumerate(source.channels) if c.role == "frame")
+    context = Context(source.actual_rate_hz, params, actuator.min_length_m, actuator.max_length_m)
+    return ControlledSource(source, policy, VirtualCableOutput(structure), context, frame)
