@@ -4,7 +4,9 @@ Run with ``uv run python benchmarks/adaptive.py`` (``--seconds 20`` for a quicke
 Target: each controller's run under 10 s of compute. The baseline measured in the same run is
 the fixed-length exact LTI solve of the same table signal (``simulate_base``), so the printed
 ratios say what the chunk loop, the actuator, the Magnus stretches while the cable moves and
-the policy itself cost on top of the fastest solve there is.
+the policy itself cost on top of the fastest solve there is. The fixed length is solved in
+one piece (Magnus with k(t) at every sample, since the frame drifts): shown for comparison,
+not part of the target.
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ def main() -> None:
                          noise_rms_m_s2=0.02)  # fmt: skip
         elapsed = time.perf_counter() - start
         worst = max(worst, elapsed) if policy.name != "fixed 1.36 cm" else worst
-        moving = run.stats["magnus_samples"] / (t.size - 1)
+        moving = run.stats.get("magnus_samples", t.size - 1) / (t.size - 1)
         print(
             f"{policy.name:>16}: {elapsed:6.2f} s ({elapsed / baseline:5.1f}x the baseline; "
             f"policy {run.stats['policy_s']:.2f} s; cable moving {100 * moving:4.1f} % of samples)"

@@ -156,10 +156,9 @@ def test_identification_finds_a_noisy_sine(policy) -> None:
 
 
 def test_a_fixed_length_is_solved_in_one_piece_and_agrees_with_the_loop() -> None:
-    scenario = Scenario(excitation="follow", stiffness_change=-0.2, change_s=1.0,
-                        change_duration_s=8.0)  # fmt: skip
+    scenario = Scenario(excitation="step", start_hz=5.0, end_hz=4.5, change_s=3.0)
     fixed = run_policy(STAND, scenario, FixedLength(0.014), Actuator(), 10.0, FS)
     looped = run_policy(STAND, scenario, Hold(), Actuator(), 10.0, FS)
-    assert "Magnus" in fixed.stats["solver"]
+    assert fixed.stats["solver"].startswith("exact")
     scale = np.max(np.abs(fixed.frame_m_s2))
-    assert np.max(np.abs(fixed.frame_m_s2 - looped.frame_m_s2)) < 2e-3 * scale
+    assert np.max(np.abs(fixed.frame_m_s2 - looped.frame_m_s2)) < 1e-9 * scale

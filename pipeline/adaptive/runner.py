@@ -6,7 +6,9 @@ answers with a length command; the actuator moves the cable towards it over the 
 the model (:class:`~pipeline.adaptive.solver.ChunkSolver`) advances the structure with the
 length the cable actually takes. The command therefore acts one chunk late, as on hardware.
 Nothing here is random apart from the seeded sensor noise: a run repeated gives the same
-samples, bit for bit. A fixed length has nothing to step: it is solved in one piece.
+samples, bit for bit. A fixed length on a frame that does not drift is solved in one piece;
+on a drifting frame it goes through the same loop as the controllers (the same hold of k and
+c), so that fixed and retuned lengths are compared on equal terms.
 """
 
 from __future__ import annotations
@@ -61,14 +63,12 @@ def _fixed_run(
     table: np.ndarray,
     excitation_hz: np.ndarray,
 ) -> AdaptiveRun:
-    """A fixed length needs no loop: the model's own paths solve the whole run at once (exact
-    LTI without drift; with drift, Magnus with k(t) and c(t) at the Gauss points)."""
+    """A fixed length on a frame that does not drift needs no loop: the exact LTI solution of
+    the whole run at once."""
     began = time.perf_counter()
-    drift = scenario.frame_drift(stand)
     fs = 1.0 / (t[1] - t[0])
     length = actuator.clip(policy.length_m)
-    options = {} if drift.is_constant else {"stiffness": drift.stiffness, "damping": drift.damping}
-    result = simulate(stand, t, excitation=Sampled(table, fs), length=length, **options)
+    result = simulate(stand, t, excitation=Sampled(table, fs), length=length)
     full = np.full(t.size, length)
     return AdaptiveRun(
         policy=policy.name, time_s=t, table_m_s2=table, frame_m_s2=result.frame_accel_m_s2,
@@ -116,7 +116,7 @@ def run_policy(
     t = np.arange(n) * h
     table, excitation_hz = scenario.table(stand, t)
     drift = scenario.frame_drift(stand)
-    if isinstance(policy, FixedLength):
+    if isinstance(policy, FixedLength) and drift.is_constant:
         return _fixed_run(stand, scenario, policy, actuator, t, table, excitation_hz)
     solver = ChunkSolver(stand, drift, sample_rate_hz)
     frame = np.empty(n)
