@@ -24,6 +24,7 @@ from pipeline.report.sections import FigureEntry, render
 from pipeline.report.tables import Cell, Table, num_cell, text_cell
 
 CONTROLLERS = ("peak-picking", "zero-crossing")
+ENVELOPE_S = 0.5  # envelope bins at least this long: a few periods of the response
 MOVING = ("oracle", *CONTROLLERS)
 LABELS = {
     "none": "no damper", "nominal": "nominal (Den Hartog)", "best-fixed": "best fixed",
@@ -142,14 +143,16 @@ def _response_figure(series: dict[str, Any]) -> Any:
     axes = fig.subplots(len(names), 1, sharex=True, sharey=True, squeeze=False)[:, 0]
     fg.fit_margins(fig, len(names), 1, top_in=0.2)
     best = series.get("best-fixed")
+    t_any = next(iter(series.values()))["time_s"].to_numpy()
+    bins = max(20, min(fg.BAND_BINS, int((t_any[-1] - t_any[0]) / ENVELOPE_S)))
     for i, (ax, name) in enumerate(zip(axes, names, strict=True)):
         df = series[name]
         t = df["time_s"].to_numpy()
         if best is not None:
             ax.fill_between(*signals.envelope(best["time_s"].to_numpy(),
-                                              best["frame_m_s2"].to_numpy(), fg.BAND_BINS),
+                                              best["frame_m_s2"].to_numpy(), bins),
                             color=fg.TABLE_COLOUR, alpha=0.45, linewidth=0)  # fmt: skip
-        band = signals.envelope(t, df["frame_m_s2"].to_numpy(), fg.BAND_BINS)
+        band = signals.envelope(t, df["frame_m_s2"].to_numpy(), bins)
         ax.plot(band[0], band[2], color=fg.PALETTE[(i + 1) % len(fg.PALETTE)], linewidth=0.8)
         ax.plot(band[0], band[1], color=fg.PALETTE[(i + 1) % len(fg.PALETTE)], linewidth=0.8)
         ax.set_title(f"{_label(name)} (lines) against the best fixed length (grey)", loc="left",
@@ -284,7 +287,8 @@ def adaptive_views(campaign: Any, layout: Any) -> list[AdaptiveView]:
         items.append(render(
             f"adaptive-response{suffix}", "Adaptive retuning: frame response",
             "Frame acceleration (envelope) of each policy, on shared axes, over that of the best "
-            "fixed length (grey); without a damper the frame reaches the amplitude in the table.",
+            "fixed length (grey); without a damper the frame reaches the amplitude in the table. "
+            "Differences of a few per cent are read in the amplitude per interval and the table.",
             fg.styled(_response_figure, series),
         ))  # fmt: skip
         if data["intervals"] is not None:
