@@ -8,6 +8,13 @@ versions). Files are written to a temporary file in the same folder, fsynced and
 reader never sees half a file (:mod:`pipeline.atomic`). Floats use zstd with BYTE_STREAM_SPLIT
 and no dictionary: smaller and about 3x faster to write than the defaults on noisy data
 (design/facts.md).
+
+Every run file also carries its own content hash (``CONTENT_HASH_KEY`` in the Parquet footer's
+key-value metadata, added when the writer closes): the sha256 of the ``aptmd`` document, the
+columns' names, types and field metadata, and every column's values. It is a hash of what the
+file says, not of its bytes, so it can live inside the file it describes and survives a rewrite
+that keeps the content (other row groups, other compression). :func:`verify_raw_run` recomputes
+it before a raw file is used (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import sys
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,8 +32,13 @@ import numpy as np
 
 from pipeline.atomic import atomic_path
 from pipeline.errors import DataError
+from pipeline.integrity import (  # noqa: F401  (verify_raw_run: the store's API)
+    CONTENT_HASH_KEY,
+    META_KEY,
+    ContentHash,
+    verify_raw_run,
+)
 
-META_KEY = b"aptmd"
 TIME_COLUMN = "time_s"
 ROW_GROUP_ROWS = 262_144
 
@@ -141,6 +154,7 @@ class RunWriter:
         self._atomic = atomic_path(self.path, replace=replace)
         self._last_time = -np.inf
         self.rows = 0
+        self._hash = ContentHash(self.schema)
 
     def __enter__(self) -> RunWriter:
         import pyarrow.parquet as pq
@@ -171,6 +185,7 @@ class RunWriter:
                     f"time_s has {time_s.size}"
                 )
             arrays.append(pa.array(values, type=f.type))
+        self._hash.update(arrays)
         for start in range(0, time_s.size, ROW_GROUP_ROWS):
             stop = start + ROW_GROUP_ROWS
             batch = pa.record_batch([a[start:stop] for a in arrays], schema=self.schema)
@@ -179,7 +194,13 @@ class RunWriter:
         self.rows += time_s.size
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        self._writer.close()
+        try:
+            if exc_type is None:
+                self._writer.add_key_value_metadata({CONTENT_HASH_KEY: self._hash.hexdigest()})
+            self._writer.close()
+        except BaseException:
+            self._atomic.__exit__(*sys.exc_info())
+            raise
         self._atomic.__exit__(exc_type, exc, tb)
 
 

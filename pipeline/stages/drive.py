@@ -88,8 +88,9 @@ def nominal_drive(sine: Sine, sample_rate_hz: float, samples: int, warnings: tup
 def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
     """The table channel of a raw run, gross errors removed, on its uniform time grid."""
     from pipeline.signal.outliers import window_samples
-    from pipeline.store import read_run_schema, run_rows
+    from pipeline.store import read_run_schema, run_rows, verify_raw_run
 
+    verify_raw_run(raw_path)  # a raw file that changed since it was written is never used
     meta, fields = read_run_schema(raw_path)
     if table_name not in fields:
         raise DataError(f"{raw_path}: no table column {table_name!r} to drive the simulation")

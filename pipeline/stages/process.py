@@ -27,7 +27,7 @@ from pipeline.signal.outliers import HampelResult, hampel, noise_flag_rate, wind
 from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces
 from pipeline.stages.progress import Advance, Progress, run_progress
-from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
+from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema, verify_raw_run
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
 MIN_GOOD_WINDOW = 7  # samples: below this the window MAD is too noisy to judge outliers
@@ -71,6 +71,7 @@ class RunSource:
         import pyarrow.parquet as pq
 
         self.path = path
+        verify_raw_run(path)  # a raw file that changed since it was written is never used
         self.meta, self.fields = read_run_schema(path)
         self.names = list(self.fields)
         self._pf = pq.ParquetFile(path)
