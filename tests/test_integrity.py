@@ -11,7 +11,7 @@ import pytest
 from test_process_stage import make_runs
 from typer.testing import CliRunner
 
-import pipeline.cli.process  # noqa: F401  (registers the command)
+import pipeline.cli.process
 import pipeline.cli.simulate  # noqa: F401
 from pipeline.cli.app import app
 from pipeline.errors import DataError
