@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.config_rules import ID_PATTERN, Section
+from pipeline.config_rules import ID_PATTERN, Section, check_limits, id_problem
 from pipeline.errors import ConfigError
 
 ROLES = ("table", "frame", "pendulum", "other")
@@ -153,6 +153,9 @@ def validate_id(value: str, what: str = "id") -> str:
             f"{what} {value!r} is not a valid id: use lower-case letters, digits, '-' and '_', "
             "starting with a letter or digit (no '/', '..', spaces or dots)"
         )
+    problem = id_problem(value)
+    if problem is not None:
+        raise ConfigError(f"{what} {value!r} is not a valid id: it {problem[0]}; {problem[1]}")
     return value
 
 
@@ -172,7 +175,7 @@ def load_campaign(path: str | Path) -> Campaign:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the campaign file ({exc.strerror})") from None
     try:
-        doc = tomllib.loads(data.decode("utf-8"))
+        doc = tomllib.loads(data.decode("utf-8-sig"))  # Windows Notepad starts with a BOM
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc}); fix the syntax at that place") from None
     top = Section(path, "", doc)
@@ -190,7 +193,7 @@ def load_campaign(path: str | Path) -> Campaign:
     runs = _load_runs(path, top.get("runs", "array of tables"), acquisition)
     studies = _load_studies(path, top.get("studies", "array of tables", []))
     top.finish()
-    return Campaign(
+    loaded = Campaign(
         path=path.resolve(),
         sha256=hashlib.sha256(data).hexdigest(),
         id=cid,
@@ -204,6 +207,8 @@ def load_campaign(path: str | Path) -> Campaign:
         studies=studies,
         document=doc,
     )
+    check_limits(loaded)
+    return loaded
 
 
 def _load_stand(s: Section) -> Stand:

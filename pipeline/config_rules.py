@@ -16,6 +16,36 @@ from typing import Any
 from pipeline.errors import ConfigError
 
 ID_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*\Z")
+ID_MAX_CHARS = 64
+"""An id names folders and files (``.<run>.parquet.<random>.tmp`` is the longest, 22 characters
+more): 64 keeps every name far below the 255 bytes of ext4, NTFS, APFS and FAT32 and a whole
+path within Windows' 260 characters for a root of up to about 100."""
+WINDOWS_RESERVED = frozenset(
+    ["con", "prn", "aux", "nul"] + [f"{dev}{i}" for dev in ("com", "lpt") for i in range(10)]
+)
+"""Names Windows refuses for a file or folder, with any extension (``nul.parquet`` too)."""
+
+
+def id_problem(value: Any) -> tuple[str, str] | None:
+    """Why ``value`` cannot be an id (the rule broken and a fix), or None when it can."""
+    if not isinstance(value, str) or not ID_PATTERN.match(value):
+        return (
+            "must match [a-z0-9][a-z0-9_-]* (it names folders and files)",
+            "use lower-case letters, digits, '-' and '_' only (no '/', '..', spaces)",
+        )
+    if len(value) > ID_MAX_CHARS:
+        return (
+            f"is {len(value)} characters long, more than {ID_MAX_CHARS} (it names folders and "
+            "files, with suffixes, on every file system the campaign may move to)",
+            f"use a shorter id, at most {ID_MAX_CHARS} characters",
+        )
+    if value in WINDOWS_RESERVED:
+        return (
+            "is a name Windows reserves for a device, so its files could not be copied to a "
+            "Windows PC",
+            f"use another id, such as {value}-1 or run-{value}",
+        )
+    return None
 
 
 class Section:
@@ -92,14 +122,124 @@ def check_value(section: Section, name: str, value: Any, kind: str, rules: dict[
         choices = rules.get("choices")
         if choices and value not in choices:
             section.fail(key, value, f"must be one of {', '.join(choices)}", "pick one of those")
-        if rules.get("id") and not ID_PATTERN.match(value):
-            section.fail(
-                key,
-                value,
-                "must match [a-z0-9][a-z0-9_-]* (it names folders and files)",
-                "use lower-case letters, digits, '-' and '_' only (no '/', '..', spaces)",
-            )
+        if rules.get("id") and (problem := id_problem(value)) is not None:
+            section.fail(key, value, *problem)
     elif kind == "mapping":
         if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
             section.fail(key, value, "must be an inline table of strings", 'e.g. { frame = "g" }')
     return value
+
+
+NI_9230_MAX_RATE_HZ = 12_800.0
+"""The NI-9230's top sample rate per channel (the daqmx backend's module)."""
+VIRTUAL_MAX_RATE_HZ = 1.0e6
+"""The virtual stand's top rate: a read (a tenth of a second) then holds 100,000 samples per
+channel, a few MB with the model's temporaries; far beyond it a read no longer fits in memory."""
+MAX_DURATION_S = 7 * 86_400.0
+"""A week: longer than any shake-table run or study (split longer monitoring into runs)."""
+MIN_SAMPLES = 16
+"""The fewest samples a run may have: below this nothing can be measured (the process stage's
+minimum)."""
+MAX_LENGTH_M = 100.0
+"""Far beyond any pendulum damper's cable (Taipei 101's is about 42 m); much larger lengths
+overflow the model's matrices."""
+
+
+def check_limits(campaign: Any) -> None:
+    """Sanity limits of a loaded campaign against what its backend and the model can do:
+    rates, durations, samples per run, activation times within the run, cable lengths.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the dotted key, the value, the rule and a fix.
+    """
+    path = campaign.path
+
+    def fail(key: str, value: Any, rule: str, fix: str) -> None:
+        raise ConfigError(f"{path}: {key} = {value!r}: {rule}; {fix}")
+
+    acq = getattr(campaign, "acquisition", None)
+    rate = None if acq is None else float(acq.sample_rate_hz)
+    if acq is not None:
+        top, what = (
+            (NI_9230_MAX_RATE_HZ, "the NI-9230's maximum")
+            if acq.backend == "daqmx"
+            else (VIRTUAL_MAX_RATE_HZ, "the virtual stand's maximum (a read must fit in memory)")
+        )
+        if rate > top:
+            fail(
+                "acquisition.sample_rate_hz",
+                rate,
+                f"is above {top:g} Hz, {what}",
+                f"use at most {top:g}",
+            )
+        _check_duration(fail, "acquisition.duration_s", float(acq.duration_s), rate)
+    for i, run in enumerate(campaign.runs):
+        key = f"runs[{i}]"
+        if run.length_m is not None and run.length_m > MAX_LENGTH_M:
+            fail(
+                f"{key}.length_m",
+                run.length_m,
+                f"is above {MAX_LENGTH_M:g} m",
+                "give the cable length in metres (2 cm is 0.02)",
+            )
+        if run.source is not None or acq is None:
+            continue  # ingested: the recording's own length is known only when it is read
+        if run.excitation_hz is not None and run.excitation_hz >= rate / 2:
+            fail(
+                f"{key}.excitation_hz",
+                run.excitation_hz,
+                f"is at or above half the sample rate ({rate / 2:g} Hz), so it cannot be seen",
+                "raise acquisition.sample_rate_hz or check the frequency",
+            )
+        if run.activation_s >= acq.duration_s:
+            fail(
+                f"{key}.activation_s",
+                run.activation_s,
+                f"is not within the run (acquisition.duration_s = {acq.duration_s:g} s), so "
+                "no transient could be measured",
+                "use a time before the run's end",
+            )
+    for i, study in enumerate(campaign.studies):
+        key = f"studies[{i}]"
+        if study.length_m > MAX_LENGTH_M:
+            fail(
+                f"{key}.length_m",
+                study.length_m,
+                f"is above {MAX_LENGTH_M:g} m",
+                "give the cable length in metres (2 cm is 0.02)",
+            )
+        _check_duration(fail, f"{key}.duration_s", float(study.duration_s), rate)
+        for t0 in study.activation_s:  # at the end: the damper is never released (a case)
+            if not math.isfinite(t0) or t0 > study.duration_s:
+                fail(
+                    f"{key}.activation_s",
+                    list(study.activation_s),
+                    f"holds {t0:g}, after the study's end ({study.duration_s:g} s)",
+                    "list finite times up to the study's duration_s",
+                )
+        if rate is not None and study.excitation_hz >= rate / 2:
+            fail(
+                f"{key}.excitation_hz",
+                study.excitation_hz,
+                f"is at or above half the sample rate ({rate / 2:g} Hz)",
+                "raise acquisition.sample_rate_hz or check the frequency",
+            )
+
+
+def _check_duration(fail: Any, key: str, duration_s: float, rate_hz: float | None) -> None:
+    if duration_s > MAX_DURATION_S:
+        fail(
+            key,
+            duration_s,
+            f"is longer than a week ({MAX_DURATION_S:g} s)",
+            "split long monitoring into several runs",
+        )
+    if rate_hz is not None and duration_s * rate_hz < MIN_SAMPLES:
+        fail(
+            key,
+            duration_s,
+            f"gives {duration_s * rate_hz:g} samples at {rate_hz:g} Hz, fewer than {MIN_SAMPLES}",
+            "record longer or at a higher acquisition.sample_rate_hz",
+        )

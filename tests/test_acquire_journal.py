@@ -295,3 +295,55 @@ def test_recover_leaves_a_live_recording_alone(setup) -> None:
     assert folder.exists()
     (result,) = recover(layout, campaign)  # the holder is gone: the lock is free again
     assert result.samples == 14
+
+
+def test_a_second_recording_during_a_live_one_says_it_is_in_progress(setup) -> None:
+    from pipeline.acquire.journal import journal_lock
+
+    layout, campaign, run = setup
+    folder = layout.journal_dir("demo", "l020")
+    folder.mkdir(parents=True)
+    with journal_lock(folder), pytest.raises(StageError, match="is in progress") as info:
+        record_run(layout, campaign, run, ScriptedSource(campaign, _chunks(1)))
+    assert "interrupted" not in str(info.value)
+    with pytest.raises(StageError, match=r"an interrupted recording .* --recover"):
+        record_run(layout, campaign, run, ScriptedSource(campaign, _chunks(1)))
+
+
+def test_a_disk_full_recording_is_recovered_as_disk_full(
+    setup, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The disk fills mid-run: neither the manifest nor the raw file can be written; once space
+    is freed, --recover says the disk was full, not that the process was killed."""
+    from pipeline.acquire import recorder
+
+    layout, campaign, run = setup
+    real_write, real_manifest = os.write, recorder.write_manifest
+    calls = {"n": 0}
+
+    def write(fd: int, data) -> int:
+        calls["n"] += 1
+        if calls["n"] > 1 + 2 * 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_write(fd, data)
+
+    def manifest(folder, doc) -> None:
+        if calls["n"] > 1 + 2 * 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_manifest(folder, doc)
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(journal_module.os, "write", write)
+    with monkeypatch.context() as m:
+        m.setattr(recorder, "write_manifest", manifest)
+        m.setattr(recorder, "RunWriter", full)
+        with pytest.raises(StageError, match=r"No space left on device\); free disk space"):
+            record_run(layout, campaign, run, ScriptedSource(campaign, _chunks(4)))
+    monkeypatch.setattr(journal_module.os, "write", real_write)
+    (result,) = recover(layout, campaign)
+    assert result.status == "partial" and result.samples == 14
+    warnings = read_raw_run(layout.raw_run("demo", "l020")).meta["warnings"]
+    assert any("the disk was full" in w for w in warnings)
+    assert not any("process killed" in w for w in warnings)

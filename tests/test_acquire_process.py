@@ -102,3 +102,21 @@ def test_a_stop_signal_ends_the_recording_cleanly_in_a_partial_run(
     np.testing.assert_array_equal(raw.channels["frame"], _expected(tmp_path, raw.time_s.size)[1])
     assert not layout.journal_dir("demo", "l020").exists()
     assert not layout.raw_run("demo", "ref").exists()  # the stage stopped after the interruption
+
+
+@pytest.mark.slow
+def test_a_second_acquire_during_a_live_recording_says_it_is_in_progress(tmp_path: Path) -> None:
+    write_campaign(tmp_path, LONG)
+    folder = Layout(tmp_path).journal_dir("demo", "l020")
+    process = _start(tmp_path)
+    try:
+        _wait_for_records(folder, 2, process)
+        second = CliRunner().invoke(
+            app, ["--root", str(tmp_path), "acquire", "demo", "--run", "l020"]
+        )
+        assert "l020: skipped (a recording of this run is in progress" in second.output
+        assert "interrupted" not in second.output
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.communicate(timeout=30)
+    assert Layout(tmp_path).raw_run("demo", "l020").exists()

@@ -70,6 +70,26 @@ def journal_lock(folder: Path) -> Iterator[None]:
         os.close(fd)
 
 
+def journal_is_live(folder: Path) -> bool:
+    """Whether a process holds the journal's lock: a recording (or a finalisation) in progress,
+    as opposed to a journal left by an interrupted one. False where locks do not exist."""
+    try:
+        import fcntl
+    except ImportError:
+        return False
+    try:
+        fd = os.open(Path(folder) / LOCK_NAME, os.O_RDONLY)
+    except OSError:  # no lock file yet (the recording is starting) or no folder
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # closing releases a lock taken here
+    return False
+
+
 def write_manifest(folder: Path, manifest: dict[str, Any]) -> None:
     """Write ``manifest.json`` atomically (a reader sees the old or the new one, never half)."""
     if manifest.get("state") not in STATES:

@@ -11,6 +11,7 @@ the same way by :func:`finalise_journal` (``aptmd acquire --recover``).
 from __future__ import annotations
 
 import errno
+import os
 import shutil
 import threading
 from collections.abc import Callable
@@ -25,6 +26,7 @@ from pipeline.acquire.journal import (
     JournalContents,
     JournalWriter,
     iter_journal,
+    journal_is_live,
     journal_lock,
     read_manifest,
     scan_journal,
@@ -96,6 +98,11 @@ def _claim(folder: Path, raw_path: Path, campaign: Any, run: Any, replace: bool)
     """Create the run's journal folder, refusing an existing run or a pending journal."""
     if raw_path.exists() and not replace:
         raise RunExistsError(f"{raw_path}: already recorded; use --replace to record it again")
+    if folder.exists() and journal_is_live(folder):
+        raise StageError(
+            f"{folder}: a recording of run {run.id!r} is in progress in another aptmd process; "
+            "wait for it to finish (or stop it with Ctrl-C there)"
+        )
     if folder.exists():
         raise StageError(
             f"{folder}: an interrupted recording of run {run.id!r} is waiting; finalise it "
@@ -142,9 +149,10 @@ def _record_locked(
     try:
         result = finalise_journal(folder, raw_path)
     except OSError as exc:
+        fix = "free disk space" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else "fix that"
         raise StageError(
             f"{folder}: the journal of run {run.id!r} is safe but could not be written to "
-            f"{raw_path} ({exc.strerror}); free disk space, then run "
+            f"{raw_path} ({exc.strerror}); {fix}, then run "
             f"`aptmd acquire {campaign.id} --recover`"
         ) from None
     result.stop_reason, result.error = stop_reason, error
@@ -204,10 +212,24 @@ def _record_loop(
             return f"driver error: {exc}", exc
         except OSError as exc:
             if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                _mark_disk_full(folder)
                 return "the disk is full; the chunk being written is lost", exc
             return f"cannot write the journal ({exc})", exc
         finally:
             source.close()
+
+
+DISK_FULL_MARK = "disk-full"
+"""An empty file the recorder leaves in the journal when the disk filled up: the manifest
+cannot be rewritten then, but an empty file needs no data block."""
+
+
+def _mark_disk_full(folder: Path) -> None:
+    try:
+        os.close(os.open(folder / DISK_FULL_MARK, os.O_WRONLY | os.O_CREAT, 0o644))
+        fsync_dir(folder)
+    except OSError:
+        pass  # not even an inode left: the recovery will say "interrupted"
 
 
 def finalise_journal(folder: Path, raw_path: Path) -> RecordResult:
@@ -220,7 +242,7 @@ def finalise_journal(folder: Path, raw_path: Path) -> RecordResult:
     manifest = read_manifest(folder)
     contents = scan_journal(folder)
     status = "complete" if manifest["state"] == "complete" else "partial"
-    meta = _final_meta(manifest, contents, status)
+    meta = _final_meta(manifest, contents, status, (folder / DISK_FULL_MARK).exists())
     names: list[str] = manifest["channels"]
     result = RecordResult(manifest["run"], status, contents.samples, raw_path, meta["warnings"])
     if raw_path.exists() and _holds_recording(raw_path, manifest, contents):
@@ -248,10 +270,17 @@ def finalise_journal(folder: Path, raw_path: Path) -> RecordResult:
     return result
 
 
-def _final_meta(manifest: dict[str, Any], contents: JournalContents, status: str) -> dict:
+def _final_meta(
+    manifest: dict[str, Any], contents: JournalContents, status: str, disk_full: bool
+) -> dict:
     meta = dict(manifest["meta"])
     warnings = list(meta.get("warnings", []))
-    if manifest["state"] == "acquiring":
+    if manifest["state"] == "acquiring" and disk_full:
+        warnings.append(
+            "recording stopped early: the disk was full (the chunk being written then is "
+            "lost); recovered from its journal"
+        )
+    elif manifest["state"] == "acquiring":
         warnings.append(
             "the recording was interrupted (process killed or power lost) and recovered "
             "from its journal"

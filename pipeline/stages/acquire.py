@@ -19,6 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from pipeline.acquire.base import Chunk, RunSource
+from pipeline.acquire.journal import journal_is_live
 from pipeline.acquire.recorder import (
     RecordResult,
     pending_journals,
@@ -26,7 +27,7 @@ from pipeline.acquire.recorder import (
     recover_journal,
 )
 from pipeline.config import BACKENDS
-from pipeline.errors import ConfigError
+from pipeline.errors import ConfigError, StageError
 
 Confirm = Callable[[str], bool]
 
@@ -178,6 +179,7 @@ def acquire(
             summary.skipped.append((run.id, reason))
             say(f"{run.id}: skipped ({reason})")
             continue
+        check_disk_space(layout, campaign)
         source = open_source(campaign, run, backend=name, realtime=realtime)
         for warning in source.warnings:
             say(f"{run.id}: warning: {warning}")
@@ -192,10 +194,34 @@ def acquire(
     return summary
 
 
+def check_disk_space(layout: Any, campaign: Any) -> None:
+    """Refuse to start a run the disk cannot hold: its journal and, while it is finalised, its
+    raw file (each 8 bytes per sample and channel at most) must fit beside each other."""
+    import shutil
+
+    acq = campaign.acquisition
+    needed = 2 * 8 * (len(acq.channels) + 1) * acq.sample_rate_hz * acq.duration_s
+    folder = layout.root
+    for candidate in (layout.raw_dir(campaign.id), layout.root / "raw"):
+        if candidate.is_dir():
+            folder = candidate
+            break
+    free = shutil.disk_usage(folder).free
+    if needed > free:
+        raise StageError(
+            f"{folder}: a run of {acq.duration_s:g} s at {acq.sample_rate_hz:g} Hz needs about "
+            f"{needed / 1e9:.3g} GB (its journal and raw file), but only {free / 1e9:.3g} GB are "
+            "free; free disk space, or shorten acquisition.duration_s"
+        )
+
+
 def _skip_reason(
     layout: Any, campaign: Any, run: Any, replace: bool, confirm: Confirm | None, backend: str
 ) -> str | None:
-    if layout.journal_dir(campaign.id, run.id).exists():
+    folder = layout.journal_dir(campaign.id, run.id)
+    if folder.exists() and journal_is_live(folder):
+        return "a recording of this run is in progress in another aptmd process"
+    if folder.exists():
         return f"an interrupted recording is waiting: run `aptmd acquire {campaign.id} --recover`"
     raw = layout.raw_run(campaign.id, run.id)
     if raw.exists():
