@@ -122,8 +122,10 @@ def check_value(section: Section, name: str, value: Any, kind: str, rules: dict[
         choices = rules.get("choices")
         if choices and value not in choices:
             section.fail(key, value, f"must be one of {', '.join(choices)}", "pick one of those")
-        if rules.get("id") and (problem := id_problem(value)) is not None:
-            section.fail(key, value, *problem)
+        if rules.get("id") and not ID_PATTERN.match(value):
+            section.fail(key, value, *id_problem(value))
+        if rules.get("id") and name in ("id", "reference") and (problem := id_problem(value)):
+            section.fail(key, value, *problem)  # campaign and run ids name folders and files
     elif kind == "mapping":
         if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
             section.fail(key, value, "must be an inline table of strings", 'e.g. { frame = "g" }')

@@ -66,7 +66,7 @@ def test_the_longest_id_names_every_file_with_its_temporary_suffix(tmp_path: Pat
 
 
 @pytest.mark.parametrize("name", ["con", "nul", "aux", "prn", "com1", "lpt9"])
-@pytest.mark.parametrize("old", ['id = "demo"', 'id = "l020"', 'name = "frame"'])
+@pytest.mark.parametrize("old", ['id = "demo"', 'id = "l020"'])
 def test_windows_reserved_names_are_refused(tmp_path: Path, name: str, old: str) -> None:
     text = CAMPAIGN_TOML.replace(old, old.split("=")[0] + f'= "{name}"', 1)
     assert f"= {name!r}: is a name Windows reserves for a device" in error(tmp_path, text)
@@ -75,6 +75,9 @@ def test_windows_reserved_names_are_refused(tmp_path: Path, name: str, old: str)
 def test_ids_near_reserved_names_are_fine(tmp_path: Path) -> None:
     for name in ("con1", "null", "com10", "nul-1"):
         assert validate_id(name) == name
+    # a channel name names a column, not a file: "aux" is a fine one
+    text = CAMPAIGN_TOML.replace('name = "frame"', 'name = "aux"')
+    assert load_campaign(write_campaign(tmp_path, text)).acquisition.channels[1].name == "aux"
 
 
 def test_a_campaign_file_with_a_utf8_bom_loads(tmp_path: Path) -> None:

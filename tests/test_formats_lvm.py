@@ -259,7 +259,7 @@ def test_a_large_file_is_read_as_it_goes(tmp_path: Path, newline: str) -> None:
     text = lvm_text(rows=rows, samples=str(rows))
     lines = text.splitlines(keepends=True)
     middle = len(lines) - rows // 2
-    lines[middle] = lines[middle].rstrip("\n") + "\t7\t8\n"  # two fields more than the rest
+    lines[middle] = lines[middle].rstrip("\n") + "\tnote\tx\n"  # two (text) fields more
     lines.insert(middle + 1, "\t\t\t\n")
     header = FILE_HEADER.format(s="\t", sep_name="Tab", dec=".", x="One")
     text = "".join(lines) + lvm_text(segments=300)[len(header) :]

@@ -389,3 +389,13 @@ def test_raw_hashes_come_from_the_manifest_while_the_file_is_unchanged(
     os.utime(changed, ns=(0, changed.stat().st_mtime_ns + 1))  # touched: maybe rewritten
     hashes = [item.raw_sha256 for item in load_inputs(campaign, layout).runs]
     assert read == [changed] and hashes == ["new", *(real[raw] for raw in raws[1:])]
+
+
+def test_a_dollar_in_a_label_shows_as_typed_in_captions(tmp_path: Path) -> None:
+    """Captions are HTML text, not matplotlib text: '$' needs no escape there."""
+    text = CAMPAIGN_TOML.replace('label = "l = 2 cm"', 'label = "l = 2 cm, $5 cable"')
+    campaign, layout = build_store(write_campaign(tmp_path, text))
+    html = render_html(build_context(campaign, layout))
+    captions = re.findall(r"<figcaption[^>]*>(.*?)</figcaption>", html, flags=re.S)
+    assert any("Run l020 (l = 2 cm, $5 cable)" in c for c in captions), captions
+    assert not any(r"\$" in c for c in captions)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import DataError, UnknownFormatError
-from pipeline.formats.base import Recording, SourceChannel, reading
+from pipeline.formats.base import Recording, SourceChannel, reading, require_regular_file
 
 __all__ = ["FORMATS", "Recording", "SourceChannel", "read_recording", "sniff_format"]
 
@@ -23,10 +23,16 @@ TEXT_SUFFIXES = {".csv", ".tsv", ".txt", ".dat", ".asc", ".prn"}
 def sniff_format(path: Path) -> str:
     """The format of ``path`` from its content, falling back on its suffix."""
     path = Path(path)
+    require_regular_file(path)
     with reading(path), open(path, "rb") as fh:
         head = fh.read(4096)
     if not head.strip():
         raise DataError(f"{path}: the file is empty")
+    if not head.strip(b"\x00") and not _any_data(path):
+        raise DataError(
+            f"{path}: the file holds only zero bytes (preallocated or never written); it holds "
+            "no recording"
+        )
     if head.startswith(b"TDSm"):
         return "tdms"
     if head.startswith(b"PAR1"):
@@ -45,6 +51,29 @@ def sniff_format(path: Path) -> str:
         f"{path}: unknown format: not TDMS, LVM, Parquet or delimited text "
         f"(first bytes {head[:8]!r}); convert it to CSV with a time column, or to TDMS"
     )
+
+
+def _any_data(path: Path) -> bool:
+    """Whether a file that starts with zero bytes holds anything else: a sparse file's holes
+    are skipped (SEEK_DATA), so a 20 GB empty one is judged at once."""
+    import os
+
+    with open(path, "rb") as fh:
+        fd = fh.fileno()
+        size = os.fstat(fd).st_size
+        offset = 0
+        while offset < size:
+            try:
+                offset = os.lseek(fd, offset, getattr(os, "SEEK_DATA", os.SEEK_SET))
+            except OSError:  # ENXIO: no data after offset (only holes)
+                return False
+            block = os.pread(fd, 1 << 20, offset)
+            if not block:
+                return False
+            if block.strip(b"\x00"):
+                return True
+            offset += len(block)
+    return False
 
 
 def _looks_like_text(head: bytes) -> bool:

@@ -274,6 +274,29 @@ def reading(path: Path) -> Iterator[None]:
         raise DataError(f"{path}: cannot read it ({exc.strerror})") from None
 
 
+def require_regular_file(path: Path) -> None:
+    """Refuse at once what is not a regular file: a FIFO or a device would block a reader
+    forever or never end (``/dev/zero``)."""
+    import stat
+
+    with reading(path):
+        mode = Path(path).stat().st_mode
+    if stat.S_ISDIR(mode):
+        raise DataError(f"{path}: is a folder, not a recording")
+    if not stat.S_ISREG(mode):
+        kind = (
+            "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+            else "a character device" if stat.S_ISCHR(mode)
+            else "a block device" if stat.S_ISBLK(mode)
+            else "a socket" if stat.S_ISSOCK(mode)
+            else "not a regular file"
+        )  # fmt: skip
+        raise DataError(
+            f"{path}: is {kind}, not a recording file; aptmd reads recordings from regular "
+            "files: save the data to a file first"
+        )
+
+
 PARSE_ROWS = ROW_GROUP_ROWS
 """Rows pandas parses at a time: a text recording costs its numbers (8 bytes a cell) and one
 such chunk of text, instead of pandas' whole frame (about 4x the numbers)."""

@@ -40,6 +40,7 @@ from pipeline.formats.base import (
     time_steps,
     unique_names,
 )
+from pipeline.formats.text_checks import cut_last_line, drop_last_row, refuse_extra_fields
 from pipeline.formats.textfile import TextFile, decodes
 from pipeline.units import parse_unit, split_unit_suffix
 
@@ -169,6 +170,16 @@ def read_csv(path: Path, **hints: Any) -> Recording:
         rec.notes.append("decimal commas")
     skip = (heading is not None) + (units_row is not None)
     table = _table(path, encoding, lead + skip, lines[skip:], tail, delim, decimal)
+    body = [line for line in lines[skip:] if line.strip()]
+    width = len(heading) if heading else len(_split(body[0], delim)) if body else 0
+    refuse_extra_fields(
+        path, table, width, encoding, lead + skip, "the header" if heading else "the first row"
+    )
+    cut = cut_last_line(path, tail or lines[skip:], lambda line: _split(line, delim))
+    if cut is not None and table.rows:
+        table = drop_last_row(table)
+        rec.partial = True
+        rec.problems.append(f"the file ends inside its last line ({cut}): that row is dropped")
     rec.properties = {"delimiter": "whitespace" if delim == r"\s+" else delim, "decimal": decimal}
     _columns(rec, table, heading, units_row, hints.get("time_column"))
     if not any(ch.data.size for ch in rec.channels):

@@ -29,6 +29,7 @@ import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.formats.base import (
+    Columns,
     Recording,
     SourceChannel,
     first_non_increasing,
@@ -39,6 +40,12 @@ from pipeline.formats.base import (
     regular_rate_hz,
     rows_at_most,
     time_steps,
+)
+from pipeline.formats.text_checks import (
+    cut_last_line,
+    drop_last_row,
+    ends_with_line_break,
+    refuse_extra_fields,
 )
 from pipeline.formats.textfile import TextFile, decodes, lines_by_line_feed
 
@@ -192,6 +199,39 @@ def _parse_rows(
         return parse(wider)
 
 
+def _check_rows(
+    path: Path,
+    file: TextFile,
+    segments: list[_Segment],
+    tables: list[list[np.ndarray]],
+    sep: str,
+    rec: Recording,
+) -> None:
+    """Refuse a row with more fields than its segment's names line (a decimal comma in a
+    comma-separated file shifts the columns after it); drop a last line the file ends inside
+    (the run is partial)."""
+    for seg, table in zip(segments, tables, strict=True):
+        width = len(seg.names or ())
+        if seg.names and seg.names[-1].strip() == "Comment":
+            width -= 1  # LabVIEW's comment column holds text, never a number
+        if seg.names and len(table) > width:
+            columns = Columns(table, [0] * len(table))
+            where = f"the names line of the segment at line {seg.first_line}"
+            skip = _lines_before(path, seg.rows[0])
+            refuse_extra_fields(path, columns, width, file.tail_codec, skip, where)
+    cut = cut_last_line(path, segments[-1].sample, lambda line: line.split(sep))
+    if cut is not None and tables[-1] and tables[-1][0].size:
+        tables[-1][:] = drop_last_row(Columns(tables[-1], [0] * len(tables[-1]))).values
+        rec.partial = True
+        rec.problems.append(f"the file ends inside its last line ({cut}): that row is dropped")
+
+
+def _lines_before(path: Path, offset: int) -> int:
+    with open(path, "rb") as fh:
+        head = fh.read(offset)
+    return head.count(b"\n") or head.count(b"\r")
+
+
 def _field_count(file: TextFile, seg: _Segment, sep: str) -> int:
     """The most fields any of the segment's rows holds (the whole range read block by block)."""
     separator = sep.encode()
@@ -327,7 +367,13 @@ def _check_channel(rec: Recording, ch: SourceChannel, declared_samples: int) -> 
     if not ch.data.size:
         rec.problems.append(f"{ch.name}: the channel is empty")
         return
-    if declared_samples and declared_samples != ch.data.size:
+    if declared_samples and declared_samples > ch.data.size and not ends_with_line_break(rec.path):
+        rec.partial = True  # the file was cut short, inside a line
+        rec.problems.append(
+            f"{ch.name}: the header says Samples = {declared_samples} but the data holds only "
+            f"{ch.data.size} samples: the file is cut short, the run is partial"
+        )
+    elif declared_samples and declared_samples != ch.data.size:
         rec.problems.append(
             f"{ch.name}: the header says Samples = {declared_samples} but the data holds "
             f"{ch.data.size} samples; the data is trusted"
@@ -400,6 +446,7 @@ def _read(path: Path, file: TextFile, hints: dict[str, Any]) -> Recording:
         raise DataError(f"{path}: the LVM file holds a header but no data rows")
     tables = [_parse_rows(path, file, seg, sep, decimal) for seg in segments]
     rec = Recording(path=path, format="lvm", channels=[])
+    _check_rows(path, file, segments, tables, sep, rec)
     rec.properties = {k: v for k, v in header.items() if k != "Separator"}
     rec.properties["local_start_time"] = _local_time(header.get("Date"), header.get("Time"))
     if len(segments) > 1:

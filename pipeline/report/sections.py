@@ -134,7 +134,7 @@ def reduce_run(
     )
     kind = "cleaned" if path == item.clean_path else "raw (not yet cleaned)"
     caption = (
-        f"Run {run.id} ({plain(run.label) or run.pendulum}): table (grey) and frame (blue) "
+        f"Run {run.id} ({run.label or run.pendulum}): table (grey) and frame (blue) "
         f"acceleration, {kind} signal, as a min/max envelope over the whole run; dashed line: "
         f"activation at {run.activation_s:g} s"
         + (f"; shaded: the transient, {settling_s:.2f} s" if settling_s else "")

@@ -14,6 +14,7 @@ ingesting the same source again is a no-op (same sha256), a different source is 
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future
 from contextlib import ExitStack
@@ -27,7 +28,7 @@ import numpy as np
 from pipeline.config import Campaign, Channel, Run
 from pipeline.errors import ConfigError, DataError, RunExistsError
 from pipeline.formats import read_recording
-from pipeline.formats.base import Recording, SourceChannel, blocks, reading
+from pipeline.formats.base import Recording, SourceChannel, blocks, reading, require_regular_file
 from pipeline.formats.timebase import TimeBase, time_base
 from pipeline.layout import Layout
 from pipeline.stages.progress import Progress
@@ -166,6 +167,7 @@ def _ingest(
     confirm: Confirm | None = None,
 ) -> IngestResult:
     out = layout.raw_run(campaign.id, run.id)
+    require_regular_file(file)  # a FIFO or a device would block or never end
     hashing: Future[str] = Future()
     if out.exists() and not replace:
         hashing.set_result(sha256_file(file))
@@ -174,12 +176,56 @@ def _ingest(
             return same
     if out.exists() and replace and confirm and not confirm(f"Replace the raw run {out}?"):
         return IngestResult(run.id, out, "kept", (), 0, None, "", ())
+    cancel = threading.Event()
     if not hashing.done():  # hashed while the file is read and converted (both free the GIL)
-        from concurrent.futures import ThreadPoolExecutor
+        hashing = _hash_in_background(file, cancel)
+    try:
+        return _convert(
+            campaign, layout, run, file, out, columns, units, rate_hz, time_column, replace,
+            progress, hashing,
+        )  # fmt: skip
+    finally:
+        cancel.set()  # an error: the hash is not needed, nothing may keep the process alive
 
-        pool = ThreadPoolExecutor(1)
-        hashing = pool.submit(sha256_file, file)
-        pool.shutdown(wait=False)
+
+def _hash_in_background(file: Path, cancel: threading.Event) -> Future[str]:
+    """The sha256 of ``file``, computed in a daemon thread that stops when ``cancel`` is set."""
+    import hashlib
+
+    result: Future[str] = Future()
+
+    def work() -> None:
+        try:
+            digest = hashlib.sha256()
+            with reading(file), open(file, "rb") as fh:
+                while block := fh.read(1 << 20):
+                    if cancel.is_set():
+                        result.cancel()
+                        return
+                    digest.update(block)
+            result.set_result(digest.hexdigest())
+        except BaseException as exc:  # handed to whoever waits for the hash
+            result.set_exception(exc)
+
+    result.set_running_or_notify_cancel()
+    threading.Thread(target=work, name=f"sha256 {file.name}", daemon=True).start()
+    return result
+
+
+def _convert(
+    campaign: Campaign,
+    layout: Layout,
+    run: Run,
+    file: Path,
+    out: Path,
+    columns: dict[str, str],
+    units: dict[str, str],
+    rate_hz: float | None,
+    time_column: str | None,
+    replace: bool,
+    progress: Progress | None,
+    hashing: Future[str],
+) -> IngestResult:
     tick = progress or (lambda desc, done, total: None)
     tick(f"{run.id}: reading {file.name}", 0, 1)
     time_column = time_column or run.time_column
@@ -190,7 +236,7 @@ def _ingest(
         pairs, warnings = _map_channels(campaign, run, rec, {**run.columns, **columns})
         sources = [src for _, src in pairs]
         base = time_base(rec, sources, time_column, rate_hz or run.sample_rate_hz, warnings)
-        columns_out = _columns(campaign, rec, pairs, {**run.units, **units}, warnings)
+        columns_out = _columns(campaign, rec, pairs, {**run.units, **units}, warnings, run.id)
         warnings[:0] = _relevant_problems(rec, pairs)
         if rec.partial:
             warnings.append("the source file is truncated: the run is partial")
@@ -309,6 +355,7 @@ class _Column:
     convert: Callable[[np.ndarray], Any]  # to_si for this column's unit
     where: str
     meta: dict[str, Any]
+    run_id: str = ""
 
     def si(self, start: int, stop: int, samples: int) -> np.ndarray:
         """Samples ``start`` to ``stop`` in SI units; a DataError names the first sample that
@@ -321,7 +368,16 @@ class _Column:
                 f"{self.where}: {bad.size + rest} NaN, infinite or empty samples (first at "
                 f"sample {start + int(bad[0])}); fix the file or cut it before that sample"
             )
-        return self.convert(values).values
+        with np.errstate(over="ignore", invalid="ignore"):
+            si = np.asarray(self.convert(values).values)
+        bad = np.flatnonzero(~np.isfinite(si))
+        if bad.size:  # a finite value in the file's unit can overflow in m/s^2 (1e308 g)
+            raise DataError(
+                f"{self.where}: run {self.run_id!r}, sample {start + int(bad[0])} "
+                f"({values[bad[0]]:g} in the file) is not finite once converted to SI units "
+                "(it overflows); fix the file or cut it before that sample"
+            )
+        return si
 
     def _bad(self, start: int, stop: int) -> int:
         return int(np.count_nonzero(~np.isfinite(self.source.data[start:stop])))
@@ -333,6 +389,7 @@ def _columns(
     pairs: list[tuple[Channel, SourceChannel]],
     units: dict[str, str],
     warnings: list[str],
+    run_id: str = "",
 ) -> list[_Column]:
     """The run's channels with their units checked (the samples are converted as they are
     written); appends the conversions' notes to ``warnings``."""
@@ -364,7 +421,7 @@ def _columns(
             source_unit=conv.source_unit,
             **_undeclared_hardware(ch, declared),
         )
-        out.append(_Column(ch.name, src, convert, where, meta))
+        out.append(_Column(ch.name, src, convert, where, meta, run_id))
     return out
 
 

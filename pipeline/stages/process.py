@@ -236,6 +236,12 @@ def process_run(
     if src.meta.get("status") == "partial":
         warnings.append("the raw run is partial (recording interrupted); metrics cover what exists")
     fs = src.sample_rate_hz
+    end_s = (src.samples - 1) / fs
+    if run.activation_s >= end_s:  # an ingested run shorter than its declared activation
+        warnings.append(
+            f"activation_s = {run.activation_s:g} s is at or after the run's end ({end_s:.6g} s): "
+            "no settling time is measured; fix activation_s in the campaign file"
+        )
     window = window_samples(proc.outlier_window_s, fs)
     if window < MIN_GOOD_WINDOW:
         warnings.append(
@@ -307,7 +313,7 @@ def _channel_streams(
             band=proc.settling_band,
             start_index=activation,
             total_samples=src.samples,
-            settling=name != table,
+            settling=name != table and run.activation_s < (src.samples - 1) / src.sample_rate_hz,
         )
         for name in src.names
     }
