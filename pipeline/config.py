@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.config_rules import ID_PATTERN, Section
+from pipeline.config_rules import ID_PATTERN, Section, combined_message
 from pipeline.errors import ConfigError
 
 ROLES = ("table", "frame", "pendulum", "other")
@@ -61,11 +61,16 @@ class Virtual:
 
 @dataclass(frozen=True)
 class Acquisition:
-    backend: str
-    sample_rate_hz: float
-    duration_s: float
+    """How aptmd records runs; a campaign of foreign recordings has no ``[acquisition]``
+    (``declared`` false, no backend, rate or duration) and its channels come from the runs'
+    ``columns`` and ``units``."""
+
+    backend: str | None
+    sample_rate_hz: float | None
+    duration_s: float | None
     channels: tuple[Channel, ...]
     virtual: Virtual = field(default_factory=Virtual)
+    declared: bool = True
 
 
 @dataclass(frozen=True)
@@ -95,6 +100,8 @@ class Run:
     time_column: str | None = None
     sample_rate_hz: float | None = None
     note: str = ""
+    expected_peak_m_s2: float | None = None  # a published or expected value to compare with
+    expected_note: str = ""  # where the expected value comes from
 
     @property
     def has_damper_setting(self) -> bool:
@@ -121,7 +128,7 @@ class Campaign:
     title: str
     operator: str
     notes: str
-    stand: Stand
+    stand: Stand | None  # None: no [stand], nothing is simulated
     acquisition: Acquisition
     processing: Processing
     runs: tuple[Run, ...]
@@ -134,6 +141,11 @@ class Campaign:
                 return run
         known = ", ".join(r.id for r in self.runs)
         raise ConfigError(f"{self.path}: no run {run_id!r} in this campaign (runs: {known})")
+
+    @property
+    def simulates(self) -> bool:
+        """Whether the model simulates runs of this campaign (it has a ``[stand]``)."""
+        return self.stand is not None
 
     def channel_for_role(self, role: str) -> Channel | None:
         """The first channel with this role, or None."""
@@ -175,21 +187,18 @@ def load_campaign(path: str | Path) -> Campaign:
         doc = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc}); fix the syntax at that place") from None
-    top = Section(path, "", doc)
-    campaign = Section(path, "campaign", top.get("campaign", "table"))
-    cid = campaign.get("id", "string", id=True)
-    title = campaign.get("title", "string", cid)
-    operator = campaign.get("operator", "string", "")
-    notes = campaign.get("notes", "string", "")
-    campaign.finish()
-    stand = _load_stand(Section(path, "stand", top.get("stand", "table")))
-    acquisition = _load_acquisition(
-        path, Section(path, "acquisition", top.get("acquisition", "table"))
-    )
-    processing = _load_processing(Section(path, "processing", top.get("processing", "table", {})))
-    runs = _load_runs(path, top.get("runs", "array of tables"), acquisition)
-    studies = _load_studies(path, top.get("studies", "array of tables", []))
-    top.finish()
+    problems: list[str] = []  # missing keys, reported all at once
+    try:
+        parts = _load_parts(path, doc, problems)
+    except ConfigError as exc:
+        if not problems:
+            raise
+        problems.append(str(exc).removeprefix(f"{path}: "))
+        parts = None
+    if problems:
+        raise ConfigError(combined_message(path, problems))
+    assert parts is not None
+    cid, title, operator, notes, stand, acquisition, processing, runs, studies = parts
     return Campaign(
         path=path.resolve(),
         sha256=hashlib.sha256(data).hexdigest(),
@@ -204,6 +213,98 @@ def load_campaign(path: str | Path) -> Campaign:
         studies=studies,
         document=doc,
     )
+
+
+def _load_parts(path: Path, doc: dict[str, Any], problems: list[str]) -> tuple[Any, ...]:
+    top = Section(path, "", doc, problems)
+    campaign = Section(path, "campaign", top.get("campaign", "table"), problems)
+    cid = campaign.get("id", "string", id=True)
+    title = campaign.get("title", "string", cid)
+    operator = campaign.get("operator", "string", "")
+    notes = campaign.get("notes", "string", "")
+    campaign.finish()
+    stand = None
+    if "stand" in doc:
+        stand = _load_stand(Section(path, "stand", top.get("stand", "table"), problems))
+    top.used.add("stand")
+    if "acquisition" in doc:
+        table = top.get("acquisition", "table")
+        acquisition = _load_acquisition(path, Section(path, "acquisition", table, problems))
+    else:
+        top.used.add("acquisition")
+        acquisition = _acquisition_from_runs(path, doc.get("runs"))
+    processing = _load_processing(
+        Section(path, "processing", top.get("processing", "table", {}), problems)
+    )
+    runs = _load_runs(path, top.get("runs", "array of tables"), acquisition, problems)
+    studies = _load_studies(path, top.get("studies", "array of tables", []), problems)
+    top.finish()
+    _check_needs(path, stand, acquisition, runs, studies, problems)
+    return cid, title, operator, notes, stand, acquisition, processing, runs, studies
+
+
+def _acquisition_from_runs(path: Path, items: Any) -> Acquisition:
+    """The channels of a campaign without ``[acquisition]``: those the runs' ``columns`` and
+    ``units`` name, in order of appearance; a channel named like a role (table, frame,
+    pendulum) has that role, any other the role "other"."""
+    names: list[str] = []
+    for i, item in enumerate(items if isinstance(items, list) else []):
+        for what in ("columns", "units"):
+            mapping = item.get(what) if isinstance(item, dict) else None
+            for name in mapping if isinstance(mapping, dict) else ():
+                if name in names:
+                    continue
+                if not isinstance(name, str) or not ID_PATTERN.match(name) or name == "time_s":
+                    raise ConfigError(
+                        f"{path}: runs[{i}].{what}.{name} = {mapping[name]!r}: a channel name "
+                        "must match [a-z0-9][a-z0-9_-]* and not be 'time_s'; name the channel "
+                        'by its role, e.g. frame = "..."'
+                    )
+                names.append(name)
+    channels = tuple(Channel(n, n if n in ROLES else "other") for n in names)
+    return Acquisition(None, None, None, channels, declared=False)
+
+
+def _check_needs(
+    path: Path,
+    stand: Stand | None,
+    acquisition: Acquisition,
+    runs: tuple[Run, ...],
+    studies: tuple[Study, ...],
+    problems: list[str],
+) -> None:
+    """What a campaign needs for what it asks: channels; an ``[acquisition]`` for runs aptmd
+    records; a ``[stand]`` for the virtual stand and for simulation-only studies."""
+    recorded = [r for r in runs if r.source is None]
+    if not acquisition.channels:
+        problems.append(
+            "no channels: a campaign declares its channels with [[acquisition.channels]] blocks "
+            'or through its runs\' columns (e.g. columns = { frame = "Acceleration" })'
+        )
+    if not acquisition.declared:
+        for run in recorded:
+            i = runs.index(run)
+            problems.append(
+                f"runs[{i}].source is missing: run {run.id!r} has no recording to ingest and the "
+                'campaign has no [acquisition] to record it with; add source = "<file>" '
+                "(relative to the campaign file), or an [acquisition] table"
+            )
+    if stand is None and acquisition.backend == "virtual" and recorded:
+        problems.append(
+            "stand is missing: the virtual stand simulates the runs it records "
+            f"({', '.join(r.id for r in recorded)}) with the model; add a [stand] table "
+            "(design/physics.md), or give those runs a source"
+        )
+    if studies and not acquisition.declared:
+        problems.append(
+            "acquisition is missing: [[studies]] are simulated at [acquisition]'s sample_rate_hz; "
+            "add an [acquisition] table, or remove the [[studies]] blocks"
+        )
+    if stand is None and studies:
+        problems.append(
+            "stand is missing: [[studies]] are simulated with the model; add a [stand] table, or "
+            "remove the [[studies]] blocks"
+        )
 
 
 def _load_stand(s: Section) -> Stand:
@@ -233,7 +334,7 @@ def _load_acquisition(path: Path, s: Section) -> Acquisition:
         )
     channels = []
     for i, item in enumerate(raw_channels):
-        c = Section(path, f"acquisition.channels[{i}]", item)
+        c = Section(path, f"acquisition.channels[{i}]", item, s.problems)
         channel = Channel(
             name=c.get("name", "string", id=True),
             role=c.get("role", "string", choices=ROLES),
@@ -263,7 +364,7 @@ def _load_acquisition(path: Path, s: Section) -> Acquisition:
         channels.append(channel)
     virtual = Virtual()
     if "virtual" in s.table:
-        v = Section(path, "acquisition.virtual", s.get("virtual", "table"))
+        v = Section(path, "acquisition.virtual", s.get("virtual", "table"), s.problems)
         virtual = Virtual(
             seed=v.get("seed", "integer", 1, ge=0),
             table_accel_amplitude_m_per_s2=v.get(
@@ -289,7 +390,9 @@ def _load_processing(s: Section) -> Processing:
     return p
 
 
-def _load_runs(path: Path, items: Any, acquisition: Acquisition) -> tuple[Run, ...]:
+def _load_runs(
+    path: Path, items: Any, acquisition: Acquisition, problems: list[str] | None = None
+) -> tuple[Run, ...]:
     if not isinstance(items, list) or not items:
         raise ConfigError(
             f"{path}: runs is missing or empty: a campaign needs at least one "
@@ -298,7 +401,7 @@ def _load_runs(path: Path, items: Any, acquisition: Acquisition) -> tuple[Run, .
     runs: list[Run] = []
     names = {c.name for c in acquisition.channels}
     for i, item in enumerate(items):
-        r = Section(path, f"runs[{i}]", item)
+        r = Section(path, f"runs[{i}]", item, problems)
         source = r.get("source", "string", None)
         run = Run(
             id=r.get("id", "string", id=True),
@@ -317,6 +420,8 @@ def _load_runs(path: Path, items: Any, acquisition: Acquisition) -> tuple[Run, .
             time_column=r.get("time_column", "string", "") or None,
             sample_rate_hz=r.get("sample_rate_hz", "number", None, gt=0),
             note=r.get("note", "string", ""),
+            expected_peak_m_s2=r.get("expected_peak_m_s2", "number", None, gt=0),
+            expected_note=r.get("expected_note", "string", ""),
         )
         r.finish()
         key = f"runs[{i}]"
@@ -342,14 +447,14 @@ def _load_runs(path: Path, items: Any, acquisition: Acquisition) -> tuple[Run, .
     return tuple(runs)
 
 
-def _load_studies(path: Path, items: Any) -> tuple[Study, ...]:
+def _load_studies(path: Path, items: Any, problems: list[str] | None = None) -> tuple[Study, ...]:
     if not isinstance(items, list):
         raise ConfigError(
             f"{path}: studies = {items!r}: must be an array of tables; write [[studies]] blocks"
         )
     studies = []
     for i, item in enumerate(items):
-        s = Section(path, f"studies[{i}]", item)
+        s = Section(path, f"studies[{i}]", item, problems)
         times = s.get("activation_s", "list", [0.0])
         if (
             not isinstance(times, list)

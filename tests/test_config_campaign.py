@@ -157,8 +157,9 @@ def test_campaign_objects_are_frozen(tmp_path: Path) -> None:
          "processing.window = 2: unknown key"),
         ('id = "l020"', 'id = "l020"\nlenght_m = 0.02',
          "runs[1].lenght_m = 0.02: unknown key; check the spelling; the keys here are: "
-         "activation_s, columns, excitation_hz, id, label, length_m, note, pendulum, reference, "
-         "sample_rate_hz, source, table_accel_amplitude_m_per_s2, time_column, units"),
+         "activation_s, columns, excitation_hz, expected_note, expected_peak_m_s2, id, label, "
+         "length_m, note, pendulum, reference, sample_rate_hz, source, "
+         "table_accel_amplitude_m_per_s2, time_column, units"),
     ],
 )  # fmt: skip
 def test_unknown_keys_are_rejected(tmp_path: Path, old: str, new: str, message: str) -> None:
@@ -303,3 +304,92 @@ def test_a_misspelt_required_key_is_pointed_at(tmp_path: Path) -> None:
         "stand.frame_mass_kg is missing: it is required; add frame_mass_kg = <number> under "
         "[stand] (is stand.frame_mas_kg a misspelling of it?)"
     )
+
+
+FOREIGN_TOML = """\
+[campaign]
+id = "foreign"
+title = "Recordings made elsewhere"
+
+[[runs]]
+id = "without"
+source = "a.csv"
+columns = { frame = "Acceleration" }
+units = { frame = "m/s^2" }
+
+[[runs]]
+id = "with"
+reference = "without"
+source = "b.csv"
+columns = { frame = "With TMD", extra = "Other" }
+"""
+
+
+def test_foreign_recordings_need_neither_stand_nor_acquisition(tmp_path: Path) -> None:
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN_TOML, "foreign"))
+    assert campaign.stand is None and not campaign.simulates
+    assert not campaign.acquisition.declared
+    assert campaign.acquisition.backend is None and campaign.acquisition.sample_rate_hz is None
+    assert [(c.name, c.role) for c in campaign.acquisition.channels] == [
+        ("frame", "frame"),
+        ("extra", "other"),
+    ]
+    assert campaign.run("with").source == (tmp_path / "campaigns" / "b.csv").resolve()
+
+
+def test_a_foreign_campaign_cannot_record_or_run_studies(tmp_path: Path) -> None:
+    no_source = FOREIGN_TOML.replace('source = "b.csv"\n', "")
+    assert error(tmp_path, no_source) == (
+        "runs[1].source is missing: run 'with' has no recording to ingest and the campaign has "
+        'no [acquisition] to record it with; add source = "<file>" (relative to the campaign '
+        "file), or an [acquisition] table"
+    )
+    no_channels = (
+        FOREIGN_TOML.replace('columns = { frame = "Acceleration" }\n', "")
+        .replace('columns = { frame = "With TMD", extra = "Other" }\n', "")
+        .replace('units = { frame = "m/s^2" }\n', "")
+    )
+    assert error(tmp_path / "b", no_channels).startswith("no channels: a campaign declares")
+    bad_name = FOREIGN_TOML.replace("extra =", '"Bad Name" =')
+    assert "a channel name must match" in error(tmp_path / "c", bad_name)
+
+
+def test_the_virtual_stand_needs_a_stand(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace(STAND_TOML, "")
+    message = error(tmp_path, text)
+    assert message.startswith("stand is missing: the virtual stand simulates the runs it records")
+    assert "(ref, l020)" in message
+
+
+def test_every_missing_key_is_reported_at_once(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace("frame_mass_kg = 0.7\n", "").replace(
+        "pendulum_mass_kg = 0.1\n", "frame_mass = 0.7\n"
+    )
+    text = text.replace("sample_rate_hz = 1000\n", "").replace('id = "l020"\n', "")
+    message = error(tmp_path, text)
+    assert message.startswith("4 problems: (1) stand.frame_mass_kg is missing")
+    # the misspelt key is proposed once, for the key it is closest to, and never a key present
+    assert "(is stand.frame_mass a misspelling of it?)" in message
+    assert message.count("misspelling") == 1
+    assert "frame_stiffness_n_per_m a misspelling" not in message
+    assert "(3) acquisition.sample_rate_hz is missing" in message
+    assert "(4) runs[1].id is missing" in message
+
+
+def test_a_hint_never_proposes_a_key_that_is_present(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace("pendulum_mass_kg = 0.1\n", "")
+    assert error(tmp_path, text) == (
+        "stand.pendulum_mass_kg is missing: it is required; add pendulum_mass_kg = <number> "
+        "under [stand]"
+    )
+
+
+def test_expected_values_of_a_run(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace(
+        'reference = "ref"', 'reference = "ref"\nexpected_peak_m_s2 = 1.9\nexpected_note = "paper"'
+    )
+    run = load(tmp_path, text).run("l020")
+    assert run.expected_peak_m_s2 == 1.9 and run.expected_note == "paper"
+    bad = text.replace("expected_peak_m_s2 = 1.9", "expected_peak_m_s2 = -1")
+    message = error(tmp_path / "b", bad)
+    assert message.startswith("runs[1].expected_peak_m_s2 = -1.0: must be greater")

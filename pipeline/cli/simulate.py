@@ -46,10 +46,11 @@ def simulate(
 
     Example: aptmd simulate paper-5hz --run l020
     """
-    from pipeline.stages.simulate import simulate_campaign
+    from pipeline.stages.simulate import require_stand, simulate_campaign
 
     st = state(ctx)
     camp = st.campaign(campaign)
+    require_stand(camp, "there is nothing to simulate")
 
     with progress_bar(st.show_progress) as tick:
         paths = simulate_campaign(

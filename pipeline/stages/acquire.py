@@ -112,7 +112,9 @@ def open_source(
                     )
         return DaqmxSource(campaign, run)
     from pipeline.acquire.virtual import VirtualSource
+    from pipeline.stages.simulate import require_stand
 
+    require_stand(campaign, "the virtual stand has no model to simulate the run with")
     return VirtualSource(campaign, run, realtime=realtime)
 
 

@@ -250,8 +250,10 @@ def fit_campaign(
     """
     from pipeline.atomic import write_json_atomic
     from pipeline.errors import ConfigError
+    from pipeline.stages.simulate import require_stand
     from pipeline.store import read_table
 
+    require_stand(campaign, "there are no model parameters to fit")
     if bootstrap and method != "time":
         raise ConfigError(f"--bootstrap applies to the time method only, not {method!r}")
     if bootstrap == 1:

@@ -41,6 +41,16 @@ SPECTRUM_MAX_HZ = 50.0
 PARAMETER_SOURCES = ("auto", "campaign", "fitted")
 
 
+def require_stand(campaign: Any, what: str) -> None:
+    """Raise a clear error when a campaign without ``[stand]`` is asked for model work."""
+    if campaign.stand is None:
+        raise ConfigError(
+            f"{campaign.path}: stand is missing: the campaign has no [stand], so {what}; add a "
+            "[stand] table with the frame and pendulum parameters (design/physics.md) to use "
+            "the model"
+        )
+
+
 def stand_parameters(
     campaign: Any, layout: Any = None, source: str = "campaign"
 ) -> tuple[StandParameters, dict[str, Any]]:
@@ -54,6 +64,7 @@ def stand_parameters(
 
     if source not in PARAMETER_SOURCES:
         raise ConfigError(f"parameters = {source!r}; expected one of {PARAMETER_SOURCES}")
+    require_stand(campaign, "the model has no parameters")
     configured = StandParameters(**dataclasses.asdict(campaign.stand))
     path = None if layout is None else layout.fitted_parameters(campaign.id)
     if source == "campaign" or path is None or (source == "auto" and not path.exists()):
@@ -92,8 +103,11 @@ def simulate_campaign(
     ``aptmd fit`` when present and current, else the campaign's ``[stand]``).
 
     Runs of foreign data (no damper setting) are skipped; naming one in ``run_ids`` is an error,
-    as is a run with neither a raw file nor an ``excitation_hz``.
+    as is a run with neither a raw file nor an ``excitation_hz``. A campaign without ``[stand]``
+    simulates nothing (``aptmd simulate`` says so before it calls this).
     """
+    if campaign.stand is None:
+        return []
     if run_ids:
         runs = [campaign.run(rid) for rid in run_ids]
         for run in runs:
@@ -146,7 +160,7 @@ def run_drive(campaign: Any, layout: Any, run: Any) -> Drive | None:
     if raw_path.exists() and table is not None:
         return measured_drive(campaign, raw_path, table.name)
     acq = campaign.acquisition
-    if run.excitation_hz is None:
+    if run.excitation_hz is None or acq.sample_rate_hz is None or acq.duration_s is None:
         return None
     fs = float(acq.sample_rate_hz)
     sine = Sine(campaign.table_amplitude_m_s2(run), float(run.excitation_hz))
