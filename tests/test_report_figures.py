@@ -182,9 +182,10 @@ def test_a_run_read_in_one_pass_draws_what_the_whole_run_draws(
     item = run_inputs(campaign, layout, run)
     streamed = sections.reduce_run(campaign, item, 0.8, spectrum=False)
 
-    def whole(campaign, path, spans):
+    def whole(campaign, path, spans, origin=""):
         data = read_signals(path, ["table", "frame"])
-        return tuple(fg.Trace(n, data.time_s, data.channels[n]) for n in ("table", "frame"))
+        labels = {n: f"{n}, {origin}" if origin else n for n in ("table", "frame")}
+        return tuple(fg.Trace(labels[n], data.time_s, data.channels[n]) for n in labels)
 
     monkeypatch.setattr(sections, "_traces", whole)
     expected = sections.reduce_run(campaign, item, 0.8, spectrum=False)

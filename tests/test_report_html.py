@@ -132,7 +132,7 @@ def test_figures_and_tables_are_numbered_in_reading_order(shared_html) -> None: 
         )
     ]
     tables = [int(n) for n in re.findall(r'<table id="[^"]+" data-number="(\d+)"', html)]
-    assert figures == list(range(1, len(figures) + 1)) and len(figures) == 7
+    assert figures == list(range(1, len(figures) + 1)) and len(figures) == 8
     assert tables == list(range(1, len(tables) + 1)) and len(tables) >= 3
     for n in figures:
         assert f"Figure {n}." in html
@@ -154,7 +154,7 @@ def test_html_is_self_contained(shared_html) -> None:  # noqa: F811
     assert "http://" not in without_namespaces and "https://" not in without_namespaces
     assert not re.search(r"<(script|link|img|iframe|object)\b", html)
     assert "@import" not in html and "url(http" not in html
-    assert html.count("<svg") == 8 and "<style>" in html  # 7 figures, one of them in 2 rows
+    assert html.count("<svg") == 9 and "<style>" in html  # 8 figures, one of them in 2 rows
 
 
 HOSTILE = '<script>alert("x")</script> & <img src=x onerror=alert(1)> $5 {{ 7*7 }}'
@@ -180,7 +180,7 @@ def test_report_without_any_data_renders_and_says_what_is_missing(tmp_path: Path
     assert "What this report lacks" in text
     assert "Run ref: no recording in raw/ yet." in text
     assert "No metrics table yet (run `aptmd process demo`)." in text
-    assert "No tuned-length result yet: the runs are not processed." in text
+    assert "No reduction against a reference: the runs are not processed." in text
     assert "No activation-time study results yet (run `aptmd simulate demo`)." in text
     assert "<svg" in html  # the model's curves need no measurement
 
@@ -208,10 +208,11 @@ def test_partial_run_and_rate_coercion_are_warned(store) -> None:  # noqa: F811
     html = render_html(build_context(campaign, layout))
     plain = re.sub(r"<[^>]+>", "", html)
     assert "Run l020: the recording is partial." in plain
-    assert "l020: partial run" in plain
-    assert "l020: recording: clipping on frame at 3 samples" in plain
-    assert "cleaning: clipping" not in plain  # the cleaned run repeats it: shown once
-    assert "ref: processing: steady window shorter than asked" in plain
+    # one bullet per run and stage, its messages in it
+    assert re.search(r"l020, recording \(2\):\s*partial run: the recording stopped before its "
+                     r"planned end · clipping on frame at 3 samples", plain)  # fmt: skip
+    assert "l020, cleaning" not in plain  # the cleaned run repeats it: shown once
+    assert re.search(r"ref, processing( \(\d+\))?:\s*[^\n]*steady window shorter than asked", plain)
     # flagged samples are no warning by themselves: the settings say what noise alone gives
     assert "outlier samples" not in plain
     assert re.search(r"Outlier filter\s*[\d.]+ ms window \(\d+ samples at [\d.]+ Hz\), "
@@ -295,7 +296,7 @@ def test_sample_rate_coercion_is_warned(store) -> None:  # noqa: F811
     raw.meta["sample_rate_hz"] = {"requested": 1024.0, "actual": 1000.0}
     write_run(path, raw.time_s, raw.channels, raw.channel_meta, raw.meta, replace=True)
     plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
-    assert "ref: sample rate coerced from 1024 Hz to 1000 Hz" in plain
+    assert re.search(r"ref, recording:\s*sample rate coerced from 1024 Hz to 1000 Hz", plain)
 
 
 def test_activation_study_shows_each_activation_time(shared_context) -> None:  # noqa: F811
@@ -353,7 +354,7 @@ def test_a_damaged_table_is_stated(store) -> None:  # noqa: F811
     layout.metrics(campaign.id).write_bytes(b"PAR1 not really parquet")
     plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
     assert "The metrics table could not be read" in plain
-    assert "No tuned-length result yet: the runs are not processed." in plain
+    assert "No reduction against a reference: the runs are not processed." in plain
 
 
 def test_raw_hashes_come_from_the_manifest_while_the_file_is_unchanged(

@@ -15,14 +15,24 @@ SUMMARY_COLUMNS = (
     ("run", "run", "{}"),
     ("channel", "channel", "{}"),
     ("excitation_hz_measured", "f Hz", "{:.3f}"),
+    ("natural_frequency_hz", "f_n Hz", "{:.3f}"),
+    ("damping_ratio_logdec", "zeta", "{:.4f}"),
     ("peak_m_s2", "peak", "{:.3f}"),
     ("steady_amplitude_m_s2", "steady", "{:.3f}"),
-    ("reduction_steady_pct", "red. %", "{:.1f}"),
+    ("headline_pct", "red. %", "{:.1f}"),
+    ("headline_basis", "of", "{}"),
     ("settling_time_s", "settle s", "{:.2f}"),
     ("transmissibility", "|T|", "{:.2f}"),
     ("model_error_pct", "model %", "{:.2f}"),
     ("outliers", "outliers", "{}"),
 )
+"""(metrics column, title, format); a column no row has a value in is left out. "red. %" is
+the report's headline change against the reference (steady amplitude, else peak; for a free
+decay the damping ratio increase, else the settling-time reduction, else the peak), and "of"
+says which."""
+
+
+BASIS_SHORT = {"steady amplitude": "steady", "damping ratio": "zeta +", "settling time": "settle"}
 
 
 def _cell(value: Any, fmt: str) -> str:
@@ -48,11 +58,23 @@ def _print_summary(metrics: Any) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from pipeline.report.headline import headline_reduction
+
+    rows = metrics[metrics["role"] != "table"].to_dict(orient="records")
+    for row in rows:
+        head = headline_reduction(row)
+        row["headline_pct"] = head.value_pct if head else None
+        row["headline_basis"] = BASIS_SHORT.get(head.basis, head.basis) if head else None
+    shown = [
+        (key, title, fmt)
+        for key, title, fmt in SUMMARY_COLUMNS
+        if key in ("run", "channel", "peak_m_s2") or any(_cell(r.get(key), fmt) for r in rows)
+    ]
     table = Table(title="Processed runs (accelerations in m/s², non-table channels)")
-    for _, title, _ in SUMMARY_COLUMNS:
-        table.add_column(title, justify="left" if title in ("run", "channel") else "right")
-    for row in metrics[metrics["role"] != "table"].to_dict(orient="records"):
-        table.add_row(*(_cell(row[key], fmt) for key, _, fmt in SUMMARY_COLUMNS))
+    for _, title, _ in shown:
+        table.add_column(title, justify="left" if title in ("run", "channel", "of") else "right")
+    for row in rows:
+        table.add_row(*(_cell(row.get(key), fmt) for key, _, fmt in shown))
     console = Console()
     if not console.is_terminal:
         console = Console(width=100)

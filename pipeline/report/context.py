@@ -10,32 +10,44 @@ from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
 
-from pipeline.report import details, model_view, sections, tables
+from pipeline.report import details, headline, model_view, sections, tables
 from pipeline.report import study as study_view
-from pipeline.report.inputs import ReportInputs, load_inputs, source_date_epoch
+from pipeline.report.inputs import ReportInputs, load_inputs, run_origins, source_date_epoch
 
 
 def _summary(campaign: Any, metrics: Any, view: Any) -> dict[str, Any]:
+    """The summary's statements, each from the same metrics row and rounding as Table 1."""
     best = []
     frames = tables.frame_rows(metrics, campaign)
     for entry in tables.best_lengths(campaign, metrics):
-        run, row = entry["run"], entry["row"]
+        run, row, head = entry["run"], entry["row"], entry["headline"]
         ref = frames.get(run.reference or "", {})
+        column = "steady_amplitude_m_s2" if head.basis == "steady amplitude" else "peak_m_s2"
         best.append(
             {
                 "run": run,
                 "length_cm": tables.fmt(run.length_m, 1, 100.0),
                 "excitation": tables.fmt(run.excitation_hz, 2),
-                "reduction": tables.fmt(entry["reduction_pct"], 1),
-                "basis": entry["basis"],
-                "steady": tables.fmt(row.get("steady_amplitude_m_s2"), 2),
-                "ref_steady": tables.fmt(ref.get("steady_amplitude_m_s2"), 2),
-                "peak_reduction": tables.fmt(row.get("reduction_peak_pct"), 1),
+                "headline": head,
+                "value": tables.fmt(row.get(column), 2),
+                "ref_value": tables.fmt(ref.get(column), 2),
+                "peak_reduction": tables.fmt(row.get("reduction_peak_pct"), 1)
+                if head.column != "reduction_peak_pct"
+                else "–",
             }
         )
     design = view.tuned_length_m if view else None
+    with_reference = [r for r in campaign.runs if r.reference]
+    if metrics is None:
+        reason = "the runs are not processed"
+    elif not with_reference:
+        reason = "no run names a reference run (reference = ...) to compare with"
+    else:
+        reason = "no run with a reference has a reduction against it"
     return {
         "best": best,
+        "comparisons": headline.comparisons(campaign, metrics),
+        "no_reduction": reason,
         "design_length_cm": tables.fmt(design, 2, 100.0) if design else None,
         "transient": tables.transient_summary(campaign, metrics),
         "model_error": tables.model_error_summary(campaign, metrics),
@@ -74,27 +86,73 @@ def _outlier_filter_text(proc: Any, rate_hz: float) -> str:
     )
 
 
-def _settings(campaign: Any) -> list[tuple[str, str]]:
+def _given(campaign: Any, key: str) -> str:
+    """ " (default)" when the campaign file does not set this [processing] key."""
+    processing = campaign.document.get("processing")
+    return "" if isinstance(processing, dict) and key in processing else " (default)"
+
+
+def _derived_channels_text(campaign: Any) -> str:
+    """Channels declared by the runs' columns: each with the source column of every run."""
+    parts = []
+    for channel in campaign.acquisition.channels:
+        sources = [
+            f"{run.id}: {run.columns[channel.name]!r}"
+            for run in campaign.runs
+            if channel.name in run.columns
+        ]
+        parts.append(f"{channel.name} ({channel.role}; " + ", ".join(sources) + ")")
+    return "; ".join(parts)
+
+
+def _run_rate_hz(campaign: Any, metrics: Any) -> float | None:
+    """The processed runs' sample rate, when the campaign declares none (the first run's)."""
+    if metrics is None or "sample_rate_hz" not in metrics.columns or not len(metrics):
+        return None
+    return tables.number(metrics["sample_rate_hz"].iloc[0])
+
+
+def _settings(campaign: Any, metrics: Any = None) -> list[tuple[str, str]]:
+    """The campaign's settings as given: no acquisition for recordings made elsewhere, no stand
+    when nothing is simulated; processing settings the file leaves out are marked default."""
     acq, proc, stand = campaign.acquisition, campaign.processing, campaign.stand
-    channels = "; ".join(_channel_text(c) for c in acq.channels)
-    return [
-        ("Backend", acq.backend),
-        ("Sample rate", f"{acq.sample_rate_hz:g} Hz"),
-        ("Planned duration", f"{acq.duration_s:g} s"),
-        ("Channels", channels),
-        ("Outlier filter", _outlier_filter_text(proc, acq.sample_rate_hz)),
-        ("Steady window", f"last {proc.steady_window_s:g} s"),
-        ("Settling band", f"{100 * proc.settling_band:g} % of the steady amplitude"),
-        (
-            "Frame",
-            f"{stand.frame_mass_kg:g} kg, {stand.frame_stiffness_n_per_m:g} N/m, "
-            f"{stand.frame_damping_n_s_per_m:g} N s/m",
-        ),
-        (
-            "Pendulum",
-            f"{stand.pendulum_mass_kg:g} kg, damping {stand.pendulum_damping_n_m_s:g} N m s",
-        ),
-    ]
+    out = []
+    if acq.declared:
+        channels = "; ".join(_channel_text(c) for c in acq.channels)
+        out += [
+            ("Backend", acq.backend),
+            ("Sample rate", f"{acq.sample_rate_hz:g} Hz"),
+            ("Planned duration", f"{acq.duration_s:g} s"),
+            ("Channels", channels),
+        ]
+    else:
+        out.append(("Channels (from the runs' columns)", _derived_channels_text(campaign)))
+    rate = acq.sample_rate_hz if acq.declared else _run_rate_hz(campaign, metrics)
+    if rate:
+        filter_text = _outlier_filter_text(proc, rate)
+        out.append(("Outlier filter" + _given(campaign, "outlier_window_s"), filter_text))
+    forced = any(r.excitation_hz for r in campaign.runs)
+    if forced:
+        out.append(("Steady window" + _given(campaign, "steady_window_s"),
+                    f"last {proc.steady_window_s:g} s"))  # fmt: skip
+    of = "the steady amplitude" if forced else "the peak (free decay)"
+    if forced and any(not r.excitation_hz for r in campaign.runs):
+        of += ", of the peak for a free decay"
+    out.append(("Settling band" + _given(campaign, "settling_band"),
+                f"{100 * proc.settling_band:g} % of {of}"))  # fmt: skip
+    if stand is not None:
+        out += [
+            (
+                "Frame",
+                f"{stand.frame_mass_kg:g} kg, {stand.frame_stiffness_n_per_m:g} N/m, "
+                f"{stand.frame_damping_n_s_per_m:g} N s/m",
+            ),
+            (
+                "Pendulum",
+                f"{stand.pendulum_mass_kg:g} kg, damping {stand.pendulum_damping_n_m_s:g} N m s",
+            ),
+        ]
+    return out
 
 
 def safely(
@@ -148,7 +206,8 @@ def campaign_figures(
             frames,
         ),
         "length": safely(
-            missing, "length figure", model_view.length_entry, campaign, inputs.metrics, view
+            missing, "length figure", model_view.length_entry, campaign, inputs.metrics, view,
+            sections.campaign_origin(inputs),
         ),
     }  # fmt: skip
 
@@ -159,6 +218,7 @@ def _number(context: dict[str, Any]) -> None:
     for key in (
         "summary_tables",
         "time_histories",
+        "comparisons",
         "spectra",
         "length",
         "overlays",
@@ -189,6 +249,9 @@ def _parts(
         missing.extend(kept.missing)
     parts = {
         **figures,
+        "comparisons": safely(
+            missing, "comparison figure", sections.comparison_entry, campaign, run_figs
+        ),
         "overlays": safely(
             missing, "model-against-measurement figure", sections.overlay_entry, run_figs
         ),
@@ -233,14 +296,22 @@ def build_context(
     parts = _parts(inputs, view, run_figs, frames, campaign_figures if table_psd else None)
     prov = details.provenance(inputs)
     epoch = source_date_epoch(inputs)
+    origin = sections.campaign_origin(inputs)
+    expected = headline.expected_table(campaign, inputs.metrics, origin)
+    virtual = sorted(rid for rid, o in run_origins(inputs).items() if o == "virtual stand")
     context = {
         "campaign": campaign,
         "data_time": _utc(epoch, "%Y-%m-%d %H:%M UTC"),
         "data_time_iso": _utc(epoch, "%Y-%m-%dT%H:%M:%SZ"),
         "source_date_epoch": epoch,
-        "settings": _settings(campaign),
+        "settings": _settings(campaign, inputs.metrics),
         "summary": _summary(campaign, inputs.metrics, view),
-        "summary_tables": [tables.headline_table(campaign, inputs.metrics)],
+        "summary_tables": [headline.headline_table(campaign, inputs.metrics)]
+        + ([expected] if expected else []),
+        "origin": origin,
+        "virtual_runs": virtual,
+        "simulates": campaign.simulates,
+        "has_lengths": bool(model_view.main_group(campaign)),
         "time_histories": [r.time_history for r in run_figs if r.time_history],
         **parts,
         "provenance_tables": [prov["raw_files"]],

@@ -141,26 +141,35 @@ def _sig(value: Any) -> str:
     return DASH if x is None else f"{x:.4g}"
 
 
-def pipeline_warnings(inputs: Any, frames: dict[str, dict[str, Any]]) -> list[tuple[str, str]]:
-    """(run, message) for every warning met on the way: recording, cleaning, simulation,
-    processing (among them a channel with more outliers than noise alone explains). Each
-    message once per run."""
-    out: list[tuple[str, str]] = []
+def pipeline_warnings(inputs: Any, frames: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """The warnings met on the way, one entry per run and stage (recording, cleaning,
+    simulation, processing), in campaign order: ``{"run", "stage", "messages": [(text,
+    count)]}``. A message shown for an earlier stage of the run is not repeated; one met several
+    times in a stage is shown once with its count."""
+    from pipeline.stages.process_tables import WARNING_SEPARATOR
+
+    out: list[dict[str, Any]] = []
     for item in inputs.runs:
         rid = item.run.id
-        messages = _recording_warnings(item.raw_meta or {})
+        stages = [("recording", _recording_warnings(item.raw_meta or {}))]
         for doc, stage in ((item.raw_meta, "recording"), (item.clean_meta, "cleaning"),
                            (item.sim_meta, "simulation")):  # fmt: skip
-            messages += [f"{stage}: {w}" for w in (doc or {}).get("warnings", []) or []]
+            stages.append((stage, [str(w) for w in (doc or {}).get("warnings", []) or []]))
         processing = frames.get(rid, {}).get("warnings")
         if isinstance(processing, str) and processing:
-            messages += [f"processing: {w}" for w in processing.split("; ")]
+            stages.append(("processing", processing.split(WARNING_SEPARATOR)))
         seen: set[str] = set()
-        for text in messages:
-            core = text.split(": ", 1)[-1]
-            if core not in seen:
-                seen.add(core)
-                out.append((rid, text))
+        groups: dict[str, dict[str, int]] = {}
+        for stage, messages in stages:
+            counts = groups.setdefault(stage, {})
+            for text in messages:
+                if text in seen and text not in counts:
+                    continue  # shown for an earlier stage
+                seen.add(text)
+                counts[text] = counts.get(text, 0) + 1
+        for stage, counts in groups.items():
+            if counts:
+                out.append({"run": rid, "stage": stage, "messages": list(counts.items())})
     return out
 
 

@@ -127,10 +127,14 @@ def _envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> N
     ax.fill_between(*band, color=colour, alpha=alpha, linewidth=0, label=trace.label)
 
 
-def _mark_activation(ax: Any, activation_s: float | None, settling_time_s: float | None) -> None:
+def _mark_activation(
+    ax: Any, activation_s: float | None, settling_time_s: float | None, line: bool = True
+) -> None:
+    """The activation (a dashed line, when ``line``) and the transient after it (shaded)."""
     if activation_s is None:
         return
-    ax.axvline(activation_s, color="black", linestyle="--", linewidth=0.8, label="activation")
+    if line:
+        ax.axvline(activation_s, color="black", linestyle="--", linewidth=0.8, label="activation")
     if settling_time_s is not None and np.isfinite(settling_time_s) and settling_time_s > 0:
         ax.axvspan(
             activation_s,
@@ -158,22 +162,23 @@ def time_history_figure(
     settling_time_s: float | None = None,
     transient_s: tuple[float, float] | None = None,
     steady_s: tuple[float, float] | None = None,
+    activation_line: bool = True,
 ) -> Any:
-    """Table and frame acceleration over the whole run (envelope) with the activation and the
-    transient marked, then the first seconds after activation and the last second in full
-    detail (like the paper's Figs 5-8)."""
+    """Table and frame acceleration over the whole run (envelope) with the activation (a
+    dashed line when ``activation_line``) and the transient marked, then the first seconds
+    after activation and the last second in full detail (like the paper's Figs 5-8)."""
     fig, (ax, ax_transient, ax_steady) = new_figure(2.4, 3, width_ratios=(2.2, 1.2, 1.0))
     traces = ((frame, FRAME_COLOUR), (table, TABLE_COLOUR))
     for trace, colour in traces:
         if trace is not None:
             _envelope_band(ax, trace, colour)
-    _mark_activation(ax, activation_s, settling_time_s)
+    _mark_activation(ax, activation_s, settling_time_s, activation_line)
     handles, labels = ax.get_legend_handles_labels()
     if handles:
         fig.legend(handles, labels, loc="upper center", ncols=4, frameon=False)
     if transient_s is not None:
         _detail(ax_transient, traces, transient_s)
-        _mark_activation(ax_transient, activation_s, settling_time_s)
+        _mark_activation(ax_transient, activation_s, settling_time_s, activation_line)
     if steady_s is not None:
         _detail(ax_steady, traces, steady_s)
     ax.set_ylabel(ACCEL)
@@ -205,28 +210,34 @@ def spectra_figure(
     model: Sequence[tuple[str, np.ndarray, np.ndarray]],
     excitation_hz: float | None,
     ylabel: str = "Amplitude (m/s²)",
+    origin: str = "measured",
 ) -> Any:
-    """Left: measured frame amplitude spectra per run; right: the model's transmissibility per
-    configuration, where the reference's single resonance splits into two with the damper.
-    More curves than the palette has colours get sequential colours and their legends below
-    the panels, where they cover no curve."""
+    """Left: the frame amplitude spectra per run (``origin``: measured, virtual stand); right,
+    when there are model curves: the model's transmissibility per configuration, where the
+    reference's single resonance splits into two with the damper. More curves than the palette
+    has colours get sequential colours and their legends below the panels, where they cover
+    no curve."""
     curves = max(len(measured), len(model))
     many = curves > len(PALETTE)
     legend_in = -(-curves // LEGEND_COLUMNS) * LEGEND_ROW_IN + 0.1 if many else 0.0
-    fig, (ax, ax_model) = new_figure(2.7 + legend_in, 2, bottom_in=0.46 + legend_in)
+    panels = 2 if model else 1
+    fig, axes = new_figure(2.7 + legend_in, panels, bottom_in=0.46 + legend_in)
+    ax = axes[0]
     for (label, f, a), colour in zip(measured, line_colours(len(measured)), strict=True):
         f, a = signals.envelope_line(f, np.maximum(a, 1e-12), SPECTRUM_BINS)
         ax.semilogy(f, a, color=colour, label=label)
-    ax.set(xlabel="Frequency (Hz)", ylabel=ylabel, title="Measured frame spectra")
-    for (label, f, t), colour in zip(model, line_colours(len(model)), strict=True):
-        ax_model.plot(f, t, color=colour, label=label)
-    ax_model.set_ylim(bottom=0.0)
-    ax_model.set(
-        xlabel="Frequency (Hz)",
-        ylabel="|a_frame / a_table| (-)",
-        title="Model transmissibility",
-    )
-    for axis in (ax, ax_model):
+    ax.set(xlabel="Frequency (Hz)", ylabel=ylabel, title=f"Frame spectra, {origin}")
+    if model:
+        ax_model = axes[1]
+        for (label, f, t), colour in zip(model, line_colours(len(model)), strict=True):
+            ax_model.plot(f, t, color=colour, label=label)
+        ax_model.set_ylim(bottom=0.0)
+        ax_model.set(
+            xlabel="Frequency (Hz)",
+            ylabel="|a_frame / a_table| (-)",
+            title="Model transmissibility",
+        )
+    for axis in axes:
         if excitation_hz is not None:
             axis.axvline(excitation_hz, color="black", linestyle=":", linewidth=0.8)
         if many:
@@ -239,13 +250,16 @@ def spectra_figure(
 
 
 def length_figure(
-    measured: Sequence[tuple[float, float, float | None]],
+    measured: Sequence[tuple[float, ...]],
     curve: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     reference: tuple[float | None, float | None],
     tuned_length_m: float | None,
+    origin: str = "measured",
 ) -> Any:
-    """Transmissibility and reduction against pendulum length: measured points (length m,
-    frame/table transmissibility, reduction %), the model over a fine grid, the design length."""
+    """Transmissibility and reduction against pendulum length: the runs' points (length m,
+    frame/table transmissibility, reduction %, and optionally the transmissibility's standard
+    deviation, drawn as an error bar), the model over a fine grid, the design length.
+    ``origin`` names where the points come from (measured, virtual stand)."""
     fig, (ax, ax_red) = new_figure(2.8, 2, top_in=0.55)
     cm = 100.0
     if curve is not None:
@@ -254,12 +268,18 @@ def length_figure(
         ax_red.plot(lengths_m * cm, reduction, color=SIM_COLOUR, label="model")
     if measured:
         lengths = np.array([m[0] for m in measured]) * cm
-        ax.plot(lengths, [m[1] for m in measured], "o", color=FRAME_COLOUR, label="measured")
+        values = [m[1] for m in measured]
+        stds = [m[3] if len(m) > 3 and m[3] is not None else np.nan for m in measured]
+        if np.isfinite(stds).any():
+            ax.errorbar(lengths, values, yerr=np.nan_to_num(stds), fmt="o", color=FRAME_COLOUR,
+                        capsize=2.5, elinewidth=0.8, label=origin)  # fmt: skip
+        else:
+            ax.plot(lengths, values, "o", color=FRAME_COLOUR, label=origin)
         red = [np.nan if m[2] is None else m[2] for m in measured]
-        ax_red.plot(lengths, red, "o", color=FRAME_COLOUR, label="measured")
+        ax_red.plot(lengths, red, "o", color=FRAME_COLOUR, label=origin)
     ref_measured, ref_model = reference
     if ref_measured is not None:
-        ax.axhline(ref_measured, color=FRAME_COLOUR, linestyle="--", label="reference, measured")
+        ax.axhline(ref_measured, color=FRAME_COLOUR, linestyle="--", label=f"reference, {origin}")
     if ref_model is not None:
         ax.axhline(ref_model, color=SIM_COLOUR, linestyle="--", label="reference, model")
     for axis in (ax, ax_red):
@@ -280,6 +300,40 @@ def length_figure(
         ax_red.tick_params(axis="y", left=False, labelleft=False)
         ax_red.text(0.5, 0.5, "No reductions:\nno reference run\nto compare with",
                     transform=ax_red.transAxes, ha="center", va="center", color="0.35")  # fmt: skip
+    return fig
+
+
+REFERENCE_COLOUR = "#555555"
+
+
+def comparison_figure(pairs: Sequence[tuple[Trace, Trace]], detail_s: float | None) -> Any:
+    """Runs against their reference on shared axes, one row per run: the reference (grey)
+    and the run (blue) frame acceleration over the whole run (a min/max envelope for long
+    signals, every sample for short ones), and with ``detail_s`` the last seconds in full."""
+    from matplotlib.figure import Figure
+
+    detail = detail_s is not None
+    fig = Figure(figsize=(WIDTH_IN, 0.75 + 1.45 * len(pairs)))
+    axes = fig.subplots(len(pairs), 2 if detail else 1, squeeze=False, sharey="row",
+                        width_ratios=(2.2, 1.0) if detail else None)  # fmt: skip
+    fit_margins(fig, len(pairs), 2 if detail else 1, top_in=0.3, gap_in=0.3, hgap_in=0.5)
+    for row, (reference, run) in enumerate(pairs):
+        ax = axes[row, 0]
+        for trace, colour, alpha in ((reference, REFERENCE_COLOUR, 0.45), (run, FRAME_COLOUR, 0.7)):
+            _envelope_band(ax, trace, colour, alpha)
+        ax.set_ylabel("a (m/s²)")
+        ax.set_xlabel(TIME)
+        _legend(ax, loc="upper right", frameon=False, ncols=2)
+        if detail:
+            ax_detail = axes[row, 1]
+            end = max(float(reference.time_s[-1]), float(run.time_s[-1]))
+            for trace, colour in ((reference, REFERENCE_COLOUR), (run, FRAME_COLOUR)):
+                t_end = float(trace.time_s[-1])
+                t, v = signals.window(trace.time_s, trace.values, t_end - detail_s, t_end + 1e-9)
+                line = signals.envelope_line(t - t_end + end, v, DETAIL_BINS)
+                ax_detail.plot(*line, color=colour)
+            ax_detail.set_xlabel(f"{TIME}, last {detail_s:g} s")
+            ax_detail.tick_params(labelleft=False)
     return fig
 
 

@@ -62,6 +62,35 @@ class ReportInputs:
             return Path(path).as_posix()
 
 
+def data_origin(raw_meta: dict[str, Any] | None) -> str:
+    """ "virtual stand" for a run recorded from aptmd's simulated stand, else "measured" (a
+    recording of hardware, acquired or ingested)."""
+    source = (raw_meta or {}).get("source")
+    kind = source.get("kind") if isinstance(source, dict) else source
+    return "virtual stand" if kind == "virtual" else "measured"
+
+
+def run_origins(inputs: ReportInputs) -> dict[str, str]:
+    """:func:`data_origin` of each recorded run (from the runs' inputs when read, else from
+    the raw files' metadata)."""
+    from pipeline.store import read_run_schema
+
+    known = {item.run.id: item for item in inputs.runs}
+    out = {}
+    for run in inputs.campaign.runs:
+        item = known.get(run.id)
+        if item is not None:
+            if item.has_raw:
+                out[run.id] = data_origin(item.raw_meta)
+            continue
+        path = inputs.layout.raw_run(inputs.campaign.id, run.id)
+        try:
+            out[run.id] = data_origin(read_run_schema(path)[0])
+        except Exception:  # absent or unreadable: the report says so elsewhere
+            continue
+    return out
+
+
 def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] | None:
     from pipeline.store import read_run_schema
 
@@ -131,7 +160,7 @@ def load_tables(campaign: Any, layout: Any, runs: list[RunInputs] | None = None)
     )
     inputs.errors = _table(
         layout.errors(cid),
-        inputs.missing,
+        inputs.missing if campaign.simulates else [],  # no [stand]: no model to compare
         "model-vs-experiment error table",
         f"run `aptmd simulate {cid}` then `aptmd process {cid}`",
     )
@@ -161,7 +190,9 @@ def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
             inputs.missing.append(f"Run {item.run.id}: no recording in raw/ yet.")
         elif item.raw_meta.get("status") == "partial":
             inputs.missing.append(f"Run {item.run.id}: the recording is partial.")
-        if item.has_raw and not item.run.has_damper_setting:
+        if not campaign.simulates:
+            pass  # no [stand]: the report shows the recordings only, and says so once
+        elif item.has_raw and not item.run.has_damper_setting:
             inputs.missing.append(
                 f"Run {item.run.id}: foreign data (no length_m, pendulum not absent or locked), "
                 "so the model has no matching case to simulate."

@@ -32,7 +32,10 @@ class ModelView:
 def model_view(
     campaign: Any, fitted: dict[str, Any] | None, missing: list[str]
 ) -> ModelView | None:
-    """The model API with the campaign's (or the fitted) stand parameters; None if unavailable."""
+    """The model API with the campaign's (or the fitted) stand parameters; None if unavailable
+    (among others for a campaign without ``[stand]``, of which the report shows no model)."""
+    if campaign.stand is None:
+        return None
     try:
         from pipeline.model import StandParameters, transmissibility, tuned_length_m
     except ImportError as exc:
@@ -88,9 +91,12 @@ def _reference(campaign: Any, group: list[Any]) -> Any:
     return campaign.run(max(set(refs), key=refs.count)) if refs else None
 
 
-def length_entry(campaign: Any, metrics: Any, view: ModelView | None) -> FigureEntry | None:
-    """Frame/table transmissibility and steady reduction against length: measured points,
-    the model over a fine length grid, the design length."""
+def length_entry(
+    campaign: Any, metrics: Any, view: ModelView | None, origin: str = "measured"
+) -> FigureEntry | None:
+    """Frame/table transmissibility (± its standard deviation) and steady reduction against
+    length: the runs' points (``origin``: measured, virtual stand), the model over a fine
+    length grid, the design length."""
     group = main_group(campaign)
     if not group:
         return None
@@ -101,7 +107,8 @@ def length_entry(campaign: Any, metrics: Any, view: ModelView | None) -> FigureE
         row = frames.get(run.id, {})
         trans = number(row.get("transmissibility"))
         if trans is not None:
-            measured.append((run.length_m, trans, number(row.get("reduction_steady_pct"))))
+            std = number(row.get("transmissibility_std"))
+            measured.append((run.length_m, trans, number(row.get("reduction_steady_pct")), std))
     ref_measured = number(frames.get(ref.id, {}).get("transmissibility")) if ref else None
     curve, ref_model, f_hz = None, None, _excitation_hz(campaign, group + [ref] * bool(ref), tables)
     if view is not None and f_hz is not None:
@@ -114,8 +121,9 @@ def length_entry(campaign: Any, metrics: Any, view: ModelView | None) -> FigureE
         curve,
         (ref_measured, ref_model),
         view.tuned_length_m if view else None,
+        origin,
     )
-    caption = _length_caption(view, f_hz, ref)
+    caption = _length_caption(view, f_hz, ref, origin, any(m[3] is not None for m in measured))
     return render("length", "Frame response against pendulum length", caption, fig)
 
 
@@ -135,10 +143,14 @@ def _length_curve(
     return (grid, trans, reduction), ref_trans
 
 
-def _length_caption(view: ModelView | None, f_hz: float | None, ref: Any) -> str:
+def _length_caption(
+    view: ModelView | None, f_hz: float | None, ref: Any, origin: str, bars: bool
+) -> str:
+    of = "from the virtual stand" if origin == "virtual stand" else origin
     text = (
-        "Points: measured frame/table transmissibility at the excitation frequency (sine fits) "
-        "and the reduction of the steady frame amplitude against the reference"
+        f"Points: frame/table transmissibility ({of}) at the excitation frequency (sine fits)"
+        + (", error bars ± one standard deviation of the fits" if bars else "")
+        + ", and the reduction of the steady frame amplitude against the reference"
     )
     text += f" ({plain(ref.id)}, dashed)" if ref else ""
     if view is not None and f_hz is not None:

@@ -12,7 +12,7 @@ import numpy as np
 
 from pipeline.report import figures as fg
 from pipeline.report import signals
-from pipeline.report.inputs import ReportInputs, RunInputs, read_reduced
+from pipeline.report.inputs import ReportInputs, RunInputs, data_origin, read_reduced
 from pipeline.report.svg import figure_svg
 from pipeline.report.tables import number
 from pipeline.store import run_time_bounds
@@ -70,6 +70,8 @@ class RunFigures:
     time_history: FigureEntry | None = None
     overlay: FigureEntry | None = None
     spectrum: tuple[str, np.ndarray, np.ndarray] | None = None
+    frame: fg.Trace | None = None  # the frame signal as reduced, for the comparison figure
+    origin: str = "measured"  # "measured" (a recording) | "virtual stand" (simulated data)
 
 
 def run_label(run: Any) -> str:
@@ -80,7 +82,7 @@ def run_label(run: Any) -> str:
 
 
 def _traces(
-    campaign: Any, path: Any, spans: list[tuple[float, float]]
+    campaign: Any, path: Any, spans: list[tuple[float, float]], origin: str = ""
 ) -> tuple[fg.Trace | None, fg.Trace | None]:
     """The table and frame signals of a run file, reduced in one pass: the envelope of the
     whole run and the samples inside ``spans`` (or, for a short run, all of them)."""
@@ -93,7 +95,8 @@ def _traces(
         reduction = data.get(name) if name else None
         if reduction is None:
             return None
-        return fg.Trace(role, *reduction.kept(), band=reduction.band())
+        label = f"{role}, {origin}" if origin else role
+        return fg.Trace(label, *reduction.kept(), band=reduction.band())
 
     return trace("table", names[0]), trace("frame", names[1])
 
@@ -115,37 +118,69 @@ def reduce_run(
         start_s, end_s = run_time_bounds(path)
     except Exception:  # unreadable: the report states the run's problem (run_inputs)
         return out
+    out.origin = origin = data_origin(item.raw_meta)
     act = min(max(run.activation_s, start_s), end_s)
     span = min(max(TRANSIENT_MIN_S, 1.5 * (settling_s or 0.0)), TRANSIENT_MAX_S)
     transient = (max(act - 0.1 * span, start_s), min(act + span, end_s))
     steady = (max(end_s - DETAIL_S, start_s), end_s)
     overlay = _overlay_spans(run, start_s, end_s)
-    table, frame = _traces(campaign, path, [transient, steady, *overlay])
+    table, frame = _traces(campaign, path, [transient, steady, *overlay], origin)
     if table is None and frame is None:
         return out
+    released = run.activation_s > start_s  # a release after the start: its line is drawn
     fig = fg.styled(
         fg.time_history_figure,
         table,
         frame,
-        activation_s=run.activation_s,
+        activation_s=act,
         settling_time_s=settling_s,
         transient_s=transient,
         steady_s=steady,
+        activation_line=released,
     )
-    kind = "cleaned" if path == item.clean_path else "raw (not yet cleaned)"
-    caption = (
-        f"Run {run.id} ({plain(run.label) or run.pendulum}): table (grey) and frame (blue) "
-        f"acceleration, {kind} signal, as a min/max envelope over the whole run; dashed line: "
-        f"activation at {run.activation_s:g} s"
-        + (f"; shaded: the transient, {settling_s:.2f} s" if settling_s else "")
-        + f". Middle: the first seconds after activation; right: the last {DETAIL_S:g} s."
-    )
+    caption = _time_history_caption(item, table, frame, settling_s, released, path)
     out.time_history = render(f"th-{run.id}", f"Time histories, run {run.id}", caption, fig)
     if frame is not None:
+        out.frame = frame
         if spectrum:
             out.spectrum = _spectrum(campaign, run, path)
         out.overlay = _overlay(campaign, item, frame, overlay)
     return out
+
+
+def _time_history_caption(
+    item: RunInputs,
+    table: fg.Trace | None,
+    frame: fg.Trace | None,
+    settling_s: float | None,
+    released: bool,
+    path: Any,
+) -> str:
+    """What the time-history figure draws: its channels, how, and the marks on it."""
+    run = item.run
+    drawn = [
+        f"{name} ({colour})"
+        for trace, name, colour in ((table, "table", "grey"), (frame, "frame", "blue"))
+        if trace is not None
+    ]
+    origin = (
+        "simulated by the virtual stand"
+        if data_origin(item.raw_meta) != "measured"
+        else ("measured")
+    )
+    kind = "cleaned" if path == item.clean_path else "raw (not yet cleaned)"
+    long = any(t is not None and t.band is not None for t in (table, frame))
+    how = "as a min/max envelope over the whole run" if long else "every sample of the run"
+    start = f"the release at {run.activation_s:g} s" if released else "the start"
+    text = (
+        f"Run {run.id} ({plain(run.label) or run.pendulum}): {' and '.join(drawn)} "
+        f"acceleration, {origin}, {kind} signal, {how}"
+    )
+    if released:
+        text += f"; dashed line: the release (activation) at {run.activation_s:g} s"
+    if settling_s:
+        text += f"; shaded: the transient, {settling_s:.2f} s"
+    return text + f". Middle: the first seconds after {start}; right: the last {DETAIL_S:g} s."
 
 
 def _spectrum(campaign: Any, run: Any, path: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
@@ -181,7 +216,9 @@ def _rate_of(time_s: np.ndarray) -> float:
 def _spectrum_max_hz(campaign: Any) -> float:
     freqs = [r.excitation_hz for r in campaign.runs if r.excitation_hz]
     stand = campaign.stand
-    frame_hz = np.sqrt(stand.frame_stiffness_n_per_m / stand.frame_mass_kg) / (2 * np.pi)
+    frame_hz = 0.0
+    if stand is not None:
+        frame_hz = np.sqrt(stand.frame_stiffness_n_per_m / stand.frame_mass_kg) / (2 * np.pi)
     return float(max([3.0 * max(freqs, default=0.0), 2.5 * frame_hz, 10.0]))
 
 
@@ -204,7 +241,9 @@ def _overlay(
     run = item.run
     pairs = [
         (
-            fg.Trace("measured", *signals.window(measured.time_s, measured.values, a, b)),
+            fg.Trace(
+                data_origin(item.raw_meta), *signals.window(measured.time_s, measured.values, a, b)
+            ),
             fg.Trace("model", *signals.window(sim.time_s, sim.values, a, b)),
         )
         for a, b in spans
@@ -218,10 +257,14 @@ def overlay_entry(runs: list[RunFigures]) -> FigureEntry | None:
     rows = [r.overlay for r in runs if r.overlay is not None]
     if not rows:
         return None
+    origins = {getattr(r, "origin", "measured") for r in runs if r.overlay is not None}
+    origin = origins.pop() if len(origins) == 1 else "measured or virtual stand"
+    recorded = "recorded by the virtual stand" if origin == "virtual stand" else origin
     caption = (
-        f"Measured (blue) and simulated (orange) frame acceleration, one row per run: the first "
-        f"{OVERLAY_S:g} s after the activation (left) and the last {OVERLAY_S:g} s of the run "
-        "(right). The simulation is driven by the run's measured table acceleration."
+        f"Frame acceleration of the run, {recorded} (blue), and of the model's matching case "
+        f"(orange), one row per run: the first {OVERLAY_S:g} s after the activation (left) and "
+        f"the last {OVERLAY_S:g} s of the run (right). The model is driven by the run's "
+        f"{'' if origin == 'virtual stand' else 'measured '}table acceleration."
     )
     return FigureEntry(
         "overlays",
@@ -274,13 +317,71 @@ def spectra_entry(
         return None
     freqs = [r.excitation_hz for r in inputs.campaign.runs if r.excitation_hz]
     excitation = freqs[0] if freqs and len(set(freqs)) == 1 else None
-    fig = fg.styled(fg.spectra_figure, measured, model_curves, excitation, "PSD ((m/s²)²/Hz)")
-    caption = (
-        "Left: Welch power spectral density of the measured frame acceleration over each run; "
-        "the forced response sits at the excitation frequency (dotted), the "
-        "transient and the noise show the system's modes. Right: the model's frame/table "
-        "transmissibility for each configuration and for the design length: the free pendulum "
-        "lowers and reshapes the reference's single resonance peak, splitting it in two when "
-        "it is tuned and lightly damped." + _peaks_text(inputs.campaign, frames)
+    origin = campaign_origin(inputs)
+    fig = fg.styled(
+        fg.spectra_figure, measured, model_curves, excitation, "PSD ((m/s²)²/Hz)", origin
     )
-    return render("spectra", "Spectra", caption, fig)
+    side = "Left: " if model_curves else ""
+    of = "recorded by the virtual stand" if origin == "virtual stand" else origin
+    caption = f"{side}Welch power spectral density of the frame acceleration ({of}) over each run"
+    if measured and excitation is not None:
+        caption += (
+            "; the forced response sits at the excitation frequency (dotted), the transient "
+            "and the noise show the system's modes."
+        )
+    elif measured:
+        caption += "; its peaks are the frame's modes."
+    else:
+        caption = "No run spectra yet."
+    if model_curves:
+        caption += (
+            " Right: the model's frame/table transmissibility for each configuration and for "
+            "the design length: the free pendulum lowers and reshapes the reference's single "
+            "resonance peak, splitting it in two when it is tuned and lightly damped."
+        )
+    return render("spectra", "Spectra", caption + _peaks_text(inputs.campaign, frames), fig)
+
+
+def campaign_origin(inputs: ReportInputs) -> str:
+    """Where the campaign's run data come from: "measured", "virtual stand", or both."""
+    from pipeline.report.inputs import run_origins
+
+    origins = set(run_origins(inputs).values())
+    if len(origins) == 1:
+        return origins.pop()
+    return "measured and virtual stand" if origins else "measured"
+
+
+def comparison_entry(campaign: Any, runs: list[RunFigures]) -> FigureEntry | None:
+    """Each run with a reference drawn over its reference on shared axes (with and without
+    the damper, tuned and detuned), one row per run."""
+    by_id = {r.run_id: r for r in runs}
+    pairs, names = [], []
+    for run in campaign.runs:
+        mine, ref = by_id.get(run.id), by_id.get(run.reference or "")
+        if mine is None or ref is None or mine.frame is None or ref.frame is None:
+            continue
+        reference = campaign.run(run.reference)
+        pairs.append(
+            (
+                fg.Trace(f"{run_label(reference)}, reference", ref.frame.time_s,
+                         ref.frame.values, ref.frame.band),
+                fg.Trace(run_label(run), mine.frame.time_s, mine.frame.values, mine.frame.band),
+            )
+        )  # fmt: skip
+        names.append(f"{plain(run.id)} against {plain(reference.id)}")
+    if not pairs:
+        return None
+    long = any(t.band is not None for pair in pairs for t in pair)
+    fig = fg.styled(fg.comparison_figure, pairs, DETAIL_S if long else None)
+    origins = {by_id[r.run_id].origin for r in runs if r.frame is not None}
+    origin = origins.pop() if len(origins) == 1 else "measured or virtual stand"
+    of = "recorded by the virtual stand" if origin == "virtual stand" else origin
+    how = "as min/max envelopes over the whole run" if long else "every sample"
+    caption = (
+        f"Frame acceleration ({of}) of each run (blue) over that of its reference (grey), on "
+        f"shared axes, {how}: {'; '.join(names)}."
+    )
+    if long:
+        caption += f" Right: the last {DETAIL_S:g} s in full detail."
+    return render("comparison", "Runs against their reference", caption, fig)

@@ -78,88 +78,28 @@ def table_rows(metrics: Any) -> dict[str, dict[str, Any]]:
     return {str(r["run"]): r for r in rows.to_dict("records")}
 
 
-def _measured_hz(frame: dict[str, Any], table: dict[str, Any]) -> float | None:
-    return number(table.get("excitation_hz_measured")) or number(
-        frame.get("excitation_hz_measured")
-    )
-
-
-def _length_text(run: Any) -> Cell:
-    if run.pendulum in ("absent", "locked"):
-        return Cell(f"{run.pendulum}")
-    return num_cell(run.length_m, 1, 100.0)
-
-
-HEADLINE_COLUMNS = [
-    "Run",
-    "Setting",
-    "Length (cm)",
-    "Excitation, nominal (Hz)",
-    "Excitation, measured (Hz)",
-    "Peak frame accel. (m/s²)",
-    "Steady frame amplitude (m/s²)",
-    "Peak reduction (%)",
-    "Steady reduction (%)",
-    "Transient time (s)",
-    "Model error (%)",
-]
-
-
-def headline_table(campaign: Any, metrics: Any) -> Table:
-    """One row per run: the setting and the frame's metrics against the reference."""
-    frames, tables = frame_rows(metrics, campaign), table_rows(metrics)
-    rows = []
-    for run in campaign.runs:
-        f, t = frames.get(run.id, {}), tables.get(run.id, {})
-        rows.append(
-            [
-                text_cell(run.id),
-                text_cell(run.label or run.pendulum),
-                _length_text(run),
-                num_cell(run.excitation_hz, 2),
-                num_cell(_measured_hz(f, t), 3),
-                num_cell(f.get("peak_m_s2"), 2),
-                num_cell(f.get("steady_amplitude_m_s2"), 2),
-                num_cell(f.get("reduction_peak_pct"), 1),
-                num_cell(f.get("reduction_steady_pct"), 1),
-                num_cell(f.get("settling_time_s"), 2),
-                num_cell(f.get("model_error_pct"), 1),
-            ]
-        )
-    note = (
-        "Frame channel. Reductions are 1 − metric(run) / metric(reference) for the peak and the "
-        "steady amplitude (median per-cycle peak in the steady window); the transient time runs "
-        "from the activation to the last exit of the settling band; the model error is the "
-        "frame-amplitude error of the simulated matching case. A dash: not measured or not "
-        "applicable."
-    )
-    return Table(
-        "headline", "Runs and their frame-acceleration metrics", HEADLINE_COLUMNS, rows, note
-    )
-
-
 def best_lengths(campaign: Any, metrics: Any) -> list[dict[str, Any]]:
-    """Per nominal excitation frequency, the damper run with the largest steady reduction."""
+    """Per nominal excitation frequency, the damper run with the largest headline reduction
+    (:func:`pipeline.report.headline.headline_reduction`: steady, else peak, ...)."""
+    from pipeline.report.headline import headline_reduction
+
     frames = frame_rows(metrics, campaign)
     best: dict[float | None, dict[str, Any]] = {}
     for run in campaign.runs:
         row = frames.get(run.id)
         if row is None or run.length_m is None or run.pendulum != "free":
             continue
-        key = "reduction_steady_pct"
-        reduction = number(row.get(key))
-        if reduction is None:
-            key = "reduction_peak_pct"
-            reduction = number(row.get(key))
-        if reduction is None:
+        head = headline_reduction(row)
+        if head is None:
             continue
         current = best.get(run.excitation_hz)
-        if current is None or reduction > current["reduction_pct"]:
+        if current is None or head.value_pct > current["reduction_pct"]:
             best[run.excitation_hz] = {
                 "run": run,
                 "row": row,
-                "reduction_pct": reduction,
-                "basis": "steady amplitude" if key == "reduction_steady_pct" else "peak",
+                "reduction_pct": head.value_pct,
+                "basis": head.basis,
+                "headline": head,
             }
     return [best[k] for k in sorted(best, key=lambda k: (k is None, k or 0.0))]
 
@@ -170,7 +110,7 @@ def transient_summary(campaign: Any, metrics: Any) -> dict[str, Any] | None:
     times = [
         (number(frames[r.id].get("settling_time_s")), r)
         for r in campaign.runs
-        if r.id in frames and r.pendulum == "free"
+        if r.id in frames and r.pendulum == "free" and r.length_m is not None
     ]
     times = [(t, r) for t, r in times if t is not None]
     if not times:

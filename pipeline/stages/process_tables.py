@@ -19,6 +19,7 @@ from pipeline.signal.streaming import CyclePeakStream
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 SPECTRUM_MAX_HZ = 100.0
+WARNING_SEPARATOR = " | "  # between a run's warnings in the metrics table (they hold "; ")
 ERROR_COLUMNS = [
     "run", "channel", "kind", "interval", "start_s", "end_s", "cycles",
     "measured_m_s2", "compared_m_s2", "error_pct", "shift_s",
@@ -48,7 +49,7 @@ def write_campaign_tables(
         except (InsufficientSignalError, DataError) as exc:
             warnings.append(f"{d.run.id}: model error not computed: {exc}")
     metrics["warnings"] = [
-        "; ".join(w.split(": ", 1)[1] for w in warnings if w.startswith(f"{r}: "))
+        WARNING_SEPARATOR.join(w.split(": ", 1)[1] for w in warnings if w.startswith(f"{r}: "))
         for r in metrics["run"]
     ]
     errors = pd.DataFrame(error_rows, columns=ERROR_COLUMNS)

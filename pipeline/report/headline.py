@@ -1,0 +1,258 @@
+"""The report's headline: each run's reduction against its reference (with the basis it rests
+on), Table 1 with only the columns the campaign has, and the comparison with expected values.
+
+The summary, Table 1 and the console table of ``aptmd process`` take their reductions from
+:func:`headline_reduction`, so the three always agree. Its order: the steady amplitude, else the
+peak, for a forced response; the damping ratio, else the settling time, else the peak, for a
+free decay (a release or an impact, ``response_kind = "free_decay"``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from pipeline.report.tables import (
+    DASH,
+    Cell,
+    Table,
+    frame_rows,
+    num_cell,
+    number,
+    table_rows,
+    text_cell,
+)
+
+# (metrics column, what it measures, the direction a good damper moves it)
+FORCED_BASES = (
+    ("reduction_steady_pct", "steady amplitude", "reduction"),
+    ("reduction_peak_pct", "peak", "reduction"),
+)
+FREE_DECAY_BASES = (
+    ("damping_change_pct", "damping ratio", "increase"),
+    ("reduction_settling_pct", "settling time", "reduction"),
+    ("reduction_peak_pct", "peak", "reduction"),
+)
+
+
+@dataclass(frozen=True)
+class Headline:
+    """A run's headline change against its reference: ``value_pct`` of ``basis``."""
+
+    column: str
+    basis: str
+    direction: str  # "reduction" (1 - run / reference) | "increase" (run / reference - 1)
+    value_pct: float
+
+    @property
+    def verb(self) -> str:
+        """ "reduces" or "raises" (the run against its reference; a negative value is the
+        opposite change)."""
+        return "reduces" if self.direction == "reduction" else "raises"
+
+    @property
+    def verb_past(self) -> str:
+        return "falls" if self.direction == "reduction" else "rises"
+
+    @property
+    def text(self) -> str:
+        """E.g. "25.5 % peak reduction", "120.0 % damping ratio increase"."""
+        return f"{self.value_pct:.1f} % {self.basis} {self.direction}"
+
+
+def is_free_decay(row: dict[str, Any]) -> bool:
+    return str(row.get("response_kind") or "") == "free_decay"
+
+
+def headline_reduction(row: dict[str, Any]) -> Headline | None:
+    """The first reduction the row has, in the order of the module's docstring (None: none)."""
+    for column, basis, direction in FREE_DECAY_BASES if is_free_decay(row) else FORCED_BASES:
+        value = number(row.get(column))
+        if value is not None:
+            return Headline(column, basis, direction, value)
+    return None
+
+
+def _pm(value: Any, std: Any, digits: int) -> Cell:
+    """A value with its standard deviation (or range) as "0.85 ± 0.02"; a dash when absent."""
+    x, s = number(value), number(std)
+    if x is None:
+        return Cell(DASH, None, numeric=True)
+    text = f"{x:.{digits}f}" + (f" ± {s:.{digits}f}" if s is not None else "")
+    return Cell(text, x, numeric=True)
+
+
+def _length_text(run: Any) -> Cell:
+    if run.pendulum in ("absent", "locked"):
+        return Cell(f"{run.pendulum}")
+    return num_cell(run.length_m, 1, 100.0)
+
+
+def _measured_hz(frame: dict[str, Any], table: dict[str, Any]) -> float | None:
+    return number(table.get("excitation_hz_measured")) or number(
+        frame.get("excitation_hz_measured")
+    )
+
+
+# Metric columns: (title, metrics column, decimals, the column of its ± value or None); each is
+# shown when some run has a value in it.
+METRIC_COLUMNS = (
+    ("Peak frame accel. (m/s²)", "peak_m_s2", 2, None),
+    ("Steady frame amplitude (m/s²)", "steady_amplitude_m_s2", 2, None),
+    ("Transmissibility (-)", "transmissibility", 3, "transmissibility_std"),
+    ("Natural frequency (Hz)", "natural_frequency_hz", 3, "natural_frequency_hz_std"),
+    ("Damping ratio, log. decrement (-)", "damping_ratio_logdec", 4, "damping_ratio_logdec_std"),
+    ("Damping ratio, envelope fit (-)", "damping_ratio_envelope", 4, "damping_ratio_envelope_std"),
+    ("Peak reduction (%)", "reduction_peak_pct", 1, None),
+    ("Steady reduction (%)", "reduction_steady_pct", 1, None),
+    ("Damping change (%)", "damping_change_pct", 1, None),
+    ("Settling reduction (%)", "reduction_settling_pct", 1, None),
+    ("Transient time (s)", "settling_time_s", 2, "settling_time_resolution_s"),
+)
+
+
+def _columns(campaign: Any) -> list[tuple[str, Any, str]]:
+    """(title, cell builder (run, frame row, table row) -> Cell, when the column is shown)."""
+
+    def metric(column: str, digits: int, std: str | None) -> Any:
+        if std is None:
+            return lambda run, f, t: num_cell(f.get(column), digits)
+        return lambda run, f, t: _pm(f.get(column), f.get(std), digits)
+
+    def excitation(run: Any, f: dict, t: dict) -> Cell:
+        return num_cell(_measured_hz(f, t), 3)
+
+    out = [
+        ("Run", lambda run, f, t: text_cell(run.id), "always"),
+        ("Setting", lambda run, f, t: text_cell(run.label or run.pendulum), "always"),
+        ("Length (cm)", lambda run, f, t: _length_text(run), "setting"),
+        ("Excitation, nominal (Hz)", lambda run, f, t: num_cell(run.excitation_hz, 2), "excited"),
+        ("Excitation, measured (Hz)", excitation, "excited"),
+    ]
+    for title, column, digits, std in METRIC_COLUMNS:
+        when = "always" if column == "peak_m_s2" else column
+        out.append((title, metric(column, digits, std), when))
+    out.append(("Model error (%)", metric("model_error_pct", 1, None), "model"))
+    return out
+
+
+def _shown(campaign: Any, when: str, frames: dict[str, dict[str, Any]], tables: dict) -> bool:
+    if when == "always":
+        return True
+    if when == "setting":
+        return any(r.has_damper_setting for r in campaign.runs)
+    if when == "excited":
+        return any(r.excitation_hz for r in campaign.runs) or any(
+            _measured_hz(frames.get(r.id, {}), tables.get(r.id, {})) for r in campaign.runs
+        )
+    if when == "model":
+        return bool(campaign.simulates)
+    return any(number(row.get(when)) is not None for row in frames.values())
+
+
+def headline_table(campaign: Any, metrics: Any) -> Table:
+    """One row per run: the setting and the frame's metrics against the reference, with only
+    the columns that apply to the campaign (a column no run has a value in is left out)."""
+    frames, tables = frame_rows(metrics, campaign), table_rows(metrics)
+    columns = [c for c in _columns(campaign) if _shown(campaign, c[2], frames, tables)]
+    rows = []
+    for run in campaign.runs:
+        f, t = frames.get(run.id, {}), tables.get(run.id, {})
+        rows.append([build(run, f, t) for _, build, _ in columns])
+    titles = [title for title, _, _ in columns]
+    return Table(
+        "headline", "Runs and their frame-acceleration metrics", titles, rows, _note(titles)
+    )
+
+
+def _note(titles: list[str]) -> str:
+    parts = ["Frame channel."]
+    if "Peak reduction (%)" in titles or "Steady reduction (%)" in titles:
+        parts.append(
+            "Reductions are 1 − metric(run) / metric(reference); the steady amplitude is the "
+            "median per-cycle peak in the steady window."
+        )
+    if "Transmissibility (-)" in titles:
+        parts.append(
+            "Transmissibility: frame/table amplitude at the excitation frequency, ± its "
+            "standard deviation from the two sine fits."
+        )
+    if "Damping change (%)" in titles:
+        parts.append("Damping change: ζ(run) / ζ(reference) − 1.")
+    if any(t.startswith("Damping ratio") or t.startswith("Natural") for t in titles):
+        parts.append("Free-decay estimates are given ± their standard deviation.")
+    if "Transient time (s)" in titles:
+        parts.append(
+            "The transient time runs from the activation (or the run start) to the last exit "
+            "of the settling band, ± its time resolution where stated."
+        )
+    if "Model error (%)" in titles:
+        parts.append("The model error is the frame-amplitude error of the simulated matching case.")
+    parts.append("A dash: not measured or not applicable.")
+    return " ".join(parts)
+
+
+def comparisons(campaign: Any, metrics: Any) -> list[dict[str, Any]]:
+    """The runs with a reference and a headline change against it, for the summary (runs
+    with a length are the best-length statements instead)."""
+    frames = frame_rows(metrics, campaign)
+    out = []
+    for run in campaign.runs:
+        row = frames.get(run.id)
+        if row is None or not run.reference or run.length_m is not None:
+            continue
+        head = headline_reduction(row)
+        if head is None:
+            continue
+        ref_row = frames.get(run.reference, {})
+        others = []
+        for column, basis, direction in FREE_DECAY_BASES if is_free_decay(row) else FORCED_BASES:
+            value = number(row.get(column))
+            if column != head.column and value is not None:
+                others.append(Headline(column, basis, direction, value))
+        out.append(
+            {
+                "run": run,
+                "reference": campaign.run(run.reference),
+                "headline": head,
+                "others": others,
+                "peak": number(row.get("peak_m_s2")),
+                "ref_peak": number(ref_row.get("peak_m_s2")),
+                "zeta": number(row.get("damping_ratio_logdec")),
+                "ref_zeta": number(ref_row.get("damping_ratio_logdec")),
+            }
+        )
+    return out
+
+
+def expected_table(campaign: Any, metrics: Any, origin: str) -> Table | None:
+    """The runs' peaks beside the expected values the campaign gives (``expected_peak_m_s2``,
+    e.g. a paper's measurements), with the difference in percent. ``origin``: what aptmd's
+    values are ("measured", "virtual stand")."""
+    runs = [r for r in campaign.runs if r.expected_peak_m_s2 is not None]
+    if not runs:
+        return None
+    frames = frame_rows(metrics, campaign)
+    rows = []
+    for run in runs:
+        peak = number(frames.get(run.id, {}).get("peak_m_s2"))
+        diff = None if peak is None else 100.0 * (peak / run.expected_peak_m_s2 - 1.0)
+        rows.append(
+            [
+                text_cell(run.id),
+                text_cell(run.label or run.pendulum),
+                num_cell(run.expected_peak_m_s2, 2),
+                text_cell(run.expected_note or None),
+                num_cell(peak, 2),
+                num_cell(diff, 1),
+            ]
+        )
+    columns = [
+        "Run", "Setting", "Expected peak (m/s²)", "Expected: source",
+        f"Peak, {origin} (m/s²)", "Difference (%)",
+    ]  # fmt: skip
+    note = (
+        f"Frame peak acceleration from aptmd ({origin}) beside the expected value the campaign "
+        "file gives for the run; difference = peak / expected − 1."
+    )
+    return Table("expected", "Comparison with expected values", columns, rows, note)
