@@ -1,0 +1,226 @@
+"""Reports that state only what the data supports: foreign recordings without a stand or an
+acquisition, free-decay headlines, grouped warnings, virtual-stand labels, expected values."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import REAL_DATA, write_campaign
+from test_report_fixtures import shared_context, shared_html, shared_store  # noqa: F401
+from test_report_html import tables_of
+from typer.testing import CliRunner
+
+from pipeline.cli import app
+from pipeline.config import load_campaign
+from pipeline.layout import Layout
+from pipeline.report.context import build_context
+from pipeline.report.headline import headline_reduction
+from pipeline.report.render import render_html
+from pipeline.store import write_run, write_table
+
+REPO = Path(__file__).resolve().parents[1]
+IITGN = REPO / "campaigns" / "iitgn-free-decay.toml"
+
+
+def plain(html: str) -> str:
+    import html as markup
+
+    return re.sub(r"\s+", " ", markup.unescape(re.sub(r"<[^>]+>", " ", html)))
+
+
+@pytest.mark.parametrize(
+    ("row", "expected"),
+    [
+        ({"reduction_steady_pct": 60.0, "reduction_peak_pct": 50.0}, ("steady amplitude", 60.0)),
+        ({"reduction_steady_pct": math.nan, "reduction_peak_pct": 25.5}, ("peak", 25.5)),
+        ({"response_kind": "free_decay", "damping_change_pct": 120.0,
+          "reduction_settling_pct": 40.0, "reduction_peak_pct": 25.5}, ("damping ratio", 120.0)),
+        ({"response_kind": "free_decay", "damping_change_pct": math.nan,
+          "reduction_settling_pct": 40.0, "reduction_peak_pct": 25.5}, ("settling time", 40.0)),
+        ({"response_kind": "free_decay", "reduction_peak_pct": 25.5}, ("peak", 25.5)),
+        ({"response_kind": "forced", "damping_change_pct": 120.0}, None),
+        ({}, None),
+    ],
+)  # fmt: skip
+def test_the_headline_falls_back_in_order(row: dict, expected: tuple | None) -> None:
+    head = headline_reduction(row)
+    assert (None if head is None else (head.basis, head.value_pct)) == expected
+
+
+FOREIGN = """\
+[campaign]
+id = "decay"
+title = "Free decays"
+
+[[runs]]
+id = "without"
+label = "without TMD"
+source = "without.csv"
+columns = { frame = "a" }
+
+[[runs]]
+id = "with"
+label = "with TMD"
+reference = "without"
+source = "with.csv"
+columns = { frame = "a" }
+"""
+
+
+def _decay_store(tmp_path: Path) -> tuple:
+    """A foreign free-decay campaign: raw runs of damped sines and a metrics table with the
+    free-decay columns (built here, as the process stage writes them)."""
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
+    layout = Layout(tmp_path)
+    t = np.arange(0, 8, 0.01)
+    for run, zeta in (("without", 0.02), ("with", 0.05)):
+        a = np.exp(-zeta * 2 * np.pi * 3 * t) * np.sin(2 * np.pi * 3 * t)
+        meta = {"campaign": "decay", "run": run, "status": "complete",
+                "source": {"kind": "ingest", "file": f"{run}.csv"},
+                "sample_rate_hz": {"requested": 100.0, "actual": 100.0}}  # fmt: skip
+        path = layout.raw_run("decay", run)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_run(path, t, {"frame": a}, {"frame": {"unit": "m/s^2", "role": "frame"}}, meta)
+    rows = []
+    for run, zeta, peak in (("without", 0.02, 1.0333), ("with", 0.05, 0.7699)):
+        rows.append({
+            "run": run, "channel": "frame", "role": "frame", "sample_rate_hz": 100.0,
+            "peak_m_s2": peak, "steady_amplitude_m_s2": math.nan,
+            "reference": "without" if run == "with" else None,
+            "reduction_peak_pct": 25.49 if run == "with" else math.nan,
+            "reduction_steady_pct": math.nan, "response_kind": "free_decay",
+            "natural_frequency_hz": 3.05, "natural_frequency_hz_std": 0.01,
+            "damping_ratio_logdec": zeta, "damping_ratio_logdec_std": 0.001,
+            "damping_ratio_envelope": zeta * 1.01, "damping_ratio_envelope_std": 0.002,
+            "settling_time_s": 5.0 if run == "without" else 2.0,
+            "settling_time_resolution_s": 0.05,
+            "damping_change_pct": 150.0 if run == "with" else math.nan,
+            "reduction_settling_pct": 60.0 if run == "with" else math.nan,
+            "warnings": "irregular sampling: resampled; by linear interpolation | frame: envelope: "
+            "6.2 samples per cycle | frame: envelope: 6.2 samples per cycle",
+        })  # fmt: skip
+    metrics = pd.DataFrame(rows)
+    write_table(layout.metrics("decay"), metrics, {"campaign": "decay"})
+    return campaign, layout, metrics
+
+
+def test_a_free_decay_report_states_damping_and_agrees_with_table_1(tmp_path: Path) -> None:
+    campaign, layout, metrics = _decay_store(tmp_path)
+    html = render_html(build_context(campaign, layout))
+    text = plain(html)
+    assert "it raises the frame's damping ratio by 150.0 %" in text
+    assert "by 150.0 % (ζ 0.0200 → 0.0500, logarithmic decrement)" in text
+    assert "its settling time falls by 60.0 %; its peak falls by 25.5 %" in text
+    rows = tables_of(html)["table-headline"]
+    header = [c[0] for c in rows[0]]
+    for title in ("Damping change (%)", "Settling reduction (%)", "Peak reduction (%)"):
+        assert title in header
+    by_run = {r[0][0]: dict(zip(header, (c[0] for c in r), strict=True)) for r in rows[1:]}
+    assert by_run["with"]["Damping change (%)"] == "150.0"  # the summary's number
+    assert by_run["with"]["Damping ratio, log. decrement (-)"] == "0.0500 ± 0.0010"
+    assert by_run["with"]["Transient time (s)"] == "2.00 ± 0.05"
+    # nothing the campaign did not give: no model, no lengths, no excitation, no acquisition
+    for absent in ("Steady frame amplitude", "Length (cm)", "Excitation", "Model error",
+                   "Backend", "Sample rate", "Planned duration", "Design length",
+                   "Model against experiment", "Fitted parameters", "Equations",
+                   "Response against pendulum length", "virtual stand", "Simulated data"):  # fmt: skip
+        assert absent not in text, absent
+    assert "No model: the campaign file has no [stand]" in text
+    assert "Channels (from the runs' columns) frame (frame; without: 'a', with: 'a')" in text
+    assert "Settling band (default) 5 % of the peak (free decay)" in text
+    # runs against their reference on one plot
+    assert 'id="fig-comparison"' in html
+    assert "of each run (blue) over that of its reference (grey)" in text
+    assert "with against without" in text
+    # warnings: one bullet per run and stage, a repeated message counted, ";" kept inside one
+    bullets = re.findall(r"<li><code>(\w+)</code>, (\w+)", html)
+    assert bullets == [("without", "processing"), ("with", "processing")]
+    assert "resampled; by linear interpolation" in text
+    assert "frame: envelope: 6.2 samples per cycle (×2)" in text
+
+
+def test_a_time_history_caption_names_what_is_drawn(tmp_path: Path) -> None:
+    campaign, layout, _ = _decay_store(tmp_path)
+    context = build_context(campaign, layout)
+    caption = context["time_histories"][0].caption
+    assert "frame (blue) acceleration, measured" in caption
+    assert "table" not in caption and "dashed" not in caption and "grey" not in caption
+
+
+def test_the_virtual_stand_is_labelled_simulated(shared_html) -> None:  # noqa: F811
+    html, text = shared_html, plain(shared_html)
+    assert 'id="simulated"' in html
+    assert "Every run of this report was recorded from aptmd's virtual stand" in text
+    assert "Measured (blue)" not in text and "measured frame" not in text
+    assert "frame, virtual stand" in html  # the time histories' legends
+    assert "Frame spectra, virtual stand" in html
+    assert "acceleration, simulated by the virtual stand" in text
+
+
+def test_expected_values_are_compared(tmp_path: Path) -> None:
+    text = FOREIGN.replace('reference = "without"\n', 'reference = "without"\n'
+                           'expected_peak_m_s2 = 0.7\nexpected_note = "paper, Fig. 6"\n')  # fmt: skip
+    campaign = load_campaign(write_campaign(tmp_path, text, "decay"))
+    _, layout, _ = _decay_store(tmp_path / "store")
+    layout = Layout(tmp_path / "store")
+    html = render_html(build_context(campaign, layout))
+    rows = tables_of(html)["table-expected"]
+    assert [c[0] for c in rows[0]] == [
+        "Run", "Setting", "Expected peak (m/s²)", "Expected: source", "Peak, measured (m/s²)",
+        "Difference (%)",
+    ]  # fmt: skip
+    assert [c[0] for c in rows[1]] == ["with", "with TMD", "0.70", "paper, Fig. 6", "0.77", "10.0"]
+
+
+def test_console_table_shows_the_headline_and_its_basis(tmp_path: Path) -> None:
+    from pipeline.cli.process import _print_summary
+
+    _, _, metrics = _decay_store(tmp_path)
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        _print_summary(metrics)
+    text = out.getvalue()
+    assert "red. %" in text and "zeta +" in text and "150.0" in text
+    assert "steady" not in text  # no steady amplitude anywhere: the column is left out
+    forced = metrics.drop(columns=["response_kind", "damping_change_pct"])
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        _print_summary(forced)
+    assert re.search(r"25\.5\s*│\s*peak", out.getvalue())
+
+
+@pytest.mark.skipif(
+    not (REAL_DATA / "csv" / "iitgn_tmd_model_with_tmd.csv").exists(),
+    reason=f"real recordings not present at {REAL_DATA}",
+)
+def test_iitgn_campaign_ingests_processes_and_reports_first_try(tmp_path: Path) -> None:
+    """The shipped campaign, from a fresh root: ingest, process, report (the sources resolve
+    relative to the campaign file, in the checkout)."""
+    runner = CliRunner()
+    root = ["--root", str(tmp_path)]
+    for command in (["ingest"], ["process"], ["report", "--format", "html"]):
+        result = runner.invoke(app, [*root, *command[:1], str(IITGN), *command[1:]])
+        assert result.exit_code == 0, result.output
+    out = runner.invoke(app, [*root, "process", str(IITGN)]).output
+    assert re.search(r"with\s*│\s*frame.*│\s*[\d.]+\s*│\s*\w", out)  # a headline with its basis
+    html = (tmp_path / "reports" / "iitgn-free-decay" / "report.html").read_text()
+    text = plain(html)
+    assert "Run with (with TMD) against without (without TMD (reference))" in text
+    assert "Backend" not in text and "Sample rate" not in text and "virtual" not in text
+    assert "No model: the campaign file has no [stand]" in text
+    assert 'id="fig-comparison"' in html
+    metrics = pd.read_parquet(tmp_path / "processed" / "iitgn-free-decay" / "metrics.parquet")
+    head = headline_reduction(metrics.set_index("run").loc["with"].to_dict())
+    assert head is not None and f"by {head.value_pct:.1f} %" in text  # summary = Table 1
+    for command in ("simulate", "fit"):
+        result = runner.invoke(app, [*root, command, str(IITGN)])
+        assert result.exit_code == 1
+        assert "stand is missing: the campaign has no [stand]" in result.output
