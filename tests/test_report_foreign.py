@@ -110,7 +110,7 @@ def _decay_store(tmp_path: Path) -> tuple:
 
 
 def test_a_free_decay_report_states_damping_and_agrees_with_table_1(tmp_path: Path) -> None:
-    campaign, layout, metrics = _decay_store(tmp_path)
+    campaign, layout, _ = _decay_store(tmp_path)
     html = render_html(build_context(campaign, layout))
     text = plain(html)
     assert "it raises the frame's damping ratio by 150.0 %" in text
@@ -125,11 +125,14 @@ def test_a_free_decay_report_states_damping_and_agrees_with_table_1(tmp_path: Pa
     assert by_run["with"]["Damping ratio, log. decrement (-)"] == "0.0500 ± 0.0010"
     assert by_run["with"]["Transient time (s)"] == "2.00 ± 0.05"
     # nothing the campaign did not give: no model, no lengths, no excitation, no acquisition
-    for absent in ("Steady frame amplitude", "Length (cm)", "Excitation", "Model error",
-                   "Backend", "Sample rate", "Planned duration", "Design length",
-                   "Model against experiment", "Fitted parameters", "Equations",
-                   "Response against pendulum length", "virtual stand", "Simulated data"):  # fmt: skip
-        assert absent not in text, absent
+    absent = (
+        "Steady frame amplitude", "Length (cm)", "Excitation", "Model error", "Backend",
+        "Sample rate", "Planned duration", "Design length", "Model against experiment",
+        "Fitted parameters", "Equations", "Response against pendulum length", "virtual stand",
+        "Simulated data",
+    )  # fmt: skip
+    for words in absent:
+        assert words not in text, words
     assert "No model: the campaign file has no [stand]" in text
     assert "Channels (from the runs' columns) frame (frame; without: 'a', with: 'a')" in text
     assert "Settling band (default) 5 % of the peak (free decay)" in text
@@ -163,8 +166,8 @@ def test_the_virtual_stand_is_labelled_simulated(shared_html) -> None:  # noqa: 
 
 
 def test_expected_values_are_compared(tmp_path: Path) -> None:
-    text = FOREIGN.replace('reference = "without"\n', 'reference = "without"\n'
-                           'expected_peak_m_s2 = 0.7\nexpected_note = "paper, Fig. 6"\n')  # fmt: skip
+    expected = 'expected_peak_m_s2 = 0.7\nexpected_note = "paper, Fig. 6"\n'
+    text = FOREIGN.replace('reference = "without"\n', 'reference = "without"\n' + expected)
     campaign = load_campaign(write_campaign(tmp_path, text, "decay"))
     _, layout, _ = _decay_store(tmp_path / "store")
     layout = Layout(tmp_path / "store")

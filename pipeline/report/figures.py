@@ -313,17 +313,18 @@ def comparison_figure(pairs: Sequence[tuple[Trace, Trace]], detail_s: float | No
     from matplotlib.figure import Figure
 
     detail = detail_s is not None
-    fig = Figure(figsize=(WIDTH_IN, 0.75 + 1.45 * len(pairs)))
+    fig = Figure(figsize=(WIDTH_IN, 0.5 + 1.75 * len(pairs)))
     axes = fig.subplots(len(pairs), 2 if detail else 1, squeeze=False, sharey="row",
                         width_ratios=(2.2, 1.0) if detail else None)  # fmt: skip
-    fit_margins(fig, len(pairs), 2 if detail else 1, top_in=0.3, gap_in=0.3, hgap_in=0.5)
+    fit_margins(fig, len(pairs), 2 if detail else 1, top_in=0.3, gap_in=0.3, hgap_in=0.75)
     for row, (reference, run) in enumerate(pairs):
         ax = axes[row, 0]
         for trace, colour, alpha in ((reference, REFERENCE_COLOUR, 0.45), (run, FRAME_COLOUR, 0.7)):
             _envelope_band(ax, trace, colour, alpha)
         ax.set_ylabel("a (m/s²)")
         ax.set_xlabel(TIME)
-        _legend(ax, loc="upper right", frameon=False, ncols=2)
+        _legend(ax, loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False, ncols=2,
+                borderaxespad=0.1)  # fmt: skip
         if detail:
             ax_detail = axes[row, 1]
             end = max(float(reference.time_s[-1]), float(run.time_s[-1]))
@@ -332,7 +333,10 @@ def comparison_figure(pairs: Sequence[tuple[Trace, Trace]], detail_s: float | No
                 t, v = signals.window(trace.time_s, trace.values, t_end - detail_s, t_end + 1e-9)
                 line = signals.envelope_line(t - t_end + end, v, DETAIL_BINS)
                 ax_detail.plot(*line, color=colour)
-            ax_detail.set_xlabel(f"{TIME}, last {detail_s:g} s")
+            ax_detail.set_xlabel(TIME)
+            ax_detail.set_title(
+                f"last {detail_s:g} s", loc="right", fontsize=STYLE["legend.fontsize"]
+            )
             ax_detail.tick_params(labelleft=False)
     return fig
 
