@@ -70,8 +70,8 @@ class Acquisition:
 
 @dataclass(frozen=True)
 class Processing:
-    outlier_window_s: float = 0.002
-    outlier_threshold: float = 3.0
+    outlier_window_s: float | None = None  # None: pipeline.signal.cleaning's default window
+    outlier_threshold: float | None = None  # None: the extreme-value level of the record
     settling_band: float = 0.05
     steady_window_s: float = 20.0
     error_windows: int = 5
@@ -279,8 +279,8 @@ def _load_acquisition(path: Path, s: Section) -> Acquisition:
 
 def _load_processing(s: Section) -> Processing:
     p = Processing(
-        outlier_window_s=s.get("outlier_window_s", "number", 0.002, gt=0),
-        outlier_threshold=s.get("outlier_threshold", "number", 3.0, gt=0),
+        outlier_window_s=s.get("outlier_window_s", "number", None, gt=0),
+        outlier_threshold=s.get("outlier_threshold", "number", None, gt=0),
         settling_band=s.get("settling_band", "number", 0.05, gt=0, lt=1),
         steady_window_s=s.get("steady_window_s", "number", 20.0, gt=0),
         error_windows=s.get("error_windows", "integer", 5, ge=1),

@@ -16,7 +16,8 @@ from pipeline.errors import StageError
 from pipeline.layout import Layout
 from pipeline.model import StandParameters, simulate_base
 from pipeline.model.frequency import transmissibility
-from pipeline.signal import hampel, window_samples
+from pipeline.signal import window_samples
+from pipeline.signal.cleaning import CleaningSpec, extreme_z
 from pipeline.stages import process as process_module
 from pipeline.stages.process import process_campaign
 
@@ -118,8 +119,16 @@ def test_outputs_columns_and_closed_form_metrics(tmp_path: Path) -> None:
     raw = store.read_raw_run(layout.raw_run("demo", "l020"))
     np.testing.assert_array_equal(clean.time_s, raw.time_s)
     assert clean.channels["frame_outlier"][spikes["l020"]].all()
-    w = window_samples(campaign.processing.outlier_window_s, 1000.0)
-    np.testing.assert_array_equal(clean.channels["frame"], hampel(raw.channels["frame"], w).cleaned)
+    # cleaned by the spec stored in the clean file: the campaign's 10 ms window (11 samples),
+    # the default threshold and the floor from the channel's own noise (0.02 m/s^2)
+    spec = CleaningSpec.from_metadata(clean.meta["processing"]["cleaning"]["frame"])
+    assert spec.applied and spec.window_samples == window_samples(0.01, 1000.0) == 11
+    assert spec.threshold == pytest.approx(extreme_z(20_000))
+    assert spec.noise_sigma == pytest.approx(0.02, rel=0.1)
+    expected = spec.clean(raw.channels["frame"]).cleaned
+    np.testing.assert_array_equal(clean.channels["frame"], expected)
+    # noise alone is not a gross error: the table channel keeps every sample
+    assert not clean.channels["table_outlier"].any()
 
 
 def test_streamed_by_small_row_groups_equals_whole(
@@ -225,14 +234,15 @@ def test_free_decay_run_settles_around_zero(tmp_path: Path) -> None:
     assert np.isnan(row["excitation_hz_measured"])
 
 
-def test_too_small_outlier_window_is_warned(tmp_path: Path) -> None:
-    text = CAMPAIGN_TOML.replace("outlier_window_s = 0.01", "outlier_window_s = 0.004")
+def test_too_small_outlier_window_is_not_applied_and_warned(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace("outlier_window_s = 0.01", "outlier_window_s = 0.003")
     campaign, layout, _ = make_runs(tmp_path, text)
     result = process_campaign(campaign, layout)
-    assert any(
-        "ref: outlier removal: outlier_window_s = 0.004 s is a 5-sample window at 1000 Hz" in w
-        for w in result.warnings
-    )
+    said = [w for w in result.warnings if w.startswith("ref: frame: outlier removal not applied")]
+    assert len(said) == 1
+    assert "outlier_window_s = 0.003 s is a 3-sample window at 1000 Hz" in said[0]
+    frame = result.metrics.set_index(["run", "channel"]).loc[("ref", "frame")]
+    assert frame["outliers"] == 0  # passed unchanged, spikes and all
 
 
 def test_more_outliers_than_noise_explains_is_warned(tmp_path: Path) -> None:
@@ -240,26 +250,19 @@ def test_more_outliers_than_noise_explains_is_warned(tmp_path: Path) -> None:
     raw = store.read_raw_run(layout.raw_run("demo", "l020"))
     rng = np.random.default_rng(5)
     chans = dict(raw.channels)
-    chans["table"] = chans["table"] + 0.05 * rng.standard_cauchy(raw.time_s.size)
+    burst = np.arange(1000, 1000 + 3 * 60, 3)  # 60 spikes within 0.2 s (a loose connector)
+    chans["table"] = chans["table"].copy()
+    chans["table"][burst] += rng.choice([-2.0, 2.0], burst.size)
     cmeta = {c.name: store.channel_metadata(c) for c in campaign.acquisition.channels}
     store.write_run(layout.raw_run("demo", "l020"), raw.time_s, chans, cmeta, raw.meta,
                     replace=True)  # fmt: skip
     result = process_campaign(campaign, layout)
     flagged = [w for w in result.warnings if "flagged as outliers" in w]
     assert len(flagged) == 1, result.warnings  # the heavy-tailed channel only
-    rate = 100 * hampel_noise_rate(campaign)
-    assert flagged[0].startswith("l020: table: ")
-    assert f"the {rate:.2f}% that white noise alone gives with this 11-sample window" in flagged[0]
+    assert flagged[0].startswith("l020: table: 0.30% of the samples flagged as outliers, more ")
     frame = result.metrics.set_index(["run", "channel"])
     assert "flagged as outliers" in frame.at[("l020", "table"), "warnings"]
     assert "flagged as outliers" not in frame.at[("ref", "table"), "warnings"]
-
-
-def hampel_noise_rate(campaign: object) -> float:
-    from pipeline.signal import noise_flag_rate
-
-    proc = campaign.processing
-    return noise_flag_rate(window_samples(proc.outlier_window_s, 1000.0), proc.outlier_threshold)
 
 
 def test_very_short_run_gives_warnings_not_errors(tmp_path: Path) -> None:

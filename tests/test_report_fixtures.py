@@ -58,8 +58,20 @@ def write_raw(layout, campaign, run, *, status="complete", duration_s=None, warn
     write_run(layout.raw_run(campaign.id, run.id), t, ch, cmeta, meta, replace=True)
     flags = {f"{k}_outlier": np.zeros(n, dtype=bool) for k in ch}
     flags["frame_outlier"][::997] = True
-    write_run(layout.clean_run(campaign.id, run.id), t, ch, cmeta, meta, replace=True, extra=flags)
+    clean_meta = dict(meta)
+    clean_meta["processing"] = {"cleaning": {k: _spec(campaign, k, ch[k]) for k in ch}}
+    write_run(layout.clean_run(campaign.id, run.id), t, ch, cmeta, clean_meta, replace=True,
+              extra=flags)  # fmt: skip
     return t, ch
+
+
+def _spec(campaign, name, x):
+    """The cleaning spec the process stage would store for this channel."""
+    from pipeline.signal.cleaning import plan_cleaning
+
+    fs = campaign.acquisition.sample_rate_hz
+    spec, _ = plan_cleaning(campaign.processing, fs, x.size, x, 0, None)
+    return spec.as_metadata()
 
 
 def write_sim(layout, campaign, run, t, ch, scale: float = 1.05):

@@ -214,8 +214,10 @@ def test_partial_run_and_rate_coercion_are_warned(store) -> None:  # noqa: F811
     assert "ref: processing: steady window shorter than asked" in plain
     # flagged samples are no warning by themselves: the settings say what noise alone gives
     assert "outlier samples" not in plain
-    assert re.search(r"Outlier filter\s*[\d.]+ ms window \(\d+ samples at [\d.]+ Hz\), "
-                     r"3 σ; in white noise alone it flags \d\.\d %", plain)  # fmt: skip
+    # the cleaning specs stored in the clean files, not recomputed
+    assert re.search(r"Outlier filter\s*applied to \d+ of \d+ channels; rolling median over "
+                     r"\d+ samples \(outlier_window_s = [\d.]+ s\); a sample is replaced",
+                     plain)  # fmt: skip
 
 
 def test_rendering_twice_gives_identical_html(shared_store, shared_html) -> None:  # noqa: F811

@@ -13,6 +13,7 @@ from pipeline.config import load_campaign
 from pipeline.errors import ConfigError, DataError
 from pipeline.layout import Layout
 from pipeline.model import StandParameters, simulate_base, transmissibility
+from pipeline.signal.cleaning import CleaningSpec
 from pipeline.signal.outliers import hampel, window_samples
 from pipeline.stages.simulate import simulate_campaign, stand_parameters
 from pipeline.store import channel_metadata, read_raw_run, read_table, run_metadata, write_run
@@ -312,11 +313,16 @@ def test_an_irregular_dc_coupled_table_is_resampled_and_its_offset_removed(setup
     step = float(np.median(np.diff(t)))
     uniform = t[0] + np.arange(n) / (1 / step)
     resampled = np.interp(uniform, t, table)
-    offset = resampled.mean()
-    expected = hampel(resampled - offset, window_samples(0.01, 1 / step), 3.0)
+    drive = sim.meta["source"]["drive"]
+    # the process stage's rule: the mean of the cleaned steady window (the last 2 s)
+    spec = CleaningSpec.from_metadata(drive["cleaning"])
+    assert spec.dc_removed and spec.window_samples == window_samples(0.01, 1 / step)
+    steady = resampled[-round(2.0 / step) :]
+    assert spec.dc_offset == pytest.approx(np.mean(steady[np.abs(steady - 0.5) < 1]), abs=1e-6)
+    offset = spec.dc_offset
+    expected = hampel(resampled - offset, spec.window_samples, spec.threshold, floor=spec.floor)
     np.testing.assert_array_equal(sim.time_s, uniform)
     np.testing.assert_array_equal(sim.channels["table"], expected.cleaned)
-    drive = sim.meta["source"]["drive"]
     assert drive["offset_removed_m_s2"] == pytest.approx(0.5, abs=0.01)
     assert drive["outliers_replaced"] == expected.count >= 1
     assert any("irregular sampling" in w for w in sim.meta["warnings"])

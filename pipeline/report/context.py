@@ -59,22 +59,38 @@ def _channel_text(channel: Any) -> str:
     return f"{channel.name} ({', '.join(parts)})"
 
 
-def _outlier_filter_text(proc: Any, rate_hz: float) -> str:
-    """The filter's settings, and how many samples it flags in white noise alone (so that a
-    reader can tell its false alarms from gross errors)."""
-    from pipeline.signal.outliers import noise_flag_rate, window_samples
+def _outlier_filter_text(inputs: ReportInputs) -> str:
+    """What the process stage did to each channel, from the cleaning specs stored in the clean
+    files (``processing.cleaning``), not recomputed here."""
+    from pipeline.signal.cleaning import CleaningSpec
 
-    window = window_samples(proc.outlier_window_s, rate_hz)
-    noise = noise_flag_rate(window, proc.outlier_threshold)
-    return (
-        f"{proc.outlier_window_s * 1000:g} ms window ({window} samples at {rate_hz:g} Hz), "
-        f"{proc.outlier_threshold:g} σ; "
-        f"in white noise alone it flags {100 * noise:.1f} % of the samples, each replaced by the "
-        "window median"
-    )
+    specs = []
+    for item in inputs.runs:
+        stored = ((item.clean_meta or {}).get("processing") or {}).get("cleaning") or {}
+        specs += [(item.run.id, name, CleaningSpec.from_metadata(d)) for name, d in stored.items()]
+    if not specs:
+        if any(item.clean_meta is not None for item in inputs.runs):
+            return "not recorded in the cleaned runs (re-run aptmd process)"
+        return "not run yet (aptmd process)"
+    used = [spec for _, _, spec in specs if spec.applied]
+    parts = [f"applied to {len(used)} of {len(specs)} channels"]
+    if used:
+        windows = sorted({f"{s.window_samples} samples ({s.window_rule})" for s in used})
+        limits = sorted({f"{s.threshold:.3g}" for s in used})
+        floors = [s.floor for s in used]
+        parts.append(
+            f"rolling median over {', '.join(windows)}; a sample is replaced by the window "
+            f"median when it departs from it by more than {' / '.join(limits)} window robust σ "
+            f"and by more than the channel's noise floor ({min(floors):.3g} to "
+            f"{max(floors):.3g} m/s², the level its own noise reaches about once per record)"
+        )
+    skipped = [f"{run}/{name}: {spec.reason}" for run, name, spec in specs if not spec.applied]
+    if skipped:
+        parts.append("not applied to " + "; ".join(skipped))
+    return "; ".join(parts)
 
 
-def _settings(campaign: Any) -> list[tuple[str, str]]:
+def _settings(campaign: Any, inputs: ReportInputs) -> list[tuple[str, str]]:
     acq, proc, stand = campaign.acquisition, campaign.processing, campaign.stand
     channels = "; ".join(_channel_text(c) for c in acq.channels)
     return [
@@ -82,7 +98,7 @@ def _settings(campaign: Any) -> list[tuple[str, str]]:
         ("Sample rate", f"{acq.sample_rate_hz:g} Hz"),
         ("Planned duration", f"{acq.duration_s:g} s"),
         ("Channels", channels),
-        ("Outlier filter", _outlier_filter_text(proc, acq.sample_rate_hz)),
+        ("Outlier filter", _outlier_filter_text(inputs)),
         ("Steady window", f"last {proc.steady_window_s:g} s"),
         ("Settling band", f"{100 * proc.settling_band:g} % of the steady amplitude"),
         (
@@ -238,7 +254,7 @@ def build_context(
         "data_time": _utc(epoch, "%Y-%m-%d %H:%M UTC"),
         "data_time_iso": _utc(epoch, "%Y-%m-%dT%H:%M:%SZ"),
         "source_date_epoch": epoch,
-        "settings": _settings(campaign),
+        "settings": _settings(campaign, inputs),
         "summary": _summary(campaign, inputs.metrics, view),
         "summary_tables": [tables.headline_table(campaign, inputs.metrics)],
         "time_histories": [r.time_history for r in run_figs if r.time_history],

@@ -15,8 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.signal._checks import InsufficientSignalError, as_signal
+from pipeline.signal.cleaning import CleaningSpec
 from pipeline.signal.metrics import peak, rms, steady_amplitude
-from pipeline.signal.outliers import HampelResult, HampelStream
+from pipeline.signal.outliers import HampelResult
 from pipeline.signal.spectra import SineFit, WelchStream, amplitude_spectrum, sine_fit
 from pipeline.signal.streaming import (
     ClippingStream,
@@ -108,10 +109,8 @@ class ChannelStream:
     Parameters
     ----------
     sample_rate_hz : float
-    window : int
-        Outlier window in samples (odd).
-    threshold : float
-        Outlier threshold in robust standard deviations.
+    cleaning : CleaningSpec
+        How the channel is cleaned (:mod:`pipeline.signal.cleaning`).
     dc_offset : float
         Subtracted from the cleaned signal (0 to keep it).
     frequency_hz : float or None
@@ -133,8 +132,7 @@ class ChannelStream:
     def __init__(
         self,
         sample_rate_hz: float,
-        window: int,
-        threshold: float,
+        cleaning: CleaningSpec,
         *,
         dc_offset: float = 0.0,
         frequency_hz: float | None = None,
@@ -149,7 +147,7 @@ class ChannelStream:
         self.frequency_hz = frequency_hz
         self.band = band
         self.start_index = start_index
-        self._hampel = HampelStream(window, threshold)
+        self._hampel = cleaning.stream()
         self._clip = ClippingStream()
         segment = round(WELCH_SEGMENT_S * self.fs)
         if total_samples is not None:

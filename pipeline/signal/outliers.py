@@ -4,9 +4,12 @@ Definition (held by ``tests/test_signal_outliers.py``): for a window of ``w = 2h
 centred on sample i, ``m_i`` is the window median and ``MAD_i`` the median of ``|x_j - m_i|``
 over the same window (the exact per-window MAD, not the rolling median of ``|x - m|``, which
 under-estimates the spread and replaces several times more clean samples). Sample i is a gross
-error when ``|x_i - m_i| > threshold * 1.4826 * MAD_i``; it is then replaced by ``m_i``. At the
-ends the signal is mirrored (``d c b a | a b c d``), so every sample has a full window and no
-output is NaN.
+error when ``|x_i - m_i| > max(threshold * 1.4826 * MAD_i, floor)``; it is then replaced by
+``m_i``. The ``floor`` (an absolute deviation, unit of ``x``, default 0) keeps a window whose MAD
+is tiny (a few samples, a quantised tail, a crest seen by three samples) from calling ordinary
+samples gross errors; :mod:`pipeline.signal.cleaning` sets it from the channel's own noise. At
+the ends the signal is mirrored (``d c b a | a b c d``), so every sample has a full window and
+no output is NaN.
 
 The exact MAD is evaluated only where it can matter. In a sorted window ``s_0 <= ... <= s_2h``
 with ``m = s_h``, at least ``h + 1`` samples lie within ``MAD`` of ``m`` and they are contiguous
@@ -69,7 +72,9 @@ def window_samples(window_s: float, sample_rate_hz: float) -> int:
     return max(3, 2 * int(np.floor(n / 2.0)) + 1)
 
 
-def _hampel_core(x: np.ndarray, w: int, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+def _hampel_core(
+    x: np.ndarray, w: int, threshold: float, floor: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     from scipy import ndimage
 
     h = w // 2
@@ -83,6 +88,8 @@ def _hampel_core(x: np.ndarray, w: int, threshold: float) -> tuple[np.ndarray, n
     np.subtract(med, lo, out=lo)
     np.minimum(hi, lo, out=hi)
     hi *= limit
+    if floor > 0:
+        np.maximum(hi, floor, out=hi)
     dev = np.subtract(x, med, out=lo)
     np.abs(dev, out=dev)
     cand = np.flatnonzero(dev > hi)
@@ -95,7 +102,7 @@ def _hampel_core(x: np.ndarray, w: int, threshold: float) -> tuple[np.ndarray, n
         for i in range(0, cand.size, block):
             c = cand[i : i + block]
             mad[i : i + block] = np.partition(np.abs(windows[c] - med[c, None]), h, axis=1)[:, h]
-        flagged = cand[dev[cand] > limit * mad]
+        flagged = cand[dev[cand] > np.maximum(limit * mad, floor)]
         outlier[flagged] = True
         cleaned = x.copy()
         cleaned[flagged] = med[flagged]
@@ -103,7 +110,9 @@ def _hampel_core(x: np.ndarray, w: int, threshold: float) -> tuple[np.ndarray, n
     return x.copy(), outlier
 
 
-def hampel(x: np.ndarray, window: int, threshold: float = 3.0) -> HampelResult:
+def hampel(
+    x: np.ndarray, window: int, threshold: float = 3.0, *, floor: float = 0.0
+) -> HampelResult:
     """Flag and replace gross errors with a centred rolling median (Hampel filter).
 
     Parameters
@@ -114,6 +123,8 @@ def hampel(x: np.ndarray, window: int, threshold: float = 3.0) -> HampelResult:
         Odd window length in samples, ``3 <= window <= n`` (see :func:`window_samples`).
     threshold : float
         Flag threshold in robust standard deviations (``1.4826 x MAD``).
+    floor : float
+        Smallest deviation from the window median that is flagged (unit of ``x``; 0: none).
 
     Returns
     -------
@@ -131,7 +142,7 @@ def hampel(x: np.ndarray, window: int, threshold: float = 3.0) -> HampelResult:
     w = _check_window(window)
     arr = as_signal(x, "x", min_samples=w)
     thr = check_positive(threshold, "threshold")
-    cleaned, outlier = _hampel_core(arr, w, thr)
+    cleaned, outlier = _hampel_core(arr, w, thr, _check_floor(floor))
     return HampelResult(cleaned, outlier)
 
 
@@ -163,6 +174,13 @@ def noise_flag_rate(window: int, threshold: float = 3.0) -> float:
     return hampel(noise, window, threshold).count / NOISE_RATE_SAMPLES
 
 
+def _check_floor(floor: float) -> float:
+    f = float(floor)
+    if not f >= 0 or not np.isfinite(f):
+        raise ValueError(f"floor must be a finite deviation >= 0, got {floor!r}")
+    return f
+
+
 def _check_window(window: int) -> int:
     w = int(window)
     if w != window or w < 3 or w % 2 == 0:
@@ -183,16 +201,19 @@ class HampelStream:
         Odd window length in samples.
     threshold : float
         Flag threshold in robust standard deviations.
+    floor : float
+        Smallest deviation from the window median that is flagged (unit of the signal).
     """
 
-    def __init__(self, window: int, threshold: float = 3.0) -> None:
+    def __init__(self, window: int, threshold: float = 3.0, *, floor: float = 0.0) -> None:
         from pipeline.signal.streaming import OverlapStream
 
         self.window = _check_window(window)
         self.threshold = check_positive(threshold, "threshold")
+        self.floor = _check_floor(floor)
         self._stream = OverlapStream(
             self.window // 2,
-            lambda buf: _hampel_core(buf, self.window, self.threshold),
+            lambda buf: _hampel_core(buf, self.window, self.threshold, self.floor),
             2,
             min_total=self.window,
             what="outlier removal",

@@ -1,11 +1,11 @@
 """What drives a run's matching case: its measured table acceleration, or the nominal sine,
 delivered chunk by chunk so that an hour-long run is simulated in bounded memory.
 
-A measured drive is the raw run's table channel with its gross errors removed by the
-campaign's outlier filter (:class:`~pipeline.signal.outliers.HampelStream`, identical to the
-whole-signal filter; one pass finds the samples it replaces, which the drive then patches as it
-reads the run), its DC offset removed when the channel is DC-coupled, on the raw run's own time
-grid. A raw run without a uniform grid is resampled, in memory, at its median step.
+A measured drive is the raw run's table channel cleaned by the same cleaning spec as the process
+stage's (:func:`pipeline.signal.cleaning.plan_cleaning`: window, limit, whether the filter is
+applied, DC rule; one pass finds the samples it replaces, which the drive then patches as it
+reads the run), on the raw run's own time grid. A raw run without a uniform grid is resampled,
+in memory, at its median step.
 """
 
 from __future__ import annotations
@@ -86,8 +86,9 @@ def nominal_drive(sine: Sine, sample_rate_hz: float, samples: int, warnings: tup
 
 
 def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
-    """The table channel of a raw run, gross errors removed, on its uniform time grid."""
-    from pipeline.signal.outliers import window_samples
+    """The table channel of a raw run, cleaned as the process stage cleans it, on its uniform
+    time grid."""
+    from pipeline.signal.cleaning import plan_cleaning, steady_probe, window_for
     from pipeline.store import read_run_schema, run_rows
 
     meta, fields = read_run_schema(raw_path)
@@ -103,18 +104,21 @@ def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
     else:
         raw, fs = _resampled(raw_path, table_name)
         warnings = (f"irregular sampling: the table signal was resampled at {fs:.6g} Hz",)
-    offset = 0.0
-    if fields[table_name].get("coupling") == "dc":  # as the process stage does
-        offset = sum(float(np.sum(v)) for _, v in raw()) / samples
     proc = campaign.processing
-    window = window_samples(proc.outlier_window_s, fs)
+    window, _ = window_for(proc, fs)
+    first = steady_probe(samples, fs, proc.steady_window_s, window)
+    start = samples - min(samples, round(proc.steady_window_s * fs))
+    probe = _tail(raw(), first)
+    coupling = fields[table_name].get("coupling")
+    spec, _ = plan_cleaning(proc, fs, samples, probe, start - first, coupling)
+    offset = spec.dc_offset if spec.dc_removed else 0.0
 
     def shifted() -> Blocks:
         return ((t, v - offset) for t, v in raw())
 
     patch = (np.zeros(0, dtype=np.int64), np.zeros(0))
-    if samples >= window:  # one pass of the filter: which samples it replaces, and by what
-        patch = _patch(shifted(), window, proc.outlier_threshold)
+    if spec.applied:  # one pass of the filter: which samples it replaces, and by what
+        patch = _patch(shifted(), spec)
 
     def blocks() -> Blocks:
         return _patched(shifted(), *patch)
@@ -125,6 +129,7 @@ def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
         "channel": table_name,
         "outliers_replaced": int(patch[0].size),
         "offset_removed_m_s2": offset,
+        "cleaning": spec.as_metadata(),
         "hold": "foh",
     }
     start = meta.get("start_time")
@@ -165,12 +170,20 @@ def _uniform(path: Path, sample_rate_hz: float) -> bool:
     return True
 
 
-def _patch(blocks: Blocks, window: int, threshold: float) -> tuple[np.ndarray, np.ndarray]:
-    """The samples the Hampel filter replaces in a stream of blocks (indices from the start)
-    and their replacements (the window medians): a few percent of the samples at most."""
-    from pipeline.signal.outliers import HampelStream
+def _tail(blocks: Blocks, first: int) -> np.ndarray:
+    """The values of a stream of blocks from index ``first`` on."""
+    parts, seen = [], 0
+    for _, v in blocks:
+        if seen + v.size > first:
+            parts.append(v[max(0, first - seen) :])
+        seen += v.size
+    return np.concatenate(parts) if parts else np.zeros(0)
 
-    stream = HampelStream(window, threshold)
+
+def _patch(blocks: Blocks, spec: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The samples the cleaning spec replaces in a stream of blocks (indices from the start)
+    and their replacements (the window medians): a small fraction of the samples."""
+    stream = spec.stream()
     indices, values, done = [], [], 0
 
     def keep(result: Any) -> None:

@@ -23,17 +23,16 @@ import numpy as np
 from pipeline.errors import DataError, StageError
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, ChannelSummary, SteadyResult, steady_analysis
-from pipeline.signal.outliers import HampelResult, hampel, noise_flag_rate, window_samples
+from pipeline.signal.cleaning import CleaningSpec, plan_cleaning, steady_probe, window_for
+from pipeline.signal.outliers import HampelResult
 from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces
 from pipeline.stages.progress import Advance, Progress, run_progress
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
-MIN_GOOD_WINDOW = 7  # samples: below this the window MAD is too noisy to judge outliers
-FLAGS_OVER_NOISE = 2.0  # warn when a channel has this many times the flags of white noise alone
+FLAGS_TO_WARN = 1e-3  # warn when a channel has more than this fraction of its samples flagged
 MIN_FLAGS_TO_WARN = 20  # and at least this many: fewer flags are never a pattern
-DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
 
 
 @dataclass
@@ -174,19 +173,19 @@ def _steady_window(src: RunSource, window: int, steady_s: float, warnings: list[
     return n - steady_n
 
 
-def _clean_steady(src: RunSource, start: int, window: int, threshold: float) -> dict:
-    """Hampel results for rows ``[start, n)`` of every channel, exact thanks to the context."""
-    first = max(0, start - window // 2)
-    if src.samples - first < window:
-        raise DataError(
-            f"{src.path}: {src.samples} samples, fewer than the {window}-sample outlier window"
-        )
-    block = src.rows(first, src.samples)
-    out = {}
+def _plan_cleaning(
+    src: RunSource, proc: Any, window: int
+) -> tuple[dict[str, CleaningSpec], dict[str, HampelResult]]:
+    """Each channel's cleaning spec and cleaned steady window (exact thanks to the context)."""
+    n, fs = src.samples, src.sample_rate_hz
+    first = steady_probe(n, fs, proc.steady_window_s, window)
+    start = n - min(n, round(proc.steady_window_s * fs))
+    block = src.rows(first, n)
+    specs, tails = {}, {}
     for name in src.names:
-        res = hampel(block[name], window, threshold)
-        out[name] = HampelResult(res.cleaned[start - first :], res.outlier[start - first :])
-    return out
+        coupling = src.fields[name].get("coupling")
+        specs[name], tails[name] = plan_cleaning(proc, fs, n, block[name], start - first, coupling)
+    return specs, tails
 
 
 def _measured_frequency(
@@ -209,20 +208,6 @@ def _measured_frequency(
         return nominal
 
 
-def _wants_dc_removal(fields: dict, x: np.ndarray, name: str, warnings: list[str]) -> bool:
-    if fields.get("coupling") == "dc":
-        return True
-    offset = float(np.mean(x))
-    ac_rms = float(np.std(x))
-    if abs(offset) > DC_OFFSET_RATIO * ac_rms and abs(offset) > 0:
-        warnings.append(
-            f"{name}: a DC offset of {offset:.4g} m/s^2 (more than half the AC RMS "
-            f"{ac_rms:.3g}) was removed although the channel is not declared DC-coupled"
-        )
-        return True
-    return False
-
-
 def process_run(
     campaign: Any, run: Any, raw: Path, clean_path: Path, advance: Advance | None = None
 ) -> RunData:
@@ -235,40 +220,38 @@ def process_run(
     if src.meta.get("status") == "partial":
         warnings.append("the raw run is partial (recording interrupted); metrics cover what exists")
     fs = src.sample_rate_hz
-    window = window_samples(proc.outlier_window_s, fs)
-    if window < MIN_GOOD_WINDOW:
-        warnings.append(
-            f"outlier removal: outlier_window_s = {proc.outlier_window_s:g} s is a {window}-sample "
-            f"window at {fs:.6g} Hz; the MAD of so few samples is unreliable and clean samples "
-            f"get flagged; use outlier_window_s >= {MIN_GOOD_WINDOW / fs:.2g} s for this rate"
-        )
+    window, _ = window_for(proc, fs)
     start = _steady_window(src, window, proc.steady_window_s, warnings)
-    tails = _clean_steady(src, start, window, proc.outlier_threshold)
+    specs, tails = _plan_cleaning(src, proc, window)
+    for name, spec in specs.items():
+        if not spec.applied:
+            warnings.append(f"{name}: outlier removal not applied: {spec.reason}")
+        if spec.dc_removed and src.fields[name].get("coupling") != "dc":
+            warnings.append(f"{name}: {spec.dc_rule}")
     steady = {name: res.cleaned for name, res in tails.items()}
     table = _role_channel(src, "table")
     f_exc = _measured_frequency(run, table, steady, fs, warnings)
     results: dict[str, SteadyResult] = {}
     for name in src.names:
-        remove = _wants_dc_removal(src.fields[name], steady[name], name, warnings)
+        remove = specs[name].dc_removed
         results[name] = steady_analysis(steady[name], fs, f_exc, remove_dc=remove)
         warnings.extend(f"{name}: {p}" for p in results[name].problems)
         if remove:
             steady[name] = steady[name] - results[name].dc_offset
-    streams = _channel_streams(src, proc, run, f_exc, results, window, table)
+    streams = _channel_streams(src, proc, run, f_exc, results, specs, table)
     # the steady window is cleaned already: the filter stops where it starts
     split = start + window // 2 if start > window else src.samples
-    _stream_to_clean(src, streams, clean_path, campaign, results, window, split, tails, advance)
+    _stream_to_clean(src, streams, clean_path, specs, window, split, tails, advance)
     summaries = {name: s.summary() for name, s in streams.items()}
-    noise_rate = noise_flag_rate(window, proc.outlier_threshold)
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
         flagged = s.outliers / max(src.samples, 1)
-        if s.outliers >= MIN_FLAGS_TO_WARN and flagged > FLAGS_OVER_NOISE * noise_rate:
+        if s.outliers >= MIN_FLAGS_TO_WARN and flagged > FLAGS_TO_WARN:
             warnings.append(
                 f"{name}: {flagged:.2%} of the samples flagged as outliers, more than "
-                f"{FLAGS_OVER_NOISE:g} times the {noise_rate:.2%} that white noise alone gives "
-                f"with this {window}-sample window at {proc.outlier_threshold:g} sigma: spikes in "
-                "bursts, dropouts or non-Gaussian noise? Look at the raw signal"
+                f"{FLAGS_TO_WARN:.1%} (Gaussian noise at the channel's own level gives about one "
+                "per record): spikes in bursts, dropouts or non-Gaussian noise? Look at the raw "
+                "signal"
             )
         if s.clipped_runs:
             warnings.append(
@@ -291,15 +274,14 @@ def _channel_streams(
     run: Any,
     f_exc: float | None,
     results: dict[str, SteadyResult],
-    window: int,
+    specs: dict[str, CleaningSpec],
     table: str | None,
 ) -> dict[str, ChannelStream]:
     activation = min(src.samples - 1, round(run.activation_s * src.sample_rate_hz))
     return {
         name: ChannelStream(
             src.sample_rate_hz,
-            window,
-            proc.outlier_threshold,
+            specs[name],
             dc_offset=results[name].dc_offset if results[name].dc_removed else 0.0,
             frequency_hz=f_exc,
             steady_amplitude=results[name].steady_amplitude,
@@ -320,8 +302,7 @@ def _stream_to_clean(
     src: RunSource,
     streams: dict[str, ChannelStream],
     path: Path,
-    campaign: Any,
-    results: dict[str, SteadyResult],
+    specs: dict[str, CleaningSpec],
     window: int,
     split: int,
     tails: dict[str, HampelResult],
@@ -339,11 +320,9 @@ def _stream_to_clean(
         "stage": "process",
         "aptmd_version": __version__,
         "outlier_window_samples": window,
-        "outlier_threshold": campaign.processing.outlier_threshold,
         "mad": "exact per-window MAD about the window median; ends mirrored",
-        "dc_offset_removed_m_s2": {
-            n: (r.dc_offset if r.dc_removed else 0.0) for n, r in sorted(results.items())
-        },
+        "cleaning": {n: specs[n].as_metadata() for n in sorted(specs)},
+        "dc_offset_removed_m_s2": {n: specs[n].dc_offset for n in sorted(specs)},
         "sample_rate_hz": src.sample_rate_hz,
     }
     extra = {f"{n}_outlier": pa.bool_() for n in src.names}
