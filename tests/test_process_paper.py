@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 
+import numpy as np
 import pytest
 from conftest import STAND_TOML, write_campaign
 
@@ -14,6 +15,7 @@ from pipeline.stages.acquire import acquire
 from pipeline.stages.fit import fit_campaign
 from pipeline.stages.process import process_campaign
 from pipeline.stages.simulate import simulate_campaign
+from pipeline.store import read_raw_run
 
 SERIES = (
     """\
@@ -89,7 +91,7 @@ def series(tmp_path_factory: pytest.TempPathFactory) -> tuple:
 
 @pytest.mark.slow
 def test_tuned_length_best_detuned_in_between(series: tuple) -> None:
-    _, _, result = series
+    _, layout, result = series
     frame = result.metrics[result.metrics["role"] == "frame"].set_index("run")
     red = frame["reduction_steady_pct"]
     assert 55 < red["l020"] < 68  # paper: 60-63 % measured; this model set gives about 62 %
@@ -99,8 +101,18 @@ def test_tuned_length_best_detuned_in_between(series: tuple) -> None:
     assert frame["steady_amplitude_m_s2"]["l020"] == pytest.approx(1.85, rel=0.08)  # 1.8-2.0
     assert (frame["excitation_hz_measured"] - 5.0).abs().max() < 0.01
     assert (frame["settling_time_s"] > 0).all()
-    # every spike the virtual stand injected was flagged: about 0.5 per s and channel
-    assert (frame["outliers"] >= 10).all()
+    # the spikes the virtual stand injects (0.5 per s and channel, 0.5-1.5 g) are flagged, and
+    # nothing else: every flagged sample departs from its replacement by more than 0.4 g, on
+    # the table channel as on the frame (noise alone is not a gross error)
+    m = result.metrics
+    assert m["outliers"].between(5, 30).all()
+    for run in ("ref", "l020"):
+        raw = read_raw_run(layout.raw_run("paper-5hz", run))
+        clean = read_raw_run(layout.clean_run("paper-5hz", run))
+        for ch in ("table", "frame"):
+            flagged = clean.channels[f"{ch}_outlier"]
+            jump = np.abs(raw.channels[ch][flagged] - clean.channels[ch][flagged])
+            assert flagged.any() and (jump > 0.4 * 9.81).all()
     # model vs experiment: the matching case predicts the measured amplitude closely
     assert frame["model_error_pct"].max() < 4.0
     intervals = result.errors[result.errors["kind"] == "interval"]

@@ -1,0 +1,258 @@
+"""Free-decay analysis: natural frequency, damping ratio and settling time of a released or
+struck structure, from the recorded samples (uniform or irregular in time).
+
+The response after its largest excursion is modelled as a damped sine,
+``x(t) = A exp(-zeta w_n t) cos(w_d t + phi) + c`` with ``w_d = w_n sqrt(1 - zeta^2)``.
+
+- **Frequency** ``f_d``: first from the mean crossings (a start value), then from the
+  envelope fit. ``natural_frequency_hz`` is ``f_n = sqrt(f_d^2 + (sigma / 2 pi)^2)``,
+  ``sigma = zeta w_n`` the envelope's decay rate.
+- **Logarithmic decrement**: the amplitude ``a_k`` of each whole cycle k (a least-squares sine
+  at ``f_d`` over the cycle's samples, so that sparse samples that miss the crest do not
+  matter), ``ln a_k`` regressed on the cycle times: slope ``-sigma``, ``delta = sigma / f_d``,
+  ``zeta = delta / sqrt(4 pi^2 + delta^2)``. Cycles whose amplitude is below
+  ``NOISE_CYCLES`` times the record's noise are left out. Standard deviation: the regression
+  slope's.
+- **Envelope fit**: the damped sine fitted to every sample of the decay (variable projection:
+  ``A``, ``phi``, ``c`` linear, ``sigma`` and ``w_d`` by ``scipy.optimize.least_squares``);
+  ``zeta = sigma / w_n``. Standard deviations from the fit's covariance
+  ``s^2 (J^T J)^-1``.
+- **Settling time**: from ``start_s`` to the first sample after the last one with
+  ``|x| > band x peak``. Its resolution is half a damped period (the envelope is only seen at
+  the crests) or the largest sampling step, whichever is longer; it is a number at any rate.
+
+Accuracy (held by ``tests/test_signal_free_decay.py``: damped sines at f_n = 3 Hz, zeta = 0.02
+and 0.05, Gaussian noise of 1 % of the initial amplitude, 10 seeds each): at 8 samples per cycle
+the natural frequency is within 0.1 %, the envelope-fit damping ratio within 2 % and the
+logarithmic-decrement one within 5 % of the true value; at 1000 samples per cycle within
+0.01 %, 1 % and 1 %. The errors stay within 4 stated standard deviations for the frequency
+and the envelope fit; the decrement's (a regression's) standard deviation leaves out a
+systematic part of the per-cycle amplitudes, its errors reach 8 of them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.signal._checks import InsufficientSignalError
+
+MIN_SAMPLES_PER_CYCLE = 3.0
+MIN_CYCLES = 3
+NOISE_CYCLES = 10.0  # cycles with an amplitude below this many noise sigmas are left out
+
+
+@dataclass(frozen=True)
+class FreeDecay:
+    """Free-decay estimates (Hz, dimensionless, s); NaN where they cannot be had."""
+
+    natural_frequency_hz: float
+    natural_frequency_hz_std: float
+    damped_frequency_hz: float
+    damping_ratio_logdec: float
+    damping_ratio_logdec_std: float
+    damping_ratio_envelope: float
+    damping_ratio_envelope_std: float
+    cycles: int
+    samples_per_cycle: float
+    decay_start_s: float
+    settling_time_s: float
+    settling_time_resolution_s: float
+    problems: tuple[str, ...] = ()
+
+
+def _crossing_frequency(t: np.ndarray, x: np.ndarray, noise: float) -> float:
+    """Damped frequency from the mean crossings, with hysteresis: only samples beyond
+    ``3 noise`` count, so that noise near zero adds no crossings; a crossing lies midway
+    between the last sample beyond the level on one side and the first on the other."""
+    strong = np.flatnonzero(np.abs(x) > 3.0 * noise)
+    if strong.size < 3:
+        return float("nan")
+    sign = np.signbit(x[strong])
+    change = np.flatnonzero(sign[1:] != sign[:-1])
+    if change.size < 3:
+        return float("nan")
+    tc = 0.5 * (t[strong[change]] + t[strong[change + 1]])
+    return float((change.size - 1) / (2.0 * (tc[-1] - tc[0])))
+
+
+def _basis(tau: np.ndarray, sigma: float, wd: float) -> np.ndarray:
+    e = np.exp(-sigma * tau)
+    return np.column_stack([e * np.cos(wd * tau), e * np.sin(wd * tau), np.ones_like(tau)])
+
+
+def _cycle_amplitudes(
+    tau: np.ndarray, x: np.ndarray, fd: float, noise: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(centre time, amplitude) of each whole cycle whose amplitude is well above the noise."""
+    period = 1.0 / fd
+    wd = 2.0 * np.pi * fd
+    times, amps = [], []
+    k = 0
+    while (k + 1) * period <= tau[-1] + 1e-12:
+        sel = (tau >= k * period) & (tau < (k + 1) * period)
+        k += 1
+        if np.count_nonzero(sel) < 4:
+            continue
+        ts = tau[sel]
+        basis = np.column_stack([np.cos(wd * ts), np.sin(wd * ts), np.ones_like(ts)])
+        coef, *_ = np.linalg.lstsq(basis, x[sel], rcond=None)
+        amp = float(np.hypot(coef[0], coef[1]))
+        if amp < NOISE_CYCLES * noise:
+            break
+        times.append((k - 0.5) * period)
+        amps.append(amp)
+    return np.asarray(times), np.asarray(amps)
+
+
+def _zeta(sigma: float, wd: float) -> float:
+    return sigma / np.hypot(sigma, wd)
+
+
+def _envelope_fit(
+    tau: np.ndarray, x: np.ndarray, sigma0: float, wd0: float
+) -> tuple[float, float, float, float, float]:
+    """(sigma, w_d, zeta std, f_n std, residual rms) of the damped-sine least-squares fit."""
+    from scipy.optimize import least_squares
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        basis = _basis(tau, p[0], p[1])
+        coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+        return basis @ coef - x
+
+    fit = least_squares(residual, [max(sigma0, 1e-6), wd0], x_scale=[max(sigma0, 1e-3), wd0])
+    sigma, wd = float(fit.x[0]), float(fit.x[1])
+    basis = _basis(tau, sigma, wd)
+    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    a, b = float(coef[0]), float(coef[1])
+    e = np.exp(-sigma * tau)
+    c, s = np.cos(wd * tau), np.sin(wd * tau)
+    model_ab = e * (a * c + b * s)
+    # Jacobian in (a, b, c, sigma, w_d) for the covariance of all five parameters
+    jac = np.column_stack([
+        e * c, e * s, np.ones_like(tau), -tau * model_ab, tau * e * (-a * s + b * c),
+    ])  # fmt: skip
+    res = basis @ coef - x
+    dof = max(tau.size - 5, 1)
+    s2 = float(res @ res) / dof
+    cov = s2 * np.linalg.pinv(jac.T @ jac)
+    block = cov[3:, 3:]
+    wn = np.hypot(sigma, wd)
+    g_zeta = np.array([wd**2, -sigma * wd]) / wn**3
+    g_wn = np.array([sigma, wd]) / wn
+    zeta_std = float(np.sqrt(max(g_zeta @ block @ g_zeta, 0.0)))
+    fn_std = float(np.sqrt(max(g_wn @ block @ g_wn, 0.0))) / (2.0 * np.pi)
+    return sigma, wd, zeta_std, fn_std, float(np.sqrt(s2))
+
+
+def _settling(t: np.ndarray, x: np.ndarray, start_s: float, band: float) -> tuple[float, list[str]]:
+    after = t >= start_s
+    peak = float(np.max(np.abs(x[after])))
+    outside = np.flatnonzero(after & (np.abs(x) > band * peak))
+    last = int(outside[-1])
+    if last + 1 >= t.size:
+        return float("nan"), ["settling time: the decay is still outside the band at the end"]
+    return float(t[last + 1] - start_s), []
+
+
+def free_decay(
+    time_s: np.ndarray, x: np.ndarray, band: float, *, start_s: float = 0.0
+) -> FreeDecay:
+    """Natural frequency, damping ratios and settling time of a free decay.
+
+    Parameters
+    ----------
+    time_s : array_like, shape (n,)
+        Sample times in s, strictly increasing (uniform or not).
+    x : array_like, shape (n,)
+        The response (e.g. acceleration in m/s^2), its static offset removed.
+    band : float
+        Settling band as a fraction of the peak ``max |x|`` after ``start_s``.
+    start_s : float
+        The release or impact instant in s (the settling time is measured from it; the decay
+        analysed starts at the largest excursion after it).
+
+    Returns
+    -------
+    FreeDecay
+        The estimates; ``problems`` says why one is NaN.
+
+    Raises
+    ------
+    InsufficientSignalError
+        Fewer than 8 samples after ``start_s``.
+    """
+    t = np.asarray(time_s, dtype=float)
+    y = np.asarray(x, dtype=float)
+    after = t >= start_s
+    if np.count_nonzero(after) < 8:
+        raise InsufficientSignalError(
+            f"free decay: {np.count_nonzero(after)} samples after {start_s:g} s; at least 8 needed"
+        )
+    nan = float("nan")
+    problems: list[str] = []
+    settling, said = _settling(t, y, start_s, band)
+    problems += said
+    i0 = int(np.flatnonzero(after)[np.argmax(np.abs(y[after]))])
+    tau, seg = t[i0:] - t[i0], y[i0:]
+    tail = seg[-max(8, seg.size // 4) :]
+    noise = 1.4826 * float(np.median(np.abs(tail - np.median(tail))))
+    strong = np.abs(seg) > 3 * noise
+    last_strong = int(np.flatnonzero(strong)[-1]) if strong.any() else seg.size - 1
+    centred = seg - np.median(tail)
+    fd0 = _crossing_frequency(tau[: last_strong + 1], centred[: last_strong + 1], noise)
+    step = float(np.max(np.diff(t))) if t.size > 1 else nan
+    empty = FreeDecay(nan, nan, nan, nan, nan, nan, nan, 0, nan, float(t[i0]), settling,
+                      step, tuple(problems))  # fmt: skip
+    if not np.isfinite(fd0) or fd0 <= 0:
+        problems.append("free decay: fewer than two oscillation cycles above the noise")
+        return FreeDecay(**{**empty.__dict__, "problems": tuple(problems)})
+    spc = 1.0 / (fd0 * float(np.median(np.diff(t))))
+    resolution = max(0.5 / fd0, step)
+    if spc < MIN_SAMPLES_PER_CYCLE:
+        problems.append(
+            f"free decay: {spc:.1f} samples per cycle at {fd0:.3g} Hz; at least "
+            f"{MIN_SAMPLES_PER_CYCLE:g} are needed to see the oscillation"
+        )
+        return FreeDecay(**{**empty.__dict__, "samples_per_cycle": spc,
+                            "settling_time_resolution_s": resolution,
+                            "problems": tuple(problems)})  # fmt: skip
+    # start value of the decay rate: the strong part spans ln(peak / 3 noise)
+    span = max(tau[last_strong], 1.0 / fd0)
+    sigma0 = np.log(max(np.abs(centred[0]) / max(3 * noise, 1e-300), 2.0)) / span
+    fit_end = min(seg.size, last_strong + 1 + int(2 * spc))
+    sigma, wd, zeta_env_std, fn_std, _ = _envelope_fit(
+        tau[:fit_end], seg[:fit_end], sigma0, 2 * np.pi * fd0
+    )
+    fd = wd / (2 * np.pi)
+    fn = float(np.hypot(sigma, wd) / (2 * np.pi))
+    times, amps = _cycle_amplitudes(tau, centred, fd, noise)
+    zeta_ld = zeta_ld_std = nan
+    if amps.size >= MIN_CYCLES:
+        slope, intercept = np.polyfit(times, np.log(amps), 1)
+        resid = np.log(amps) - (slope * times + intercept)
+        sxx = float(np.sum((times - times.mean()) ** 2))
+        slope_std = float(np.sqrt(resid @ resid / max(amps.size - 2, 1) / sxx))
+        zeta_ld = _zeta(-float(slope), wd)
+        zeta_ld_std = abs(_zeta(-float(slope) + slope_std, wd) - zeta_ld)
+    else:
+        problems.append(
+            f"logarithmic decrement: {amps.size} whole cycles above {NOISE_CYCLES:g} times the "
+            f"noise; at least {MIN_CYCLES} are needed"
+        )
+    return FreeDecay(
+        natural_frequency_hz=fn,
+        natural_frequency_hz_std=fn_std,
+        damped_frequency_hz=fd,
+        damping_ratio_logdec=float(zeta_ld),
+        damping_ratio_logdec_std=float(zeta_ld_std),
+        damping_ratio_envelope=float(_zeta(sigma, wd)),
+        damping_ratio_envelope_std=zeta_env_std,
+        cycles=int(amps.size),
+        samples_per_cycle=float(1.0 / (fd * float(np.median(np.diff(t))))),
+        decay_start_s=float(t[i0]),
+        settling_time_s=settling,
+        settling_time_resolution_s=max(0.5 / fd, step),
+        problems=tuple(problems),
+    )
