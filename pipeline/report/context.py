@@ -71,19 +71,35 @@ def _channel_text(channel: Any) -> str:
     return f"{channel.name} ({', '.join(parts)})"
 
 
-def _outlier_filter_text(proc: Any, rate_hz: float) -> str:
-    """The filter's settings, and how many samples it flags in white noise alone (so that a
-    reader can tell its false alarms from gross errors)."""
-    from pipeline.signal.outliers import noise_flag_rate, window_samples
+def _outlier_filter_text(inputs: ReportInputs) -> str:
+    """What the process stage did to each channel, from the cleaning specs stored in the clean
+    files (``processing.cleaning``), not recomputed here."""
+    from pipeline.signal.cleaning import CleaningSpec
 
-    window = window_samples(proc.outlier_window_s, rate_hz)
-    noise = noise_flag_rate(window, proc.outlier_threshold)
-    return (
-        f"{proc.outlier_window_s * 1000:g} ms window ({window} samples at {rate_hz:g} Hz), "
-        f"{proc.outlier_threshold:g} σ; "
-        f"in white noise alone it flags {100 * noise:.1f} % of the samples, each replaced by the "
-        "window median"
-    )
+    specs = []
+    for item in inputs.runs:
+        stored = ((item.clean_meta or {}).get("processing") or {}).get("cleaning") or {}
+        specs += [(item.run.id, name, CleaningSpec.from_metadata(d)) for name, d in stored.items()]
+    if not specs:
+        if any(item.clean_meta is not None for item in inputs.runs):
+            return "not recorded in the cleaned runs (re-run aptmd process)"
+        return "not run yet (aptmd process)"
+    used = [spec for _, _, spec in specs if spec.applied]
+    parts = [f"applied to {len(used)} of {len(specs)} channels"]
+    if used:
+        windows = sorted({f"{s.window_samples} samples ({s.window_rule})" for s in used})
+        limits = sorted({f"{s.threshold:.3g}" for s in used})
+        floors = [s.floor for s in used]
+        parts.append(
+            f"rolling median over {', '.join(windows)}; a sample is replaced by the window "
+            f"median when it departs from it by more than {' / '.join(limits)} window robust σ "
+            f"and by more than the channel's noise floor ({min(floors):.3g} to "
+            f"{max(floors):.3g} m/s², the level its own noise reaches about once per record)"
+        )
+    skipped = [f"{run}/{name}: {spec.reason}" for run, name, spec in specs if not spec.applied]
+    if skipped:
+        parts.append("not applied to " + "; ".join(skipped))
+    return "; ".join(parts)
 
 
 def _given(campaign: Any, key: str) -> str:
@@ -105,14 +121,7 @@ def _derived_channels_text(campaign: Any) -> str:
     return "; ".join(parts)
 
 
-def _run_rate_hz(campaign: Any, metrics: Any) -> float | None:
-    """The processed runs' sample rate, when the campaign declares none (the first run's)."""
-    if metrics is None or "sample_rate_hz" not in metrics.columns or not len(metrics):
-        return None
-    return tables.number(metrics["sample_rate_hz"].iloc[0])
-
-
-def _settings(campaign: Any, metrics: Any = None) -> list[tuple[str, str]]:
+def _settings(campaign: Any, inputs: ReportInputs) -> list[tuple[str, str]]:
     """The campaign's settings as given: no acquisition for recordings made elsewhere, no stand
     when nothing is simulated; processing settings the file leaves out are marked default."""
     acq, proc, stand = campaign.acquisition, campaign.processing, campaign.stand
@@ -127,10 +136,8 @@ def _settings(campaign: Any, metrics: Any = None) -> list[tuple[str, str]]:
         ]
     else:
         out.append(("Channels (from the runs' columns)", _derived_channels_text(campaign)))
-    rate = acq.sample_rate_hz if acq.declared else _run_rate_hz(campaign, metrics)
-    if rate:
-        filter_text = _outlier_filter_text(proc, rate)
-        out.append(("Outlier filter" + _given(campaign, "outlier_window_s"), filter_text))
+    filter_text = _outlier_filter_text(inputs)
+    out.append(("Outlier filter" + _given(campaign, "outlier_window_s"), filter_text))
     forced = any(r.excitation_hz for r in campaign.runs)
     if forced:
         out.append(("Steady window" + _given(campaign, "steady_window_s"),
@@ -304,7 +311,7 @@ def build_context(
         "data_time": _utc(epoch, "%Y-%m-%d %H:%M UTC"),
         "data_time_iso": _utc(epoch, "%Y-%m-%dT%H:%M:%SZ"),
         "source_date_epoch": epoch,
-        "settings": _settings(campaign, inputs.metrics),
+        "settings": _settings(campaign, inputs),
         "summary": _summary(campaign, inputs.metrics, view),
         "summary_tables": [headline.headline_table(campaign, inputs.metrics)]
         + ([expected] if expected else []),
