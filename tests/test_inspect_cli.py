@@ -71,8 +71,9 @@ def test_readable_output_lists_channels_problems_and_notes(tmp_path: Path) -> No
     assert out.startswith(f"{path}: csv, {path.stat().st_size:,} bytes\n")
     assert "time column 'Time': 4 samples, 0 .. 0.15 s" in out
     assert "time column 'Time.1': 4 samples, 0 .. 0.3 s" in out
-    assert "│ a (g)   │ g    │       4 │       - │ 0..0.15 │   1 │   4 │" in out
-    assert "│ b       │ ?    │       4 │      10 │  0..0.3 │   2 │   5 │" in out
+    rows = {line.split()[0]: line.split()[1:] for line in out.splitlines() if line[:1] == " "}
+    assert rows["a"] == ["(g)", "g", "4", "-", "0..0.15", "1", "4"]
+    assert rows["b"] == ["?", "4", "10", "0..0.3", "2", "5"]
     assert "problems:\n  - a (g): irregular sampling" in out
     assert "notes:\n  - duplicated column name 'Time'" in out
 

@@ -184,6 +184,8 @@ class VirtualSource:
         }
 
     def start(self) -> str:
+        import scipy.signal  # noqa: F401  (the stepper's; imported here, not in the first read)
+
         self._t0 = time.monotonic()
         return pinned_or_now_iso()
 
@@ -191,11 +193,16 @@ class VirtualSource:
         if self._done >= self.total_samples:
             return None
         n = min(self.chunk, self.total_samples - self._done)
+        data = self.generate(self._done, n)
         if self.realtime:
-            delay = self._t0 + (self._done + n) / self.actual_rate_hz - time.monotonic()
+            # each chunk is handed over when its last sample would have been measured; a chunk
+            # that comes late moves the schedule on rather than letting the next ones burst
+            due = self._t0 + (self._done + n) / self.actual_rate_hz
+            delay = due - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-        data = self.generate(self._done, n)
+            else:
+                self._t0 -= delay
         self._done += n
         clipped = np.abs(data) >= self._range
         overloaded = tuple(int(i) for i in np.flatnonzero(clipped.any(axis=1)))

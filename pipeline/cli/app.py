@@ -7,6 +7,7 @@ exit status 1; usage errors exit 2 (Typer's own handling).
 
 from __future__ import annotations
 
+import copy
 import inspect
 import signal
 import sys
@@ -19,7 +20,7 @@ from typing import Annotated, Any
 
 import click
 import typer
-from typer.core import TyperGroup
+from typer.core import TyperArgument, TyperGroup, TyperOption
 
 from pipeline.errors import AptmdError
 from pipeline.stages.worker import STOPS
@@ -67,6 +68,83 @@ def sigterm_stops() -> Iterator[None]:
             signal.signal(signum, before)
 
 
+_CLICK_TYPES = {"str": "TEXT", "int": "INTEGER", "float": "FLOAT", "bool": "BOOLEAN",
+                "dir": "DIRECTORY", "file": "FILE", "path": "PATH"}  # fmt: skip
+
+
+def _click_type(param: Any, ctx: Any) -> str:
+    """A parameter's value as Click names it (TEXT, FLOAT, INTEGER RANGE, [a|b], FILE)."""
+    shown = TyperOption.display_type(param, ctx).strip("<>")
+    if shown.startswith("list[") and shown.endswith("]"):
+        shown = shown[5:-1]
+    if "|" in shown:
+        return f"[{shown}]"
+    if shown.endswith(" range"):
+        return f"{_CLICK_TYPES.get(shown[:-6], shown.upper())} RANGE"
+    return _CLICK_TYPES.get(shown, shown.upper())
+
+
+class _ClickStyleOption(TyperOption):
+    """An option shown as Click shows it: ``--run TEXT``, ``--jobs INTEGER RANGE``, a flag
+    with nothing after it."""
+
+    def display_type_rich(self, ctx: Any) -> str | None:
+        if self.metavar is not None:
+            return self.metavar
+        if self.is_flag or self.type_descriptor.annotation is bool:
+            return ""
+        return _click_type(self, ctx)
+
+
+class _ClickStyleArgument(TyperArgument):
+    """An argument shown as Click shows it: ``CAMPAIGN`` in the usage line (``[CAMPAIGN]``
+    when optional, ``CAMPAIGNS...`` when repeated) and in its errors, its type beside it."""
+
+    def _metavar(self) -> str:
+        return self.metavar or (self.name or "").upper()
+
+    def _usage_display_name(self) -> str:
+        name = self._metavar() if self.required else f"[{self._metavar()}]"
+        return name + ("..." if self.nargs != 1 else "")
+
+    def get_error_hint(self) -> str:
+        return f"'{self._metavar()}'"
+
+    def display_type_rich(self, ctx: Any) -> str | None:
+        return _click_type(self, ctx)
+
+
+def _click_style(command: Any, ctx: Any) -> None:
+    """Show the command's parameters with Click's metavars (Typer writes ``{campaign}``,
+    ``<bool>`` and ``<list[str]>``)."""
+    help_option = command.get_help_option(ctx)
+    for param in [*command.params, *([help_option] if help_option else [])]:
+        if type(param) is TyperOption:
+            param.__class__ = _ClickStyleOption
+        elif type(param) is TyperArgument:
+            param.__class__ = _ClickStyleArgument
+
+
+def _set_verbosity(ctx: Any, param: Any, value: bool) -> None:
+    if value:
+        state(ctx).verbosity = 1 if param.name == "verbose" else -1
+
+
+def _verbosity_options(group: Any, command: Any) -> None:
+    """``-v`` and ``-q`` after the command as before it (``aptmd report -q X`` as
+    ``aptmd -q report X``): the app's own options, copied onto the command, setting the same
+    verbosity and passing nothing to the command's function."""
+    if getattr(command, "_aptmd_verbosity", False):
+        return
+    taken = {opt for p in command.params for opt in (*p.opts, *p.secondary_opts)}
+    for param in group.params:
+        if param.name in ("verbose", "quiet") and not taken & set(param.opts):
+            option = copy.copy(param)
+            option.expose_value, option.callback = False, _set_verbosity
+            command.params.append(option)
+    command._aptmd_verbosity = True
+
+
 def plain_help(command: click.Command) -> None:
     """Help texts shown as written: brackets (``[stand]``, ``[[studies]]``) kept rather than read
     as Rich markup, and the docstrings' line breaks inside a paragraph joined, so that the
@@ -103,10 +181,13 @@ class _AptmdGroup(TyperGroup):
         command = super().get_command(ctx, name)
         if command is not None:
             plain_help(command)
+            _verbosity_options(self, command)
+            _click_style(command, ctx)
         return command
 
     def format_help(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         plain_help(self)
+        _click_style(self, ctx)
         super().format_help(ctx, formatter)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
@@ -120,7 +201,7 @@ app = typer.Typer(
     help="aptmd: shake-table experiments on adaptive pendulum tuned mass dampers, from "
     "acquisition to report.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
 )
 
@@ -162,6 +243,14 @@ def state(ctx: typer.Context) -> State:
     return obj
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from importlib.metadata import version
+
+        typer.echo(f"aptmd {version('aptmd')}")
+        raise typer.Exit()
+
+
 @app.callback()
 def main(
     ctx: typer.Context,
@@ -173,5 +262,11 @@ def main(
     ] = Path("."),
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Say more.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only errors.")] = False,
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
 ) -> None:
     ctx.obj = State(root=root, verbosity=1 if verbose else -1 if quiet else 0)

@@ -17,32 +17,36 @@ def _num(value: float | None, fmt: str = ".6g") -> str:
 
 
 def _render(summary: dict[str, Any]) -> None:
+    from rich import box
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
-    console = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+    width = None if sys.stdout.isatty() else 80
+    console = Console(highlight=False, width=width)
     size = summary["size_bytes"]
-    console.print(f"{escape(summary['file'])}: {summary['format']}, {size:,} bytes")
+    console.print(f"{escape(summary['file'])}: {summary['format']}, {size:,} bytes", soft_wrap=True)
     console.print(f"sha256 {summary['sha256']}")
     start = summary["start_time"] or (
         f"{summary['local_start_time']} (local time, no zone)"
         if summary["local_start_time"]
         else "not given"
     )
-    console.print(f"start: {start}" + ("; PARTIAL (truncated file)" if summary["partial"] else ""))
+    partial = "; PARTIAL (truncated file)" if summary["partial"] else ""
+    console.print(f"start: {start}{partial}", soft_wrap=True)
     groups: dict[str, int] = {}
     for ch in summary["channels"]:
         if ch["group"] is not None:
             groups[ch["group"]] = groups.get(ch["group"], 0) + 1
     if groups:
         listed = ", ".join(f"{escape(repr(g))} ({n} channels)" for g, n in groups.items())
-        console.print(f"groups: {listed}")
+        console.print(f"groups: {listed}", soft_wrap=True)
     for t in summary["time_columns"]:
         span = f"{_num(t['start_s'])} .. {_num(t['end_s'])} s"
-        console.print(f"time column {escape(repr(t['name']))}: {t['samples']:,} samples, {span}")
+        name = escape(repr(t["name"]))
+        console.print(f"time column {name}: {t['samples']:,} samples, {span}", soft_wrap=True)
     console.print(f"{len(summary['channels'])} channels:")
-    table = Table()
+    table = Table(box=box.SIMPLE_HEAD, collapse_padding=True, show_edge=False)
     table.add_column("channel", overflow="fold")
     for name in ("unit", "samples", "rate Hz", "time s", "min", "max"):
         table.add_column(name, justify="left" if name == "unit" else "right", no_wrap=True)
@@ -58,7 +62,11 @@ def _render(summary: dict[str, Any]) -> None:
             _num(ch["min"], ".5g"),
             _num(ch["max"], ".5g"),
         )
+    if not sys.stdout.isatty():  # piped: 80 columns, or wider where a name would fold
+        wide = console.options.update_width(10_000)
+        console.width = max(80, console.measure(table, options=wide).maximum)
     console.print(table)
+    console.width = width
     if summary["channels"] and any(ch["sample_rate_hz"] is None for ch in summary["channels"]):
         console.print("rate '-': irregular sampling or no rate in the file")
     for title, items in (("problems", summary["problems"]), ("notes", summary["notes"])):

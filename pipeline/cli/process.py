@@ -14,15 +14,16 @@ from pipeline.cli.progress import progress_bar
 SUMMARY_COLUMNS = (
     ("run", "run", "{}"),
     ("channel", "channel", "{}"),
-    ("excitation_hz_measured", "f Hz", "{:.3f}"),
+    ("excitation_hz_measured", "f\nHz", "{:.3f}"),
     ("peak_m_s2", "peak", "{:.3f}"),
     ("steady_amplitude_m_s2", "steady", "{:.3f}"),
-    ("reduction_steady_pct", "red. %", "{:.1f}"),
-    ("settling_time_s", "settle s", "{:.2f}"),
+    ("reduction_steady_pct", "red.\n%", "{:.1f}"),
+    ("settling_time_s", "settle\ns", "{:.2f}"),
     ("transmissibility", "|T|", "{:.2f}"),
-    ("model_error_pct", "model %", "{:.2f}"),
+    ("model_error_pct", "model\n%", "{:.2f}"),
     ("outliers", "outliers", "{}"),
 )
+WIDTH = 80  # the table's width when stdout is not a terminal
 
 
 def _cell(value: Any, fmt: str) -> str:
@@ -46,17 +47,38 @@ def records(metrics: Any) -> list[dict[str, Any]]:
 
 def _print_summary(metrics: Any) -> None:
     from rich.console import Console
-    from rich.table import Table
 
-    table = Table(title="Processed runs (accelerations in m/s², non-table channels)")
-    for _, title, _ in SUMMARY_COLUMNS:
-        table.add_column(title, justify="left" if title in ("run", "channel") else "right")
-    for row in metrics[metrics["role"] != "table"].to_dict(orient="records"):
-        table.add_row(*(_cell(row[key], fmt) for key, _, fmt in SUMMARY_COLUMNS))
     console = Console()
     if not console.is_terminal:
-        console = Console(width=100)
-    console.print(table)
+        console = Console(width=WIDTH)
+    console.print(summary_table(metrics))
+
+
+def summary_table(metrics: Any) -> Any:
+    """The non-table channels' metrics as a Rich table that fits 80 columns: headings on two
+    lines where they would be wide, never cut; long run or channel names fold instead."""
+    from rich import box
+    from rich.table import Table
+
+    table = Table(
+        title="Processed runs (accelerations in m/s², non-table channels)",
+        box=box.SIMPLE_HEAD,
+        padding=(0, 1),
+        collapse_padding=True,
+        show_edge=False,
+    )
+    for _, title, _ in SUMMARY_COLUMNS:
+        text = title in ("run", "channel")
+        table.add_column(
+            title,
+            justify="left" if text else "right",
+            min_width=max(len(line) for line in title.split("\n")),
+            overflow="fold" if text else "ellipsis",
+            no_wrap=not text,
+        )
+    for row in metrics[metrics["role"] != "table"].to_dict(orient="records"):
+        table.add_row(*(_cell(row[key], fmt) for key, _, fmt in SUMMARY_COLUMNS))
+    return table
 
 
 @app.command()

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from pipeline.cli.app import app, state
+from pipeline.cli.progress import progress_bar
 
 
 class ReportFormat(StrEnum):
@@ -34,6 +35,8 @@ def report(
     from pipeline.stages.report import report_campaign
 
     st = state(ctx)
-    written = report_campaign(st.campaign(campaign), st.layout(), format.value)
+    camp = st.campaign(campaign)
+    with progress_bar(st.show_progress) as tick:
+        written = report_campaign(camp, st.layout(), format.value, progress=tick)
     for path in written:
         typer.echo(str(path))

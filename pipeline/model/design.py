@@ -143,7 +143,10 @@ def mistuning_table(
     f0 = params.frame_frequency_hz
     at_hz = f0 if excitation_hz is None else float(excitation_hz)
     grid = np.linspace(0.2 * f0, 3.0 * f0, points)
-    reference = abs(transmissibility(params, None, at_hz, pendulum="absent")[0])
+    with np.errstate(divide="ignore", invalid="ignore"):  # an undamped frame at resonance
+        reference = abs(transmissibility(params, None, at_hz, pendulum="absent")[0])
+    if not math.isfinite(reference):
+        reference = math.inf  # its response grows without bound: any damper removes 100 %
     optimum = tuned_length_m(params)
     rows = []
     for length in lengths:

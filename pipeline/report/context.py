@@ -110,13 +110,18 @@ def safely(
 
 
 def _run_figures(
-    inputs: ReportInputs, cached: dict[str, sections.RunFigures], table_psd: bool
+    inputs: ReportInputs,
+    cached: dict[str, sections.RunFigures],
+    table_psd: bool,
+    progress: Callable[[str], None] | None = None,
 ) -> list[sections.RunFigures]:
     """Each run's figures: those ``aptmd run`` built in its per-run steps (without the PSD,
     so only when the spectra table has it: ``table_psd``), else made here."""
     frames = tables.frame_rows(inputs.metrics, inputs.campaign)
     out = []
     for item in inputs.runs:
+        if progress is not None:
+            progress(f"figures of run {item.run.id}")
         if table_psd and item.run.id in cached:
             out.append(cached[item.run.id])
             continue
@@ -220,16 +225,20 @@ def build_context(
     layout: Any,
     run_figures: dict[str, sections.RunFigures] | None = None,
     campaign_figures: Any = None,
+    progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """The template context of a campaign's report; ``run_figures`` (per-run figures, keyed by
     run id) and ``campaign_figures`` are figures already built from the same store by
     ``aptmd run``. They leave out the runs' PSDs, which come from the process stage's
-    spectra table, so they serve only when that table has them."""
+    spectra table, so they serve only when that table has them. ``progress(step)`` is told
+    each step as it begins: one per run, then the campaign figures."""
     inputs = load_inputs(campaign, layout)
     view = model_view.model_view(campaign, inputs.fitted, inputs.missing)
     table_psd = bool(sections.table_spectra(inputs))
-    run_figs = _run_figures(inputs, run_figures or {}, table_psd)
+    run_figs = _run_figures(inputs, run_figures or {}, table_psd, progress)
     frames = tables.frame_rows(inputs.metrics, campaign)
+    if progress is not None:
+        progress("campaign figures")
     parts = _parts(inputs, view, run_figs, frames, campaign_figures if table_psd else None)
     prov = details.provenance(inputs)
     epoch = source_date_epoch(inputs)

@@ -6,6 +6,7 @@ piece is stated in the report, never fatal. Files are written atomically.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,12 +30,14 @@ def report_campaign(
     formats: str | tuple[str, ...] = "all",
     *,
     kept_figures: bool = False,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> list[Path]:
     """Render the campaign's report; return the paths written (HTML first).
 
     ``kept_figures``: use the figures ``aptmd run`` built in its ``figures/<run>`` and
     ``campaign-figures`` steps (see :mod:`pipeline.report.cache`) instead of drawing them
-    again.
+    again. ``progress(step, done, total)`` is told each step as it begins (each run's
+    figures, the campaign figures, the HTML, the PDF).
     """
     from pipeline.atomic import write_bytes_atomic
     from pipeline.report.context import build_context
@@ -47,7 +50,17 @@ def report_campaign(
 
         run_figures = read_run_figures(campaign, layout)
         campaign_figures = read_campaign_figures(campaign, layout)
-    context = build_context(campaign, layout, run_figures, campaign_figures)
+    total = len(campaign.runs) + 1 + len(wanted)
+    done = 0
+
+    def step(what: str) -> None:
+        nonlocal done
+        if progress is not None:
+            progress(what, done, total)
+        done += 1
+
+    context = build_context(campaign, layout, run_figures, campaign_figures, progress=step)
+    step("HTML")
     html = render_html(context)
     written = []
     if "html" in wanted:
@@ -55,7 +68,10 @@ def report_campaign(
         write_bytes_atomic(path, html.encode("utf-8"))
         written.append(path)
     if "pdf" in wanted:
+        step("PDF")
         path = layout.report_pdf(campaign.id)
         write_bytes_atomic(path, render_pdf(html))
         written.append(path)
+    if progress is not None:
+        progress("done", total, total)
     return written
