@@ -356,6 +356,9 @@ def styled(builder: Any, *args: Any, **kwargs: Any) -> Any:
     """Call a figure builder under the report's matplotlib style, then thin the ticks."""
     import matplotlib
 
+    from pipeline.report.typefaces import use_in_matplotlib
+
+    use_in_matplotlib()
     with matplotlib.rc_context(STYLE):
         fig = builder(*args, **kwargs)
         for ax in fig.axes:

@@ -14,6 +14,7 @@ import base64
 import gc
 import hashlib
 import re
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -88,21 +89,33 @@ def pdf_source_id(pdf: bytes) -> str | None:
 def render_pdf(html: str) -> bytes:
     """The report as PDF (WeasyPrint, print CSS). Its only dates are the document's
     ``dcterms.created`` / ``modified`` (pinned by the context); WeasyPrint adds none, and its
-    document id is the HTML's :func:`source_id` and a hash of the content, so the same HTML
-    gives the same bytes with the same fonts and libraries."""
+    document id is the HTML's :func:`source_id` and a hash of the content, and its fonts are
+    the package's (:mod:`pipeline.report.typefaces`), so the same HTML gives the same bytes
+    with the same libraries on any machine."""
     import logging
 
     weasyprint = _weasyprint()
-    from weasyprint.urls import URLFetcher
+    from weasyprint.text.fonts import FontConfiguration
+
+    from pipeline.report.typefaces import font_face_css, isolated_fontconfig, url_fetcher
 
     logging.getLogger("weasyprint").setLevel(logging.ERROR)
     logging.getLogger("fontTools").setLevel(logging.ERROR)
-    # A report is self-contained: WeasyPrint may resolve data: URLs and nothing else.
-    fetcher = URLFetcher(allowed_protocols=("data",))
+    # A report is self-contained: WeasyPrint may resolve data: URLs and the shipped fonts.
+    fetcher = url_fetcher()
     identifier = source_id(html).encode("ascii")
-    with _collector_paused():
+    with _collector_paused(), isolated_fontconfig(), warnings.catch_warnings():
+        # no installed font is meant to be found: the shipped ones come with @font-face
+        warnings.filterwarnings("ignore", "No fonts configured in FontConfig", UserWarning)
+        fonts = FontConfiguration()
+        faces = weasyprint.CSS(string=font_face_css(), font_config=fonts, url_fetcher=fetcher)
         document = weasyprint.HTML(string=print_html(html), url_fetcher=fetcher, base_url=None)
-        return document.write_pdf(pdf_identifier=identifier, uncompressed_pdf=False)
+        return document.write_pdf(
+            stylesheets=[faces],
+            font_config=fonts,
+            pdf_identifier=identifier,
+            uncompressed_pdf=False,
+        )
 
 
 NO_PANGO = (
