@@ -1,0 +1,104 @@
+"""The campaign file's JSON Schema and reference come from the loader's own requests: the shipped
+schema is up to date, every example campaign validates, the schema's keys are the config
+dataclasses' fields, and what the loader refuses the schema refuses too."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from pathlib import Path
+
+import jsonschema
+import pytest
+from conftest import CAMPAIGN_TOML, write_campaign
+
+from pipeline import config
+from pipeline.campaign_schema import (
+    DESCRIPTIONS,
+    SCHEMA_PATH,
+    campaign_keys,
+    json_schema,
+    reference_markdown,
+    schema_text,
+)
+from pipeline.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = sorted((ROOT / "campaigns").glob("*.toml"))
+VALIDATOR = jsonschema.Draft202012Validator(json.loads(SCHEMA_PATH.read_text()))
+
+
+def test_the_shipped_schema_is_the_generated_one() -> None:
+    assert SCHEMA_PATH.read_text() == schema_text(), (
+        "pipeline/campaign.schema.json is stale: run python -m pipeline.campaign_schema"
+    )
+    jsonschema.Draft202012Validator.check_schema(json_schema())
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_every_example_campaign_validates_and_loads(path: Path) -> None:
+    VALIDATOR.validate(tomllib.loads(path.read_text()))
+    config.load_campaign(path)
+
+
+def test_the_example_campaign_names_the_schema_for_toml_editors() -> None:
+    path = ROOT / "campaigns" / "paper-5hz.toml"
+    first = path.read_text().splitlines()[0]
+    assert first.startswith("#:schema ")
+    assert (path.parent / first.split(maxsplit=1)[1]).resolve() == SCHEMA_PATH
+
+
+def test_the_test_campaign_validates() -> None:
+    VALIDATOR.validate(tomllib.loads(CAMPAIGN_TOML))
+
+
+TABLES = {
+    "campaign": (config.Campaign, {"path", "sha256", "stand", "acquisition", "processing",
+                                   "runs", "studies", "document"}),
+    "stand": (config.Stand, set()),
+    "acquisition": (config.Acquisition, set()),
+    "acquisition.channels": (config.Channel, set()),
+    "acquisition.virtual": (config.Virtual, set()),
+    "processing": (config.Processing, set()),
+    "runs": (config.Run, set()),
+    "studies": (config.Study, set()),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("table", TABLES)
+def test_schema_keys_are_the_dataclass_fields(table: str) -> None:
+    cls, not_keys = TABLES[table]
+    fields = {f.name for f in dataclasses.fields(cls)} - not_keys
+    keys = {k.name for k in campaign_keys() if k.table == table}
+    assert keys == fields
+
+
+def test_every_key_is_described_and_documented() -> None:
+    keys = campaign_keys()
+    assert {k.dotted for k in keys} <= set(DESCRIPTIONS) | {"campaign", "stand", "acquisition"}
+    text = reference_markdown()
+    for key in keys:
+        assert f"| `{key.name}` |" in text
+
+
+BAD = [
+    ("[processing]\noutlier_window_s = 0.01", "[processing]\noutlier_windw_s = 0.01"),
+    ("steady_window_s = 2.0", "steady_window_s = -2.0"),
+    ("steady_window_s = 2.0", 'steady_window_s = "2"'),
+    ('backend = "virtual"', 'backend = "usb"'),
+    ('id = "demo"', 'id = "../demo"'),
+    ('role = "frame"', 'role = "roof"'),
+    ('pendulum = "absent"', 'pendulum = "gone"'),
+    ("seed = 1", "seed = 1.5"),
+    ('[[runs]]\nid = "l020"', '[[runs]]\nid = "l020"\ncolour = "red"'),
+]
+
+
+@pytest.mark.parametrize(("good", "bad"), BAD, ids=[b for _, b in BAD])
+def test_what_the_loader_refuses_the_schema_refuses(tmp_path: Path, good: str, bad: str) -> None:
+    assert good in CAMPAIGN_TOML
+    text = CAMPAIGN_TOML.replace(good, bad, 1)
+    with pytest.raises(ConfigError):
+        config.load_campaign(write_campaign(tmp_path, text))
+    assert not VALIDATOR.is_valid(tomllib.loads(text))
