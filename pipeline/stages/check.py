@@ -15,7 +15,9 @@ def check_reports(
     campaign_paths: Iterable[Path], root: Path, **options: Any
 ) -> tuple[list[str], list[str]]:
     """Regenerate every report in a temporary root from the same campaign files and raw data;
-    return the committed reports that differ from what the data and code produce, and notes.
+    return, for each campaign, the first committed output (processed files in the order they
+    were written, then the HTML report, then the PDF) that differs from what the data and code
+    produce, and notes.
 
     The HTML must be identical byte for byte. A PDF whose bytes differ passes, with a note,
     when it was drawn from the identical HTML (its document id says so): only the fonts or the
@@ -44,6 +46,10 @@ def check_reports(
             if result.status != "ok":
                 problems.append(f"{result.id}: could not regenerate ({result.error})")
                 continue
+            first = _first_difference(layout, scratch, result.id)
+            if first:
+                problems.append(first)
+                continue
             for made in (scratch.report_html(result.id), scratch.report_pdf(result.id)):
                 committed = layout.reports_dir(result.id) / made.name
                 if not committed.exists():
@@ -57,9 +63,42 @@ def check_reports(
                         f"{committed}: drawn from the same HTML report with other fonts or "
                         "library versions (its bytes differ; its content does not)"
                     )
-                else:
+                else:  # the first that differs: the PDF is drawn from the HTML
                     problems.append(f"{committed}: differs from what the data and code produce")
+                    break
     return problems, notes
+
+
+def _first_difference(layout: Layout, scratch: Layout, cid: str) -> str | None:
+    """The first processed output, in the order they were written, whose committed copy
+    differs from the one regenerated (None when all that are committed agree). Parquet files
+    are compared by their columns (their metadata names library versions)."""
+    import pyarrow.parquet as pq
+
+    folder = scratch.processed_dir(cid)
+    made = [
+        p
+        for p in folder.rglob("*")
+        if p.is_file()
+        and not any(part.startswith(".") for part in p.relative_to(folder).parts)
+        and p.name != "manifest.json"
+        and p != scratch.fitted_parameters(cid)
+    ]
+    for path in sorted(made, key=lambda p: p.stat().st_mtime_ns):
+        committed = layout.processed_dir(cid) / path.relative_to(folder)
+        if not committed.exists():
+            continue
+        if path.suffix == ".parquet":
+            same = (
+                pq.read_table(path)
+                .replace_schema_metadata()
+                .equals(pq.read_table(committed).replace_schema_metadata())
+            )
+        else:
+            same = path.read_bytes() == committed.read_bytes()
+        if not same:
+            return f"{committed}: differs from what the data and code produce"
+    return None
 
 
 def _link_or_copy(src: Path, dst: Path) -> None:

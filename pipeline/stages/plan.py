@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import pipeline
+from pipeline.code import code_print
 from pipeline.config import Campaign, Run
 from pipeline.incremental import Manifest, fingerprint
 from pipeline.layout import Layout
@@ -231,7 +231,7 @@ def _derive(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> 
             "raw": manifest.file_hash(raw),
             "run": fingerprint(_settings(run)),
             "processing": processing,
-            "aptmd": pipeline.__version__,
+            "code": code_print("pipeline.stages.process"),
         }
         steps.append(
             Step(
@@ -245,7 +245,7 @@ def _derive(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> 
     common = {
         "stand": _stand_print(campaign, layout, manifest),
         "acquisition": _acquisition_print(campaign),
-        "aptmd": pipeline.__version__,
+        "code": code_print("pipeline.stages.simulate"),
     }
     for run in campaign.runs:
         if not run.has_damper_setting:
@@ -306,7 +306,7 @@ def _tables_step(campaign: Campaign, layout: Layout, manifest: Manifest) -> Step
         "runs": fingerprint([_settings(r) for r in campaign.runs]),
         "processing": fingerprint(campaign.processing),
         "stand": _stand_print(campaign, layout, manifest),
-        "aptmd": pipeline.__version__,
+        "code": code_print("pipeline.stages.process_tables"),
     }
     tables = (layout.metrics(cid), layout.errors(cid), layout.spectra(cid))
     return Step(
@@ -335,7 +335,7 @@ def _figure_step(campaign: Campaign, layout: Layout, manifest: Manifest, run: Ru
         "campaign": campaign.sha256,
         "files": [manifest.file_hash(p) for p in files],
         "sim": manifest.file_hash(layout.sim_run(cid, run.id)),
-        "aptmd": pipeline.__version__,
+        "code": code_print("pipeline.report.cache"),
     }
     return Step(
         **_base(campaign, layout),
@@ -355,7 +355,7 @@ def _campaign_figures_step(campaign: Campaign, layout: Layout, manifest: Manifes
     inputs = {
         "campaign": campaign.sha256,
         "files": [manifest.file_hash(p) for p in campaign_figure_files(campaign, layout)],
-        "aptmd": pipeline.__version__,
+        "code": code_print("pipeline.report.cache"),
     }
     return Step(
         **_base(campaign, layout),
@@ -373,7 +373,7 @@ def _report(campaign: Campaign, layout: Layout, manifest: Manifest, _: bool) -> 
         "processed": _hash_tree(
             manifest, layout.processed_dir(cid), skip=(layout.manifest(cid), layout.lock(cid))
         ),
-        "aptmd": pipeline.__version__,
+        "code": code_print("pipeline.stages.report"),
     }
     step = Step(
         **_base(campaign, layout),
