@@ -111,8 +111,8 @@ def _policies(s: Section, key: str) -> tuple[str, ...]:
     return tuple(values)
 
 
-def _actuator(path: Path, key: str, table: Any) -> ActuatorSettings:
-    a = Section(path, f"{key}.actuator", table)
+def _actuator(path: Path, key: str, table: Any, problems: list[str] | None) -> ActuatorSettings:
+    a = Section(path, f"{key}.actuator", table, problems)
     out = ActuatorSettings(
         min_length_m=a.get("min_length_m", "number", 0.005, gt=0),
         max_length_m=a.get("max_length_m", "number", 0.08, gt=0),
@@ -166,10 +166,11 @@ def load_adaptive_study(s: Section, path: Path, index: int) -> AdaptiveStudy:
         stiffness_spread=s.get("stiffness_spread", "number", 0.1, ge=0, lt=1),
         pendulum_damping_spread=s.get("pendulum_damping_spread", "number", 0.5, ge=0, lt=1),
         robustness_seed=s.get("robustness_seed", "integer", 1, ge=0),
-        actuator=_actuator(path, key, s.get("actuator", "table", {})),
+        actuator=_actuator(path, key, s.get("actuator", "table", {}), s.problems),
     )
     s.finish()
-    _check_relations(s, key, study)
+    if study.duration_s is not None:  # a missing duration_s is reported with the file's others
+        _check_relations(s, key, study)
     return study
 
 
