@@ -5,6 +5,7 @@ leaves its temporary file, which :func:`remove_stale_temporaries` clears)."""
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import json
 import os
@@ -13,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import RunExistsError
+from pipeline.errors import AptmdError, RunExistsError
 
 
 @contextlib.contextmanager
@@ -28,8 +29,11 @@ def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
             f"{path}: already exists; a recorded run is never overwritten unless you ask for it "
             "explicitly (--replace)"
         )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise _naming(exc, path) from None
     tmp = Path(tmp_name)
     try:  # from here on, an interrupt (Ctrl-C) leaves no temporary file behind
         os.close(fd)
@@ -41,8 +45,31 @@ def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
             raise RunExistsError(f"{path}: appeared while it was being written; nothing replaced")
         os.replace(tmp, path)
         fsync_dir(path.parent)
+    except OSError as exc:
+        if isinstance(exc, AptmdError):
+            raise
+        raise _naming(exc, path) from None
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def _naming(exc: OSError, path: Path) -> OSError:
+    """The error of writing ``path`` naming ``path`` itself (not its temporary file, or no
+    file at all, as pyarrow's errors do), with its errno where only the text holds it."""
+    code = exc.errno
+    if code is None:
+        text = str(exc)
+        code = next((c for c, s in _ERRNO_TEXT.items() if s in text), None)
+    reason = exc.strerror or (os.strerror(code) if code else str(exc))
+    return OSError(code, f"cannot write it ({reason})", str(path))
+
+
+_ERRNO_TEXT = {
+    errno.ENOSPC: "No space left on device",
+    errno.EDQUOT: "Disk quota exceeded",
+    errno.EROFS: "Read-only file system",
+    errno.EACCES: "Permission denied",
+}
 
 
 STALE_AFTER_S = 600.0

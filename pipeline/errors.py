@@ -33,3 +33,27 @@ class HardwareError(AptmdError, RuntimeError):
 
 class StageError(AptmdError, RuntimeError):
     """A pipeline stage cannot proceed (missing input from an earlier stage, lock held...)."""
+
+
+def os_error_message(exc: OSError) -> str:
+    """One line for a file-system error met while reading or writing: the path, what the
+    system said and how to fix it (a read-only folder, a full disk, a name too long...)."""
+    import errno
+
+    where = exc.filename if exc.filename is not None else "a file"
+    if exc.filename2 is not None:
+        where = f"{exc.filename} -> {exc.filename2}"
+    reason = exc.strerror or str(exc)
+    fixes = {
+        errno.EACCES: "make it (and its folder) writable for you, or use another --root",
+        errno.EPERM: "make it (and its folder) writable for you, or use another --root",
+        errno.EROFS: "the file system is mounted read-only: remount it writable, or use "
+        "another --root",
+        errno.ENOSPC: "the disk is full: free disk space, then run the command again (nothing "
+        "half-written was kept)",
+        errno.EDQUOT: "the disk quota is used up: free space, then run the command again",
+        errno.ENAMETOOLONG: "use shorter campaign and run ids, or a shorter --root path",
+        errno.ENOENT: "check the path",
+    }
+    fix = fixes.get(exc.errno, "fix that, then run the command again")
+    return f"{where}: {reason}; {fix}"

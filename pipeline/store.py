@@ -160,7 +160,11 @@ class RunWriter:
         import pyarrow.parquet as pq
 
         tmp = self._atomic.__enter__()
-        self._writer = pq.ParquetWriter(tmp, self.schema, **_writer_options(self.schema))
+        try:
+            self._writer = pq.ParquetWriter(tmp, self.schema, **_writer_options(self.schema))
+        except BaseException:  # the temporary file goes, the error names the run file
+            if not self._atomic.__exit__(*sys.exc_info()):
+                raise
         return self
 
     def write(self, columns: Mapping[str, np.ndarray]) -> None:

@@ -21,7 +21,7 @@ import click
 import typer
 from typer.core import TyperGroup
 
-from pipeline.errors import AptmdError
+from pipeline.errors import AptmdError, os_error_message
 from pipeline.stages.worker import STOPS
 
 COMMAND_ORDER = (
@@ -91,6 +91,9 @@ class _AptmdGroup(TyperGroup):
                 return super().invoke(ctx)
         except AptmdError as exc:
             typer.echo(f"Error: {exc}", err=True)
+            raise typer.Exit(1) from None
+        except OSError as exc:  # a read-only folder, a full disk: the path and the fix
+            typer.echo(f"Error: {os_error_message(exc)}", err=True)
             raise typer.Exit(1) from None
         except Terminated as stop:
             typer.echo(f"Error: {STOPS[stop.signum]}", err=True)

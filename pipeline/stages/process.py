@@ -79,6 +79,8 @@ class RunSource:
         self._group_rows = [
             self._pf.metadata.row_group(i).num_rows for i in range(self._pf.num_row_groups)
         ]
+        if self.samples < 16:  # checked first: too few samples to resample, too
+            raise DataError(f"{path}: {self.samples} samples; too few to process")
         rate = (self.meta.get("sample_rate_hz") or {}).get("actual")
         self._memory: dict[str, np.ndarray] | None = None
         self.warnings: list[str] = []

@@ -1,0 +1,181 @@
+"""Read-only folders and a full disk: one ``Error:`` line naming the path and the fix, exit 1,
+nothing half-written. Real read-only mounts and a small tmpfs where the machine allows (root
+with mount), else the same errors raised by the system calls, patched."""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import subprocess
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from conftest import CAMPAIGN_TOML, write_campaign
+from test_process_stage import make_runs
+from typer.testing import CliRunner
+
+from pipeline.cli import app
+
+runner = CliRunner()
+
+
+def _mount(*args: str) -> bool:
+    if os.geteuid() != 0:
+        return False
+    return subprocess.run(["mount", *args], capture_output=True).returncode == 0
+
+
+@contextlib.contextmanager
+def read_only(folder: Path) -> Iterator[None]:
+    """``folder`` mounted read-only (a bind mount) for the block; skips where it cannot be."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if not _mount("--bind", str(folder), str(folder)):
+        pytest.skip("cannot bind-mount here (needs root and mount)")
+    try:
+        if not _mount("-o", "remount,ro,bind", str(folder)):
+            pytest.skip("cannot remount read-only here")
+        yield
+    finally:
+        subprocess.run(["umount", "--lazy", str(folder)], check=True)
+
+
+@contextlib.contextmanager
+def small_disk(folder: Path, size: str) -> Iterator[Path]:
+    """A tmpfs of ``size`` mounted at ``folder`` for the block; skips where it cannot be."""
+    folder.mkdir(parents=True)
+    if not _mount("-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)):
+        pytest.skip("cannot mount a tmpfs here (needs root and mount)")
+    try:
+        yield folder
+    finally:
+        import gc
+
+        gc.collect()  # files a failed command left open (in its traceback's frames)
+        subprocess.run(["umount", "--lazy", str(folder)], check=True)
+
+
+def run(root: Path, *args: str):
+    return runner.invoke(app, ["--root", str(root), *args])
+
+
+def one_error(result) -> str:
+    assert result.exit_code == 1, result.output
+    assert "Traceback" not in result.output
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith("Error: ")
+    return line
+
+
+def temporaries(root: Path) -> list[Path]:
+    return sorted(root.rglob(".*.tmp"))
+
+
+@pytest.mark.parametrize("command", ["process", "simulate", "run"])
+def test_a_read_only_processed_folder_is_one_error_line(tmp_path: Path, command: str) -> None:
+    make_runs(tmp_path)
+    (tmp_path / "processed" / "demo").mkdir(parents=True)
+    with read_only(tmp_path / "processed"):
+        line = one_error(run(tmp_path, command, "demo"))
+    assert f"Error: {tmp_path / 'processed' / 'demo'}" in line
+    assert "Read-only file system" in line and "mounted read-only: remount it" in line
+    assert not any((tmp_path / "processed").rglob("*.parquet"))
+
+
+def test_a_read_only_reports_folder_is_one_error_line(tmp_path: Path) -> None:
+    make_runs(tmp_path)
+    (tmp_path / "reports").mkdir()
+    with read_only(tmp_path / "reports"):
+        line = one_error(run(tmp_path, "report", "demo", "--format", "html"))
+    assert line.startswith(f"Error: {tmp_path / 'reports' / 'demo'}")
+    assert "Read-only file system" in line
+    assert not any((tmp_path / "reports").rglob("report.*"))
+
+
+def test_a_permission_error_names_the_folder_and_the_fix(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """As a user without write permission meets it (root is never refused by chmod)."""
+    make_runs(tmp_path)
+    real = tempfile.mkstemp
+
+    def refused(*args, dir=None, **kwargs):
+        if "processed" in str(dir):
+            raise PermissionError(errno.EACCES, "Permission denied", str(dir))
+        return real(*args, dir=dir, **kwargs)
+
+    monkeypatch.setattr(tempfile, "mkstemp", refused)
+    line = one_error(run(tmp_path, "process", "demo"))
+    assert "processed/demo/clean/ref.parquet: cannot write it (Permission denied); make it" in line
+    assert "writable for you, or use another --root" in line
+    assert temporaries(tmp_path) == []
+
+
+@pytest.mark.parametrize(("command", "size"), [("simulate", "200k"), ("process", "150k")])
+def test_a_full_disk_is_one_error_line_and_leaves_nothing_half_written(
+    tmp_path: Path, command: str, size: str
+) -> None:
+    make_runs(tmp_path / "src")
+    with small_disk(tmp_path / "disk", size) as root:
+        write_campaign(root)
+        (root / "raw").mkdir()
+        subprocess.run(["cp", "-r", str(tmp_path / "src" / "raw" / "demo"), str(root / "raw")],
+                       check=True)  # fmt: skip
+        line = one_error(run(root, command, "demo"))
+        assert "cannot write it (" in line and "No space left on device" in line
+        assert "the disk is full: free disk space, then run the command again" in line
+        assert line.startswith(f"Error: {root / 'processed' / 'demo'}")
+        assert temporaries(root) == []
+
+
+def test_a_full_disk_in_a_report_is_one_error_line(tmp_path: Path) -> None:
+    make_runs(tmp_path / "src", sims=True)
+    with small_disk(tmp_path / "disk", "400k") as root:
+        write_campaign(root)
+        for folder in ("raw", "processed"):
+            subprocess.run(["cp", "-r", str(tmp_path / "src" / folder), str(root)], check=True)
+        subprocess.run(["dd", "if=/dev/zero", f"of={root / 'filler'}", "bs=1k", "count=2000"],
+                       capture_output=True)  # fmt: skip
+        line = one_error(run(root, "report", "demo", "--format", "html"))
+        assert "No space left on device" in line and "free disk space" in line
+        assert temporaries(root) == []
+        assert not (root / "reports" / "demo" / "report.html").exists()
+
+
+def test_a_full_disk_simulated_names_the_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where no tmpfs can be mounted: pyarrow's own ENOSPC error (no errno, no path)."""
+    import pyarrow.parquet as pq
+
+    make_runs(tmp_path)
+    real_init = pq.ParquetWriter.__init__
+
+    def full(self, where, *args, **kwargs):
+        if "/sim/" in str(where):
+            raise OSError("Error writing bytes to file. Detail: [errno 28] No space left on device")
+        real_init(self, where, *args, **kwargs)
+
+    monkeypatch.setattr(pq.ParquetWriter, "__init__", full)
+    line = one_error(run(tmp_path, "simulate", "demo"))
+    assert line.startswith(f"Error: {tmp_path / 'processed' / 'demo' / 'sim' / 'ref.parquet'}: ")
+    assert "the disk is full: free disk space" in line
+    assert temporaries(tmp_path) == []
+
+
+def test_a_one_row_csv_in_process_is_one_error_line(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML + (
+        '\n[[runs]]\nid = "one"\npendulum = "absent"\nsource = "../rec/one.csv"\n'
+        'units = { table = "g", frame = "g" }\n'
+    )
+    write_campaign(tmp_path, text)
+    (tmp_path / "rec").mkdir()
+    (tmp_path / "rec" / "one.csv").write_text("time_s,table,frame\n0.0,0.1,0.2\n")
+    ingested = run(tmp_path, "ingest", "demo", "--run", "one")
+    if ingested.exit_code == 1:  # refused at ingest: one line too
+        one_error(ingested)
+        return
+    line = one_error(run(tmp_path, "process", "demo"))
+    assert "one.parquet" in line
