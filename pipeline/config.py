@@ -207,7 +207,7 @@ def load_campaign(path: str | Path) -> Campaign:
         studies=studies,
         document=doc,
     )
-    check_limits(loaded)
+    check_limits(loaded, path)
     return loaded
 
 

@@ -147,7 +147,7 @@ MAX_LENGTH_M = 100.0
 overflow the model's matrices."""
 
 
-def check_limits(campaign: Any) -> None:
+def check_limits(campaign: Any, path: Path | None = None) -> None:
     """Sanity limits of a loaded campaign against what its backend and the model can do:
     rates, durations, samples per run, activation times within the run, cable lengths.
 
@@ -156,7 +156,7 @@ def check_limits(campaign: Any) -> None:
     ConfigError
         Naming the file, the dotted key, the value, the rule and a fix.
     """
-    path = campaign.path
+    path = campaign.path if path is None else path  # as the user gave it, like other errors
 
     def fail(key: str, value: Any, rule: str, fix: str) -> None:
         raise ConfigError(f"{path}: {key} = {value!r}: {rule}; {fix}")
