@@ -86,8 +86,20 @@ def _computed(pf: Any) -> str:
     return content.hexdigest()
 
 
+RAW_FIX = (
+    "aptmd will not use it; restore the file from a backup, or record or ingest the run again "
+    "(--replace)"
+)
+DERIVED_FIX = "aptmd will not use it; delete it and rebuild it with `aptmd run`"
+
+
 def verify_raw_run(path: Path) -> str:
-    """Check that a raw run file still holds what was written; return its content hash.
+    """:func:`verify_run_file` for a raw file (restored from a backup or recorded again)."""
+    return verify_run_file(path)
+
+
+def verify_run_file(path: Path, *, what: str = "raw run file", fix: str = RAW_FIX) -> str:
+    """Check that a run file still holds what was written; return its content hash.
 
     Reads every value once (about 20 ms for a 100 s run of three channels at 12.8 kHz). A file
     without a stored hash (written by another tool) is accepted and its hash computed.
@@ -103,18 +115,14 @@ def verify_raw_run(path: Path) -> str:
     import pyarrow.parquet as pq
 
     path = Path(path)
-    fix = (
-        "aptmd will not use it; restore the file from a backup, or record or ingest the run "
-        "again (--replace)"
-    )
     try:
         st = path.stat()
     except FileNotFoundError:
-        raise DataError(f"{path}: no such raw run file; record or ingest the run first") from None
+        raise DataError(f"{path}: no such {what}") from None
     except OSError as exc:
-        raise DataError(f"{path}: cannot read the raw run file ({exc}); {fix}") from None
+        raise DataError(f"{path}: cannot read the {what} ({exc}); {fix}") from None
     if not stat_mode.S_ISREG(st.st_mode):
-        raise DataError(f"{path}: not a regular file, so not a raw run file; {fix}")
+        raise DataError(f"{path}: not a regular file, so not a {what}; {fix}")
     key = (str(path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
     if key in _VERIFIED:
         return _VERIFIED[key]
@@ -124,19 +132,19 @@ def verify_raw_run(path: Path) -> str:
         plain = (pf.metadata.metadata or {}).get(META_KEY)
         arrow = (pf.schema_arrow.metadata or {}).get(META_KEY)
     except (OSError, MemoryError) as exc:
-        raise DataError(f"{path}: cannot read the raw run file ({exc}); {fix}") from None
+        raise DataError(f"{path}: cannot read the {what} ({exc}); {fix}") from None
     except Exception as exc:  # pyarrow raises several types for a damaged file
-        raise DataError(f"{path}: damaged raw run file, unreadable ({exc}); {fix}") from None
+        raise DataError(f"{path}: damaged {what}, unreadable ({exc}); {fix}") from None
     if stored is not None and stored != actual:
         raise DataError(
-            f"{path}: damaged or changed raw run file: its content no longer matches the content "
+            f"{path}: damaged or changed {what}: its content no longer matches the content "
             f"hash stored when it was written ({stored[:12]}..., now {actual[:12]}...); {fix}"
         )
     if stored is not None and plain != arrow:
         # the footer holds the aptmd document twice: plain (what other readers take) and in the
         # serialised Arrow schema (what pyarrow, and so the hash, takes)
         raise DataError(
-            f"{path}: damaged or changed raw run file: the two copies of its aptmd metadata "
+            f"{path}: damaged or changed {what}: the two copies of its aptmd metadata "
             f"document in the footer differ; {fix}"
         )
     _VERIFIED[key] = actual

@@ -115,3 +115,23 @@ def test_process_and_simulate_refuse_a_changed_raw_file(tmp_path: Path, command:
     assert lines[0].startswith(f"Error: {raw}: damaged or changed raw run file")
     assert not (tmp_path / "processed" / "demo" / "clean" / "l020.parquet").exists()
     assert not (tmp_path / "processed" / "demo" / "sim" / "l020.parquet").exists()
+
+
+@pytest.mark.parametrize("kind", ["raw", "clean"])
+def test_the_report_does_not_use_a_changed_run_file_and_says_so(tmp_path: Path, kind: str) -> None:
+    from pipeline.layout import Layout
+    from pipeline.report.inputs import load_inputs
+    from pipeline.stages.process import process_campaign
+
+    campaign, layout, _ = make_runs(tmp_path)
+    process_campaign(campaign, layout)
+    path = layout.raw_run("demo", "l020") if kind == "raw" else layout.clean_run("demo", "l020")
+    _flip(path, _data_offset(path, 2))
+    inputs = load_inputs(campaign, Layout(tmp_path))
+    item = next(r for r in inputs.runs if r.run.id == "l020")
+    meta = item.raw_meta if kind == "raw" else item.clean_meta
+    assert meta is None  # not shown
+    stated = " ".join(inputs.missing)
+    assert f"{path}: damaged or changed" in stated
+    fix = "restore the file from a backup" if kind == "raw" else "rebuild it with `aptmd run`"
+    assert fix in stated

@@ -63,14 +63,21 @@ class ReportInputs:
 
 
 def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] | None:
+    """A run file's metadata document, or None (and a problem stated) when it is absent,
+    unreadable or no longer holds what was written (its content hash): never shown then."""
+    from pipeline.integrity import DERIVED_FIX, verify_run_file
     from pipeline.store import read_run_schema
 
     if not path.exists():
         return None
     try:
         meta, _ = read_run_schema(path)
+        if what.startswith("raw"):
+            verify_run_file(path)
+        else:
+            verify_run_file(path, what=f"{what} file", fix=DERIVED_FIX)
     except DataError as exc:
-        problems.append(f"{what} unreadable: {exc}")
+        problems.append(f"{what} not used: {exc}")
         return None
     return meta
 
