@@ -135,3 +135,21 @@ def test_the_report_does_not_use_a_changed_run_file_and_says_so(tmp_path: Path, 
     assert f"{path}: damaged or changed" in stated
     fix = "restore the file from a backup" if kind == "raw" else "rebuild it with `aptmd run`"
     assert fix in stated
+
+
+def test_ingesting_a_changed_aptmd_run_file_is_refused(tmp_path: Path) -> None:
+    """A damaged copy is not laundered into a fresh raw file with a new, valid hash."""
+    import pipeline.cli.ingest  # noqa: F401  (registers the command)
+
+    make_runs(tmp_path)
+    copy = tmp_path / "copy.parquet"
+    copy.write_bytes((tmp_path / "raw" / "demo" / "l020.parquet").read_bytes())
+    (tmp_path / "raw" / "demo" / "l020.parquet").unlink()
+    _flip(copy, _data_offset(copy, 2))
+    result = runner.invoke(
+        app, ["--root", str(tmp_path), "ingest", "demo", "--run", "l020", str(copy)]
+    )
+    assert result.exit_code == 1, result.output
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith(f"Error: {copy}: damaged or changed Parquet run file")
+    assert not (tmp_path / "raw" / "demo" / "l020.parquet").exists()

@@ -29,10 +29,15 @@ def read_parquet(path: Path, **hints: Any) -> Recording:
     group by row group as they are used). Close the recording when done."""
     import pyarrow.parquet as pq
 
+    from pipeline.integrity import stored_content_hash, verify_run_file
     from pipeline.store import TIME_COLUMN, read_run_schema
 
     path = Path(path)
     meta, fields = read_run_schema(path)
+    if stored_content_hash(path) is not None:  # an aptmd run file: it must hold what it held
+        verify_run_file(
+            path, what="Parquet run file", fix="ingest an undamaged copy (from a backup)"
+        )
     try:
         pf = pq.ParquetFile(path)
     except Exception as exc:  # pyarrow raises several types for a damaged file
