@@ -14,15 +14,26 @@ from pipeline.cli.progress import progress_bar
 SUMMARY_COLUMNS = (
     ("run", "run", "{}"),
     ("channel", "channel", "{}"),
-    ("excitation_hz_measured", "f Hz", "{:.3f}"),
+    ("excitation_hz_measured", "f\nHz", "{:.3f}"),
+    ("natural_frequency_hz", "f_n\nHz", "{:.3f}"),
+    ("damping_ratio_logdec", "zeta", "{:.4f}"),
     ("peak_m_s2", "peak", "{:.3f}"),
     ("steady_amplitude_m_s2", "steady", "{:.3f}"),
-    ("reduction_steady_pct", "red. %", "{:.1f}"),
-    ("settling_time_s", "settle s", "{:.2f}"),
+    ("headline_pct", "red.\n%", "{:.1f}"),
+    ("headline_basis", "of", "{}"),
+    ("settling_time_s", "settle\ns", "{:.2f}"),
     ("transmissibility", "|T|", "{:.2f}"),
-    ("model_error_pct", "model %", "{:.2f}"),
+    ("model_error_pct", "model\n%", "{:.2f}"),
     ("outliers", "outliers", "{}"),
 )
+"""(metrics column, title, format); a column no row has a value in is left out. "red. %" is
+the report's headline change against the reference (steady amplitude, else peak; for a free
+decay the damping ratio increase, else the settling-time reduction, else the peak), and "of"
+says which."""
+
+
+BASIS_SHORT = {"steady amplitude": "steady", "damping ratio": "zeta +", "settling time": "settle"}
+WIDTH = 80  # the table's width when stdout is not a terminal
 
 
 def _cell(value: Any, fmt: str) -> str:
@@ -46,17 +57,50 @@ def records(metrics: Any) -> list[dict[str, Any]]:
 
 def _print_summary(metrics: Any) -> None:
     from rich.console import Console
-    from rich.table import Table
 
-    table = Table(title="Processed runs (accelerations in m/s², non-table channels)")
-    for _, title, _ in SUMMARY_COLUMNS:
-        table.add_column(title, justify="left" if title in ("run", "channel") else "right")
-    for row in metrics[metrics["role"] != "table"].to_dict(orient="records"):
-        table.add_row(*(_cell(row[key], fmt) for key, _, fmt in SUMMARY_COLUMNS))
     console = Console()
     if not console.is_terminal:
-        console = Console(width=100)
-    console.print(table)
+        console = Console(width=WIDTH)
+    console.print(summary_table(metrics))
+
+
+def summary_table(metrics: Any) -> Any:
+    """The non-table channels' metrics as a Rich table that fits 80 columns: headings on two
+    lines where they would be wide, never cut; long run or channel names fold instead."""
+    from rich import box
+    from rich.table import Table
+
+    from pipeline.report.headline import headline_reduction
+
+    table = Table(
+        title="Processed runs (accelerations in m/s², non-table channels)",
+        box=box.SIMPLE_HEAD,
+        padding=(0, 1),
+        collapse_padding=True,
+        show_edge=False,
+    )
+    rows = metrics[metrics["role"] != "table"].to_dict(orient="records")
+    for row in rows:
+        head = headline_reduction(row)
+        row["headline_pct"] = head.value_pct if head else None
+        row["headline_basis"] = BASIS_SHORT.get(head.basis, head.basis) if head else None
+    shown = [
+        (key, title, fmt)
+        for key, title, fmt in SUMMARY_COLUMNS
+        if key in ("run", "channel", "peak_m_s2") or any(_cell(r.get(key), fmt) for r in rows)
+    ]
+    for _, title, _ in shown:
+        text = title in ("run", "channel", "of")
+        table.add_column(
+            title,
+            justify="left" if text else "right",
+            min_width=max(len(line) for line in title.split("\n")),
+            overflow="fold" if text else "ellipsis",
+            no_wrap=not text,
+        )
+    for row in rows:
+        table.add_row(*(_cell(row.get(key), fmt) for key, _, fmt in shown))
+    return table
 
 
 @app.command()
