@@ -31,7 +31,7 @@ frame_stiffness_n_per_m = 1.0
 frame_damping_n_s_per_m = 0.0
 pendulum_damping_n_m_s = 0.0
 [acquisition]
-sample_rate_hz = 1.0
+sample_rate_hz = 100.0
 duration_s = 1.0
 [[acquisition.channels]]
 name = "table"

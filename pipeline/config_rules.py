@@ -165,8 +165,6 @@ def check_value(section: Section, name: str, value: Any, kind: str, rules: dict[
     return value
 
 
-NI_9230_MAX_RATE_HZ = 12_800.0
-"""The NI-9230's top sample rate per channel (the daqmx backend's module)."""
 VIRTUAL_MAX_RATE_HZ = 1.0e6
 """The virtual stand's top rate: a read (a tenth of a second) then holds 100,000 samples per
 channel, a few MB with the model's temporaries; far beyond it a read no longer fits in memory."""
@@ -199,17 +197,15 @@ def check_limits(campaign: Any, path: Path | None = None) -> None:
         acq = None  # channels declared by the runs alone: nothing is recorded
     rate = None if acq is None else float(acq.sample_rate_hz)
     if acq is not None:
-        top, what = (
-            (NI_9230_MAX_RATE_HZ, "the NI-9230's maximum")
-            if acq.backend == "daqmx"
-            else (VIRTUAL_MAX_RATE_HZ, "the virtual stand's maximum (a read must fit in memory)")
-        )
-        if rate > top:
+        # daqmx: the device's own maximum (NI-9230: 12.8 kS/s) is checked when the task is
+        # configured (acquire.daqmx), since another C-series module may be faster
+        if acq.backend != "daqmx" and rate > VIRTUAL_MAX_RATE_HZ:
             fail(
                 "acquisition.sample_rate_hz",
                 rate,
-                f"is above {top:g} Hz, {what}",
-                f"use at most {top:g}",
+                f"is above {VIRTUAL_MAX_RATE_HZ:g} Hz, the virtual stand's maximum (a read must "
+                "fit in memory)",
+                f"use at most {VIRTUAL_MAX_RATE_HZ:g}",
             )
         _check_duration(fail, "acquisition.duration_s", float(acq.duration_s), rate)
     for i, run in enumerate(campaign.runs):

@@ -94,9 +94,6 @@ def test_a_campaign_file_with_a_utf8_bom_loads(tmp_path: Path) -> None:
         ("sample_rate_hz = 1000", "sample_rate_hz = 1e9",
          "acquisition.sample_rate_hz = 1000000000.0: is above 1e+06 Hz, the virtual stand's "
          "maximum (a read must fit in memory); use at most 1e+06"),
-        ('backend = "virtual"\nsample_rate_hz = 1000',
-         'backend = "daqmx"\nsample_rate_hz = 25600',
-         "acquisition.sample_rate_hz = 25600.0: is above 12800 Hz, the NI-9230's maximum"),
         ("duration_s = 4", "duration_s = 1e12",
          "acquisition.duration_s = 1000000000000.0: is longer than a week (604800 s); split "
          "long monitoring into several runs"),
@@ -120,14 +117,6 @@ def test_a_campaign_file_with_a_utf8_bom_loads(tmp_path: Path) -> None:
 )  # fmt: skip
 def test_sanity_limits(tmp_path: Path, old: str, new: str, expected: str) -> None:
     text = (CAMPAIGN_TOML + STUDY).replace(old, new, 1)
-    if "daqmx" in new:  # the hardware keys the daqmx backend needs
-        text = text.replace(
-            'role = "table"', 'role = "table"\nphysical_channel = "a"\nsensitivity_mv_per_g = 100'
-            '\nrange_g = 5', 1
-        ).replace(
-            'role = "frame"', 'role = "frame"\nphysical_channel = "b"\nsensitivity_mv_per_g = 100'
-            '\nrange_g = 5', 1
-        )  # fmt: skip
     assert expected in error(tmp_path, text)
 
 
