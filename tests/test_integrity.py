@@ -115,3 +115,41 @@ def test_process_and_simulate_refuse_a_changed_raw_file(tmp_path: Path, command:
     assert lines[0].startswith(f"Error: {raw}: damaged or changed raw run file")
     assert not (tmp_path / "processed" / "demo" / "clean" / "l020.parquet").exists()
     assert not (tmp_path / "processed" / "demo" / "sim" / "l020.parquet").exists()
+
+
+@pytest.mark.parametrize("kind", ["raw", "clean"])
+def test_the_report_does_not_use_a_changed_run_file_and_says_so(tmp_path: Path, kind: str) -> None:
+    from pipeline.layout import Layout
+    from pipeline.report.inputs import load_inputs
+    from pipeline.stages.process import process_campaign
+
+    campaign, layout, _ = make_runs(tmp_path)
+    process_campaign(campaign, layout)
+    path = layout.raw_run("demo", "l020") if kind == "raw" else layout.clean_run("demo", "l020")
+    _flip(path, _data_offset(path, 2))
+    inputs = load_inputs(campaign, Layout(tmp_path))
+    item = next(r for r in inputs.runs if r.run.id == "l020")
+    meta = item.raw_meta if kind == "raw" else item.clean_meta
+    assert meta is None  # not shown
+    stated = " ".join(inputs.missing)
+    assert f"{path}: damaged or changed" in stated
+    fix = "restore the file from a backup" if kind == "raw" else "rebuild it with `aptmd run`"
+    assert fix in stated
+
+
+def test_ingesting_a_changed_aptmd_run_file_is_refused(tmp_path: Path) -> None:
+    """A damaged copy is not laundered into a fresh raw file with a new, valid hash."""
+    import pipeline.cli.ingest  # noqa: F401  (registers the command)
+
+    make_runs(tmp_path)
+    copy = tmp_path / "copy.parquet"
+    copy.write_bytes((tmp_path / "raw" / "demo" / "l020.parquet").read_bytes())
+    (tmp_path / "raw" / "demo" / "l020.parquet").unlink()
+    _flip(copy, _data_offset(copy, 2))
+    result = runner.invoke(
+        app, ["--root", str(tmp_path), "ingest", "demo", "--run", "l020", str(copy)]
+    )
+    assert result.exit_code == 1, result.output
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith(f"Error: {copy}: damaged or changed Parquet run file")
+    assert not (tmp_path / "raw" / "demo" / "l020.parquet").exists()
