@@ -100,9 +100,19 @@ def test_irregular_phone_records_are_resampled_and_compared(processed: tuple) ->
     assert with_tmd["peak_m_s2"] < 0.8 * without["peak_m_s2"]
     assert with_tmd["rms_m_s2"] < without["rms_m_s2"]
     assert with_tmd["settling_kind"] == "free decay"
-    assert np.isnan(with_tmd["settling_time_s"])  # 6 samples per cycle: too sparse, and said
-    assert "samples per cycle" in with_tmd["warnings"]
+    assert with_tmd["response_kind"] == without["response_kind"] == "free_decay"
+    # 6 samples per cycle: a settling time all the same, with its resolution (half a period)
+    assert 0 < with_tmd["settling_time_s"] < without["settling_time_s"]
+    assert with_tmd["settling_time_resolution_s"] == pytest.approx(0.5 / 3.1, rel=0.1)
+    # the same building, the same natural frequency; the damping ratios are close (the decay
+    # rates in the two records hardly differ: the damper lowers the peak, not the decay rate)
+    assert with_tmd["natural_frequency_hz"] == pytest.approx(3.1, abs=0.15)
+    assert without["natural_frequency_hz"] == pytest.approx(3.1, abs=0.15)
+    assert with_tmd["damping_ratio_envelope"] == pytest.approx(0.030, abs=0.003)
+    assert without["damping_ratio_envelope"] == pytest.approx(0.028, abs=0.003)
+    assert without["damping_ratio_logdec"] == pytest.approx(0.028, abs=0.003)
     assert "irregular sampling: resampled" in with_tmd["warnings"]
+    assert "taken on the 141 recorded samples" in with_tmd["warnings"]
     assert any(w.startswith("with-tmd: ") for w in result.warnings)
 
 

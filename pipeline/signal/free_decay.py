@@ -99,7 +99,7 @@ def _cycle_amplitudes(
         basis = np.column_stack([np.cos(wd * ts), np.sin(wd * ts), np.ones_like(ts)])
         coef, *_ = np.linalg.lstsq(basis, x[sel], rcond=None)
         amp = float(np.hypot(coef[0], coef[1]))
-        if amp < NOISE_CYCLES * noise:
+        if not amp > NOISE_CYCLES * noise:
             break
         times.append((k - 0.5) * period)
         amps.append(amp)
@@ -121,7 +121,10 @@ def _envelope_fit(
         coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
         return basis @ coef - x
 
-    fit = least_squares(residual, [max(sigma0, 1e-6), wd0], x_scale=[max(sigma0, 1e-3), wd0])
+    # a damped oscillation: 0 <= zeta < 0.7 and w_d near the crossings' estimate
+    lower, upper = [0.0, 0.7 * wd0], [wd0, 1.3 * wd0]
+    start = [min(max(sigma0, 1e-6), 0.5 * wd0), wd0]
+    fit = least_squares(residual, start, bounds=(lower, upper), x_scale=[max(sigma0, 1e-3), wd0])
     sigma, wd = float(fit.x[0]), float(fit.x[1])
     basis = _basis(tau, sigma, wd)
     coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
@@ -198,6 +201,9 @@ def free_decay(
     tau, seg = t[i0:] - t[i0], y[i0:]
     tail = seg[-max(8, seg.size // 4) :]
     noise = 1.4826 * float(np.median(np.abs(tail - np.median(tail))))
+    if not noise > 0:  # a quantised, quiet tail: half its resolution
+        gaps = np.diff(np.unique(tail))
+        noise = 0.5 * float(gaps.min()) if gaps.size else 1e-12 * float(np.max(np.abs(seg)))
     strong = np.abs(seg) > 3 * noise
     last_strong = int(np.flatnonzero(strong)[-1]) if strong.any() else seg.size - 1
     centred = seg - np.median(tail)
@@ -218,13 +224,27 @@ def free_decay(
         return FreeDecay(**{**empty.__dict__, "samples_per_cycle": spc,
                             "settling_time_resolution_s": resolution,
                             "problems": tuple(problems)})  # fmt: skip
-    # start value of the decay rate: the strong part spans ln(peak / 3 noise)
-    span = max(tau[last_strong], 1.0 / fd0)
-    sigma0 = np.log(max(np.abs(centred[0]) / max(3 * noise, 1e-300), 2.0)) / span
+    # start value of the decay rate: the cycles' decrement at the crossings' frequency, else
+    # the strong part's span, ln(peak / 3 noise)
+    times0, amps0 = _cycle_amplitudes(tau, centred, fd0, noise)
+    if amps0.size >= 2 and amps0[-1] < amps0[0]:
+        sigma0 = -float(np.polyfit(times0, np.log(amps0), 1)[0])
+    else:
+        span = max(tau[last_strong], 1.0 / fd0)
+        sigma0 = np.log(max(np.abs(centred[0]) / max(3 * noise, 1e-300), 2.0)) / span
     fit_end = min(seg.size, last_strong + 1 + int(2 * spc))
     sigma, wd, zeta_env_std, fn_std, _ = _envelope_fit(
         tau[:fit_end], seg[:fit_end], sigma0, 2 * np.pi * fd0
     )
+    zeta_env = float(_zeta(sigma, wd))
+    wd0 = 2 * np.pi * fd0
+    if not 0 < sigma < 0.99 * wd0 or not 0.71 * wd0 < wd < 1.29 * wd0:
+        problems.append(
+            "envelope fit: no damped sine fits the decay (the fit ran to its bounds: zeta "
+            f"{zeta_env:.3g}, {wd / (2 * np.pi):.3g} Hz); two beating modes, or no free decay?"
+        )
+        zeta_env = zeta_env_std = float("nan")
+        sigma, wd = sigma0, 2 * np.pi * fd0
     fd = wd / (2 * np.pi)
     fn = float(np.hypot(sigma, wd) / (2 * np.pi))
     times, amps = _cycle_amplitudes(tau, centred, fd, noise)
@@ -247,7 +267,7 @@ def free_decay(
         damped_frequency_hz=fd,
         damping_ratio_logdec=float(zeta_ld),
         damping_ratio_logdec_std=float(zeta_ld_std),
-        damping_ratio_envelope=float(_zeta(sigma, wd)),
+        damping_ratio_envelope=zeta_env,
         damping_ratio_envelope_std=zeta_env_std,
         cycles=int(amps.size),
         samples_per_cycle=float(1.0 / (fd * float(np.median(np.diff(t))))),

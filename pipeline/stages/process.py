@@ -28,6 +28,7 @@ from pipeline.signal.outliers import HampelResult
 from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces
 from pipeline.stages.progress import Advance, Progress, run_progress
+from pipeline.stages.recorded import free_decays, use_recorded_amplitudes
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
@@ -49,6 +50,7 @@ class RunData:
     summaries: dict[str, ChannelSummary]
     spectra: list[Any] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    decays: dict[str, Any] = field(default_factory=dict)  # free-decay analysis per channel
 
 
 @dataclass
@@ -79,6 +81,8 @@ class RunSource:
         ]
         rate = (self.meta.get("sample_rate_hz") or {}).get("actual")
         self._memory: dict[str, np.ndarray] | None = None
+        self.recorded: dict[str, np.ndarray] | None = None  # irregular runs: as recorded
+        self.recorded_time: np.ndarray | None = None
         self.warnings: list[str] = []
         if rate is None:
             rate = self._resample()
@@ -95,12 +99,14 @@ class RunSource:
         step = float(np.median(np.diff(t)))
         uniform = t[0] + np.arange(math.floor((t[-1] - t[0]) / step) + 1) * step
         self._memory = {TIME_COLUMN: uniform}
+        self.recorded_time = t
+        self.recorded = {name: table.column(name).to_numpy() for name in self.names}
         for name in self.names:
-            self._memory[name] = np.interp(uniform, t, table.column(name).to_numpy())
+            self._memory[name] = np.interp(uniform, t, self.recorded[name])
         self.samples = uniform.size
         self.warnings.append(
             f"irregular sampling: resampled to {1 / step:.6g} Hz (the median step) by linear "
-            "interpolation before processing"
+            "interpolation for the spectra, envelopes and settling times"
         )
         return 1.0 / step
 
@@ -243,6 +249,13 @@ def process_run(
     split = start + window // 2 if start > window else src.samples
     _stream_to_clean(src, streams, clean_path, specs, window, split, tails, advance)
     summaries = {name: s.summary() for name, s in streams.items()}
+    use_recorded_amplitudes(src, specs, summaries, warnings)
+    decays = free_decays(run, src, specs, clean_path, proc.settling_band, table, warnings)
+    for name, decay in decays.items():  # the envelope stream needs 8 samples per cycle
+        s = summaries[name]
+        if np.isnan(s.settling_time_s) and np.isfinite(decay.settling_time_s):
+            s.settling_time_s = decay.settling_time_s
+            s.problems = [p for p in s.problems if not p.startswith(("settling", "envelope"))]
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
         flagged = s.outliers / max(src.samples, 1)
@@ -258,7 +271,7 @@ def process_run(
                 f"{name}: clipped: {s.clipped_samples} samples in {s.clipped_runs} runs at the "
                 "extreme values (sensor or ADC saturated); peaks there are underestimated"
             )
-    data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings)
+    data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings, decays)
     data.rows = [metrics_row(data, name, src.fields[name], results, table) for name in src.names]
     data.spectra = [
         piece

@@ -16,6 +16,7 @@ from pipeline.signal.compare import interval_errors, nrmse, phase_shift_s, shift
 from pipeline.signal.metrics import steady_amplitude
 from pipeline.signal.spectra import spectral_peaks
 from pipeline.signal.streaming import CyclePeakStream
+from pipeline.stages.recorded import decay_columns
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 SPECTRUM_MAX_HZ = 100.0
@@ -37,7 +38,8 @@ def write_campaign_tables(
     from pipeline.stages.process import ProcessResult
 
     metrics = pd.DataFrame([row for d in done for row in d.rows])
-    for col in ["reduction_peak_pct", "reduction_steady_pct", *MODEL_COLUMNS]:
+    for col in ["reduction_peak_pct", "reduction_steady_pct", "damping_change_pct",
+                "reduction_settling_pct", *MODEL_COLUMNS]:  # fmt: skip
         metrics[col] = np.nan
     warnings = [f"{d.run.id}: {w}" for d in done for w in d.warnings]
     _reductions(metrics, warnings)
@@ -98,6 +100,18 @@ def _reductions(metrics: Any, warnings: list[str]) -> None:
             ref_value = metrics.at[j, metric]
             if ref_value > 0:
                 metrics.at[i, col] = 100.0 * (1.0 - row[metric] / ref_value)
+        if not row["response_kind"] == metrics.at[j, "response_kind"] == "free_decay":
+            continue
+        ts_ref = metrics.at[j, "settling_time_s"]
+        if ts_ref > 0:
+            metrics.at[i, "reduction_settling_pct"] = 100.0 * (
+                1.0 - row["settling_time_s"] / ts_ref
+            )
+        zeta_ref = metrics.at[j, "damping_ratio_envelope"]
+        if zeta_ref > 0:  # the damper's added damping, from the envelope fits
+            metrics.at[i, "damping_change_pct"] = 100.0 * (
+                row["damping_ratio_envelope"] / zeta_ref - 1.0
+            )
 
 
 def _repeat_errors(metrics: Any) -> list[dict[str, Any]]:
@@ -259,6 +273,7 @@ def metrics_row(
         "psd_peak_1_hz": peaks_hz[0],
         "psd_peak_2_hz": peaks_hz[1],
         "reference": run.reference or "",
+        **decay_columns(data, name, table),
     }
 
 
