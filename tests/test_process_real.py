@@ -90,7 +90,7 @@ def test_shaker_sine_metrics(processed: tuple) -> None:
     # the board is declared DC-coupled: its offset (mean of the steady window, the last 3 s)
     # is removed and reported
     assert frame["dc_offset_m_s2"] == pytest.approx(-0.131, abs=0.01)
-    assert 0 < frame["outlier_fraction"] < 0.02
+    assert frame["outlier_fraction"] < 0.005  # a clean recording: nothing to replace
 
 
 def test_irregular_phone_records_are_resampled_and_compared(processed: tuple) -> None:

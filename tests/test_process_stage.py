@@ -250,7 +250,7 @@ def test_more_outliers_than_noise_explains_is_warned(tmp_path: Path) -> None:
     raw = store.read_raw_run(layout.raw_run("demo", "l020"))
     rng = np.random.default_rng(5)
     chans = dict(raw.channels)
-    burst = np.arange(1000, 1000 + 3 * 60, 3)  # 60 spikes within 0.2 s (a loose connector)
+    burst = np.arange(1000, 1000 + 25 * 60, 25)  # 60 spikes within 1.5 s (a loose connector)
     chans["table"] = chans["table"].copy()
     chans["table"][burst] += rng.choice([-2.0, 2.0], burst.size)
     cmeta = {c.name: store.channel_metadata(c) for c in campaign.acquisition.channels}

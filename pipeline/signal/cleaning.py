@@ -16,7 +16,10 @@ The rules (held by ``tests/test_signal_cleaning.py`` and ``tests/test_cleaning_r
   robust noise (from second differences, at least its quantisation step) and ``z_n`` the level
   Gaussian noise exceeds about once in two records of n samples (``2 n Phi(-z_n) = 1/2``: 4.0
   for 10^4 samples, 5.0 for 1.3 10^6). The floor ``z_n * sigma_n`` cannot shrink with the
-  window: a crest seen by few samples or a quantised tail stays below it. ``z`` is
+  window: a crest seen by few samples or a quantised tail stays below it. The deviation must
+  also exceed ``z_n`` times the local roughness (the robust sigma of the second differences
+  over ``ROUGHNESS_WINDOW`` = 31 samples): inside an impact's ringing a swing is the signal,
+  while an isolated spike moves only 3 of those 31 differences. ``z`` is
   ``processing.outlier_threshold`` when set, else ``z_n`` too (a sharp physical transient, whose
   neighbours swing as well, stays within ``z_n`` window spreads).
 - **When it is applied.** A single-sample excursion can only be told from the signal when the
@@ -43,9 +46,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.signal.outliers import MAD_TO_SIGMA, HampelResult, HampelStream, hampel
+from pipeline.signal.outliers import MAD_TO_SIGMA, HampelResult, HampelStream, hampel, hampel_halo
 
 DEFAULT_WINDOW_SAMPLES = 7
+ROUGHNESS_WINDOW = 31  # samples over which the local roughness (second differences) is judged
 MIN_WINDOW_SAMPLES = 5
 MIN_SAMPLES_PER_CYCLE = 8
 EDGE_POWER_FRACTION = 0.95
@@ -132,9 +136,16 @@ class CleaningSpec:
     noise_sigma: float
     floor: float
     samples_per_cycle: float
+    floor_z: float = 0.0
+    roughness_window: int = 0
     dc_rule: str = "kept"
     dc_removed: bool = False
     dc_offset: float = 0.0
+
+    @property
+    def halo(self) -> int:
+        """Samples each side of a sample that its cleaned value depends on."""
+        return hampel_halo(self.window_samples, self.roughness_window)
 
     @property
     def window_s(self) -> float:
@@ -146,7 +157,8 @@ class CleaningSpec:
         arr = np.asarray(x, dtype=float)
         if not self.applied or arr.size < self.window_samples:
             return HampelResult(arr.copy(), np.zeros(arr.size, dtype=bool))
-        return hampel(arr, self.window_samples, self.threshold, floor=self.floor)
+        return hampel(arr, self.window_samples, self.threshold, floor=self.floor,
+                      floor_z=self.floor_z, rough_size=self.roughness_window)  # fmt: skip
 
     def stream(self) -> CleaningStream:
         """A chunk-by-chunk cleaner identical to :meth:`clean`."""
@@ -183,18 +195,19 @@ class CleaningSpec:
 
 class CleaningStream:
     """:meth:`CleaningSpec.clean` chunk by chunk. Either way (filter applied or not) the last
-    ``window // 2`` samples of what was pushed wait for the next chunk, as the filter needs, so
-    that callers see the same lag."""
+    :attr:`CleaningSpec.halo` samples of what was pushed wait for the next chunk, as the filter
+    needs, so that callers see the same lag."""
 
     def __init__(self, spec: CleaningSpec) -> None:
         self.spec = spec
-        self._lag = spec.window_samples // 2
+        self._lag = spec.halo
         self._held = np.zeros(0)
         self._hampel = (
-            HampelStream(spec.window_samples, spec.threshold, floor=spec.floor)
+            HampelStream(spec.window_samples, spec.threshold, floor=spec.floor,
+                         floor_z=spec.floor_z, rough_size=spec.roughness_window)
             if spec.applied
             else None
-        )
+        )  # fmt: skip
 
     def push(self, chunk: np.ndarray) -> HampelResult:
         """Add the next chunk; return the samples now final."""
@@ -223,11 +236,16 @@ def window_for(processing: Any, sample_rate_hz: float) -> tuple[int, str]:
     return window_samples(window_s, sample_rate_hz), f"outlier_window_s = {window_s:g} s"
 
 
+def halo_for(window: int) -> int:
+    """Samples each side that a cleaned sample depends on, for a window of ``window``."""
+    return hampel_halo(window, ROUGHNESS_WINDOW)
+
+
 def steady_probe(samples: int, sample_rate_hz: float, steady_window_s: float, window: int) -> int:
     """First row of the samples the channel statistics come from: the steady window (the last
-    ``steady_window_s``, the whole run when it is shorter) with half a window of context."""
+    ``steady_window_s``, the whole run when it is shorter) with the filter's context."""
     start = samples - min(samples, round(steady_window_s * sample_rate_hz))
-    return max(0, start - window // 2)
+    return max(0, start - halo_for(window))
 
 
 def cleaning_spec(
@@ -265,6 +283,8 @@ def cleaning_spec(
         noise_sigma=noise.noise_sigma,
         floor=floor,
         samples_per_cycle=spc,
+        floor_z=z_n,
+        roughness_window=ROUGHNESS_WINDOW,
     )
     if window < MIN_WINDOW_SAMPLES:
         reason = (

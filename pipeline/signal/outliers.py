@@ -72,8 +72,29 @@ def window_samples(window_s: float, sample_rate_hz: float) -> int:
     return max(3, 2 * int(np.floor(n / 2.0)) + 1)
 
 
+def roughness_sigma(x: np.ndarray, index: np.ndarray, size: int) -> np.ndarray:
+    """Robust standard deviation of the second differences of ``x`` over ``size`` samples
+    centred on each of ``index``: ``1.4826 median |x_{j-1} - 2 x_j + x_{j+1}| / sqrt(6)``
+    (the noise sigma of white noise; large where the signal itself is rough). Ends mirrored."""
+    xp = np.pad(x, 1, mode="symmetric")
+    d2 = np.abs(xp[:-2] - 2.0 * xp[1:-1] + xp[2:])
+    windows = np.lib.stride_tricks.sliding_window_view(np.pad(d2, size // 2, mode="symmetric"),
+                                                       size)  # fmt: skip
+    out = np.empty(index.size)
+    block = max(1, MAD_BLOCK_VALUES // size)
+    for i in range(0, index.size, block):
+        c = index[i : i + block]
+        out[i : i + block] = np.median(windows[c], axis=1)
+    return out * (MAD_TO_SIGMA / np.sqrt(6.0))
+
+
 def _hampel_core(
-    x: np.ndarray, w: int, threshold: float, floor: float = 0.0
+    x: np.ndarray,
+    w: int,
+    threshold: float,
+    floor: float = 0.0,
+    floor_z: float = 0.0,
+    rough_size: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     from scipy import ndimage
 
@@ -103,6 +124,8 @@ def _hampel_core(
             c = cand[i : i + block]
             mad[i : i + block] = np.partition(np.abs(windows[c] - med[c, None]), h, axis=1)[:, h]
         flagged = cand[dev[cand] > np.maximum(limit * mad, floor)]
+        if rough_size and flagged.size:  # and beyond what the local roughness explains
+            flagged = flagged[dev[flagged] > floor_z * roughness_sigma(x, flagged, rough_size)]
         outlier[flagged] = True
         cleaned = x.copy()
         cleaned[flagged] = med[flagged]
@@ -111,7 +134,13 @@ def _hampel_core(
 
 
 def hampel(
-    x: np.ndarray, window: int, threshold: float = 3.0, *, floor: float = 0.0
+    x: np.ndarray,
+    window: int,
+    threshold: float = 3.0,
+    *,
+    floor: float = 0.0,
+    floor_z: float = 0.0,
+    rough_size: int = 0,
 ) -> HampelResult:
     """Flag and replace gross errors with a centred rolling median (Hampel filter).
 
@@ -125,6 +154,10 @@ def hampel(
         Flag threshold in robust standard deviations (``1.4826 x MAD``).
     floor : float
         Smallest deviation from the window median that is flagged (unit of ``x``; 0: none).
+    floor_z, rough_size : float, int
+        With ``rough_size`` > 0 (odd), a flagged deviation must also exceed ``floor_z`` times
+        :func:`roughness_sigma` over ``rough_size`` samples: a sample inside a rough stretch
+        (an impact's ringing) is the signal, not an error.
 
     Returns
     -------
@@ -142,8 +175,13 @@ def hampel(
     w = _check_window(window)
     arr = as_signal(x, "x", min_samples=w)
     thr = check_positive(threshold, "threshold")
-    cleaned, outlier = _hampel_core(arr, w, thr, _check_floor(floor))
+    cleaned, outlier = _hampel_core(arr, w, thr, _check_floor(floor), floor_z, int(rough_size))
     return HampelResult(cleaned, outlier)
+
+
+def hampel_halo(window: int, rough_size: int = 0) -> int:
+    """Samples each side of a sample that its filtered value depends on."""
+    return max(int(window) // 2, int(rough_size) // 2 + 1 if rough_size else 0)
 
 
 @lru_cache(maxsize=64)
@@ -192,8 +230,8 @@ class HampelStream:
     """The Hampel filter applied chunk by chunk, identical to :func:`hampel` on the whole signal.
 
     Feed consecutive chunks with :meth:`push` and call :meth:`finish` once at the end; each call
-    returns the samples that are final so far (a chunk's last ``window // 2`` samples wait for the
-    next chunk). Memory is one chunk plus a window.
+    returns the samples that are final so far (a chunk's last :func:`hampel_halo` samples wait
+    for the next chunk). Memory is one chunk plus a window.
 
     Parameters
     ----------
@@ -205,15 +243,26 @@ class HampelStream:
         Smallest deviation from the window median that is flagged (unit of the signal).
     """
 
-    def __init__(self, window: int, threshold: float = 3.0, *, floor: float = 0.0) -> None:
+    def __init__(
+        self,
+        window: int,
+        threshold: float = 3.0,
+        *,
+        floor: float = 0.0,
+        floor_z: float = 0.0,
+        rough_size: int = 0,
+    ) -> None:
         from pipeline.signal.streaming import OverlapStream
 
         self.window = _check_window(window)
         self.threshold = check_positive(threshold, "threshold")
         self.floor = _check_floor(floor)
+        self.halo = hampel_halo(self.window, rough_size)
         self._stream = OverlapStream(
-            self.window // 2,
-            lambda buf: _hampel_core(buf, self.window, self.threshold, self.floor),
+            self.halo,
+            lambda buf: _hampel_core(
+                buf, self.window, self.threshold, self.floor, floor_z, int(rough_size)
+            ),
             2,
             min_total=self.window,
             what="outlier removal",

@@ -2,7 +2,7 @@
 
 A run is read in two steps, by row groups when it is longer than ``IN_MEMORY_ROWS`` (memory
 stays bounded for hour-long runs). First its steady window (the last ``steady_window_s``, with
-half an outlier window of context): the measured excitation frequency, the DC offsets, the
+the outlier filter's context): the measured excitation frequency, the DC offsets, the
 steady amplitudes and the sine fits. Then the whole run, chunk by chunk, through
 :class:`pipeline.signal.channel.ChannelStream`, which writes ``processed/<id>/clean/<run>.parquet``
 as it goes (the steady window's samples are not cleaned twice). Campaign-level quantities
@@ -23,7 +23,13 @@ import numpy as np
 from pipeline.errors import DataError, StageError
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, ChannelSummary, SteadyResult, steady_analysis
-from pipeline.signal.cleaning import CleaningSpec, plan_cleaning, steady_probe, window_for
+from pipeline.signal.cleaning import (
+    CleaningSpec,
+    halo_for,
+    plan_cleaning,
+    steady_probe,
+    window_for,
+)
 from pipeline.signal.outliers import HampelResult
 from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces
@@ -246,7 +252,8 @@ def process_run(
             steady[name] = steady[name] - results[name].dc_offset
     streams = _channel_streams(src, proc, run, f_exc, results, specs, table)
     # the steady window is cleaned already: the filter stops where it starts
-    split = start + window // 2 if start > window else src.samples
+    halo = halo_for(window)
+    split = start + halo if start > 2 * halo else src.samples
     _stream_to_clean(src, streams, clean_path, specs, window, split, tails, advance)
     summaries = {name: s.summary() for name, s in streams.items()}
     use_recorded_amplitudes(src, specs, summaries, warnings)
