@@ -90,15 +90,19 @@ def write_raw(root: Path, duration_s: float, roles: list[tuple[str, str]]) -> tu
     return campaign, layout, run
 
 
-def pandas_process(path: Path, window: int, threshold: float, f_hz: float) -> dict:
-    """The same steps with pandas: rolling median and rank filters, metrics, spectra."""
+def pandas_process(path: Path, specs: dict, f_hz: float) -> dict:
+    """The same steps with pandas: rolling median and rank filters, metrics, spectra.
+    ``specs``: each channel's cleaning spec (as stored in the clean file's metadata)."""
     import pandas as pd
     from scipy.signal import welch
 
     df = pd.read_parquet(path)
-    h, q = window // 2, (window // 2 + 1) // 2
     out = {}
     for name in [c for c in df.columns if c != "time_s"]:
+        spec = specs[name]
+        window, threshold = spec["window_samples"], spec["threshold"]
+        floor, floor_z, rough = spec["floor"], spec["floor_z"], spec["roughness_window"]
+        h, q = window // 2, (window // 2 + 1) // 2
         x = df[name].to_numpy()
         s = pd.Series(np.pad(x, h, mode="symmetric"))
         roll = s.rolling(window, center=True)
@@ -106,12 +110,20 @@ def pandas_process(path: Path, window: int, threshold: float, f_hz: float) -> di
         lo = roll.quantile((h - q) / (window - 1), interpolation="lower").to_numpy()[h:-h]
         hi = roll.quantile((h + q) / (window - 1), interpolation="lower").to_numpy()[h:-h]
         dev = np.abs(x - med)
-        cand = np.flatnonzero(dev > threshold * 1.4826 * np.minimum(hi - med, med - lo))
+        bound = np.maximum(threshold * 1.4826 * np.minimum(hi - med, med - lo), floor)
+        cand = np.flatnonzero(dev > bound)
         padded = s.to_numpy()
         wins = padded[cand[:, None] + np.arange(window)]
         mad = np.median(np.abs(wins - med[cand, None]), axis=1)
+        flagged = cand[dev[cand] > np.maximum(threshold * 1.4826 * mad, floor)]
+        # and beyond the local roughness: robust sigma of the second differences
+        xp = np.pad(x, 1, mode="symmetric")
+        d2 = pd.Series(np.pad(np.abs(xp[:-2] - 2 * xp[1:-1] + xp[2:]), rough // 2,
+                              mode="symmetric"))  # fmt: skip
+        r = rough // 2
+        sigma = d2.rolling(rough, center=True).median().to_numpy()[r:-r] * 1.4826 / np.sqrt(6)
         flags = np.zeros(x.size, dtype=bool)
-        flags[cand[dev[cand] > threshold * 1.4826 * mad]] = True
+        flags[flagged[dev[flagged] > floor_z * sigma[flagged]]] = True
         y = pd.Series(np.where(flags, med, x))
         cycle = (np.arange(y.size) * f_hz / FS).astype(np.int64)
         peaks = y.abs().groupby(cycle).max()
@@ -175,14 +187,18 @@ def bench_100s() -> None:
             data = process_run(campaign, run, raw, clean)
             ours.append(time.perf_counter() - t0)
             ours_cpu.append(time.process_time() - c0)
+        specs = read_raw_run(clean).meta["processing"]["cleaning"]
         theirs, theirs_cpu = [], []
         for _ in range(3):
             t0, c0 = time.perf_counter(), time.process_time()
-            ref = pandas_process(raw, 25, 3.0, data.excitation_hz)
+            ref = pandas_process(raw, specs, data.excitation_hz)
             theirs.append(time.perf_counter() - t0)
             theirs_cpu.append(time.process_time() - c0)
         cleaned = read_raw_run(clean)
         for name in ("table", "frame"):
+            spec = cleaned.meta["processing"]["cleaning"][name]
+            print(f"  {name}: cleaning spec: window {spec['window_samples']}, threshold "
+                  f"{spec['threshold']:.3g}, floor {spec['floor']:.3g} m/s^2")  # fmt: skip
             same = np.array_equal(cleaned.channels[f"{name}_outlier"], ref[name]["flags"])
             print(f"  {name}: outliers {int(ref[name]['flags'].sum())}, flags identical: {same}")
         best, base = min(ours), min(theirs)
