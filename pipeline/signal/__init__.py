@@ -1,6 +1,10 @@
 """Pure signal processing for aptmd: arrays in, arrays or numbers out, no I/O.
 
 - :mod:`pipeline.signal.outliers`: Hampel-type gross-error removal, whole or streamed.
+- :mod:`pipeline.signal.cleaning`: the cleaning specification of a channel (window, limit,
+  whether the filter applies, DC rule), shared by every stage.
+- :mod:`pipeline.signal.free_decay`: natural frequency, damping ratios and settling time of a
+  free decay.
 - :mod:`pipeline.signal.metrics`: peak, RMS, crest factor, per-cycle peaks, envelopes, clipping.
 - :mod:`pipeline.signal.settling`: transient (settling) times of forced and free responses.
 - :mod:`pipeline.signal.spectra`: spectra, excitation frequency, sine fits, transmissibility.

@@ -42,11 +42,14 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.signal.outliers import MAD_TO_SIGMA, HampelResult, HampelStream, hampel, hampel_halo
+
+if TYPE_CHECKING:
+    from pipeline.config import Processing
 
 DEFAULT_WINDOW_SAMPLES = 7
 ROUGHNESS_WINDOW = 31  # samples over which the local roughness (second differences) is judged
@@ -226,11 +229,11 @@ class CleaningStream:
         return HampelResult(out, np.zeros(out.size, dtype=bool))
 
 
-def window_for(processing: Any, sample_rate_hz: float) -> tuple[int, str]:
+def window_for(processing: Processing, sample_rate_hz: float) -> tuple[int, str]:
     """The outlier window in samples and where it comes from."""
     from pipeline.signal.outliers import window_samples
 
-    window_s = getattr(processing, "outlier_window_s", None)
+    window_s = processing.outlier_window_s
     if window_s is None:
         return DEFAULT_WINDOW_SAMPLES, f"the default {DEFAULT_WINDOW_SAMPLES} samples"
     return window_samples(window_s, sample_rate_hz), f"outlier_window_s = {window_s:g} s"
@@ -249,7 +252,7 @@ def steady_probe(samples: int, sample_rate_hz: float, steady_window_s: float, wi
 
 
 def cleaning_spec(
-    processing: Any, sample_rate_hz: float, samples: int, noise: ChannelNoise
+    processing: Processing, sample_rate_hz: float, samples: int, noise: ChannelNoise
 ) -> CleaningSpec:
     """The cleaning spec of a channel of ``samples`` samples at ``sample_rate_hz``.
 
@@ -266,7 +269,7 @@ def cleaning_spec(
     """
     window, window_rule = window_for(processing, sample_rate_hz)
     z_n = extreme_z(samples)
-    threshold = getattr(processing, "outlier_threshold", None)
+    threshold = processing.outlier_threshold
     if threshold is None:
         threshold, threshold_rule = z_n, f"the default: noise exceeds it once in {samples} samples"
     else:
@@ -329,7 +332,7 @@ def dc_decision(coupling: str | None, cleaned_steady: np.ndarray) -> tuple[bool,
 
 
 def plan_cleaning(
-    processing: Any,
+    processing: Processing,
     sample_rate_hz: float,
     samples: int,
     probe: np.ndarray,
