@@ -89,19 +89,19 @@ def _cycle_amplitudes(
     period = 1.0 / fd
     wd = 2.0 * np.pi * fd
     times, amps = [], []
-    k = 0
-    while (k + 1) * period <= tau[-1] + 1e-12:
-        sel = (tau >= k * period) & (tau < (k + 1) * period)
-        k += 1
-        if np.count_nonzero(sel) < 4:
+    cycles = int(np.floor(tau[-1] / period + 1e-9))
+    bounds = np.searchsorted(tau, np.arange(cycles + 1) * period)
+    for k in range(cycles):
+        lo, hi = int(bounds[k]), int(bounds[k + 1])
+        if hi - lo < 4:
             continue
-        ts = tau[sel]
+        ts = tau[lo:hi]
         basis = np.column_stack([np.cos(wd * ts), np.sin(wd * ts), np.ones_like(ts)])
-        coef, *_ = np.linalg.lstsq(basis, x[sel], rcond=None)
+        coef, *_ = np.linalg.lstsq(basis, x[lo:hi], rcond=None)
         amp = float(np.hypot(coef[0], coef[1]))
         if not amp > NOISE_CYCLES * noise:
             break
-        times.append((k - 0.5) * period)
+        times.append((k + 0.5) * period)
         amps.append(amp)
     return np.asarray(times), np.asarray(amps)
 

@@ -19,6 +19,8 @@ import numpy as np
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.free_decay import FreeDecay, free_decay
 
+MAX_DECAY_SAMPLES = 1 << 21
+
 
 def recorded_signal(src: Any, spec: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(time_s, cleaned and DC-removed values) of a channel on its recorded samples."""
@@ -71,13 +73,25 @@ def free_decays(
         signals = {n: recorded_signal(src, specs[n], n) for n in names}
     else:
         parts: dict[str, list[np.ndarray]] = {n: [] for n in ["time_s", *names]}
-        for block in iter_run_blocks(clean_path, names):
+        limit = round(float(run.activation_s) * src.sample_rate_hz) + MAX_DECAY_SAMPLES + 1
+        rows = 0
+        for block in iter_run_blocks(clean_path, names):  # no more than the analysis uses
             for n in parts:
                 parts[n].append(block[n])
+            rows += block["time_s"].size
+            if rows > limit:
+                break
         t = np.concatenate(parts["time_s"])
         signals = {n: (t, np.concatenate(parts[n])) for n in names}
     out = {}
     for name, (t, y) in signals.items():
+        first = int(np.searchsorted(t, float(run.activation_s)))
+        if t.size - first > MAX_DECAY_SAMPLES:  # a decay is seconds long; an hour is not one
+            warnings.append(
+                f"{name}: free decay: analysed over the first {MAX_DECAY_SAMPLES} samples after "
+                f"the start ({t[first + MAX_DECAY_SAMPLES] - t[first]:.4g} s) of {t.size}"
+            )
+            t, y = t[: first + MAX_DECAY_SAMPLES], y[: first + MAX_DECAY_SAMPLES]
         try:
             out[name] = free_decay(t, y, band, start_s=float(run.activation_s))
         except InsufficientSignalError as exc:
