@@ -41,15 +41,17 @@ def simulate(
     Each run is driven by its measured table acceleration when its raw file exists (gross
     errors removed), otherwise by the nominal sine at its excitation_hz; the model is the
     correct linear one, solved exactly. Outputs: processed/<id>/sim/<run>.parquet in the raw
-    format plus the model's states, and processed/<id>/studies/activation/ (time histories per
-    activation time and spectra.parquet).
+    format plus the model's states, processed/<id>/studies/activation/ (time histories per
+    activation time and spectra.parquet) and processed/<id>/studies/adaptive/ (each retuning
+    policy's run and the metrics, interval, search and robustness tables).
 
     Example: aptmd simulate paper-5hz --run l020
     """
-    from pipeline.stages.simulate import simulate_campaign
+    from pipeline.stages.simulate import require_stand, simulate_campaign
 
     st = state(ctx)
     camp = st.campaign(campaign)
+    require_stand(camp, "there is nothing to simulate")
 
     with progress_bar(st.show_progress) as tick:
         paths = simulate_campaign(

@@ -35,7 +35,7 @@ from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces
 from pipeline.stages.progress import Advance, Progress, run_progress
 from pipeline.stages.recorded import free_decays, use_recorded_amplitudes
-from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
+from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema, verify_raw_run
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
 FLAGS_TO_WARN = 1e-3  # warn when a channel has more than this fraction of its samples flagged
@@ -78,6 +78,7 @@ class RunSource:
         import pyarrow.parquet as pq
 
         self.path = path
+        verify_raw_run(path)  # a raw file that changed since it was written is never used
         self.meta, self.fields = read_run_schema(path)
         self.names = list(self.fields)
         self._pf = pq.ParquetFile(path)
@@ -232,6 +233,12 @@ def process_run(
     if src.meta.get("status") == "partial":
         warnings.append("the raw run is partial (recording interrupted); metrics cover what exists")
     fs = src.sample_rate_hz
+    end_s = (src.samples - 1) / fs
+    if run.activation_s >= end_s:  # an ingested run shorter than its declared activation
+        warnings.append(
+            f"activation_s = {run.activation_s:g} s is at or after the run's end ({end_s:.6g} s): "
+            "no settling time is measured; fix activation_s in the campaign file"
+        )
     window, _ = window_for(proc, fs)
     start = _steady_window(src, window, proc.steady_window_s, warnings)
     specs, tails = _plan_cleaning(src, proc, window)
@@ -308,7 +315,7 @@ def _channel_streams(
             band=proc.settling_band,
             start_index=activation,
             total_samples=src.samples,
-            settling=name != table,
+            settling=name != table and run.activation_s < (src.samples - 1) / src.sample_rate_hz,
         )
         for name in src.names
     }
