@@ -2,7 +2,7 @@
 
 A run is read in two steps, by row groups when it is longer than ``IN_MEMORY_ROWS`` (memory
 stays bounded for hour-long runs). First its steady window (the last ``steady_window_s``, with
-half an outlier window of context): the measured excitation frequency, the DC offsets, the
+the outlier filter's context): the measured excitation frequency, the DC offsets, the
 steady amplitudes and the sine fits. Then the whole run, chunk by chunk, through
 :class:`pipeline.signal.channel.ChannelStream`, which writes ``processed/<id>/clean/<run>.parquet``
 as it goes (the steady window's samples are not cleaned twice). Campaign-level quantities
@@ -23,11 +23,18 @@ import numpy as np
 from pipeline.errors import DataError, StageError
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, ChannelSummary, SteadyResult, steady_analysis
-from pipeline.signal.cleaning import CleaningSpec, plan_cleaning, steady_probe, window_for
+from pipeline.signal.cleaning import (
+    CleaningSpec,
+    halo_for,
+    plan_cleaning,
+    steady_probe,
+    window_for,
+)
 from pipeline.signal.outliers import HampelResult
 from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces
 from pipeline.stages.progress import Advance, Progress, run_progress
+from pipeline.stages.recorded import free_decays, use_recorded_amplitudes
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema, verify_raw_run
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
@@ -49,6 +56,7 @@ class RunData:
     summaries: dict[str, ChannelSummary]
     spectra: list[Any] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    decays: dict[str, Any] = field(default_factory=dict)  # free-decay analysis per channel
 
 
 @dataclass
@@ -82,6 +90,8 @@ class RunSource:
             raise DataError(f"{path}: {self.samples} samples; too few to process")
         rate = (self.meta.get("sample_rate_hz") or {}).get("actual")
         self._memory: dict[str, np.ndarray] | None = None
+        self.recorded: dict[str, np.ndarray] | None = None  # irregular runs: as recorded
+        self.recorded_time: np.ndarray | None = None
         self.warnings: list[str] = []
         if rate is None:
             rate = self._resample()
@@ -98,12 +108,14 @@ class RunSource:
         step = float(np.median(np.diff(t)))
         uniform = t[0] + np.arange(math.floor((t[-1] - t[0]) / step) + 1) * step
         self._memory = {TIME_COLUMN: uniform}
+        self.recorded_time = t
+        self.recorded = {name: table.column(name).to_numpy() for name in self.names}
         for name in self.names:
-            self._memory[name] = np.interp(uniform, t, table.column(name).to_numpy())
+            self._memory[name] = np.interp(uniform, t, self.recorded[name])
         self.samples = uniform.size
         self.warnings.append(
             f"irregular sampling: resampled to {1 / step:.6g} Hz (the median step) by linear "
-            "interpolation before processing"
+            "interpolation for the spectra, envelopes and settling times"
         )
         return 1.0 / step
 
@@ -249,9 +261,17 @@ def process_run(
             steady[name] = steady[name] - results[name].dc_offset
     streams = _channel_streams(src, proc, run, f_exc, results, specs, table)
     # the steady window is cleaned already: the filter stops where it starts
-    split = start + window // 2 if start > window else src.samples
+    halo = halo_for(window)
+    split = start + halo if start > 2 * halo else src.samples
     _stream_to_clean(src, streams, clean_path, specs, window, split, tails, advance)
     summaries = {name: s.summary() for name, s in streams.items()}
+    use_recorded_amplitudes(src, specs, summaries, warnings)
+    decays = free_decays(run, src, specs, clean_path, proc.settling_band, table, warnings)
+    for name, decay in decays.items():  # the envelope stream needs 8 samples per cycle
+        s = summaries[name]
+        if np.isnan(s.settling_time_s) and np.isfinite(decay.settling_time_s):
+            s.settling_time_s = decay.settling_time_s
+            s.problems = [p for p in s.problems if not p.startswith(("settling", "envelope"))]
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
         flagged = s.outliers / max(src.samples, 1)
@@ -267,7 +287,7 @@ def process_run(
                 f"{name}: clipped: {s.clipped_samples} samples in {s.clipped_runs} runs at the "
                 "extreme values (sensor or ADC saturated); peaks there are underestimated"
             )
-    data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings)
+    data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings, decays)
     data.rows = [metrics_row(data, name, src.fields[name], results, table) for name in src.names]
     data.spectra = [
         piece
