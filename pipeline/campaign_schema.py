@@ -19,34 +19,6 @@ from typing import Any
 SCHEMA_PATH = Path(__file__).with_name("campaign.schema.json")
 SCHEMA_ID = "https://aptmd.example/campaign.schema.json"
 
-# A document that reaches every table the loader reads (each table asks for all its keys,
-# present or not).
-_EXAMPLE = """
-[campaign]
-id = "x"
-[stand]
-frame_mass_kg = 1.0
-pendulum_mass_kg = 0.1
-frame_stiffness_n_per_m = 1.0
-frame_damping_n_s_per_m = 0.0
-pendulum_damping_n_m_s = 0.0
-[acquisition]
-sample_rate_hz = 1.0
-duration_s = 1.0
-[[acquisition.channels]]
-name = "table"
-role = "table"
-[acquisition.virtual]
-[processing]
-[[runs]]
-id = "r"
-[[studies]]
-kind = "activation"
-length_m = 0.02
-excitation_hz = 5.0
-duration_s = 1.0
-"""
-
 # What each key means (its unit is in its name); the kinds, defaults and rules come from the
 # loader.
 DESCRIPTIONS = {
@@ -114,6 +86,9 @@ OPTIONAL_TABLES = {"acquisition.virtual"}
 # defaults that depend on other keys (the title defaults to the id)
 DERIVED_DEFAULTS = {"campaign.title"}
 
+# the items of list keys, which the loader checks itself (not through Section rules)
+LIST_ITEMS = {("studies.activation_s", "activation"): {"type": "number", "minimum": 0}}
+
 UNITS = (  # key-name suffix -> unit, longest first
     ("_n_s_per_m", "N s/m"), ("_n_per_m", "N/m"), ("_n_m_s", "N m s"), ("_m_per_s2", "m/s²"),
     ("_mv_per_g", "mV/g"), ("_per_s", "1/s"), ("_kg", "kg"), ("_hz", "Hz"), ("_ma", "mA"),
@@ -131,6 +106,7 @@ class Key:
     """One key as the loader reads it: its table, kind, default and rules."""
 
     table: str  # "" (top level), "stand", "acquisition.channels" (array items), ...
+    variant: str | None  # for the studies' keys: the study kind they belong to
     name: str
     kind: str
     required: bool
@@ -147,32 +123,75 @@ def _table_of(section_key: str) -> str:
     return ".".join(part.split("[")[0] for part in section_key.split("."))
 
 
-def campaign_keys() -> list[Key]:
-    """Every key the loader reads, in the order it reads them."""
+def _placeholder(kind: str, rules: dict[str, Any]) -> Any:
+    """A value the loader accepts for a required key it asked for."""
+    if kind == "number":
+        low = rules.get("gt", rules.get("ge", 0.0))
+        value = low + 1.0
+        return (low + rules["lt"]) / 2 if "lt" in rules and value >= rules["lt"] else value
+    if kind == "integer":
+        return rules.get("ge", 0) + 1
+    if kind == "string":
+        return rules["choices"][0] if rules.get("choices") else "x"
+    return {"list": [1.0], "mapping": {}, "table": {}, "array of tables": [{}]}[kind]
+
+
+def _trace(study_kind: str) -> list[Key]:
+    """Load the smallest campaign with one study of ``study_kind``, recording every key the
+    loader asks for: each required key it misses is filled with an acceptable value and the
+    load tried again, until it succeeds or asks for nothing new."""
     from unittest import mock
 
-    from pipeline.config import load_campaign
+    import pipeline.config as config
     from pipeline.config_rules import Section
+    from pipeline.errors import ConfigError
 
-    seen: dict[str, Key] = {}
+    doc: dict[str, Any] = {"acquisition": {"virtual": {}}, "studies": [{"kind": study_kind}]}
+    seen: dict[tuple[str, str], Key] = {}
     original = Section.get
 
     def recording(section: Any, name: str, kind: str, default: Any = ..., **rules: Any) -> Any:
         table = _table_of(section.key)
         dotted = f"{table}.{name}" if table else name
+        variant = study_kind if table.startswith("studies") else None
+        if default is ... and name not in section.table:
+            section.table[name] = _placeholder(kind, rules)
         required = default is ... and dotted not in OPTIONAL_TABLES
-        if dotted in DERIVED_DEFAULTS:
-            default = None
-        key = Key(table, name, kind, required, None if default is ... else default, dict(rules))
-        seen.setdefault(key.dotted, key)
+        shown = None if default is ... or dotted in DERIVED_DEFAULTS else default
+        key = Key(table, variant, name, kind, required, shown, dict(rules))
+        seen.setdefault((dotted, variant or ""), key)
         return original(section, name, kind, default, **rules)
 
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "x.toml"
-        path.write_text(_EXAMPLE, encoding="utf-8")
-        with mock.patch.object(Section, "get", recording):
-            load_campaign(path)
+        path.write_text("", encoding="utf-8")
+        with (
+            mock.patch.object(Section, "get", recording),
+            mock.patch.object(config.tomllib, "loads", lambda _text: doc),
+        ):
+            while True:
+                asked = len(seen), json.dumps(doc, sort_keys=True, default=str)
+                try:
+                    config.load_campaign(path)
+                    break
+                except ConfigError:
+                    # a required key was missing (now filled): again; else a rule across keys
+                    # that the placeholders break, met after the keys were asked for
+                    if (len(seen), json.dumps(doc, sort_keys=True, default=str)) == asked:
+                        break
     return list(seen.values())
+
+
+def campaign_keys() -> list[Key]:
+    """Every key the loader reads, in the order it reads them (the studies' keys once per
+    study kind)."""
+    from pipeline.config import STUDY_KINDS
+
+    keys: dict[tuple[str, str], Key] = {}
+    for kind in STUDY_KINDS:
+        for key in _trace(kind):
+            keys.setdefault((key.dotted, key.variant or ""), key)
+    return list(keys.values())
 
 
 _TYPES = {"number": "number", "integer": "integer", "string": "string", "table": "object",
@@ -183,7 +202,7 @@ def _property(key: Key) -> dict[str, Any]:
     from pipeline.config_rules import ID_PATTERN
 
     prop: dict[str, Any] = {"type": _TYPES[key.kind]}
-    if key.dotted in DESCRIPTIONS:
+    if key.dotted in DESCRIPTIONS and key.variant in (None, "activation"):
         unit = unit_of(key.name)
         prop["description"] = DESCRIPTIONS[key.dotted] + (f" Unit: {unit}." if unit else "")
     bounds = {"gt": "exclusiveMinimum", "ge": "minimum", "lt": "exclusiveMaximum"}
@@ -197,7 +216,9 @@ def _property(key: Key) -> dict[str, Any]:
     if key.kind == "mapping":
         prop["additionalProperties"] = {"type": "string"}
     if key.kind == "list":
-        prop.update(items={"type": "number", "minimum": 0}, minItems=1)
+        prop["minItems"] = 1
+        if (key.dotted, key.variant) in LIST_ITEMS:
+            prop["items"] = LIST_ITEMS[(key.dotted, key.variant)]
     if key.kind == "array of tables" and key.required:
         prop["minItems"] = 1
     if not key.required and key.default is not None and key.kind not in ("table", "list"):
@@ -211,38 +232,61 @@ def json_schema() -> dict[str, Any]:
     and defaults the loader checks, unknown keys refused. Cross-key rules (unique ids, a
     reference naming another run, the daqmx backend's hardware keys) are the loader's alone."""
     keys = campaign_keys()
-    tables: dict[str, dict[str, Any]] = {}
+    tables: dict[tuple[str, str | None], dict[str, Any]] = {}
 
-    def table(name: str) -> dict[str, Any]:
-        if name not in tables:
-            tables[name] = {"type": "object", "properties": {}, "additionalProperties": False}
-        return tables[name]
+    def table(name: str, variant: str | None) -> dict[str, Any]:
+        if (name, variant) not in tables:
+            body = {"type": "object", "properties": {}, "additionalProperties": False}
+            tables[(name, variant)] = body
+        return tables[(name, variant)]
 
-    table("")
+    table("", None)
     for key in keys:
-        owner = table(key.table)
+        owner = table(key.table, key.variant)
         owner["properties"][key.name] = _property(key)
         if key.required:
             owner.setdefault("required", []).append(key.name)
-        if key.kind in ("table", "array of tables"):
-            table(key.dotted)
-    for name in sorted(tables, key=lambda n: -n.count(".")):  # nest the innermost first
-        if not name:
-            continue
+        if key.kind in ("table", "array of tables") and key.dotted != "studies":
+            table(key.dotted, key.variant)
+    for key in keys:  # each study kind has its own keys
+        if key.table == "studies":
+            table("studies", key.variant)
+    names = sorted({name for name, _ in tables if name}, key=lambda n: -n.count("."))
+    for name in names:  # nest the innermost first
         parent, _, child = name.rpartition(".")
-        prop = tables[parent]["properties"][child]
-        body = {k: v for k, v in tables[name].items() if k != "type"}
-        if prop["type"] == "array":
-            prop["items"] = {"type": "object", **body}
-        else:
-            prop.update(body)
+        variants = {v: body for (n, v), body in tables.items() if n == name}
+        for variant, body in variants.items():
+            if name == "studies":
+                continue
+            owner = tables[(parent, variant if parent.startswith("studies") else None)]
+            _nest(owner["properties"][child], body)
+        if name == "studies":
+            bodies = {v: {k: x for k, x in b.items() if k != "type"} for v, b in variants.items()}
+            tables[("", None)]["properties"]["studies"]["items"] = {
+                "type": "object",
+                "required": ["kind"],
+                "properties": {"kind": {"enum": sorted(bodies)}},
+                "allOf": [
+                    {"if": {"properties": {"kind": {"const": v}}}, "then": body}
+                    for v, body in sorted(bodies.items())
+                ],
+            }
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": SCHEMA_ID,
         "title": "aptmd campaign file",
         "description": "A shake-table campaign: stand, acquisition, processing, runs, studies.",
-        **tables[""],
+        **tables[("", None)],
     }
+
+
+def _nest(prop: dict[str, Any], body: dict[str, Any]) -> None:
+    """Put a table's schema where its key is: the key's own schema, or its array's items."""
+    inner = {k: v for k, v in body.items() if k != "type"}
+    if prop["type"] == "array":
+        prop["items"] = {"type": "object", **inner}
+    else:
+        prop.update(inner)
 
 
 def schema_text() -> str:
@@ -272,20 +316,23 @@ def reference_markdown() -> str:
     """The campaign-file reference as Markdown tables, one per TOML table."""
     keys = campaign_keys()
     out: list[str] = []
-    order = list(dict.fromkeys(k.table for k in keys))
-    for table in order:
+    order = list(dict.fromkeys((k.table, k.variant) for k in keys))
+    for table, variant in order:
         heading = {"": "Top level"}.get(table, f"`[{table}]`")
         if any(k.dotted == table and k.kind == "array of tables" for k in keys):
             heading = f"`[[{table}]]`"
+        if variant is not None:
+            heading += f' with `kind = "{variant}"`'
         out += [f"### {heading}", ""]
-        if table in DESCRIPTIONS:
+        if table in DESCRIPTIONS and variant in (None, "activation"):
             out += [DESCRIPTIONS[table], ""]
         out += [
             "| key | type | unit | default | rule | meaning |",
             "|---|---|---|---|---|---|",
         ]
-        for key in (k for k in keys if k.table == table):
-            meaning = DESCRIPTIONS.get(key.dotted, "")
+        for key in (k for k in keys if (k.table, k.variant) == (table, variant)):
+            described = variant in (None, "activation")
+            meaning = DESCRIPTIONS.get(key.dotted, "") if described else ""
             out.append(
                 f"| `{key.name}` | {key.kind} | {unit_of(key.name)} | {_default_text(key)} "
                 f"| {_rules_text(key)} | {meaning} |"

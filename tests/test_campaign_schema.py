@@ -70,16 +70,28 @@ TABLES = {
 def test_schema_keys_are_the_dataclass_fields(table: str) -> None:
     cls, not_keys = TABLES[table]
     fields = {f.name for f in dataclasses.fields(cls)} - not_keys
-    keys = {k.name for k in campaign_keys() if k.table == table}
+    variant = "activation" if table == "studies" else None
+    keys = {k.name for k in campaign_keys() if (k.table, k.variant) == (table, variant)}
     assert keys == fields
 
 
 def test_every_key_is_described_and_documented() -> None:
-    keys = campaign_keys()
+    keys = [k for k in campaign_keys() if k.variant in (None, "activation")]
     assert {k.dotted for k in keys} <= set(DESCRIPTIONS) | {"campaign", "stand", "acquisition"}
     text = reference_markdown()
     for key in keys:
         assert f"| `{key.name}` |" in text
+
+
+def test_a_study_of_unknown_kind_or_with_another_kinds_key_is_refused() -> None:
+    doc = tomllib.loads(CAMPAIGN_TOML)
+    good = {"kind": "activation", "length_m": 0.02, "excitation_hz": 5.0, "duration_s": 9.0}
+    assert VALIDATOR.is_valid({**doc, "studies": [good]})
+    assert not VALIDATOR.is_valid({**doc, "studies": [{**good, "kind": "other"}]})
+    assert not VALIDATOR.is_valid({**doc, "studies": [{**good, "colour": "red"}]})
+    assert not VALIDATOR.is_valid(
+        {**doc, "studies": [{k: v for k, v in good.items() if k != "length_m"}]}
+    )
 
 
 BAD = [
