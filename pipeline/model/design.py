@@ -35,6 +35,29 @@ def pure_absorber_length_m(frame_frequency_hz: float, gravity_m_per_s2: float = 
 
     Forcing at that frequency is the antiresonance of the undamped pendulum: the frame stands
     still (the classical undamped vibration absorber).
+
+    Parameters
+    ----------
+    frame_frequency_hz : float
+        Natural frequency of the frame alone, Hz (> 0).
+    gravity_m_per_s2 : float
+        Gravity g, m/s^2.
+
+    Returns
+    -------
+    float
+        g / (2 pi f)^2, m.
+
+    Raises
+    ------
+    pipeline.errors.ConfigError
+        When the frequency is not a finite number > 0.
+
+    Examples
+    --------
+    >>> from pipeline.model import pure_absorber_length_m
+    >>> round(pure_absorber_length_m(5.0) * 100, 3)  # cm
+    0.994
     """
     if not (math.isfinite(frame_frequency_hz) and frame_frequency_hz > 0):
         raise ConfigError(f"frame_frequency_hz = {frame_frequency_hz!r} must be > 0 Hz")
@@ -42,7 +65,24 @@ def pure_absorber_length_m(frame_frequency_hz: float, gravity_m_per_s2: float = 
 
 
 def optimal_damping_ratio(mass_ratio: float) -> float:
-    """Den Hartog's optimal absorber damping ratio sqrt(3 mu / (8 (1 + mu)^3))."""
+    """Den Hartog's optimal absorber damping ratio sqrt(3 mu / (8 (1 + mu)^3)).
+
+    Parameters
+    ----------
+    mass_ratio : float
+        mu = m_p / m_t (> 0).
+
+    Returns
+    -------
+    float
+        The damping ratio of the equivalent absorber, dimensionless.
+
+    Examples
+    --------
+    >>> from pipeline.model import optimal_damping_ratio
+    >>> round(optimal_damping_ratio(0.1 / 0.7), 4)
+    0.1894
+    """
     if not mass_ratio > 0:
         raise ConfigError(f"mass ratio = {mass_ratio!r} must be > 0")
     return math.sqrt(3 * mass_ratio / (8 * (1 + mass_ratio) ** 3))
@@ -54,13 +94,51 @@ def den_hartog_length_m(
     """Den Hartog's optimum length g (1 + mu)^2 / w_n^2 for a frame frequency and mass ratio, m.
 
     The pendulum frequency sqrt(g / l) is then w_n / (1 + mu).
+
+    Parameters
+    ----------
+    frame_frequency_hz : float
+        Natural frequency w_n / 2 pi of the frame alone, Hz.
+    mass_ratio : float
+        mu = m_p / m_t (> 0).
+    gravity_m_per_s2 : float
+        Gravity g, m/s^2.
+
+    Returns
+    -------
+    float
+        The tuned cable length, m.
+
+    Examples
+    --------
+    >>> from pipeline.model import den_hartog_length_m
+    >>> round(den_hartog_length_m(5.0, 0.1 / 0.7) * 100, 3)  # cm
+    1.298
     """
     optimal_damping_ratio(mass_ratio)  # validates the mass ratio
     return pure_absorber_length_m(frame_frequency_hz, gravity_m_per_s2) * (1 + mass_ratio) ** 2
 
 
 def tuned_length_m(params: StandParameters) -> float:
-    """Den Hartog's optimum cable length g (1 + mu)^2 m_t / k, m."""
+    """Den Hartog's optimum cable length g (1 + mu)^2 m_t / k, m.
+
+    Parameters
+    ----------
+    params : StandParameters
+        The stand; needs a frame stiffness and a pendulum mass > 0.
+
+    Returns
+    -------
+    float
+        The tuned cable length, m (``aptmd tune`` prints it).
+
+    Examples
+    --------
+    >>> from pipeline.model import StandParameters, tuned_length_m
+    >>> stand = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
+    >>> round(tuned_length_m(stand) * 100, 3)  # cm
+    1.298
+    """
     _require_frame(params)
     return den_hartog_length_m(
         params.frame_frequency_hz, params.mass_ratio, params.gravity_m_per_s2
@@ -70,7 +148,24 @@ def tuned_length_m(params: StandParameters) -> float:
 def optimal_pendulum_damping_n_m_s(params: StandParameters, length_m: float | None = None) -> float:
     """Pendulum damping c_p = l^2 * 2 zeta_opt m_p sqrt(g / l) giving Den Hartog's ratio, N m s.
 
-    ``length_m`` defaults to :func:`tuned_length_m`.
+    Parameters
+    ----------
+    params : StandParameters
+        The stand; needs a frame stiffness and a pendulum mass > 0.
+    length_m : float, optional
+        Cable length, m (default: :func:`tuned_length_m`).
+
+    Returns
+    -------
+    float
+        The rotational damping c_p, N m s.
+
+    Examples
+    --------
+    >>> from pipeline.model import StandParameters, optimal_pendulum_damping_n_m_s
+    >>> stand = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
+    >>> f"{optimal_pendulum_damping_n_m_s(stand):.4g}"
+    '0.0001755'
     """
     _require_frame(params)
     length = tuned_length_m(params) if length_m is None else check_length(length_m)
@@ -80,10 +175,27 @@ def optimal_pendulum_damping_n_m_s(params: StandParameters, length_m: float | No
 
 
 def den_hartog_fixed_frequencies_hz(params: StandParameters) -> tuple[float, float]:
-    """The two fixed-point frequencies (Hz) of |X k / F| at the optimum length (any c_p).
+    """The two fixed-point frequencies (Hz) of ``|X k / F|`` at the optimum length (any c_p).
 
     Roots of g^4 - 2 g^2 (1 + f^2 + mu f^2) / (2 + mu) + 2 f^2 / (2 + mu) = 0 in g = w / w_n,
-    with f = 1 / (1 + mu); there |X k / F| = sqrt(1 + 2 / mu) when c = 0.
+    with f = 1 / (1 + mu); there ``|X k / F|`` = sqrt(1 + 2 / mu) when c = 0.
+
+    Parameters
+    ----------
+    params : StandParameters
+        The stand; needs a frame stiffness and a pendulum mass > 0.
+
+    Returns
+    -------
+    tuple of float
+        The lower and upper fixed-point frequencies, Hz.
+
+    Examples
+    --------
+    >>> from pipeline.model import StandParameters, den_hartog_fixed_frequencies_hz
+    >>> stand = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
+    >>> [round(f, 3) for f in den_hartog_fixed_frequencies_hz(stand)]
+    [4.028, 5.246]
     """
     _require_frame(params)
     mu = params.mass_ratio
@@ -133,7 +245,7 @@ def mistuning_table(
         One row per length: ``length_m``, ``pendulum_frequency_hz`` (sqrt(g / l) / 2 pi),
         ``detuning_pct`` (length against the Den Hartog optimum), ``peak_transmissibility``
         and ``peak_frequency_hz`` (base excitation), ``transmissibility_at_excitation``,
-        ``peak_compliance_ratio`` (max |X k / F|, force excitation) and
+        ``peak_compliance_ratio`` (max ``|X k / F|``, force excitation) and
         ``reduction_at_excitation_pct`` against the frame without pendulum mass.
     """
     import pandas as pd

@@ -125,8 +125,9 @@ def transmissibility(
 
 @dataclasses.dataclass(frozen=True)
 class Modes:
-    """Modes of the damped system: natural frequency |lambda| / 2 pi (Hz) and damping ratio
-    -Re(lambda) / |lambda|, one entry per conjugate pair or real eigenvalue, sorted by frequency.
+    """Modes of the damped system: natural frequency ``|lambda| / 2 pi`` (Hz) and damping ratio
+    ``-Re(lambda) / |lambda|``, one entry per conjugate pair or real eigenvalue, sorted by
+    frequency.
     ``damped_frequency_hz`` is Im(lambda) / 2 pi."""
 
     frequency_hz: np.ndarray

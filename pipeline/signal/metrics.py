@@ -18,24 +18,90 @@ from pipeline.signal._checks import (
 
 
 def peak(x: np.ndarray) -> float:
-    """Peak magnitude ``max |x|`` (unit of ``x``)."""
+    """Peak magnitude ``max |x|`` (unit of ``x``).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A finite signal, e.g. an acceleration in m/s^2.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from pipeline.signal.metrics import peak
+    >>> peak([0.5, -2.0, 1.5])
+    2.0
+    """
     return float(np.max(np.abs(as_signal(x, "x"))))
 
 
 def peak_to_peak(x: np.ndarray) -> float:
-    """Peak-to-peak value ``max x - min x`` (unit of ``x``)."""
+    """Peak-to-peak value ``max x - min x`` (unit of ``x``).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A finite signal, e.g. an acceleration in m/s^2.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from pipeline.signal.metrics import peak_to_peak
+    >>> peak_to_peak([0.5, -2.0, 1.5])
+    3.5
+    """
     arr = as_signal(x, "x")
     return float(arr.max() - arr.min())
 
 
 def rms(x: np.ndarray) -> float:
-    """Root mean square ``sqrt(mean(x^2))`` (unit of ``x``); the mean is not removed."""
+    """Root mean square ``sqrt(mean(x^2))`` (unit of ``x``); the mean is not removed.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A finite signal, e.g. an acceleration in m/s^2.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.signal.metrics import rms
+    >>> t = np.arange(1000) / 1000
+    >>> round(rms(2.0 * np.sin(2 * np.pi * 5 * t)), 6)  # A / sqrt(2)
+    1.414214
+    """
     arr = as_signal(x, "x")
     return float(np.sqrt(np.mean(arr * arr)))
 
 
 def crest_factor(x: np.ndarray) -> float:
-    """Crest factor ``peak / rms`` (dimensionless; sqrt(2) for a pure sine, NaN for zero)."""
+    """Crest factor ``peak / rms`` (dimensionless; sqrt(2) for a pure sine, NaN for zero).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A finite signal, e.g. an acceleration in m/s^2.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from pipeline.signal.metrics import crest_factor
+    >>> crest_factor([1.0, -1.0, 1.0, -1.0])
+    1.0
+    """
     r = rms(x)
     return peak(x) / r if r > 0 else float("nan")
 
@@ -130,7 +196,19 @@ def envelope(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> np.nd
 
 
 def hilbert_envelope(x: np.ndarray) -> np.ndarray:
-    """Magnitude of the analytic signal (``scipy.signal.hilbert``); unit of ``x``."""
+    """Magnitude of the analytic signal (``scipy.signal.hilbert``); unit of ``x``.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A finite signal of at least 2 samples.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The envelope ``|x + i H(x)|``; exact for a sine of whole cycles, ringing at the ends
+        otherwise.
+    """
     from scipy.signal import hilbert
 
     return np.abs(hilbert(as_signal(x, "x", min_samples=2)))
@@ -166,6 +244,23 @@ def detect_clipping(x: np.ndarray, *, min_run: int = 3) -> Clipping:
 
     A real analogue signal sampled finely almost never repeats its extreme value exactly; a
     saturated one sits on its rail.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        The raw signal (before any cleaning).
+    min_run : int
+        Shortest run of equal extreme samples counted (>= 2).
+
+    Returns
+    -------
+    Clipping
+
+    Examples
+    --------
+    >>> from pipeline.signal.metrics import detect_clipping
+    >>> detect_clipping([0.1, 5.0, 5.0, 5.0, -0.2, 0.3]).samples
+    3
     """
     arr = as_signal(x, "x")
     if min_run < 2:
@@ -188,6 +283,11 @@ def _run_lengths(mask: np.ndarray) -> np.ndarray:
 def remove_dc(x: np.ndarray) -> tuple[np.ndarray, float]:
     """Remove the mean (e.g. the gravity offset of a DC-coupled accelerometer).
 
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A finite signal, e.g. an acceleration in m/s^2.
+
     Returns
     -------
     (ndarray, float)
@@ -199,7 +299,18 @@ def remove_dc(x: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def detrend_linear(x: np.ndarray) -> np.ndarray:
-    """Remove a least-squares straight line (offset and drift), e.g. a drifting DC sensor."""
+    """Remove a least-squares straight line (offset and drift), e.g. a drifting DC sensor.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A finite signal of at least 2 samples.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``x`` minus its least-squares line.
+    """
     from scipy.signal import detrend
 
     return detrend(as_signal(x, "x", min_samples=2), type="linear")

@@ -50,10 +50,28 @@ def welch_psd(
     """Welch power spectral density: Hann segments of ``segment_s`` with 50 % overlap, mean removed
     per segment, averaged (``scipy.signal.welch``).
 
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A finite signal of at least 8 samples, e.g. an acceleration in m/s^2.
+    sample_rate_hz : float
+        Sample rate, Hz.
+    segment_s : float
+        Segment length, s; a shorter signal is one segment.
+
     Returns
     -------
     frequency_hz, psd : ndarray
-        Frequencies in Hz and one-sided PSD in unit^2/Hz.
+        Frequencies in Hz (resolution 1 / ``segment_s``) and one-sided PSD in unit^2/Hz.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.signal.spectra import welch_psd
+    >>> t = np.arange(10_000) / 1000
+    >>> f, psd = welch_psd(np.sin(2 * np.pi * 5.0 * t), 1000.0, segment_s=4.0)
+    >>> float(f[1] - f[0]), float(f[np.argmax(psd)])
+    (0.25, 5.0)
     """
     from scipy.signal import welch
 
@@ -159,6 +177,33 @@ def interpolated_peak_hz(
     """Frequency of the largest spectral peak in ``[min_hz, max_hz]``, refined between bins by
     a parabola through the log-magnitudes of the peak bin and its neighbours (Hann window; bias
     below 2 % of a bin).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A finite signal of at least 8 samples.
+    sample_rate_hz : float
+        Sample rate, Hz.
+    min_hz, max_hz : float, optional
+        The band searched, Hz (default: from 0.5 Hz to the Nyquist frequency).
+
+    Returns
+    -------
+    float
+        Frequency in Hz.
+
+    Raises
+    ------
+    InsufficientSignalError
+        When the signal is too short to resolve three bins in the band.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.signal.spectra import interpolated_peak_hz
+    >>> t = np.arange(10_000) / 1000
+    >>> round(interpolated_peak_hz(np.sin(2 * np.pi * 5.13 * t), 1000.0), 2)
+    5.13
     """
     arr = as_signal(x, "x", min_samples=8)
     f, a = amplitude_spectrum(arr, sample_rate_hz)
@@ -271,10 +316,29 @@ def excitation_frequency_hz(
     The interpolated spectral peak (:func:`interpolated_peak_hz`), then, with ``refine``, the
     frequency that minimises the residual of a least-squares sine fit within one bin of it.
 
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        The (cleaned) table acceleration, at least 8 samples.
+    sample_rate_hz : float
+        Sample rate, Hz.
+    min_hz, max_hz : float, optional
+        The band searched, Hz (default: from 0.5 Hz to the Nyquist frequency).
+    refine : bool
+        Refine the spectral peak by the sine fit.
+
     Returns
     -------
     float
         Frequency in Hz.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.signal.spectra import excitation_frequency_hz
+    >>> t = np.arange(10_000) / 1000
+    >>> round(excitation_frequency_hz(0.4 * np.sin(2 * np.pi * 5.13 * t), 1000.0), 4)
+    5.13
     """
     from scipy.optimize import minimize_scalar
 
@@ -302,6 +366,29 @@ def transmissibility(
 
     ``abs()`` is the amplitude ratio; ``np.angle()`` the phase of the response relative to the
     table in radians (negative: the response lags).
+
+    Parameters
+    ----------
+    response, table : array_like, shape (n,)
+        The two signals on the same samples (e.g. frame and table acceleration, m/s^2).
+    sample_rate_hz : float
+        Sample rate, Hz.
+    frequency_hz : float
+        The frequency of the sine fits (the measured excitation), Hz.
+
+    Returns
+    -------
+    complex
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.signal.spectra import transmissibility
+    >>> t = np.arange(10_000) / 1000
+    >>> table = np.sin(2 * np.pi * 5 * t)
+    >>> T = transmissibility(3 * np.sin(2 * np.pi * 5 * t - 0.5), table, 1000.0, 5.0)
+    >>> round(abs(T), 6), round(float(np.angle(T)), 6)
+    (3.0, -0.5)
     """
     r = sine_fit(response, sample_rate_hz, frequency_hz)
     t = sine_fit(table, sample_rate_hz, frequency_hz)
