@@ -1,10 +1,12 @@
-"""The README documents every command, every command's help ends with an example, and the help
-shows what its source says."""
+"""The documentation's CLI reference documents every command, every command's help ends with an
+example, the help shows what its source says, the README's test command is CI's, and every docs
+page has one title."""
 
 from __future__ import annotations
 
 import itertools
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -13,20 +15,53 @@ from typer.testing import CliRunner
 
 from pipeline.cli import app
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
 COMMANDS = sorted(typer.main.get_command(app).commands.items())
+sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+import aptmd_docs  # noqa: E402  (the docs' generator of the CLI reference)
+
+CLI_REFERENCE = aptmd_docs.cli_markdown()
 
 
 @pytest.mark.parametrize(("name", "command"), COMMANDS, ids=[n for n, _ in COMMANDS])
-def test_every_command_has_a_readme_section_and_an_example(name: str, command: object) -> None:
-    assert f"### `aptmd {name}" in README, f"README has no section for aptmd {name}"
-    assert "Example: aptmd" in (command.help or ""), f"aptmd {name} --help shows no example"
+def test_every_command_is_in_the_cli_reference_and_its_help_ends_with_an_example(
+    name: str, command: object
+) -> None:
+    assert f"## `aptmd {name}`" in CLI_REFERENCE, f"the CLI reference has no aptmd {name}"
+    last = " ".join((command.help or "").split("\n\n")[-1].split())
+    assert last.startswith("Example: aptmd") or ". Example: aptmd" in last, (
+        f"aptmd {name} --help does not end with an example"
+    )
+    example = aptmd_docs.example_of(command)
+    assert example.startswith("aptmd ") and f"$ {example}" in CLI_REFERENCE
+
+
+def test_the_cli_reference_shows_each_commands_help() -> None:
+    for name, _ in COMMANDS:
+        assert aptmd_docs.command_help(name) in CLI_REFERENCE
 
 
 def test_readme_test_command_is_the_one_ci_runs() -> None:
-    ci = (Path(__file__).resolve().parents[1] / ".ci" / "run").read_text()
+    ci = (ROOT / ".ci" / "run").read_text()
     command = "uv run ruff check . && uv run ruff format --check . && uv run pytest"
     assert command in README and command in ci
+    docs = "uv run sphinx-build -W -b html docs docs/_build/html"
+    assert docs in README and docs in ci
+
+
+@pytest.mark.parametrize("page", sorted((ROOT / "docs").glob("*.md")), ids=lambda p: p.name)
+def test_every_docs_page_starts_with_one_title(page: Path) -> None:
+    text = page.read_text()
+    if text.startswith("---\n"):  # MyST-NB front matter
+        text = text.split("\n---\n", 1)[1]
+    lines = [line for line in text.splitlines() if line.strip()]
+    assert lines[0].startswith("# "), f"{page.name} does not start with a '# Title'"
+    fenced, titles = False, 0
+    for line in lines:
+        fenced ^= line.startswith("```")
+        titles += (not fenced) and line.startswith("# ")
+    assert titles == 1, f"{page.name} has {titles} top-level titles"
 
 
 BRACKETED = re.compile(r"\[+[\w.]+\]+|<[\w.]+>")  # [stand], [[studies]], <id>
