@@ -15,14 +15,24 @@ SUMMARY_COLUMNS = (
     ("run", "run", "{}"),
     ("channel", "channel", "{}"),
     ("excitation_hz_measured", "f\nHz", "{:.3f}"),
+    ("natural_frequency_hz", "f_n\nHz", "{:.3f}"),
+    ("damping_ratio_logdec", "zeta", "{:.4f}"),
     ("peak_m_s2", "peak", "{:.3f}"),
     ("steady_amplitude_m_s2", "steady", "{:.3f}"),
-    ("reduction_steady_pct", "red.\n%", "{:.1f}"),
+    ("headline_pct", "red.\n%", "{:.1f}"),
+    ("headline_basis", "of", "{}"),
     ("settling_time_s", "settle\ns", "{:.2f}"),
     ("transmissibility", "|T|", "{:.2f}"),
     ("model_error_pct", "model\n%", "{:.2f}"),
     ("outliers", "outliers", "{}"),
 )
+"""(metrics column, title, format); a column no row has a value in is left out. "red. %" is
+the report's headline change against the reference (steady amplitude, else peak; for a free
+decay the damping ratio increase, else the settling-time reduction, else the peak), and "of"
+says which."""
+
+
+BASIS_SHORT = {"steady amplitude": "steady", "damping ratio": "zeta +", "settling time": "settle"}
 WIDTH = 80  # the table's width when stdout is not a terminal
 
 
@@ -60,6 +70,8 @@ def summary_table(metrics: Any) -> Any:
     from rich import box
     from rich.table import Table
 
+    from pipeline.report.headline import headline_reduction
+
     table = Table(
         title="Processed runs (accelerations in m/s², non-table channels)",
         box=box.SIMPLE_HEAD,
@@ -67,8 +79,18 @@ def summary_table(metrics: Any) -> Any:
         collapse_padding=True,
         show_edge=False,
     )
-    for _, title, _ in SUMMARY_COLUMNS:
-        text = title in ("run", "channel")
+    rows = metrics[metrics["role"] != "table"].to_dict(orient="records")
+    for row in rows:
+        head = headline_reduction(row)
+        row["headline_pct"] = head.value_pct if head else None
+        row["headline_basis"] = BASIS_SHORT.get(head.basis, head.basis) if head else None
+    shown = [
+        (key, title, fmt)
+        for key, title, fmt in SUMMARY_COLUMNS
+        if key in ("run", "channel", "peak_m_s2") or any(_cell(r.get(key), fmt) for r in rows)
+    ]
+    for _, title, _ in shown:
+        text = title in ("run", "channel", "of")
         table.add_column(
             title,
             justify="left" if text else "right",
@@ -76,8 +98,8 @@ def summary_table(metrics: Any) -> Any:
             overflow="fold" if text else "ellipsis",
             no_wrap=not text,
         )
-    for row in metrics[metrics["role"] != "table"].to_dict(orient="records"):
-        table.add_row(*(_cell(row[key], fmt) for key, _, fmt in SUMMARY_COLUMNS))
+    for row in rows:
+        table.add_row(*(_cell(row.get(key), fmt) for key, _, fmt in shown))
     return table
 
 
