@@ -27,14 +27,15 @@ DESCRIPTIONS = {
     "campaign.title": "The report's title (default: the id).",
     "campaign.operator": "Free text, shown in the report.",
     "campaign.notes": "Free text, shown in the report (escaped, never read as HTML).",
-    "stand": "The model of frame and pendulum (needed only when a run is simulated).",
+    "stand": "The model of frame and pendulum (needed for simulation and the virtual stand).",
     "stand.frame_mass_kg": "Frame mass m_t.",
     "stand.pendulum_mass_kg": "Pendulum bob mass m_p (0: no pendulum).",
     "stand.frame_stiffness_n_per_m": "Frame stiffness k.",
     "stand.frame_damping_n_s_per_m": "Frame viscous damping c.",
     "stand.pendulum_damping_n_m_s": "Pendulum rotational damping c_p.",
     "stand.gravity_m_per_s2": "Gravity g.",
-    "acquisition": "How runs are recorded (aptmd acquire), and the channels of every run.",
+    "acquisition": "How runs are recorded (aptmd acquire), and the channels of every run "
+    "(a campaign of foreign recordings may declare its channels through the runs' columns).",
     "acquisition.backend": '"daqmx" (NI hardware) or "virtual" (the simulated stand).',
     "acquisition.sample_rate_hz": "Sample rate requested from the hardware.",
     "acquisition.duration_s": "Length of one recorded run.",
@@ -72,6 +73,8 @@ DESCRIPTIONS = {
     "runs.time_column": "A source column holding time, s (CSV, LVM).",
     "runs.sample_rate_hz": "For files without a time column or rate.",
     "runs.note": "Free text kept with the run.",
+    "runs.expected_peak_m_s2": "A peak measured elsewhere (e.g. a paper), compared in the report.",
+    "runs.expected_note": "Where the expected peak comes from.",
     "studies": "Simulation-only studies shown in the report.",
     "studies.kind": "The study: activation (the paper's activation-time study).",
     "studies.length_m": "Cable length.",
@@ -81,8 +84,9 @@ DESCRIPTIONS = {
 }
 
 
-# read only when present, so optional whatever the request says
-OPTIONAL_TABLES = {"acquisition.virtual"}
+# read only when present, so optional whatever the request says ([stand] is needed only for
+# simulation, [acquisition] only for recorded runs: the loader says so when they are missing)
+OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual"}
 # defaults that depend on other keys (the title defaults to the id)
 DERIVED_DEFAULTS = {"campaign.title"}
 
@@ -146,7 +150,11 @@ def _trace(study_kind: str) -> list[Key]:
     from pipeline.config_rules import Section
     from pipeline.errors import ConfigError
 
-    doc: dict[str, Any] = {"acquisition": {"virtual": {}}, "studies": [{"kind": study_kind}]}
+    doc: dict[str, Any] = {
+        "stand": {},
+        "acquisition": {"virtual": {}},
+        "studies": [{"kind": study_kind}],
+    }
     seen: dict[tuple[str, str], Key] = {}
     original = Section.get
 

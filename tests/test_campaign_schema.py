@@ -57,7 +57,7 @@ TABLES = {
     "campaign": (config.Campaign, {"path", "sha256", "stand", "acquisition", "processing",
                                    "runs", "studies", "document"}),
     "stand": (config.Stand, set()),
-    "acquisition": (config.Acquisition, set()),
+    "acquisition": (config.Acquisition, {"declared"}),  # declared: whether the file has one
     "acquisition.channels": (config.Channel, set()),
     "acquisition.virtual": (config.Virtual, set()),
     "processing": (config.Processing, set()),
