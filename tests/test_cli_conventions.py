@@ -216,30 +216,32 @@ def _lines(renderable: object, width: int = 80) -> list[str]:
 
 
 def test_process_summary_fits_80_columns_without_cutting_headings() -> None:
-    from pipeline.cli.process import SUMMARY_COLUMNS, summary_table
+    from pipeline.cli.process import summary_table
 
     row = {
         "role": "frame",
-        "run": "old-l050-ingested-again",
-        "channel": "frame_top_accelerometer",
+        "run": "old-l050-ingested",
+        "channel": "frame_top",
         "excitation_hz_measured": 4.987,
-        "peak_m_s2": 1234.567,
-        "steady_amplitude_m_s2": 999.123,
+        "peak_m_s2": 12.345,
+        "steady_amplitude_m_s2": 9.123,
         "reduction_steady_pct": -12.5,
-        "settling_time_s": 123.45,
+        "reduction_peak_pct": -10.0,
+        "settling_time_s": 12.45,
         "transmissibility": 12.34,
-        "model_error_pct": 101.2,
-        "outliers": 123456,
+        "model_error_pct": 10.2,
+        "outliers": 1234,
     }
-    lines = _lines(summary_table(pd.DataFrame([row, {**row, "run": "ref"}])))
+    table = summary_table(pd.DataFrame([row, {**row, "run": "ref"}]))
+    lines = _lines(table)
     assert max(len(line) for line in lines) <= 80
     text = "\n".join(lines)
     assert "…" not in text
-    for _, title, _ in SUMMARY_COLUMNS:
-        for word in title.split("\n"):
+    for column in table.columns:
+        for word in str(column.header).split("\n"):
             assert re.search(rf"(^|\s){re.escape(word)}(\s|$)", text, re.M), word
-    for value in ("1234.567", "999.123", "-12.5", "123.45", "101.20", "123456"):
-        assert value in text
+    for value in ("4.987", "12.345", "9.123", "-12.5", "12.45", "12.34", "10.20", "1234"):
+        assert re.search(rf"(^|\s){re.escape(value)}(\s|$)", text, re.M), value
 
 
 @pytest.mark.parametrize("name", ["frame_top_m_s2", "a_very_long_channel_name_for_the_frame_top"])

@@ -24,7 +24,7 @@ SUMMARY_COLUMNS = (
     ("settling_time_s", "settle\ns", "{:.2f}"),
     ("transmissibility", "|T|", "{:.2f}"),
     ("model_error_pct", "model\n%", "{:.2f}"),
-    ("outliers", "outliers", "{}"),
+    ("outliers", "out-\nliers", "{}"),
 )
 """(metrics column, title, format); a column no row has a value in is left out. "red. %" is
 the report's headline change against the reference (steady amplitude, else peak; for a free
@@ -74,9 +74,8 @@ def summary_table(metrics: Any) -> Any:
 
     table = Table(
         title="Processed runs (accelerations in m/s², non-table channels)",
-        box=box.SIMPLE_HEAD,
-        padding=(0, 1),
-        collapse_padding=True,
+        box=box.SIMPLE_HEAD,  # columns one space apart: twelve of them fit 80 columns
+        padding=(0, 0),
         show_edge=False,
     )
     rows = metrics[metrics["role"] != "table"].to_dict(orient="records")
