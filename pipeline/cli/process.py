@@ -70,7 +70,7 @@ def _print_summary(metrics: Any) -> None:
         for key, title, fmt in SUMMARY_COLUMNS
         if key in ("run", "channel", "peak_m_s2") or any(_cell(r.get(key), fmt) for r in rows)
     ]
-    table = Table(title="Processed runs (accelerations in m/s², non-table channels)")
+    table = Table(title="Processed runs (m/s², non-table channels)")
     for _, title, _ in shown:
         table.add_column(title, justify="left" if title in ("run", "channel", "of") else "right")
     for row in rows:

@@ -168,10 +168,9 @@ def headline_table(campaign: Any, metrics: Any) -> Table:
 def _note(titles: list[str]) -> str:
     parts = ["Frame channel."]
     if "Peak reduction (%)" in titles or "Steady reduction (%)" in titles:
-        parts.append(
-            "Reductions are 1 − metric(run) / metric(reference); the steady amplitude is the "
-            "median per-cycle peak in the steady window."
-        )
+        parts.append("Reductions are 1 − metric(run) / metric(reference).")
+    if "Steady frame amplitude (m/s²)" in titles:
+        parts.append("The steady amplitude is the median per-cycle peak in the steady window.")
     if "Transmissibility (-)" in titles:
         parts.append(
             "Transmissibility: frame/table amplitude at the excitation frequency, ± its "
