@@ -306,7 +306,7 @@ def build_context(
         "source_date_epoch": epoch,
         "settings": _settings(campaign, inputs.metrics),
         "summary": _summary(campaign, inputs.metrics, view),
-        "summary_tables": [headline.headline_table(campaign, inputs.metrics)]
+        "summary_tables": [headline.headline_table(campaign, inputs.metrics, origin)]
         + ([expected] if expected else []),
         "origin": origin,
         "virtual_runs": virtual,

@@ -150,9 +150,10 @@ def _shown(campaign: Any, when: str, frames: dict[str, dict[str, Any]], tables: 
     return any(number(row.get(when)) is not None for row in frames.values())
 
 
-def headline_table(campaign: Any, metrics: Any) -> Table:
+def headline_table(campaign: Any, metrics: Any, origin: str = "measured") -> Table:
     """One row per run: the setting and the frame's metrics against the reference, with only
-    the columns that apply to the campaign (a column no run has a value in is left out)."""
+    the columns that apply to the campaign (a column no run has a value in is left out);
+    ``origin`` says where the data come from (measured, virtual stand)."""
     frames, tables = frame_rows(metrics, campaign), table_rows(metrics)
     columns = [c for c in _columns(campaign) if _shown(campaign, c[2], frames, tables)]
     rows = []
@@ -160,13 +161,14 @@ def headline_table(campaign: Any, metrics: Any) -> Table:
         f, t = frames.get(run.id, {}), tables.get(run.id, {})
         rows.append([build(run, f, t) for _, build, _ in columns])
     titles = [title for title, _, _ in columns]
-    return Table(
-        "headline", "Runs and their frame-acceleration metrics", titles, rows, _note(titles)
-    )
+    title = "Runs and their frame-acceleration metrics"
+    if origin != "measured":
+        title += f" ({origin})"
+    return Table("headline", title, titles, rows, _note(titles, origin))
 
 
-def _note(titles: list[str]) -> str:
-    parts = ["Frame channel."]
+def _note(titles: list[str], origin: str = "measured") -> str:
+    parts = [f"Frame channel, {origin}."]
     if "Peak reduction (%)" in titles or "Steady reduction (%)" in titles:
         parts.append("Reductions are 1 − metric(run) / metric(reference).")
     if "Steady frame amplitude (m/s²)" in titles:
