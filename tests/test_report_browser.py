@@ -181,7 +181,7 @@ def test_report_renders_without_console_errors_or_requests(shared_html, tmp_path
     assert seen["console"] == [] and seen["exceptions"] == []
     assert [e for e in seen["log"] if e.get("level") in ("error", "warning")] == []
     assert seen["title"] == "Demo series (demo): aptmd report"
-    assert seen["svgs"] == 8  # the model-against-measurement figure is one SVG per run
+    assert seen["svgs"] == 9  # the model-against-measurement figure is one SVG per run
     shot = tmp_path / "shot.png"
     shot.write_bytes(seen["screenshot"])
     pixels = imread(shot)

@@ -80,7 +80,7 @@ def test_pdf_gets_each_inline_figure_as_the_same_svg_image(shared_html) -> None:
     inline = svg.findall(shared_html)
     printed = print_html(shared_html)
     images = re.findall(r'<img alt="" src="data:image/svg\+xml;base64,([^"]+)">', printed)
-    assert len(inline) == 8 and "<svg" not in printed  # 7 figures, one of them in 2 rows
+    assert len(inline) == 9 and "<svg" not in printed  # 8 figures, one of them in 2 rows
     assert [base64.b64decode(data).decode("utf-8") for data in images] == inline
     assert re.sub(r"<img [^>]*>", "", printed) == svg.sub("", shared_html)  # nothing else
 
