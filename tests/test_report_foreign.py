@@ -223,7 +223,7 @@ def test_iitgn_campaign_ingests_processes_and_reports_first_try(tmp_path: Path) 
     metrics = pd.read_parquet(tmp_path / "processed" / "iitgn-free-decay" / "metrics.parquet")
     head = headline_reduction(metrics.set_index("run").loc["with"].to_dict())
     assert head is not None and f"by {head.value_pct:.1f} %" in text  # summary = Table 1
-    for command in ("simulate", "fit"):
+    for command in ("simulate", "fit", "tune"):
         result = runner.invoke(app, [*root, command, str(IITGN)])
-        assert result.exit_code == 1
+        assert result.exit_code == 1, command
         assert "stand is missing: the campaign has no [stand]" in result.output
