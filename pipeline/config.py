@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.config_rules import ID_PATTERN, Section, combined_message
+from pipeline.config_rules import ID_PATTERN, Section, check_limits, combined_message, id_problem
 from pipeline.errors import ConfigError
 
 ROLES = ("table", "frame", "pendulum", "other")
@@ -75,8 +75,8 @@ class Acquisition:
 
 @dataclass(frozen=True)
 class Processing:
-    outlier_window_s: float = 0.002
-    outlier_threshold: float = 3.0
+    outlier_window_s: float | None = None  # None: pipeline.signal.cleaning's default window
+    outlier_threshold: float | None = None  # None: the extreme-value level of the record
     settling_band: float = 0.05
     steady_window_s: float = 20.0
     error_windows: int = 5
@@ -165,6 +165,9 @@ def validate_id(value: str, what: str = "id") -> str:
             f"{what} {value!r} is not a valid id: use lower-case letters, digits, '-' and '_', "
             "starting with a letter or digit (no '/', '..', spaces or dots)"
         )
+    problem = id_problem(value)
+    if problem is not None:
+        raise ConfigError(f"{what} {value!r} is not a valid id: it {problem[0]}; {problem[1]}")
     return value
 
 
@@ -184,7 +187,7 @@ def load_campaign(path: str | Path) -> Campaign:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the campaign file ({exc.strerror})") from None
     try:
-        doc = tomllib.loads(data.decode("utf-8"))
+        doc = tomllib.loads(data.decode("utf-8-sig"))  # Windows Notepad starts with a BOM
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc}); fix the syntax at that place") from None
     problems: list[str] = []  # missing keys, reported all at once
@@ -199,7 +202,7 @@ def load_campaign(path: str | Path) -> Campaign:
         raise ConfigError(combined_message(path, problems))
     assert parts is not None
     cid, title, operator, notes, stand, acquisition, processing, runs, studies = parts
-    return Campaign(
+    loaded = Campaign(
         path=path.resolve(),
         sha256=hashlib.sha256(data).hexdigest(),
         id=cid,
@@ -213,6 +216,8 @@ def load_campaign(path: str | Path) -> Campaign:
         studies=studies,
         document=doc,
     )
+    check_limits(loaded)
+    return loaded
 
 
 def _load_parts(path: Path, doc: dict[str, Any], problems: list[str]) -> tuple[Any, ...]:
@@ -380,8 +385,8 @@ def _load_acquisition(path: Path, s: Section) -> Acquisition:
 
 def _load_processing(s: Section) -> Processing:
     p = Processing(
-        outlier_window_s=s.get("outlier_window_s", "number", 0.002, gt=0),
-        outlier_threshold=s.get("outlier_threshold", "number", 3.0, gt=0),
+        outlier_window_s=s.get("outlier_window_s", "number", None, gt=0),
+        outlier_threshold=s.get("outlier_threshold", "number", None, gt=0),
         settling_band=s.get("settling_band", "number", 0.05, gt=0, lt=1),
         steady_window_s=s.get("steady_window_s", "number", 20.0, gt=0),
         error_windows=s.get("error_windows", "integer", 5, ge=1),

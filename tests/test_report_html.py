@@ -215,8 +215,10 @@ def test_partial_run_and_rate_coercion_are_warned(store) -> None:  # noqa: F811
     assert re.search(r"ref, processing( \(\d+\))?:\s*[^\n]*steady window shorter than asked", plain)
     # flagged samples are no warning by themselves: the settings say what noise alone gives
     assert "outlier samples" not in plain
-    assert re.search(r"Outlier filter\s*[\d.]+ ms window \(\d+ samples at [\d.]+ Hz\), "
-                     r"3 σ; in white noise alone it flags \d\.\d %", plain)  # fmt: skip
+    # the cleaning specs stored in the clean files, not recomputed
+    assert re.search(r"Outlier filter\s*applied to \d+ of \d+ channels; rolling median over "
+                     r"\d+ samples \(outlier_window_s = [\d.]+ s\); a sample is replaced",
+                     plain)  # fmt: skip
 
 
 def test_rendering_twice_gives_identical_html(shared_store, shared_html) -> None:  # noqa: F811
@@ -390,3 +392,13 @@ def test_raw_hashes_come_from_the_manifest_while_the_file_is_unchanged(
     os.utime(changed, ns=(0, changed.stat().st_mtime_ns + 1))  # touched: maybe rewritten
     hashes = [item.raw_sha256 for item in load_inputs(campaign, layout).runs]
     assert read == [changed] and hashes == ["new", *(real[raw] for raw in raws[1:])]
+
+
+def test_a_dollar_in_a_label_shows_as_typed_in_captions(tmp_path: Path) -> None:
+    """Captions are HTML text, not matplotlib text: '$' needs no escape there."""
+    text = CAMPAIGN_TOML.replace('label = "l = 2 cm"', 'label = "l = 2 cm, $5 cable"')
+    campaign, layout = build_store(write_campaign(tmp_path, text))
+    html = render_html(build_context(campaign, layout))
+    captions = re.findall(r"<figcaption[^>]*>(.*?)</figcaption>", html, flags=re.S)
+    assert any("Run l020 (l = 2 cm, $5 cable)" in c for c in captions), captions
+    assert not any(r"\$" in c for c in captions)

@@ -71,19 +71,35 @@ def _channel_text(channel: Any) -> str:
     return f"{channel.name} ({', '.join(parts)})"
 
 
-def _outlier_filter_text(proc: Any, rate_hz: float) -> str:
-    """The filter's settings, and how many samples it flags in white noise alone (so that a
-    reader can tell its false alarms from gross errors)."""
-    from pipeline.signal.outliers import noise_flag_rate, window_samples
+def _outlier_filter_text(inputs: ReportInputs) -> str:
+    """What the process stage did to each channel, from the cleaning specs stored in the clean
+    files (``processing.cleaning``), not recomputed here."""
+    from pipeline.signal.cleaning import CleaningSpec
 
-    window = window_samples(proc.outlier_window_s, rate_hz)
-    noise = noise_flag_rate(window, proc.outlier_threshold)
-    return (
-        f"{proc.outlier_window_s * 1000:g} ms window ({window} samples at {rate_hz:g} Hz), "
-        f"{proc.outlier_threshold:g} σ; "
-        f"in white noise alone it flags {100 * noise:.1f} % of the samples, each replaced by the "
-        "window median"
-    )
+    specs = []
+    for item in inputs.runs:
+        stored = ((item.clean_meta or {}).get("processing") or {}).get("cleaning") or {}
+        specs += [(item.run.id, name, CleaningSpec.from_metadata(d)) for name, d in stored.items()]
+    if not specs:
+        if any(item.clean_meta is not None for item in inputs.runs):
+            return "not recorded in the cleaned runs (re-run aptmd process)"
+        return "not run yet (aptmd process)"
+    used = [spec for _, _, spec in specs if spec.applied]
+    parts = [f"applied to {len(used)} of {len(specs)} channels"]
+    if used:
+        windows = sorted({f"{s.window_samples} samples ({s.window_rule})" for s in used})
+        limits = sorted({f"{s.threshold:.3g}" for s in used})
+        floors = [s.floor for s in used]
+        parts.append(
+            f"rolling median over {', '.join(windows)}; a sample is replaced by the window "
+            f"median when it departs from it by more than {' / '.join(limits)} window robust σ "
+            f"and by more than the channel's noise floor ({min(floors):.3g} to "
+            f"{max(floors):.3g} m/s², the level its own noise reaches about once per record)"
+        )
+    skipped = [f"{run}/{name}: {spec.reason}" for run, name, spec in specs if not spec.applied]
+    if skipped:
+        parts.append("not applied to " + "; ".join(skipped))
+    return "; ".join(parts)
 
 
 def _given(campaign: Any, key: str) -> str:
@@ -105,14 +121,7 @@ def _derived_channels_text(campaign: Any) -> str:
     return "; ".join(parts)
 
 
-def _run_rate_hz(campaign: Any, metrics: Any) -> float | None:
-    """The processed runs' sample rate, when the campaign declares none (the first run's)."""
-    if metrics is None or "sample_rate_hz" not in metrics.columns or not len(metrics):
-        return None
-    return tables.number(metrics["sample_rate_hz"].iloc[0])
-
-
-def _settings(campaign: Any, metrics: Any = None) -> list[tuple[str, str]]:
+def _settings(campaign: Any, inputs: ReportInputs) -> list[tuple[str, str]]:
     """The campaign's settings as given: no acquisition for recordings made elsewhere, no stand
     when nothing is simulated; processing settings the file leaves out are marked default."""
     acq, proc, stand = campaign.acquisition, campaign.processing, campaign.stand
@@ -127,10 +136,8 @@ def _settings(campaign: Any, metrics: Any = None) -> list[tuple[str, str]]:
         ]
     else:
         out.append(("Channels (from the runs' columns)", _derived_channels_text(campaign)))
-    rate = acq.sample_rate_hz if acq.declared else _run_rate_hz(campaign, metrics)
-    if rate:
-        filter_text = _outlier_filter_text(proc, rate)
-        out.append(("Outlier filter" + _given(campaign, "outlier_window_s"), filter_text))
+    filter_text = _outlier_filter_text(inputs)
+    out.append(("Outlier filter" + _given(campaign, "outlier_window_s"), filter_text))
     forced = any(r.excitation_hz for r in campaign.runs)
     if forced:
         out.append(("Steady window" + _given(campaign, "steady_window_s"),
@@ -168,13 +175,18 @@ def safely(
 
 
 def _run_figures(
-    inputs: ReportInputs, cached: dict[str, sections.RunFigures], table_psd: bool
+    inputs: ReportInputs,
+    cached: dict[str, sections.RunFigures],
+    table_psd: bool,
+    progress: Callable[[str], None] | None = None,
 ) -> list[sections.RunFigures]:
     """Each run's figures: those ``aptmd run`` built in its per-run steps (without the PSD,
     so only when the spectra table has it: ``table_psd``), else made here."""
     frames = tables.frame_rows(inputs.metrics, inputs.campaign)
     out = []
     for item in inputs.runs:
+        if progress is not None:
+            progress(f"figures of run {item.run.id}")
         if table_psd and item.run.id in cached:
             out.append(cached[item.run.id])
             continue
@@ -283,16 +295,20 @@ def build_context(
     layout: Any,
     run_figures: dict[str, sections.RunFigures] | None = None,
     campaign_figures: Any = None,
+    progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """The template context of a campaign's report; ``run_figures`` (per-run figures, keyed by
     run id) and ``campaign_figures`` are figures already built from the same store by
     ``aptmd run``. They leave out the runs' PSDs, which come from the process stage's
-    spectra table, so they serve only when that table has them."""
+    spectra table, so they serve only when that table has them. ``progress(step)`` is told
+    each step as it begins: one per run, then the campaign figures."""
     inputs = load_inputs(campaign, layout)
     view = model_view.model_view(campaign, inputs.fitted, inputs.missing)
     table_psd = bool(sections.table_spectra(inputs))
-    run_figs = _run_figures(inputs, run_figures or {}, table_psd)
+    run_figs = _run_figures(inputs, run_figures or {}, table_psd, progress)
     frames = tables.frame_rows(inputs.metrics, campaign)
+    if progress is not None:
+        progress("campaign figures")
     parts = _parts(inputs, view, run_figs, frames, campaign_figures if table_psd else None)
     prov = details.provenance(inputs)
     epoch = source_date_epoch(inputs)
@@ -304,7 +320,7 @@ def build_context(
         "data_time": _utc(epoch, "%Y-%m-%d %H:%M UTC"),
         "data_time_iso": _utc(epoch, "%Y-%m-%dT%H:%M:%SZ"),
         "source_date_epoch": epoch,
-        "settings": _settings(campaign, inputs.metrics),
+        "settings": _settings(campaign, inputs),
         "summary": _summary(campaign, inputs.metrics, view),
         "summary_tables": [headline.headline_table(campaign, inputs.metrics, origin)]
         + ([expected] if expected else []),

@@ -173,7 +173,7 @@ def _time_history_caption(
     how = "as a min/max envelope over the whole run" if long else "every sample of the run"
     start = f"the release at {run.activation_s:g} s" if released else "the start"
     text = (
-        f"Run {run.id} ({plain(run.label) or run.pendulum}): {' and '.join(drawn)} "
+        f"Run {run.id} ({run.label or run.pendulum}): {' and '.join(drawn)} "
         f"acceleration, {origin}, {kind} signal, {how}"
     )
     if released:
