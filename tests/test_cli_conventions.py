@@ -235,11 +235,14 @@ def test_process_summary_fits_80_columns_without_cutting_headings() -> None:
     assert max(len(line) for line in lines) <= 80
     text = "\n".join(lines)
     assert "…" not in text
-    for _, title, _ in SUMMARY_COLUMNS:
+    for key, title, _ in SUMMARY_COLUMNS:
+        if key in ("natural_frequency_hz", "damping_ratio_logdec", "headline_basis"):
+            continue  # no value in these rows: left out; one basis for all: in the heading
         for word in title.split("\n"):
             assert re.search(rf"(^|\s){re.escape(word)}(\s|$)", text, re.M), word
     for value in ("1234.567", "999.123", "-12.5", "123.45", "101.20", "123456"):
         assert value in text
+    assert re.search(r"red\. %[^\n]*\n[^\n]*steady", text)  # the reduction's basis, in its heading
 
 
 @pytest.mark.parametrize("name", ["frame_top_m_s2", "a_very_long_channel_name_for_the_frame_top"])

@@ -197,7 +197,7 @@ def test_console_table_shows_the_headline_and_its_basis(tmp_path: Path) -> None:
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         _print_summary(forced)
-    assert re.search(r"25\.5\s*│\s*peak", out.getvalue())
+    assert "25.5" in out.getvalue() and re.search(r"red\. %[^\n]*\n[^\n]*peak", out.getvalue())
 
 
 @pytest.mark.skipif(
@@ -213,7 +213,8 @@ def test_iitgn_campaign_ingests_processes_and_reports_first_try(tmp_path: Path) 
         result = runner.invoke(app, [*root, *command[:1], str(IITGN), *command[1:]])
         assert result.exit_code == 0, result.output
     out = runner.invoke(app, [*root, "process", str(IITGN)]).output
-    assert re.search(r"with\s*│\s*frame.*│\s*[\d.]+\s*│\s*\w", out)  # a headline with its basis
+    assert re.search(r"red\. %[^\n]*\n[^\n]*peak", out)  # the headline's basis, in its heading
+    assert re.search(r"with\s+frame\s+[\d.]+\s+[\d.]+", out)
     html = (tmp_path / "reports" / "iitgn-free-decay" / "report.html").read_text()
     text = plain(html)
     assert "Run with (with TMD) against without (without TMD (reference))" in text

@@ -24,12 +24,12 @@ SUMMARY_COLUMNS = (
     ("settling_time_s", "settle\ns", "{:.2f}"),
     ("transmissibility", "|T|", "{:.2f}"),
     ("model_error_pct", "model\n%", "{:.2f}"),
-    ("outliers", "outliers", "{}"),
+    ("outliers", "out-\nliers", "{}"),
 )
 """(metrics column, title, format); a column no row has a value in is left out. "red. %" is
 the report's headline change against the reference (steady amplitude, else peak; for a free
 decay the damping ratio increase, else the settling-time reduction, else the peak), and "of"
-says which."""
+says which (in the heading when every run has the same)."""
 
 
 BASIS_SHORT = {"steady amplitude": "steady", "damping ratio": "zeta +", "settling time": "settle"}
@@ -89,6 +89,14 @@ def summary_table(metrics: Any) -> Any:
         for key, title, fmt in SUMMARY_COLUMNS
         if key in ("run", "channel", "peak_m_s2") or any(_cell(r.get(key), fmt) for r in rows)
     ]
+    bases = {row["headline_basis"] for row in rows if row["headline_basis"]}
+    if len(bases) == 1:  # one basis for every run: named in the heading, no "of" column
+        basis = bases.pop()
+        shown = [
+            (key, f"red. %\n{basis}" if key == "headline_pct" else title, fmt)
+            for key, title, fmt in shown
+            if key != "headline_basis"
+        ]
     for _, title, _ in shown:
         text = title in ("run", "channel", "of")
         table.add_column(
