@@ -242,6 +242,7 @@ def test_process_summary_fits_80_columns_without_cutting_headings() -> None:
             assert re.search(rf"(^|\s){re.escape(word)}(\s|$)", text, re.M), word
     for value in ("4.987", "12.345", "9.123", "-12.5", "12.45", "12.34", "10.20", "1234"):
         assert re.search(rf"(^|\s){re.escape(value)}(\s|$)", text, re.M), value
+    assert re.search(r"red\. %[^\n]*\n[^\n]*steady", text)  # the basis, in its heading
 
 
 @pytest.mark.parametrize("name", ["frame_top_m_s2", "a_very_long_channel_name_for_the_frame_top"])
