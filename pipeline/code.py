@@ -16,6 +16,7 @@ import hashlib
 import importlib.metadata
 import re
 import sys
+from collections.abc import Mapping
 from functools import cache
 from pathlib import Path
 
@@ -136,6 +137,6 @@ def code_print(*entries: str) -> dict[str, str]:
     return {"source": _digest(sources), "libraries": _digest(versions)}
 
 
-def _digest(mapping: dict[str, str | None]) -> str:
+def _digest(mapping: Mapping[str, str | None]) -> str:
     text = "\n".join(f"{k}={v}" for k, v in sorted(mapping.items()))
     return hashlib.sha256(text.encode()).hexdigest()

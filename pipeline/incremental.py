@@ -19,7 +19,7 @@ from typing import Any
 from pipeline.atomic import write_json_atomic
 from pipeline.store import sha256_file
 
-MANIFEST_VERSION = 1
+MANIFEST_VERSION = 2
 
 
 def fingerprint(value: Any) -> str:
@@ -64,35 +64,48 @@ class Manifest:
             doc = {}
         self.steps: dict[str, Any] = doc.get("steps", {})
         self._hashes: dict[str, Any] = doc.get("file_hashes", {})
+        self._read: set[str] = set()  # files hashed in full by this process
 
-    def file_hash(self, path: Path) -> str | None:
-        """Content hash of ``path`` (None when it does not exist), cached by size and mtime."""
+    def file_hash(self, path: Path, trust_stat: bool = True) -> str | None:
+        """Content hash of ``path`` (None when it does not exist; a folder's from those of its
+        files), cached by size and mtime; with ``trust_stat`` False (raw files) read in full
+        once in this process, so that a changed byte is caught even where the mtime was
+        kept."""
         path = Path(path)
         try:
             st = path.stat()
         except FileNotFoundError:
             return None
+        if path.is_dir():
+            files = sorted(p for p in path.rglob("*") if p.is_file())
+            return fingerprint({str(p.relative_to(path)): self.file_hash(p) for p in files})
         key = str(path)
         cached = self._hashes.get(key)
-        if cached and cached["size"] == st.st_size and cached["mtime_ns"] == st.st_mtime_ns:
-            return cached["sha256"]
+        if (
+            (trust_stat or key in self._read)
+            and cached
+            and cached["size"] == st.st_size
+            and cached["mtime_ns"] == st.st_mtime_ns
+        ):
+            return str(cached["sha256"])
         record = file_record(path)
         self._hashes[key] = record
-        return record["sha256"]
+        self._read.add(key)
+        return str(record["sha256"])
 
     def remember(self, records: dict[str, dict[str, Any]]) -> None:
         """Take file hashes computed elsewhere (by the step that wrote the files, in its own
         worker, instead of here when the next step is planned)."""
         self._hashes.update(records)
+        self._read.update(records)
 
     def is_fresh(self, key: str, inputs: dict[str, Any], outputs: list[Path]) -> bool:
-        entry = self.steps.get(key)
-        if entry is None or entry.get("inputs") != inputs:
-            return False
-        return all(Path(p).exists() for p in outputs)
+        """Whether the step last ran on these ``inputs`` and its outputs are still what it
+        wrote."""
+        return self.why_stale(key, inputs, outputs) is None
 
-    def why_stale(self, key: str, inputs: dict[str, Any], outputs: list[Path]) -> str:
-        """A short reason a step must run (for the summary)."""
+    def why_stale(self, key: str, inputs: dict[str, Any], outputs: list[Path]) -> str | None:
+        """A short reason a step must run (for the summary); None when it need not."""
         entry = self.steps.get(key)
         if entry is None:
             return "never ran"
@@ -104,10 +117,38 @@ class Manifest:
         if changed:
             return "changed: " + ", ".join(changed)
         missing = [Path(p).name for p in outputs if not Path(p).exists()]
-        return "missing output: " + ", ".join(missing) if missing else "forced"
+        if missing:
+            return "missing output: " + ", ".join(missing)
+        written = entry.get("written", {})
+        edited = [p.name for p, sha in self._resolved(written) if self.file_hash(p) != sha]
+        return "output changed since it was written: " + ", ".join(edited) if edited else None
 
-    def record(self, key: str, inputs: dict[str, Any], outputs: list[Path]) -> None:
-        self.steps[key] = {"inputs": inputs, "outputs": sorted(str(p) for p in outputs)}
+    def record(
+        self,
+        key: str,
+        inputs: dict[str, Any],
+        outputs: list[Path],
+        written: dict[str, dict[str, Any]] | None = None,
+    ) -> None:
+        """Keep what the step ran on and wrote (``written``: :func:`output_records`)."""
+        self.steps[key] = {
+            "inputs": inputs,
+            "outputs": sorted(str(p) for p in outputs),
+            "written": {self._relative(p): r["sha256"] for p, r in sorted((written or {}).items())},
+        }
+
+    def _relative(self, path: str) -> str:
+        """A written file's path under the campaign's root (so a copied folder keeps its
+        record), which is three levels above ``processed/<id>/manifest.json``."""
+        root = self.path.parent.parent.parent
+        try:
+            return str(Path(path).relative_to(root))
+        except ValueError:
+            return str(path)
+
+    def _resolved(self, written: dict[str, str]) -> list[tuple[Path, str]]:
+        root = self.path.parent.parent.parent
+        return [(root / p, sha) for p, sha in written.items()]
 
     def forget(self, key: str) -> None:
         self.steps.pop(key, None)

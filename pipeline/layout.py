@@ -9,7 +9,8 @@ processed/<id>/sim/<run>.parquet           simulated matching cases
 processed/<id>/studies/<kind>/...          simulation-only studies
 processed/<id>/metrics.parquet|.csv, errors.parquet, spectra.parquet, fitted_parameters.json
 processed/<id>/manifest.json               what each stage consumed (incremental runs)
-processed/<id>/clean/.<run>.summary.pickle, .figures/<run>.pickle   caches of `aptmd run`
+processed/<id>/summaries/<run>.json, <run>.steady.parquet  a run's measurements, for the tables
+processed/<id>/figures/<run>.json, <run>.<figure>.svg, campaign.json  report figures
 reports/<id>/report.html, report.pdf
 ```
 Every id is validated again here, so no path can escape the root.
@@ -49,18 +50,24 @@ class Layout:
     def clean_run(self, cid: str, rid: str) -> Path:
         return self.processed_dir(cid) / "clean" / f"{validate_id(rid, 'run id')}.parquet"
 
-    def clean_summary(self, cid: str, rid: str) -> Path:
-        """What processing one run produced for the campaign tables (an internal cache)."""
-        return self.processed_dir(cid) / "clean" / f".{validate_id(rid, 'run id')}.summary.pickle"
+    def run_summary(self, cid: str, rid: str) -> tuple[Path, Path]:
+        """What processing one run produced for the campaign tables: the summary (JSON) and
+        the cleaned steady window (Parquet)."""
+        folder = self.processed_dir(cid) / "summaries"
+        rid = validate_id(rid, "run id")
+        return folder / f"{rid}.json", folder / f"{rid}.steady.parquet"
+
+    def figures_dir(self, cid: str) -> Path:
+        """The report's figures drawn ahead of it (SVG files, each with a JSON description)."""
+        return self.processed_dir(cid) / "figures"
 
     def run_figures(self, cid: str, rid: str) -> Path:
-        """One run's report figures, built by ``aptmd run`` in a step of its own (a cache)."""
-        return self.processed_dir(cid) / ".figures" / f"{validate_id(rid, 'run id')}.pickle"
+        """The description of one run's report figures (beside them: ``<run>.<key>.svg``)."""
+        return self.figures_dir(cid) / f"{validate_id(rid, 'run id')}.json"
 
     def campaign_figures(self, cid: str) -> Path:
-        """The campaign's report figures drawn from its tables, built by ``aptmd run`` in a
-        step of its own (a cache)."""
-        return self.processed_dir(cid) / ".campaign-figures.pickle"
+        """The description of the campaign figures drawn from its tables."""
+        return self.figures_dir(cid) / "campaign.json"
 
     def sim_run(self, cid: str, rid: str) -> Path:
         return self.processed_dir(cid) / "sim" / f"{validate_id(rid, 'run id')}.parquet"

@@ -23,7 +23,7 @@ def test_progress_bar_shows_what_and_how_far_and_can_be_off() -> None:
     assert "50%" in text
 
 
-def test_the_run_bar_counts_the_steps_of_each_wave_under_a_field_name() -> None:
+def test_the_run_bar_counts_the_steps_that_ended_of_all() -> None:
     from pipeline.cli.progress import steps_bar
 
     with steps_bar(False) as bar:
@@ -33,15 +33,11 @@ def test_the_run_bar_counts_the_steps_of_each_wave_under_a_field_name() -> None:
         True, console=Console(file=out, force_terminal=True, width=100, color_system=None)
     ) as bar:
         assert bar is not None
-        bar.wave("record", 0)  # nothing to record: the bar stays as it was
-        bar.wave("derive", 16)
-        for _ in range(3):
+        bar.planned(20)
+        for _ in range(4):
             bar.step_ended()
-        bar.wave("derive", 20)  # steps of the next wave joined it: the count goes on
-        bar.step_ended()
     text = out.getvalue()
-    assert "simulating, cleaning, reporting" in text and "4/20 steps" in text
-    assert "recording" not in text
+    assert "running" in text and "4/20 steps" in text
 
 
 def test_blas_runs_single_threaded_unless_the_environment_says_otherwise() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -141,14 +142,25 @@ def test_the_report_from_kept_figures_is_the_one_aptmd_report_draws(
     assert [p.read_bytes() for p in (layout.report_html("demo"), layout.report_pdf("demo"))] == made
 
 
-def test_a_damaged_kept_figure_is_drawn_again_by_the_report(built: Path, tmp_path: Path) -> None:
+def test_a_damaged_kept_figure_is_drawn_again(built: Path, tmp_path: Path) -> None:
+    """By its step, which finds its output is not what it wrote; and by the report itself,
+    should it meet one."""
+    from pipeline.config import load_campaign
+    from pipeline.stages.report import report_campaign
+
     root = copy_root(built, tmp_path / "r")
     layout = Layout(root)
     html = layout.report_html("demo").read_bytes()
-    layout.run_figures("demo", "l020").write_bytes(b"not a pickle")
-    layout.report_html("demo").unlink()  # the report is redone, its inputs did not change
+    kept = layout.run_figures("demo", "l020")
+    drawn = kept.read_bytes()
+    kept.write_bytes(b"not JSON")
+    layout.report_html("demo").unlink()
     steps = statuses(run_json(root))
-    assert steps["report"] == "done" and steps["figures/l020"] == "skipped"
+    assert steps["figures/l020"] == "done" and kept.read_bytes() == drawn
+    assert steps["report"] == "done" and layout.report_html("demo").read_bytes() == html
+    kept.write_bytes(b"not JSON")
+    campaign = load_campaign(root / "campaigns" / "demo.toml")
+    report_campaign(campaign, layout, formats="html", kept_figures=True)
     assert layout.report_html("demo").read_bytes() == html
 
 
@@ -177,43 +189,27 @@ def test_force_redoes_everything_but_recording(built: Path, tmp_path: Path) -> N
     assert not any(k.startswith("acquire") for k in steps)
 
 
-def test_each_wave_announces_the_steps_it_then_runs(built: Path, tmp_path: Path) -> None:
-    """What the progress bar counts: every step of a wave is announced before it runs; the
-    derive wave announces again the steps that join it as they become ready (a run's figures
-    once it is cleaned and simulated, the tables once every run is, the campaign figures once
-    the tables are written, the report once all of these are done), which leaves the process
-    and report waves nothing to do."""
+def test_the_run_announces_its_steps_before_any_ends(built: Path, tmp_path: Path) -> None:
+    """What the progress bar counts: every step of the graph is announced once, before the
+    first ends; each then ends once (done here, as everything is forced)."""
     from pipeline.stages.run import StepResult, run_pipeline
 
     root = copy_root(built, tmp_path / "r")
-    events: list[tuple[str, int]] = []
-    ended: dict[str, int] = {}
-    kinds: dict[str, list[str]] = {}
-
-    def on_wave(wave: str, steps: int) -> None:
-        if events and events[-1][0] == wave:
-            assert steps > events[-1][1]
-        else:
-            ended[wave] = 0
-        events.append((wave, steps))
+    announced: list[int] = []
+    ended: list[str] = []
 
     def on_step(cid: str, item: StepResult) -> None:
-        if item.status == "done":
-            wave, announced = events[-1]
-            ended[wave] += 1
-            assert ended[wave] <= announced
-            kinds.setdefault(wave, []).append(item.key.split("/")[0])
+        assert announced, "a step ended before the steps were announced"
+        ended.append(item.key)
 
     results = run_pipeline([root / "campaigns" / "demo.toml"], root, force=True,
-                           on_step=on_step, on_wave=on_wave)  # fmt: skip
+                           on_step=on_step, on_plan=announced.append)  # fmt: skip
     assert [r.status for r in results] == ["ok"]
-    assert list(dict.fromkeys(w for w, _ in events)) == ["record", "derive", "process", "report"]
-    assert dict(events) == ended and ended["derive"] >= 4
-    assert {"clean", "simulate", "figures", "process", "campaign-figures", "report"} <= set(
-        kinds["derive"]
-    )
-    assert kinds["derive"][-1] == "report" and kinds["derive"].count("report") == 1
-    assert ended["process"] == ended["report"] == 0 and not {"process", "report"} & set(kinds)
+    assert announced == [len(ended)] and len(set(ended)) == len(ended)
+    assert {k.split("/")[0] for k in ended} == {
+        "clean", "simulate", "figures", "process", "campaign-figures", "report"
+    }  # fmt: skip
+    assert ended[-1] == "report"
 
 
 def test_the_tables_and_figures_start_as_soon_as_what_they_need_has_ended(
@@ -234,26 +230,32 @@ def test_the_tables_and_figures_start_as_soon_as_what_they_need_has_ended(
     assert kinds.count("figures") == kinds.count("clean")
 
 
-def test_kept_campaign_figures_serve_only_the_tables_they_were_drawn_from(
+def test_kept_figures_are_svg_files_the_report_embeds_and_follow_the_tables(
     built: Path, tmp_path: Path
 ) -> None:
-    """The report uses the campaign figures of the `campaign-figures` step only while the
-    tables, the fitted parameters and the campaign are those they were drawn from; otherwise
-    it draws them itself (a kept figure never shows other data than the report's tables)."""
+    """The figure steps keep SVG files with a JSON description under processed/<id>/figures/;
+    the report embeds them. Changed tables redraw the campaign figures (their step reads
+    them); a damaged description is not used."""
     from pipeline.config import load_campaign
-    from pipeline.report.cache import read_campaign_figures
+    from pipeline.report.figure_files import read_campaign_figures
 
     root = copy_root(built, tmp_path / "r")
     layout = Layout(root)
     campaign = load_campaign(root / "campaigns" / "demo.toml")
     kept = read_campaign_figures(campaign, layout)
     assert kept is not None and kept.spectra is not None and kept.length is not None
+    svg = layout.figures_dir("demo") / "campaign.spectra.svg"
+    assert svg.read_text(encoding="utf-8") == kept.spectra.svg
     assert kept.spectra.svg in layout.report_html("demo").read_text(encoding="utf-8")
+    assert not list(root.rglob("*.pickle"))
 
     metrics = layout.metrics("demo")
-    metrics.write_bytes(metrics.read_bytes() + b"\n")  # not the file they were drawn from
-    assert read_campaign_figures(campaign, layout) is None
-    layout.campaign_figures("demo").write_bytes(b"not a pickle")
+    made = metrics.read_bytes()
+    metrics.write_bytes(made + b"\n")  # edited by hand: not what the process step wrote
+    steps = statuses(run_json(root))
+    assert steps["process"] == "done" and metrics.read_bytes() == made  # made again
+    assert steps["campaign-figures"] == "skipped"  # its input is what it was drawn from
+    layout.campaign_figures("demo").write_bytes(b"not JSON")
     assert read_campaign_figures(campaign, layout) is None
 
 
@@ -306,7 +308,7 @@ def test_two_concurrent_runs_on_one_campaign(tmp_path: Path) -> None:
     assert sorted(acquired) == ["acquire/l020", "acquire/ref"]  # each run recorded once
 
 
-RECORD, DERIVE = {"acquire", "ingest"}, {"simulate", "studies", "clean"}
+RECORD, DERIVE = {"acquire", "ingest", "recover"}, {"simulate", "clean"}
 
 
 def needs(later: str, earlier: str) -> bool:
@@ -322,7 +324,7 @@ def needs(later: str, earlier: str) -> bool:
     if kind == "process":
         return first in DERIVE
     if kind == "campaign-figures":
-        return first in DERIVE | {"process"}
+        return first == "process"
     return False
 
 
@@ -456,36 +458,28 @@ def test_a_library_that_cannot_be_imported_does_not_stop_the_worker_preload() ->
     assert "weasyprint" in LIBRARIES and "pipeline.stages.process" in LIBRARIES
 
 
-def test_the_worker_preload_stops_when_the_run_that_started_it_has_ended(
-    tmp_path: Path,
+def test_a_run_with_nothing_to_do_starts_no_worker(
+    built: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A no-change `aptmd run --jobs 2` ends in half a second; its fork server must not go on
-    importing every library (2 s of CPU) after it."""
-    import time
+    """A no-change `aptmd run --jobs 2` ends as quickly as a serial one: the pool (its fork
+    server importing every library) is started by the first step that runs, and none does."""
+    from pipeline.stages import run
 
-    log = tmp_path / "imports.log"
-    preload = [sys.executable, "-X", "importtime", "-c", "import pipeline.stages.worker_imports"]
-    starter = (  # starts the preload as aptmd run starts its fork server, then ends at once
-        "import os, subprocess, sys; os.environ['APTMD_RUN_PID'] = str(os.getpid()); "
-        f"p = subprocess.Popen({preload!r}, stdout=subprocess.DEVNULL, "
-        f"stderr=open({str(log)!r}, 'w')); print(p.pid)"
-    )
-    pid = int(subprocess.run([sys.executable, "-c", starter], capture_output=True,
-                             text=True, check=True).stdout)  # fmt: skip
-    deadline = time.monotonic() + 30
-    while _alive(pid):
-        assert time.monotonic() < deadline, "the orphaned preload went on"
-        time.sleep(0.05)
-    imported = log.read_text()
-    assert "pipeline.stages" in imported and "weasyprint" not in imported  # began, stopped
+    def no_pool(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a worker pool was started")
+
+    monkeypatch.setattr(run._Pool, "submit", no_pool)
+    root = copy_root(built, tmp_path / "r")
+    results = run.run_pipeline([root / "campaigns" / "demo.toml"], root, jobs=2)
+    assert [r.status for r in results] == ["ok"]
+    assert {s.status for s in results[0].steps} == {"skipped"}
 
 
 def test_the_main_process_does_not_preload_the_workers_libraries() -> None:
-    """Starting the pool (its fork server) does not import the workers' libraries in the
-    main process: a no-change `aptmd run --jobs 2` stays as quick as a serial one."""
+    """Entering the executor does not import the workers' libraries in the main process."""
     probe = (
         "import sys\n"
-        "from pipeline.stages.pool import executor\n"
+        "from pipeline.stages.run import executor\n"
         "with executor(2):\n"
         "    pass\n"
         "print(sorted(m for m in ('pipeline.stages.worker_imports', 'weasyprint', 'pandas')"
@@ -506,79 +500,38 @@ def _alive(pid: int) -> bool:
 
 STEP_PROBE = """\
 import os, time
-from pathlib import Path
-
-MAIN = int(os.environ["PROBE_MAIN"])
-DONE = Path(os.environ["PROBE_DONE"])
 
 
-def timed(step):
-    # a step of the main process takes 0.2 s, one of a worker 0.02 s; a step named "wait"
-    # lasts until the pool has finished the others (or 60 s)
+def timed(name):
     began = time.time()
-    if step.backend == "wait":
-        others = int(os.environ["PROBE_OTHERS"])
-        while len(list(DONE.iterdir())) < others and time.time() < began + 60:
-            time.sleep(0.01)
-    else:
-        time.sleep(0.2 if os.getpid() == MAIN else 0.02)
-    ended = time.time()
-    if os.getpid() != MAIN:
-        (DONE / step.run_id).touch()
-    return step.run_id, os.getpid(), began, ended
+    time.sleep(0.2)
+    return name, os.getpid(), began, time.time()
 """
 
 
-def _probe_pool(tmp_path: Path, kinds: list[str]) -> tuple[list, list]:
-    """Steps of the probe above through ``executor(2)`` in a fresh process (its fork server
-    imports the workers' libraries, as in `aptmd run --jobs 2`, however long that takes);
-    returns the (run id, pid, start, end) of the steps the main process ran and of those the
-    pool ran."""
+def test_the_pool_runs_two_steps_at_once_in_worker_processes(tmp_path: Path) -> None:
+    """`executor(2)`: steps go to two worker processes (never this one), two at a time."""
     (tmp_path / "probe_steps.py").write_text(STEP_PROBE)
-    (tmp_path / "done").mkdir()
     script = (
         "import json, os, sys\n"
         f"sys.path.insert(0, {str(tmp_path)!r})\n"
-        "os.environ['PROBE_MAIN'] = str(os.getpid())\n"
-        f"os.environ['PROBE_DONE'] = {str(tmp_path / 'done')!r}\n"
-        f"os.environ['PROBE_OTHERS'] = '{kinds.count('short')}'\n"
-        "from pathlib import Path\n"
         "from probe_steps import timed\n"
-        "from pipeline.stages.plan import Step\n"
-        "from pipeline.stages.pool import executor\n"
-        f"steps = [Step('demo', Path('demo.toml'), Path('.'), 'clean', run_id=f'r{{i}}', "
-        f"backend=kind) for i, kind in enumerate({kinds!r})]\n"
-        "with executor(2) as mapper:\n"
-        "    out = [outcome for _, outcome in mapper(timed, steps)]\n"
-        "print(json.dumps({'main': os.getpid(), 'steps': out}))\n"
+        "from pipeline.stages.run import executor\n"
+        "with executor(2) as (pool, places):\n"
+        "    futures = [pool.submit(timed, f'r{i}') for i in range(6)]\n"
+        "    out = [f.result() for f in futures]\n"
+        "print(json.dumps({'main': os.getpid(), 'places': places, 'steps': out}))\n"
     )
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(tmp_path)})  # fmt: skip
     assert done.returncode == 0, done.stderr
     doc = json.loads(done.stdout)
-    assert sorted(r[0] for r in doc["steps"]) == sorted(f"r{i}" for i in range(len(kinds)))
+    assert doc["places"] == 2 and sorted(r[0] for r in doc["steps"]) == [f"r{i}" for i in range(6)]
+    pids = {r[1] for r in doc["steps"]}
+    assert len(pids) == 2 and doc["main"] not in pids
     events = sorted([(r[2], 1) for r in doc["steps"]] + [(r[3], -1) for r in doc["steps"]])
     running = [sum(change for _, change in events[: i + 1]) for i in range(len(events))]
-    assert max(running) <= 2  # never more steps at once than --jobs
-    here = [r for r in doc["steps"] if r[1] == doc["main"]]
-    return here, [r for r in doc["steps"] if r[1] != doc["main"]]
-
-
-def test_the_main_process_runs_steps_while_the_pool_starts(tmp_path: Path) -> None:
-    """`--jobs 2`: while the fork server imports the workers' libraries (seconds), the main
-    process runs the first steps itself; once the pool is up it takes no new step."""
-    here, pool = _probe_pool(tmp_path, ["short"] * 150)  # up to 30 s of steps here
-    assert here and pool
-    assert max(r[2] for r in here) < min(r[2] for r in pool)
-
-
-def test_the_pool_takes_steps_while_the_main_process_runs_a_long_one(tmp_path: Path) -> None:
-    """A first step longer than the pool's start (an hour-long run, say) does not hold the
-    others back: the pool runs them beside it, one at a time (the main process's step holds
-    one of the 2 places)."""
-    here, pool = _probe_pool(tmp_path, ["wait"] + ["short"] * 6)
-    (long,) = here
-    assert long[0] == "r0" and long[3] - long[2] < 50  # it did not wait 60 s for them
-    assert len(pool) == 6 and max(r[3] for r in pool) <= long[3]
+    assert max(running) == 2
 
 
 def test_the_pool_falls_back_to_spawned_workers_where_there_is_no_fork_server(
@@ -587,19 +540,20 @@ def test_the_pool_falls_back_to_spawned_workers_where_there_is_no_fork_server(
     """Windows (the usual NI-DAQmx lab PC) has neither fork nor a fork server."""
     import multiprocessing
 
-    from pipeline.stages import pool
-    from pipeline.stages.plan import Step
-    from pipeline.stages.pool import executor
+    from pipeline.stages.run import executor
 
-    def no_fork_server(ctx: object) -> None:
-        raise AssertionError("a fork server was asked for")
+    asked = []
+    real = multiprocessing.get_context
+
+    def context(method: str | None = None) -> object:
+        asked.append(method)
+        return real(method)
 
     monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
-    monkeypatch.setattr(pool, "_start_forkserver", no_fork_server)
-    steps = [Step("demo", Path("demo.toml"), Path("."), "clean", run_id=r) for r in ("a", "b")]
-    with executor(jobs=2) as mapper:
-        done = {step.run_id: out for step, out in mapper(repr, steps)}
-    assert done == {step.run_id: repr(step) for step in steps}
+    monkeypatch.setattr(multiprocessing, "get_context", context)
+    with executor(jobs=2) as (pool, _):
+        done = [pool.submit(repr, name).result() for name in ("a", "b")]
+    assert done == ["'a'", "'b'"] and asked == ["spawn"]
 
 
 def test_jobs_0_means_one_worker_per_core(

@@ -74,11 +74,15 @@ def process(
     Example: aptmd process paper-5hz --json
     """
     from pipeline.stages.process import process_campaign
+    from pipeline.stages.run import remember
 
     st = state(ctx)
     camp = st.campaign(campaign)
+    layout = st.layout()
     with progress_bar(st.show_progress and not as_json) as tick:
-        result = process_campaign(camp, st.layout(), progress=tick)
+        result = process_campaign(camp, layout, progress=tick)
+    done = [r.id for r in camp.runs if layout.raw_run(camp.id, r.id).exists()]
+    remember(camp, layout, ["process", *(f"clean/{rid}" for rid in done)])
     for line in result.warnings:
         st.warn(line)
     if as_json:

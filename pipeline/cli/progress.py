@@ -31,26 +31,17 @@ def progress_bar(enabled: bool, console: Any = None) -> Iterator[Tick | None]:
         yield tick
 
 
-WAVE_NAMES = {"record": "recording", "derive": "simulating, cleaning, reporting",
-              "process": "tables and figures", "report": "reports"}  # fmt: skip
-
-
 class StepsBar:
-    """The bar of ``aptmd run``: the steps of the current wave done of planned, over every
-    campaign and worker, with the time elapsed; the step lines print above it."""
+    """The bar of ``aptmd run``: its steps ended (done or skipped) of all, over every campaign
+    and worker, with the time elapsed; the step lines print above it."""
 
     def __init__(self, bar: Any) -> None:
         self._bar = bar
         self._task = bar.add_task("planning", total=None)
-        self._wave: str | None = None
 
-    def wave(self, wave: str, steps: int) -> None:
-        """A wave of ``steps`` begins; told again, its steps have grown to ``steps``."""
-        if wave == self._wave:
-            self._bar.update(self._task, total=steps)
-        elif steps:  # the elapsed time runs on from the start
-            self._wave = wave
-            self._bar.update(self._task, description=WAVE_NAMES[wave], total=steps, completed=0)
+    def planned(self, steps: int) -> None:
+        """The run has ``steps`` steps."""
+        self._bar.update(self._task, description="running", total=steps, completed=0)
 
     def step_ended(self) -> None:
         self._bar.advance(self._task)

@@ -27,13 +27,21 @@ def report(
     """Write reports/<campaign>/report.html and report.pdf from raw/ and processed/ data.
 
     Missing pieces (no simulation yet, no reference, a partial run) are stated in the report.
+    Results that no longer follow from the raw files or the code (a run recorded again, a
+    changed file) are refused, naming the step to run.
     The same inputs give byte-identical files. Prints the paths written.
 
     Example: aptmd report paper-5hz --format pdf
     """
+    from pipeline.errors import StageError
     from pipeline.stages.report import report_campaign
+    from pipeline.stages.run import stale_results
 
     st = state(ctx)
-    written = report_campaign(st.campaign(campaign), st.layout(), format.value)
+    camp = st.campaign(campaign)
+    stale = stale_results(camp, st.layout())
+    if stale is not None:
+        raise StageError(stale)
+    written = report_campaign(camp, st.layout(), format.value)
     for path in written:
         typer.echo(str(path))

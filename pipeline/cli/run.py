@@ -7,12 +7,15 @@ import logging
 import os
 from collections import Counter
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from pipeline.cli.app import State, app, state
 from pipeline.cli.progress import steps_bar
+
+if TYPE_CHECKING:  # the command imports the pipeline when it runs (a quick --help)
+    from pipeline.stages.run import StepResult
 
 
 def _campaign_paths(st: State, campaigns: list[str]) -> list[Path]:
@@ -27,7 +30,7 @@ def _campaign_paths(st: State, campaigns: list[str]) -> list[Path]:
     return found
 
 
-def _tally(steps: list) -> str:
+def _tally(steps: list[StepResult]) -> str:
     """How many steps ended each way: ``9 done, 17 skipped``."""
     counts = Counter(s.status for s in steps)
     order = ("done", "skipped", "blocked", "failed")
@@ -83,7 +86,7 @@ def run(
     Example: aptmd run paper-5hz --jobs 2
     """
     from pipeline.stages.check import check_reports
-    from pipeline.stages.run import StepResult, run_pipeline
+    from pipeline.stages.run import run_pipeline
 
     st = state(ctx)
     paths = _campaign_paths(st, campaigns or [])
@@ -107,7 +110,7 @@ def run(
             if not as_json and st.verbosity >= 0:
                 extra = f" in {item.seconds:.2f} s" if item.status == "done" else ""
                 typer.echo(f"{cid}: {item.key:<18} {item.status:<8} {item.reason}{extra}")
-            if bar and item.status in ("done", "failed"):
+            if bar and item.status in ("done", "skipped", "failed"):
                 bar.step_ended()
 
         results = run_pipeline(
@@ -119,7 +122,7 @@ def run(
             acquire_hardware=acquire,
             wait_s=wait,
             on_step=on_step,
-            on_wave=bar.wave if bar else None,
+            on_plan=bar.planned if bar else None,
         )
     if as_json:
         doc = {

@@ -56,6 +56,12 @@ def simulate(
             camp, st.layout(), run_ids=run or None, progress=tick, studies=studies,
             parameters=parameters.value,
         )  # fmt: skip
+    if parameters.value == "auto":  # as aptmd run simulates: its steps need not run again
+        from pipeline.stages.run import remember
+
+        made = set(paths)
+        keys = [f"simulate/{r.id}" for r in camp.runs if st.layout().sim_run(camp.id, r.id) in made]
+        remember(camp, st.layout(), keys + (["studies"] if studies and not run else []))
     for path in paths:
         st.info(f"wrote {path}")
     if not paths:

@@ -26,7 +26,7 @@ from pipeline.acquire.recorder import (
     recover_journal,
 )
 from pipeline.config import BACKENDS
-from pipeline.errors import ConfigError
+from pipeline.errors import AptmdError, ConfigError, StageError
 
 Confirm = Callable[[str], bool]
 
@@ -242,3 +242,30 @@ def _record_one(
 def recover(layout: Any, campaign: Any) -> list[RecordResult]:
     """Finalise every journal of the campaign left by an interrupted recording."""
     return [recover_journal(layout, campaign.id, f) for f in pending_journals(layout, campaign.id)]
+
+
+def acquire_step(campaign: Any, layout: Any, run_id: str, backend: str) -> None:
+    """``aptmd run``'s recording of one run with no raw file yet."""
+    summary = acquire(layout, campaign, run_ids=[run_id], backend=backend)
+    failed = [r for r in summary.recorded if r.error is not None]
+    if failed or summary.stopped or not summary.recorded:
+        why = failed[0].error if failed else summary.stopped or summary.skipped[0][1]
+        raise StageError(f"acquire/{run_id}: {why}")
+
+
+def recover_step(campaign: Any, layout: Any, run_id: str) -> None:
+    """``aptmd run``'s finalising of a recording left waiting in its journal (as
+    ``aptmd acquire --recover`` does); one that cannot be finalised fails the campaign."""
+    folder = layout.journal_dir(campaign.id, run_id)
+    try:
+        result = recover_journal(layout, campaign.id, folder)
+    except AptmdError as exc:
+        raise StageError(
+            f"{folder}: a recording waits there and could not be finalised ({exc}); see "
+            f"`aptmd acquire {campaign.id} --recover`"
+        ) from None
+    if result.error is not None:
+        raise StageError(
+            f"{folder}: a recording waits there and could not be finalised ({result.error}); "
+            f"see `aptmd acquire {campaign.id} --recover`"
+        )

@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import StageError
-from pipeline.stages.fit import (
+from pipeline.model import StandParameters, simulate_base
+from pipeline.stages.fit_frequency import (
     FRAME_KEYS,
     PENDULUM_KEYS,
     FitStep,
@@ -23,6 +24,7 @@ from pipeline.stages.fit import (
     observations,
     step_std,
 )
+from pipeline.store import iter_run_blocks, read_run_schema
 
 BOOTSTRAP_SEED = 20260429  # the bootstrap's noise: fixed, so that a refit is reproducible
 TIME_FIT_S = 60.0  # the first minute of each run: the start-up transient and the steady state
@@ -48,8 +50,6 @@ class History:
 def histories(campaign: Any, layout: Any, metrics: Any) -> list[History]:
     """Decimated time histories of the processed runs with a damper setting."""
     from scipy.signal import resample_poly
-
-    from pipeline.store import iter_run_blocks, read_run_schema
 
     out = []
     table = next((r for r in metrics.to_dict(orient="records") if r["role"] == "table"), None)
@@ -104,7 +104,6 @@ def _autocorrelation_time(residual: np.ndarray, sizes: list[int], max_lag: int =
 def time_fit(
     campaign: Any, layout: Any, metrics: Any, bootstrap: int = 0, progress: Any = None
 ) -> dict[str, Any]:
-    from pipeline.model import StandParameters
 
     start_doc = fit_stand(campaign, metrics, "stepwise")
     keys = FRAME_KEYS + PENDULUM_KEYS
@@ -167,8 +166,6 @@ def _refine(base: Any, keys: tuple[str, ...], hist: list[History], start: Any) -
     logarithms of ``keys`` from ``start``; returns SciPy's result."""
     from scipy.optimize import least_squares
 
-    from pipeline.model import simulate_base
-
     def residuals(logx: np.ndarray) -> np.ndarray:
         params = base.replace(**dict(zip(keys, np.exp(logx), strict=True)))
         out = []
@@ -191,8 +188,6 @@ def _bootstrap(
     the level measured on them, decimated as the recordings are. Seeded: the same data give
     the same document."""
     from scipy.signal import resample_poly
-
-    from pipeline.model import simulate_base
 
     model = [simulate_base(params, h.length_m, h.table, h.sample_rate_hz,
                            pendulum=h.pendulum).frame_accel_m_s2 for h in hist]  # fmt: skip

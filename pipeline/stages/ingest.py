@@ -420,3 +420,8 @@ def _write(
             while writer is not None and held:
                 writer.write(held.pop(0))
             tick(f"{run_id}: writing {out.name}", stop, total)
+
+
+def ingest_step(campaign: Campaign, layout: Layout, run_id: str) -> None:
+    """``aptmd run``'s ingest of one run that declares a ``source``."""
+    ingest_campaign(campaign, layout, run_ids=[run_id])

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,11 +21,12 @@ import numpy as np
 
 from pipeline.errors import DataError, StageError
 from pipeline.signal._checks import InsufficientSignalError
-from pipeline.signal.channel import ChannelStream, ChannelSummary, SteadyResult, steady_analysis
+from pipeline.signal.channel import ChannelStream, SteadyResult, steady_analysis
 from pipeline.signal.outliers import HampelResult, hampel, noise_flag_rate, window_samples
 from pipeline.signal.spectra import excitation_frequency_hz
-from pipeline.stages.process_tables import metrics_row, spectra_pieces
+from pipeline.stages.process_tables import metrics_row, spectra_pieces, write_campaign_tables
 from pipeline.stages.progress import Advance, Progress, run_progress
+from pipeline.stages.run_data import ProcessResult, RunData, read_run_data, write_run_data
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
@@ -34,34 +34,6 @@ MIN_GOOD_WINDOW = 7  # samples: below this the window MAD is too noisy to judge 
 FLAGS_OVER_NOISE = 2.0  # warn when a channel has this many times the flags of white noise alone
 MIN_FLAGS_TO_WARN = 20  # and at least this many: fewer flags are never a pattern
 DC_OFFSET_RATIO = 0.5  # an offset above half the AC RMS marks an undeclared DC-coupled sensor
-
-
-@dataclass
-class RunData:
-    """What the campaign-level step needs from one processed run."""
-
-    run: Any
-    sample_rate_hz: float
-    samples: int
-    excitation_hz: float | None
-    steady_start: int
-    steady: dict[str, np.ndarray]  # cleaned steady window per channel
-    rows: list[dict[str, Any]]
-    summaries: dict[str, ChannelSummary]
-    spectra: list[Any] = field(default_factory=list)
-    warnings: list[str] = field(default_factory=list)
-
-
-@dataclass
-class ProcessResult:
-    """The stage's outputs: tables (pandas), written paths and the warnings met."""
-
-    metrics: Any
-    errors: Any
-    spectra: Any
-    paths: list[Path]
-    warnings: list[str]
-    skipped: list[str]
 
 
 class RunSource:
@@ -130,36 +102,50 @@ class RunSource:
 
 
 def process_campaign(campaign: Any, layout: Any, progress: Progress | None = None) -> ProcessResult:
-    """Process every raw run of ``campaign`` and write the processed outputs.
+    """Process every raw run of ``campaign`` and write the processed outputs: each run's clean
+    step (:func:`clean_step`), then the campaign tables (:func:`tables_step`), as
+    ``aptmd run`` does them.
 
     Raises
     ------
     StageError
         When no run of the campaign has a raw file.
     """
-    from pipeline.stages import process_tables as tables
+    runs = campaign.runs
+    for i, run in enumerate(runs):
+        if layout.raw_run(campaign.id, run.id).exists():
+            clean_step(campaign, layout, run.id, run_progress(progress, run, i, len(runs)))
+    if progress is not None:
+        progress("", len(runs), len(runs))
+    return tables_step(campaign, layout)
 
+
+def clean_step(campaign: Any, layout: Any, run_id: str, advance: Advance | None = None) -> None:
+    """Clean and measure one run: its cleaned signals and its summary files."""
+    run = campaign.run(run_id)
+    raw, clean = layout.raw_run(campaign.id, run.id), layout.clean_run(campaign.id, run.id)
+    write_run_data(layout, campaign.id, process_run(campaign, run, raw, clean, advance))
+
+
+def tables_step(campaign: Any, layout: Any, run_id: None = None) -> ProcessResult:
+    """The campaign tables from the summaries the runs' clean steps kept."""
     done: list[RunData] = []
     skipped: list[str] = []
     paths: list[Path] = []
-    runs = campaign.runs
-    for i, run in enumerate(runs):
-        advance = run_progress(progress, run, i, len(runs))
+    for run in campaign.runs:
         raw = layout.raw_run(campaign.id, run.id)
-        if not raw.exists():
+        data = read_run_data(layout, campaign, run) if raw.exists() else None
+        if data is None:
             skipped.append(f"{run.id}: no raw file at {raw}; acquire or ingest it first")
             continue
-        clean = layout.clean_run(campaign.id, run.id)
-        done.append(process_run(campaign, run, raw, clean, advance))
+        done.append(data)
         paths.append(layout.clean_run(campaign.id, run.id))
-    if progress is not None:
-        progress("", len(runs), len(runs))
     if not done:
         raise StageError(
             f"campaign {campaign.id!r}: no raw runs under {layout.raw_dir(campaign.id)}; run "
             "'aptmd acquire' or 'aptmd ingest' first"
         )
-    return tables.write_campaign_tables(campaign, layout, done, paths, skipped)
+    return write_campaign_tables(campaign, layout, done, paths, skipped)
 
 
 def _steady_window(src: RunSource, window: int, steady_s: float, warnings: list[str]) -> int:

@@ -16,6 +16,7 @@ from pipeline.signal.compare import interval_errors, nrmse, phase_shift_s, shift
 from pipeline.signal.metrics import steady_amplitude
 from pipeline.signal.spectra import spectral_peaks
 from pipeline.signal.streaming import CyclePeakStream
+from pipeline.stages.run_data import ProcessResult
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 SPECTRUM_MAX_HZ = 100.0
@@ -33,8 +34,6 @@ def write_campaign_tables(
 ) -> Any:
     """Add the campaign-level columns, write the tables and return a ``ProcessResult``."""
     import pandas as pd
-
-    from pipeline.stages.process import ProcessResult
 
     metrics = pd.DataFrame([row for d in done for row in d.rows])
     for col in ["reduction_peak_pct", "reduction_steady_pct", *MODEL_COLUMNS]:

@@ -9,7 +9,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from pipeline.atomic import write_bytes_atomic
 from pipeline.errors import ConfigError
+from pipeline.report.context import build_context
+from pipeline.report.figure_files import read_campaign_figures, read_run_figures
+from pipeline.report.render import render_html, render_pdf
 
 FORMATS = ("html", "pdf")
 
@@ -33,18 +37,12 @@ def report_campaign(
     """Render the campaign's report; return the paths written (HTML first).
 
     ``kept_figures``: use the figures ``aptmd run`` built in its ``figures/<run>`` and
-    ``campaign-figures`` steps (see :mod:`pipeline.report.cache`) instead of drawing them
+    ``campaign-figures`` steps (see :mod:`pipeline.report.figure_files`) instead of drawing them
     again.
     """
-    from pipeline.atomic import write_bytes_atomic
-    from pipeline.report.context import build_context
-    from pipeline.report.render import render_html, render_pdf
-
     wanted = check_formats(formats)
     run_figures, campaign_figures = None, None
     if kept_figures:
-        from pipeline.report.cache import read_campaign_figures, read_run_figures
-
         run_figures = read_run_figures(campaign, layout)
         campaign_figures = read_campaign_figures(campaign, layout)
     context = build_context(campaign, layout, run_figures, campaign_figures)
@@ -59,3 +57,8 @@ def report_campaign(
         write_bytes_atomic(path, render_pdf(html))
         written.append(path)
     return written
+
+
+def report_step(campaign: Any, layout: Any, run_id: None = None) -> None:
+    """``aptmd run``'s report, from the figures its figure steps drew."""
+    report_campaign(campaign, layout, formats=("html", "pdf"), kept_figures=True)

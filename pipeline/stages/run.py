@@ -1,34 +1,42 @@
-"""``aptmd run``: every stage for many campaigns, incremental, parallel, safe to schedule.
+"""``aptmd run``: the step graph of many campaigns, incremental, parallel, safe to schedule.
 
-For each campaign, under a lock: record missing runs (virtual stand, or hardware when asked),
-ingest declared sources, simulate, process, report. Each wave is planned after the previous one
-ran (:mod:`pipeline.stages.plan`), so a step whose inputs did not change is skipped and the
-summary says why. Steps of one wave, over all campaigns, run serially, in a process pool
-(``jobs``) or on a Dask cluster (``scheduler``). A failing campaign is reported and the others
+Each campaign is locked and declares its steps (:mod:`pipeline.stages.plan`); one
+:class:`graphlib.TopologicalSorter` over all of them says which steps are ready. A ready step's
+fingerprint is taken from what it reads as it is now; a step whose fingerprint is the one the
+campaign's manifest recorded, and whose outputs exist, is skipped. The others run in this
+process, in a process pool (``jobs``) or on a Dask cluster (``scheduler``), as
+:class:`concurrent.futures.Executor` futures. A failing campaign is reported and the others
 complete.
 """
 
 from __future__ import annotations
 
 import logging
-import pickle
+import multiprocessing
+import os
 import time
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
+from graphlib import TopologicalSorter
+from multiprocessing.context import BaseContext
 from pathlib import Path
-from typing import Any
+from typing import ParamSpec, TypeVar
 
-from pipeline.atomic import write_bytes_atomic
+from pipeline.atomic import remove_stale_temporaries
 from pipeline.config import Campaign, load_campaign
 from pipeline.errors import AptmdError, StageError
 from pipeline.incremental import Manifest, output_records
 from pipeline.layout import Layout
-from pipeline.stages.plan import WAVES, Notice, Step, early_steps, plan_wave, why
-from pipeline.stages.pool import Mapper, executor
+from pipeline.stages import worker
+from pipeline.stages.plan import RECORD, Step, campaign_steps, fingerprint_of
 
 log = logging.getLogger("aptmd.run")
-SAVE_EVERY_S = 1.0  # a manifest is saved this often while steps finish (and after each wave)
+SAVE_EVERY_S = 1.0  # a manifest is saved this often while steps finish (and at the end)
+Outcome = tuple[float, dict[str, dict[str, object]], float]
+P = ParamSpec("P")
+T = TypeVar("T")
 
 
 @dataclass
@@ -50,99 +58,17 @@ class CampaignResult:
     steps: list[StepResult] = field(default_factory=list)
     reports: list[str] = field(default_factory=list)
 
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "id": self.id,
-            "path": self.path,
-            "status": self.status,
-            "error": self.error,
-            "reports": self.reports,
-            "steps": [s.__dict__ for s in self.steps],
-        }
+    def as_dict(self) -> dict[str, object]:
+        return {"id": self.id, "path": self.path, "status": self.status, "error": self.error,
+                "reports": self.reports, "steps": [s.__dict__ for s in self.steps]}  # fmt: skip
 
 
-def execute_step(step: Step) -> tuple[str, float, dict[str, Any], float]:
-    """Run one step (in this process, a pool worker or a Dask worker); return its key, its
-    duration, the hash records of the files it wrote (hashed here, in parallel, rather than
-    by the planner of the next wave) and when it began (``time.time()``).
-
-    Raises the stage's error, which the caller records against the campaign.
-    """
-    began = time.time()
-    started = time.perf_counter()
-    campaign = load_campaign(step.campaign_path)
-    layout = Layout(step.root)
-    run_ids = [step.run_id] if step.run_id else None
-    if step.kind == "acquire":
-        from pipeline.stages.acquire import acquire
-
-        summary = acquire(layout, campaign, run_ids=run_ids, backend=step.backend)
-        failed = [r for r in summary.recorded if r.error is not None]
-        if failed:
-            raise StageError(f"{step.key}: {failed[0].error}")
-        if summary.stopped:
-            raise StageError(f"{step.key}: {summary.stopped}")
-    elif step.kind == "ingest":
-        from pipeline.stages.ingest import ingest_campaign
-
-        ingest_campaign(campaign, layout, run_ids=run_ids)
-    elif step.kind == "simulate":
-        from pipeline.stages.simulate import simulate_campaign
-
-        simulate_campaign(campaign, layout, run_ids=run_ids, studies=False)
-    elif step.kind == "studies":
-        from pipeline.stages.simulate import simulate_studies
-
-        simulate_studies(campaign, layout)
-    elif step.kind == "clean":
-        from pipeline.stages.process import process_run
-
-        run = campaign.run(step.run_id)
-        data = process_run(
-            campaign,
-            run,
-            layout.raw_run(campaign.id, run.id),
-            layout.clean_run(campaign.id, run.id),
-        )
-        write_bytes_atomic(layout.clean_summary(campaign.id, run.id), pickle.dumps(data))
-    elif step.kind == "process":
-        _write_tables(campaign, layout)
-    elif step.kind == "figures":
-        from pipeline.report.cache import build_run_figures
-
-        build_run_figures(campaign, layout, step.run_id)
-    elif step.kind == "campaign-figures":
-        from pipeline.report.cache import build_campaign_figures
-
-        build_campaign_figures(campaign, layout)
-    elif step.kind == "report":
-        from pipeline.stages.report import report_campaign
-
-        report_campaign(campaign, layout, formats=("html", "pdf"), kept_figures=True)
-    else:  # pragma: no cover - plan.py only makes the kinds above
-        raise StageError(f"unknown step kind {step.kind!r}")
-    written = output_records(step.outputs)
-    return step.key, time.perf_counter() - started, written, began
-
-
-def _write_tables(campaign: Campaign, layout: Layout) -> None:
-    """The campaign tables from the per-run summaries the clean steps left."""
-    from pipeline.stages.process_tables import write_campaign_tables
-
-    done, paths, skipped = [], [], []
-    for run in campaign.runs:
-        summary = layout.clean_summary(campaign.id, run.id)
-        if not summary.exists():
-            skipped.append(f"{run.id}: no raw file; acquire or ingest it first")
-            continue
-        done.append(pickle.loads(summary.read_bytes()))
-        paths.append(layout.clean_run(campaign.id, run.id))
-    if not done:
-        raise StageError(
-            f"campaign {campaign.id!r}: no raw runs under "
-            f"{layout.raw_dir(campaign.id)}; acquire or ingest them first"
-        )
-    write_campaign_tables(campaign, layout, done, paths, skipped)
+def execute(step: Step) -> Outcome:
+    """Run one step (here, in a pool worker or a Dask worker); return its duration, the hash
+    records of the files it wrote (hashed where they were written) and when it began."""
+    began, started = time.time(), time.perf_counter()
+    step.function()(step.campaign, Layout(step.root), step.run_id, **step.options)
+    return time.perf_counter() - started, output_records(step.writes), began
 
 
 @contextmanager
@@ -169,8 +95,6 @@ def campaign_lock(layout: Layout, campaign_id: str, wait_s: float) -> Iterator[N
 def _sweep(layout: Layout, cid: str) -> None:
     """Remove the temporary files an aptmd killed while writing left in the campaign's folders
     (under the campaign's lock, so no aptmd run is writing them)."""
-    from pipeline.atomic import remove_stale_temporaries
-
     folders = ((layout.raw_dir(cid), False), (layout.processed_dir(cid), True),
                (layout.reports_dir(cid), False))  # fmt: skip
     for folder, recursive in folders:
@@ -178,6 +102,103 @@ def _sweep(layout: Layout, cid: str) -> None:
         if count:
             log.info("%s: removed %d temporary file(s) of %.1f MB left by a killed process in %s",
                      cid, count, size / 1e6, folder)  # fmt: skip
+
+
+class _Here(Executor):
+    """Each step in this process, as it is submitted (Ctrl-C goes through)."""
+
+    def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]:
+        future: Future[T] = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # recorded against its campaign, the others go on
+            future.set_exception(exc)
+        return future
+
+
+class _Pool(Executor):
+    """A process pool of ``jobs`` workers, started when the first step is submitted (a run
+    with nothing to do starts none). Its fork server imports the steps' libraries once
+    (``worker_imports``); on Windows the workers are spawned fresh interpreters."""
+
+    def __init__(self, jobs: int) -> None:
+        self.jobs = jobs
+        self.pool: ProcessPoolExecutor | None = None
+
+    def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]:
+        if self.pool is None:
+            if "forkserver" in multiprocessing.get_all_start_methods():
+                server = multiprocessing.get_context("forkserver")
+                server.set_forkserver_preload(["pipeline.stages.worker_imports"])
+                _start_server()
+                ctx: BaseContext = server
+            else:
+                ctx = multiprocessing.get_context("spawn")
+            names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+            saved = {name: os.environ.get(name) for name in names}
+            os.environ.update(dict.fromkeys(names, "1"))  # the pool already uses the cores
+            try:
+                pool = ProcessPoolExecutor(self.jobs, mp_context=ctx, initializer=worker.init)
+                pool.submit(int).result()  # the workers start with this environment
+                self.pool = pool
+            finally:
+                for name, value in saved.items():
+                    if value is None:
+                        del os.environ[name]
+                    else:
+                        os.environ[name] = value
+        return self.pool.submit(worker.call, fn, *args, **kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
+def _start_server() -> None:
+    """Start the fork server and multiprocessing's resource tracker with SIGHUP ignored (the
+    tracker ignores SIGINT and SIGTERM itself): when the terminal closes, the workers unwind
+    their steps and these helpers end with the run instead of dying noisily first."""
+    import signal
+    import threading
+    from multiprocessing import forkserver
+
+    hangup = getattr(signal, "SIGHUP", None)
+    if threading.current_thread() is not threading.main_thread():
+        hangup = None
+    previous = signal.signal(hangup, signal.SIG_IGN) if hangup else None
+    try:
+        forkserver.ensure_running()  # starts the resource tracker first
+    finally:
+        if hangup:
+            signal.signal(hangup, previous)
+
+
+@contextmanager
+def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple[Executor, int]]:
+    """Where steps run, and how many at once: here, a process pool, or a Dask cluster."""
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise StageError("--scheduler needs Dask: pip install 'aptmd[dask]'") from None
+        try:
+            client = Client(scheduler, timeout="10s")  # type: ignore[no-untyped-call]
+        except (OSError, TimeoutError) as exc:
+            raise StageError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+        with client:
+            threads = sum(client.nthreads().values())  # type: ignore[no-untyped-call]
+            yield client.get_executor(pure=False), max(1, threads)  # type: ignore[no-untyped-call]
+        return
+    if jobs <= 1:
+        yield _Here(), 1
+        return
+    pool = _Pool(jobs)
+    try:
+        yield pool, jobs
+    except BaseException:  # interrupted: the queued steps must not run on
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def run_pipeline(
@@ -190,81 +211,17 @@ def run_pipeline(
     acquire_hardware: bool = False,
     wait_s: float = 0.0,
     on_step: Callable[[str, StepResult], None] | None = None,
-    on_wave: Callable[[str, int], None] | None = None,
+    on_plan: Callable[[int], None] | None = None,
 ) -> list[CampaignResult]:
-    """Run every stage for each campaign; return one result per campaign (never raises for
-    a campaign's failure: it is recorded in its result).
-
-    ``on_wave(wave, steps)`` is told how many steps a wave will run, once it is planned;
-    ``on_step(campaign_id, result)`` of each step as it ends (and of each skipped one).
-    """
+    """Run every campaign's step graph; return one result per campaign (never raises for a
+    campaign's failure: it is recorded in its result). ``on_plan(steps)`` is told how many
+    steps there are once they are declared, ``on_step(campaign_id, result)`` of each step as
+    it ends (or is skipped, or cannot run)."""
     began = time.time()
     layout = Layout(root)
     results: dict[str, CampaignResult] = {}
-    campaigns: dict[str, Campaign] = {}
     manifests: dict[str, Manifest] = {}
-    with ExitStack() as stack:
-        for path in campaign_paths:
-            result = CampaignResult(id=Path(path).stem, path=str(path))
-            try:
-                campaign = load_campaign(path)
-                result.id = campaign.id
-                if campaign.id in campaigns:
-                    raise StageError(f"{path}: campaign id {campaign.id!r} is used twice")
-                stack.enter_context(campaign_lock(layout, campaign.id, wait_s))
-                _sweep(layout, campaign.id)
-            except AptmdError as exc:
-                result.status, result.error = "failed", str(exc)
-                results[f"{path}"] = result
-                continue
-            campaigns[campaign.id] = campaign
-            manifests[campaign.id] = Manifest(layout.manifest(campaign.id))
-            results[campaign.id] = result
-        mapper = stack.enter_context(executor(jobs, scheduler))
-        early: dict[str, set[str]] = {cid: set() for cid in campaigns}
-        for wave in WAVES:
-            try:
-                _run_wave(
-                    wave,
-                    campaigns,
-                    layout,
-                    manifests,
-                    results,
-                    mapper,
-                    force,
-                    acquire_hardware,
-                    on_step,
-                    on_wave,
-                    began,
-                    early,
-                )
-            finally:  # interrupted too: the steps that finished are not redone next time
-                for manifest in manifests.values():
-                    manifest.save()
-        for cid in campaigns:
-            if results[cid].status == "ok":
-                results[cid].reports = [
-                    str(p) for p in (layout.report_html(cid), layout.report_pdf(cid)) if p.exists()
-                ]
-    return list(results.values())
-
-
-def _run_wave(
-    wave: str,
-    campaigns: dict[str, Campaign],
-    layout: Layout,
-    manifests: dict[str, Manifest],
-    results: dict[str, CampaignResult],
-    mapper: Mapper,
-    force: bool,
-    acquire_hardware: bool,
-    on_step: Callable[[str, StepResult], None] | None,
-    on_wave: Callable[[str, int], None] | None,
-    began: float,
-    early: dict[str, set[str]],
-) -> None:
-    """Run one wave's steps, and the next wave's steps that become ready within it
-    (``plan.early_steps``; their keys are added to ``early``, which later waves leave out)."""
+    graph: dict[Step, set[Step]] = {}
 
     def note(cid: str, item: StepResult) -> None:
         results[cid].steps.append(item)
@@ -272,76 +229,117 @@ def _run_wave(
         if on_step:
             on_step(cid, item)
 
-    running: dict[str, set[str]] = {cid: set() for cid in campaigns}
-    reasons: dict[Step, str] = {}
+    with ExitStack() as stack:
+        for path in campaign_paths:
+            result = CampaignResult(id=Path(path).stem, path=str(path))
+            try:
+                campaign = load_campaign(path)
+                result.id = campaign.id
+                if campaign.id in manifests:
+                    raise StageError(f"{path}: campaign id {campaign.id!r} is used twice")
+                stack.enter_context(campaign_lock(layout, campaign.id, wait_s))
+                _sweep(layout, campaign.id)
+                steps, notices = campaign_steps(campaign, layout, acquire_hardware)
+            except AptmdError as exc:
+                result.status, result.error = "failed", str(exc)
+                results[str(path)] = result
+                continue
+            results[campaign.id] = result
+            manifests[campaign.id] = Manifest(layout.manifest(campaign.id))
+            for n in notices:
+                note(campaign.id, StepResult(n.key, n.status, n.reason))
+            writers = {path: step for step in steps for path in step.writes}
+            graph.update({s: {writers[p] for p in s.reads if p in writers} for s in steps})
+        if on_plan:
+            on_plan(len(graph))
+        pool, places = stack.enter_context(executor(jobs, scheduler))
+        try:
+            _run_graph(graph, pool, places, manifests, results, note, force, began)
+        finally:  # interrupted too: the steps that finished are not redone next time
+            for manifest in manifests.values():
+                manifest.save()
+    for cid, result in results.items():
+        if result.status == "ok":
+            made = (layout.report_html(cid), layout.report_pdf(cid))
+            result.reports = [str(p) for p in made if p.exists()]
+    return list(results.values())
 
-    def planned(cid: str, steps: list[Step], notices: list[Notice]) -> list[Step]:
-        for n in notices:
-            note(cid, _notice(n))
-        for step in steps:
-            reasons[step] = why(step, manifests[cid], force)
-            running[cid].add(step.key)
-        return steps
 
-    def ready(cid: str) -> list[Step]:
-        """The next wave's steps of campaign ``cid`` that can start now."""
-        if results[cid].status != "ok":
-            return []
-        steps, notices = early_steps(
-            wave, campaigns[cid], layout, manifests[cid], running[cid], early[cid], force=force
-        )
-        early[cid].update(s.key for s in steps)
-        early[cid].update(n.key for n in notices)
-        return planned(cid, steps, notices)
-
-    todo: list[Step] = []
-    for cid, campaign in campaigns.items():
-        if results[cid].status != "ok":
+def _run_graph(
+    graph: dict[Step, set[Step]],
+    pool: Executor,
+    places: int,
+    manifests: dict[str, Manifest],
+    results: dict[str, CampaignResult],
+    note: Callable[[str, StepResult], None],
+    force: bool,
+    began: float,
+) -> None:
+    """Start each ready step (or skip it) as places free up, until every step has ended."""
+    sorter = TopologicalSorter(graph)
+    sorter.prepare()
+    ready: list[Step] = []
+    running: dict[Future[Outcome], tuple[Step, dict[str, object], str]] = {}
+    saved = time.monotonic()
+    while sorter.is_active():
+        ready = sorted([*ready, *sorter.get_ready()], key=lambda s: s.rank, reverse=True)
+        while ready and len(running) < places:
+            step = ready.pop()
+            cid, manifest = step.campaign.id, manifests[step.campaign.id]
+            if results[cid].status != "ok":  # the campaign failed: none of its steps start
+                sorter.done(step)
+                continue
+            inputs = {} if step.kind in RECORD else fingerprint_of(step, manifest)
+            reason = "no raw run yet" if step.kind in RECORD else "forced"
+            if step.kind not in RECORD and not force:
+                stale = manifest.why_stale(step.key, inputs, list(step.writes))
+                if stale is None:
+                    note(cid, StepResult(step.key, "skipped", "inputs unchanged"))
+                    sorter.done(step)
+                    continue
+                reason = stale
+            running[pool.submit(execute, step)] = (step, inputs, reason)
+            if isinstance(pool, _Here):
+                break  # the sorter may have readied a step that goes first
+        if not running:
             continue
-        steps, notices = plan_wave(
-            wave,
-            campaign,
-            layout,
-            manifests[cid],
-            acquire_hardware=acquire_hardware,
-            force=force,
-            planned=early[cid],
-        )
-        todo.extend(planned(cid, steps, notices))
-    for cid in campaigns:
-        todo.extend(ready(cid))
-    total = len(todo)
-    if on_wave:
-        on_wave(wave, total)
-    saved, unsaved = time.monotonic(), set()
-    work = mapper(execute_step, todo)
-    for step, outcome in work:
-        cid = step.campaign_id
-        running[cid].discard(step.key)
-        if isinstance(outcome, BaseException):
-            message = _failure(outcome)
-            note(cid, StepResult(step.key, "failed", message))
-            results[cid].status = "failed"
-            results[cid].error = f"{step.key}: {message}"
-            manifests[cid].forget(step.key)
-            continue
-        _, seconds, written, started = outcome
-        manifests[cid].remember(written)
-        manifests[cid].record(step.key, step.inputs, list(step.outputs))
-        unsaved.add(cid)
-        if time.monotonic() - saved >= SAVE_EVERY_S:  # a killed run keeps most of a long wave
-            for name in unsaved:
-                manifests[name].save()
-            saved, unsaved = time.monotonic(), set()
-        outputs = [str(p) for p in step.outputs]
-        at = round(started - began, 3)
-        note(cid, StepResult(step.key, "done", reasons[step], round(seconds, 3), outputs, at))
-        more = ready(cid)
-        for follow in more:  # the campaign's tables, figures and report go first: they are
-            work.add(follow, first=follow.run_id is None)  # the longest, and end the campaign
-        if more and on_wave:
-            total += len(more)
-            on_wave(wave, total)
+        ended, _ = wait(running, return_when=FIRST_COMPLETED)
+        for future in sorted(ended, key=lambda f: running[f][0].rank):
+            step, inputs, reason = running.pop(future)
+            item = _ended(step, future, inputs, reason, manifests, results, began)
+            if time.monotonic() - saved >= SAVE_EVERY_S:  # a killed run keeps most of its work
+                for manifest in manifests.values():
+                    manifest.save()
+                saved = time.monotonic()
+            note(step.campaign.id, item)
+            sorter.done(step)
+
+
+def _ended(
+    step: Step,
+    future: Future[Outcome],
+    inputs: dict[str, object],
+    reason: str,
+    manifests: dict[str, Manifest],
+    results: dict[str, CampaignResult],
+    began: float,
+) -> StepResult:
+    """Record a step's outcome: in the manifest when it succeeded, against its campaign when
+    it failed."""
+    cid, manifest = step.campaign.id, manifests[step.campaign.id]
+    try:
+        seconds, written, started = future.result()
+    except Exception as exc:
+        message = _failure(exc)
+        results[cid].status, results[cid].error = "failed", f"{step.key}: {message}"
+        manifest.forget(step.key)
+        return StepResult(step.key, "failed", message)
+    manifest.remember(written)
+    if step.kind not in RECORD:
+        manifest.record(step.key, inputs, list(step.writes), written)
+    outputs = [str(p) for p in step.writes]
+    at = round(started - began, 3)
+    return StepResult(step.key, "done", reason, round(seconds, 3), outputs, at)
 
 
 def _failure(exc: BaseException) -> str:
@@ -358,5 +356,37 @@ def _failure(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def _notice(n: Notice) -> StepResult:
-    return StepResult(n.key, n.status, n.reason)
+def remember(campaign: Campaign, layout: Layout, keys: Iterable[str]) -> None:
+    """Record in the campaign's manifest the steps (by key) that a stage's own command
+    (``aptmd process``, ``aptmd simulate``) has just done, as ``aptmd run`` would have, so
+    that a following ``aptmd run`` does not redo them."""
+    wanted = set(keys)
+    manifest = Manifest(layout.manifest(campaign.id))
+    steps, _ = campaign_steps(campaign, layout)
+    for step in steps:
+        if step.key in wanted and all(p.exists() for p in step.writes):
+            written = output_records(step.writes)
+            manifest.remember(written)
+            manifest.record(step.key, fingerprint_of(step, manifest), list(step.writes), written)
+    manifest.save()
+
+
+def stale_results(campaign: Campaign, layout: Layout) -> str | None:
+    """Why the processed results a report would show do not follow from the raw files and the
+    code as they are now (None when they do, or when no step recorded how they were made)."""
+    manifest = Manifest(layout.manifest(campaign.id))
+    steps, _ = campaign_steps(campaign, layout)
+    for step in steps:
+        if (
+            step.kind not in ("simulate", "studies", "clean", "process")
+            or step.key not in manifest.steps
+        ):
+            continue
+        inputs = fingerprint_of(step, manifest)
+        if not manifest.is_fresh(step.key, inputs, list(step.writes)):
+            why = manifest.why_stale(step.key, inputs, list(step.writes))
+            return (
+                f"{step.writes[0]} does not follow from the raw files and code as they are now "
+                f"({why}); run `aptmd run {campaign.id}` (step {step.key}) before the report"
+            )
+    return None

@@ -425,3 +425,13 @@ def _remove_stale(folder: Path, written: list[Path], prefix: str) -> None:
     for path in folder.glob(f"{prefix}*.parquet"):
         if path.name not in keep and (prefix or path.name[:1] in ("t", "s")):
             path.unlink()
+
+
+def simulate_step(campaign: Any, layout: Any, run_id: str) -> None:
+    """``aptmd run``'s simulation of one run's matching case."""
+    simulate_campaign(campaign, layout, run_ids=[run_id], studies=False)
+
+
+def studies_step(campaign: Any, layout: Any, run_id: None = None) -> None:
+    """``aptmd run``'s simulation of the campaign's studies."""
+    simulate_studies(campaign, layout)

@@ -18,7 +18,6 @@ from collections.abc import Callable
 from typing import Any
 
 TERMINATED = 128 + signal.SIGTERM  # the exit status of a process ended by SIGTERM
-RUN_PID = "APTMD_RUN_PID"  # set for the fork server: the aptmd run whose workers it makes
 
 _state = {"in_step": False, "unwinding": False, "interrupted": False, "terminated": False}
 
@@ -37,14 +36,15 @@ def init() -> None:
         signal.signal(signum, _on_signal)
 
 
-def call(fn: Callable[[Any], Any], arg: Any) -> Any:
-    """``fn(arg)`` as a step: a signal unwinds it (once), and SIGTERM then ends the worker.
-    After Ctrl-C the worker starts no step (the pool has queued some before it is shut down)."""
+def call(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` as a step: a signal unwinds it (once), and SIGTERM then ends
+    the worker. After Ctrl-C the worker starts no step (the pool has queued some before it is
+    shut down)."""
     if _state["interrupted"]:
         raise KeyboardInterrupt
     _state.update(in_step=True, unwinding=False)
     try:
-        return fn(arg)
+        return fn(*args, **kwargs)
     finally:
         _state["in_step"] = False
         if _state["terminated"]:

@@ -1,0 +1,110 @@
+"""The report's figures drawn ahead of it, as files: SVG images under
+``processed/<id>/figures/`` with a JSON description each (title, caption, axis labels), so that
+``aptmd run`` draws each run's figures in a step of its own (``figures/<run>``), the campaign
+figures once the tables are written (``campaign-figures``), and the report step embeds them.
+
+The figures are those the report would draw itself (:func:`sections.reduce_run`,
+:func:`context.campaign_figures`); the step graph redraws them whenever what they are drawn
+from changes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+from pipeline.atomic import write_bytes_atomic
+from pipeline.config import Campaign
+from pipeline.layout import Layout
+from pipeline.report import model_view, sections, tables
+from pipeline.report.context import campaign_figures
+from pipeline.report.inputs import load_tables, run_inputs
+from pipeline.stages.run_data import read_run_data
+
+
+@dataclasses.dataclass
+class CampaignFigures:
+    """The campaign figures drawn from its tables and the model (None: nothing to draw) and
+    the statements of those that could not be made."""
+
+    spectra: sections.FigureEntry | None = None
+    length: sections.FigureEntry | None = None
+    missing: list[str] = dataclasses.field(default_factory=list)
+
+
+def _write(description: Path, entries: dict[str, Any], extra: dict[str, Any]) -> None:
+    """Each figure entry's SVG beside ``description`` (``<stem>.<key>.svg``), then the JSON."""
+    doc: dict[str, Any] = dict(extra)
+    for name, entry in entries.items():
+        if entry is None:
+            doc[name] = None
+            continue
+        svg = description.with_name(f"{description.stem}.{name}.svg")
+        write_bytes_atomic(svg, entry.svg.encode("utf-8"))
+        doc[name] = {**dataclasses.asdict(entry), "svg": svg.name}
+    text = json.dumps(doc, indent=1, sort_keys=True) + "\n"
+    write_bytes_atomic(description, text.encode("utf-8"))
+
+
+def _entry(description: Path, doc: dict[str, Any] | None) -> sections.FigureEntry | None:
+    if doc is None:
+        return None
+    svg = description.with_name(doc["svg"]).read_text(encoding="utf-8")
+    labels = [tuple(pair) for pair in doc["axis_labels"]]
+    return sections.FigureEntry(**{**doc, "svg": svg, "axis_labels": labels})
+
+
+def build_run_figures(campaign: Campaign, layout: Layout, run_id: str) -> None:
+    """Draw one run's figures (its PSD comes from the spectra table) and keep them."""
+    run = campaign.run(run_id)
+    item = run_inputs(campaign, layout, run, hash_file=None)  # problems: stated by the report
+    data = read_run_data(layout, campaign, run)
+    frame = next((row for row in (data.rows if data else []) if row.get("role") == "frame"), {})
+    settling = tables.number(frame.get("settling_time_s"))
+    figures = sections.reduce_run(campaign, item, settling, spectrum=False)
+    entries = {"time_history": figures.time_history, "overlay": figures.overlay}
+    _write(layout.run_figures(campaign.id, run.id), entries, {"run": run.id})
+
+
+def read_run_figures(campaign: Campaign, layout: Layout) -> dict[str, sections.RunFigures]:
+    """The kept figures of the campaign's runs, by run id (absent or unreadable ones are left
+    out: the report then draws those runs itself)."""
+    out = {}
+    for run in campaign.runs:
+        path = layout.run_figures(campaign.id, run.id)
+        try:
+            doc = json.loads(path.read_bytes())
+            figures = sections.RunFigures(
+                run.id, _entry(path, doc["time_history"]), _entry(path, doc["overlay"])
+            )
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if doc.get("run") == run.id:
+            out[run.id] = figures
+    return out
+
+
+def build_campaign_figures(campaign: Campaign, layout: Layout, run_id: None = None) -> None:
+    """Draw the campaign figures from the tables (the PSDs from the spectra table) and keep
+    them."""
+    inputs = load_tables(campaign, layout)  # what is absent: stated by the report itself
+    view = model_view.model_view(campaign, inputs.fitted, [])
+    frames = tables.frame_rows(inputs.metrics, campaign)
+    missing: list[str] = []
+    figures = campaign_figures(inputs, view, [], frames, missing)
+    entries = {"spectra": figures["spectra"], "length": figures["length"]}
+    _write(layout.campaign_figures(campaign.id), entries, {"missing": missing})
+
+
+def read_campaign_figures(campaign: Campaign, layout: Layout) -> CampaignFigures | None:
+    """The kept campaign figures (None when absent or unreadable: the report then draws them
+    itself)."""
+    path = layout.campaign_figures(campaign.id)
+    try:
+        doc = json.loads(path.read_bytes())
+        spectra, length = _entry(path, doc["spectra"]), _entry(path, doc["length"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return CampaignFigures(spectra, length, list(doc["missing"]))

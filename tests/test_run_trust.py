@@ -1,0 +1,171 @@
+"""What `aptmd run` and the report trust: a recording waiting in a journal is finalised (or the
+campaign fails naming it), a live one is left alone, a changed raw file is never taken as up to
+date, a report is never drawn from results of other raw files, and a standalone stage command
+records its steps so that `aptmd run` does not redo them."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import write_campaign
+from test_acquire_journal import ScriptedSource
+from typer.testing import CliRunner
+
+from pipeline.acquire.base import Chunk
+from pipeline.acquire.journal import JournalWriter, journal_lock, write_manifest
+from pipeline.acquire.recorder import _new_manifest
+from pipeline.cli import app
+from pipeline.config import load_campaign
+from pipeline.layout import Layout
+from pipeline.store import read_raw_run, write_run
+
+pytestmark = pytest.mark.slow
+runner = CliRunner()
+
+
+def aptmd(root: Path, *args: str) -> tuple[int, str, str]:
+    result = runner.invoke(app, ["--root", str(root), *args])
+    return result.exit_code, result.stdout, result.stderr
+
+
+def run_json(root: Path) -> tuple[int, dict]:
+    code, out, _ = aptmd(root, "run", "--json")
+    return code, json.loads(out)
+
+
+def statuses(doc: dict) -> dict[str, str]:
+    (campaign,) = doc["campaigns"]
+    return {s["key"]: s["status"] for s in campaign["steps"]}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("built")
+    write_campaign(root)
+    code, doc = run_json(root)
+    assert code == 0 and doc["ok"], doc
+    return root
+
+
+def copy_root(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst, symlinks=True)
+    return dst
+
+
+def killed_recording(root: Path, run_id: str, seconds: int = 3) -> np.ndarray:
+    """Leave run ``run_id``'s journal as an aptmd killed while recording leaves it."""
+    campaign = load_campaign(root / "campaigns" / "demo.toml")
+    run = campaign.run(run_id)
+    rng = np.random.default_rng(3)
+    chunks = [Chunk(rng.standard_normal((2, 500))) for _ in range(2 * seconds)]
+    source = ScriptedSource(campaign, chunks, rate_hz=1000.0, total=4000)
+    folder = Layout(root).journal_dir(campaign.id, run.id)
+    folder.mkdir(parents=True)
+    manifest = _new_manifest(campaign, run, source, replace=False, note="")
+    manifest["meta"]["start_time"] = source.start()
+    write_manifest(folder, manifest)
+    with JournalWriter(folder, 2) as writer:
+        for chunk in chunks:
+            writer.append(chunk.data)
+    return np.concatenate([c.data for c in chunks], axis=1)
+
+
+def test_a_recording_waiting_in_a_journal_is_finalised_and_reported(tmp_path: Path) -> None:
+    root = tmp_path / "r"
+    write_campaign(root)
+    expected = killed_recording(root, "l020")
+    code, doc = run_json(root)
+    assert code == 0 and doc["ok"], doc
+    steps = statuses(doc)
+    assert steps["recover/l020"] == "done" and "acquire/l020" not in steps
+    layout = Layout(root)
+    raw = read_raw_run(layout.raw_run("demo", "l020"))
+    assert raw.meta["status"] == "partial"
+    np.testing.assert_array_equal(raw.channels["frame"], expected[1])
+    assert not layout.journal_dir("demo", "l020").exists()
+    assert steps["clean/l020"] == steps["report"] == "done"
+    html = layout.report_html("demo").read_text(encoding="utf-8")
+    assert "Run l020: the recording is partial." in html
+
+
+def test_a_recording_in_progress_is_left_alone_with_a_word(tmp_path: Path) -> None:
+    root = tmp_path / "r"
+    write_campaign(root)
+    killed_recording(root, "l020")
+    folder = Layout(root).journal_dir("demo", "l020")
+    with journal_lock(folder):  # as the recording process holds it
+        before = {p.name: p.read_bytes() for p in folder.iterdir()}
+        code, doc = run_json(root)
+        _, out, _ = aptmd(root, "run")
+    assert code == 0, doc
+    steps = statuses(doc)
+    assert steps["acquire/l020"] == "blocked" and "recover/l020" not in steps
+    assert "clean/l020" not in steps and steps["clean/ref"] in ("done", "skipped")
+    assert "demo: acquire/l020       blocked  a recording is in progress" in out
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert not Layout(root).raw_run("demo", "l020").exists()
+
+
+def test_a_journal_that_cannot_be_finalised_fails_the_campaign_naming_it(tmp_path: Path) -> None:
+    root = tmp_path / "r"
+    write_campaign(root)
+    folder = Layout(root).journal_dir("demo", "l020")
+    folder.mkdir(parents=True)
+    (folder / "manifest.json").write_text("{ cut short")
+    code, _, err = aptmd(root, "run")
+    assert code == 1
+    assert f"Error: demo: recover/l020: {folder}: a recording waits there" in err
+    assert "aptmd acquire demo --recover" in err and "Traceback" not in err
+    assert folder.exists()  # nothing recorded is lost
+
+
+def test_a_raw_file_changed_in_place_is_never_up_to_date(built: Path, tmp_path: Path) -> None:
+    """One flipped byte, the modification time kept: the steps that read the file run again
+    (or fail on it); none is skipped as up to date."""
+    root = copy_root(built, tmp_path / "r")
+    path = Layout(root).raw_run("demo", "l020")
+    st = path.stat()
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    path.write_bytes(bytes(data))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    _, doc = run_json(root)
+    steps = statuses(doc)
+    assert steps["clean/l020"] != "skipped" and steps["clean/ref"] == "skipped"
+
+
+def test_a_report_refuses_results_of_another_raw_file(built: Path, tmp_path: Path) -> None:
+    """`aptmd acquire --replace` (here: the raw file written again) and then `aptmd report`:
+    the metrics are those of the old recording, so the report refuses, naming the step."""
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    path = layout.raw_run("demo", "l020")
+    raw = read_raw_run(path)
+    changed = {k: v * 1.01 for k, v in raw.channels.items()}
+    write_run(path, raw.time_s, changed, raw.channel_meta, raw.meta, replace=True)
+    html = layout.report_html("demo").read_bytes()
+    code, _, err = aptmd(root, "report", "demo")
+    assert code == 1
+    assert "does not follow from the raw files and code as they are now" in err
+    assert "changed: raw/demo/l020.parquet" in err and "`aptmd run demo`" in err
+    assert layout.report_html("demo").read_bytes() == html  # nothing written
+    assert aptmd(root, "run")[0] == 0
+    assert aptmd(root, "report", "demo")[0] == 0
+
+
+def test_a_standalone_process_then_aptmd_run_redoes_nothing_it_did(tmp_path: Path) -> None:
+    root = tmp_path / "r"
+    write_campaign(root)
+    for command in (("acquire", "demo", "--yes"), ("simulate", "demo"), ("process", "demo")):
+        code, _, err = aptmd(root, *command)
+        assert code == 0, err
+    code, doc = run_json(root)
+    assert code == 0
+    steps = statuses(doc)
+    redone = {k for k, v in steps.items() if v == "done"}
+    assert redone == {"figures/ref", "figures/l020", "campaign-figures", "report"}, steps
