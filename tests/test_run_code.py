@@ -81,8 +81,9 @@ def test_editing_the_code_redoes_exactly_the_steps_that_run_it(tmp_path: Path) -
     )
     checked = copy.aptmd("run", "--check")
     assert checked.returncode == 1
-    metrics = copy.root / "processed" / "demo" / "metrics.parquet"  # the first that differs
-    assert checked.stderr == f"Error: {metrics}: differs from what the data and code produce\n"
+    # the first output that differs: the first run's measurements, before the tables
+    first = copy.root / "processed" / "demo" / "summaries" / "ref.json"
+    assert checked.stderr == f"Error: {first}: differs from what the data and code produce\n"
     steps = copy.run()
     assert {"clean/ref", "clean/l020", "process", "report"} <= redone(steps)
     assert steps["simulate/ref"] == steps["simulate/l020"] == "skipped"

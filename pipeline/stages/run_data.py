@@ -81,7 +81,7 @@ def write_run_data(layout: Layout, campaign_id: str, data: RunData) -> tuple[Pat
         "warnings": data.warnings,
     }
     summary, steady = layout.run_summary(campaign_id, data.run.id)
-    text = json.dumps(doc, default=_plain, sort_keys=True, separators=(",", ":"))
+    text = json.dumps(doc, default=_plain, separators=(",", ":"))  # rows keep their column order
     write_bytes_atomic(summary, text.encode())
     with atomic_path(steady) as tmp:
         pq.write_table(pa.table(data.steady), tmp, compression="zstd")
