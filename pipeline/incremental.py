@@ -114,8 +114,10 @@ class Manifest:
             for k in inputs.keys() | entry["inputs"].keys()
             if inputs.get(k) != entry["inputs"].get(k)
         )
-        if changed:
-            return "changed: " + ", ".join(changed)
+        if changed:  # files by name, the first few
+            names = list(dict.fromkeys(Path(k).name for k in changed))
+            more = f" and {len(names) - 3} more" if len(names) > 4 else ""
+            return "changed: " + ", ".join(names[:3] if more else names) + more
         missing = [Path(p).name for p in outputs if not Path(p).exists()]
         if missing:
             return "missing output: " + ", ".join(missing)
