@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from pipeline.cli.app import app, state
+from pipeline.cli.progress import progress_bar
 
 
 class ReportFormat(StrEnum):
@@ -42,6 +43,7 @@ def report(
     stale = stale_results(camp, st.layout())
     if stale is not None:
         raise StageError(stale)
-    written = report_campaign(camp, st.layout(), format.value)
+    with progress_bar(st.show_progress) as tick:
+        written = report_campaign(camp, st.layout(), format.value, progress=tick)
     for path in written:
         typer.echo(str(path))

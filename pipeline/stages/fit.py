@@ -27,6 +27,7 @@ from pipeline.atomic import write_json_atomic
 from pipeline.errors import ConfigError
 from pipeline.stages.fit_frequency import METHODS, SCHEMA, fit_stand
 from pipeline.stages.fit_time import time_fit
+from pipeline.stages.simulate import require_stand
 from pipeline.store import read_table
 
 __all__ = ["METHODS", "SCHEMA", "fit_campaign"]
@@ -58,6 +59,7 @@ def fit_campaign(
     uncertainties come from N refits to synthetic runs; ``progress(description, done, total)``
     is told of each.
     """
+    require_stand(campaign, "there are no model parameters to fit")
     if bootstrap and method != "time":
         raise ConfigError(f"--bootstrap applies to the time method only, not {method!r}")
     if bootstrap == 1:

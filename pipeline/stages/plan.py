@@ -155,12 +155,12 @@ def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> l
     step = partial(Step, campaign, layout.root)
     fitted = layout.fitted_parameters(cid)
     acq = campaign.acquisition
-    model = {
+    model: dict[str, object] = {
         "stand": campaign.stand,
         "acquisition": [acq.sample_rate_hz, acq.duration_s, acq.channels, acq.virtual],
     }
     shown = {"campaign": campaign.sha256}  # labels, notes: everything a figure may show
-    simulated = [run for run in campaign.runs if run.has_damper_setting]
+    simulated = [run for run in campaign.runs if campaign.simulates and run.has_damper_setting]
     sims = tuple(layout.sim_run(cid, run.id) for run in simulated)
     steps = [
         step(
@@ -173,24 +173,25 @@ def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> l
         )
         for run in simulated
     ]
-    studies = tuple(layout.study_dir(cid, s.kind) for s in campaign.studies[:1])
+    studies = tuple(
+        layout.study_dir(cid, s.kind) for s in campaign.studies[:1] if campaign.simulates
+    )
     if studies:
-        sections = {**model, "studies": campaign.studies}
         steps.append(step("studies", f"{SIMULATE}studies_step", reads=(fitted,),
-                          sections=sections, writes=studies))  # fmt: skip
+                          sections={**model, "studies": campaign.studies}, writes=studies))  # fmt: skip
     summaries: list[Path] = []
     for run in recorded:
         summary = layout.run_summary(cid, run.id)
         summaries.extend(summary)
         raw, clean = layout.raw_run(cid, run.id), layout.clean_run(cid, run.id)
-        sections = {"processing": campaign.processing, "run": _settings(run)}
+        run_sections: dict[str, object] = {"processing": campaign.processing, "run": _settings(run)}
         steps.append(step("clean", f"{PROCESS}clean_step", run.id, reads=(raw,),
-                          sections=sections, writes=(clean, *summary)))  # fmt: skip
+                          sections=run_sections, writes=(clean, *summary)))  # fmt: skip
         reads = (raw, clean, *summary, layout.sim_run(cid, run.id))
         steps.append(step("figures", f"{FIGURES}build_run_figures", run.id, reads=reads,
                           sections=shown, writes=(layout.run_figures(cid, run.id),)))  # fmt: skip
     tables = (layout.metrics(cid), layout.errors(cid), layout.spectra(cid))
-    sections = {
+    sections: dict[str, object] = {
         "runs": [_settings(r) for r in campaign.runs],
         "processing": campaign.processing,
         "stand": campaign.stand,
