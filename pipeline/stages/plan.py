@@ -177,8 +177,9 @@ def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> l
         layout.study_dir(cid, s.kind) for s in campaign.studies[:1] if campaign.simulates
     )
     if studies:
+        study = {**model, "studies": campaign.studies}
         steps.append(step("studies", f"{SIMULATE}studies_step", reads=(fitted,),
-                          sections={**model, "studies": campaign.studies}, writes=studies))  # fmt: skip
+                          sections=study, writes=studies))  # fmt: skip
     summaries: list[Path] = []
     for run in recorded:
         summary = layout.run_summary(cid, run.id)
