@@ -15,9 +15,12 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from pipeline.atomic import write_bytes_atomic
 from pipeline.config import Campaign
 from pipeline.layout import Layout
+from pipeline.report import figures as fg
 from pipeline.report import model_view, sections, tables
 from pipeline.report.context import campaign_figures
 from pipeline.report.inputs import load_tables, run_inputs
@@ -65,7 +68,26 @@ def build_run_figures(campaign: Campaign, layout: Layout, run_id: str) -> None:
     settling = tables.number(frame.get("settling_time_s"))
     figures = sections.reduce_run(campaign, item, settling, spectrum=False)
     entries = {"time_history": figures.time_history, "overlay": figures.overlay}
-    _write(layout.run_figures(campaign.id, run.id), entries, {"run": run.id})
+    extra = {"run": run.id, "origin": figures.origin, "frame": _trace_doc(figures.frame)}
+    _write(layout.run_figures(campaign.id, run.id), entries, extra)
+
+
+def _trace_doc(trace: fg.Trace | None) -> dict[str, Any] | None:
+    """A reduced signal as JSON (floats as Python writes them: they come back bit for bit)."""
+    if trace is None:
+        return None
+    band = [b.tolist() for b in trace.band] if trace.band is not None else None
+    return {"label": trace.label, "time_s": trace.time_s.tolist(),
+            "values": trace.values.tolist(), "band": band}  # fmt: skip
+
+
+def _trace(doc: dict[str, Any] | None) -> fg.Trace | None:
+    if doc is None:
+        return None
+    band = doc["band"]
+    arrays = tuple(np.asarray(b, dtype=float) for b in band) if band is not None else None
+    time_s, values = np.asarray(doc["time_s"], dtype=float), np.asarray(doc["values"], dtype=float)
+    return fg.Trace(doc["label"], time_s, values, arrays)  # type: ignore[arg-type]
 
 
 def read_run_figures(campaign: Campaign, layout: Layout) -> dict[str, sections.RunFigures]:
@@ -77,7 +99,11 @@ def read_run_figures(campaign: Campaign, layout: Layout) -> dict[str, sections.R
         try:
             doc = json.loads(path.read_bytes())
             figures = sections.RunFigures(
-                run.id, _entry(path, doc["time_history"]), _entry(path, doc["overlay"])
+                run.id,
+                _entry(path, doc["time_history"]),
+                _entry(path, doc["overlay"]),
+                frame=_trace(doc["frame"]),
+                origin=doc["origin"],
             )
         except (OSError, ValueError, KeyError, TypeError):
             continue
