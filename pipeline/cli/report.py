@@ -28,14 +28,21 @@ def report(
     """Write reports/<campaign>/report.html and report.pdf from raw/ and processed/ data.
 
     Missing pieces (no simulation yet, no reference, a partial run) are stated in the report.
+    Results that no longer follow from the raw files or the code (a run recorded again, a
+    changed file) are refused, naming the step to run.
     The same inputs give byte-identical files. Prints the paths written.
 
     Example: aptmd report paper-5hz --format pdf
     """
+    from pipeline.errors import StageError
     from pipeline.stages.report import report_campaign
+    from pipeline.stages.run import stale_results
 
     st = state(ctx)
     camp = st.campaign(campaign)
+    stale = stale_results(camp, st.layout())
+    if stale is not None:
+        raise StageError(stale)
     with progress_bar(st.show_progress) as tick:
         written = report_campaign(camp, st.layout(), format.value, progress=tick)
     for path in written:

@@ -17,6 +17,7 @@ from pipeline.signal.metrics import steady_amplitude
 from pipeline.signal.spectra import spectral_peaks
 from pipeline.signal.streaming import CyclePeakStream
 from pipeline.stages.recorded import decay_columns
+from pipeline.stages.run_data import ProcessResult
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 SPECTRUM_MAX_HZ = 100.0
@@ -35,8 +36,6 @@ def write_campaign_tables(
 ) -> Any:
     """Add the campaign-level columns, write the tables and return a ``ProcessResult``."""
     import pandas as pd
-
-    from pipeline.stages.process import ProcessResult
 
     metrics = pd.DataFrame([row for d in done for row in d.rows])
     for col in ["reduction_peak_pct", "reduction_steady_pct", "damping_change_pct",

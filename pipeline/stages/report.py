@@ -10,7 +10,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from pipeline.atomic import write_bytes_atomic
 from pipeline.errors import ConfigError
+from pipeline.report.context import build_context
+from pipeline.report.figure_files import read_campaign_figures, read_run_figures
+from pipeline.report.render import render_html, render_pdf
 
 FORMATS = ("html", "pdf")
 
@@ -35,19 +39,13 @@ def report_campaign(
     """Render the campaign's report; return the paths written (HTML first).
 
     ``kept_figures``: use the figures ``aptmd run`` built in its ``figures/<run>`` and
-    ``campaign-figures`` steps (see :mod:`pipeline.report.cache`) instead of drawing them
+    ``campaign-figures`` steps (see :mod:`pipeline.report.figure_files`) instead of drawing them
     again. ``progress(step, done, total)`` is told each step as it begins (each run's
     figures, the campaign figures, the HTML, the PDF).
     """
-    from pipeline.atomic import write_bytes_atomic
-    from pipeline.report.context import build_context
-    from pipeline.report.render import render_html, render_pdf
-
     wanted = check_formats(formats)
     run_figures, campaign_figures = None, None
     if kept_figures:
-        from pipeline.report.cache import read_campaign_figures, read_run_figures
-
         run_figures = read_run_figures(campaign, layout)
         campaign_figures = read_campaign_figures(campaign, layout)
     total = len(campaign.runs) + 1 + len(wanted)
@@ -75,3 +73,8 @@ def report_campaign(
     if progress is not None:
         progress("done", total, total)
     return written
+
+
+def report_step(campaign: Any, layout: Any, run_id: None = None) -> None:
+    """``aptmd run``'s report, from the figures its figure steps drew."""
+    report_campaign(campaign, layout, formats=("html", "pdf"), kept_figures=True)
