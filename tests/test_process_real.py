@@ -113,6 +113,7 @@ def test_irregular_phone_records_are_resampled_and_compared(processed: tuple) ->
     assert without["damping_ratio_logdec"] == pytest.approx(0.028, abs=0.003)
     assert "irregular sampling: resampled" in with_tmd["warnings"]
     assert "taken on the 141 recorded samples" in with_tmd["warnings"]
+    assert "steady window" not in with_tmd["warnings"]  # a free decay has no steady state
     assert any(w.startswith("with-tmd: ") for w in result.warnings)
 
 

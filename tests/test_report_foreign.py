@@ -114,7 +114,7 @@ def test_a_free_decay_report_states_damping_and_agrees_with_table_1(tmp_path: Pa
     html = render_html(build_context(campaign, layout))
     text = plain(html)
     assert "it raises the frame's damping ratio by 150.0 %" in text
-    assert "by 150.0 % (ζ 0.0200 → 0.0500, logarithmic decrement)" in text
+    assert "by 150.0 % (ζ 0.0202 → 0.0505, envelope fit)" in text
     assert "its settling time falls by 60.0 %; its peak falls by 25.5 %" in text
     rows = tables_of(html)["table-headline"]
     header = [c[0] for c in rows[0]]

@@ -16,7 +16,7 @@ SUMMARY_COLUMNS = (
     ("channel", "channel", "{}"),
     ("excitation_hz_measured", "f\nHz", "{:.3f}"),
     ("natural_frequency_hz", "f_n\nHz", "{:.3f}"),
-    ("damping_ratio_logdec", "zeta", "{:.4f}"),
+    ("damping_ratio_envelope", "zeta", "{:.4f}"),
     ("peak_m_s2", "peak", "{:.3f}"),
     ("steady_amplitude_m_s2", "steady", "{:.3f}"),
     ("headline_pct", "red.\n%", "{:.1f}"),

@@ -219,8 +219,8 @@ def comparisons(campaign: Any, metrics: Any) -> list[dict[str, Any]]:
                 "others": others,
                 "peak": number(row.get("peak_m_s2")),
                 "ref_peak": number(ref_row.get("peak_m_s2")),
-                "zeta": number(row.get("damping_ratio_logdec")),
-                "ref_zeta": number(ref_row.get("damping_ratio_logdec")),
+                "zeta": number(row.get("damping_ratio_envelope")),
+                "ref_zeta": number(ref_row.get("damping_ratio_envelope")),
             }
         )
     return out

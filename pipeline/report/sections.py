@@ -148,6 +148,17 @@ def reduce_run(
     return out
 
 
+def _signal_kind(item: RunInputs, path: Any) -> str:
+    """What the drawn signal is: raw, cleaned, or passed through unchanged by the cleaning
+    (the specs the process stage stored in the clean file say which)."""
+    if path != item.clean_path:
+        return "raw (not yet cleaned)"
+    stored = ((item.clean_meta or {}).get("processing") or {}).get("cleaning") or {}
+    if stored and not any(spec.get("applied", True) for spec in stored.values()):
+        return "recorded (outlier removal not applied)"
+    return "cleaned"
+
+
 def _time_history_caption(
     item: RunInputs,
     table: fg.Trace | None,
@@ -168,7 +179,7 @@ def _time_history_caption(
         if data_origin(item.raw_meta) != "measured"
         else ("measured")
     )
-    kind = "cleaned" if path == item.clean_path else "raw (not yet cleaned)"
+    kind = _signal_kind(item, path)
     long = any(t is not None and t.band is not None for t in (table, frame))
     how = "as a min/max envelope over the whole run" if long else "every sample of the run"
     start = f"the release at {run.activation_s:g} s" if released else "the start"

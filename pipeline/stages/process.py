@@ -161,15 +161,17 @@ def tables_step(campaign: Any, layout: Any, run_id: None = None) -> ProcessResul
     return write_campaign_tables(campaign, layout, done, paths, skipped)
 
 
-def _steady_window(src: RunSource, window: int, steady_s: float, warnings: list[str]) -> int:
+def _steady_window(src: RunSource, steady_s: float, forced: bool, warnings: list[str]) -> int:
+    """The first sample of the steady window; a free decay has no steady state to warn about."""
     n, fs = src.samples, src.sample_rate_hz
     steady_n = round(steady_s * fs)
     if steady_n >= n:
         steady_n = n
-        warnings.append(
-            f"steady window: steady_window_s = {steady_s:g} s is not shorter than the "
-            f"{n / fs:.3g} s run; the whole run is used"
-        )
+        if forced:
+            warnings.append(
+                f"steady window: steady_window_s = {steady_s:g} s is not shorter than the "
+                f"{n / fs:.3g} s run; the whole run is used"
+            )
     return n - steady_n
 
 
@@ -227,7 +229,7 @@ def process_run(
             "no settling time is measured; fix activation_s in the campaign file"
         )
     window, _ = window_for(proc, fs)
-    start = _steady_window(src, window, proc.steady_window_s, warnings)
+    start = _steady_window(src, proc.steady_window_s, run.excitation_hz is not None, warnings)
     specs, tails = _plan_cleaning(src, proc, window)
     for name, spec in specs.items():
         if not spec.applied:
