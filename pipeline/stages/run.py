@@ -16,7 +16,14 @@ import multiprocessing
 import os
 import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    BrokenExecutor,
+    Executor,
+    Future,
+    ProcessPoolExecutor,
+    wait,
+)
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from graphlib import TopologicalSorter
@@ -298,7 +305,14 @@ def _run_graph(
                     sorter.done(step)
                     continue
                 reason = stale
-            running[pool.submit(execute, step)] = (step, inputs, reason)
+            try:
+                running[pool.submit(execute, step)] = (step, inputs, reason)
+            except BrokenExecutor as exc:  # a worker died: the pool takes no more steps
+                message = _failure(exc)
+                results[cid].status, results[cid].error = "failed", f"{step.key}: {message}"
+                note(cid, StepResult(step.key, "failed", message))
+                sorter.done(step)
+                continue
             if isinstance(pool, _Here):
                 break  # the sorter may have readied a step that goes first
         if not running:
@@ -344,11 +358,9 @@ def _ended(
 
 def _failure(exc: BaseException) -> str:
     """A failed step's message: the stage's own error, or what happened to the worker."""
-    from concurrent.futures.process import BrokenProcessPool
-
     if isinstance(exc, AptmdError):
         return str(exc)
-    if isinstance(exc, BrokenProcessPool):
+    if isinstance(exc, BrokenExecutor):
         return (
             "a worker process died (killed by the system, out of memory?) before this step "
             "finished; the steps that did finish are kept: run aptmd run again"
