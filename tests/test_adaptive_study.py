@@ -116,3 +116,14 @@ def test_the_report_has_the_adaptive_section(root: Path) -> None:
         for item in view.items:
             for x, y in getattr(item, "axis_labels", []):
                 assert x and y, item.key
+
+
+def test_the_study_files_are_the_same_bytes_when_simulated_again(root: Path) -> None:
+    """``aptmd run --check`` compares them: nothing in them may depend on the clock."""
+    folder = root / "processed" / "demo" / "studies" / "adaptive"
+    before = {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+    again = CliRunner().invoke(app, ["--root", str(root), "simulate", "demo"])
+    assert again.exit_code == 0, again.output
+    after = {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+    assert before.keys() == after.keys()
+    assert [name for name in before if before[name] != after[name]] == []

@@ -225,7 +225,7 @@ def run_study(
         runs[name] = run
         metrics = run_metrics(run, study.steady_window_s, oracle_lengths, change,
                               study.retune_tolerance_m)  # fmt: skip
-        rows.append({"policy": name, **metrics, "compute_s": run.stats["compute_s"]})
+        rows.append({"policy": name, **metrics})  # no wall time: the table is reproducible
         for i, (lo, hi, value) in enumerate(interval_amplitudes(run, study.intervals)):
             intervals.append({"policy": name, "interval": i, "start_s": lo, "end_s": hi,
                               "amplitude_m_s2": value})  # fmt: skip

@@ -77,7 +77,8 @@ def adaptive_study(
             {"time_s": run.time_s, **{c: np.asarray(getattr(run, c), dtype=float) for c in COLUMNS}}
         )
         path = folder / f"{prefix}policy-{name}.parquet"
-        written.append(write_table(path, frame, {**meta, "policy": name, "stats": run.stats}))
+        stats = {k: v for k, v in run.stats.items() if not k.endswith("_s")}  # no wall times
+        written.append(write_table(path, frame, {**meta, "policy": name, "stats": stats}))
     tables = {"metrics": result.metrics, "intervals": result.intervals,
               "search": result.search, "robustness": result.robustness}  # fmt: skip
     for name, rows in tables.items():
