@@ -317,8 +317,10 @@ def needs(later: str, earlier: str) -> bool:
     first, _, first_run = earlier.partition("/")
     if kind == "report":
         return first != "report"
-    if first in RECORD:
-        return kind not in RECORD
+    if first in RECORD:  # a recording is read by its own run's steps and the campaign's
+        if kind in RECORD or kind == "studies":
+            return False
+        return not run or run == first_run
     if kind == "figures":
         return first in ("clean", "simulate") and first_run == run
     if kind == "process":

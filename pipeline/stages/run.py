@@ -73,9 +73,9 @@ class CampaignResult:
 def execute(step: Step) -> Outcome:
     """Run one step (here, in a pool worker or a Dask worker); return its duration, the hash
     records of the files it wrote (hashed where they were written) and when it began."""
-    began, started = time.time(), time.perf_counter()
+    began = time.time()  # one clock for the start and the duration: a step's end is theirs
     step.function()(step.campaign, Layout(step.root), step.run_id, **step.options)
-    return time.perf_counter() - started, output_records(step.writes), began
+    return time.time() - began, output_records(step.writes), began
 
 
 @contextmanager
