@@ -16,6 +16,7 @@ in :mod:`pipeline.acquire.daqmx`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -104,21 +105,17 @@ class DaqmxLengthOutput:
         """Write the last commanded length again, then close the task (the output keeps it)."""
         if self.task is None:
             return
-        try:
+        # a dead driver cannot be told more; the module keeps its last value either way
+        with contextlib.suppress(Exception):
             if self.last_length_m is not None:
                 self.task.write(self.settings.volts(self.last_length_m))
-        except Exception:  # a dead driver cannot be told more; the module keeps its last value
-            pass
-        finally:
-            self._abandon()
+        self._abandon()
 
     def _abandon(self) -> None:
         task, self.task = self.task, None
         if task is not None:
-            try:
+            with contextlib.suppress(Exception):  # best effort once the driver has failed
                 task.close()
-            except Exception:  # closing is best effort once the driver has failed
-                pass
 
 
 @dataclass

@@ -123,7 +123,7 @@ def _record_steps(
         elif journal.exists():
             steps.append(step("recover", RECOVER))
         elif raw.exists():
-            pass
+            pass  # recorded once already: a raw file is written once, never again
         elif run.source is not None:
             steps.append(step("ingest", INGEST))
         elif not run.has_damper_setting:
