@@ -1,12 +1,18 @@
-"""The content hash of a run file, and the check that a raw file still holds what was written.
+"""The hashes a run file carries, and the check that a run file still holds what was written.
 
-The hash lives inside the file it describes, in the Parquet footer's key-value metadata under
-``CONTENT_HASH_KEY`` (added when the writer closes, after the last value): the sha256 of a version
-tag, the ``aptmd`` schema document, each column's name, type and field metadata, and one sha256
-per column of its values' bytes in row order. It hashes what the file says rather than its bytes
-(a hash of the bytes cannot be written into them), so a flipped bit in a data page shows as a
-changed value or an undecodable page, a flipped bit in the metadata as a changed document, and a
-rewrite that keeps the content (other row groups or compression) keeps the hash.
+Both live inside the file they describe, in the Parquet footer's key-value metadata (added when
+the writer closes, after the last value):
+
+``FILE_HASH_KEY``
+    The sha256 of the file's bytes, taken with the 64 characters of this very value replaced by
+    ``FILE_HASH_PLACEHOLDER`` (the writer closes the file with the placeholder, hashes it and
+    puts the digest in its place). Every byte is covered: data pages, statistics, schema and
+    metadata. Checking it is one read of the file and one sha256 of its bytes, with no decoding.
+``CONTENT_HASH_KEY``
+    The sha256 of a version tag, the ``aptmd`` schema document, each column's name, type and
+    field metadata, and one sha256 per column of its values' bytes in row order: what the file
+    says. It is checked for a file without a file hash (written before there was one), by
+    decoding every value.
 """
 
 from __future__ import annotations
@@ -22,6 +28,9 @@ from pipeline.errors import DataError
 META_KEY = b"aptmd"
 CONTENT_HASH_KEY = b"aptmd.content_sha256"
 CONTENT_HASH_VERSION = b"aptmd-content-sha256-v1"
+FILE_HASH_KEY = b"aptmd.file_sha256"
+FILE_HASH_PLACEHOLDER = b"aptmd.file_sha256 placeholder: the digest of these bytes goes here."[:64]
+"""64 bytes (a hex sha256's length) that no base64 text (the serialised Arrow schema) holds."""
 
 
 class ContentHash:
@@ -86,6 +95,48 @@ def _computed(pf: Any) -> str:
     return content.hexdigest()
 
 
+def seal_file_hash(path: Path) -> str:
+    """Put the file hash into a run file just closed with ``FILE_HASH_PLACEHOLDER`` as its
+    ``FILE_HASH_KEY`` value (in place, same length); return it. Called on the temporary file,
+    before it is fsynced and renamed."""
+    with open(path, "r+b") as fh:
+        data = fh.read()
+        at = data.rfind(FILE_HASH_PLACEHOLDER, _footer_start(data))
+        if at < 0:
+            raise ValueError(f"{path}: no file-hash placeholder in the Parquet footer")
+        digest = hashlib.sha256(data).hexdigest()
+        fh.seek(at)
+        fh.write(digest.encode("ascii"))
+    return digest
+
+
+def _footer_start(data: bytes | memoryview) -> int:
+    """Where a Parquet file's footer (its Thrift metadata) begins."""
+    if len(data) < 12 or bytes(data[-4:]) != b"PAR1":
+        raise ValueError("not a whole Parquet file (no PAR1 at its end)")
+    length = int.from_bytes(data[-8:-4], "little")
+    if length > len(data) - 12:
+        raise ValueError("the footer length is larger than the file")
+    return len(data) - 8 - length
+
+
+def _file_digest(data: bytes, stored: str) -> str:
+    """The file hash of ``data`` whose footer holds ``stored`` as the hash's value."""
+    at = data.rfind(stored.encode("ascii"), _footer_start(data))
+    if at < 0:
+        raise ValueError("the stored file hash is not in the footer")
+    view = memoryview(data)
+    digest = hashlib.sha256(view[:at])
+    digest.update(FILE_HASH_PLACEHOLDER)
+    digest.update(view[at + len(FILE_HASH_PLACEHOLDER) :])
+    return digest.hexdigest()
+
+
+def _stored_file_hash(pf: Any) -> str | None:
+    value = (pf.metadata.metadata or {}).get(FILE_HASH_KEY)
+    return None if value is None else value.decode("ascii", "replace")
+
+
 RAW_FIX = (
     "aptmd will not use it; restore the file from a backup, or record or ingest the run again "
     "(--replace)"
@@ -101,18 +152,19 @@ def verify_raw_run(path: Path) -> str:
 def verify_run_file(path: Path, *, what: str = "raw run file", fix: str = RAW_FIX) -> str:
     """Check that a run file still holds what was written; return its content hash.
 
-    Reads every value once (about 20 ms for a 100 s run of three channels at 12.8 kHz). A file
-    without a stored hash (written by another tool) is accepted and its hash computed.
+    A file with a file hash is read once and its bytes hashed (no decoding); one with only a
+    content hash (written before files had a file hash) has every value decoded and hashed. A
+    file with neither (written by another tool) is accepted and its content hash computed.
+    Returns the content hash (the stored one when the file hash proves the bytes unchanged).
 
     Raises
     ------
     DataError
-        When the file is missing, not a regular file or unreadable, or its content no longer
-        matches the hash stored when it was written: one message naming the file and the fix.
+        When the file is missing, not a regular file or unreadable, or its bytes or content no
+        longer match the hash stored when it was written: one message naming the file and the
+        fix.
     """
     import stat as stat_mode
-
-    import pyarrow.parquet as pq
 
     path = Path(path)
     try:
@@ -127,19 +179,41 @@ def verify_run_file(path: Path, *, what: str = "raw run file", fix: str = RAW_FI
     if key in _VERIFIED:
         return _VERIFIED[key]
     try:
-        pf = pq.ParquetFile(path)
-        stored, actual = _stored(pf), _computed(pf)
-        plain = (pf.metadata.metadata or {}).get(META_KEY)
-        arrow = (pf.schema_arrow.metadata or {}).get(META_KEY)
+        actual = _verified(path, what, fix)
+    except DataError:
+        raise
     except (OSError, MemoryError) as exc:
         raise DataError(f"{path}: cannot read the {what} ({exc}); {fix}") from None
     except Exception as exc:  # pyarrow raises several types for a damaged file
         raise DataError(f"{path}: damaged {what}, unreadable ({exc}); {fix}") from None
+    _VERIFIED[key] = actual
+    return actual
+
+
+def _verified(path: Path, what: str, fix: str) -> str:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    data = path.read_bytes()
+    pf = pq.ParquetFile(pa.BufferReader(data))
+    stored_file, stored = _stored_file_hash(pf), _stored(pf)
+    if stored_file is not None:
+        actual_file = _file_digest(data, stored_file)
+        if actual_file != stored_file:
+            raise DataError(
+                f"{path}: damaged or changed {what}: its bytes no longer match the file hash "
+                f"stored when it was written ({stored_file[:12]}..., now {actual_file[:12]}...); "
+                f"{fix}"
+            )
+        return stored if stored is not None else actual_file
+    actual = _computed(pf)
     if stored is not None and stored != actual:
         raise DataError(
             f"{path}: damaged or changed {what}: its content no longer matches the content "
             f"hash stored when it was written ({stored[:12]}..., now {actual[:12]}...); {fix}"
         )
+    plain = (pf.metadata.metadata or {}).get(META_KEY)
+    arrow = (pf.schema_arrow.metadata or {}).get(META_KEY)
     if stored is not None and plain != arrow:
         # the footer holds the aptmd document twice: plain (what other readers take) and in the
         # serialised Arrow schema (what pyarrow, and so the hash, takes)
@@ -147,7 +221,6 @@ def verify_run_file(path: Path, *, what: str = "raw run file", fix: str = RAW_FI
             f"{path}: damaged or changed {what}: the two copies of its aptmd metadata "
             f"document in the footer differ; {fix}"
         )
-    _VERIFIED[key] = actual
     return actual
 
 

@@ -9,12 +9,11 @@ reader never sees half a file (:mod:`pipeline.atomic`). Floats use zstd with BYT
 and no dictionary: smaller and about 3x faster to write than the defaults on noisy data
 (design/facts.md).
 
-Every run file also carries its own content hash (``CONTENT_HASH_KEY`` in the Parquet footer's
-key-value metadata, added when the writer closes): the sha256 of the ``aptmd`` document, the
-columns' names, types and field metadata, and every column's values. It is a hash of what the
-file says, not of its bytes, so it can live inside the file it describes and survives a rewrite
-that keeps the content (other row groups, other compression). :func:`verify_raw_run` recomputes
-it before a raw file is used (docs/reliability.md).
+Every run file also carries its own hashes in the Parquet footer's key-value metadata, added
+when the writer closes (:mod:`pipeline.integrity`): the sha256 of its bytes (``FILE_HASH_KEY``)
+and of what it says (``CONTENT_HASH_KEY``: the ``aptmd`` document, the columns' names, types,
+field metadata and values). :func:`verify_raw_run` checks them before a raw file is used; data
+pages carry CRC-32 checksums that every read by the store checks (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -34,8 +33,11 @@ from pipeline.atomic import atomic_path
 from pipeline.errors import DataError
 from pipeline.integrity import (  # noqa: F401  (verify_raw_run: the store's API)
     CONTENT_HASH_KEY,
+    FILE_HASH_KEY,
+    FILE_HASH_PLACEHOLDER,
     META_KEY,
     ContentHash,
+    seal_file_hash,
     verify_raw_run,
 )
 
@@ -130,7 +132,13 @@ def _writer_options(schema: Any) -> dict[str, Any]:
         "compression": "zstd",
         "use_dictionary": False,
         "column_encoding": dict.fromkeys(floats, "BYTE_STREAM_SPLIT"),
+        "write_page_checksum": True,  # a damaged page fails its CRC when read (READ_OPTIONS)
     }
+
+
+READ_OPTIONS = {"page_checksum_verification": True}
+"""How the store reads run files: a data page whose CRC does not match is an error, not values
+(files without page checksums read as before)."""
 
 
 class RunWriter:
@@ -159,7 +167,7 @@ class RunWriter:
     def __enter__(self) -> RunWriter:
         import pyarrow.parquet as pq
 
-        tmp = self._atomic.__enter__()
+        tmp = self._tmp = self._atomic.__enter__()
         try:
             self._writer = pq.ParquetWriter(tmp, self.schema, **_writer_options(self.schema))
         except BaseException:  # the temporary file goes, the error names the run file
@@ -200,8 +208,12 @@ class RunWriter:
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         try:
             if exc_type is None:
-                self._writer.add_key_value_metadata({CONTENT_HASH_KEY: self._hash.hexdigest()})
+                self._writer.add_key_value_metadata(
+                    {CONTENT_HASH_KEY: self._hash.hexdigest(), FILE_HASH_KEY: FILE_HASH_PLACEHOLDER}
+                )
             self._writer.close()
+            if exc_type is None:
+                seal_file_hash(self._tmp)
         except BaseException:
             self._atomic.__exit__(*sys.exc_info())
             raise
@@ -269,7 +281,7 @@ def read_raw_run(path: Path, columns: list[str] | None = None) -> RawRun:
     meta, fields = read_run_schema(path)
     wanted = None if columns is None else [TIME_COLUMN, *columns]
     try:
-        table = pq.read_table(path, columns=wanted)
+        table = pq.read_table(path, columns=wanted, **READ_OPTIONS)
     except Exception as exc:
         raise DataError(f"{path}: cannot read the run ({exc})") from None
     data = {name: table.column(name).to_numpy() for name in table.column_names}
@@ -288,7 +300,7 @@ def run_time_bounds(path: Path) -> tuple[float, float]:
     """The first and last sample times of a run file (two row groups read, not the run)."""
     import pyarrow.parquet as pq
 
-    pf = pq.ParquetFile(path)
+    pf = pq.ParquetFile(path, **READ_OPTIONS)
     first = pf.read_row_group(0, columns=[TIME_COLUMN]).column(0)
     last = pf.read_row_group(pf.num_row_groups - 1, columns=[TIME_COLUMN]).column(0)
     return float(first[0].as_py()), float(last[-1].as_py())
@@ -300,7 +312,7 @@ def iter_run_blocks(
     """Stream a run file row group by row group (bounded memory for hour-long runs)."""
     import pyarrow.parquet as pq
 
-    pf = pq.ParquetFile(path)
+    pf = pq.ParquetFile(path, **READ_OPTIONS)
     for i in range(pf.num_row_groups):
         table = pf.read_row_group(i, columns=None if columns is None else [TIME_COLUMN, *columns])
         yield {name: table.column(name).to_numpy() for name in table.column_names}

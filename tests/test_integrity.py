@@ -15,8 +15,13 @@ import pipeline.cli.process
 import pipeline.cli.simulate  # noqa: F401
 from pipeline.cli.app import app
 from pipeline.errors import DataError
-from pipeline.integrity import CONTENT_HASH_KEY, compute_content_hash, stored_content_hash
-from pipeline.store import RunWriter, verify_raw_run, write_run
+from pipeline.integrity import (
+    CONTENT_HASH_KEY,
+    FILE_HASH_KEY,
+    compute_content_hash,
+    stored_content_hash,
+)
+from pipeline.store import RunWriter, read_raw_run, verify_raw_run, write_run
 
 runner = CliRunner()
 
@@ -77,8 +82,73 @@ def test_a_flipped_bit_in_a_data_page_is_refused(tmp_path: Path) -> None:
         verify_raw_run(path)
 
 
-def test_a_changed_metadata_document_is_refused(tmp_path: Path) -> None:
+def _legacy(path: Path) -> Path:
+    """Rewrite a run file as files were written before they had a file hash (a content hash
+    only), as pyarrow would write it."""
+    pf = pq.ParquetFile(path)
+    content = stored_content_hash(path)
+    table = pf.read()
+    table = table.replace_schema_metadata({b"aptmd": table.schema.metadata[b"aptmd"]})
+    path.unlink()
+    with pq.ParquetWriter(path, table.schema, compression="zstd") as writer:
+        writer.write_table(table)
+        writer.add_key_value_metadata({CONTENT_HASH_KEY: content})
+    assert FILE_HASH_KEY not in pq.ParquetFile(path).metadata.metadata
+    return path
+
+
+def test_the_writer_stores_the_file_hash_of_its_own_bytes(tmp_path: Path) -> None:
+    import hashlib
+
+    from pipeline.integrity import FILE_HASH_PLACEHOLDER
+
     path = _write(tmp_path / "r.parquet")
+    stored = pq.ParquetFile(path).metadata.metadata[FILE_HASH_KEY]
+    data = path.read_bytes()
+    assert data.count(stored) == 1
+    # an independent check: the sha256 of the bytes with the digest put back to the placeholder
+    unsealed = data.replace(stored, FILE_HASH_PLACEHOLDER)
+    assert hashlib.sha256(unsealed).hexdigest() == stored.decode()
+    assert verify_raw_run(path) == stored_content_hash(path)
+
+
+@pytest.mark.parametrize("where", ["page", "statistics", "document", "file hash", "magic"])
+def test_a_flipped_bit_anywhere_is_refused(tmp_path: Path, where: str) -> None:
+    path = _write(tmp_path / "r.parquet")
+    data = path.read_bytes()
+    md = pq.ParquetFile(path).metadata
+    stats_max = md.row_group(0).column(1).statistics.max
+    offsets = {
+        "page": _data_offset(path),
+        "statistics": data.rindex(np.float64(stats_max).tobytes()),  # in the footer
+        "document": data.rindex(b'"length_m": 0.02') + len(b'"length_m": 0.0'),
+        "file hash": data.rindex(md.metadata[FILE_HASH_KEY]) + 5,
+        "magic": 1,
+    }
+    _flip(path, offsets[where], 0x01)
+    with pytest.raises(DataError, match=r"r\.parquet: damaged (or changed )?raw run file"):
+        verify_raw_run(path)
+
+
+def test_a_store_read_of_a_damaged_page_fails_its_checksum(tmp_path: Path) -> None:
+    """Every read by the store checks the pages' CRC-32, verified or not."""
+    path = _write(tmp_path / "r.parquet")
+    assert read_raw_run(path).channels["table"].size == 5000
+    _flip(path, _data_offset(path))
+    with pytest.raises(DataError, match=r"r\.parquet: cannot read the run .*CRC"):
+        read_raw_run(path)
+
+
+def test_a_file_with_only_a_content_hash_is_still_verified(tmp_path: Path) -> None:
+    path = _legacy(_write(tmp_path / "r.parquet"))
+    assert verify_raw_run(path) == stored_content_hash(path)
+    _flip(path, _data_offset(path))
+    with pytest.raises(DataError, match=r"r\.parquet: damaged (or changed )?raw run file"):
+        verify_raw_run(path)
+
+
+def test_a_changed_metadata_document_is_refused(tmp_path: Path) -> None:
+    path = _legacy(_write(tmp_path / "r.parquet"))
     data = path.read_bytes()
     at = data.index(b'"length_m": 0.02') + len(b'"length_m": 0.0')
     _flip(path, at, 0x01)  # 0.02 -> 0.03 in the plain copy of the document

@@ -35,7 +35,13 @@ from pipeline.stages.process_tables import metrics_row, spectra_pieces, write_ca
 from pipeline.stages.progress import Advance, Progress, run_progress
 from pipeline.stages.recorded import free_decays, use_recorded_amplitudes
 from pipeline.stages.run_data import ProcessResult, RunData, read_run_data, write_run_data
-from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema, verify_raw_run
+from pipeline.store import (
+    READ_OPTIONS,
+    TIME_COLUMN,
+    RunWriter,
+    read_run_schema,
+    verify_raw_run,
+)
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
 FLAGS_TO_WARN = 1e-3  # warn when a channel has more than this fraction of its samples flagged
@@ -52,7 +58,7 @@ class RunSource:
         verify_raw_run(path)  # a raw file that changed since it was written is never used
         self.meta, self.fields = read_run_schema(path)
         self.names = list(self.fields)
-        self._pf = pq.ParquetFile(path)
+        self._pf = pq.ParquetFile(path, **READ_OPTIONS)
         self.samples = self._pf.metadata.num_rows
         self._group_rows = [
             self._pf.metadata.row_group(i).num_rows for i in range(self._pf.num_row_groups)
