@@ -3,9 +3,17 @@
 Every step of ``aptmd run`` has a key (``simulate/l020``, ``report``...), a set of input
 fingerprints (content hashes of input files, a hash of the relevant part of the campaign, the
 fitted parameters, the aptmd version) and the files it writes. The campaign's manifest
-(``processed/<id>/manifest.json``) records the fingerprints of the last successful execution; a
-step whose fingerprints are unchanged and whose outputs all exist is skipped. File hashes are
-cached by (size, mtime) so that a no-change re-run does not re-read gigabytes of raw data.
+(``processed/<id>/manifest.json``) records the fingerprints of the last successful execution and
+the sha256 of each file a step wrote; a step whose fingerprints are unchanged and whose outputs
+are still the bytes it wrote is skipped.
+
+File hashes are cached by the file's inode, size, mtime and ctime, so that a no-change re-run
+does not re-read gigabytes: any write to a file changes its ctime, which no program can set back
+(``touch`` and ``os.utime`` set the mtime, and themselves change the ctime), so a file changed
+in place with its mtime put back is hashed again. A change that bypasses the file system (a bit
+rotting on the disk) keeps the ctime: ``verify`` (``aptmd run --verify``) hashes every file
+anyway, and every run file's pages carry checksums that the store's reads check. The manifest
+holds its own sha256: a damaged one is dropped (everything derived is rebuilt).
 """
 
 from __future__ import annotations
@@ -20,6 +28,8 @@ from pipeline.atomic import write_json_atomic
 from pipeline.store import sha256_file
 
 MANIFEST_VERSION = 2
+STAT_KEYS = ("size", "mtime_ns", "ctime_ns", "ino")
+"""What a cached file hash is trusted by: a file whose stat differs in any of them is re-read."""
 
 
 def fingerprint(value: Any) -> str:
@@ -31,11 +41,16 @@ def fingerprint(value: Any) -> str:
 
 
 def file_record(path: Path) -> dict[str, Any]:
-    """A file's size, mtime and content hash: the cache entry of :meth:`Manifest.file_hash`.
-    The stat is taken before the content is read, so a file changed meanwhile is hashed
-    again next time."""
+    """A file's stat (``STAT_KEYS``) and content hash: the cache entry of
+    :meth:`Manifest.file_hash`. The stat is taken before the content is read, so a file changed
+    meanwhile is hashed again next time."""
     st = Path(path).stat()
-    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "sha256": sha256_file(path)}
+    return {**_stat(st), "sha256": sha256_file(path)}
+
+
+def _stat(st: Any) -> dict[str, int]:
+    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "ctime_ns": st.st_ctime_ns,
+            "ino": st.st_ino}  # fmt: skip
 
 
 def output_records(outputs: tuple[Path, ...] | list[Path]) -> dict[str, dict[str, Any]]:
@@ -50,17 +65,19 @@ def output_records(outputs: tuple[Path, ...] | list[Path]) -> dict[str, dict[str
 
 
 class Manifest:
-    """The per-campaign record of executed steps, with a file-hash cache."""
+    """The per-campaign record of executed steps, with a file-hash cache. With ``verify``, no
+    cached hash is trusted: every file is read in full once in this process."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, verify: bool = False) -> None:
         self.path = Path(path)
+        self.verify = verify
         doc: dict[str, Any] = {}
         if self.path.exists():
             try:
-                doc = json.loads(self.path.read_text())
-            except ValueError:
+                doc = json.loads(self.path.read_bytes())
+            except (ValueError, OSError):
                 doc = {}  # a damaged manifest only costs a full re-run
-        if doc.get("version") != MANIFEST_VERSION:
+        if not isinstance(doc, dict) or not _intact(doc):
             doc = {}
         self.steps: dict[str, Any] = doc.get("steps", {})
         self._hashes: dict[str, Any] = doc.get("file_hashes", {})
@@ -81,12 +98,8 @@ class Manifest:
             return fingerprint({str(p.relative_to(path)): self.file_hash(p) for p in files})
         key = str(path)
         cached = self._hashes.get(key)
-        if (
-            (trust_stat or key in self._read)
-            and cached
-            and cached["size"] == st.st_size
-            and cached["mtime_ns"] == st.st_mtime_ns
-        ):
+        trusted = trust_stat and not self.verify
+        if (trusted or key in self._read) and cached and _same(cached, _stat(st)):
             return str(cached["sha256"])
         record = file_record(path)
         self._hashes[key] = record
@@ -157,4 +170,19 @@ class Manifest:
 
     def save(self) -> None:
         doc = {"version": MANIFEST_VERSION, "steps": self.steps, "file_hashes": self._hashes}
-        write_json_atomic(self.path, doc)
+        write_json_atomic(self.path, {**doc, "sha256": fingerprint(doc)})
+
+
+def _same(cached: dict[str, Any], now: dict[str, int]) -> bool:
+    return all(cached.get(k) == v for k, v in now.items())
+
+
+def _intact(doc: dict[str, Any]) -> bool:
+    """Whether a manifest read back is one this version wrote, with its own hash matching."""
+    body = {k: v for k, v in doc.items() if k != "sha256"}
+    return (
+        doc.get("version") == MANIFEST_VERSION
+        and doc.get("sha256") == fingerprint(body)
+        and isinstance(doc.get("steps"), dict)
+        and isinstance(doc.get("file_hashes"), dict)
+    )

@@ -68,3 +68,43 @@ def test_damaged_manifest_means_everything_reruns(tmp_path: Path) -> None:
     path = tmp_path / "manifest.json"
     path.write_text("{not json")
     assert Manifest(path).steps == {}
+
+
+def test_file_hash_cache_notices_a_change_with_the_mtime_put_back(tmp_path: Path) -> None:
+    """Same size, same mtime: the ctime (which no program can set back) still changed."""
+    f = tmp_path / "clean.parquet"
+    f.write_bytes(b"one")
+    m = Manifest(tmp_path / "manifest.json")
+    first = m.file_hash(f)
+    st = f.stat()
+    f.write_bytes(b"onf")
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert f.stat().st_mtime_ns == st.st_mtime_ns and f.stat().st_size == st.st_size
+    assert m.file_hash(f) == sha256_file(f) != first
+
+
+def test_verify_trusts_no_cached_hash(tmp_path: Path) -> None:
+    f = tmp_path / "clean.parquet"
+    f.write_bytes(b"one")
+    m = Manifest(tmp_path / "manifest.json")
+    m.remember({str(f): {**output_records([f])[str(f)], "sha256": "as cached"}})
+    assert m.file_hash(f) == "as cached"  # the stat is unchanged: trusted
+    m.save()
+    assert Manifest(m.path, verify=True).file_hash(f) == sha256_file(f)
+
+
+def test_a_manifest_changed_but_still_json_is_dropped(tmp_path: Path) -> None:
+    """A flipped bit that keeps the JSON valid (a key renamed, a hash changed) is caught by the
+    manifest's own hash: nothing is trusted, nothing fails with a traceback."""
+    out = tmp_path / "out.txt"
+    out.write_text("x")
+    m = Manifest(tmp_path / "manifest.json")
+    m.record("clean/r1", {"raw": "abc"}, [out], output_records([out]))
+    m.save()
+    assert Manifest(m.path).steps
+    for old, new in ((b'"inputs"', b'"inpuvs"'), (b'"abc"', b'"abd"')):
+        text = m.path.read_bytes()
+        m.path.write_bytes(text.replace(old, new, 1))
+        again = Manifest(m.path)
+        assert again.steps == {} and again.why_stale("clean/r1", {"raw": "abc"}, [out])
+        m.path.write_bytes(text)

@@ -171,3 +171,58 @@ def test_a_standalone_process_then_aptmd_run_redoes_nothing_it_did(tmp_path: Pat
     steps = statuses(doc)
     redone = {k for k, v in steps.items() if v == "done"}
     assert redone == {"figures/ref", "figures/l020", "campaign-figures", "report"}, steps
+
+
+def flip_in_place(path: Path, offset: int | None = None) -> None:
+    """One flipped bit, the modification time kept."""
+    st = path.stat()
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2 if offset is None else offset] ^= 0x10
+    path.write_bytes(bytes(data))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+
+
+def test_a_derived_file_changed_in_place_is_rebuilt(built: Path, tmp_path: Path) -> None:
+    """A cleaned run, a simulation and the PDF, each with one bit flipped and the mtime
+    kept: `aptmd run` rebuilds each (the same bytes again) and leaves the raw files alone."""
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    damaged = [layout.clean_run("demo", "l020"), layout.sim_run("demo", "ref"),
+               layout.report_pdf("demo")]  # fmt: skip
+    before = {p: p.read_bytes() for p in damaged}
+    raws = {p: p.read_bytes() for p in layout.raw_dir("demo").glob("*.parquet")}
+    for path in damaged:
+        flip_in_place(path)
+    code, doc = run_json(root)
+    assert code == 0 and doc["ok"], doc
+    (campaign,) = doc["campaigns"]
+    reasons = {s["key"]: (s["status"], s["reason"]) for s in campaign["steps"]}
+    for key, name in (("clean/l020", "l020.parquet"), ("simulate/ref", "ref.parquet"),
+                      ("report", "report.pdf")):  # fmt: skip
+        assert reasons[key] == ("done", f"output changed since it was written: {name}"), key
+    assert {p: p.read_bytes() for p in damaged} == before
+    assert {p: p.read_bytes() for p in raws} == raws
+    assert statuses(run_json(root)[1])["clean/l020"] == "skipped"
+
+
+def test_verify_rebuilds_a_damaged_file_whose_stat_is_unchanged(
+    built: Path, tmp_path: Path
+) -> None:
+    """Bit rot on the disk keeps every stat field: a plain `aptmd run` cannot see it without
+    reading the bytes (it trusts the hash cached by stat); `aptmd run --verify` reads them."""
+    from pipeline.incremental import Manifest, _stat
+
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    aptmd(root, "run")  # the copy's new inodes are hashed once
+    path = layout.clean_run("demo", "ref")
+    before = path.read_bytes()
+    flip_in_place(path)
+    manifest = Manifest(layout.manifest("demo"))
+    manifest._hashes[str(path)].update(_stat(path.stat()))  # as if the stat had not changed
+    manifest.save()
+    assert statuses(run_json(root)[1])["clean/ref"] == "skipped"
+    code, out, err = aptmd(root, "run", "--verify")
+    assert code == 0, err
+    assert "clean/ref          done     output changed since it was written: ref.parquet" in out
+    assert path.read_bytes() == before

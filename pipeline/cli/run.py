@@ -75,13 +75,21 @@ def run(
             help="Regenerate into a temporary folder and fail when a committed report differs."
         ),
     ] = False,
+    verify: Annotated[
+        bool,
+        typer.Option(
+            help="Read and hash every input and output in full (not only those whose size, "
+            "times or inode changed) and rebuild the derived ones that are damaged."
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
 ) -> None:
     """Run acquire/ingest, simulate, process and report, doing only what changed.
 
-    Each step records the hashes of what it consumed in processed/<id>/manifest.json; a step
-    whose inputs are unchanged is skipped. Exit status 1 when any campaign failed (the others
-    still complete).
+    Each step records the hashes of what it consumed and wrote in processed/<id>/manifest.json;
+    a step whose inputs are unchanged and whose outputs are the bytes it wrote is skipped (a
+    derived file changed or damaged since is rebuilt; a changed raw file is refused). Exit
+    status 1 when any campaign failed (the others still complete).
 
     Example: aptmd run paper-5hz --jobs 2
     """
@@ -121,6 +129,7 @@ def run(
             force=force,
             acquire_hardware=acquire,
             wait_s=wait,
+            verify=verify,
             on_step=on_step,
             on_plan=bar.planned if bar else None,
         )

@@ -217,11 +217,13 @@ def run_pipeline(
     force: bool = False,
     acquire_hardware: bool = False,
     wait_s: float = 0.0,
+    verify: bool = False,
     on_step: Callable[[str, StepResult], None] | None = None,
     on_plan: Callable[[int], None] | None = None,
 ) -> list[CampaignResult]:
     """Run every campaign's step graph; return one result per campaign (never raises for a
-    campaign's failure: it is recorded in its result). ``on_plan(steps)`` is told how many
+    campaign's failure: it is recorded in its result). ``verify``: hash every input and output
+    in full instead of trusting the hashes cached by stat. ``on_plan(steps)`` is told how many
     steps there are once they are declared, ``on_step(campaign_id, result)`` of each step as
     it ends (or is skipped, or cannot run)."""
     began = time.time()
@@ -252,7 +254,7 @@ def run_pipeline(
                 results[str(path)] = result
                 continue
             results[campaign.id] = result
-            manifests[campaign.id] = Manifest(layout.manifest(campaign.id))
+            manifests[campaign.id] = Manifest(layout.manifest(campaign.id), verify=verify)
             for n in notices:
                 note(campaign.id, StepResult(n.key, n.status, n.reason))
             writers = {path: step for step in steps for path in step.writes}
