@@ -12,6 +12,7 @@ from test_process_stage import make_runs
 from typer.testing import CliRunner
 
 import pipeline.cli.process
+import pipeline.cli.report
 import pipeline.cli.simulate  # noqa: F401
 from pipeline.cli.app import app
 from pipeline.errors import DataError
@@ -188,23 +189,22 @@ def test_process_and_simulate_refuse_a_changed_raw_file(tmp_path: Path, command:
 
 
 @pytest.mark.parametrize("kind", ["raw", "clean"])
-def test_the_report_does_not_use_a_changed_run_file_and_says_so(tmp_path: Path, kind: str) -> None:
-    from pipeline.layout import Layout
-    from pipeline.report.inputs import load_inputs
+def test_the_report_refuses_a_changed_run_file(tmp_path: Path, kind: str) -> None:
+    """Exit status 1 and one line naming the file and the fix (a report with a hole in it,
+    however clearly marked, exits 0 and is published by a timer that no one reads)."""
     from pipeline.stages.process import process_campaign
 
     campaign, layout, _ = make_runs(tmp_path)
     process_campaign(campaign, layout)
     path = layout.raw_run("demo", "l020") if kind == "raw" else layout.clean_run("demo", "l020")
     _flip(path, _data_offset(path, 2))
-    inputs = load_inputs(campaign, Layout(tmp_path))
-    item = next(r for r in inputs.runs if r.run.id == "l020")
-    meta = item.raw_meta if kind == "raw" else item.clean_meta
-    assert meta is None  # not shown
-    stated = " ".join(inputs.missing)
-    assert f"{path}: damaged or changed" in stated
+    result = runner.invoke(app, ["--root", str(tmp_path), "report", "demo", "--format", "html"])
+    assert result.exit_code == 1, result.output
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith(f"Error: {path}: damaged or changed")
     fix = "restore the file from a backup" if kind == "raw" else "rebuild it with `aptmd run`"
-    assert fix in stated
+    assert fix in line and line.endswith("no report was written")
+    assert not layout.report_html("demo").exists()
 
 
 def test_ingesting_a_changed_aptmd_run_file_is_refused(tmp_path: Path) -> None:

@@ -351,12 +351,15 @@ def test_source_date_epoch_overrides_the_recorded_time(shared_store, monkeypatch
     assert source_date_epoch(inputs) == 1700000000
 
 
-def test_a_damaged_table_is_stated(store) -> None:  # noqa: F811
+def test_a_damaged_table_stops_the_report(store) -> None:  # noqa: F811
+    """Stated inside a report, a damaged table is a hole a reader may not notice: refused."""
+    from pipeline.errors import DataError
+
     campaign, layout = store
-    layout.metrics(campaign.id).write_bytes(b"PAR1 not really parquet")
-    plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
-    assert "The metrics table could not be read" in plain
-    assert "No reduction against a reference: the runs are not processed." in plain
+    path = layout.metrics(campaign.id)
+    path.write_bytes(b"PAR1 not really parquet")
+    with pytest.raises(DataError, match=f"{re.escape(str(path))}: damaged metrics table"):
+        build_context(campaign, layout)
 
 
 def test_raw_hashes_come_from_the_manifest_while_the_file_is_unchanged(

@@ -226,3 +226,24 @@ def test_verify_rebuilds_a_damaged_file_whose_stat_is_unchanged(
     assert code == 0, err
     assert "clean/ref          done     output changed since it was written: ref.parquet" in out
     assert path.read_bytes() == before
+
+
+def test_a_damaged_raw_file_fails_run_and_report_naming_it(built: Path, tmp_path: Path) -> None:
+    """Exit status 1 for both (so that a timer notices), one `Error:` line naming the raw file
+    and what to do (restore it or record it again: no step of `aptmd run` can mend it)."""
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    raw = layout.raw_run("demo", "l020")
+    html = layout.report_html("demo").read_bytes()
+    flip_in_place(raw)
+    for command in (("run",), ("report", "demo")):
+        code, _, err = aptmd(root, *command)
+        assert code == 1, command
+        (line,) = err.strip().splitlines()
+        assert line.startswith("Error: ") and f"{raw}: damaged or changed raw run file" in line
+        assert "restore the file from a backup, or record or ingest the run again" in line
+    assert layout.report_html("demo").read_bytes() == html
+    code, doc = run_json(root)
+    assert code == 1 and doc["ok"] is False
+    steps = statuses(doc)
+    assert "failed" in {steps.get("clean/l020"), steps.get("simulate/l020")}

@@ -28,18 +28,27 @@ def report(
     """Write reports/<campaign>/report.html and report.pdf from raw/ and processed/ data.
 
     Missing pieces (no simulation yet, no reference, a partial run) are stated in the report.
-    Results that no longer follow from the raw files or the code (a run recorded again, a
-    changed file) are refused, naming the step to run.
+    A damaged or changed file (a raw file whose hash no longer matches, an unreadable table)
+    and results that no longer follow from the raw files or the code (a run recorded again)
+    are refused with exit status 1, naming the file and what to do; no report is written.
     The same inputs give byte-identical files. Prints the paths written.
 
     Example: aptmd report paper-5hz --format pdf
     """
-    from pipeline.errors import StageError
+    from pipeline.errors import DataError, StageError
     from pipeline.stages.report import report_campaign
     from pipeline.stages.run import stale_results
+    from pipeline.store import verify_raw_run
 
     st = state(ctx)
     camp = st.campaign(campaign)
+    for run in camp.runs:  # first: no step to run can mend a damaged raw file
+        path = st.layout().raw_run(camp.id, run.id)
+        try:
+            if path.exists():
+                verify_raw_run(path)
+        except DataError as exc:
+            raise DataError(f"{exc}; no report was written") from None
     stale = stale_results(camp, st.layout())
     if stale is not None:
         raise StageError(stale)

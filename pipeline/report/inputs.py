@@ -1,6 +1,9 @@
 """What the report reads from the store, each piece optional: what is absent is recorded, never
-fatal. Signals are read one run at a time by the section builders; this module holds the small
-pieces (metadata, tables, file hashes) and the readers.
+fatal; what is there but damaged or changed since it was written (a raw file whose hash no
+longer matches, an unreadable table) stops the report with one error naming the file and the
+fix, so that no report is drawn around a hole that a reader might not notice. Signals are read
+one run at a time by the section builders; this module holds the small pieces (metadata,
+tables, file hashes) and the readers.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import DataError
+from pipeline.integrity import DERIVED_FIX
 from pipeline.store import sha256_file
 
 
@@ -92,9 +96,15 @@ def run_origins(inputs: ReportInputs) -> dict[str, str]:
 
 
 def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] | None:
-    """A run file's metadata document, or None (and a problem stated) when it is absent,
-    unreadable or no longer holds what was written (its content hash): never shown then."""
-    from pipeline.integrity import DERIVED_FIX, verify_run_file
+    """A run file's metadata document, or None when it is absent.
+
+    Raises
+    ------
+    DataError
+        When the file is unreadable or no longer holds what was written (its hashes), naming
+        it and the fix; no report is written then.
+    """
+    from pipeline.integrity import verify_run_file
     from pipeline.store import read_run_schema
 
     if not path.exists():
@@ -106,8 +116,7 @@ def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] |
         else:
             verify_run_file(path, what=f"{what} file", fix=DERIVED_FIX)
     except DataError as exc:
-        problems.append(f"{what} not used: {exc}")
-        return None
+        raise DataError(f"{exc}; no report was written") from None
     return meta
 
 
@@ -142,9 +151,11 @@ def _table(path: Path, missing: list[str], what: str, fix: str) -> Any:
         return None
     try:
         return read_table(path)
-    except Exception as exc:  # a damaged table must not stop the report
-        missing.append(f"The {what} could not be read ({type(exc).__name__}: {exc}).")
-        return None
+    except Exception as exc:  # pyarrow raises several types for a damaged file
+        raise DataError(
+            f"{path}: damaged {what}, unreadable ({type(exc).__name__}: {exc}); {DERIVED_FIX}; "
+            "no report was written"
+        ) from None
 
 
 def _fitted(path: Path, missing: list[str]) -> dict[str, Any] | None:
@@ -153,8 +164,10 @@ def _fitted(path: Path, missing: list[str]) -> dict[str, Any] | None:
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        missing.append(f"The fitted parameters could not be read ({exc}).")
-        return None
+        raise DataError(
+            f"{path}: damaged fitted parameters, unreadable ({exc}); delete the file and run "
+            "`aptmd fit` again; no report was written"
+        ) from None
     return doc if isinstance(doc, dict) else None
 
 
