@@ -327,7 +327,7 @@ def write_table(path: Path, df: Any, meta: Mapping[str, Any] | None = None) -> P
     doc = json.dumps(dict(meta or {}), sort_keys=True, default=_json_default).encode()
     table = table.replace_schema_metadata({META_KEY: doc})
     with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd")
+        pq.write_table(table, tmp, compression="zstd", write_page_checksum=True)
     return Path(path)
 
 
@@ -336,7 +336,7 @@ def read_table(path: Path) -> Any:
     import pandas as pd
 
     try:
-        return pd.read_parquet(path)
+        return pd.read_parquet(path, **READ_OPTIONS)
     except FileNotFoundError:
         raise DataError(f"{path}: not found; run the stage that produces it first") from None
 

@@ -24,6 +24,7 @@ from pipeline.config import Campaign, Run
 from pipeline.errors import DataError
 from pipeline.layout import Layout
 from pipeline.signal.channel import ChannelSummary
+from pipeline.store import READ_OPTIONS
 
 SUMMARY_ARRAYS = ("cycle_peaks", "psd_hz", "psd")
 
@@ -86,7 +87,7 @@ def write_run_data(layout: Layout, campaign_id: str, data: RunData) -> tuple[Pat
     text = json.dumps(doc, default=_plain, separators=(",", ":"))  # rows keep their column order
     write_bytes_atomic(summary, text.encode())
     with atomic_path(steady) as tmp:
-        pq.write_table(pa.table(data.steady), tmp, compression="zstd")
+        pq.write_table(pa.table(data.steady), tmp, compression="zstd", write_page_checksum=True)
     return summary, steady
 
 
@@ -104,7 +105,7 @@ def read_run_data(layout: Layout, campaign: Campaign, run: Run) -> RunData | Non
         return None
     try:
         doc = json.loads(summary.read_bytes())
-        table = pq.read_table(steady)
+        table = pq.read_table(steady, **READ_OPTIONS)
     except (OSError, ValueError) as exc:
         raise DataError(
             f"{summary}: unreadable ({exc}); run `aptmd process {campaign.id}` again"
