@@ -26,6 +26,21 @@ WINDOWS_RESERVED = frozenset(
 """Names Windows refuses for a file or folder, with any extension (``nul.parquet`` too)."""
 
 
+def shortened_id(value: str) -> str:
+    """A valid id for ``value``: itself when it is one, else its characters made safe (lower
+    case, others as '-'), cut to leave room for '-' and 8 hex digits of its sha256, which keep
+    different long ids apart. The same ``value`` always gives the same id (so an error can
+    name it, and ``aptmd acquire --recover`` recovers a journal left under ``value`` as it)."""
+    import hashlib
+
+    valid = ID_PATTERN.match(value) and len(value) <= ID_MAX_CHARS
+    if valid and value not in WINDOWS_RESERVED:
+        return value
+    safe = re.sub(r"[^a-z0-9_-]", "-", value.lower()).lstrip("-_")
+    tag = hashlib.sha256(value.encode("utf-8", "surrogateescape")).hexdigest()[:8]
+    return f"{safe[: ID_MAX_CHARS - len(tag) - 1]}-{tag}".lstrip("-")
+
+
 def id_problem(value: Any) -> tuple[str, str] | None:
     """Why ``value`` cannot be an id (the rule broken and a fix), or None when it can."""
     if not isinstance(value, str) or not ID_PATTERN.match(value):
@@ -37,7 +52,9 @@ def id_problem(value: Any) -> tuple[str, str] | None:
         return (
             f"is {len(value)} characters long, more than {ID_MAX_CHARS} (it names folders and "
             "files, with suffixes, on every file system the campaign may move to)",
-            f"use a shorter id, at most {ID_MAX_CHARS} characters",
+            f"use a shorter id, at most {ID_MAX_CHARS} characters, such as "
+            f"{shortened_id(value)!r} (the name under which `aptmd acquire --recover` keeps a "
+            "recording left under this id)",
         )
     if value in WINDOWS_RESERVED:
         return (

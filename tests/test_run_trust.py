@@ -247,3 +247,94 @@ def test_a_damaged_raw_file_fails_run_and_report_naming_it(built: Path, tmp_path
     assert code == 1 and doc["ok"] is False
     steps = statuses(doc)
     assert "failed" in {steps.get("clean/l020"), steps.get("simulate/l020")}
+
+
+LONG_ID = "l020-" + "x" * 235  # accepted before ids were limited; 240 characters
+
+
+def journal_under_long_id(root: Path) -> tuple[Path, np.ndarray]:
+    """A journal as an aptmd killed while recording a run with a 240-character id left it,
+    written by the journal module (the id can name the folder, not the raw file's temporary
+    file)."""
+    import dataclasses
+
+    campaign = load_campaign(root / "campaigns" / "demo.toml")
+    run = dataclasses.replace(campaign.run("l020"), id=LONG_ID)
+    rng = np.random.default_rng(5)
+    chunks = [Chunk(rng.standard_normal((2, 500))) for _ in range(5)]
+    source = ScriptedSource(campaign, chunks, rate_hz=1000.0, total=4000)
+    folder = Layout(root).raw_dir("demo") / ".journal" / LONG_ID
+    folder.mkdir(parents=True)
+    manifest = _new_manifest(campaign, run, source, replace=False, note="")
+    manifest["meta"]["start_time"] = source.start()
+    write_manifest(folder, manifest)
+    with JournalWriter(folder, 2) as writer:
+        for chunk in chunks:
+            writer.append(chunk.data)
+    return folder, np.concatenate([c.data for c in chunks], axis=1)
+
+
+def check_recovered(root: Path, folder: Path, expected: np.ndarray) -> Path:
+    from pipeline.config_rules import shortened_id
+
+    short = shortened_id(LONG_ID)
+    assert len(short) <= 64 and short.startswith("l020-xxx")
+    raw = read_raw_run(Layout(root).raw_run("demo", short))
+    np.testing.assert_array_equal(raw.channels["table"], expected[0])
+    np.testing.assert_array_equal(raw.channels["frame"], expected[1])
+    assert raw.meta["run"] == short and raw.meta["recorded_run_id"] == LONG_ID
+    assert raw.meta["status"] == "partial"
+    assert any(f"recovered under the run id {short!r}" in w for w in raw.meta["warnings"])
+    assert not folder.exists()
+    return raw.path
+
+
+def test_acquire_recover_keeps_a_journal_of_an_over_long_id_under_a_stated_name(
+    tmp_path: Path,
+) -> None:
+    from pipeline.config_rules import shortened_id
+
+    root = tmp_path / "r"
+    write_campaign(root)
+    folder, expected = journal_under_long_id(root)
+    code, out, err = aptmd(root, "acquire", "demo", "--recover")
+    assert code == 0, err
+    path = check_recovered(root, folder, expected)
+    short = shortened_id(LONG_ID)
+    assert f"{short}: partial, 2,500 samples per channel -> {path}" in out + err
+    assert f"add a run with id = {short!r}" in err and "Traceback" not in out + err
+
+
+def test_aptmd_run_recovers_a_journal_of_an_over_long_id_and_says_so(tmp_path: Path) -> None:
+    """The campaign no longer declares the id (it could not load with it): the recording is
+    recovered, the campaign fails once naming the file and the fix, then runs clean."""
+    root = tmp_path / "r"
+    write_campaign(root)
+    folder, expected = journal_under_long_id(root)
+    code, _, err = aptmd(root, "run")
+    assert code == 1
+    (line,) = err.strip().splitlines()
+    path = check_recovered(root, folder, expected)
+    assert line.startswith("Error: demo: recover/") and f"{path}: recovered a recording" in line
+    assert "add a run with id = " in line
+    assert aptmd(root, "run")[0] == 0
+
+
+def test_aptmd_run_recovers_it_into_the_run_renamed_as_the_error_suggests(tmp_path: Path) -> None:
+    """The campaign's id shortened as the load error suggests: recovered and processed."""
+    from pipeline.config_rules import id_problem, shortened_id
+
+    root = tmp_path / "r"
+    short = shortened_id(LONG_ID)
+    problem = id_problem(LONG_ID)
+    assert problem is not None and repr(short) in problem[1]
+    write_campaign(root)
+    folder, expected = journal_under_long_id(root)
+    toml = (root / "campaigns" / "demo.toml").read_text().replace('id = "l020"', f'id = "{short}"')
+    (root / "campaigns" / "demo.toml").write_text(toml)
+    code, doc = run_json(root)
+    assert code == 0 and doc["ok"], doc
+    steps = statuses(doc)
+    assert steps[f"recover/{short}"] == "done" and f"acquire/{short}" not in steps
+    assert steps[f"clean/{short}"] == "done"
+    check_recovered(root, folder, expected)

@@ -232,14 +232,18 @@ def _mark_disk_full(folder: Path) -> None:
         pass  # not even an inode left: the recovery will say "interrupted"
 
 
-def finalise_journal(folder: Path, raw_path: Path) -> RecordResult:
+def finalise_journal(folder: Path, raw_path: Path, run_id: str | None = None) -> RecordResult:
     """Turn a journal into a raw run (row group by row group), then remove the journal.
 
     A journal still in state ``acquiring`` (the process was killed) becomes a partial run. If
     the raw run already holds this very recording (the process died after the rename), the
-    journal is only removed.
+    journal is only removed. ``run_id``: the run id the raw file takes when it is not the
+    journal's own (one that can no longer name a file); the journal's is kept in the metadata
+    as ``recorded_run_id``, with a warning.
     """
     manifest = read_manifest(folder)
+    if run_id is not None and run_id != manifest["run"]:
+        manifest = _renamed(manifest, run_id)
     contents = scan_journal(folder)
     status = "complete" if manifest["state"] == "complete" else "partial"
     meta = _final_meta(manifest, contents, status, (folder / DISK_FULL_MARK).exists())
@@ -268,6 +272,19 @@ def finalise_journal(folder: Path, raw_path: Path) -> RecordResult:
             writer.write(columns)
     remove_journal(folder)
     return result
+
+
+def _renamed(manifest: dict[str, Any], run_id: str) -> dict[str, Any]:
+    """The journal's manifest with the run taking ``run_id`` (the raw file's name)."""
+    recorded = str(manifest["run"])
+    meta = dict(manifest["meta"])
+    meta["warnings"] = [
+        *meta.get("warnings", []),
+        f"recovered under the run id {run_id!r}: the id it was recorded under "
+        f"({len(recorded)} characters, {recorded[:24]!r}...) cannot name a file",
+    ]
+    meta.update(run=run_id, recorded_run_id=recorded)
+    return {**manifest, "run": run_id, "meta": meta}
 
 
 def _final_meta(
@@ -368,17 +385,28 @@ def pending_journals(layout: Any, campaign_id: str) -> list[Path]:
     return sorted(p for p in base.iterdir() if p.is_dir())
 
 
+def recovered_run_id(folder: Path) -> str:
+    """The run id a journal's recording is recovered under: the journal's own, or, for a
+    journal left under an id that can no longer name a file (longer than ids may be, written
+    before ids were limited), :func:`~pipeline.config_rules.shortened_id` of it."""
+    from pipeline.config_rules import shortened_id
+
+    return shortened_id(folder.name)
+
+
 def recover_journal(layout: Any, campaign_id: str, folder: Path) -> RecordResult:
-    """Finalise one leftover journal of ``campaign_id`` into its raw run."""
+    """Finalise one leftover journal of ``campaign_id`` into its raw run (under
+    :func:`recovered_run_id`)."""
     manifest = read_manifest(folder)
     if manifest.get("campaign") != campaign_id or manifest.get("run") != folder.name:
         raise DataError(
             f"{folder}: the manifest names campaign {manifest.get('campaign')!r} run "
             f"{manifest.get('run')!r}, not {campaign_id!r} / {folder.name!r}; left untouched"
         )
-    raw_path = layout.raw_run(campaign_id, folder.name)
+    run_id = recovered_run_id(folder)
+    raw_path = layout.raw_run(campaign_id, run_id)
     with journal_lock(folder):
         # a finalisation killed half-way leaves the store's temporary file: drop it
         for stale in raw_path.parent.glob(f".{raw_path.name}.*.tmp"):
             stale.unlink(missing_ok=True)
-        return finalise_journal(folder, raw_path)
+        return finalise_journal(folder, raw_path, run_id)

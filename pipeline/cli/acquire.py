@@ -144,8 +144,14 @@ def acquire(
         results = stage.recover(layout, camp)
         if not results:
             st.info(f"{camp.id}: no interrupted recording to recover")
+        declared = {r.id for r in camp.runs}
         for result in results:
             _report(st, result)
+            if result.path is not None and result.run_id not in declared:
+                st.warn(
+                    f"{result.run_id}: the campaign declares no run {result.run_id!r}: add a "
+                    f"run with id = {result.run_id!r} to {camp.path} to process it"
+                )
         return
     summary = stage.acquire(
         layout,

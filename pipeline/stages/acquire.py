@@ -281,10 +281,14 @@ def acquire_step(campaign: Any, layout: Any, run_id: str, backend: str) -> None:
         raise StageError(f"acquire/{run_id}: {why}")
 
 
-def recover_step(campaign: Any, layout: Any, run_id: str) -> None:
+def recover_step(campaign: Any, layout: Any, run_id: str, journal: str | None = None) -> None:
     """``aptmd run``'s finalising of a recording left waiting in its journal (as
-    ``aptmd acquire --recover`` does); one that cannot be finalised fails the campaign."""
-    folder = layout.journal_dir(campaign.id, run_id)
+    ``aptmd acquire --recover`` does); one that cannot be finalised fails the campaign.
+    ``journal``: the journal folder's name when it is not ``run_id`` (a journal left under an
+    id that can no longer name a file, recovered as ``run_id``). A recording of a run the
+    campaign does not declare is recovered, then fails the campaign once, naming its file."""
+    folder = layout.raw_dir(campaign.id) / ".journal" / journal if journal else None
+    folder = folder or layout.journal_dir(campaign.id, run_id)
     try:
         result = recover_journal(layout, campaign.id, folder)
     except AptmdError as exc:
@@ -296,4 +300,10 @@ def recover_step(campaign: Any, layout: Any, run_id: str) -> None:
         raise StageError(
             f"{folder}: a recording waits there and could not be finalised ({result.error}); "
             f"see `aptmd acquire {campaign.id} --recover`"
+        )
+    if run_id not in {r.id for r in campaign.runs}:
+        raise StageError(
+            f"{result.path}: recovered a recording of run {run_id!r} from {folder}, which the "
+            f"campaign does not declare; add a run with id = {run_id!r} to "
+            f"{campaign.path} to process it (or move the file away)"
         )

@@ -114,14 +114,19 @@ def _record_steps(
     have (or will have) a raw file."""
     cid = campaign.id
     steps, notices, recorded = [], [], []
+    others = _other_journals(campaign, layout)
     for run in campaign.runs:
         raw, journal = layout.raw_run(cid, run.id), layout.journal_dir(cid, run.id)
         step = partial(Step, campaign, layout.root, run_id=run.id, writes=(raw,))
+        options = {}
+        if not journal.exists() and run.id in others:  # left under a longer id, recovered
+            journal = others.pop(run.id)  # as this one
+            options = {"journal": journal.name}
         why = None
         if journal.exists() and recording_in_progress(journal):
             why = f"a recording is in progress ({journal}); run aptmd run again once it has ended"
         elif journal.exists():
-            steps.append(step("recover", RECOVER))
+            steps.append(step("recover", RECOVER, options=options))
         elif raw.exists():
             pass  # recorded once already: a raw file is written once, never again
         elif run.source is not None:
@@ -145,7 +150,25 @@ def _record_steps(
             notices.append(Notice(f"{kind}/{run.id}", "blocked", why))
         if why is None or raw.exists():
             recorded.append(run)
+    for run_id, journal in others.items():  # recordings of runs the campaign lacks: never
+        if recording_in_progress(journal):  # hidden (recovered, then the campaign fails)
+            why = f"a recording is in progress ({journal}); run aptmd run again once it has ended"
+            notices.append(Notice(f"acquire/{run_id}", "blocked", why))
+            continue
+        raw = layout.raw_run(cid, run_id)
+        steps.append(Step(campaign, layout.root, "recover", RECOVER, run_id, writes=(raw,),
+                          options={"journal": journal.name}))  # fmt: skip
     return steps, notices, recorded
+
+
+def _other_journals(campaign: Campaign, layout: Layout) -> dict[str, Path]:
+    """The journals not named by a run of the campaign, by the run id each is recovered
+    under (:func:`pipeline.acquire.recorder.recovered_run_id`)."""
+    from pipeline.acquire.recorder import pending_journals, recovered_run_id
+
+    ids = {run.id for run in campaign.runs}
+    found = [p for p in pending_journals(layout, campaign.id) if p.name not in ids]
+    return {recovered_run_id(p): p for p in found}
 
 
 def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> list[Step]:
