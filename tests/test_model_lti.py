@@ -16,7 +16,13 @@ from pipeline.model import (
     solve_lti,
     transmissibility,
 )
-from pipeline.model.solve_lti import discretise, propagate_sampled, state_space
+from pipeline.model.solve_lti import (
+    _discretise_modal,
+    _modes,
+    discretise,
+    propagate_sampled,
+    state_space,
+)
 
 STAND = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
 TABLE_ONE = StandParameters(0.7, 0.1, 80.0, 10.0, 10.0)  # stiff: pendulum time constant ~us
@@ -41,6 +47,24 @@ def test_first_order_hold_gains_against_quadrature() -> None:
     np.testing.assert_allclose(g1, p1, rtol=1e-10, atol=1e-16)
     np.testing.assert_allclose(g0, p0 - p1, rtol=1e-10, atol=1e-16)
     np.testing.assert_allclose(phi, expm(h), rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("rate_hz", [50.0, 500.0, 12800.0, 1e6])
+@pytest.mark.parametrize("hold", ["foh", "zoh"])
+@pytest.mark.parametrize("pendulum", ["free", "absent"])
+def test_modal_discretisation_matches_the_matrix_exponential(
+    rate_hz: float, hold: str, pendulum: str
+) -> None:
+    """The closed form per mode (small |lambda h| by its series) gives the augmented-matrix
+    exponential's Phi, G0 and G1, from slow sampling to a MHz rate."""
+    a, b = state_space(STAND, 0.02, kind="base", pendulum=pendulum)
+    modes = _modes(a)
+    assert modes is not None
+    exact = discretise(a, b, 1.0 / rate_hz, hold)
+    closed = _discretise_modal(modes, b, 1.0 / rate_hz, hold)
+    for got, want in zip(closed, exact, strict=True):
+        scale = max(float(np.max(np.abs(want))), 1e-300)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-11 * scale)
 
 
 @pytest.mark.parametrize("pendulum", ["free", "locked", "absent"])

@@ -63,7 +63,9 @@ def simulate(
 
         made = set(paths)
         keys = [f"simulate/{r.id}" for r in camp.runs if st.layout().sim_run(camp.id, r.id) in made]
-        remember(camp, st.layout(), keys + (["studies"] if studies and not run else []))
+        if studies and not run:
+            keys += [f"studies/{kind}" for kind in dict.fromkeys(s.kind for s in camp.studies)]
+        remember(camp, st.layout(), keys)
     for path in paths:
         st.info(f"wrote {path}")
     if not paths:

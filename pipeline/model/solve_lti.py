@@ -2,9 +2,10 @@
 
 The state s = [x, phi, x', phi'] (or [x, x'] for a locked or absent pendulum) obeys
 s' = A s + B u. Sampled inputs are held by a first-order (or zero-order) hold and the state is
-propagated by the exact discretisation at the sample interval (matrix exponential of an
-augmented matrix), then evaluated as independent first-order recursions on the modes of A
-(``scipy.signal.lfilter`` on each complex mode). A sine input is solved in closed form:
+propagated by the exact discretisation at the sample interval (in closed form on the modes of
+A, or the matrix exponential of an augmented matrix when A is nearly defective), then
+evaluated as independent first-order recursions on the modes of A (``scipy.signal.lfilter``
+on each complex mode). A sine input is solved in closed form:
 particular harmonic solution plus the exact free response. Neither goes through transfer
 function polynomials, whose roots sit too close to z = 1 at kHz rates to be accurate.
 
@@ -13,6 +14,8 @@ References: Franklin, Powell & Workman, *Digital Control of Dynamic Systems*, 3r
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import scipy.linalg
@@ -88,6 +91,49 @@ def discretise(
     return phi, p0 - p1, p1
 
 
+_SERIES_1 = tuple(1.0 / math.factorial(j + 1) for j in range(12, -1, -1))  # x^j/(j+1)!
+_SERIES_2 = tuple(1.0 / math.factorial(j + 2) for j in range(12, -1, -1))  # x^j/(j+2)!
+
+
+def _phi_functions(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """phi1(x) = (e^x - 1)/x and phi2(x) = (e^x - 1 - x)/x^2, accurate for small |x| too."""
+    small = np.abs(x) < 0.1
+    safe = np.where(small, 1.0, x)
+    em1 = np.expm1(safe)
+    phi1, phi2 = em1 / safe, (em1 - safe) / safe**2
+    if small.any():  # Taylor series (Horner) where the closed forms cancel
+        xs = x[small]
+        s1, s2 = np.zeros_like(xs), np.zeros_like(xs)
+        for c1, c2 in zip(_SERIES_1, _SERIES_2, strict=True):
+            s1, s2 = s1 * xs + c1, s2 * xs + c2
+        phi1[small], phi2[small] = s1, s2
+    return phi1, phi2
+
+
+def _discretise_modal(
+    modes: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    b: np.ndarray,
+    dt_s: float,
+    hold: str = "foh",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`discretise` from the modes of A, in closed form per mode (no matrix exponential).
+
+    For a mode lambda with input weight beta and x = lambda h: Phi = e^x, the zero-order-hold
+    integral h phi1(x) beta and the first-order-hold gain G1 = h phi2(x) beta.
+    """
+    check_hold(hold)
+    eigenvalues, vectors, inverse, weight = modes
+    phi1, phi2 = _phi_functions(eigenvalues * dt_s)
+    mix = vectors * weight
+    beta = inverse @ b
+    phi = ((mix * np.exp(eigenvalues * dt_s)) @ inverse).real
+    p0 = (mix @ (dt_s * phi1 * beta)).real
+    if hold == "zoh":
+        return phi, p0, np.zeros(b.size)
+    p1 = (mix @ (dt_s * phi2 * beta)).real
+    return phi, p0 - p1, p1
+
+
 def _modes(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """Eigen-decomposition keeping one mode of each conjugate pair, with its weight (1 or 2).
 
@@ -125,7 +171,10 @@ def propagate_sampled(
     """
     from scipy.signal import lfilter
 
-    phi, g0, g1 = discretise(a, b, dt_s, hold)
+    modes = _modes(a)
+    phi, g0, g1 = (
+        discretise(a, b, dt_s, hold) if modes is None else _discretise_modal(modes, b, dt_s, hold)
+    )
     n = a.shape[0]
     s0 = np.zeros(n) if initial_state is None else np.asarray(initial_state, dtype=float)
     # xi[k] = s[k] - G1 u[k] turns the FOH recursion into xi[k+1] = Phi xi[k] + gamma u[k]
@@ -136,7 +185,6 @@ def propagate_sampled(
     if with_accelerations:
         c_out = np.vstack([c_out, a[n // 2 :]])
         d_out = np.concatenate([d_out, b[n // 2 :]])
-    modes = _modes(a)
     if modes is None:
         xi = _propagate_direct(phi, gamma, u, xi0)
         return c_out @ xi + np.outer(c_out @ g1 + d_out, u), "direct"

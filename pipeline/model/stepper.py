@@ -3,7 +3,7 @@
 :func:`pipeline.model.solve_lti.propagate_sampled` solves a whole signal at once; a stream (the
 virtual stand delivers a tenth of a second at a time, for an hour) needs the same recursion cut
 into blocks without recomputing the discretisation for every block. :class:`SampledStepper`
-discretises once (first-order hold, :func:`~pipeline.model.solve_lti.discretise`), keeps the
+discretises once (first-order hold, as ``propagate_sampled`` does), keeps the
 modal state between calls, and gives exactly the samples ``propagate_sampled`` gives for the
 concatenated input, whatever the block sizes.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.model.solve_lti import _modes, discretise
+from pipeline.model.solve_lti import _discretise_modal, _modes, discretise
 
 
 class SampledStepper:
@@ -35,13 +35,17 @@ class SampledStepper:
     ) -> None:
         self.a, self.b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
         self.n = self.a.shape[0]
-        phi, g0, g1 = discretise(self.a, self.b, dt_s, "foh")
+        modes = _modes(self.a)
+        phi, g0, g1 = (
+            discretise(self.a, self.b, dt_s, "foh")
+            if modes is None
+            else _discretise_modal(modes, self.b, dt_s, "foh")
+        )
         self._phi, self._g1 = phi, g1
         # xi[k] = s[k] - G1 u[k] obeys xi[k+1] = Phi xi[k] + gamma u[k] (see propagate_sampled)
         self._gamma = phi @ g1 + g0
         self._s0 = np.zeros(self.n) if initial_state is None else np.asarray(initial_state, float)
         self._xi: np.ndarray | None = None  # set from the first input sample
-        modes = _modes(self.a)
         self._modal = modes is not None
         if modes is not None:
             eigenvalues, vectors, self._inverse, weight = modes

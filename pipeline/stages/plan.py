@@ -47,7 +47,7 @@ class Step:
     root: Path
     kind: str
     fn: str  # "module:function", imported where the step runs
-    run_id: str | None = None
+    run_id: str | None = None  # the run; for a studies step, the study kind
     reads: tuple[Path, ...] = ()
     sections: Mapping[str, object] = field(default_factory=dict)
     writes: tuple[Path, ...] = ()
@@ -173,13 +173,11 @@ def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> l
         )
         for run in simulated
     ]
-    studies = tuple(
-        layout.study_dir(cid, s.kind) for s in campaign.studies[:1] if campaign.simulates
-    )
-    if studies:
-        study = {**model, "studies": campaign.studies}
-        steps.append(step("studies", f"{SIMULATE}studies_step", reads=(fitted,),
-                          sections=study, writes=studies))  # fmt: skip
+    kinds = dict.fromkeys(s.kind for s in campaign.studies) if campaign.simulates else {}
+    for kind in kinds:  # one step per study folder: the studies of that kind
+        study = {**model, "studies": [s for s in campaign.studies if s.kind == kind]}
+        steps.append(step("studies", f"{SIMULATE}studies_step", kind, reads=(fitted,),
+                          sections=study, writes=(layout.study_dir(cid, kind),)))  # fmt: skip
     summaries: list[Path] = []
     for run in recorded:
         summary = layout.run_summary(cid, run.id)

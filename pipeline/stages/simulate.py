@@ -299,13 +299,19 @@ def model_metadata(result: SimResult) -> dict[str, Any]:
 
 
 def simulate_studies(
-    campaign: Any, layout: Any, progress: Progress | None = None, parameters: str = "auto"
+    campaign: Any,
+    layout: Any,
+    progress: Progress | None = None,
+    parameters: str = "auto",
+    kind: str | None = None,
 ) -> list[Path]:
-    """Every ``[[studies]]`` entry: time histories per activation time and their spectra, and
-    the adaptive studies' tables (:mod:`pipeline.stages.adaptive`)."""
+    """Every ``[[studies]]`` entry (or those of one ``kind``): time histories per activation
+    time and their spectra, and the adaptive studies' tables (:mod:`pipeline.stages.adaptive`)."""
     written: list[Path] = []
     params = stand_parameters(campaign, layout, parameters)
     for index, study in enumerate(campaign.studies):
+        if kind is not None and study.kind != kind:
+            continue
         if study.kind == "adaptive":
             from pipeline.stages.adaptive import adaptive_study
 
@@ -458,6 +464,6 @@ def simulate_step(campaign: Any, layout: Any, run_id: str) -> None:
     simulate_campaign(campaign, layout, run_ids=[run_id], studies=False)
 
 
-def studies_step(campaign: Any, layout: Any, run_id: None = None) -> None:
-    """``aptmd run``'s simulation of the campaign's studies."""
-    simulate_studies(campaign, layout)
+def studies_step(campaign: Any, layout: Any, kind: str) -> None:
+    """``aptmd run``'s simulation of the campaign's studies of one kind (one folder)."""
+    simulate_studies(campaign, layout, kind=kind)
