@@ -338,3 +338,25 @@ def test_aptmd_run_recovers_it_into_the_run_renamed_as_the_error_suggests(tmp_pa
     assert steps[f"recover/{short}"] == "done" and f"acquire/{short}" not in steps
     assert steps[f"clean/{short}"] == "done"
     check_recovered(root, folder, expected)
+
+
+def test_a_journal_killed_before_its_first_sample_leaves_the_run_to_record(
+    tmp_path: Path,
+) -> None:
+    """Killed between the journal's creation and the first read: nothing to recover, so the
+    same `aptmd run` records the run (its steps used to fail on a raw file never written)."""
+    root = tmp_path / "r"
+    write_campaign(root)
+    campaign = load_campaign(root / "campaigns" / "demo.toml")
+    source = ScriptedSource(campaign, [], rate_hz=1000.0, total=4000)
+    folder = Layout(root).journal_dir("demo", "l020")
+    folder.mkdir(parents=True)
+    write_manifest(folder, _new_manifest(campaign, campaign.run("l020"), source, replace=False,
+                                         note=""))  # fmt: skip
+    JournalWriter(folder, 2).close()
+    code, doc = run_json(root)
+    assert code == 0 and doc["ok"], doc
+    steps = statuses(doc)
+    assert steps["recover/l020"] == steps["clean/l020"] == steps["report"] == "done"
+    assert read_raw_run(Layout(root).raw_run("demo", "l020")).meta["status"] == "complete"
+    assert not folder.exists()

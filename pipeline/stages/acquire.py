@@ -281,12 +281,20 @@ def acquire_step(campaign: Any, layout: Any, run_id: str, backend: str) -> None:
         raise StageError(f"acquire/{run_id}: {why}")
 
 
-def recover_step(campaign: Any, layout: Any, run_id: str, journal: str | None = None) -> None:
+def recover_step(
+    campaign: Any,
+    layout: Any,
+    run_id: str,
+    journal: str | None = None,
+    backend: str | None = None,
+) -> None:
     """``aptmd run``'s finalising of a recording left waiting in its journal (as
     ``aptmd acquire --recover`` does); one that cannot be finalised fails the campaign.
     ``journal``: the journal folder's name when it is not ``run_id`` (a journal left under an
     id that can no longer name a file, recovered as ``run_id``). A recording of a run the
-    campaign does not declare is recovered, then fails the campaign once, naming its file."""
+    campaign does not declare is recovered, then fails the campaign once, naming its file. A
+    journal that holds no sample (killed before the first read) is removed and the run
+    recorded with ``backend`` (when it is None: the campaign fails, saying what to run)."""
     folder = layout.raw_dir(campaign.id) / ".journal" / journal if journal else None
     folder = folder or layout.journal_dir(campaign.id, run_id)
     try:
@@ -301,7 +309,16 @@ def recover_step(campaign: Any, layout: Any, run_id: str, journal: str | None = 
             f"{folder}: a recording waits there and could not be finalised ({result.error}); "
             f"see `aptmd acquire {campaign.id} --recover`"
         )
-    if run_id not in {r.id for r in campaign.runs}:
+    declared = run_id in {r.id for r in campaign.runs}
+    if result.path is None and declared and backend is not None:
+        acquire_step(campaign, layout, run_id, backend)
+    elif result.path is None and declared:
+        raise StageError(
+            f"{folder}: the interrupted recording of run {run_id!r} held no sample (its "
+            f"journal is removed); record the run with `aptmd acquire {campaign.id} --run "
+            f"{run_id}`"
+        )
+    elif result.path is not None and not declared:
         raise StageError(
             f"{result.path}: recovered a recording of run {run_id!r} from {folder}, which the "
             f"campaign does not declare; add a run with id = {run_id!r} to "

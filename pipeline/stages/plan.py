@@ -118,7 +118,7 @@ def _record_steps(
     for run in campaign.runs:
         raw, journal = layout.raw_run(cid, run.id), layout.journal_dir(cid, run.id)
         step = partial(Step, campaign, layout.root, run_id=run.id, writes=(raw,))
-        options = {}
+        options: dict[str, object] = {}
         if not journal.exists() and run.id in others:  # left under a longer id, recovered
             journal = others.pop(run.id)  # as this one
             options = {"journal": journal.name}
@@ -126,6 +126,12 @@ def _record_steps(
         if journal.exists() and recording_in_progress(journal):
             why = f"a recording is in progress ({journal}); run aptmd run again once it has ended"
         elif journal.exists():
+            if (
+                run.source is None
+                and run.has_damper_setting
+                and (campaign.acquisition.backend != "daqmx" or hardware)
+            ):  # a journal that holds no sample leaves the run to record
+                options["backend"] = campaign.acquisition.backend
             steps.append(step("recover", RECOVER, options=options))
         elif raw.exists():
             pass  # recorded once already: a raw file is written once, never again
