@@ -72,12 +72,15 @@ class Manifest:
         self.path = Path(path)
         self.verify = verify
         doc: dict[str, Any] = {}
+        self.damaged = False  # a manifest was there but unreadable or changed: not trusted
         if self.path.exists():
             try:
                 doc = json.loads(self.path.read_bytes())
             except (ValueError, OSError):
                 doc = {}  # a damaged manifest only costs a full re-run
         if not isinstance(doc, dict) or not _intact(doc):
+            old = isinstance(doc, dict) and "sha256" not in doc  # written before manifests
+            self.damaged = self.path.exists() and not old  # held their own hash
             doc = {}
         self.steps: dict[str, Any] = doc.get("steps", {})
         self._hashes: dict[str, Any] = doc.get("file_hashes", {})
@@ -121,7 +124,7 @@ class Manifest:
         """A short reason a step must run (for the summary); None when it need not."""
         entry = self.steps.get(key)
         if entry is None:
-            return "never ran"
+            return f"never ran (damaged {self.path.name} dropped)" if self.damaged else "never ran"
         changed = sorted(
             k
             for k in inputs.keys() | entry["inputs"].keys()

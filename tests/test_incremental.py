@@ -106,5 +106,9 @@ def test_a_manifest_changed_but_still_json_is_dropped(tmp_path: Path) -> None:
         text = m.path.read_bytes()
         m.path.write_bytes(text.replace(old, new, 1))
         again = Manifest(m.path)
-        assert again.steps == {} and again.why_stale("clean/r1", {"raw": "abc"}, [out])
+        assert again.steps == {} and again.damaged
+        assert (
+            again.why_stale("clean/r1", {"raw": "abc"}, [out])
+            == "never ran (damaged manifest.json dropped)"
+        )
         m.path.write_bytes(text)
