@@ -179,3 +179,21 @@ def test_a_one_row_csv_in_process_is_one_error_line(tmp_path: Path) -> None:
         return
     line = one_error(run(tmp_path, "process", "demo"))
     assert "one.parquet" in line
+
+
+@pytest.mark.parametrize("size", ["300k", "1m"])
+def test_a_full_disk_in_aptmd_run_is_one_error_line_then_it_completes(
+    tmp_path: Path, size: str
+) -> None:
+    """The whole example of the tests on a small tmpfs: one line naming the file and the fix
+    (not the exception's type), nothing half-written; grown, the same disk completes."""
+    with small_disk(tmp_path / "disk", size) as root:
+        write_campaign(root)
+        line = one_error(run(root, "run"))
+        assert "No space left on device" in line and "free disk space" in line, line
+        assert "OSError" not in line and f"{root}/" in line
+        assert temporaries(root) == [] and not list(root.rglob(".journal"))
+        assert _mount("-o", "remount,size=20m", str(root))
+        result = run(root, "run")
+        assert result.exit_code == 0, result.output
+        assert (root / "reports" / "demo" / "report.pdf").exists()
