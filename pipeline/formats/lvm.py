@@ -29,7 +29,6 @@ import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.formats.base import (
-    Columns,
     Recording,
     SourceChannel,
     first_non_increasing,
@@ -41,12 +40,7 @@ from pipeline.formats.base import (
     rows_at_most,
     time_steps,
 )
-from pipeline.formats.text_checks import (
-    cut_last_line,
-    drop_last_row,
-    ends_with_line_break,
-    refuse_extra_fields,
-)
+from pipeline.formats.text_checks import check_segment_rows, ends_with_line_break, field_count
 from pipeline.formats.textfile import TextFile, decodes, lines_by_line_feed
 
 MAGIC = "LabVIEW Measurement"
@@ -193,49 +187,10 @@ def _parse_rows(
     try:
         return parse(ncols)
     except DataError:  # a row in the middle may have more fields than the first and last
-        wider = _field_count(file, seg, sep)
+        wider = field_count(file, seg, sep)
         if wider <= ncols:
             raise
         return parse(wider)
-
-
-def _check_rows(
-    path: Path,
-    file: TextFile,
-    segments: list[_Segment],
-    tables: list[list[np.ndarray]],
-    sep: str,
-    rec: Recording,
-) -> None:
-    """Refuse a row with more fields than its segment's names line (a decimal comma in a
-    comma-separated file shifts the columns after it); drop a last line the file ends inside
-    (the run is partial)."""
-    for seg, table in zip(segments, tables, strict=True):
-        width = len(seg.names or ())
-        if seg.names and seg.names[-1].strip() == "Comment":
-            width -= 1  # LabVIEW's comment column holds text, never a number
-        if seg.names and len(table) > width:
-            columns = Columns(table, [0] * len(table))
-            where = f"the names line of the segment at line {seg.first_line}"
-            skip = _lines_before(path, seg.rows[0])
-            refuse_extra_fields(path, columns, width, file.tail_codec, skip, where)
-    cut = cut_last_line(path, segments[-1].sample, lambda line: line.split(sep))
-    if cut is not None and tables[-1] and tables[-1][0].size:
-        tables[-1][:] = drop_last_row(Columns(tables[-1], [0] * len(tables[-1]))).values
-        rec.partial = True
-        rec.problems.append(f"the file ends inside its last line ({cut}): that row is dropped")
-
-
-def _lines_before(path: Path, offset: int) -> int:
-    with open(path, "rb") as fh:
-        head = fh.read(offset)
-    return head.count(b"\n") or head.count(b"\r")
-
-
-def _field_count(file: TextFile, seg: _Segment, sep: str) -> int:
-    """The most fields any of the segment's rows holds (the whole range read block by block)."""
-    separator = sep.encode()
-    return max((line.count(separator) for line in file.range(*seg.rows)), default=0) + 1
 
 
 def _local_time(date: str | None, time: str | None) -> str | None:
@@ -446,7 +401,7 @@ def _read(path: Path, file: TextFile, hints: dict[str, Any]) -> Recording:
         raise DataError(f"{path}: the LVM file holds a header but no data rows")
     tables = [_parse_rows(path, file, seg, sep, decimal) for seg in segments]
     rec = Recording(path=path, format="lvm", channels=[])
-    _check_rows(path, file, segments, tables, sep, rec)
+    check_segment_rows(path, file, segments, tables, sep, rec)
     rec.properties = {k: v for k, v in header.items() if k != "Separator"}
     rec.properties["local_start_time"] = _local_time(header.get("Date"), header.get("Time"))
     if len(segments) > 1:

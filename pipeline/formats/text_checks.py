@@ -1,18 +1,29 @@
 """Checks of delimited text rows that no parser makes: a row with a field too many (its values
 shift into the wrong columns) and a last line cut by a truncated file (its last number is a
-prefix of the true one)."""
+prefix of the true one). CSV files and LVM segments use them."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
 from pipeline.errors import DataError
-from pipeline.formats.base import Columns
+from pipeline.formats.base import Columns, Recording
+from pipeline.formats.textfile import TextFile
 
 Split = Callable[[str], list[str]]
+
+
+class Segment(Protocol):
+    """What the row checks read of an LVM segment."""
+
+    names: list[str] | None  # its line of column names
+    rows: tuple[int, int] | None  # its data rows' byte range in the file
+    first_line: int
+    sample: list[str]  # its first and last rows, as text
 
 
 def refuse_extra_fields(
@@ -97,3 +108,42 @@ def drop_last_row(table: Columns) -> Columns:
     """The rows but the last (the cut one)."""
     rows = table.rows
     return Columns([v[: rows - 1] for v in table.values], table.text)
+
+
+def check_segment_rows(
+    path: Path,
+    file: TextFile,
+    segments: list[Segment],
+    tables: list[list[np.ndarray]],
+    sep: str,
+    rec: Recording,
+) -> None:
+    """Refuse a row of an LVM segment with more fields than its names line (a decimal comma in
+    a comma-separated file shifts the columns after it); drop a last line the file ends inside
+    (the run is partial)."""
+    for seg, table in zip(segments, tables, strict=True):
+        width = len(seg.names or ())
+        if seg.names and seg.names[-1].strip() == "Comment":
+            width -= 1  # LabVIEW's comment column holds text, never a number
+        if seg.names and len(table) > width:
+            columns = Columns(table, [0] * len(table))
+            where = f"the names line of the segment at line {seg.first_line}"
+            skip = lines_before(path, seg.rows[0])
+            refuse_extra_fields(path, columns, width, file.tail_codec, skip, where)
+    cut = cut_last_line(path, segments[-1].sample, lambda line: line.split(sep))
+    if cut is not None and tables[-1] and tables[-1][0].size:
+        tables[-1][:] = drop_last_row(Columns(tables[-1], [0] * len(tables[-1]))).values
+        rec.partial = True
+        rec.problems.append(f"the file ends inside its last line ({cut}): that row is dropped")
+
+
+def lines_before(path: Path, offset: int) -> int:
+    with open(path, "rb") as fh:
+        head = fh.read(offset)
+    return head.count(b"\n") or head.count(b"\r")
+
+
+def field_count(file: TextFile, seg: Segment, sep: str) -> int:
+    """The most fields any of the segment's rows holds (the whole range read block by block)."""
+    separator = sep.encode()
+    return max((line.count(separator) for line in file.range(*seg.rows)), default=0) + 1

@@ -19,30 +19,34 @@ from collections.abc import Callable, Mapping
 from concurrent.futures import Future
 from contextlib import ExitStack
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pipeline.config import Campaign, Channel, Run
-from pipeline.errors import ConfigError, DataError, RunExistsError
+from pipeline.errors import ConfigError, RunExistsError
 from pipeline.formats import read_recording
-from pipeline.formats.base import Recording, SourceChannel, blocks, reading, require_regular_file
+from pipeline.formats.base import Recording, SourceChannel, blocks, require_regular_file
 from pipeline.formats.timebase import TimeBase, time_base
 from pipeline.layout import Layout
+from pipeline.stages.ingest_source import (
+    Column,
+    hash_in_background,
+    map_channels,
+    relevant_problems,
+    run_columns,
+    sha256_file,
+)
 from pipeline.stages.progress import Progress
 from pipeline.store import (
     ROW_GROUP_ROWS,
     TIME_COLUMN,
     RunWriter,
-    channel_metadata,
     read_run_schema,
     run_metadata,
     run_rows,
 )
-from pipeline.store import sha256_file as store_sha256
-from pipeline.units import to_si
 
 Confirm = Callable[[str], bool]
 """confirm(question) -> True to go ahead: asked before an existing raw run is replaced."""
@@ -61,12 +65,6 @@ class IngestResult:
     sample_rate_hz: float | None
     status: str
     warnings: tuple[str, ...]
-
-
-def sha256_file(path: Path) -> str:
-    """The sha256 of a file's bytes (hex), or a DataError naming it."""
-    with reading(path):
-        return store_sha256(path)
 
 
 def ingest_campaign(
@@ -178,7 +176,7 @@ def _ingest(
         return IngestResult(run.id, out, "kept", (), 0, None, "", ())
     cancel = threading.Event()
     if not hashing.done():  # hashed while the file is read and converted (both free the GIL)
-        hashing = _hash_in_background(file, cancel)
+        hashing = hash_in_background(file, cancel)
     try:
         return _convert(
             campaign, layout, run, file, out, columns, units, rate_hz, time_column, replace,
@@ -186,30 +184,6 @@ def _ingest(
         )  # fmt: skip
     finally:
         cancel.set()  # an error: the hash is not needed, nothing may keep the process alive
-
-
-def _hash_in_background(file: Path, cancel: threading.Event) -> Future[str]:
-    """The sha256 of ``file``, computed in a daemon thread that stops when ``cancel`` is set."""
-    import hashlib
-
-    result: Future[str] = Future()
-
-    def work() -> None:
-        try:
-            digest = hashlib.sha256()
-            with reading(file), open(file, "rb") as fh:
-                while block := fh.read(1 << 20):
-                    if cancel.is_set():
-                        result.cancel()
-                        return
-                    digest.update(block)
-            result.set_result(digest.hexdigest())
-        except BaseException as exc:  # handed to whoever waits for the hash
-            result.set_exception(exc)
-
-    result.set_running_or_notify_cancel()
-    threading.Thread(target=work, name=f"sha256 {file.name}", daemon=True).start()
-    return result
 
 
 def _convert(
@@ -233,11 +207,11 @@ def _convert(
         tick(f"{run.id}: reading {file.name}", 1, 1)
         if out.exists() and not replace:
             raise _exists_error(out, run, file)
-        pairs, warnings = _map_channels(campaign, run, rec, {**run.columns, **columns})
+        pairs, warnings = map_channels(campaign, run, rec, {**run.columns, **columns})
         sources = [src for _, src in pairs]
         base = time_base(rec, sources, time_column, rate_hz or run.sample_rate_hz, warnings)
-        columns_out = _columns(campaign, rec, pairs, {**run.units, **units}, warnings, run.id)
-        warnings[:0] = _relevant_problems(rec, pairs)
+        columns_out = run_columns(campaign, rec, pairs, {**run.units, **units}, warnings, run.id)
+        warnings[:0] = relevant_problems(rec, pairs)
         if rec.partial:
             warnings.append("the source file is truncated: the run is partial")
         status = "partial" if rec.partial else "complete"
@@ -311,140 +285,6 @@ def _exists_error(out: Path, run: Run, file: Path) -> RunExistsError:
     )
 
 
-def _map_channels(
-    campaign: Campaign, run: Run, rec: Recording, columns: dict[str, str]
-) -> tuple[list[tuple[Channel, SourceChannel]], list[str]]:
-    chans = campaign.acquisition.channels
-    warnings: list[str] = []
-    if columns:
-        pairs = [(ch, rec.channel(columns[ch.name])) for ch in chans if ch.name in columns]
-        left = [ch.name for ch in chans if ch.name not in columns]
-        if left:
-            warnings.append(f"channels not mapped to a column, not in this run: {', '.join(left)}")
-        return pairs, warnings
-    found = {}
-    for ch in chans:
-        try:
-            found[ch.name] = rec.channel(ch.name)
-        except DataError:
-            continue
-    if len(found) == len(chans):
-        return [(ch, found[ch.name]) for ch in chans], warnings
-    filled = [c for c in rec.channels if c.samples]
-    if not found and len(filled) == len(chans):
-        pairs = list(zip(chans, filled, strict=True))
-        desc = ", ".join(f"{ch.name} <- {src.name!r}" for ch, src in pairs)
-        warnings.append(f"channels mapped to columns by order: {desc}")
-        return pairs, warnings
-    missing = [ch.name for ch in chans if ch.name not in found]
-    known = ", ".join(repr(c.name) for c in rec.channels)
-    example = f'{missing[0]} = "COLUMN"'
-    raise DataError(
-        f"{rec.path}: cannot tell which column holds channel {', '.join(missing)} (the file "
-        f"holds {known}); map them with columns = {{ {example} }} in run {run.id!r}, or "
-        f"--column {missing[0]}=COLUMN"
-    )
-
-
-@dataclass(frozen=True)
-class _Column:
-    """One channel of the run: the file's column it comes from and how it becomes SI."""
-
-    name: str
-    source: SourceChannel
-    convert: Callable[[np.ndarray], Any]  # to_si for this column's unit
-    where: str
-    meta: dict[str, Any]
-    run_id: str = ""
-
-    def si(self, start: int, stop: int, samples: int) -> np.ndarray:
-        """Samples ``start`` to ``stop`` in SI units; a DataError names the first sample that
-        is not a number (and how many of the ``samples`` are not)."""
-        values = self.source.data[start:stop]
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            rest = sum(self._bad(a, b) for a, b in blocks(samples, ROW_GROUP_ROWS) if a >= stop)
-            raise DataError(
-                f"{self.where}: {bad.size + rest} NaN, infinite or empty samples (first at "
-                f"sample {start + int(bad[0])}); fix the file or cut it before that sample"
-            )
-        with np.errstate(over="ignore", invalid="ignore"):
-            si = np.asarray(self.convert(values).values)
-        bad = np.flatnonzero(~np.isfinite(si))
-        if bad.size:  # a finite value in the file's unit can overflow in m/s^2 (1e308 g)
-            raise DataError(
-                f"{self.where}: run {self.run_id!r}, sample {start + int(bad[0])} "
-                f"({values[bad[0]]:g} in the file) is not finite once converted to SI units "
-                "(it overflows); fix the file or cut it before that sample"
-            )
-        return si
-
-    def _bad(self, start: int, stop: int) -> int:
-        return int(np.count_nonzero(~np.isfinite(self.source.data[start:stop])))
-
-
-def _columns(
-    campaign: Campaign,
-    rec: Recording,
-    pairs: list[tuple[Channel, SourceChannel]],
-    units: dict[str, str],
-    warnings: list[str],
-    run_id: str = "",
-) -> list[_Column]:
-    """The run's channels with their units checked (the samples are converted as they are
-    written); appends the conversions' notes to ``warnings``."""
-    out = []
-    declared = _declared_channel_keys(campaign)
-    for ch, src in pairs:
-        where = f"{rec.path}: column {src.name!r} (channel {ch.name})"
-        unit = units.get(ch.name) or src.unit
-        if not unit:
-            raise DataError(
-                f'{where}: the file gives no unit; add units = {{ {ch.name} = "g" }} to the '
-                f"run, or --unit {ch.name}=UNIT (g, m/s^2, mm/s^2, in/s^2, V...)"
-            )
-        if units.get(ch.name) and src.unit and units[ch.name] != src.unit:
-            warnings.append(f"{ch.name}: the file says {src.unit!r}; {units[ch.name]!r} is used")
-        convert = partial(
-            to_si,
-            unit_text=unit,
-            role=ch.role,
-            sensitivity_mv_per_g=ch.sensitivity_mv_per_g,
-            where=where,
-        )
-        conv = convert(np.empty(0))  # the unit's checks and notes, before any sample is read
-        warnings.extend(w.replace(f"{rec.path}: ", "") for w in conv.warnings)
-        meta = channel_metadata(
-            ch,
-            unit=conv.unit,
-            source_column=src.name,
-            source_unit=conv.source_unit,
-            **_undeclared_hardware(ch, declared),
-        )
-        out.append(_Column(ch.name, src, convert, where, meta, run_id))
-    return out
-
-
-HARDWARE_KEYS = ("sensitivity_mv_per_g", "range_g", "coupling", "iepe_current_ma")
-
-
-def _declared_channel_keys(campaign: Campaign) -> dict[str, set[str]]:
-    """The keys each channel's campaign entry states (defaults are not facts about a file)."""
-    doc = campaign.document.get("acquisition", {}).get("channels", [])
-    return {c.get("name", ""): set(c) for c in doc if isinstance(c, dict)}
-
-
-def _undeclared_hardware(ch: Channel, declared: dict[str, set[str]]) -> dict[str, None]:
-    return {k: None for k in HARDWARE_KEYS if k not in declared.get(ch.name, set())}
-
-
-def _relevant_problems(rec: Recording, pairs: list[tuple[Channel, SourceChannel]]) -> list[str]:
-    """The reader's problems, without those about columns this run does not use."""
-    used = {src.name for _, src in pairs}
-    others = [c.name for c in rec.channels if c.name not in used]
-    return [p for p in rec.problems if not any(p.startswith(f"{o}: ") for o in others)]
-
-
 HELD_BLOCKS = 8
 """Blocks converted while the source's sha256 (named in the run's metadata, which opens the
 file) is still being computed: they wait in memory, at most this many (64 MB for 3 channels)."""
@@ -453,7 +293,7 @@ file) is still being computed: they wait in memory, at most this many (64 MB for
 def _write(
     out: Path,
     base: TimeBase,
-    columns: list[_Column],
+    columns: list[Column],
     meta_of: Callable[[str], dict[str, Any]],
     digest: Future[str],
     replace: bool,

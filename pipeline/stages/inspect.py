@@ -14,7 +14,7 @@ import numpy as np
 
 from pipeline.formats import read_recording
 from pipeline.formats.base import Recording, Samples, SourceChannel, blocks
-from pipeline.stages.ingest import sha256_file
+from pipeline.stages.ingest_source import sha256_file
 from pipeline.store import ROW_GROUP_ROWS
 from pipeline.units import parse_unit
 
