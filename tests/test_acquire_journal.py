@@ -347,3 +347,27 @@ def test_a_disk_full_recording_is_recovered_as_disk_full(
     warnings = read_raw_run(layout.raw_run("demo", "l020")).meta["warnings"]
     assert any("the disk was full" in w for w in warnings)
     assert not any("process killed" in w for w in warnings)
+
+
+@pytest.mark.parametrize("where", ["payload", "header"])
+def test_a_journal_damaged_in_its_middle_is_kept_not_cut(setup, where: str) -> None:
+    """A flipped bit in the second of four records: the two after it were confirmed on disk,
+    so the recovery refuses (naming the record) and keeps the journal, instead of dropping
+    them as a torn final write."""
+    from pipeline.errors import DataError
+
+    layout, campaign, run = setup
+    _killed_journal(layout, campaign, run, 4)
+    folder = layout.journal_dir("demo", "l020")
+    path = folder / JOURNAL_NAME
+    data = bytearray(path.read_bytes())
+    record = 24 + 2 * 7 * 8
+    data[16 + record + (30 if where == "payload" else 1)] ^= 0x10  # the record's data or magic
+    path.write_bytes(bytes(data))
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    with pytest.raises(DataError, match=r"record 2 \(at byte 152\) is damaged and intact"):
+        recover(layout, campaign)
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.name != "lock"} == {
+        k: v for k, v in before.items() if k != "lock"
+    }
+    assert not layout.raw_run("demo", "l020").exists()

@@ -207,6 +207,12 @@ def iter_journal(folder: Path, contents: JournalContents | None = None) -> Itera
 
     Reading stops at the first record that is short or fails its CRC (a torn final write);
     ``contents`` (if given) is filled in with the counts, the overloads and the bytes dropped.
+
+    Raises
+    ------
+    DataError
+        When an intact record follows the one that fails: the journal is damaged in its middle
+        (a crash only ever cuts its end), and dropping the rest would lose confirmed samples.
     """
     fh, n_channels = open_journal(folder)
     info = contents if contents is not None else JournalContents(n_channels)
@@ -219,6 +225,7 @@ def iter_journal(folder: Path, contents: JournalContents | None = None) -> Itera
         while position < size:
             chunk = _read_record(fh, n_channels)
             if chunk is None:
+                _refuse_damaged_middle(Path(folder) / JOURNAL_NAME, position, info, n_channels)
                 info.dropped_bytes = size - position
                 return
             data, mask = chunk
@@ -245,6 +252,27 @@ def _read_record(fh: Any, n_channels: int) -> tuple[np.ndarray, int] | None:
         return None
     data = np.frombuffer(payload, dtype=np.float64).reshape(channels, samples)
     return data, mask
+
+
+def _refuse_damaged_middle(
+    path: Path, position: int, info: JournalContents, n_channels: int
+) -> None:
+    """Raise when an intact record lies after the failing one at ``position``."""
+    import mmap
+
+    with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as view:
+        at = view.find(RECORD_MAGIC, position + 1)
+        while at >= 0:
+            fh.seek(at)
+            if _read_record(fh, n_channels) is not None:
+                raise DataError(
+                    f"{path}: record {info.records + 1} (at byte {position}) is damaged and "
+                    f"intact records follow it (from byte {at}): the journal is damaged in its "
+                    f"middle, not cut by a crash, so it is kept as it is ({info.samples} "
+                    "samples per channel before the damage); copy its folder somewhere safe "
+                    "before anything else"
+                )
+            at = view.find(RECORD_MAGIC, at + 1)
 
 
 def scan_journal(folder: Path) -> JournalContents:
