@@ -685,6 +685,35 @@ def test_a_worker_killed_by_the_system_fails_the_run_with_a_clear_message(
     assert done.returncode == 0, done.stderr
 
 
+def test_a_run_killed_outright_leaves_no_pool_process_behind(tmp_path: Path) -> None:
+    """SIGKILL of the main process alone (the out-of-memory killer): the fork server and the
+    workers end within seconds, a worker's step unwinding as on SIGTERM, instead of waiting
+    forever for work that will never come (and holding hundreds of MB each)."""
+    import contextlib
+    import os
+    import signal
+    import time
+
+    root = tmp_path / "r"
+    longer = CAMPAIGN_TOML.replace("sample_rate_hz = 1000", "sample_rate_hz = 5000")
+    write_campaign(root, longer.replace("duration_s = 4", "duration_s = 60"))
+    assert aptmd(root, "acquire", "demo", "--yes")[0] == 0
+    cmd = [sys.executable, "-m", "pipeline.cli", "--root", str(root), "run", "--jobs", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    try:
+        _busy_worker(proc.pid, within_s=60)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=60)
+        deadline = time.monotonic() + 20
+        while _session_processes(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert _session_processes(proc.pid) == []
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
 def _busy_worker(sid: int, within_s: float) -> int:
     """The pid of a pool worker of the session (a child of the fork server) once it is
     running a step: it has used 0.1 s of processor time since it was forked."""

@@ -8,12 +8,18 @@ workers after one of them died) and SIGHUP (the terminal closed) unwind the step
 then end the worker. A signal that
 arrives while a step is unwinding waits until the unwinding is done, so that a clean-up is never
 cut short.
+
+A killed ``aptmd run`` (SIGKILL, out of memory) cannot tell its pool to end: the fork server
+and each worker watch their parent (:func:`watch_parent`) and end when it is gone, a worker as
+on SIGTERM (its step unwinds), instead of waiting forever for work that will never come.
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -30,10 +36,28 @@ if hasattr(signal, "SIGHUP"):
     STOPS[signal.SIGHUP] = "hangup (the terminal closed)"
 
 
+PARENT_POLL_S = 0.5
+
+
 def init() -> None:
-    """The pool's initializer: install the handler for SIGINT and the stop signals."""
+    """The pool's initializer: install the handler for SIGINT and the stop signals, and end
+    the worker (as SIGTERM does) when the fork server that forked it is gone."""
     for signum in (signal.SIGINT, *STOPS):
         signal.signal(signum, _on_signal)
+    watch_parent(lambda: os.kill(os.getpid(), signal.SIGTERM))
+
+
+def watch_parent(on_gone: Callable[[], None]) -> None:
+    """Call ``on_gone`` (once, from a daemon thread) when this process's parent has died
+    (the process was handed to another: its parent id changed, or is already init's)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent != 1:
+            time.sleep(PARENT_POLL_S)
+        on_gone()
+
+    threading.Thread(target=watch, name="watch parent", daemon=True).start()
 
 
 def call(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:

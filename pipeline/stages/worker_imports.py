@@ -11,7 +11,13 @@ from __future__ import annotations
 import gc
 import importlib
 import io
+import os
 from contextlib import redirect_stdout
+
+from pipeline.stages import worker
+
+worker.watch_parent(lambda: os._exit(1))  # first: the aptmd that started this server may die
+# while the libraries below are imported (a few seconds), and the server must end with it
 
 LIBRARIES = (
     "pandas",
