@@ -18,6 +18,7 @@ the writer closes, after the last value):
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 from typing import Any
 
@@ -98,38 +99,65 @@ def _computed(pf: Any) -> str:
 def seal_file_hash(path: Path) -> str:
     """Put the file hash into a run file just closed with ``FILE_HASH_PLACEHOLDER`` as its
     ``FILE_HASH_KEY`` value (in place, same length); return it. Called on the temporary file,
-    before it is fsynced and renamed."""
+    before it is fsynced and renamed. Reads the file block by block (bounded memory)."""
     with open(path, "r+b") as fh:
-        data = fh.read()
-        at = data.rfind(FILE_HASH_PLACEHOLDER, _footer_start(data))
-        if at < 0:
+        start, footer = _footer(fh)
+        found = footer.rfind(FILE_HASH_PLACEHOLDER)
+        if found < 0:
             raise ValueError(f"{path}: no file-hash placeholder in the Parquet footer")
-        digest = hashlib.sha256(data).hexdigest()
-        fh.seek(at)
+        digest = _sha256_reading_as(fh, start + found, FILE_HASH_PLACEHOLDER)
+        fh.seek(start + found)
         fh.write(digest.encode("ascii"))
     return digest
 
 
-def _footer_start(data: bytes | memoryview) -> int:
-    """Where a Parquet file's footer (its Thrift metadata) begins."""
-    if len(data) < 12 or bytes(data[-4:]) != b"PAR1":
+BLOCK_BYTES = 1 << 20
+
+
+def _footer(fh: Any) -> tuple[int, bytes]:
+    """Where a Parquet file's footer (its Thrift metadata) begins, and its bytes."""
+    size = os.fstat(fh.fileno()).st_size
+    if size < 12:
+        raise ValueError("not a whole Parquet file (shorter than its magic numbers)")
+    fh.seek(size - 8)
+    tail = fh.read(8)
+    if tail[4:] != b"PAR1":
         raise ValueError("not a whole Parquet file (no PAR1 at its end)")
-    length = int.from_bytes(data[-8:-4], "little")
-    if length > len(data) - 12:
+    length = int.from_bytes(tail[:4], "little")
+    if length > size - 12:
         raise ValueError("the footer length is larger than the file")
-    return len(data) - 8 - length
+    fh.seek(size - 8 - length)
+    return size - 8 - length, fh.read(length)
 
 
-def _file_digest(data: bytes, stored: str) -> str:
-    """The file hash of ``data`` whose footer holds ``stored`` as the hash's value."""
-    at = data.rfind(stored.encode("ascii"), _footer_start(data))
-    if at < 0:
-        raise ValueError("the stored file hash is not in the footer")
-    view = memoryview(data)
-    digest = hashlib.sha256(view[:at])
-    digest.update(FILE_HASH_PLACEHOLDER)
-    digest.update(view[at + len(FILE_HASH_PLACEHOLDER) :])
+def _sha256_reading_as(fh: Any, at: int, value: bytes) -> str:
+    """The sha256 of the file with the bytes at ``at`` read as ``value`` (same length),
+    block by block."""
+    digest = hashlib.sha256()
+    buffer = bytearray(BLOCK_BYTES)
+    view = memoryview(buffer)
+    fh.seek(0)
+    left = at
+    while left > 0:
+        n = fh.readinto(view[: min(BLOCK_BYTES, left)])
+        if not n:
+            raise ValueError("the file ended before its footer")
+        digest.update(view[:n])
+        left -= n
+    digest.update(value)
+    fh.seek(at + len(value))
+    while n := fh.readinto(view):
+        digest.update(view[:n])
     return digest.hexdigest()
+
+
+def _file_digest(fh: Any, stored: str) -> str:
+    """The file hash of the file whose footer holds ``stored`` as the hash's value."""
+    start, footer = _footer(fh)
+    found = footer.rfind(stored.encode("ascii"))
+    if found < 0:
+        raise ValueError("the stored file hash is not in the footer")
+    return _sha256_reading_as(fh, start + found, FILE_HASH_PLACEHOLDER)
 
 
 def _stored_file_hash(pf: Any) -> str | None:
@@ -152,9 +180,10 @@ def verify_raw_run(path: Path) -> str:
 def verify_run_file(path: Path, *, what: str = "raw run file", fix: str = RAW_FIX) -> str:
     """Check that a run file still holds what was written; return its content hash.
 
-    A file with a file hash is read once and its bytes hashed (no decoding); one with only a
-    content hash (written before files had a file hash) has every value decoded and hashed. A
-    file with neither (written by another tool) is accepted and its content hash computed.
+    A file with a file hash is read once, block by block, and its bytes hashed (no decoding);
+    one with only a content hash (written before files had a file hash) has every value decoded
+    and hashed. A file with neither (written by another tool) is accepted and its content hash
+    computed.
     Returns the content hash (the stored one when the file hash proves the bytes unchanged).
 
     Raises
@@ -191,14 +220,13 @@ def verify_run_file(path: Path, *, what: str = "raw run file", fix: str = RAW_FI
 
 
 def _verified(path: Path, what: str, fix: str) -> str:
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    data = path.read_bytes()
-    pf = pq.ParquetFile(pa.BufferReader(data))
+    pf = pq.ParquetFile(path)
     stored_file, stored = _stored_file_hash(pf), _stored(pf)
     if stored_file is not None:
-        actual_file = _file_digest(data, stored_file)
+        with open(path, "rb") as fh:
+            actual_file = _file_digest(fh, stored_file)
         if actual_file != stored_file:
             raise DataError(
                 f"{path}: damaged or changed {what}: its bytes no longer match the file hash "
