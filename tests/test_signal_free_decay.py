@@ -46,6 +46,22 @@ def test_estimators_meet_the_stated_accuracy(spc: int, zeta: float) -> None:
         assert 0 < r.damping_ratio_envelope_std < 0.02 * zeta
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_a_long_quiet_tail_after_the_decay_does_not_move_the_estimates(seed: int) -> None:
+    """A record that goes on long after the decay has died (released, then left recording):
+    the tail's rare noise excursions beyond 3 sigma are no oscillation cycles."""
+    fs, zeta = 40 * F_N, 0.05
+    t = np.arange(int(60 * fs)) / fs
+    wn = 2 * np.pi * F_N
+    rng = np.random.default_rng(seed)
+    x = np.exp(-zeta * wn * t) * np.cos(wn * np.sqrt(1 - zeta**2) * t)
+    r = free_decay(t, x + 0.002 * rng.standard_normal(t.size), 0.05)
+    assert r.problems == ()
+    assert r.natural_frequency_hz == pytest.approx(F_N, rel=1e-3)
+    assert r.damping_ratio_envelope == pytest.approx(zeta, rel=0.02)
+    assert r.damping_ratio_logdec == pytest.approx(zeta, rel=0.05)
+
+
 @pytest.mark.parametrize("spc", sorted(ACCURACY))
 def test_settling_time_within_its_resolution(spc: int) -> None:
     zeta = 0.03

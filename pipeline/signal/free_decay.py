@@ -204,7 +204,10 @@ def free_decay(
     if not noise > 0:  # a quantised, quiet tail: half its resolution
         gaps = np.diff(np.unique(tail))
         noise = 0.5 * float(gaps.min()) if gaps.size else 1e-12 * float(np.max(np.abs(seg)))
-    strong = np.abs(seg) > 3 * noise
+    # the decay ends at the last sample that noise alone would not reach in a record this long
+    # (Gaussian extremes grow as sqrt(2 ln n)); with 3 noise, a long quiet tail's own excursions
+    # would stretch it, and their sparse crossings would pull the frequency down
+    strong = np.abs(seg) > max(3.0, np.sqrt(2.0 * np.log(seg.size)) + 1.0) * noise
     last_strong = int(np.flatnonzero(strong)[-1]) if strong.any() else seg.size - 1
     centred = seg - np.median(tail)
     fd0 = _crossing_frequency(tau[: last_strong + 1], centred[: last_strong + 1], noise)
