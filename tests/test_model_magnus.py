@@ -15,7 +15,7 @@ from pipeline.model import (
     StepLength,
     simulate,
 )
-from pipeline.model.solve_magnus import BLOCK, _scan, expm_batched
+from pipeline.model.solve_magnus import _BLOCK, _expm_batched, _scan
 
 STAND = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
 FS = 12800.0
@@ -36,12 +36,12 @@ def test_batched_exponential_matches_scipy() -> None:
     rng = np.random.default_rng(7)
     x = rng.standard_normal((50, 6, 6)) * np.logspace(-3, 1.3, 50)[:, None, None]
     expected = np.stack([scipy.linalg.expm(m) for m in x])
-    np.testing.assert_allclose(expm_batched(x), expected, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(_expm_batched(x), expected, rtol=1e-9, atol=1e-11)
 
 
 def test_blocked_scan_equals_the_plain_recursion() -> None:
     rng = np.random.default_rng(8)
-    n = 3 * BLOCK + 17
+    n = 3 * _BLOCK + 17
     phi = np.eye(4) + 0.01 * rng.standard_normal((n, 4, 4))
     w = rng.standard_normal((n, 4))
     s = [rng.standard_normal(4)]

@@ -15,8 +15,12 @@ sampled input the activation happens at the first sample at or after the activat
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Any
 
+import numpy as np
+from numpy.typing import ArrayLike
+
+from pipeline.arrays import FloatArray
 from pipeline.errors import ConfigError
 from pipeline.model.excitation import Sampled, Sine
 from pipeline.model.parameters import StandParameters, check_length
@@ -29,14 +33,14 @@ BEFORE_MODES = ("absent", "locked")
 
 def simulate_activation(
     params: StandParameters,
-    t_s: np.ndarray,
+    t_s: ArrayLike,
     *,
     excitation: Sine | Sampled,
     length_m: float,
     activation_s: float,
     before: str = "absent",
     kind: str = "base",
-    initial_state: np.ndarray | None = None,
+    initial_state: FloatArray | None = None,
 ) -> SimResult:
     """Simulate with the damper inactive until ``activation_s``, then free at ``length_m``.
 
@@ -71,20 +75,23 @@ def simulate_activation(
     t0 = float(activation_s)
     if isinstance(excitation, Sampled) and t_s[0] < t0 < t_s[-1]:
         t0 = float(t_s[int(np.searchsorted(t_s, t0 - 1e-9 * (t_s[1] - t_s[0])))])
-    common = {"excitation": excitation, "kind": kind, "initial_state": initial_state}
+
+    def part(grid: FloatArray, state: FloatArray | None, **mode: Any) -> SimResult:
+        return simulate(params, grid, excitation=excitation, kind=kind, initial_state=state, **mode)
+
     if t0 <= t_s[0]:
-        result = simulate(params, t_s, length=length_m, **common)
+        result = part(t_s, initial_state, length=length_m)
     elif t0 >= t_s[-1]:
-        result = simulate(params, t_s, pendulum=before, **common)
+        result = part(t_s, initial_state, pendulum=before)
     else:
         split = int(np.searchsorted(t_s, t0, side="left"))
         on_grid = t_s[split] == t0
         first_grid = t_s[: split + 1] if on_grid else np.append(t_s[:split], t0)
-        first = simulate(params, first_grid, pendulum=before, **common)
+        first = part(first_grid, initial_state, pendulum=before)
         x, _, xd, _ = first.final_state()
         second_grid = t_s[split:] if on_grid else np.insert(t_s[split:], 0, t0)
-        common["initial_state"] = [x, 0.0, xd, 0.0]  # released: hanging straight down
-        second = simulate(params, second_grid, length=length_m, **common)
+        released = np.array([x, 0.0, xd, 0.0])  # released: hanging straight down
+        second = part(second_grid, released, length=length_m)
         result = join_results([first, second], drop_shared=not on_grid)
         result.metadata["solver"] = second.metadata["solver"]
     result.metadata["activation"] = {"activation_s": t0, "before": before, "length_m": length_m}

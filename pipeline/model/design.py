@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.arrays import FloatArray
 from pipeline.errors import ConfigError
 from pipeline.model.frequency import frequency_response, transmissibility
 from pipeline.model.parameters import StandParameters, check_length
@@ -207,7 +208,7 @@ def den_hartog_fixed_frequencies_hz(params: StandParameters) -> tuple[float, flo
     return low * omega_n / (2 * math.pi), high * omega_n / (2 * math.pi)
 
 
-def _peak(frequency_hz: np.ndarray, magnitude: np.ndarray) -> tuple[float, float]:
+def _peak(frequency_hz: FloatArray, magnitude: FloatArray) -> tuple[float, float]:
     """Largest value on the grid, refined by a parabola through its neighbours."""
     i = int(np.argmax(magnitude))
     if 0 < i < magnitude.size - 1:

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.arrays import FloatArray
 from pipeline.errors import ConfigError
 
 
@@ -127,7 +128,20 @@ class StepCoefficient(CoefficientSchedule):
 
 
 def as_coefficient(value: float | CoefficientSchedule, name: str) -> CoefficientSchedule:
-    """A schedule from a float (constant) or a schedule object."""
+    """A schedule from a float (constant) or a schedule object.
+
+    Parameters
+    ----------
+    value : float or CoefficientSchedule
+        A constant coefficient (N/m for a stiffness, N s/m for a damping) or a schedule,
+        returned as it is.
+    name : str
+        The coefficient's name in error messages (``"stiffness"``, ``"damping"``).
+
+    Returns
+    -------
+    CoefficientSchedule
+    """
     if isinstance(value, CoefficientSchedule):
         return value
     return ConstantCoefficient(_check_positive(value, name, allow_zero=True))
@@ -171,7 +185,7 @@ class FrameDrift:
     def breakpoints(self) -> tuple[float, ...]:
         return tuple(sorted({*self.stiffness.breakpoints, *self.damping.breakpoints}))
 
-    def check_on(self, t_s: np.ndarray) -> None:
+    def check_on(self, t_s: FloatArray) -> None:
         """Raise when k is not > 0 or c is negative somewhere on the grid."""
         k, c = self.at(t_s)
         for name, values, ok in (

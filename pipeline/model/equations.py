@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.arrays import FloatArray
 from pipeline.errors import ConfigError
 from pipeline.model.parameters import StandParameters
 
@@ -37,7 +38,26 @@ Array = Any  # float or numpy array, broadcast together
 
 
 def check_equations(equations: str, nonlinear: bool) -> str:
-    """Validate the equation variant; the paper's variant exists only in linearised form."""
+    """Validate the equation variant; the paper's variant exists only in linearised form.
+
+    Parameters
+    ----------
+    equations : {"correct", "paper"}
+        ``"correct"``: the equations of ``design/physics.md``; ``"paper"``: the paper's printed
+        linearised ones.
+    nonlinear : bool
+        Whether the nonlinear model is asked for (``"paper"`` has none).
+
+    Returns
+    -------
+    str
+        ``equations``, checked.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown variant, or ``"paper"`` with ``nonlinear=True``.
+    """
     if equations not in EQUATIONS:
         raise ConfigError(f"equations = {equations!r}; expected 'correct' or 'paper'")
     if equations == "paper" and nonlinear:
@@ -50,7 +70,22 @@ def check_equations(equations: str, nonlinear: bool) -> str:
 
 
 def check_kind(kind: str) -> str:
-    """Validate the excitation kind: ``"base"`` (table acceleration) or ``"force"``."""
+    """Validate the excitation kind: ``"base"`` (table acceleration) or ``"force"``.
+
+    Parameters
+    ----------
+    kind : {"base", "force"}
+
+    Returns
+    -------
+    str
+        ``kind``, checked.
+
+    Raises
+    ------
+    ConfigError
+        For any other value.
+    """
     if kind not in KINDS:
         raise ConfigError(f"kind = {kind!r}; expected 'base' (shake table) or 'force'")
     return kind
@@ -62,7 +97,7 @@ def linear_matrices(
     rate_m_s: float = 0.0,
     accel_m_s2: float = 0.0,
     equations: str = "correct",
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Mass, damping and stiffness matrices of the linearised model, q = [x, phi].
 
     Parameters
@@ -99,11 +134,24 @@ def linear_matrices(
     return mass, damping, stiffness
 
 
-def load_vector(params: StandParameters, length_m: float, kind: str) -> np.ndarray:
+def load_vector(params: StandParameters, length_m: float, kind: str) -> FloatArray:
     """Generalised load per unit input, shape (2,), for q = [x, phi].
 
     ``kind="force"``: [1, 0] per newton on the trolley. ``kind="base"``: the table load per
     unit table acceleration, which enters **both** equations: -[m_t + m_p, m_p l].
+
+    Parameters
+    ----------
+    params : StandParameters
+    length_m : float
+        Cable length l, m.
+    kind : {"force", "base"}
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        The load on (x, phi) per unit input: per N of force (``"force"``) or per m/s^2 of table
+        acceleration (``"base"``).
     """
     check_kind(kind)
     if kind == "force":
@@ -184,11 +232,31 @@ def jacobian(
     equations: str = "correct",
     nonlinear: bool = False,
     frame: tuple[float, float] | None = None,
-) -> np.ndarray:
+) -> FloatArray:
     """Analytic Jacobian d[x', phi', x'', phi''] / d[x, phi, x', phi'], shape (4, 4).
 
     In the nonlinear model the inputs enter through cos(phi) and the phi-dependent mass matrix.
     ``frame``: (k, c) at this time, as in :func:`accelerations`.
+
+    Parameters
+    ----------
+    params : StandParameters
+    state : tuple of 4 floats
+        (x m, phi rad, x' m/s, phi' rad/s).
+    length : tuple of 3 floats
+        (l m, l' m/s, l'' m/s^2).
+    force_n : float
+        Force on the trolley, N.
+    table_accel_m_s2 : float
+        Table acceleration, m/s^2.
+    equations : {"correct", "paper"}
+    nonlinear : bool
+    frame : tuple of 2 floats, optional
+        The frame's (k N/m, c N s/m) at this time, in place of those of ``params``.
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
     """
     check_equations(equations, nonlinear)
     if frame is not None:
@@ -238,7 +306,21 @@ def horizontal_momentum(
     state: tuple[Array, Array, Array, Array],
     length: tuple[Array, Array, Array],
 ) -> Array:
-    """Horizontal momentum (m_t+m_p) x' + m_p (l' sin(phi) + l cos(phi) phi'), kg m/s."""
+    """Horizontal momentum (m_t+m_p) x' + m_p (l' sin(phi) + l cos(phi) phi'), kg m/s.
+
+    Parameters
+    ----------
+    params : StandParameters
+    state : tuple of 4 floats or arrays
+        (x m, phi rad, x' m/s, phi' rad/s).
+    length : tuple of 3 floats or arrays
+        (l m, l' m/s, l'' m/s^2).
+
+    Returns
+    -------
+    float or ndarray
+        The momentum in kg m/s, of the shape of the inputs.
+    """
     _, phi, xd, phid = state
     l, ld, _ = length  # noqa: E741 (l is the cable length, as in the equations)
     mp = params.pendulum_mass_kg
@@ -257,6 +339,21 @@ def energy_terms(
     Returns a dict with ``T2`` (quadratic in the velocities), ``T1`` (m_p l' sin(phi) x'),
     ``T0`` (m_p l'^2 / 2), ``V`` (spring + gravity), ``energy`` = T + V and the Jacobi function
     ``jacobi`` = T2 - T0 + V.
+
+    Parameters
+    ----------
+    params : StandParameters
+    state : tuple of 4 floats or arrays
+        (x m, phi rad, x' m/s, phi' rad/s).
+    length : tuple of 3 floats or arrays
+        (l m, l' m/s, l'' m/s^2).
+    stiffness_n_per_m : float or ndarray, optional
+        The frame's stiffness k(t), N/m (default: that of ``params``).
+
+    Returns
+    -------
+    dict of str to float or ndarray
+        ``T2``, ``T1``, ``T0``, ``V``, ``energy`` and ``jacobi``, J.
     """
     x, phi, xd, phid = state
     l, ld, _ = length  # noqa: E741 (l is the cable length, as in the equations)
@@ -281,6 +378,23 @@ def jacobi_rate(
 
     ``frame``: (k, k', c) at these times for a drifting frame; V = k(t) x^2 / 2 then adds
     -dL/dt|explicit = +k'(t) x^2 / 2 (physics.md, adaptive retuning).
+
+    Parameters
+    ----------
+    params : StandParameters
+    state : tuple of 4 floats or arrays
+        (x m, phi rad, x' m/s, phi' rad/s).
+    length : tuple of 3 floats or arrays
+        (l m, l' m/s, l'' m/s^2).
+    force_n : float or ndarray
+        Force on the trolley, N.
+    frame : tuple of 3 floats or arrays, optional
+        (k N/m, k' N/(m s), c N s/m) of a drifting frame.
+
+    Returns
+    -------
+    float or ndarray
+        dJ/dt in W, of the shape of the inputs.
     """
     x, phi, xd, phid = state
     l, ld, ldd = length  # noqa: E741 (l is the cable length, as in the equations)
@@ -304,10 +418,25 @@ def damping_stiffness_arrays(
     ldd: Any,
     equations: str = "correct",
     frame: tuple[Any, Any] | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray]:
     """C and K of :func:`linear_matrices` for arrays of l, l', l'': shapes (N, 2, 2).
 
     ``frame``: (k, c) arrays (or floats) of a drifting frame in place of those of ``params``.
+
+    Parameters
+    ----------
+    params : StandParameters
+    l, ld, ldd : float or ndarray, shape (N,)
+        Cable length (m) and its first and second time derivatives (m/s, m/s^2).
+    equations : {"correct", "paper"}
+    frame : tuple of 2 floats or arrays, optional
+        (k N/m, c N s/m) of a drifting frame.
+
+    Returns
+    -------
+    damping, stiffness : ndarray, shape (N, 2, 2)
+        C and K of the linear model (units as in :func:`linear_matrices`) at each of the N
+    lengths.
     """
     check_equations(equations, nonlinear=False)
     mp = params.pendulum_mass_kg
@@ -328,8 +457,21 @@ def damping_stiffness_arrays(
     return damping, stiffness
 
 
-def load_vector_array(params: StandParameters, l: Any, kind: str) -> np.ndarray:  # noqa: E741
-    """:func:`load_vector` for an array of lengths: shape (N, 2)."""
+def load_vector_array(params: StandParameters, l: Any, kind: str) -> FloatArray:  # noqa: E741
+    """:func:`load_vector` for an array of lengths: shape (N, 2).
+
+    Parameters
+    ----------
+    params : StandParameters
+    l : float or ndarray, shape (N,)
+        Cable lengths, m.
+    kind : {"force", "base"}
+
+    Returns
+    -------
+    ndarray, shape (N, 2)
+        One load vector per length.
+    """
     check_kind(kind)
     out = np.zeros((np.size(l), 2))
     if kind == "force":

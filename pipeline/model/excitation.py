@@ -13,22 +13,51 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import FloatArray
 from pipeline.errors import ConfigError
 
 HOLDS = ("foh", "zoh")
 
 
 def check_hold(hold: str) -> str:
+    """Parameters
+    ----------
+    hold : {"foh", "zoh"}
+        How a sampled input is held between samples: linearly (first-order hold) or constant
+        (zero-order hold).
+
+    Returns
+    -------
+    str
+        ``hold``, checked.
+
+    Raises
+    ------
+    ConfigError
+        For any other value.
+    """
     if hold not in HOLDS:
         raise ConfigError(f"hold = {hold!r}; expected 'foh' (first-order) or 'zoh' (zero-order)")
     return hold
 
 
-def uniform_step(t_s: np.ndarray) -> float | None:
+def uniform_step(t_s: ArrayLike) -> float | None:
     """The step of a uniform time grid (its mean step), or None when the steps differ by more
     than 1e-9 of a step plus the round-off of the time stamps themselves: float64 times carry
-    half an ulp of their magnitude each, which at 1000 s is already 1e-9 of a 12.8 kHz step."""
+    half an ulp of their magnitude each, which at 1000 s is already 1e-9 of a 12.8 kHz step.
+
+    Parameters
+    ----------
+    t_s : array_like, shape (N,)
+        Sample times, s.
+
+    Returns
+    -------
+    float or None
+        The step in s, or None for an irregular grid (or fewer than two samples).
+    """
     t_s = np.asarray(t_s, dtype=float)
     if t_s.size < 2:
         return None
@@ -71,7 +100,7 @@ class Sine:
 class Sampled:
     """A uniformly sampled signal: ``values[i]`` at ``start_s + i / sample_rate_hz``."""
 
-    values: np.ndarray
+    values: FloatArray
     sample_rate_hz: float
     start_s: float = 0.0
     hold: str = "foh"
@@ -92,7 +121,7 @@ class Sampled:
         object.__setattr__(self, "values", values)
 
     @property
-    def time_s(self) -> np.ndarray:
+    def time_s(self) -> FloatArray:
         return self.start_s + np.arange(self.values.size) / self.sample_rate_hz
 
     def __call__(self, t_s: Any) -> Any:

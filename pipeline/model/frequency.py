@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.arrays import ComplexArray, FloatArray
 from pipeline.errors import ConfigError
 from pipeline.model.equations import check_kind, linear_matrices, load_vector
 from pipeline.model.parameters import StandParameters, check_length, check_pendulum_mode
@@ -29,14 +30,14 @@ class FrequencyResponse:
     pendulum_accel : absolute horizontal bob acceleration, m/s^2 per unit input.
     """
 
-    frequency_hz: np.ndarray
-    x: np.ndarray
-    phi: np.ndarray
-    frame_accel: np.ndarray
-    pendulum_accel: np.ndarray
+    frequency_hz: FloatArray
+    x: ComplexArray
+    phi: ComplexArray
+    frame_accel: ComplexArray
+    pendulum_accel: ComplexArray
 
 
-def _frequencies(frequency_hz: Any) -> np.ndarray:
+def _frequencies(frequency_hz: Any) -> FloatArray:
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
     if not np.all(np.isfinite(f)) or np.any(f < 0):
         raise ConfigError("frequency_hz must hold finite frequencies >= 0 Hz")
@@ -62,6 +63,13 @@ def frequency_response(
         Forcing frequencies, Hz.
     kind : {"force", "base"}
     pendulum : {"free", "locked", "absent"}
+
+    Returns
+    -------
+    FrequencyResponse
+        Complex amplitudes per unit input (per N of force, or per m/s^2 of table acceleration)
+        at each frequency: trolley displacement, pendulum angle and the absolute frame and bob
+        accelerations.
     """
     check_kind(kind)
     check_pendulum_mode(pendulum)
@@ -72,16 +80,21 @@ def frequency_response(
         m = eff.frame_mass_kg
         load = 1.0 if kind == "force" else -m
         drive = eff.frame_stiffness_n_per_m + 1j * w * eff.frame_damping_n_s_per_m
-        x = load / (drive - w**2 * m)
-        frame = -(w**2) * x if kind == "force" else drive / (drive - w**2 * m)
-        bob = frame.copy() if pendulum == "locked" else np.full_like(frame, np.nan)
-        return FrequencyResponse(f, x, np.zeros_like(x), frame, bob)
-    length_m = check_length(length_m)  # type: ignore[arg-type]
+        x_rigid = np.asarray(load / (drive - w**2 * m), dtype=np.complex128)
+        frame_rigid = np.asarray(
+            -(w**2) * x_rigid if kind == "force" else drive / (drive - w**2 * m),
+            dtype=np.complex128,
+        )
+        bob_rigid = (
+            frame_rigid.copy() if pendulum == "locked" else np.full_like(frame_rigid, np.nan)
+        )
+        return FrequencyResponse(f, x_rigid, np.zeros_like(x_rigid), frame_rigid, bob_rigid)
+    length_m = check_length(length_m)
     mass, damping, stiffness = linear_matrices(params, length_m)
     d = stiffness[None] - (w**2)[:, None, None] * mass[None] + 1j * w[:, None, None] * damping
     det = d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]
 
-    def solve(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def solve(b: FloatArray) -> tuple[ComplexArray, ComplexArray]:
         return (d[:, 1, 1] * b[0] - d[:, 0, 1] * b[1]) / det, (
             d[:, 0, 0] * b[1] - d[:, 1, 0] * b[0]
         ) / det
@@ -102,7 +115,7 @@ def frequency_response(
 
 def transmissibility(
     params: StandParameters, length_m: float | None, frequency_hz: Any, *, pendulum: str = "free"
-) -> np.ndarray:
+) -> ComplexArray:
     """Absolute frame acceleration per table acceleration (complex), closed form.
 
     Parameters
@@ -130,9 +143,9 @@ class Modes:
     frequency.
     ``damped_frequency_hz`` is Im(lambda) / 2 pi."""
 
-    frequency_hz: np.ndarray
-    damping_ratio: np.ndarray
-    damped_frequency_hz: np.ndarray
+    frequency_hz: FloatArray
+    damping_ratio: FloatArray
+    damped_frequency_hz: FloatArray
 
 
 def natural_frequencies(
@@ -146,6 +159,12 @@ def natural_frequencies(
     length_m : float or None
         Cable length, m (None allowed for a locked or absent pendulum).
     pendulum : {"free", "locked", "absent"}
+
+    Returns
+    -------
+    Modes
+        Undamped natural frequencies (Hz), damping ratios and damped frequencies (Hz), one per
+        mode, sorted by frequency.
     """
     length = float("nan") if length_m is None and pendulum != "free" else check_length(length_m)
     a, _ = state_space(params, length, kind="force", pendulum=pendulum)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+from collections.abc import Callable
 from typing import Any
 
 from pipeline.errors import ConfigError
@@ -17,7 +18,22 @@ PENDULUM_MODES = ("free", "locked", "absent")
 
 
 def check_pendulum_mode(pendulum: str) -> str:
-    """Return ``pendulum`` if it is one of ``"free"``, ``"locked"``, ``"absent"``, else raise."""
+    """Return ``pendulum`` if it is one of ``"free"``, ``"locked"``, ``"absent"``, else raise.
+
+    Parameters
+    ----------
+    pendulum : {"free", "locked", "absent"}
+
+    Returns
+    -------
+    str
+        ``pendulum``, checked.
+
+    Raises
+    ------
+    ConfigError
+        For any other value.
+    """
     if pendulum not in PENDULUM_MODES:
         raise ConfigError(
             f"pendulum = {pendulum!r} is not a pendulum mode; expected one of "
@@ -55,7 +71,7 @@ class StandParameters:
     gravity_m_per_s2: float = 9.81
 
     def __post_init__(self) -> None:
-        rules = {
+        rules: dict[str, tuple[Callable[[float], bool], str]] = {
             "frame_mass_kg": (lambda v: v > 0, "> 0"),
             "pendulum_mass_kg": (lambda v: v >= 0, ">= 0"),
             "frame_stiffness_n_per_m": (lambda v: v >= 0, ">= 0"),
@@ -69,9 +85,10 @@ class StandParameters:
                 raise ConfigError(
                     f"stand.{name} = {value!r} is not a number; give a finite number {rule}"
                 )
-            if not math.isfinite(value) or not ok(value):
+            number = float(value)
+            if not math.isfinite(number) or not ok(number):
                 raise ConfigError(f"stand.{name} = {value!r} breaks the rule {rule}; fix the value")
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, number)
 
     # Convenient symbols -------------------------------------------------------------------
     @property
@@ -118,8 +135,25 @@ class StandParameters:
         return self.replace(frame_mass_kg=mass, pendulum_mass_kg=0.0)
 
 
-def check_length(length_m: float, name: str = "length_m") -> float:
-    """Validate a cable length in metres (finite, > 0) and return it as a float."""
+def check_length(length_m: object, name: str = "length_m") -> float:
+    """Validate a cable length in metres (finite, > 0) and return it as a float.
+
+    Parameters
+    ----------
+    length_m : float
+        The value to check (anything: a bool, None or text is refused).
+    name : str
+        The key named in the error message.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ConfigError
+        When it is not a finite number > 0.
+    """
     if isinstance(length_m, bool) or not isinstance(length_m, numbers.Real):
         raise ConfigError(f"{name} = {length_m!r} is not a number; give a cable length in m > 0")
     if not math.isfinite(length_m) or length_m <= 0:

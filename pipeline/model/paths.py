@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.arrays import FloatArray
 from pipeline.model.drift import FrameDrift
 from pipeline.model.equations import accelerations
 from pipeline.model.excitation import Sampled, Sine, uniform_step
@@ -19,17 +20,42 @@ from pipeline.model.solve_ode import propagate_ode
 
 def lti_result(
     params: StandParameters,
-    time_s: np.ndarray,
-    a: np.ndarray,
-    b: np.ndarray,
-    states: np.ndarray,
-    u: np.ndarray,
+    time_s: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+    states: FloatArray,
+    u: FloatArray,
     kind: str,
     pendulum: str,
     length_m: float,
     excitation: Sine | Sampled,
     solver: str,
 ) -> SimResult:
+    """A :class:`SimResult` from the states of a constant-length linear solution.
+
+    Parameters
+    ----------
+    params : StandParameters
+    time_s : ndarray, shape (N,)
+        Output times, s.
+    a, b : ndarray
+        The state-space model (:func:`pipeline.model.solve_lti.state_space`) the states solve.
+    states : ndarray, shape (n, N) or (3 n / 2, N)
+        The states, with or without the accelerations appended (computed here when absent).
+    u : ndarray, shape (N,)
+        The input at ``time_s``: force (N) or table acceleration (m/s^2).
+    kind : {"force", "base"}
+    pendulum : {"free", "locked", "absent"}
+    length_m : float
+        The constant cable length, m.
+    excitation : Sine or Sampled
+    solver : str
+        The method, as the metadata records it.
+
+    Returns
+    -------
+    SimResult
+    """
     n = a.shape[0]
     if states.shape[0] == n:  # accelerations not yet appended
         states = np.vstack([states, derivatives(a, b, states, u)[n // 2 :]])
@@ -81,12 +107,12 @@ def _metadata(
 
 def simulate_piecewise(
     params: StandParameters,
-    t_s: np.ndarray,
+    t_s: FloatArray,
     excitation: Sine | Sampled,
     schedule: LengthSchedule,
     kind: str,
     equations: str,
-    state0: np.ndarray,
+    state0: FloatArray,
     options: dict[str, Any],
 ) -> SimResult:
     """Exact LTI solution where the length is constant; Magnus (or the ODE, for a ramp's
@@ -94,6 +120,26 @@ def simulate_piecewise(
 
     The varying stretch runs from the last sample at or before the change starts to the first
     sample after it ends; the length is constant outside, so the joins are exact.
+
+    Parameters
+    ----------
+    params : StandParameters
+    t_s : ndarray, shape (N,)
+        Output times, s (uniform where a sampled input is used).
+    excitation : Sine or Sampled
+    schedule : LengthSchedule
+        A schedule whose ``varying_interval`` is finite.
+    kind : {"force", "base"}
+    equations : {"correct", "paper"}
+    state0 : ndarray, shape (4,)
+        The state at ``t_s[0]``.
+    options : dict
+        ``method``, ``rtol``, ``atol`` of the ODE and ``magnus`` (whether the varying stretch
+        may use the Magnus integrator).
+
+    Returns
+    -------
+    SimResult
     """
     start_s, end_s = schedule.varying_interval  # type: ignore[misc]
     margin = 1e-9 * max(1.0, abs(end_s))  # a corner on the last sample still lies inside
@@ -149,6 +195,18 @@ def join_results(pieces: list[SimResult], *, drop_shared: bool = False) -> SimRe
 
     The shared sample is taken from the later piece (right-continuous at a jump), or dropped
     from both with ``drop_shared`` (a join time that is not an output time).
+
+    Parameters
+    ----------
+    pieces : list of SimResult
+        Consecutive results, each starting where the previous one ends.
+    drop_shared : bool
+        Drop the shared boundary samples instead of keeping the later piece's.
+
+    Returns
+    -------
+    SimResult
+        With the metadata of the last piece.
     """
     arrays = {}
     for name in _ARRAYS:
@@ -162,14 +220,35 @@ def join_results(pieces: list[SimResult], *, drop_shared: bool = False) -> SimRe
 
 def simulate_exact(
     params: StandParameters,
-    t_s: np.ndarray,
+    t_s: FloatArray,
     excitation: Sine | Sampled,
     schedule: LengthSchedule | None,
     kind: str,
     pendulum: str,
     rigid: bool,
-    state0: np.ndarray,
+    state0: FloatArray,
 ) -> SimResult:
+    """Constant length: the closed form for a sine, the exact discretisation for a sampled input.
+
+    Parameters
+    ----------
+    params : StandParameters
+    t_s : ndarray, shape (N,)
+        Output times, s.
+    excitation : Sine or Sampled
+    schedule : LengthSchedule or None
+        A constant schedule (None for a locked or absent pendulum without a length).
+    kind : {"force", "base"}
+    pendulum : {"free", "locked", "absent"}
+    rigid : bool
+        Whether the pendulum moves with the frame (locked, absent or of zero mass).
+    state0 : ndarray, shape (4,)
+        The state at ``t_s[0]``.
+
+    Returns
+    -------
+    SimResult
+    """
     length_m = float(schedule(t_s[0])[0]) if schedule is not None else float("nan")
     mode = pendulum if pendulum != "free" or not rigid else "absent"
     a, b = state_space(params, length_m, kind=kind, pendulum=mode)
@@ -190,16 +269,40 @@ def simulate_exact(
 
 def simulate_ode(
     params: StandParameters,
-    t_s: np.ndarray,
+    t_s: FloatArray,
     excitation: Sine | Sampled,
     schedule: LengthSchedule,
     kind: str,
     equations: str,
     nonlinear: bool,
-    state0: np.ndarray,
+    state0: FloatArray,
     options: dict[str, Any],
     drift: FrameDrift | None = None,
 ) -> SimResult:
+    """The ODE path (``scipy.integrate.solve_ivp``): nonlinear, paper's equations, any grid.
+
+    Parameters
+    ----------
+    params : StandParameters
+    t_s : ndarray, shape (N,)
+        Output times, s.
+    excitation : Sine or Sampled
+    schedule : LengthSchedule
+    kind : {"force", "base"}
+    equations : {"correct", "paper"}
+    nonlinear : bool
+    state0 : ndarray, shape (4,)
+        The state at ``t_s[0]``.
+    options : dict
+        ``method``, ``rtol`` and ``atol`` of ``solve_ivp``.
+    drift : FrameDrift, optional
+        The frame's k(t) and c(t).
+
+    Returns
+    -------
+    SimResult
+        Its metadata holds the solver's statistics.
+    """
     states, stats = propagate_ode(
         params, t_s, schedule=schedule, excitation=excitation, kind=kind, equations=equations,
         nonlinear=nonlinear, initial_state=state0, drift=drift, **options,
@@ -214,14 +317,35 @@ def simulate_ode(
 
 def simulate_magnus(
     params: StandParameters,
-    t_s: np.ndarray,
+    t_s: FloatArray,
     excitation: Sine | Sampled,
     schedule: LengthSchedule,
     kind: str,
     equations: str,
-    state0: np.ndarray,
+    state0: FloatArray,
     drift: FrameDrift | None = None,
 ) -> SimResult:
+    """The fourth-order Magnus path: the linear model with a varying length on a uniform grid.
+
+    Parameters
+    ----------
+    params : StandParameters
+    t_s : ndarray, shape (N,)
+        Uniform output times, s.
+    excitation : Sine or Sampled
+    schedule : LengthSchedule
+        Without kinks (a ramp's corners need the ODE path).
+    kind : {"force", "base"}
+    equations : {"correct", "paper"}
+    state0 : ndarray, shape (4,)
+        The state at ``t_s[0]``.
+    drift : FrameDrift, optional
+        The frame's k(t) and c(t).
+
+    Returns
+    -------
+    SimResult
+    """
     states = propagate_magnus(
         params, t_s, schedule=schedule, excitation=excitation, kind=kind, equations=equations,
         initial_state=state0, drift=drift,
@@ -237,8 +361,8 @@ def simulate_magnus(
 
 def _varying_result(
     params: StandParameters,
-    t_s: np.ndarray,
-    states: np.ndarray,
+    t_s: FloatArray,
+    states: FloatArray,
     excitation: Sine | Sampled,
     schedule: LengthSchedule,
     model: tuple[str, str, bool],

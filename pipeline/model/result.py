@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.arrays import FloatArray
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class SimResult:
@@ -28,24 +30,24 @@ class SimResult:
     metadata : parameters, equations, solver, tolerance, excitation, pendulum mode.
     """
 
-    time_s: np.ndarray
-    x_m: np.ndarray
-    phi_rad: np.ndarray
-    xd_m_s: np.ndarray
-    phid_rad_s: np.ndarray
-    frame_accel_m_s2: np.ndarray
-    pendulum_accel_m_s2: np.ndarray
-    length_m: np.ndarray
-    table_accel_m_s2: np.ndarray
-    force_n: np.ndarray
+    time_s: FloatArray
+    x_m: FloatArray
+    phi_rad: FloatArray
+    xd_m_s: FloatArray
+    phid_rad_s: FloatArray
+    frame_accel_m_s2: FloatArray
+    pendulum_accel_m_s2: FloatArray
+    length_m: FloatArray
+    table_accel_m_s2: FloatArray
+    force_n: FloatArray
     metadata: dict[str, Any]
 
     @property
-    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def state(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """(x, phi, x', phi') as a tuple of arrays."""
         return self.x_m, self.phi_rad, self.xd_m_s, self.phid_rad_s
 
-    def final_state(self) -> np.ndarray:
+    def final_state(self) -> FloatArray:
         """[x, phi, x', phi'] at the last sample (to continue a simulation)."""
         return np.array([a[-1] for a in self.state])
 

@@ -22,12 +22,14 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import FloatArray
 from pipeline.errors import ConfigError
 from pipeline.model.drift import CoefficientSchedule
 
 
-def _check_grid(t_s: Any) -> np.ndarray:
+def _check_grid(t_s: Any) -> FloatArray:
     t = np.asarray(t_s, dtype=float)
     if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
         raise ConfigError("t_s must be a 1-D strictly increasing array of at least 2 samples")
@@ -41,9 +43,26 @@ def _positive(value: float, name: str) -> float:
 
 
 def chirp(
-    t_s: np.ndarray, amplitude_m_s2: float, frequency_hz: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """A unit-shaped sine of instantaneous frequency ``frequency_hz`` (one value per sample)."""
+    t_s: FloatArray, amplitude_m_s2: float, frequency_hz: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """A unit-shaped sine of instantaneous frequency ``frequency_hz`` (one value per sample).
+
+    Parameters
+    ----------
+    t_s : ndarray, shape (N,)
+        Sample times, s.
+    amplitude_m_s2 : float
+        Table acceleration amplitude, m/s^2.
+    frequency_hz : array_like, shape (N,)
+        Instantaneous frequency at each sample, Hz; the phase is its integral (trapezoidal).
+
+    Returns
+    -------
+    a_g : ndarray, shape (N,)
+        Table acceleration, m/s^2.
+    f : ndarray, shape (N,)
+        The instantaneous frequency, Hz.
+    """
     t = _check_grid(t_s)
     f = np.asarray(frequency_hz, dtype=float)
     increments = 0.5 * (f[1:] + f[:-1]) * np.diff(t)
@@ -52,15 +71,34 @@ def chirp(
 
 
 def sweep(
-    t_s: np.ndarray,
+    t_s: FloatArray,
     amplitude_m_s2: float,
     start_hz: float,
     end_hz: float,
     start_s: float | None = None,
     end_s: float | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray]:
     """Linear sweep from ``start_hz`` to ``end_hz`` over [start_s, end_s] (default: the whole
-    grid), constant frequency outside. Returns (a_g, f)."""
+    grid), constant frequency outside. Returns (a_g, f).
+
+    Parameters
+    ----------
+    t_s : ndarray, shape (N,)
+        Sample times, s.
+    amplitude_m_s2 : float
+        Table acceleration amplitude, m/s^2.
+    start_hz, end_hz : float
+        Frequencies at the start and end of the sweep, Hz.
+    start_s, end_s : float, optional
+        The sweep's interval, s.
+
+    Returns
+    -------
+    a_g : ndarray, shape (N,)
+        Table acceleration, m/s^2.
+    f : ndarray, shape (N,)
+        The instantaneous frequency, Hz.
+    """
     t = _check_grid(t_s)
     t0 = float(t[0]) if start_s is None else float(start_s)
     t1 = float(t[-1]) if end_s is None else float(end_s)
@@ -72,15 +110,36 @@ def sweep(
 
 
 def frequency_step(
-    t_s: np.ndarray,
+    t_s: FloatArray,
     amplitude_m_s2: float,
     before_hz: float,
     after_hz: float,
     step_s: float,
     duration_s: float = 0.5,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray]:
     """A sine at ``before_hz`` changing to ``after_hz`` from ``step_s`` over ``duration_s``
-    (quintic, so the phase stays smooth). Returns (a_g, f)."""
+    (quintic, so the phase stays smooth). Returns (a_g, f).
+
+    Parameters
+    ----------
+    t_s : ndarray, shape (N,)
+        Sample times, s.
+    amplitude_m_s2 : float
+        Table acceleration amplitude, m/s^2.
+    before_hz, after_hz : float
+        Frequencies before and after the step, Hz (> 0).
+    step_s : float
+        Start of the change, s.
+    duration_s : float
+        Its duration, s.
+
+    Returns
+    -------
+    a_g : ndarray, shape (N,)
+        Table acceleration, m/s^2.
+    f : ndarray, shape (N,)
+        The instantaneous frequency, Hz.
+    """
     t = _check_grid(t_s)
     _positive(duration_s, "duration_s")
     u = np.clip((t - step_s) / duration_s, 0.0, 1.0)
@@ -90,40 +149,96 @@ def frequency_step(
 
 
 def frame_frequency_hz(
-    frame_mass_kg: float, stiffness: CoefficientSchedule | float, t_s: np.ndarray
-) -> np.ndarray:
-    """The frame's current natural frequency sqrt(k(t) / m_t) / 2 pi at ``t_s``, Hz."""
+    frame_mass_kg: float, stiffness: CoefficientSchedule | float, t_s: ArrayLike
+) -> FloatArray:
+    """The frame's current natural frequency sqrt(k(t) / m_t) / 2 pi at ``t_s``, Hz.
+
+    Parameters
+    ----------
+    frame_mass_kg : float
+        The moving mass m_t, kg.
+    stiffness : CoefficientSchedule or float
+        The frame's stiffness k(t), N/m.
+    t_s : array_like
+        Times, s.
+
+    Returns
+    -------
+    ndarray
+        Frequencies in Hz, of the shape of ``t_s``.
+    """
     t = np.asarray(t_s, dtype=float)
     k = (
         stiffness(t)[0]
         if isinstance(stiffness, CoefficientSchedule)
         else np.full(t.shape, stiffness)
     )
-    return np.sqrt(np.asarray(k) / frame_mass_kg) / (2 * np.pi)
+    f_hz: FloatArray = np.sqrt(np.asarray(k, dtype=float) / frame_mass_kg) / (2 * np.pi)
+    return f_hz
 
 
 def following_resonance(
-    t_s: np.ndarray,
+    t_s: FloatArray,
     amplitude_m_s2: float,
     frame_mass_kg: float,
     stiffness: CoefficientSchedule | float,
     detuning: float = 1.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """A sine at ``detuning`` times the frame's current natural frequency. Returns (a_g, f)."""
+) -> tuple[FloatArray, FloatArray]:
+    """A sine at ``detuning`` times the frame's current natural frequency. Returns (a_g, f).
+
+    Parameters
+    ----------
+    t_s : ndarray, shape (N,)
+        Sample times, s.
+    amplitude_m_s2 : float
+        Table acceleration amplitude, m/s^2.
+    frame_mass_kg : float
+        The moving mass m_t, kg.
+    stiffness : CoefficientSchedule or float
+        The frame's stiffness k(t), N/m.
+    detuning : float
+        Excitation frequency over the frame's current natural frequency.
+
+    Returns
+    -------
+    a_g : ndarray, shape (N,)
+        Table acceleration, m/s^2.
+    f : ndarray, shape (N,)
+        The instantaneous frequency, Hz.
+    """
     f = _positive(detuning, "detuning") * frame_frequency_hz(frame_mass_kg, stiffness, t_s)
     return chirp(t_s, amplitude_m_s2, f)
 
 
 def band_limited_random(
-    t_s: np.ndarray,
+    t_s: FloatArray,
     rms_m_s2: float,
     low_hz: float,
     high_hz: float,
     seed: int,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray]:
     """Gaussian base excitation with a flat one-sided PSD rms^2 / (high - low) (m^2/s^4/Hz)
     on [low_hz, high_hz], zero outside: random phases, Rayleigh amplitudes, on the FFT grid of
-    the record, scaled to the exact RMS. Returns (a_g, NaN frequencies)."""
+    the record, scaled to the exact RMS. Returns (a_g, NaN frequencies).
+
+    Parameters
+    ----------
+    t_s : ndarray, shape (N,)
+        Uniform sample times, s.
+    rms_m_s2 : float
+        RMS of the table acceleration, m/s^2.
+    low_hz, high_hz : float
+        The band, Hz (0 < low < high < the Nyquist frequency).
+    seed : int
+        Seed of the random phases and amplitudes (the same seed, the same record).
+
+    Returns
+    -------
+    a_g : ndarray, shape (N,)
+        Table acceleration, m/s^2.
+    f : ndarray, shape (N,)
+        NaN: a random record has no instantaneous frequency.
+    """
     t = _check_grid(t_s)
     if not 0 < low_hz < high_hz:
         raise ConfigError(f"random band [{low_hz!r}, {high_hz!r}] Hz needs 0 < low < high")

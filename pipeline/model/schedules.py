@@ -2,9 +2,9 @@
 
 Every schedule is called with a time (float or array, s) and returns ``(l_m, ld_m_s, ldd_m_s2)``.
 ``kinks`` lists the times where l' jumps (the corners of a linear ramp); there l'' is a Dirac
-impulse, which the solvers apply as an exact jump of the velocities
-(:func:`pipeline.model.solve_ode.rate_jump`). ``breakpoints`` are the times where the schedule
-changes character, at which the ODE solver restarts.
+impulse, which the solvers apply as an exact jump of the velocities (the jump conditions of
+:mod:`pipeline.model.solve_ode`). ``breakpoints`` are the times where the schedule changes
+character, at which the ODE solver restarts.
 
 An ideal step in length is ill-posed: pulling the bob radially in zero time with the pendulum
 off the vertical costs unbounded winch work. :class:`StepLength` is therefore a fast smooth
@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.arrays import FloatArray
 from pipeline.errors import ConfigError
 from pipeline.model.parameters import check_length
 
@@ -57,7 +58,7 @@ class LengthSchedule(abc.ABC):
 
     def describe(self) -> dict[str, Any]:
         """A JSON-friendly description for metadata."""
-        fields = dataclasses.asdict(self) if dataclasses.is_dataclass(self) else {}
+        fields: dict[str, Any] = dataclasses.asdict(self) if dataclasses.is_dataclass(self) else {}
         fields = {k: v for k, v in fields.items() if not callable(v)}
         return {"schedule": type(self).__name__, **fields}
 
@@ -234,15 +235,37 @@ class FunctionLength(LengthSchedule):
         return {"schedule": "FunctionLength", "length": getattr(self.length, "__name__", "?")}
 
 
-def as_schedule(length: float | LengthSchedule) -> LengthSchedule:
-    """A schedule from a float (constant length, m) or a schedule object."""
+def as_schedule(length: float | LengthSchedule | None) -> LengthSchedule:
+    """A schedule from a float (constant length, m) or a schedule object.
+
+    Parameters
+    ----------
+    length : float or LengthSchedule
+        A constant cable length in m (checked: finite, > 0), or a schedule, returned as it is.
+
+    Returns
+    -------
+    LengthSchedule
+    """
     if isinstance(length, LengthSchedule):
         return length
-    return ConstantLength(length)
+    return ConstantLength(check_length(length))
 
 
-def check_positive_on(schedule: LengthSchedule, t_s: np.ndarray) -> None:
-    """Raise when the length is not strictly positive somewhere on the time grid."""
+def check_positive_on(schedule: LengthSchedule, t_s: FloatArray) -> None:
+    """Raise when the length is not strictly positive somewhere on the time grid.
+
+    Parameters
+    ----------
+    schedule : LengthSchedule
+    t_s : ndarray
+        The time grid, s.
+
+    Raises
+    ------
+    ConfigError
+        Naming the first time where l <= 0 and the length there.
+    """
     l, _, _ = schedule(t_s)  # noqa: E741 (l is the cable length, as in the equations)
     bad = np.flatnonzero(~(np.asarray(l) > 0))
     if bad.size:

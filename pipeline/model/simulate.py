@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.arrays import FloatArray
 from pipeline.errors import ConfigError
 from pipeline.model.drift import CoefficientSchedule, FrameDrift
 from pipeline.model.equations import check_equations, check_kind
@@ -30,7 +31,7 @@ from pipeline.model.solve_ode import DEFAULT_ATOL, DEFAULT_RTOL
 SOLVERS = ("auto", "exact", "piecewise", "magnus", "ode")
 
 
-def _check_samples(values: Any, name: str) -> np.ndarray:
+def _check_samples(values: Any, name: str) -> FloatArray:
     array = np.ascontiguousarray(values, dtype=float)
     if array.ndim != 1 or array.size < 2:
         raise ConfigError(f"{name} must be a 1-D array of at least 2 samples, got {array.shape}")
@@ -43,7 +44,7 @@ def _check_samples(values: Any, name: str) -> np.ndarray:
 def simulate_base(
     params: StandParameters,
     length_m: float | None,
-    table_accel_m_s2: np.ndarray,
+    table_accel_m_s2: FloatArray,
     sample_rate_hz: float,
     *,
     pendulum: str = "free",
@@ -90,7 +91,7 @@ def _length_for(pendulum: str, length_m: float | None) -> float:
     check_pendulum_mode(pendulum)
     if pendulum != "free" and length_m is None:
         return float("nan")
-    return check_length(length_m)  # type: ignore[arg-type]
+    return check_length(length_m)
 
 
 def _check_inputs(
@@ -102,7 +103,7 @@ def _check_inputs(
     solver: str,
     excitation: Any,
     initial_state: Any,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray]:
     """Validate the options of :func:`simulate`; the time grid and initial state as arrays."""
     t_s = _check_samples(t_s, "t_s")
     if np.any(np.diff(t_s) <= 0):
@@ -121,7 +122,7 @@ def _check_inputs(
 
 
 def _applicable(
-    t_s: np.ndarray,
+    t_s: FloatArray,
     excitation: Sine | Sampled,
     schedule: LengthSchedule | None,
     rigid: bool,
@@ -130,18 +131,18 @@ def _applicable(
     """Which solvers apply, in the order ``solver="auto"`` prefers them."""
     uniform = uniform_step(t_s) is not None
     sampled_ok = uniform or not isinstance(excitation, Sampled)
-    linear_free = not nonlinear and not rigid and schedule is not None
     constant = rigid or (schedule is not None and schedule.is_constant)
+    free = schedule if not nonlinear and not rigid else None  # the linear free pendulum's
     return {
         "exact": constant and not nonlinear and sampled_ok,
-        "piecewise": linear_free and schedule.varying_interval is not None and sampled_ok,
-        "magnus": linear_free and not schedule.kinks and uniform,
+        "piecewise": free is not None and free.varying_interval is not None and sampled_ok,
+        "magnus": free is not None and not free.kinks and uniform,
     }
 
 
 def simulate(
     params: StandParameters,
-    t_s: np.ndarray,
+    t_s: FloatArray,
     *,
     excitation: Sine | Sampled,
     length: float | LengthSchedule | None = None,
@@ -237,6 +238,7 @@ def simulate(
         return simulate_exact(params, t_s, excitation, schedule, kind, pendulum, rigid, state0)
     if rigid:
         raise ConfigError("the ODE path needs a free pendulum; use solver='exact' or 'auto'")
+    assert schedule is not None  # a free pendulum always has one (as_schedule above)
     options = {"method": method, "rtol": rtol, "atol": atol, "magnus": magnus_ok}
     if solver == "piecewise":
         return simulate_piecewise(

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
+from pipeline.arrays import ComplexArray, FloatArray
 from pipeline.errors import ConfigError
 from pipeline.model.equations import linear_matrices, load_vector
 from pipeline.model.excitation import Sine, check_hold
@@ -33,7 +34,7 @@ def state_space(
     *,
     kind: str = "base",
     pendulum: str = "free",
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray]:
     """Continuous state-space matrices (A, B) of the linear model at constant length.
 
     Parameters
@@ -68,12 +69,27 @@ def state_space(
 
 
 def discretise(
-    a: np.ndarray, b: np.ndarray, dt_s: float, hold: str = "foh"
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    a: FloatArray, b: FloatArray, dt_s: float, hold: str = "foh"
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Exact discretisation: s[k+1] = Phi s[k] + G0 u[k] + G1 u[k+1].
 
     With a first-order hold (u linear between samples) G1 = int_0^h e^{A(h-t)} B t/h dt and
     G0 = int_0^h e^{At} dt B - G1; with a zero-order hold G1 = 0.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+        State matrix.
+    b : ndarray, shape (n,)
+        Input vector.
+    dt_s : float
+        Sample interval h, s.
+    hold : {"foh", "zoh"}
+
+    Returns
+    -------
+    phi, g0, g1 : ndarray
+        Phi, shape (n, n); G0 and G1, shape (n,).
     """
     check_hold(hold)
     n = a.shape[0]
@@ -88,10 +104,24 @@ def discretise(
     return phi, p0 - p1, p1
 
 
-def _modes(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+def modal_decomposition(
+    a: FloatArray,
+) -> tuple[ComplexArray, ComplexArray, ComplexArray, FloatArray] | None:
     """Eigen-decomposition keeping one mode of each conjugate pair, with its weight (1 or 2).
 
     Returns None when the eigenvectors are too ill-conditioned for a modal solution.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+        State matrix.
+
+    Returns
+    -------
+    tuple of (eigenvalues, vectors, inverse, weight) or None
+        The kept eigenvalues (k,), their right eigenvectors (n, k), the matching rows of the
+        inverse eigenvector matrix (k, n), complex, and the weights (k,); None above
+        ``MAX_MODAL_CONDITION``.
     """
     eigenvalues, vectors = np.linalg.eig(a)
     if np.linalg.cond(vectors) > MAX_MODAL_CONDITION:
@@ -102,26 +132,49 @@ def _modes(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     return eigenvalues[keep], vectors[:, keep], inverse[keep, :], weight
 
 
-def _recombine(vectors: np.ndarray, weight: np.ndarray, modal: np.ndarray) -> np.ndarray:
+def _recombine(vectors: ComplexArray, weight: FloatArray, modal: ComplexArray) -> FloatArray:
     """Real state history from the kept modal histories (one per conjugate pair)."""
-    return ((vectors * weight) @ modal).real
+    states: FloatArray = ((vectors * weight) @ modal).real
+    return states
 
 
 def propagate_sampled(
-    a: np.ndarray,
-    b: np.ndarray,
-    u: np.ndarray,
+    a: FloatArray,
+    b: FloatArray,
+    u: FloatArray,
     dt_s: float,
     *,
     hold: str = "foh",
-    initial_state: np.ndarray | None = None,
+    initial_state: FloatArray | None = None,
     with_accelerations: bool = False,
-) -> tuple[np.ndarray, str]:
+) -> tuple[FloatArray, str]:
     """State history, shape (n, N), driven by the held samples ``u`` (u[k] at k dt).
 
     With ``with_accelerations`` the rows of the accelerations (the second half of A s + B u)
     follow the states, shape (3 n / 2, N), computed in the same pass. Returns the history and
     the name of the method used (``"modal"`` or ``"direct"``).
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+        State matrix.
+    b : ndarray, shape (n,)
+        Input vector.
+    u : ndarray, shape (N,)
+        Input samples (N or m/s^2).
+    dt_s : float
+        Sample interval, s.
+    hold : {"foh", "zoh"}
+    initial_state : ndarray, shape (n,), optional
+        The state at the first sample (default: rest).
+    with_accelerations : bool
+        Append the acceleration rows.
+
+    Returns
+    -------
+    states : ndarray, shape (n, N) or (3 n / 2, N)
+    method : str
+        ``"modal"`` or ``"direct"``.
     """
     from scipy.signal import lfilter
 
@@ -136,7 +189,7 @@ def propagate_sampled(
     if with_accelerations:
         c_out = np.vstack([c_out, a[n // 2 :]])
         d_out = np.concatenate([d_out, b[n // 2 :]])
-    modes = _modes(a)
+    modes = modal_decomposition(a)
     if modes is None:
         xi = _propagate_direct(phi, gamma, u, xi0)
         return c_out @ xi + np.outer(c_out @ g1 + d_out, u), "direct"
@@ -157,29 +210,53 @@ def propagate_sampled(
 
 
 def _propagate_direct(
-    phi: np.ndarray, gamma: np.ndarray, u: np.ndarray, xi0: np.ndarray
-) -> np.ndarray:
+    phi: FloatArray, gamma: FloatArray, u: FloatArray, xi0: FloatArray
+) -> FloatArray:
     """Direct recursion xi[k+1] = Phi xi[k] + gamma u[k] (slow path, nearly defective A)."""
     from scipy.signal import dlsim
 
     n = phi.shape[0]
     _, _, xi = dlsim((phi, gamma[:, None], np.eye(n), np.zeros((n, 1)), 1.0), u, x0=xi0)
-    return xi.T
+    return np.asarray(xi, dtype=float).T
 
 
 def propagate_sine(
-    a: np.ndarray,
-    b: np.ndarray,
+    a: FloatArray,
+    b: FloatArray,
     sine: Sine,
-    t_s: np.ndarray,
+    t_s: FloatArray,
     *,
-    initial_state: np.ndarray | None = None,
+    initial_state: FloatArray | None = None,
     start_s: float | None = None,
-) -> np.ndarray:
+) -> FloatArray:
     """Exact state history, shape (n, N), for u = sine(t), from the state at ``start_s``.
 
     s(t) = Im(S e^{i(Omega t + psi)}) + e^{A (t - t0)} (s(t0) - s_p(t0)), with
     S = (i Omega I - A)^{-1} B amplitude. ``start_s`` defaults to ``t_s[0]``.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+        State matrix.
+    b : ndarray, shape (n,)
+        Input vector.
+    sine : Sine
+        The input.
+    t_s : ndarray, shape (N,)
+        Output times, s (any grid).
+    initial_state : ndarray, shape (n,), optional
+        The state at ``start_s`` (default: rest).
+    start_s : float, optional
+        When that state holds, s.
+
+    Returns
+    -------
+    ndarray, shape (n, N)
+
+    Raises
+    ------
+    ConfigError
+        When the sine's frequency lies exactly on an undamped mode.
     """
     n = a.shape[0]
     t0 = float(t_s[0]) if start_s is None else float(start_s)
@@ -193,18 +270,21 @@ def propagate_sine(
             "response grows without bound; add damping or move the frequency"
         ) from exc
     phase = np.exp(1j * (omega * t_s + sine.phase_rad))
-    particular = (amplitude[:, None] * phase[None, :]).imag
+    particular: FloatArray = (amplitude[:, None] * phase[None, :]).imag
     sp0 = (amplitude * np.exp(1j * (omega * t0 + sine.phase_rad))).imag
-    modes = _modes(a)
+    modes = modal_decomposition(a)
     tau = t_s - t0
     if modes is None:
-        return particular + _free_response_direct(a, s0 - sp0, tau)
-    eigenvalues, vectors, inverse, weight = modes
-    modal = np.exp(eigenvalues[:, None] * tau[None, :]) * (inverse @ (s0 - sp0))[:, None]
-    return particular + _recombine(vectors, weight, modal)
+        free = _free_response_direct(a, s0 - sp0, tau)
+    else:
+        eigenvalues, vectors, inverse, weight = modes
+        modal = np.exp(eigenvalues[:, None] * tau[None, :]) * (inverse @ (s0 - sp0))[:, None]
+        free = _recombine(vectors, weight, modal)
+    states: FloatArray = particular + free
+    return states
 
 
-def _free_response_direct(a: np.ndarray, s0: np.ndarray, tau: np.ndarray) -> np.ndarray:
+def _free_response_direct(a: FloatArray, s0: FloatArray, tau: FloatArray) -> FloatArray:
     """e^{A tau} s0 without a modal decomposition (slow path, nearly defective systems)."""
     steps = np.diff(tau)
     free = np.empty((a.shape[0], tau.size))
@@ -212,11 +292,27 @@ def _free_response_direct(a: np.ndarray, s0: np.ndarray, tau: np.ndarray) -> np.
     uniform = steps.size > 0 and np.allclose(steps, steps[0], rtol=1e-12, atol=0)
     step_matrix = scipy.linalg.expm(a * steps[0]) if uniform else None
     for k in range(1, tau.size):
-        matrix = step_matrix if uniform else scipy.linalg.expm(a * steps[k - 1])
+        matrix = scipy.linalg.expm(a * steps[k - 1]) if step_matrix is None else step_matrix
         free[:, k] = matrix @ free[:, k - 1]
     return free
 
 
-def derivatives(a: np.ndarray, b: np.ndarray, states: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """State derivatives A s + B u at every sample, shape (n, N)."""
-    return a @ states + np.outer(b, u)
+def derivatives(a: FloatArray, b: FloatArray, states: FloatArray, u: FloatArray) -> FloatArray:
+    """State derivatives A s + B u at every sample, shape (n, N).
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+        State matrix.
+    b : ndarray, shape (n,)
+        Input vector.
+    states : ndarray, shape (n, N)
+    u : ndarray, shape (N,)
+        The input at the same samples.
+
+    Returns
+    -------
+    ndarray, shape (n, N)
+    """
+    rates: FloatArray = a @ states + np.outer(b, u)
+    return rates

@@ -24,25 +24,26 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.arrays import FloatArray
 from pipeline.model.drift import FrameDrift
 from pipeline.model.equations import load_vector_array
 from pipeline.model.excitation import Sampled, Sine, uniform_step
 from pipeline.model.parameters import StandParameters
 from pipeline.model.schedules import LengthSchedule
 
-CHUNK = 32768
-BLOCK = 128
-GAUSS = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
+_CHUNK = 32768
+_BLOCK = 128
+_GAUSS = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
 
 
 def _system(
     params: StandParameters,
-    t: np.ndarray,
+    t: FloatArray,
     schedule: LengthSchedule,
     kind: str,
     equations: str,
     drift: FrameDrift | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray]:
     """A(t) (N, 4, 4) and B(t) (N, 4) of the linearised model at the times ``t`` (with the
     frame's k(t), c(t) of ``drift`` when given)."""
     from pipeline.model.equations import damping_stiffness_arrays
@@ -66,14 +67,14 @@ def _system(
 
 def _augmented(
     params: StandParameters,
-    t: np.ndarray,
+    t: FloatArray,
     schedule: LengthSchedule,
     kind: str,
     equations: str,
     excitation: Sine | Sampled,
     h: float,
     drift: FrameDrift | None = None,
-) -> np.ndarray:
+) -> FloatArray:
     a, b = _system(params, t, schedule, kind, equations, drift)
     big = np.zeros((t.size, 6, 6))
     big[:, :4, :4] = a
@@ -84,7 +85,7 @@ def _augmented(
     return big
 
 
-def expm_batched(x: np.ndarray) -> np.ndarray:
+def _expm_batched(x: FloatArray) -> FloatArray:
     """exp of each matrix of a stack (N, n, n): scaling and squaring of a Taylor polynomial.
 
     The stack is scaled by 2^-s until a bound theta of its largest 1-norm (n max |x_ij|) is at
@@ -108,14 +109,14 @@ def expm_batched(x: np.ndarray) -> np.ndarray:
         result.reshape(len(x), -1)[:, :: n + 1] += 1.0
     for _ in range(squarings):
         result = np.matmul(result, result)
-    return result
+    return np.asarray(result, dtype=float)
 
 
-def _scan(phi: np.ndarray, w: np.ndarray, s0: np.ndarray) -> np.ndarray:
-    """States s[0..N] of s[k+1] = phi[k] s[k] + w[k], blocked over ``BLOCK`` steps (fewer
+def _scan(phi: FloatArray, w: FloatArray, s0: FloatArray) -> FloatArray:
+    """States s[0..N] of s[k+1] = phi[k] s[k] + w[k], blocked over ``_BLOCK`` steps (fewer
     for a short stretch, so that its cost stays proportional to its length)."""
     n = phi.shape[0]
-    size = max(1, min(BLOCK, n))
+    size = max(1, min(_BLOCK, n))
     blocks = -(-n // size)
     pad = blocks * size - n
     if pad:
@@ -142,17 +143,37 @@ def _scan(phi: np.ndarray, w: np.ndarray, s0: np.ndarray) -> np.ndarray:
 
 def propagate_magnus(
     params: StandParameters,
-    t_s: np.ndarray,
+    t_s: FloatArray,
     *,
     schedule: LengthSchedule,
     excitation: Sine | Sampled,
     kind: str,
     equations: str,
-    initial_state: np.ndarray,
+    initial_state: FloatArray,
     drift: FrameDrift | None = None,
-) -> np.ndarray:
+) -> FloatArray:
     """States [x, phi, x', phi'] at the uniform times ``t_s``, shape (4, N); ``drift``: the
-    frame's k(t) and c(t) (evaluated at the Gauss points like the length)."""
+    frame's k(t) and c(t) (evaluated at the Gauss points like the length).
+
+    Parameters
+    ----------
+    params : StandParameters
+    t_s : ndarray, shape (N,)
+        Uniform output times, s.
+    schedule : LengthSchedule
+        The length l(t), without kinks.
+    excitation : Sine or Sampled
+    kind : {"force", "base"}
+    equations : {"correct", "paper"}
+    initial_state : ndarray, shape (4,)
+        The state at ``t_s[0]``.
+    drift : FrameDrift, optional
+        The frame's k(t) and c(t).
+
+    Returns
+    -------
+    ndarray, shape (4, N)
+    """
     h = uniform_step(t_s) or float(t_s[1] - t_s[0])
     states = np.empty((t_s.size, 4))
     states[0] = initial_state
@@ -166,23 +187,23 @@ def propagate_magnus(
     else:
         u = excitation(t_s)
         v = np.append(np.diff(u) / h, 0.0)  # the hold's slope over each interval
-    for lo in range(0, t_s.size - 1, CHUNK):
-        hi = min(lo + CHUNK, t_s.size - 1)
+    for lo in range(0, t_s.size - 1, _CHUNK):
+        hi = min(lo + _CHUNK, t_s.size - 1)
         start = t_s[lo:hi]
         args = (params, None, schedule, kind, equations, excitation, h, drift)
-        a1 = _augmented(*_with_times(args, start + GAUSS[0] * h))
-        a2 = _augmented(*_with_times(args, start + GAUSS[1] * h))
+        a1 = _augmented(*_with_times(args, start + _GAUSS[0] * h))
+        a2 = _augmented(*_with_times(args, start + _GAUSS[1] * h))
         omega = 0.5 * h * (a1 + a2) + (math.sqrt(3) * h**2 / 12) * (a2 @ a1 - a1 @ a2)
         # balance x (m) against phi (rad): exp(D W D^-1) = D exp(W) D^-1 with x scaled by 1/l,
         # which keeps the norm, hence the squarings, small
         scale = np.ones(6)
         scale[[0, 2]] = 1.0 / float(np.min(schedule(start)[0]))
         ratio = scale[:, None] / scale[None, :]
-        e = expm_batched(omega * ratio) / ratio
+        e = _expm_batched(omega * ratio) / ratio
         w = e[:, :4, 4] * u[lo:hi, None] + e[:, :4, 5] * v[lo:hi, None]
         states[lo : hi + 1] = _scan(e[:, :4, :4], w, states[lo])
     return states.T
 
 
-def _with_times(args: tuple[Any, ...], t: np.ndarray) -> tuple[Any, ...]:
+def _with_times(args: tuple[Any, ...], t: FloatArray) -> tuple[Any, ...]:
     return (args[0], t, *args[2:])

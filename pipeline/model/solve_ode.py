@@ -7,7 +7,7 @@ sample-by-sample Magnus integrator, :mod:`pipeline.model.solve_magnus`, unless a
 between Adams and BDF; Radau and BDF also accepted) and the analytic Jacobian of
 :func:`pipeline.model.equations.jacobian`. Integration restarts at the schedule's breakpoints;
 at a ramp corner (a jump of l', a Dirac impulse in l'') the velocities jump exactly
-(:func:`rate_jump`) so that horizontal momentum and the moment balance hold across it.
+(``_rate_jump``) so that horizontal momentum and the moment balance hold across it.
 """
 
 from __future__ import annotations
@@ -17,27 +17,29 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import FloatArray
 from pipeline.errors import ConfigError, StageError
 from pipeline.model.drift import FrameDrift
 from pipeline.model.equations import accelerations, jacobian
 from pipeline.model.parameters import StandParameters
 from pipeline.model.schedules import LengthSchedule
 
-ODE_METHODS = ("LSODA", "Radau", "BDF", "RK45", "DOP853")
+_ODE_METHODS = ("LSODA", "Radau", "BDF", "RK45", "DOP853")
 DEFAULT_RTOL = 1e-9
 DEFAULT_ATOL = 1e-12
 
 
-def rate_jump(
+def _rate_jump(
     params: StandParameters,
-    state: np.ndarray,
+    state: FloatArray,
     length_m: float,
     rate_jump_m_s: float,
     *,
     equations: str,
     nonlinear: bool,
-) -> np.ndarray:
+) -> FloatArray:
     """State right after a jump of l' by ``rate_jump_m_s`` (impulsive l'' = jump * delta).
 
     Integrating both equations across the impulse with positions fixed gives
@@ -65,7 +67,9 @@ def _zero(t_s: float) -> float:
     return 0.0
 
 
-def _inputs(kind: str, excitation: Any) -> tuple[Callable, Callable]:
+def _inputs(
+    kind: str, excitation: Any
+) -> tuple[Callable[[float], float], Callable[[float], float]]:
     """Scalar (force, table acceleration) functions of time."""
     return (excitation.scalar, _zero) if kind == "force" else (_zero, excitation.scalar)
 
@@ -77,7 +81,7 @@ def _rhs_and_jacobian(
     kind: str,
     options: dict[str, Any],
     drift: FrameDrift | None = None,
-) -> tuple[Callable, Callable]:
+) -> tuple[Callable[[float, FloatArray], FloatArray], Callable[[float, FloatArray], FloatArray]]:
     """The right-hand side f(t, s) and its analytic Jacobian, on scalars (fast paths)."""
     force, table = _inputs(kind, excitation)
 
@@ -87,14 +91,14 @@ def _rhs_and_jacobian(
         k, c = drift.at(t)
         return float(k), float(c)
 
-    def rhs(t: float, s: np.ndarray) -> np.ndarray:
+    def rhs(t: float, s: FloatArray) -> FloatArray:
         state = (float(s[0]), float(s[1]), float(s[2]), float(s[3]))
         xdd, phidd = accelerations(
             params, state, schedule.scalar(t), force(t), table(t), frame=frame(t), **options
         )
         return np.array([state[2], state[3], xdd, phidd])
 
-    def jac(t: float, s: np.ndarray) -> np.ndarray:
+    def jac(t: float, s: FloatArray) -> FloatArray:
         return jacobian(
             params, tuple(s), schedule.scalar(t), force(t), table(t), frame=frame(t), **options
         )
@@ -104,27 +108,59 @@ def _rhs_and_jacobian(
 
 def propagate_ode(
     params: StandParameters,
-    t_s: np.ndarray,
+    t_s: FloatArray,
     *,
     schedule: LengthSchedule,
     excitation: Any,
     kind: str,
     equations: str,
     nonlinear: bool,
-    initial_state: np.ndarray,
+    initial_state: ArrayLike,
     method: str = "LSODA",
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     max_step_s: float = np.inf,
     drift: FrameDrift | None = None,
-) -> tuple[np.ndarray, dict[str, Any]]:
+) -> tuple[FloatArray, dict[str, Any]]:
     """States [x, phi, x', phi'] at ``t_s`` (shape (4, N)) and solver statistics; ``drift``:
-    the frame's k(t) and c(t) (integration also restarts at its breakpoints)."""
+    the frame's k(t) and c(t) (integration also restarts at its breakpoints).
+
+    Parameters
+    ----------
+    params : StandParameters
+    t_s : ndarray, shape (N,)
+        Output times, s.
+    schedule : LengthSchedule
+    excitation : Sine or Sampled
+    kind : {"force", "base"}
+    equations : {"correct", "paper"}
+    nonlinear : bool
+    initial_state : array_like, shape (4,)
+        The state at ``t_s[0]``.
+    method : {"LSODA", "Radau", "BDF", "RK45", "DOP853"}
+        The ``scipy.integrate.solve_ivp`` method.
+    rtol, atol : float
+        Its tolerances.
+    max_step_s : float
+        Its largest step, s.
+    drift : FrameDrift, optional
+
+    Returns
+    -------
+    states : ndarray, shape (4, N)
+    stats : dict
+        ``nfev``, ``njev`` and ``segments`` (integrations between restarts).
+
+    Raises
+    ------
+    ConfigError
+        For an unknown method.
+    """
     from scipy.integrate import solve_ivp
 
-    if method not in ODE_METHODS:
-        raise ConfigError(f"ode method = {method!r}; expected one of {', '.join(ODE_METHODS)}")
-    options = {"equations": equations, "nonlinear": nonlinear}
+    if method not in _ODE_METHODS:
+        raise ConfigError(f"ode method = {method!r}; expected one of {', '.join(_ODE_METHODS)}")
+    options: dict[str, Any] = {"equations": equations, "nonlinear": nonlinear}
     rhs, jac = _rhs_and_jacobian(params, schedule, excitation, kind, options, drift)
     t_start, t_end = float(t_s[0]), float(t_s[-1])
     # times closer than this to an edge are the edge (no sliver segments for the solver)
@@ -136,7 +172,7 @@ def propagate_ode(
     states = np.empty((4, t_s.size))
     state = np.asarray(initial_state, dtype=float).copy()
     if t_start in jumps:
-        state = rate_jump(params, state, _length_at(schedule, t_start), jumps[t_start], **options)
+        state = _rate_jump(params, state, _length_at(schedule, t_start), jumps[t_start], **options)
     stats = {"nfev": 0, "njev": 0, "segments": len(edges) - 1}
     extra = {"jac": jac} if method in ("LSODA", "Radau", "BDF") else {}
     for i, (ta, tb) in enumerate(itertools.pairwise(edges)):
@@ -155,7 +191,7 @@ def propagate_ode(
         stats["njev"] += int(sol.njev)
         state = sol.y[:, -1].copy()
         if tb in jumps and not last:
-            state = rate_jump(params, state, _length_at(schedule, tb), jumps[tb], **options)
+            state = _rate_jump(params, state, _length_at(schedule, tb), jumps[tb], **options)
     return states, stats
 
 

@@ -11,8 +11,10 @@ concatenated input, whatever the block sizes.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from pipeline.model.solve_lti import _modes, discretise
+from pipeline.arrays import ComplexArray, FloatArray
+from pipeline.model.solve_lti import discretise, modal_decomposition
 
 
 class SampledStepper:
@@ -31,7 +33,7 @@ class SampledStepper:
     """
 
     def __init__(
-        self, a: np.ndarray, b: np.ndarray, dt_s: float, initial_state: np.ndarray | None = None
+        self, a: ArrayLike, b: ArrayLike, dt_s: float, initial_state: FloatArray | None = None
     ) -> None:
         self.a, self.b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
         self.n = self.a.shape[0]
@@ -40,8 +42,8 @@ class SampledStepper:
         # xi[k] = s[k] - G1 u[k] obeys xi[k+1] = Phi xi[k] + gamma u[k] (see propagate_sampled)
         self._gamma = phi @ g1 + g0
         self._s0 = np.zeros(self.n) if initial_state is None else np.asarray(initial_state, float)
-        self._xi: np.ndarray | None = None  # set from the first input sample
-        modes = _modes(self.a)
+        self._xi: FloatArray | None = None  # set from the first input sample
+        modes = modal_decomposition(self.a)
         self._modal = modes is not None
         if modes is not None:
             eigenvalues, vectors, self._inverse, weight = modes
@@ -49,9 +51,9 @@ class SampledStepper:
             self._mix_re, self._mix_im = (vectors * weight).real, (vectors * weight).imag
             self._lam = np.exp(eigenvalues * dt_s)
             self._beta = self._inverse @ self._gamma
-            self._eta: np.ndarray | None = None
+            self._eta: ComplexArray | None = None
 
-    def step(self, u: np.ndarray) -> np.ndarray:
+    def step(self, u: FloatArray) -> FloatArray:
         """States at the samples of the next input block ``u``, shape (n, len(u))."""
         from scipy.signal import lfilter
 
@@ -75,11 +77,12 @@ class SampledStepper:
         states += np.outer(self._g1, u)
         return states
 
-    def _recombine(self, modal: np.ndarray) -> np.ndarray:
+    def _recombine(self, modal: ComplexArray) -> FloatArray:
         """Real states from the kept modal histories (one per conjugate pair)."""
-        return self._mix_re @ modal.real - self._mix_im @ modal.imag
+        states: FloatArray = self._mix_re @ modal.real - self._mix_im @ modal.imag
+        return states
 
-    def _step_direct(self, u: np.ndarray) -> np.ndarray:
+    def _step_direct(self, u: FloatArray) -> FloatArray:
         assert self._xi is not None
         xi = np.empty((self.n, u.size))
         current = self._xi
@@ -87,9 +90,10 @@ class SampledStepper:
             xi[:, k] = current
             current = self._phi @ current + self._gamma * u[k]
         self._xi = current
-        return xi + np.outer(self._g1, u)
+        states: FloatArray = xi + np.outer(self._g1, u)
+        return states
 
-    def state_at(self, u_next: float) -> np.ndarray:
+    def state_at(self, u_next: float) -> FloatArray:
         """The state at the sample after the last block, given the input there (FOH)."""
         if self._xi is None:
             return self._s0.copy()
@@ -98,4 +102,5 @@ class SampledStepper:
             xi = self._recombine(self._eta[:, None])[:, 0]
         else:
             xi = self._xi
-        return xi + self._g1 * float(u_next)
+        state: FloatArray = xi + self._g1 * float(u_next)
+        return state

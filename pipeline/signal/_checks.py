@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.arrays import FloatArray
 from pipeline.errors import DataError
 
 
@@ -11,7 +12,7 @@ class InsufficientSignalError(DataError):
     """A signal too short or too sparse for the metric asked of it (the message says which, why)."""
 
 
-def as_signal(x: object, name: str = "x", *, min_samples: int = 1) -> np.ndarray:
+def as_signal(x: object, name: str = "x", *, min_samples: int = 1) -> FloatArray:
     """Return ``x`` as a 1-D float64 array, checking shape, finiteness and length."""
     arr = np.asarray(x, dtype=np.float64)
     if arr.ndim != 1:

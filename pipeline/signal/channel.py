@@ -13,7 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import FloatArray
 from pipeline.signal._checks import InsufficientSignalError, as_signal
 from pipeline.signal.cleaning import CleaningSpec
 from pipeline.signal.metrics import peak, rms, steady_amplitude
@@ -44,13 +46,13 @@ class SteadyResult:
     steady_rms: float
     steady_amplitude: float
     fit: SineFit | None
-    spectrum_hz: np.ndarray
-    spectrum: np.ndarray
+    spectrum_hz: FloatArray
+    spectrum: FloatArray
     problems: tuple[str, ...] = ()
 
 
 def steady_analysis(
-    cleaned: np.ndarray,
+    cleaned: ArrayLike,
     sample_rate_hz: float,
     frequency_hz: float | None,
     *,
@@ -68,6 +70,11 @@ def steady_analysis(
         amplitude, no sine fit).
     remove_dc : bool
         Remove the window mean (DC-coupled sensors: the gravity offset).
+
+    Returns
+    -------
+    SteadyResult
+        The steady metrics of the window (amplitude and sine fit only with a frequency).
     """
     x = as_signal(cleaned, "steady window", min_samples=8)
     offset = float(np.mean(x))
@@ -97,9 +104,9 @@ class ChannelSummary:
     clipped_samples: int
     clipped_runs: int
     settling_time_s: float
-    cycle_peaks: np.ndarray
-    psd_hz: np.ndarray
-    psd: np.ndarray
+    cycle_peaks: FloatArray
+    psd_hz: FloatArray
+    psd: FloatArray
     problems: list[str] = field(default_factory=list)
 
 
@@ -162,7 +169,11 @@ class ChannelStream:
         banded = (
             settling and self._forced and np.isfinite(steady_amplitude) and steady_amplitude > 0
         )
-        self._env = abs_envelope_stream(self.fs, frequency_hz) if banded else None
+        self._env = (
+            abs_envelope_stream(self.fs, frequency_hz)
+            if banded and frequency_hz is not None
+            else None
+        )
         self._tracker = (
             SettlingTracker(steady_amplitude, band * steady_amplitude, start_index)
             if banded
@@ -170,12 +181,12 @@ class ChannelStream:
         )
         self._maxima = SuffixMaxima() if settling and not self._forced else None
 
-    def push(self, raw: np.ndarray) -> HampelResult:
+    def push(self, raw: FloatArray) -> HampelResult:
         """Add the next raw chunk; return the cleaned (DC-removed) samples now final."""
         self._clip.push(raw)
         return self._consume(self._hampel.push(raw))
 
-    def push_raw_only(self, raw: np.ndarray) -> None:
+    def push_raw_only(self, raw: FloatArray) -> None:
         """Raw samples whose cleaned values will come with :meth:`finish` (clipping only)."""
         self._clip.push(raw)
 
@@ -243,7 +254,7 @@ class ChannelStream:
             problems=problems,
         )
 
-    def _psd(self, problems: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    def _psd(self, problems: list[str]) -> tuple[FloatArray, FloatArray]:
         if self._welch.segments:
             return self._welch.result()
         problems.append(
@@ -252,7 +263,7 @@ class ChannelStream:
         )
         return np.empty(0), np.empty(0)
 
-    def _settling(self, psd_hz: np.ndarray, psd: np.ndarray, problems: list[str]) -> float:
+    def _settling(self, psd_hz: FloatArray, psd: FloatArray, problems: list[str]) -> float:
         if not self._settling_wanted:
             return float("nan")
         if self._forced:

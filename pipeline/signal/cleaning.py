@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from pipeline.signal.outliers import MAD_TO_SIGMA, HampelResult, HampelStream, hampel, hampel_halo
 
@@ -82,7 +83,7 @@ class ChannelNoise:
     edge_hz: float
 
 
-def channel_noise(x: np.ndarray, sample_rate_hz: float) -> ChannelNoise:
+def channel_noise(x: ArrayLike, sample_rate_hz: float) -> ChannelNoise:
     """Robust noise, resolution and spectral edge of a signal.
 
     Parameters
@@ -91,6 +92,12 @@ def channel_noise(x: np.ndarray, sample_rate_hz: float) -> ChannelNoise:
         The raw signal (any unit), ``n >= MIN_PROBE_SAMPLES``.
     sample_rate_hz : float
         Its sample rate in Hz.
+
+    Returns
+    -------
+    ChannelNoise
+        The robust noise sigma, the quantisation step (0 when none shows) and the spectral edge
+        in Hz.
     """
     from scipy.signal import welch
 
@@ -114,7 +121,18 @@ def channel_noise(x: np.ndarray, sample_rate_hz: float) -> ChannelNoise:
 
 def extreme_z(samples: int) -> float:
     """The level Gaussian noise exceeds (in magnitude) about once in two records of
-    ``samples`` samples: ``z`` with ``2 n Phi(-z) = 1/2``."""
+    ``samples`` samples: ``z`` with ``2 n Phi(-z) = 1/2``.
+
+    Parameters
+    ----------
+    samples : int
+        The record's length n.
+
+    Returns
+    -------
+    float
+        The level in standard deviations.
+    """
     from scipy.stats import norm
 
     return float(norm.isf(0.25 / max(int(samples), 1)))
@@ -155,7 +173,7 @@ class CleaningSpec:
         """The window's duration in s."""
         return self.window_samples / self.sample_rate_hz
 
-    def clean(self, x: np.ndarray) -> HampelResult:
+    def clean(self, x: ArrayLike) -> HampelResult:
         """The cleaned signal (before DC removal) and the outlier mask."""
         arr = np.asarray(x, dtype=float)
         if not self.applied or arr.size < self.window_samples:
@@ -212,7 +230,7 @@ class CleaningStream:
             else None
         )  # fmt: skip
 
-    def push(self, chunk: np.ndarray) -> HampelResult:
+    def push(self, chunk: ArrayLike) -> HampelResult:
         """Add the next chunk; return the samples now final."""
         if self._hampel is not None:
             return self._hampel.push(chunk)
@@ -230,7 +248,22 @@ class CleaningStream:
 
 
 def window_for(processing: Processing, sample_rate_hz: float) -> tuple[int, str]:
-    """The outlier window in samples and where it comes from."""
+    """The outlier window in samples and where it comes from.
+
+    Parameters
+    ----------
+    processing : pipeline.config.Processing
+        The campaign's ``outlier_window_s`` (None: the default window).
+    sample_rate_hz : float
+        The run's sample rate in Hz.
+
+    Returns
+    -------
+    window : int
+        Odd window length in samples.
+    rule : str
+        Where it comes from, as the cleaning spec quotes it.
+    """
     from pipeline.signal.outliers import window_samples
 
     window_s = processing.outlier_window_s
@@ -240,13 +273,40 @@ def window_for(processing: Processing, sample_rate_hz: float) -> tuple[int, str]
 
 
 def halo_for(window: int) -> int:
-    """Samples each side that a cleaned sample depends on, for a window of ``window``."""
+    """Samples each side that a cleaned sample depends on, for a window of ``window``.
+
+    Parameters
+    ----------
+    window : int
+        Odd window length in samples.
+
+    Returns
+    -------
+    int
+    """
     return hampel_halo(window, ROUGHNESS_WINDOW)
 
 
 def steady_probe(samples: int, sample_rate_hz: float, steady_window_s: float, window: int) -> int:
     """First row of the samples the channel statistics come from: the steady window (the last
-    ``steady_window_s``, the whole run when it is shorter) with the filter's context."""
+    ``steady_window_s``, the whole run when it is shorter) with the filter's context.
+
+    Parameters
+    ----------
+    samples : int
+        The run's length in samples.
+    sample_rate_hz : float
+        Its sample rate in Hz.
+    steady_window_s : float
+        The campaign's steady window, s.
+    window : int
+        The outlier window in samples (half of it is the context added).
+
+    Returns
+    -------
+    int
+        The first row, 0 for a run shorter than the steady window.
+    """
     start = samples - min(samples, round(steady_window_s * sample_rate_hz))
     return max(0, start - halo_for(window))
 
@@ -266,6 +326,11 @@ def cleaning_spec(
         The run's length (it sets the extreme-value level ``z_n``).
     noise : ChannelNoise
         The channel's statistics (:func:`channel_noise` of the steady window).
+
+    Returns
+    -------
+    CleaningSpec
+        Whether the filter applies and why, with its window, threshold and floor.
     """
     window, window_rule = window_for(processing, sample_rate_hz)
     z_n = extreme_z(samples)
@@ -277,7 +342,7 @@ def cleaning_spec(
     floor = z_n * noise.noise_sigma
     spc = sample_rate_hz / noise.edge_hz if noise.edge_hz > 0 else float("inf")
     need = max(MIN_SAMPLES_PER_CYCLE, 2 * window)
-    common = dict(
+    common: dict[str, Any] = dict(
         sample_rate_hz=float(sample_rate_hz),
         window_samples=window,
         window_rule=window_rule,
@@ -312,8 +377,25 @@ def cleaning_spec(
     return CleaningSpec(True, reason, **common)
 
 
-def dc_decision(coupling: str | None, cleaned_steady: np.ndarray) -> tuple[bool, float, str]:
-    """Whether to remove the mean of the cleaned steady window, the mean, and the rule met."""
+def dc_decision(coupling: str | None, cleaned_steady: ArrayLike) -> tuple[bool, float, str]:
+    """Whether to remove the mean of the cleaned steady window, the mean, and the rule met.
+
+    Parameters
+    ----------
+    coupling : str or None
+        The channel's declared coupling (``"dc"`` removes the mean; None: undeclared).
+    cleaned_steady : array_like, shape (n,)
+        The cleaned steady window.
+
+    Returns
+    -------
+    remove : bool
+        Whether to remove the mean.
+    offset : float
+        The window's mean, in the signal's unit.
+    rule : str
+        The rule met, as the cleaning spec quotes it.
+    """
     x = np.asarray(cleaned_steady, dtype=float)
     offset = float(np.mean(x))
     if coupling == "dc":
@@ -335,7 +417,7 @@ def plan_cleaning(
     processing: Processing,
     sample_rate_hz: float,
     samples: int,
-    probe: np.ndarray,
+    probe: ArrayLike,
     steady_from: int,
     coupling: str | None,
 ) -> tuple[CleaningSpec, HampelResult]:

@@ -15,7 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import FloatArray
 from pipeline.signal._checks import InsufficientSignalError, as_signal, check_positive
 from pipeline.signal.spectra import sine_fit
 
@@ -40,8 +42,8 @@ class IntervalError:
 
 
 def interval_errors(
-    measured_peaks: np.ndarray,
-    simulated_peaks: np.ndarray,
+    measured_peaks: FloatArray,
+    simulated_peaks: FloatArray,
     sample_rate_hz: float,
     frequency_hz: float,
     duration_s: float,
@@ -65,6 +67,12 @@ def interval_errors(
     ------
     InsufficientSignalError
         When an interval holds no whole cycle.
+
+    Returns
+    -------
+    list of IntervalError
+        One per interval: its time span, the measured and simulated amplitudes (m/s^2) and the
+        number of cycles compared.
     """
     check_positive(sample_rate_hz, "sample_rate_hz")
     f = check_positive(frequency_hz, "frequency_hz")
@@ -95,14 +103,26 @@ def interval_errors(
 
 
 def phase_shift_s(
-    table_measured: np.ndarray,
-    table_simulated: np.ndarray,
+    table_measured: FloatArray,
+    table_simulated: FloatArray,
     sample_rate_hz: float,
     frequency_hz: float,
 ) -> float:
     """Time shift ``d`` (s) such that ``simulated(t + d)`` lines up with ``measured(t)``.
 
     From the phases of sine fits at ``frequency_hz``, wrapped to half a period.
+
+    Parameters
+    ----------
+    table_measured, table_simulated : ndarray, shape (n,)
+        The table signal as measured and as the simulation used it.
+    sample_rate_hz, frequency_hz : float
+        In Hz.
+
+    Returns
+    -------
+    float
+        The shift in s, within half a period.
     """
     pm = sine_fit(table_measured, sample_rate_hz, frequency_hz).phase_rad
     ps = sine_fit(table_simulated, sample_rate_hz, frequency_hz).phase_rad
@@ -110,15 +130,38 @@ def phase_shift_s(
     return dphi / (2 * np.pi * frequency_hz)
 
 
-def shift_signal(x: np.ndarray, shift_s: float, sample_rate_hz: float) -> np.ndarray:
-    """``x(t + shift_s)`` by linear interpolation (end values held)."""
+def shift_signal(x: ArrayLike, shift_s: float, sample_rate_hz: float) -> FloatArray:
+    """``x(t + shift_s)`` by linear interpolation (end values held).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+    shift_s : float
+        The shift, s (positive: later samples move earlier).
+    sample_rate_hz : float
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
     arr = as_signal(x, "x", min_samples=2)
     t = np.arange(arr.size) / sample_rate_hz
-    return np.interp(t + shift_s, t, arr)
+    return np.asarray(np.interp(t + shift_s, t, arr), dtype=float)
 
 
-def nrmse(simulated: np.ndarray, measured: np.ndarray) -> float:
-    """Normalised RMS error ``rms(sim - meas) / rms(meas)`` (dimensionless)."""
+def nrmse(simulated: ArrayLike, measured: ArrayLike) -> float:
+    """Normalised RMS error ``rms(sim - meas) / rms(meas)`` (dimensionless).
+
+    Parameters
+    ----------
+    simulated, measured : array_like, shape (n,)
+        The same quantity on the same samples.
+
+    Returns
+    -------
+    float
+        NaN when the measured signal is zero.
+    """
     sim = as_signal(simulated, "simulated")
     meas = as_signal(measured, "measured")
     if sim.size != meas.size:

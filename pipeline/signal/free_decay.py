@@ -35,7 +35,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import FloatArray
 from pipeline.signal._checks import InsufficientSignalError
 
 MIN_SAMPLES_PER_CYCLE = 3.0
@@ -62,7 +64,7 @@ class FreeDecay:
     problems: tuple[str, ...] = ()
 
 
-def _crossing_frequency(t: np.ndarray, x: np.ndarray, noise: float) -> float:
+def _crossing_frequency(t: FloatArray, x: FloatArray, noise: float) -> float:
     """Damped frequency from the mean crossings, with hysteresis: only samples beyond
     ``3 noise`` count, so that noise near zero adds no crossings; a crossing lies midway
     between the last sample beyond the level on one side and the first on the other."""
@@ -77,14 +79,14 @@ def _crossing_frequency(t: np.ndarray, x: np.ndarray, noise: float) -> float:
     return float((change.size - 1) / (2.0 * (tc[-1] - tc[0])))
 
 
-def _basis(tau: np.ndarray, sigma: float, wd: float) -> np.ndarray:
+def _basis(tau: FloatArray, sigma: float, wd: float) -> FloatArray:
     e = np.exp(-sigma * tau)
     return np.column_stack([e * np.cos(wd * tau), e * np.sin(wd * tau), np.ones_like(tau)])
 
 
 def _cycle_amplitudes(
-    tau: np.ndarray, x: np.ndarray, fd: float, noise: float
-) -> tuple[np.ndarray, np.ndarray]:
+    tau: FloatArray, x: FloatArray, fd: float, noise: float
+) -> tuple[FloatArray, FloatArray]:
     """(centre time, amplitude) of each whole cycle whose amplitude is well above the noise."""
     period = 1.0 / fd
     wd = 2.0 * np.pi * fd
@@ -107,19 +109,20 @@ def _cycle_amplitudes(
 
 
 def _zeta(sigma: float, wd: float) -> float:
-    return sigma / np.hypot(sigma, wd)
+    return float(sigma / np.hypot(sigma, wd))
 
 
 def _envelope_fit(
-    tau: np.ndarray, x: np.ndarray, sigma0: float, wd0: float
+    tau: FloatArray, x: FloatArray, sigma0: float, wd0: float
 ) -> tuple[float, float, float, float, float]:
     """(sigma, w_d, zeta std, f_n std, residual rms) of the damped-sine least-squares fit."""
     from scipy.optimize import least_squares
 
-    def residual(p: np.ndarray) -> np.ndarray:
+    def residual(p: FloatArray) -> FloatArray:
         basis = _basis(tau, p[0], p[1])
         coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
-        return basis @ coef - x
+        r: FloatArray = basis @ coef - x
+        return r
 
     # a damped oscillation: 0 <= zeta < 0.7 and w_d near the crossings' estimate
     lower, upper = [0.0, 0.7 * wd0], [wd0, 1.3 * wd0]
@@ -149,7 +152,7 @@ def _envelope_fit(
     return sigma, wd, zeta_std, fn_std, float(np.sqrt(s2))
 
 
-def _settling(t: np.ndarray, x: np.ndarray, start_s: float, band: float) -> tuple[float, list[str]]:
+def _settling(t: FloatArray, x: FloatArray, start_s: float, band: float) -> tuple[float, list[str]]:
     after = t >= start_s
     peak = float(np.max(np.abs(x[after])))
     outside = np.flatnonzero(after & (np.abs(x) > band * peak))
@@ -159,9 +162,7 @@ def _settling(t: np.ndarray, x: np.ndarray, start_s: float, band: float) -> tupl
     return float(t[last + 1] - start_s), []
 
 
-def free_decay(
-    time_s: np.ndarray, x: np.ndarray, band: float, *, start_s: float = 0.0
-) -> FreeDecay:
+def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float = 0.0) -> FreeDecay:
     """Natural frequency, damping ratios and settling time of a free decay.
 
     Parameters

@@ -8,7 +8,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import BoolArray, FloatArray, IntArray
 from pipeline.signal._checks import (
     InsufficientSignalError,
     as_signal,
@@ -17,7 +19,7 @@ from pipeline.signal._checks import (
 )
 
 
-def peak(x: np.ndarray) -> float:
+def peak(x: ArrayLike) -> float:
     """Peak magnitude ``max |x|`` (unit of ``x``).
 
     Parameters
@@ -38,7 +40,7 @@ def peak(x: np.ndarray) -> float:
     return float(np.max(np.abs(as_signal(x, "x"))))
 
 
-def peak_to_peak(x: np.ndarray) -> float:
+def peak_to_peak(x: ArrayLike) -> float:
     """Peak-to-peak value ``max x - min x`` (unit of ``x``).
 
     Parameters
@@ -60,7 +62,7 @@ def peak_to_peak(x: np.ndarray) -> float:
     return float(arr.max() - arr.min())
 
 
-def rms(x: np.ndarray) -> float:
+def rms(x: ArrayLike) -> float:
     """Root mean square ``sqrt(mean(x^2))`` (unit of ``x``); the mean is not removed.
 
     Parameters
@@ -84,7 +86,7 @@ def rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(arr * arr)))
 
 
-def crest_factor(x: np.ndarray) -> float:
+def crest_factor(x: FloatArray) -> float:
     """Crest factor ``peak / rms`` (dimensionless; sqrt(2) for a pure sine, NaN for zero).
 
     Parameters
@@ -106,18 +108,35 @@ def crest_factor(x: np.ndarray) -> float:
     return peak(x) / r if r > 0 else float("nan")
 
 
-def cycle_bounds(n_samples: int, sample_rate_hz: float, frequency_hz: float) -> np.ndarray:
+def cycle_bounds(n_samples: int, sample_rate_hz: float, frequency_hz: float) -> IntArray:
     """Start indices of the whole cycles of ``frequency_hz`` in ``n_samples``, plus the end.
 
     Cycle k spans samples ``[round(k P), round((k + 1) P))`` with ``P = fs / f`` samples, so
     non-integer periods do not drift. Returns ``K + 1`` indices for ``K`` whole cycles.
+
+    Parameters
+    ----------
+    n_samples : int
+        The signal's length.
+    sample_rate_hz, frequency_hz : float
+        In Hz (at least 8 samples per cycle).
+
+    Returns
+    -------
+    ndarray of int, shape (K + 1,)
+
+    Raises
+    ------
+    InsufficientSignalError
+        Below 8 samples per cycle.
     """
     period = samples_per_cycle(sample_rate_hz, frequency_hz, "per-cycle peaks")
     k = int(np.floor(n_samples / period + 1e-9))
-    return np.rint(np.arange(k + 1) * period).astype(np.int64)
+    bounds: IntArray = np.rint(np.arange(k + 1) * period).astype(np.int64)
+    return bounds
 
 
-def cycle_peaks(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> np.ndarray:
+def cycle_peaks(x: ArrayLike, sample_rate_hz: float, frequency_hz: float) -> FloatArray:
     """Peak magnitude ``max |x|`` of each whole cycle of ``frequency_hz``, from the first sample.
 
     Parameters
@@ -142,7 +161,7 @@ def cycle_peaks(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> np
 
 
 def steady_amplitude(
-    x: np.ndarray, sample_rate_hz: float, frequency_hz: float, *, min_cycles: int = 2
+    x: ArrayLike, sample_rate_hz: float, frequency_hz: float, *, min_cycles: int = 2
 ) -> float:
     """Robust steady amplitude: the median of the per-cycle peak magnitudes.
 
@@ -175,7 +194,7 @@ def steady_amplitude(
     return float(np.median(peaks))
 
 
-def envelope(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> np.ndarray:
+def envelope(x: ArrayLike, sample_rate_hz: float, frequency_hz: float) -> FloatArray:
     """Peak envelope: the maximum of ``|x|`` over a centred window of one period.
 
     For a sine of slowly varying amplitude this is the amplitude; its time resolution is half a
@@ -186,16 +205,21 @@ def envelope(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> np.nd
     x : array_like, shape (n,)
     sample_rate_hz, frequency_hz : float
         Sample rate and the oscillation frequency in Hz.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The envelope, in the unit of ``x``.
     """
     from scipy import ndimage
 
     arr = as_signal(x, "x")
     period = samples_per_cycle(sample_rate_hz, frequency_hz, "envelope")
     size = max(1, round(period))
-    return ndimage.maximum_filter1d(np.abs(arr), size=size, mode="nearest")
+    return np.asarray(ndimage.maximum_filter1d(np.abs(arr), size=size, mode="nearest"))
 
 
-def hilbert_envelope(x: np.ndarray) -> np.ndarray:
+def hilbert_envelope(x: ArrayLike) -> FloatArray:
     """Magnitude of the analytic signal (``scipy.signal.hilbert``); unit of ``x``.
 
     Parameters
@@ -211,7 +235,7 @@ def hilbert_envelope(x: np.ndarray) -> np.ndarray:
     """
     from scipy.signal import hilbert
 
-    return np.abs(hilbert(as_signal(x, "x", min_samples=2)))
+    return np.asarray(np.abs(hilbert(as_signal(x, "x", min_samples=2))), dtype=float)
 
 
 @dataclass(frozen=True)
@@ -239,7 +263,7 @@ class Clipping:
         return self.runs > 0
 
 
-def detect_clipping(x: np.ndarray, *, min_run: int = 3) -> Clipping:
+def detect_clipping(x: ArrayLike, *, min_run: int = 3) -> Clipping:
     """Find runs of ``min_run`` or more consecutive samples equal to the signal's max or min.
 
     A real analogue signal sampled finely almost never repeats its extreme value exactly; a
@@ -274,13 +298,14 @@ def detect_clipping(x: np.ndarray, *, min_run: int = 3) -> Clipping:
     return Clipping(samples, runs, float(arr.max()), float(arr.min()))
 
 
-def _run_lengths(mask: np.ndarray) -> np.ndarray:
+def _run_lengths(mask: BoolArray) -> IntArray:
     padded = np.concatenate([[False], mask, [False]])
     edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
-    return edges[1::2] - edges[::2]
+    lengths: IntArray = edges[1::2] - edges[::2]
+    return lengths
 
 
-def remove_dc(x: np.ndarray) -> tuple[np.ndarray, float]:
+def remove_dc(x: ArrayLike) -> tuple[FloatArray, float]:
     """Remove the mean (e.g. the gravity offset of a DC-coupled accelerometer).
 
     Parameters
@@ -298,7 +323,7 @@ def remove_dc(x: np.ndarray) -> tuple[np.ndarray, float]:
     return arr - mean, mean
 
 
-def detrend_linear(x: np.ndarray) -> np.ndarray:
+def detrend_linear(x: ArrayLike) -> FloatArray:
     """Remove a least-squares straight line (offset and drift), e.g. a drifting DC sensor.
 
     Parameters
@@ -313,11 +338,28 @@ def detrend_linear(x: np.ndarray) -> np.ndarray:
     """
     from scipy.signal import detrend
 
-    return detrend(as_signal(x, "x", min_samples=2), type="linear")
+    return np.asarray(detrend(as_signal(x, "x", min_samples=2), type="linear"), dtype=float)
 
 
 def min_duration_check(n_samples: int, sample_rate_hz: float, needed_s: float, metric: str) -> None:
-    """Raise :class:`InsufficientSignalError` when a signal is shorter than ``needed_s``."""
+    """Raise :class:`InsufficientSignalError` when a signal is shorter than ``needed_s``.
+
+    Parameters
+    ----------
+    n_samples : int
+        The signal's length.
+    sample_rate_hz : float
+        In Hz.
+    needed_s : float
+        The duration the metric needs, s.
+    metric : str
+        The metric named in the error.
+
+    Raises
+    ------
+    InsufficientSignalError
+        When the signal is shorter.
+    """
     have_s = n_samples / check_positive(sample_rate_hz, "sample_rate_hz")
     if have_s < needed_s:
         raise InsufficientSignalError(

@@ -24,7 +24,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import BoolArray, FloatArray, IntArray
 from pipeline.signal._checks import as_signal, check_positive
 
 MAD_TO_SIGMA = 1.4826
@@ -48,8 +50,8 @@ class HampelResult:
         True where a sample was flagged as a gross error.
     """
 
-    cleaned: np.ndarray
-    outlier: np.ndarray
+    cleaned: FloatArray
+    outlier: BoolArray
 
     @property
     def count(self) -> int:
@@ -67,15 +69,33 @@ def window_samples(window_s: float, sample_rate_hz: float) -> int:
         Window duration in s.
     sample_rate_hz : float
         Sample rate in Hz.
+
+    Returns
+    -------
+    int
     """
     n = check_positive(window_s, "window_s") * check_positive(sample_rate_hz, "sample_rate_hz")
     return max(3, 2 * int(np.floor(n / 2.0)) + 1)
 
 
-def roughness_sigma(x: np.ndarray, index: np.ndarray, size: int) -> np.ndarray:
+def roughness_sigma(x: FloatArray, index: IntArray, size: int) -> FloatArray:
     """Robust standard deviation of the second differences of ``x`` over ``size`` samples
     centred on each of ``index``: ``1.4826 median |x_{j-1} - 2 x_j + x_{j+1}| / sqrt(6)``
-    (the noise sigma of white noise; large where the signal itself is rough). Ends mirrored."""
+    (the noise sigma of white noise; large where the signal itself is rough). Ends mirrored.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+    index : ndarray of int, shape (m,)
+        The samples to estimate it at.
+    size : int
+        Odd window length in samples.
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        In the unit of ``x``.
+    """
     xp = np.pad(x, 1, mode="symmetric")
     d2 = np.abs(xp[:-2] - 2.0 * xp[1:-1] + xp[2:])
     windows = np.lib.stride_tricks.sliding_window_view(np.pad(d2, size // 2, mode="symmetric"),
@@ -85,17 +105,18 @@ def roughness_sigma(x: np.ndarray, index: np.ndarray, size: int) -> np.ndarray:
     for i in range(0, index.size, block):
         c = index[i : i + block]
         out[i : i + block] = np.median(windows[c], axis=1)
-    return out * (MAD_TO_SIGMA / np.sqrt(6.0))
+    sigma: FloatArray = out * (MAD_TO_SIGMA / np.sqrt(6.0))
+    return sigma
 
 
 def _hampel_core(
-    x: np.ndarray,
+    x: FloatArray,
     w: int,
     threshold: float,
     floor: float = 0.0,
     floor_z: float = 0.0,
     rough_size: int = 0,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, BoolArray]:
     from scipy import ndimage
 
     h = w // 2
@@ -134,7 +155,7 @@ def _hampel_core(
 
 
 def hampel(
-    x: np.ndarray,
+    x: ArrayLike,
     window: int,
     threshold: float = 3.0,
     *,
@@ -180,7 +201,19 @@ def hampel(
 
 
 def hampel_halo(window: int, rough_size: int = 0) -> int:
-    """Samples each side of a sample that its filtered value depends on."""
+    """Samples each side of a sample that its filtered value depends on.
+
+    Parameters
+    ----------
+    window : int
+        Odd window length in samples.
+    rough_size : int
+        The roughness window (0: none).
+
+    Returns
+    -------
+    int
+    """
     return max(int(window) // 2, int(rough_size) // 2 + 1 if rough_size else 0)
 
 
@@ -203,6 +236,11 @@ def noise_flag_rate(window: int, threshold: float = 3.0) -> float:
         Odd window length in samples (see :func:`window_samples`).
     threshold : float
         Flag threshold in robust standard deviations.
+
+    Returns
+    -------
+    float
+        The fraction of samples flagged, 0 to 1.
     """
     if _check_window(window) > KNOWN_SIGMA_WINDOW:
         from scipy.stats import norm
@@ -268,7 +306,7 @@ class HampelStream:
             what="outlier removal",
         )
 
-    def push(self, chunk: np.ndarray) -> HampelResult:
+    def push(self, chunk: ArrayLike) -> HampelResult:
         """Add the next chunk; return the samples that no later chunk can change."""
         cleaned, outlier = self._stream.push(as_signal(chunk, "chunk", min_samples=0))
         return HampelResult(cleaned, outlier.astype(bool))

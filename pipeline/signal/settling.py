@@ -17,15 +17,29 @@ seen up to half a period late, a growing one up to half a period early.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import FloatArray
 from pipeline.signal._checks import InsufficientSignalError, as_signal, check_positive
 from pipeline.signal.metrics import envelope
 
 
-def settling_index(response: np.ndarray, target: float, tolerance: float) -> int:
+def settling_index(response: ArrayLike, target: float, tolerance: float) -> int:
     """Index of the first sample after the last one with ``|response - target| > tolerance``.
 
     Returns 0 when no sample lies outside and ``len(response)`` when the last one does.
+
+    Parameters
+    ----------
+    response : array_like, shape (n,)
+    target : float
+        The value settled to, in the unit of ``response``.
+    tolerance : float
+        Half-width of the band around it.
+
+    Returns
+    -------
+    int
     """
     arr = as_signal(response, "response")
     outside = np.flatnonzero(np.abs(arr - target) > tolerance)
@@ -33,7 +47,7 @@ def settling_index(response: np.ndarray, target: float, tolerance: float) -> int
 
 
 def settling_time_s(
-    response: np.ndarray,
+    response: ArrayLike,
     sample_rate_hz: float,
     target: float,
     tolerance: float,
@@ -72,7 +86,7 @@ def settling_time_s(
 
 
 def forced_settling_time_s(
-    x: np.ndarray,
+    x: FloatArray,
     sample_rate_hz: float,
     frequency_hz: float,
     steady_amplitude: float,
@@ -108,7 +122,7 @@ def forced_settling_time_s(
 
 
 def free_decay_settling_time_s(
-    x: np.ndarray,
+    x: ArrayLike,
     sample_rate_hz: float,
     band: float,
     *,
@@ -129,6 +143,11 @@ def free_decay_settling_time_s(
         the signal after ``start_s``.
     start_s : float
         Start instant in s (the release or impact).
+
+    Returns
+    -------
+    float
+        Seconds from ``start_s``; NaN when the envelope is still above the band at the end.
     """
     from pipeline.signal.spectra import interpolated_peak_hz
 

@@ -10,18 +10,20 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import FloatArray
 from pipeline.signal._checks import InsufficientSignalError, as_signal, check_positive
 
 
 @functools.lru_cache(maxsize=4)
-def _hann(n: int) -> np.ndarray:
+def _hann(n: int) -> FloatArray:
     win = np.hanning(n)
     win.flags.writeable = False
     return win
 
 
-def amplitude_spectrum(x: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+def amplitude_spectrum(x: ArrayLike, sample_rate_hz: float) -> tuple[FloatArray, FloatArray]:
     """Single-sided amplitude spectrum with a Hann window, scaled so a sine of amplitude A at a
     bin frequency shows a peak of A.
 
@@ -41,12 +43,12 @@ def amplitude_spectrum(x: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray
     win = _hann(arr.size)
     spec = np.abs(np.fft.rfft((arr - arr.mean()) * win)) * (2.0 / win.sum())
     spec[0] *= 0.5
-    return np.fft.rfftfreq(arr.size, 1.0 / fs), spec
+    return np.fft.rfftfreq(arr.size, 1.0 / fs).astype(np.float64), spec
 
 
 def welch_psd(
-    x: np.ndarray, sample_rate_hz: float, segment_s: float = 10.0
-) -> tuple[np.ndarray, np.ndarray]:
+    x: ArrayLike, sample_rate_hz: float, segment_s: float = 10.0
+) -> tuple[FloatArray, FloatArray]:
     """Welch power spectral density: Hann segments of ``segment_s`` with 50 % overlap, mean removed
     per segment, averaged (``scipy.signal.welch``).
 
@@ -77,7 +79,8 @@ def welch_psd(
 
     arr = as_signal(x, "x", min_samples=8)
     nperseg = _segment_samples(arr.size, sample_rate_hz, segment_s)
-    return welch(arr, fs=sample_rate_hz, nperseg=nperseg, noverlap=nperseg // 2)
+    f_hz, psd = welch(arr, fs=sample_rate_hz, nperseg=nperseg, noverlap=nperseg // 2)
+    return np.asarray(f_hz, dtype=float), np.asarray(psd, dtype=float)
 
 
 def _segment_samples(n: int, sample_rate_hz: float, segment_s: float) -> int:
@@ -109,7 +112,7 @@ class WelchStream:
         self._sum = np.zeros(self.nperseg // 2 + 1)
         self.segments = 0
 
-    def push(self, chunk: np.ndarray) -> None:
+    def push(self, chunk: ArrayLike) -> None:
         """Add the next chunk of samples."""
         buf = np.concatenate([self._buffer, as_signal(chunk, "chunk", min_samples=0)])
         starts = np.arange(0, buf.size - self.nperseg + 1, self.step)
@@ -121,7 +124,7 @@ class WelchStream:
         next_start = starts[-1] + self.step if starts.size else 0
         self._buffer = buf[next_start:]
 
-    def result(self) -> tuple[np.ndarray, np.ndarray]:
+    def result(self) -> tuple[FloatArray, FloatArray]:
         """Frequencies in Hz and the averaged one-sided PSD in unit^2/Hz."""
         if self.segments == 0:
             raise InsufficientSignalError(
@@ -131,17 +134,17 @@ class WelchStream:
         psd[1:] *= 2.0
         if self.nperseg % 2 == 0:
             psd[-1] /= 2.0
-        return np.fft.rfftfreq(self.nperseg, 1.0 / self.sample_rate_hz), psd
+        return np.fft.rfftfreq(self.nperseg, 1.0 / self.sample_rate_hz).astype(np.float64), psd
 
 
 def spectral_peaks(
-    frequency_hz: np.ndarray,
-    values: np.ndarray,
+    frequency_hz: ArrayLike,
+    values: ArrayLike,
     *,
     max_peaks: int = 5,
     min_relative_height: float = 0.05,
     min_separation_hz: float = 0.2,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray]:
     """The largest local maxima of a spectrum (e.g. the two peaks of a split resonance).
 
     Parameters
@@ -172,7 +175,7 @@ def spectral_peaks(
 
 
 def interpolated_peak_hz(
-    x: np.ndarray, sample_rate_hz: float, min_hz: float = 0.5, max_hz: float | None = None
+    x: ArrayLike, sample_rate_hz: float, min_hz: float = 0.5, max_hz: float | None = None
 ) -> float:
     """Frequency of the largest spectral peak in ``[min_hz, max_hz]``, refined between bins by
     a parabola through the log-magnitudes of the peak bin and its neighbours (Hann window; bias
@@ -255,7 +258,9 @@ class SineFit:
 
 
 @functools.lru_cache(maxsize=4)
-def _sine_basis(n: int, sample_rate_hz: float, frequency_hz: float) -> tuple:
+def _sine_basis(
+    n: int, sample_rate_hz: float, frequency_hz: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """cos, sin at the sample times and the Gram matrix of [1, cos, sin] (shared by the
     channels of one window)."""
     w = 2 * np.pi * frequency_hz
@@ -274,7 +279,7 @@ def _sine_basis(n: int, sample_rate_hz: float, frequency_hz: float) -> tuple:
     return c, s, gram
 
 
-def sine_fit(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> SineFit:
+def sine_fit(x: ArrayLike, sample_rate_hz: float, frequency_hz: float) -> SineFit:
     """Fit a sine of known frequency (plus offset) by linear least squares.
 
     Parameters
@@ -282,6 +287,11 @@ def sine_fit(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> SineF
     x : array_like, shape (n,)
     sample_rate_hz, frequency_hz : float
         In Hz.
+
+    Returns
+    -------
+    SineFit
+        Amplitude, phase, offset and the residual RMS of the fit.
     """
     arr = as_signal(x, "x", min_samples=4)
     fs = check_positive(sample_rate_hz, "sample_rate_hz")
@@ -304,7 +314,7 @@ def sine_fit(x: np.ndarray, sample_rate_hz: float, frequency_hz: float) -> SineF
 
 
 def excitation_frequency_hz(
-    x: np.ndarray,
+    x: ArrayLike,
     sample_rate_hz: float,
     *,
     min_hz: float = 0.5,
@@ -360,7 +370,7 @@ def excitation_frequency_hz(
 
 
 def transmissibility(
-    response: np.ndarray, table: np.ndarray, sample_rate_hz: float, frequency_hz: float
+    response: FloatArray, table: FloatArray, sample_rate_hz: float, frequency_hz: float
 ) -> complex:
     """Complex transmissibility ``response / table`` at ``frequency_hz`` from sine fits.
 

@@ -9,7 +9,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import AnyArray, FloatArray, IntArray
 from pipeline.signal._checks import InsufficientSignalError, samples_per_cycle
 
 
@@ -38,7 +40,7 @@ class OverlapStream:
     def __init__(
         self,
         halo: int,
-        func: Callable[[np.ndarray], tuple[np.ndarray, ...]],
+        func: Callable[[FloatArray], tuple[AnyArray, ...]],
         n_outputs: int,
         *,
         min_total: int = 1,
@@ -54,10 +56,10 @@ class OverlapStream:
         self.emitted = 0
         self._finished = False
 
-    def _empty(self) -> tuple[np.ndarray, ...]:
+    def _empty(self) -> tuple[AnyArray, ...]:
         return tuple(np.empty(0) for _ in range(self._n))
 
-    def push(self, chunk: np.ndarray) -> tuple[np.ndarray, ...]:
+    def push(self, chunk: ArrayLike) -> tuple[AnyArray, ...]:
         """Add the next chunk; return the outputs that are final so far."""
         if self._finished:
             raise RuntimeError(f"{self._what}: push called after finish()")
@@ -75,7 +77,7 @@ class OverlapStream:
         self._context = keep - h
         return outs
 
-    def finish(self) -> tuple[np.ndarray, ...]:
+    def finish(self) -> tuple[AnyArray, ...]:
         """Flush the last samples (the function handles the true end of the signal)."""
         self._finished = True
         buf = self._buffer
@@ -91,26 +93,48 @@ class OverlapStream:
 
 
 def envelope_stream(sample_rate_hz: float, frequency_hz: float) -> OverlapStream:
-    """Chunked :func:`pipeline.signal.metrics.envelope` (peak envelope over one period)."""
+    """Chunked :func:`pipeline.signal.metrics.envelope` (peak envelope over one period).
+
+    Parameters
+    ----------
+    sample_rate_hz, frequency_hz : float
+        In Hz.
+
+    Returns
+    -------
+    OverlapStream
+        Its ``push(chunk)`` returns the envelope of the samples it can finish, ``finish()`` the
+        rest.
+    """
     from scipy import ndimage
 
     size = max(1, round(samples_per_cycle(sample_rate_hz, frequency_hz, "envelope")))
     # maximum_filter1d centres a window of `size` at offset size // 2 (origin 0)
     halo = size // 2 + 1
 
-    def func(buf: np.ndarray) -> tuple[np.ndarray]:
+    def func(buf: FloatArray) -> tuple[FloatArray]:
         return (ndimage.maximum_filter1d(np.abs(buf), size=size, mode="nearest"),)
 
     return OverlapStream(halo, func, 1, what="envelope")
 
 
 def abs_envelope_stream(sample_rate_hz: float, frequency_hz: float) -> OverlapStream:
-    """:func:`envelope_stream` for input that is already ``|x|`` (saves a pass)."""
+    """:func:`envelope_stream` for input that is already ``|x|`` (saves a pass).
+
+    Parameters
+    ----------
+    sample_rate_hz, frequency_hz : float
+        In Hz.
+
+    Returns
+    -------
+    OverlapStream
+    """
     from scipy import ndimage
 
     size = max(1, round(samples_per_cycle(sample_rate_hz, frequency_hz, "envelope")))
 
-    def func(buf: np.ndarray) -> tuple[np.ndarray]:
+    def func(buf: FloatArray) -> tuple[FloatArray]:
         return (ndimage.maximum_filter1d(buf, size=size, mode="nearest"),)
 
     return OverlapStream(size // 2 + 1, func, 1, what="envelope")
@@ -127,7 +151,7 @@ class SettlingTracker:
         self.seen = 0
         self.last_outside = -1
 
-    def push(self, response: np.ndarray) -> None:
+    def push(self, response: ArrayLike) -> None:
         """Add the next piece of the response."""
         arr = np.asarray(response, dtype=float)
         first = max(0, self.start_index - self.seen)
@@ -159,13 +183,13 @@ class CyclePeakStream:
         self._buffer = np.empty(0)
         self._start = 0  # global index of the buffer's first sample (a cycle start)
         self._k = 0  # index of the cycle starting at _start
-        self._peaks: list[np.ndarray] = []
+        self._peaks: list[FloatArray] = []
 
-    def push(self, chunk: np.ndarray) -> None:
+    def push(self, chunk: ArrayLike) -> None:
         """Add the next chunk."""
         self.push_abs(np.abs(np.asarray(chunk, dtype=float)))
 
-    def push_abs(self, magnitude: np.ndarray) -> None:
+    def push_abs(self, magnitude: FloatArray) -> None:
         """Add the next chunk given as ``|x|`` already."""
         buf = np.concatenate([self._buffer, magnitude]) if self._buffer.size else magnitude
         end = self._start + buf.size
@@ -181,7 +205,7 @@ class CyclePeakStream:
         else:
             self._buffer = buf
 
-    def peaks(self) -> np.ndarray:
+    def peaks(self) -> FloatArray:
         """Peaks of the whole cycles seen so far (the incomplete last cycle is left out)."""
         return np.concatenate(self._peaks) if self._peaks else np.empty(0)
 
@@ -202,7 +226,7 @@ class ClippingStream:
         self._runs: dict[str, list[int]] = {"high": [], "low": []}
         self._open: dict[str, int] = {"high": 0, "low": 0}
 
-    def push(self, chunk: np.ndarray) -> None:
+    def push(self, chunk: ArrayLike) -> None:
         """Add the next chunk."""
         arr = np.asarray(chunk, dtype=float)
         if arr.size == 0:
@@ -223,7 +247,7 @@ class ClippingStream:
                 self._close(side)
         self.seen += arr.size
 
-    def _add_runs(self, side: str, idx: np.ndarray, size: int) -> None:
+    def _add_runs(self, side: str, idx: IntArray, size: int) -> None:
         breaks = np.flatnonzero(np.diff(idx) != 1)
         starts = np.r_[idx[0], idx[breaks + 1]]
         ends = np.r_[idx[breaks], idx[-1]] + 1
@@ -263,7 +287,7 @@ class SuffixMaxima:
         self._value = np.empty(0)
         self.seen = 0
 
-    def push(self, chunk: np.ndarray) -> None:
+    def push(self, chunk: ArrayLike) -> None:
         """Add the next chunk of samples (their magnitudes are taken)."""
         mag = np.abs(np.asarray(chunk, dtype=float))
         if mag.size == 0:
@@ -298,6 +322,27 @@ def free_decay_settling_s(
 
     With the one-period peak envelope of window ``s``, the envelope exceeds a level at sample i
     exactly when a sample in ``[i - s // 2, i + s - 1 - s // 2]`` does.
+
+    Parameters
+    ----------
+    maxima : SuffixMaxima
+        The suffix maxima of ``|x|`` over the whole record.
+    sample_rate_hz, frequency_hz : float
+        In Hz.
+    band : float
+        Fraction of the peak envelope after ``start_index``.
+    start_index : int
+        The sample of the release or impact.
+
+    Returns
+    -------
+    float
+        Seconds from ``start_index``; NaN when the envelope is still above the band at the end.
+
+    Raises
+    ------
+    InsufficientSignalError
+        When ``start_index`` lies outside the record.
     """
     size = max(1, round(samples_per_cycle(sample_rate_hz, frequency_hz, "envelope")))
     n = maxima.seen
