@@ -26,7 +26,7 @@ import sys
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from pipeline.integrity import (  # noqa: F401  (verify_raw_run: the store's API
     ContentHash,
     verify_raw_run,
 )
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
 
 TIME_COLUMN = "time_s"
 ROW_GROUP_ROWS = 262_144
@@ -349,8 +352,8 @@ def _package_versions() -> dict[str, str]:
 
 
 def run_metadata(
-    campaign: Any,
-    run: Any,
+    campaign: Campaign,
+    run: Run,
     *,
     source: Mapping[str, Any],
     status: str,

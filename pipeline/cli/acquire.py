@@ -5,12 +5,15 @@ from __future__ import annotations
 import sys
 import time
 from enum import StrEnum
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from pipeline.cli.app import app, state
 from pipeline.errors import AptmdError
+
+if TYPE_CHECKING:
+    from pipeline.config import Run
 
 
 class Backend(StrEnum):
@@ -21,7 +24,7 @@ class Backend(StrEnum):
 class RichRunDisplay:
     """A live Rich panel for one run: progress, samples, peak and RMS per channel, clipping."""
 
-    def __init__(self, run: Any, source: Any) -> None:
+    def __init__(self, run: Run, source: Any) -> None:
         from rich.console import Console
 
         self.run, self.source = run, source

@@ -14,7 +14,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,10 @@ from pipeline.report import figures as fg
 from pipeline.report import signals
 from pipeline.report.sections import FigureEntry, render
 from pipeline.report.tables import Cell, Table, num_cell, text_cell
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
+    from pipeline.layout import Layout
 
 CONTROLLERS = ("peak-picking", "zero-crossing")
 ENVELOPE_S = 0.5  # envelope bins at least this long: a few periods of the response
@@ -264,7 +268,7 @@ def _short(meta: dict[str, Any]) -> str:
     return f"stiffness {100 * change:+g} %, {what}" if change else what
 
 
-def adaptive_views(campaign: Any, layout: Any) -> list[AdaptiveView]:
+def adaptive_views(campaign: Campaign, layout: Layout) -> list[AdaptiveView]:
     """One view per adaptive study with results; [] when there are none."""
     indices = [i for i, s in enumerate(campaign.studies) if s.kind == "adaptive"]
     folder = layout.study_dir(campaign.id, "adaptive")
@@ -314,7 +318,7 @@ def adaptive_views(campaign: Any, layout: Any) -> list[AdaptiveView]:
     return views
 
 
-def adaptive_section(campaign: Any, layout: Any, missing: list[str]) -> list[AdaptiveView]:
+def adaptive_section(campaign: Campaign, layout: Layout, missing: list[str]) -> list[AdaptiveView]:
     """The section's views; a failure or absent results become statements in ``missing``."""
     if not any(s.kind == "adaptive" for s in campaign.studies):
         return []

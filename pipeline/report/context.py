@@ -8,15 +8,19 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from datetime import UTC, datetime
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.report import details, headline, model_view, sections, tables
 from pipeline.report import study as study_view
 from pipeline.report.adaptive import adaptive_section
 from pipeline.report.inputs import ReportInputs, load_inputs, run_origins, source_date_epoch
 
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
+    from pipeline.layout import Layout
 
-def _summary(campaign: Any, metrics: Any, view: Any) -> dict[str, Any]:
+
+def _summary(campaign: Campaign, metrics: Any, view: Any) -> dict[str, Any]:
     """The summary's statements, each from the same metrics row and rounding as Table 1."""
     best = []
     frames = tables.frame_rows(metrics, campaign)
@@ -103,13 +107,13 @@ def _outlier_filter_text(inputs: ReportInputs) -> str:
     return "; ".join(parts)
 
 
-def _given(campaign: Any, key: str) -> str:
+def _given(campaign: Campaign, key: str) -> str:
     """ " (default)" when the campaign file does not set this [processing] key."""
     processing = campaign.document.get("processing")
     return "" if isinstance(processing, dict) and key in processing else " (default)"
 
 
-def _derived_channels_text(campaign: Any) -> str:
+def _derived_channels_text(campaign: Campaign) -> str:
     """Channels declared by the runs' columns: each with the source column of every run."""
     parts = []
     for channel in campaign.acquisition.channels:
@@ -122,7 +126,7 @@ def _derived_channels_text(campaign: Any) -> str:
     return "; ".join(parts)
 
 
-def _settings(campaign: Any, inputs: ReportInputs) -> list[tuple[str, str]]:
+def _settings(campaign: Campaign, inputs: ReportInputs) -> list[tuple[str, str]]:
     """The campaign's settings as given: no acquisition for recordings made elsewhere, no stand
     when nothing is simulated; processing settings the file leaves out are marked default."""
     acq, proc, stand = campaign.acquisition, campaign.processing, campaign.stand
@@ -293,8 +297,8 @@ def _utc(epoch: int, pattern: str) -> str | None:
 
 
 def build_context(
-    campaign: Any,
-    layout: Any,
+    campaign: Campaign,
+    layout: Layout,
     run_figures: dict[str, sections.RunFigures] | None = None,
     campaign_figures: Any = None,
     progress: Callable[[str], None] | None = None,

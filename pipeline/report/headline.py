@@ -10,7 +10,7 @@ free decay (a release or an impact, ``response_kind = "free_decay"``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.report.tables import (
     DASH,
@@ -22,6 +22,9 @@ from pipeline.report.tables import (
     table_rows,
     text_cell,
 )
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
 
 # (metrics column, what it measures, the direction a good damper moves it)
 FORCED_BASES = (
@@ -82,7 +85,7 @@ def _pm(value: Any, std: Any, digits: int) -> Cell:
     return Cell(text, x, numeric=True)
 
 
-def _length_text(run: Any) -> Cell:
+def _length_text(run: Run) -> Cell:
     if run.pendulum in ("absent", "locked"):
         return Cell(f"{run.pendulum}")
     return num_cell(run.length_m, 1, 100.0)
@@ -111,7 +114,7 @@ METRIC_COLUMNS = (
 )
 
 
-def _columns(campaign: Any) -> list[tuple[str, Any, str]]:
+def _columns(campaign: Campaign) -> list[tuple[str, Any, str]]:
     """(title, cell builder (run, frame row, table row) -> Cell, when the column is shown)."""
 
     def metric(column: str, digits: int, std: str | None) -> Any:
@@ -119,7 +122,7 @@ def _columns(campaign: Any) -> list[tuple[str, Any, str]]:
             return lambda run, f, t: num_cell(f.get(column), digits)
         return lambda run, f, t: _pm(f.get(column), f.get(std), digits)
 
-    def excitation(run: Any, f: dict, t: dict) -> Cell:
+    def excitation(run: Run, f: dict, t: dict) -> Cell:
         return num_cell(_measured_hz(f, t), 3)
 
     out = [
@@ -136,7 +139,7 @@ def _columns(campaign: Any) -> list[tuple[str, Any, str]]:
     return out
 
 
-def _shown(campaign: Any, when: str, frames: dict[str, dict[str, Any]], tables: dict) -> bool:
+def _shown(campaign: Campaign, when: str, frames: dict[str, dict[str, Any]], tables: dict) -> bool:
     if when == "always":
         return True
     if when == "setting":
@@ -150,7 +153,7 @@ def _shown(campaign: Any, when: str, frames: dict[str, dict[str, Any]], tables: 
     return any(number(row.get(when)) is not None for row in frames.values())
 
 
-def headline_table(campaign: Any, metrics: Any, origin: str = "measured") -> Table:
+def headline_table(campaign: Campaign, metrics: Any, origin: str = "measured") -> Table:
     """One row per run: the setting and the frame's metrics against the reference, with only
     the columns that apply to the campaign (a column no run has a value in is left out);
     ``origin`` says where the data come from (measured, virtual stand)."""
@@ -193,7 +196,7 @@ def _note(titles: list[str], origin: str = "measured") -> str:
     return " ".join(parts)
 
 
-def comparisons(campaign: Any, metrics: Any) -> list[dict[str, Any]]:
+def comparisons(campaign: Campaign, metrics: Any) -> list[dict[str, Any]]:
     """The runs with a reference and a headline change against it, for the summary (runs
     with a length are the best-length statements instead)."""
     frames = frame_rows(metrics, campaign)
@@ -226,7 +229,7 @@ def comparisons(campaign: Any, metrics: Any) -> list[dict[str, Any]]:
     return out
 
 
-def expected_table(campaign: Any, metrics: Any, origin: str) -> Table | None:
+def expected_table(campaign: Campaign, metrics: Any, origin: str) -> Table | None:
     """The runs' peaks beside the expected values the campaign gives (``expected_peak_m_s2``,
     e.g. a paper's measurements), with the difference in percent. ``origin``: what aptmd's
     values are ("measured", "virtual stand")."""

@@ -10,17 +10,21 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.errors import DataError
 from pipeline.store import sha256_file
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
+    from pipeline.layout import Layout
 
 
 @dataclass
 class RunInputs:
     """One campaign run as the store holds it: raw file, cleaned and simulated counterparts."""
 
-    run: Any
+    run: Run
     raw_path: Path
     clean_path: Path
     sim_path: Path
@@ -44,8 +48,8 @@ class RunInputs:
 
 @dataclass
 class ReportInputs:
-    campaign: Any
-    layout: Any
+    campaign: Campaign
+    layout: Layout
     runs: list[RunInputs]
     metrics: Any = None
     errors: Any = None
@@ -112,9 +116,9 @@ def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] |
 
 
 def run_inputs(
-    campaign: Any,
-    layout: Any,
-    run: Any,
+    campaign: Campaign,
+    layout: Layout,
+    run: Run,
     *,
     hash_file: Callable[[Path], str | None] | None = sha256_file,
 ) -> RunInputs:
@@ -158,7 +162,9 @@ def _fitted(path: Path, missing: list[str]) -> dict[str, Any] | None:
     return doc if isinstance(doc, dict) else None
 
 
-def load_tables(campaign: Any, layout: Any, runs: list[RunInputs] | None = None) -> ReportInputs:
+def load_tables(
+    campaign: Campaign, layout: Layout, runs: list[RunInputs] | None = None
+) -> ReportInputs:
     """The campaign tables and the fitted parameters (``runs``: the runs' inputs, if read)."""
     inputs = ReportInputs(campaign=campaign, layout=layout, runs=runs or [])
     cid = campaign.id
@@ -177,7 +183,7 @@ def load_tables(campaign: Any, layout: Any, runs: list[RunInputs] | None = None)
     return inputs
 
 
-def load_inputs(campaign: Any, layout: Any) -> ReportInputs:
+def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
     """Read every small piece the report needs; absent pieces become statements in ``missing``.
 
     The raw files' hashes come from the campaign's manifest where it has them for the file's

@@ -7,13 +7,16 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.report import figures as fg
 from pipeline.report.sections import FigureEntry, plain, render
 from pipeline.report.tables import frame_rows, number, table_rows
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
 
 LENGTH_POINTS = 400
 FREQUENCY_POINTS = 1200
@@ -30,7 +33,7 @@ class ModelView:
 
 
 def model_view(
-    campaign: Any, fitted: dict[str, Any] | None, missing: list[str]
+    campaign: Campaign, fitted: dict[str, Any] | None, missing: list[str]
 ) -> ModelView | None:
     """The model API with the campaign's (or the fitted) stand parameters; None if unavailable
     (among others for a campaign without ``[stand]``, of which the report shows no model)."""
@@ -67,7 +70,7 @@ def _fitted_values(doc: dict[str, Any] | None, known: dict[str, Any]) -> dict[st
     return {k: v for k, v in out.items() if v is not None}
 
 
-def _excitation_hz(campaign: Any, runs: list[Any], tables: dict[str, Any]) -> float | None:
+def _excitation_hz(campaign: Campaign, runs: list[Any], tables: dict[str, Any]) -> float | None:
     measured = [number(tables.get(r.id, {}).get("excitation_hz_measured")) for r in runs]
     measured = [m for m in measured if m is not None]
     if measured:
@@ -76,7 +79,7 @@ def _excitation_hz(campaign: Any, runs: list[Any], tables: dict[str, Any]) -> fl
     return float(np.median(nominal)) if nominal else None
 
 
-def main_group(campaign: Any) -> list[Any]:
+def main_group(campaign: Campaign) -> list[Any]:
     """The damper runs at the most common nominal excitation frequency (and their reference)."""
     free = [r for r in campaign.runs if r.pendulum == "free" and r.length_m is not None]
     if not free:
@@ -86,13 +89,13 @@ def main_group(campaign: Any) -> list[Any]:
     return [r for r in free if r.excitation_hz == common]
 
 
-def _reference(campaign: Any, group: list[Any]) -> Any:
+def _reference(campaign: Campaign, group: list[Any]) -> Any:
     refs = [r.reference for r in group if r.reference]
     return campaign.run(max(set(refs), key=refs.count)) if refs else None
 
 
 def length_entry(
-    campaign: Any, metrics: Any, view: ModelView | None, origin: str = "measured"
+    campaign: Campaign, metrics: Any, view: ModelView | None, origin: str = "measured"
 ) -> FigureEntry | None:
     """Frame/table transmissibility (± its standard deviation) and steady reduction against
     length: the runs' points (``origin``: measured, virtual stand), the model over a fine
@@ -163,7 +166,9 @@ def _length_caption(
     return text + "."
 
 
-def transmissibility_curves(campaign: Any, view: ModelView | None) -> list[tuple[str, Any, Any]]:
+def transmissibility_curves(
+    campaign: Campaign, view: ModelView | None
+) -> list[tuple[str, Any, Any]]:
     """|T(f)| for the reference configuration and each distinct damper length."""
     if view is None:
         return []
@@ -188,6 +193,6 @@ def transmissibility_curves(campaign: Any, view: ModelView | None) -> list[tuple
     return out
 
 
-def _frame_hz(campaign: Any) -> float:
+def _frame_hz(campaign: Campaign) -> float:
     stand = campaign.stand
     return float(np.sqrt(stand.frame_stiffness_n_per_m / stand.frame_mass_kg) / (2 * np.pi))

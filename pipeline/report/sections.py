@@ -6,7 +6,7 @@ of the windows drawn in detail), so memory does not grow with the length of a ru
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +16,9 @@ from pipeline.report.inputs import ReportInputs, RunInputs, data_origin, read_re
 from pipeline.report.svg import figure_svg
 from pipeline.report.tables import number
 from pipeline.store import run_time_bounds
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
 
 DETAIL_S = 1.0
 TRANSIENT_MIN_S = 2.0
@@ -55,7 +58,7 @@ def render(key: str, title: str, caption: str, fig: Any) -> FigureEntry:
     return FigureEntry(key, title, caption, figure_svg(fig, key), axis_labels=labels)
 
 
-def channel_name(campaign: Any, role: str) -> str | None:
+def channel_name(campaign: Campaign, role: str) -> str | None:
     channel = campaign.channel_for_role(role)
     return channel.name if channel else None
 
@@ -74,7 +77,7 @@ class RunFigures:
     origin: str = "measured"  # "measured" (a recording) | "virtual stand" (simulated data)
 
 
-def run_label(run: Any) -> str:
+def run_label(run: Run) -> str:
     """A short legend label: the run id and its damper setting."""
     if run.pendulum in ("absent", "locked"):
         return plain(f"{run.id} ({run.pendulum})")
@@ -82,7 +85,7 @@ def run_label(run: Any) -> str:
 
 
 def _traces(
-    campaign: Any, path: Any, spans: list[tuple[float, float]], origin: str = ""
+    campaign: Campaign, path: Any, spans: list[tuple[float, float]], origin: str = ""
 ) -> tuple[fg.Trace | None, fg.Trace | None]:
     """The table and frame signals of a run file, reduced in one pass: the envelope of the
     whole run and the samples inside ``spans`` (or, for a short run, all of them)."""
@@ -102,7 +105,7 @@ def _traces(
 
 
 def reduce_run(
-    campaign: Any, item: RunInputs, settling_s: float | None, *, spectrum: bool = True
+    campaign: Campaign, item: RunInputs, settling_s: float | None, *, spectrum: bool = True
 ) -> RunFigures:
     """Read one run (cleaned if processed, else raw) and its simulation; build its figures.
 
@@ -194,7 +197,7 @@ def _time_history_caption(
     return text + f". Middle: the first seconds after {start}; right: the last {DETAIL_S:g} s."
 
 
-def _spectrum(campaign: Any, run: Any, path: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
+def _spectrum(campaign: Campaign, run: Run, path: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
     """The frame's Welch PSD over the whole run, as the process stage computes it for its
     spectra table (10 s Hann segments, 50 % overlap), streamed row group by row group."""
     from pipeline.signal.channel import WELCH_SEGMENT_S
@@ -224,7 +227,7 @@ def _rate_of(time_s: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(time_s))) if time_s.size > 1 else 1.0
 
 
-def _spectrum_max_hz(campaign: Any) -> float:
+def _spectrum_max_hz(campaign: Campaign) -> float:
     freqs = [r.excitation_hz for r in campaign.runs if r.excitation_hz]
     stand = campaign.stand
     frame_hz = 0.0
@@ -233,14 +236,14 @@ def _spectrum_max_hz(campaign: Any) -> float:
     return float(max([3.0 * max(freqs, default=0.0), 2.5 * frame_hz, 10.0]))
 
 
-def _overlay_spans(run: Any, start_s: float, end_s: float) -> list[tuple[float, float]]:
+def _overlay_spans(run: Run, start_s: float, end_s: float) -> list[tuple[float, float]]:
     """The overlay's windows: the first and the last seconds after the activation."""
     start = max(run.activation_s, start_s)
     return [(start, start + OVERLAY_S), (max(end_s - OVERLAY_S, start), end_s + 1e-9)]
 
 
 def _overlay(
-    campaign: Any, item: RunInputs, measured: fg.Trace, spans: list[tuple[float, float]]
+    campaign: Campaign, item: RunInputs, measured: fg.Trace, spans: list[tuple[float, float]]
 ) -> FigureEntry | None:
     """The run's row of the model-against-measurement figure: measured and simulated frame
     signal over the overlay windows."""
@@ -305,7 +308,7 @@ def table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarra
     return out
 
 
-def _peaks_text(campaign: Any, frames: dict[str, Any]) -> str:
+def _peaks_text(campaign: Campaign, frames: dict[str, Any]) -> str:
     parts = []
     for run in campaign.runs:
         row = frames.get(run.id, {})
@@ -363,7 +366,7 @@ def campaign_origin(inputs: ReportInputs) -> str:
     return "measured and virtual stand" if origins else "measured"
 
 
-def comparison_entry(campaign: Any, runs: list[RunFigures]) -> FigureEntry | None:
+def comparison_entry(campaign: Campaign, runs: list[RunFigures]) -> FigureEntry | None:
     """Each run with a reference drawn over its reference on shared axes (with and without
     the damper, tuned and detuned), one row per run."""
     by_id = {r.run_id: r for r in runs}

@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
 
 DASH = "–"
 
@@ -58,7 +61,7 @@ def text_cell(text: Any) -> Cell:
     return Cell(DASH if text is None or text == "" else str(text))
 
 
-def frame_rows(metrics: Any, campaign: Any) -> dict[str, dict[str, Any]]:
+def frame_rows(metrics: Any, campaign: Campaign) -> dict[str, dict[str, Any]]:
     """The metrics table's frame-channel row of each run, as plain dicts keyed by run id."""
     if metrics is None or "run" not in metrics.columns:
         return {}
@@ -78,7 +81,7 @@ def table_rows(metrics: Any) -> dict[str, dict[str, Any]]:
     return {str(r["run"]): r for r in rows.to_dict("records")}
 
 
-def best_lengths(campaign: Any, metrics: Any) -> list[dict[str, Any]]:
+def best_lengths(campaign: Campaign, metrics: Any) -> list[dict[str, Any]]:
     """Per nominal excitation frequency, the damper run with the largest headline reduction
     (:func:`pipeline.report.headline.headline_reduction`: steady, else peak, ...)."""
     from pipeline.report.headline import headline_reduction
@@ -104,7 +107,7 @@ def best_lengths(campaign: Any, metrics: Any) -> list[dict[str, Any]]:
     return [best[k] for k in sorted(best, key=lambda k: (k is None, k or 0.0))]
 
 
-def transient_summary(campaign: Any, metrics: Any) -> dict[str, Any] | None:
+def transient_summary(campaign: Campaign, metrics: Any) -> dict[str, Any] | None:
     """The longest transient (settling) time among the damper runs."""
     frames = frame_rows(metrics, campaign)
     times = [
@@ -130,7 +133,7 @@ def transient_summary(campaign: Any, metrics: Any) -> dict[str, Any] | None:
     }
 
 
-def model_error_summary(campaign: Any, metrics: Any) -> dict[str, Any] | None:
+def model_error_summary(campaign: Campaign, metrics: Any) -> dict[str, Any] | None:
     frames = frame_rows(metrics, campaign)
     errors = [number(r.get("model_error_pct")) for r in frames.values()]
     errors = sorted(e for e in errors if e is not None)

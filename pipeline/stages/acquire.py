@@ -14,7 +14,7 @@ import signal
 import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -28,6 +28,10 @@ from pipeline.acquire.recorder import (
 )
 from pipeline.config import BACKENDS
 from pipeline.errors import AptmdError, ConfigError, StageError
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
+    from pipeline.layout import Layout
 
 Confirm = Callable[[str], bool]
 
@@ -72,7 +76,7 @@ class AcquireSummary:
     interrupted: bool = False
 
 
-def acquired_runs(campaign: Any, run_ids: list[str] | None = None) -> list[Any]:
+def acquired_runs(campaign: Campaign, run_ids: list[str] | None = None) -> list[Any]:
     """The runs to record: the given ids (checked), or every run without a ``source``."""
     if not run_ids:
         return [run for run in campaign.runs if run.source is None and run.has_damper_setting]
@@ -95,7 +99,7 @@ def acquired_runs(campaign: Any, run_ids: list[str] | None = None) -> list[Any]:
 
 
 def open_source(
-    campaign: Any, run: Any, *, backend: str | None = None, realtime: bool = False
+    campaign: Campaign, run: Run, *, backend: str | None = None, realtime: bool = False
 ) -> RunSource:
     """Configure one run's source: the NI-DAQmx task or the virtual stand."""
     name = backend or campaign.acquisition.backend
@@ -142,7 +146,7 @@ def stop_on_signals(stop: threading.Event) -> Iterator[None]:
             signal.signal(s, old)
 
 
-def _stand_message(run: Any) -> str:
+def _stand_message(run: Run) -> str:
     parts = [f"pendulum {run.pendulum}"]
     if run.length_m is not None:
         parts.append(f"cable length {run.length_m * 100:g} cm")
@@ -154,8 +158,8 @@ def _stand_message(run: Any) -> str:
 
 
 def acquire(
-    layout: Any,
-    campaign: Any,
+    layout: Layout,
+    campaign: Campaign,
     *,
     run_ids: list[str] | None = None,
     backend: str | None = None,
@@ -196,7 +200,7 @@ def acquire(
     return summary
 
 
-def check_disk_space(layout: Any, campaign: Any) -> None:
+def check_disk_space(layout: Layout, campaign: Campaign) -> None:
     """Refuse to start a run the disk cannot hold: its journal and, while it is finalised, its
     raw file (each 8 bytes per sample and channel at most) must fit beside each other."""
     import shutil
@@ -218,7 +222,12 @@ def check_disk_space(layout: Any, campaign: Any) -> None:
 
 
 def _skip_reason(
-    layout: Any, campaign: Any, run: Any, replace: bool, confirm: Confirm | None, backend: str
+    layout: Layout,
+    campaign: Campaign,
+    run: Run,
+    replace: bool,
+    confirm: Confirm | None,
+    backend: str,
 ) -> str | None:
     folder = layout.journal_dir(campaign.id, run.id)
     if folder.exists() and journal_is_live(folder):
@@ -237,9 +246,9 @@ def _skip_reason(
 
 
 def _record_one(
-    layout: Any,
-    campaign: Any,
-    run: Any,
+    layout: Layout,
+    campaign: Campaign,
+    run: Run,
     source: RunSource,
     replace: bool,
     note: str,
@@ -267,12 +276,12 @@ def _record_one(
         )
 
 
-def recover(layout: Any, campaign: Any) -> list[RecordResult]:
+def recover(layout: Layout, campaign: Campaign) -> list[RecordResult]:
     """Finalise every journal of the campaign left by an interrupted recording."""
     return [recover_journal(layout, campaign.id, f) for f in pending_journals(layout, campaign.id)]
 
 
-def acquire_step(campaign: Any, layout: Any, run_id: str, backend: str) -> None:
+def acquire_step(campaign: Campaign, layout: Layout, run_id: str, backend: str) -> None:
     """``aptmd run``'s recording of one run with no raw file yet."""
     summary = acquire(layout, campaign, run_ids=[run_id], backend=backend)
     failed = [r for r in summary.recorded if r.error is not None]
@@ -281,7 +290,7 @@ def acquire_step(campaign: Any, layout: Any, run_id: str, backend: str) -> None:
         raise StageError(f"acquire/{run_id}: {why}")
 
 
-def recover_step(campaign: Any, layout: Any, run_id: str) -> None:
+def recover_step(campaign: Campaign, layout: Layout, run_id: str) -> None:
     """``aptmd run``'s finalising of a recording left waiting in its journal (as
     ``aptmd acquire --recover`` does); one that cannot be finalised fails the campaign."""
     folder = layout.journal_dir(campaign.id, run_id)

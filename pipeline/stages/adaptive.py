@@ -18,25 +18,29 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.model import StandParameters
 
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Study
+    from pipeline.layout import Layout
+
 COLUMNS = ("table_m_s2", "frame_m_s2", "commanded_length_m", "length_m", "rate_m_s",
            "identified_hz", "excitation_hz", "frame_hz")  # fmt: skip
 
 
-def _prefix(campaign: Any, index: int) -> str:
+def _prefix(campaign: Campaign, index: int) -> str:
     adaptive = [i for i, s in enumerate(campaign.studies) if s.kind == "adaptive"]
     return f"{index}-" if len(adaptive) > 1 else ""
 
 
 def adaptive_study(
-    campaign: Any,
-    layout: Any,
-    study: Any,
+    campaign: Campaign,
+    layout: Layout,
+    study: Study,
     index: int,
     progress: Any = None,
     parameters: tuple[StandParameters, dict[str, Any]] | None = None,

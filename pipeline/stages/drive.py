@@ -13,12 +13,15 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.model import Sampled, Sine
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
 
 CHUNK_SAMPLES = 1 << 17
 """Samples per simulated chunk (10 s at 12.8 kHz): a chunk's simulation holds about 50 MB."""
@@ -85,7 +88,7 @@ def nominal_drive(sine: Sine, sample_rate_hz: float, samples: int, warnings: tup
     return Drive(sample_rate_hz, samples, blocks, description, None, warnings, sine)
 
 
-def measured_drive(campaign: Any, raw_path: Path, table_name: str) -> Drive:
+def measured_drive(campaign: Campaign, raw_path: Path, table_name: str) -> Drive:
     """The table channel of a raw run, cleaned as the process stage cleans it, on its uniform
     time grid."""
     from pipeline.signal.cleaning import plan_cleaning, steady_probe, window_for

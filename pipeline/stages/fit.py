@@ -21,7 +21,7 @@ goes to ``processed/<id>/fitted_parameters.json``; the campaign file is never re
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.atomic import write_json_atomic
 from pipeline.errors import ConfigError
@@ -29,6 +29,10 @@ from pipeline.stages.fit_frequency import METHODS, SCHEMA, fit_stand
 from pipeline.stages.fit_time import time_fit
 from pipeline.stages.simulate import require_stand
 from pipeline.store import read_table
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
+    from pipeline.layout import Layout
 
 __all__ = ["METHODS", "SCHEMA", "fit_campaign"]
 
@@ -45,8 +49,8 @@ def _finite(value: Any) -> Any:
 
 
 def fit_campaign(
-    campaign: Any,
-    layout: Any,
+    campaign: Campaign,
+    layout: Layout,
     method: str = "stepwise",
     *,
     bootstrap: int = 0,

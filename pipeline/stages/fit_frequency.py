@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,6 +15,9 @@ from pipeline import __version__
 from pipeline.errors import StageError
 from pipeline.model import StandParameters
 from pipeline.model.frequency import transmissibility
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
 
 SCHEMA = "aptmd-fitted-parameters/1"
 REL_STD_FLOOR = 1e-3
@@ -91,7 +94,7 @@ def _least_squares(base: Any, keys: tuple[str, ...], obs: list[Observation]) -> 
     return FitStep(keys, values, cov, [o.run for o in obs], chi2, dof)
 
 
-def fit_stand(campaign: Any, metrics: Any, method: str = "stepwise") -> dict[str, Any]:
+def fit_stand(campaign: Campaign, metrics: Any, method: str = "stepwise") -> dict[str, Any]:
     """Fit the stand parameters; return the fitted-parameters document (JSON-ready).
 
     Raises
@@ -162,7 +165,7 @@ def derived_quantities(
 
 
 def fit_document(
-    campaign: Any, params: Any, steps: list[FitStep], obs: list[Observation], method: str
+    campaign: Campaign, params: Any, steps: list[FitStep], obs: list[Observation], method: str
 ) -> dict[str, Any]:
 
     std = step_std(steps)

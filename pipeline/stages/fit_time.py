@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,10 @@ from pipeline.stages.fit_frequency import (
     step_std,
 )
 from pipeline.store import iter_run_blocks, read_run_schema
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
+    from pipeline.layout import Layout
 
 BOOTSTRAP_SEED = 20260429  # the bootstrap's noise: fixed, so that a refit is reproducible
 TIME_FIT_S = 60.0  # the first minute of each run: the start-up transient and the steady state
@@ -47,7 +51,7 @@ class History:
     noise_m_s2: tuple[float, float] = (0.0, 0.0)  # white sensor noise, table and frame
 
 
-def histories(campaign: Any, layout: Any, metrics: Any) -> list[History]:
+def histories(campaign: Campaign, layout: Layout, metrics: Any) -> list[History]:
     """Decimated time histories of the processed runs with a damper setting."""
     from scipy.signal import resample_poly
 
@@ -102,7 +106,7 @@ def _autocorrelation_time(residual: np.ndarray, sizes: list[int], max_lag: int =
 
 
 def time_fit(
-    campaign: Any, layout: Any, metrics: Any, bootstrap: int = 0, progress: Any = None
+    campaign: Campaign, layout: Layout, metrics: Any, bootstrap: int = 0, progress: Any = None
 ) -> dict[str, Any]:
 
     start_doc = fit_stand(campaign, metrics, "stepwise")

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,6 +36,10 @@ from pipeline.stages.progress import Advance, Progress, run_progress
 from pipeline.stages.recorded import free_decays, use_recorded_amplitudes
 from pipeline.stages.run_data import ProcessResult, RunData, read_run_data, write_run_data
 from pipeline.store import TIME_COLUMN, RunWriter, read_run_schema, verify_raw_run
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
+    from pipeline.layout import Layout
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
 FLAGS_TO_WARN = 1e-3  # warn when a channel has more than this fraction of its samples flagged
@@ -114,7 +118,9 @@ class RunSource:
             yield {n: table.column(n).to_numpy() for n in table.column_names}
 
 
-def process_campaign(campaign: Any, layout: Any, progress: Progress | None = None) -> ProcessResult:
+def process_campaign(
+    campaign: Campaign, layout: Layout, progress: Progress | None = None
+) -> ProcessResult:
     """Process every raw run of ``campaign`` and write the processed outputs: each run's clean
     step (:func:`clean_step`), then the campaign tables (:func:`tables_step`), as
     ``aptmd run`` does them.
@@ -133,14 +139,16 @@ def process_campaign(campaign: Any, layout: Any, progress: Progress | None = Non
     return tables_step(campaign, layout)
 
 
-def clean_step(campaign: Any, layout: Any, run_id: str, advance: Advance | None = None) -> None:
+def clean_step(
+    campaign: Campaign, layout: Layout, run_id: str, advance: Advance | None = None
+) -> None:
     """Clean and measure one run: its cleaned signals and its summary files."""
     run = campaign.run(run_id)
     raw, clean = layout.raw_run(campaign.id, run.id), layout.clean_run(campaign.id, run.id)
     write_run_data(layout, campaign.id, process_run(campaign, run, raw, clean, advance))
 
 
-def tables_step(campaign: Any, layout: Any, run_id: None = None) -> ProcessResult:
+def tables_step(campaign: Campaign, layout: Layout, run_id: None = None) -> ProcessResult:
     """The campaign tables from the summaries the runs' clean steps kept."""
     done: list[RunData] = []
     skipped: list[str] = []
@@ -191,7 +199,7 @@ def _plan_cleaning(
 
 
 def _measured_frequency(
-    run: Any, table: str | None, steady: dict, fs: float, warnings: list[str]
+    run: Run, table: str | None, steady: dict, fs: float, warnings: list[str]
 ) -> float | None:
     if run.excitation_hz is None:
         return None
@@ -211,7 +219,7 @@ def _measured_frequency(
 
 
 def process_run(
-    campaign: Any, run: Any, raw: Path, clean_path: Path, advance: Advance | None = None
+    campaign: Campaign, run: Run, raw: Path, clean_path: Path, advance: Advance | None = None
 ) -> RunData:
     """Clean and measure one run; write its cleaned signals to ``clean_path``.
 
@@ -287,7 +295,7 @@ def process_run(
 def _channel_streams(
     src: RunSource,
     proc: Any,
-    run: Any,
+    run: Run,
     f_exc: float | None,
     results: dict[str, SteadyResult],
     specs: dict[str, CleaningSpec],

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +20,10 @@ from pipeline.stages.recorded import decay_columns
 from pipeline.stages.run_data import ProcessResult
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
+    from pipeline.layout import Layout
+
 SPECTRUM_MAX_HZ = 100.0
 WARNING_SEPARATOR = " | "  # between a run's warnings in the metrics table (they hold "; ")
 ERROR_COLUMNS = [
@@ -32,7 +36,7 @@ MODEL_COLUMNS = [
 
 
 def write_campaign_tables(
-    campaign: Any, layout: Any, done: list[Any], paths: list[Path], skipped: list[str]
+    campaign: Campaign, layout: Layout, done: list[Any], paths: list[Path], skipped: list[str]
 ) -> Any:
     """Add the campaign-level columns, write the tables and return a ``ProcessResult``."""
     import pandas as pd
@@ -150,7 +154,7 @@ def _error_row(run: str, channel: str, kind: str, **values: Any) -> dict[str, An
     return row
 
 
-def _model_errors(campaign: Any, layout: Any, d: Any, metrics: Any) -> list[dict[str, Any]]:
+def _model_errors(campaign: Campaign, layout: Layout, d: Any, metrics: Any) -> list[dict[str, Any]]:
     sim_path = layout.sim_run(campaign.id, d.run.id)
     frame = next((r["channel"] for r in d.rows if r["role"] == "frame"), None)
     table = next((r["channel"] for r in d.rows if r["role"] == "table"), None)

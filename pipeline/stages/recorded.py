@@ -12,12 +12,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.free_decay import FreeDecay, free_decay
+
+if TYPE_CHECKING:
+    from pipeline.config import Run
 
 MAX_DECAY_SAMPLES = 1 << 21
 
@@ -55,7 +58,7 @@ def use_recorded_amplitudes(src: Any, specs: dict, summaries: dict, warnings: li
 
 
 def free_decays(
-    run: Any,
+    run: Run,
     src: Any,
     specs: dict,
     clean_path: Path,

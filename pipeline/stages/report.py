@@ -8,13 +8,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from pipeline.atomic import write_bytes_atomic
 from pipeline.errors import ConfigError
 from pipeline.report.context import build_context
 from pipeline.report.figure_files import read_campaign_figures, read_run_figures
 from pipeline.report.render import render_html, render_pdf
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign
+    from pipeline.layout import Layout
 
 FORMATS = ("html", "pdf")
 
@@ -29,8 +33,8 @@ def check_formats(formats: str | tuple[str, ...]) -> tuple[str, ...]:
 
 
 def report_campaign(
-    campaign: Any,
-    layout: Any,
+    campaign: Campaign,
+    layout: Layout,
     formats: str | tuple[str, ...] = "all",
     *,
     kept_figures: bool = False,
@@ -75,6 +79,6 @@ def report_campaign(
     return written
 
 
-def report_step(campaign: Any, layout: Any, run_id: None = None) -> None:
+def report_step(campaign: Campaign, layout: Layout, run_id: None = None) -> None:
     """``aptmd run``'s report, from the figures its figure steps drew."""
     report_campaign(campaign, layout, formats=("html", "pdf"), kept_figures=True)

@@ -22,7 +22,7 @@ import itertools
 import math
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +31,10 @@ from pipeline.model import Sine, StandParameters, simulate, simulate_activation
 from pipeline.model.result import SimResult
 from pipeline.stages.drive import Drive, measured_drive, nominal_drive
 from pipeline.stages.progress import Advance, Progress, run_progress
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run, Study
+    from pipeline.layout import Layout
 
 RUN_BEFORE_ACTIVATION = "locked"
 STUDY_BEFORE_ACTIVATION = "absent"
@@ -41,7 +45,7 @@ SPECTRUM_MAX_HZ = 50.0
 PARAMETER_SOURCES = ("auto", "campaign", "fitted")
 
 
-def require_stand(campaign: Any, what: str) -> None:
+def require_stand(campaign: Campaign, what: str) -> None:
     """Raise a clear error when a campaign without ``[stand]`` is asked for model work."""
     if campaign.stand is None:
         raise ConfigError(
@@ -52,7 +56,7 @@ def require_stand(campaign: Any, what: str) -> None:
 
 
 def stand_parameters(
-    campaign: Any, layout: Any = None, source: str = "campaign"
+    campaign: Campaign, layout: Layout | None = None, source: str = "campaign"
 ) -> tuple[StandParameters, dict[str, Any]]:
     """Model parameters and where they come from.
 
@@ -88,8 +92,8 @@ def stand_parameters(
 
 
 def simulate_campaign(
-    campaign: Any,
-    layout: Any,
+    campaign: Campaign,
+    layout: Layout,
     run_ids: list[str] | None = None,
     progress: Progress | None = None,
     *,
@@ -132,7 +136,11 @@ def simulate_campaign(
 
 
 def simulate_run(
-    campaign: Any, layout: Any, run: Any, parameters: str = "auto", advance: Advance | None = None
+    campaign: Campaign,
+    layout: Layout,
+    run: Run,
+    parameters: str = "auto",
+    advance: Advance | None = None,
 ) -> Path | None:
     """Write the matching case of one run; None when nothing can drive it (no raw, no sine).
     ``advance(done, total)``: samples simulated so far, called after each chunk."""
@@ -153,7 +161,7 @@ def simulate_run(
     return write_simulation(path, campaign, run, drive, itertools.chain([first], pieces), extra)
 
 
-def run_drive(campaign: Any, layout: Any, run: Any) -> Drive | None:
+def run_drive(campaign: Campaign, layout: Layout, run: Run) -> Drive | None:
     """The measured table acceleration of the raw run, else the nominal sine (None if neither)."""
     raw_path = layout.raw_run(campaign.id, run.id)
     table = campaign.channel_for_role("table")
@@ -174,7 +182,7 @@ Piece = tuple[np.ndarray, SimResult]
 """The table acceleration over a stretch of a simulated run and the simulation there."""
 
 
-def matching_case(params: StandParameters, run: Any, drive: Drive) -> Iterator[Piece]:
+def matching_case(params: StandParameters, run: Run, drive: Drive) -> Iterator[Piece]:
     """Simulate one run's damper setting under its drive, chunk by chunk: each chunk continues
     from the state the one before ended in (consecutive chunks share their boundary sample)."""
     state = None
@@ -205,7 +213,7 @@ def _advancing(pieces: Iterator[Piece], total: int, advance: Advance | None) -> 
             advance(min(done + 1, total), total)
 
 
-def case_metadata(params: StandParameters, run: Any, drive: Drive, first: Piece) -> dict:
+def case_metadata(params: StandParameters, run: Run, drive: Drive, first: Piece) -> dict:
     """The model's metadata for a run's matching case, known before its chunks are simulated:
     that of the model after the release (a two-sample probe on the first chunk's grid), and
     the release time, which a sampled drive moves to the first sample at or after it."""
@@ -231,8 +239,8 @@ def case_metadata(params: StandParameters, run: Any, drive: Drive, first: Piece)
 
 def write_simulation(
     path: Path,
-    campaign: Any,
-    run: Any,
+    campaign: Campaign,
+    run: Run,
     drive: Drive,
     pieces: Iterable[Piece],
     extra_meta: dict[str, Any] | None = None,
@@ -299,7 +307,7 @@ def model_metadata(result: SimResult) -> dict[str, Any]:
 
 
 def simulate_studies(
-    campaign: Any, layout: Any, progress: Progress | None = None, parameters: str = "auto"
+    campaign: Campaign, layout: Layout, progress: Progress | None = None, parameters: str = "auto"
 ) -> list[Path]:
     """Every ``[[studies]]`` entry: time histories per activation time and their spectra, and
     the adaptive studies' tables (:mod:`pipeline.stages.adaptive`)."""
@@ -317,21 +325,21 @@ def simulate_studies(
     return written
 
 
-def _activation_prefix(campaign: Any, index: int) -> str:
+def _activation_prefix(campaign: Campaign, index: int) -> str:
     """ "<index>-" when the campaign has more than one activation study, else ""."""
     several = sum(s.kind == "activation" for s in campaign.studies) > 1
     return f"{index}-" if several else ""
 
 
-def _study_names(campaign: Any, index: int, activation_s: float) -> str:
+def _study_names(campaign: Campaign, index: int, activation_s: float) -> str:
     prefix = _activation_prefix(campaign, index)
     return f"{prefix}t0-{activation_s:g}s"
 
 
 def activation_study(
-    campaign: Any,
-    layout: Any,
-    study: Any,
+    campaign: Campaign,
+    layout: Layout,
+    study: Study,
     index: int,
     progress: Progress | None = None,
     parameters: tuple[StandParameters, dict[str, Any]] | None = None,
@@ -376,7 +384,7 @@ def activation_study(
     return written
 
 
-def study_case(params: StandParameters, study: Any, drive: Drive, t0: float) -> Iterator[Piece]:
+def study_case(params: StandParameters, study: Study, drive: Drive, t0: float) -> Iterator[Piece]:
     """One case of the activation study, chunk by chunk (as :func:`matching_case`): without
     the pendulum mass until ``t0``, then released at the study's length."""
     state = None
@@ -397,7 +405,7 @@ def _kept_frame(pieces: Iterator[Piece], frame: list[np.ndarray]) -> Iterator[Pi
 
 
 def _released_metadata(
-    params: StandParameters, study: Any, drive: Drive, first: Piece, t0: float
+    params: StandParameters, study: Study, drive: Drive, first: Piece, t0: float
 ) -> dict[str, Any]:
     """A study case's model metadata: that of the model after the release (a two-sample probe
     when the first chunk ends before it; none when the release is never within the study)
@@ -419,7 +427,7 @@ def _released_metadata(
     return model
 
 
-def _study_run(study: Any) -> Callable[[float], Any]:
+def _study_run(study: Study) -> Callable[[float], Any]:
     """A stand-in run (id, settings) for the metadata of one case of the study."""
     from pipeline.config import Run
 
@@ -453,11 +461,11 @@ def _remove_stale(folder: Path, written: list[Path], prefix: str) -> None:
             path.unlink()
 
 
-def simulate_step(campaign: Any, layout: Any, run_id: str) -> None:
+def simulate_step(campaign: Campaign, layout: Layout, run_id: str) -> None:
     """``aptmd run``'s simulation of one run's matching case."""
     simulate_campaign(campaign, layout, run_ids=[run_id], studies=False)
 
 
-def studies_step(campaign: Any, layout: Any, run_id: None = None) -> None:
+def studies_step(campaign: Campaign, layout: Layout, run_id: None = None) -> None:
     """``aptmd run``'s simulation of the campaign's studies."""
     simulate_studies(campaign, layout)
