@@ -404,7 +404,7 @@ def test_check_passes_on_fresh_reports_and_fails_on_stale_ones(built: Path, tmp_
     assert f"Error: {html}: differs from what the data and code produce" in err
 
 
-def test_check_accepts_a_pdf_drawn_from_the_same_html_with_other_fonts(
+def test_check_accepts_a_pdf_drawn_otherwise_from_the_same_html(
     built: Path, tmp_path: Path
 ) -> None:
     import weasyprint
@@ -415,7 +415,7 @@ def test_check_accepts_a_pdf_drawn_from_the_same_html_with_other_fonts(
     layout = Layout(root)
     html = layout.report_html("demo").read_text(encoding="utf-8")
     pdf = layout.report_pdf("demo")
-    # as another machine draws it: other fonts (here a serif one), the same HTML
+    # as another machine's text libraries may draw it (here with a serif font), the same HTML
     other = weasyprint.HTML(string=print_html(html)).write_pdf(
         stylesheets=[weasyprint.CSS(string="* { font-family: serif !important; }")],
         pdf_identifier=source_id(html).encode("ascii"),
@@ -424,7 +424,7 @@ def test_check_accepts_a_pdf_drawn_from_the_same_html_with_other_fonts(
     pdf.write_bytes(other)
     code, out, err = aptmd(root, "run", "--check")
     assert code == 0, err
-    assert f"{pdf}: drawn from the same HTML report with other fonts" in out
+    assert f"{pdf}: drawn from the same HTML report by other versions of WeasyPrint" in out
     # a PDF drawn from another HTML is stale, whatever renders it
     pdf.write_bytes(render_pdf(html.replace("Demo series", "Edited by hand")))
     code, _, err = aptmd(root, "run", "--check")

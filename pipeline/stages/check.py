@@ -20,9 +20,10 @@ def check_reports(
     produce, and notes.
 
     The HTML must be identical byte for byte. A PDF whose bytes differ passes, with a note,
-    when it was drawn from the identical HTML (its document id says so): only the fonts or the
-    versions of WeasyPrint and its system libraries on the machine that wrote it differ, as
-    between a lab's Windows PC and a Linux CI runner.
+    when it was drawn from the identical HTML (its document id says so). The fonts ship with
+    the package and no installed font is used, so what can differ is the software that drew
+    it: other versions of WeasyPrint, pydyf or fontTools (an install not made from the lock
+    file), or of the system's Pango and HarfBuzz, which lay out its text.
     """
     import shutil
     import tempfile
@@ -60,8 +61,9 @@ def check_reports(
                     continue
                 if made.suffix == ".pdf" and pdf_source_id(theirs) == pdf_source_id(ours):
                     notes.append(
-                        f"{committed}: drawn from the same HTML report with other fonts or "
-                        "library versions (its bytes differ; its content does not)"
+                        f"{committed}: drawn from the same HTML report by other versions of "
+                        "WeasyPrint, pydyf, fontTools or the system's Pango and HarfBuzz (its "
+                        "bytes differ; its content does not)"
                     )
                 else:  # the first that differs: the PDF is drawn from the HTML
                     problems.append(f"{committed}: differs from what the data and code produce")
