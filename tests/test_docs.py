@@ -81,3 +81,84 @@ def test_help_keeps_brackets_and_reflows_paragraphs(name: str, command: object) 
     body = [line.strip() for line in shown.splitlines() if "│" not in line]
     ragged = [a for a, b in itertools.pairwise(body) if 0 < len(a) < 50 and b[:1].islower()]
     assert not ragged, f"aptmd {name} --help breaks a paragraph early: {ragged}"
+
+
+GROUP = typer.main.get_command(app)
+GLOBAL_OPTIONS = {o for p in GROUP.params for o in p.opts + p.secondary_opts} | {"--help"}
+README_PAGES = [ROOT / "README.md", ROOT / "benchmarks" / "README.md"]
+PAGES = [*sorted((ROOT / "docs").glob("*.md")), *README_PAGES]
+
+
+def _command_lines(text: str) -> list[str]:
+    """The aptmd command lines a page shows: inline code starting ``aptmd``, console lines
+    ``$ aptmd ...`` and notebook cells' ``!aptmd ...``."""
+    inline = re.findall(r"`(aptmd [^`]+)`", text)
+    shown = re.findall(r"^\s*(?:\$ |!)(aptmd .+)$", text, re.M)
+    return inline + shown
+
+
+def _unknown(line: str) -> list[str]:
+    # usage patterns are not commands: "[--root DIR]", "{campaign}", "<id>"
+    words = [w for w in re.sub(r"\[[^\]]*\]", " ", line).split()[1:] if w[0] not in "{<"]
+    command = next((w for w in words if not w.startswith("-")), None)
+    if command is None:
+        own = GLOBAL_OPTIONS
+    elif command in GROUP.commands:
+        params = GROUP.commands[command].params
+        own = GLOBAL_OPTIONS | {o for p in params for o in p.opts + p.secondary_opts}
+    elif re.fullmatch(r"[A-Z_]+|\.\.\.", command):  # a placeholder: "aptmd COMMAND --help"
+        return []
+    else:
+        return [f"no command {command!r}"]
+    options = {w.split("=")[0] for w in words if w.startswith("-") and w != "-"}
+    return [f"aptmd {command or ''} has no option {o}" for o in sorted(options - own)]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_every_command_and_option_the_docs_show_exists(page: Path) -> None:
+    problems = [
+        f"{line!r}: {p}" for line in _command_lines(page.read_text()) for p in _unknown(line)
+    ]
+    assert not problems, f"{page.name}: " + "; ".join(problems)
+
+
+def test_the_command_lines_check_can_fail() -> None:
+    assert _unknown("aptmd proces demo") == ["no command 'proces'"]
+    assert _unknown("aptmd run demo --job 2") == ["aptmd run has no option --job"]
+    assert _unknown("aptmd run demo --jobs 2 -q") == []
+
+
+def _toml_blocks(text: str) -> list[str]:
+    return re.findall(r"^```toml\n(.*?)^```", text, re.M | re.S)
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_every_campaign_file_the_docs_show_is_valid(page: Path) -> None:
+    """TOML blocks that are whole campaign files (they have a [campaign] table) validate
+    against the shipped JSON Schema, so every key they show exists."""
+    import json
+    import tomllib
+
+    import jsonschema
+
+    from pipeline.campaign_schema import SCHEMA_PATH
+
+    validator = jsonschema.Draft202012Validator(json.loads(SCHEMA_PATH.read_text()))
+    for block in _toml_blocks(page.read_text()):
+        doc = tomllib.loads(block)
+        if "campaign" in doc:
+            validator.validate(doc)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "docs").glob("*.toml")), ids=lambda p: p.name)
+def test_the_docs_campaign_files_are_valid(path: Path) -> None:
+    import json
+    import tomllib
+
+    import jsonschema
+
+    from pipeline.campaign_schema import SCHEMA_PATH
+
+    schema = json.loads(SCHEMA_PATH.read_text())
+    jsonschema.Draft202012Validator(schema).validate(tomllib.loads(path.read_text()))
+    assert path.name in "".join(p.read_text() for p in (ROOT / "docs").glob("*.md"))
