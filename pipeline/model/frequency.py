@@ -70,6 +70,17 @@ def frequency_response(
         Complex amplitudes per unit input (per N of force, or per m/s^2 of table acceleration)
         at each frequency: trolley displacement, pendulum angle and the absolute frame and bob
         accelerations.
+
+    Examples
+    --------
+    The frame's absolute acceleration per unit table acceleration around 5 Hz:
+
+    >>> import numpy as np
+    >>> from pipeline.model import StandParameters, frequency_response
+    >>> stand = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
+    >>> response = frequency_response(stand, 0.02, [4.0, 5.0, 6.0], kind="base")
+    >>> np.round(np.abs(response.frame_accel), 3)
+    array([2.182, 4.687, 2.413])
     """
     check_kind(kind)
     check_pendulum_mode(pendulum)
@@ -130,6 +141,16 @@ def transmissibility(
     Returns
     -------
     ndarray of complex, shape of ``frequency_hz`` (at least 1-D).
+
+    Examples
+    --------
+    The frame alone (no pendulum mass) at its 5 Hz resonance, damping ratio 0.04:
+
+    >>> import numpy as np
+    >>> from pipeline.model import StandParameters, transmissibility
+    >>> stand = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
+    >>> np.round(np.abs(transmissibility(stand, None, 5.0, pendulum="absent")), 3)
+    array([12.54])
     """
     return frequency_response(
         params, length_m, frequency_hz, kind="base", pendulum=pendulum
@@ -165,6 +186,17 @@ def natural_frequencies(
     Modes
         Undamped natural frequencies (Hz), damping ratios and damped frequencies (Hz), one per
         mode, sorted by frequency.
+
+    Examples
+    --------
+    The stand of ``design/physics.md`` with a 2 cm cable: two coupled modes.
+
+    >>> import numpy as np
+    >>> from pipeline.model import StandParameters, natural_frequencies
+    >>> stand = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
+    >>> modes = natural_frequencies(stand, 0.02)
+    >>> np.round(modes.frequency_hz, 3), np.round(modes.damping_ratio, 4)
+    (array([3.365, 5.238]), array([0.1609, 0.0887]))
     """
     length = float("nan") if length_m is None and pendulum != "free" else check_length(length_m)
     a, _ = state_space(params, length, kind="force", pendulum=pendulum)

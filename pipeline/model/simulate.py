@@ -71,6 +71,21 @@ def simulate_base(
     -------
     SimResult
         ``x_m`` relative to the table; ``frame_accel_m_s2`` absolute.
+
+    Examples
+    --------
+    A 5 Hz table sine: after the transient the frame's amplitude is the table's times the
+    closed-form transmissibility.
+
+    >>> import numpy as np
+    >>> from pipeline.model import StandParameters, simulate_base, transmissibility
+    >>> stand = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
+    >>> fs = 1280.0
+    >>> t = np.arange(0, 30, 1 / fs)
+    >>> run = simulate_base(stand, 0.02, 0.383 * np.sin(2 * np.pi * 5.0 * t), fs)
+    >>> steady = float(np.abs(run.frame_accel_m_s2[t > 25]).max())
+    >>> round(steady, 3), round(0.383 * float(abs(transmissibility(stand, 0.02, 5.0)[0])), 3)
+    (1.795, 1.795)
     """
     u = _check_samples(table_accel_m_s2, "table_accel_m_s2")
     check_hold(hold)

@@ -152,6 +152,15 @@ def cycle_peaks(x: ArrayLike, sample_rate_hz: float, frequency_hz: float) -> Flo
     -------
     ndarray, shape (K,)
         One peak per whole cycle (an incomplete last cycle is dropped).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.signal import cycle_peaks
+    >>> t = np.arange(2000) / 1000.0
+    >>> peaks = cycle_peaks(2.0 * np.sin(2 * np.pi * 5.0 * t), 1000.0, 5.0)
+    >>> peaks.size, float(peaks.min()), float(peaks.max())
+    (10, 2.0, 2.0)
     """
     arr = as_signal(x, "x")
     bounds = cycle_bounds(arr.size, sample_rate_hz, frequency_hz)
@@ -210,6 +219,14 @@ def envelope(x: ArrayLike, sample_rate_hz: float, frequency_hz: float) -> FloatA
     -------
     ndarray, shape (n,)
         The envelope, in the unit of ``x``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.signal import envelope
+    >>> t = np.arange(2000) / 1000.0
+    >>> float(envelope(2.0 * np.sin(2 * np.pi * 5.0 * t), 1000.0, 5.0)[1000])
+    2.0
     """
     from scipy import ndimage
 
@@ -317,6 +334,14 @@ def remove_dc(x: ArrayLike) -> tuple[FloatArray, float]:
     -------
     (ndarray, float)
         The signal minus its mean, and the mean (unit of ``x``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.signal import remove_dc
+    >>> centred, offset = remove_dc(np.array([1.0, 2.0, 3.0]))
+    >>> centred, offset
+    (array([-1.,  0.,  1.]), 2.0)
     """
     arr = as_signal(x, "x")
     mean = float(np.mean(arr))

@@ -73,6 +73,12 @@ def window_samples(window_s: float, sample_rate_hz: float) -> int:
     Returns
     -------
     int
+
+    Examples
+    --------
+    >>> from pipeline.signal import window_samples
+    >>> window_samples(0.01, 1000.0), window_samples(0.0125, 1280.0)
+    (11, 17)
     """
     n = check_positive(window_s, "window_s") * check_positive(sample_rate_hz, "sample_rate_hz")
     return max(3, 2 * int(np.floor(n / 2.0)) + 1)

@@ -37,6 +37,17 @@ def amplitude_spectrum(x: ArrayLike, sample_rate_hz: float) -> tuple[FloatArray,
     -------
     frequency_hz, amplitude : ndarray
         Bin frequencies in Hz (resolution ``fs / n``) and amplitudes (unit of ``x``).
+
+    Examples
+    --------
+    A whole number of cycles: the Hann-windowed peak gives the amplitude.
+
+    >>> import numpy as np
+    >>> from pipeline.signal import amplitude_spectrum
+    >>> t = np.arange(2000) / 1000.0
+    >>> f, amplitude = amplitude_spectrum(2.0 * np.sin(2 * np.pi * 5.0 * t), 1000.0)
+    >>> float(f[np.argmax(amplitude)]), round(float(amplitude.max()), 3)
+    (5.0, 2.0)
     """
     arr = as_signal(x, "x", min_samples=8)
     fs = check_positive(sample_rate_hz, "sample_rate_hz")
@@ -292,6 +303,15 @@ def sine_fit(x: ArrayLike, sample_rate_hz: float, frequency_hz: float) -> SineFi
     -------
     SineFit
         Amplitude, phase, offset and the residual RMS of the fit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.signal import sine_fit
+    >>> t = np.arange(2000) / 1000.0
+    >>> fit = sine_fit(0.5 + 2.0 * np.sin(2 * np.pi * 5.0 * t), 1000.0, 5.0)
+    >>> round(fit.amplitude, 6), round(fit.offset, 6), round(fit.residual_rms, 6)
+    (2.0, 0.5, 0.0)
     """
     arr = as_signal(x, "x", min_samples=4)
     fs = check_positive(sample_rate_hz, "sample_rate_hz")
