@@ -83,12 +83,15 @@ def breakdown(root: Path, cid: str) -> dict[str, float]:
     from pipeline.config import load_campaign, resolve_campaign
     from pipeline.layout import Layout
     from pipeline.report.context import build_context
+    from pipeline.report.figure_files import draw_figures
     from pipeline.report.render import render_html, render_pdf
 
     campaign, layout = load_campaign(resolve_campaign(cid, root)), Layout(root)
-    render_html(build_context(campaign, layout))  # warm-up: imports and caches
+    draw_figures(campaign, layout)  # warm-up: imports and caches
+    render_html(build_context(campaign, layout))
     times = {}
     started = time.perf_counter()
+    draw_figures(campaign, layout)
     context = build_context(campaign, layout)
     times["context and figures"] = time.perf_counter() - started
     started = time.perf_counter()

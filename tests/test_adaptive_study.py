@@ -92,11 +92,12 @@ def test_a_bad_study_key_is_one_error_line(tmp_path: Path) -> None:
 def test_the_report_has_the_adaptive_section(root: Path) -> None:
     from pipeline.config import load_campaign
     from pipeline.layout import Layout
-    from pipeline.report.context import build_context
     from pipeline.report.render import render_html
 
     campaign = load_campaign(root / "campaigns" / "demo.toml")
-    context = build_context(campaign, Layout(root))
+    from test_report_fixtures import drawn_context
+
+    context = drawn_context(campaign, Layout(root))
     html = render_html(context)
     assert '<section id="adaptive">' in html and "<h2>Adaptive retuning</h2>" in html
     for key in ("adaptive-length", "adaptive-response", "adaptive-intervals",

@@ -180,7 +180,7 @@ def test_a_run_read_in_one_pass_draws_what_the_whole_run_draws(
     for path in (layout.clean_run(campaign.id, run.id), layout.sim_run(campaign.id, run.id)):
         pq.write_table(pq.read_table(path), path, row_group_size=677)
     item = run_inputs(campaign, layout, run)
-    streamed = sections.reduce_run(campaign, item, 0.8, spectrum=False)
+    streamed = sections.reduce_run(campaign, item, 0.8)
 
     def whole(campaign, path, spans, origin=""):
         data = read_signals(path, ["table", "frame"])
@@ -188,7 +188,7 @@ def test_a_run_read_in_one_pass_draws_what_the_whole_run_draws(
         return tuple(fg.Trace(labels[n], data.time_s, data.channels[n]) for n in labels)
 
     monkeypatch.setattr(sections, "_traces", whole)
-    expected = sections.reduce_run(campaign, item, 0.8, spectrum=False)
+    expected = sections.reduce_run(campaign, item, 0.8)
     assert streamed.time_history.svg == expected.time_history.svg
     assert streamed.overlay.svg == expected.overlay.svg
     assert "<path" in streamed.time_history.svg
@@ -210,32 +210,3 @@ def test_late_times_are_labelled_in_full_not_as_an_offset() -> None:
     steady = fig.axes[2]
     assert all(3599.0 <= tick <= 3600.0 for tick in steady.get_xticks()[1:-1])
     assert "3599" in "".join(label.get_text() for label in steady.get_xticklabels())
-
-
-def test_without_a_spectra_table_the_report_draws_the_welch_psd_streamed(campaign_file) -> None:
-    """Without the process stage's spectra table the report computes the frame's PSD itself,
-    row group by row group: scipy's Welch PSD of the whole frame signal (10 s Hann segments,
-    50 % overlap), as the table would hold (a 30 s run in row groups of 677 samples)."""
-    import pyarrow.parquet as pq
-    from scipy.signal import welch
-    from test_report_fixtures import write_raw
-
-    from pipeline.layout import Layout
-    from pipeline.report import sections
-    from pipeline.report.inputs import read_signals, run_inputs
-
-    campaign = load_campaign(campaign_file)
-    layout = Layout(campaign_file.parent.parent)
-    run = campaign.run("l020")
-    write_raw(layout, campaign, run, duration_s=30.0)
-    path = layout.clean_run(campaign.id, run.id)
-    pq.write_table(pq.read_table(path), path, row_group_size=677)
-    figures = sections.reduce_run(campaign, run_inputs(campaign, layout, run), 0.8)
-    label, f, psd = figures.spectrum
-    data = read_signals(path, ["frame"])
-    fs = data.sample_rate_hz
-    f_ref, psd_ref = welch(data.channels["frame"], fs=fs, nperseg=round(10 * fs))
-    keep = (f_ref > 0) & (f_ref <= f[-1])
-    np.testing.assert_allclose(f, f_ref[keep])
-    np.testing.assert_allclose(psd, psd_ref[keep], rtol=1e-9, atol=1e-12 * psd_ref.max())
-    assert label == sections.run_label(run)

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.config import load_campaign
+from pipeline.config import Campaign, load_campaign
 from pipeline.layout import Layout
 from pipeline.store import channel_metadata, run_metadata, write_run, write_table
 
@@ -226,11 +226,18 @@ def shared_store(tmp_path_factory: pytest.TempPathFactory) -> tuple:
     return build_store(write_campaign(root, CAMPAIGN_TOML + STUDY_TOML))
 
 
+def drawn_context(campaign: Campaign, layout: Layout) -> dict:
+    """The report's context after its figures are drawn, as ``aptmd report`` builds it."""
+    from pipeline.report.context import build_context
+    from pipeline.report.figure_files import draw_figures
+
+    draw_figures(campaign, layout)
+    return build_context(campaign, layout)
+
+
 @pytest.fixture(scope="module")
 def shared_context(shared_store: tuple) -> dict:
-    from pipeline.report.context import build_context
-
-    return build_context(*shared_store)
+    return drawn_context(*shared_store)
 
 
 @pytest.fixture(scope="module")

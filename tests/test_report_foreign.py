@@ -11,14 +11,18 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import REAL_DATA, write_campaign
-from test_report_fixtures import shared_context, shared_html, shared_store  # noqa: F401
+from test_report_fixtures import (  # noqa: F401
+    drawn_context,
+    shared_context,
+    shared_html,
+    shared_store,
+)
 from test_report_html import tables_of
 from typer.testing import CliRunner
 
 from pipeline.cli import app
 from pipeline.config import load_campaign
 from pipeline.layout import Layout
-from pipeline.report.context import build_context
 from pipeline.report.headline import headline_reduction
 from pipeline.report.render import render_html
 from pipeline.store import write_run, write_table
@@ -111,7 +115,7 @@ def _decay_store(tmp_path: Path) -> tuple:
 
 def test_a_free_decay_report_states_damping_and_agrees_with_table_1(tmp_path: Path) -> None:
     campaign, layout, _ = _decay_store(tmp_path)
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     text = plain(html)
     assert "it raises the frame's damping ratio by 150.0 %" in text
     assert "by 150.0 % (ζ 0.0202 → 0.0505, envelope fit)" in text
@@ -149,7 +153,7 @@ def test_a_free_decay_report_states_damping_and_agrees_with_table_1(tmp_path: Pa
 
 def test_a_time_history_caption_names_what_is_drawn(tmp_path: Path) -> None:
     campaign, layout, _ = _decay_store(tmp_path)
-    context = build_context(campaign, layout)
+    context = drawn_context(campaign, layout)
     caption = context["time_histories"][0].caption
     assert "frame (blue) acceleration, measured" in caption
     assert "table" not in caption and "dashed" not in caption and "grey" not in caption
@@ -171,7 +175,7 @@ def test_expected_values_are_compared(tmp_path: Path) -> None:
     campaign = load_campaign(write_campaign(tmp_path, text, "decay"))
     _, layout, _ = _decay_store(tmp_path / "store")
     layout = Layout(tmp_path / "store")
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     rows = tables_of(html)["table-expected"]
     assert [c[0] for c in rows[0]] == [
         "Run", "Setting", "Expected peak (m/s²)", "Expected: source", "Peak, measured (m/s²)",

@@ -15,6 +15,7 @@ from test_report_fixtures import (  # noqa: F401
     FRAME_AMPLITUDE,
     STUDY_TOML,
     build_store,
+    drawn_context,
     metrics_frame,
     shared_context,
     shared_html,
@@ -25,7 +26,6 @@ from test_report_fixtures import (  # noqa: F401
 from typer.testing import CliRunner
 
 from pipeline.cli import app
-from pipeline.report.context import build_context
 from pipeline.report.render import render_html
 from pipeline.stages.report import report_campaign
 
@@ -165,7 +165,7 @@ def test_hostile_campaign_text_is_escaped(tmp_path: Path) -> None:
     text = text.replace('label = "l = 2 cm"', "label = '<b onmouseover=alert(2)>l</b> $x$'")
     path = write_campaign(tmp_path, text)
     campaign, layout = build_store(path)
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     assert "<script" not in html and "<img" not in html and "<b onmouseover" not in html
     assert "&lt;script&gt;alert(&#34;x&#34;)&lt;/script&gt; &amp; &lt;img src=x" in html
     assert "{{ 7*7 }}" in html  # shown as typed, not evaluated
@@ -175,7 +175,7 @@ def test_hostile_campaign_text_is_escaped(tmp_path: Path) -> None:
 def test_report_without_any_data_renders_and_says_what_is_missing(tmp_path: Path) -> None:
     path = write_campaign(tmp_path, CAMPAIGN_TOML + STUDY_TOML)
     campaign, layout = build_store(path, raw=False, tables=False)
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     text = re.sub(r"<[^>]+>", "", html)
     assert "What this report lacks" in text
     assert "Run ref: no recording in raw/ yet." in text
@@ -188,7 +188,7 @@ def test_report_without_any_data_renders_and_says_what_is_missing(tmp_path: Path
 def test_report_without_simulation_or_reference_states_it(tmp_path: Path) -> None:
     text = CAMPAIGN_TOML.replace('reference = "ref"\n', "")
     campaign, layout = build_store(write_campaign(tmp_path, text), sim=False)
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     plain = re.sub(r"<[^>]+>", "", html)
     assert "Run l020: no simulated matching case yet." in plain
     assert "No simulated matching cases of recorded runs yet." in plain
@@ -205,7 +205,7 @@ def test_partial_run_and_rate_coercion_are_warned(store) -> None:  # noqa: F811
         duration_s=2.5,
         warnings=["clipping on frame at 3 samples"],
     )
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     plain = re.sub(r"<[^>]+>", "", html)
     assert "Run l020: the recording is partial." in plain
     # one bullet per run and stage, its messages in it
@@ -248,7 +248,7 @@ def test_cli_rejects_bad_format_and_unknown_campaign(shared_store) -> None:  # n
 
 def test_fitted_parameters_are_tabled_and_drive_the_model_curves(tmp_path: Path) -> None:
     campaign, layout = build_store(write_campaign(tmp_path), fitted=True)
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     rows = {r[0][0]: [c[0] for c in r[1:]] for r in tables_of(html)["table-fit"][1:]}
     assert rows["frame_stiffness_n_per_m"] == ["701.5", "3.2", "690.9"]
     assert rows["frame_damping_n_s_per_m"] == ["1.810", "0.070", "1.759"]
@@ -285,7 +285,7 @@ def test_the_fitted_table_says_when_its_uncertainties_are_lower_bounds(tmp_path:
     doc = json.loads(path.read_text())
     doc["uncertainty_note"] = "lower bounds: they leave out the table noise"
     path.write_text(json.dumps(doc))
-    plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
+    plain = re.sub(r"<[^>]+>", "", render_html(drawn_context(campaign, layout)))
     assert "Uncertainties: lower bounds: they leave out the table noise." in plain
 
 
@@ -297,7 +297,7 @@ def test_sample_rate_coercion_is_warned(store) -> None:  # noqa: F811
     raw = read_raw_run(path)
     raw.meta["sample_rate_hz"] = {"requested": 1024.0, "actual": 1000.0}
     write_run(path, raw.time_s, raw.channels, raw.channel_meta, raw.meta, replace=True)
-    plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
+    plain = re.sub(r"<[^>]+>", "", render_html(drawn_context(campaign, layout)))
     assert re.search(r"ref, recording:\s*sample rate coerced from 1024 Hz to 1000 Hz", plain)
 
 
@@ -318,9 +318,9 @@ def test_report_does_not_depend_on_where_the_project_lives(store, tmp_path: Path
     campaign, layout = store
     moved = tmp_path / "elsewhere" / "project"
     shutil.copytree(layout.root, moved)
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     other = load_campaign(moved / "campaigns" / "demo.toml")
-    assert render_html(build_context(other, Layout(moved))) == html
+    assert render_html(drawn_context(other, Layout(moved))) == html
     assert str(layout.root) not in html
 
 
@@ -332,7 +332,7 @@ def test_a_failing_part_is_stated_and_the_rest_renders(shared_store, monkeypatch
 
     monkeypatch.setattr(sections, "overlay_entry", broken)
     campaign, layout = shared_store
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     plain = re.sub(r"<[^>]+>", "", html)
     assert (
         "The model-against-measurement figure could not be made (ValueError: no such window)."
@@ -354,7 +354,7 @@ def test_source_date_epoch_overrides_the_recorded_time(shared_store, monkeypatch
 def test_a_damaged_table_is_stated(store) -> None:  # noqa: F811
     campaign, layout = store
     layout.metrics(campaign.id).write_bytes(b"PAR1 not really parquet")
-    plain = re.sub(r"<[^>]+>", "", render_html(build_context(campaign, layout)))
+    plain = re.sub(r"<[^>]+>", "", render_html(drawn_context(campaign, layout)))
     assert "The metrics table could not be read" in plain
     assert "No reduction against a reference: the runs are not processed." in plain
 
@@ -398,7 +398,7 @@ def test_a_dollar_in_a_label_shows_as_typed_in_captions(tmp_path: Path) -> None:
     """Captions are HTML text, not matplotlib text: '$' needs no escape there."""
     text = CAMPAIGN_TOML.replace('label = "l = 2 cm"', 'label = "l = 2 cm, $5 cable"')
     campaign, layout = build_store(write_campaign(tmp_path, text))
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     captions = re.findall(r"<figcaption[^>]*>(.*?)</figcaption>", html, flags=re.S)
     assert any("Run l020 (l = 2 cm, $5 cable)" in c for c in captions), captions
     assert not any(r"\$" in c for c in captions)

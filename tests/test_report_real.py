@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 from conftest import STAND_TOML, write_campaign
+from test_report_fixtures import drawn_context
 
 from pipeline.config import load_campaign
 from pipeline.layout import Layout
-from pipeline.report.context import build_context
 from pipeline.report.render import render_html
 
 CAMPAIGN = (
@@ -59,7 +59,7 @@ def test_report_of_ingested_real_recordings(real_data: Path, tmp_path: Path) -> 
     layout = Layout(tmp_path)
     ingest_campaign(campaign, layout)
     process_campaign(campaign, layout)
-    html = render_html(build_context(campaign, layout))
+    html = render_html(drawn_context(campaign, layout))
     plain = re.sub(r"<[^>]+>", "", html)
     assert "Run without: no simulated matching case yet." in plain
     assert "Run with: foreign data (no length_m, pendulum not absent or locked)" in plain

@@ -143,8 +143,8 @@ def test_the_report_from_kept_figures_is_the_one_aptmd_report_draws(
 
 
 def test_a_damaged_kept_figure_is_drawn_again(built: Path, tmp_path: Path) -> None:
-    """By its step, which finds its output is not what it wrote; and by the report itself,
-    should it meet one."""
+    """By its step, which finds its output is not what it wrote; and by ``aptmd report``, which
+    draws the figures with the same functions before it renders."""
     from pipeline.config import load_campaign
     from pipeline.stages.report import report_campaign
 
@@ -160,7 +160,8 @@ def test_a_damaged_kept_figure_is_drawn_again(built: Path, tmp_path: Path) -> No
     assert steps["report"] == "done" and layout.report_html("demo").read_bytes() == html
     kept.write_bytes(b"not JSON")
     campaign = load_campaign(root / "campaigns" / "demo.toml")
-    report_campaign(campaign, layout, formats="html", kept_figures=True)
+    report_campaign(campaign, layout, formats="html")
+    assert kept.read_bytes() == drawn
     assert layout.report_html("demo").read_bytes() == html
 
 

@@ -36,7 +36,7 @@ def report(
     """
     from pipeline.errors import StageError
     from pipeline.stages.report import report_campaign
-    from pipeline.stages.run import stale_results
+    from pipeline.stages.run import remember, stale_results
 
     st = state(ctx)
     camp = st.campaign(campaign)
@@ -45,5 +45,7 @@ def report(
         raise StageError(stale)
     with progress_bar(st.show_progress) as tick:
         written = report_campaign(camp, st.layout(), format.value, progress=tick)
+    drawn = [f"figures/{r.id}" for r in camp.runs] + ["campaign-figures"]
+    remember(camp, st.layout(), drawn)  # as aptmd run draws them: its steps need not run again
     for path in written:
         typer.echo(str(path))

@@ -6,13 +6,13 @@ figures and tables, numbers them in reading order, and writes down what is missi
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
 
 from pipeline.report import details, headline, model_view, sections, tables
 from pipeline.report import study as study_view
 from pipeline.report.adaptive import adaptive_section
+from pipeline.report.figure_files import read_campaign_figures, read_run_figures
 from pipeline.report.inputs import ReportInputs, load_inputs, run_origins, source_date_epoch
 
 
@@ -163,68 +163,6 @@ def _settings(campaign: Any, inputs: ReportInputs) -> list[tuple[str, str]]:
     return out
 
 
-def safely(
-    missing: list[str], what: str, build: Callable[..., Any], *args: Any, **kwargs: Any
-) -> Any:
-    """Build one part of the report; a failure becomes a statement in the report, not a crash
-    (the rest of the report is still worth having)."""
-    try:
-        return build(*args, **kwargs)
-    except Exception as exc:  # any failure of one part: stated, the other parts go on
-        missing.append(f"The {what} could not be made ({type(exc).__name__}: {exc}).")
-        return None
-
-
-def _run_figures(
-    inputs: ReportInputs,
-    cached: dict[str, sections.RunFigures],
-    table_psd: bool,
-    progress: Callable[[str], None] | None = None,
-) -> list[sections.RunFigures]:
-    """Each run's figures: those ``aptmd run`` built in its per-run steps (without the PSD,
-    so only when the spectra table has it: ``table_psd``), else made here."""
-    frames = tables.frame_rows(inputs.metrics, inputs.campaign)
-    out = []
-    for item in inputs.runs:
-        if progress is not None:
-            progress(f"figures of run {item.run.id}")
-        if table_psd and item.run.id in cached:
-            out.append(cached[item.run.id])
-            continue
-        settling = tables.number(frames.get(item.run.id, {}).get("settling_time_s"))
-        figures = safely(
-            inputs.missing,
-            f"figures of run {item.run.id}",
-            sections.reduce_run,
-            inputs.campaign,
-            item,
-            settling,
-            spectrum=not table_psd,
-        )
-        out.append(figures or sections.RunFigures(item.run.id))
-    return out
-
-
-def campaign_figures(
-    inputs: ReportInputs, view: Any, run_figs: list, frames: dict, missing: list[str]
-) -> dict[str, Any]:
-    """The figures drawn from the campaign tables and the model: the spectra and the response
-    against length (None where there is nothing to draw; a failure is stated in ``missing``).
-    ``run_figs`` give the runs' PSDs where the process stage's spectra table has none."""
-    campaign = inputs.campaign
-    curves = safely(missing, "model curves", model_view.transmissibility_curves, campaign, view)
-    return {
-        "spectra": safely(
-            missing, "spectra figure", sections.spectra_entry, inputs, run_figs, curves or [],
-            frames,
-        ),
-        "length": safely(
-            missing, "length figure", model_view.length_entry, campaign, inputs.metrics, view,
-            sections.campaign_origin(inputs),
-        ),
-    }  # fmt: skip
-
-
 def _number(context: dict[str, Any]) -> None:
     """Figure and table numbers in reading order (the template's section order)."""
     fig_no, tab_no = 0, 0
@@ -251,35 +189,41 @@ def _number(context: dict[str, Any]) -> None:
 
 
 def _parts(
-    inputs: ReportInputs, view: Any, run_figs: list, frames: dict, kept: Any
+    inputs: ReportInputs, run_figs: list[sections.RunFigures], frames: dict, kept: Any
 ) -> dict[str, Any]:
     """Every figure and table after the summary, each built on its own (see ``safely``);
-    ``kept``: the campaign figures ``aptmd run`` built in a step of their own, or None."""
+    ``kept``: the campaign figures drawn in their own step, or None."""
     campaign, missing = inputs.campaign, inputs.missing
     if kept is None:
-        figures = campaign_figures(inputs, view, run_figs, frames, missing)
+        figures: dict[str, Any] = {"spectra": None, "length": None}
+        missing.append(
+            "The spectra and the response against length are not drawn yet "
+            f"(run `aptmd report {campaign.id}` or `aptmd run {campaign.id}`)."
+        )
     else:
         figures = {"spectra": kept.spectra, "length": kept.length}
         missing.extend(kept.missing)
     parts = {
         **figures,
-        "comparisons": safely(
+        "comparisons": sections.safely(
             missing, "comparison figure", sections.comparison_entry, campaign, run_figs
         ),
-        "overlays": safely(
+        "overlays": sections.safely(
             missing, "model-against-measurement figure", sections.overlay_entry, run_figs
         ),
-        "error_tables": safely(
+        "error_tables": sections.safely(
             missing, "error table", details.error_table, inputs.errors,
             [r.id for r in campaign.runs], frames,
         ),
-        "fit_tables": safely(
+        "fit_tables": sections.safely(
             missing, "fitted-parameters table", details.fitted_table, inputs.fitted,
             campaign.stand,
         ),
     }  # fmt: skip
     out: dict[str, Any] = {key: [value] if value else [] for key, value in parts.items()}
-    out["study"] = safely(missing, "activation-study figures", study_view.study_entries, inputs)
+    out["study"] = sections.safely(
+        missing, "activation-study figures", study_view.study_entries, inputs
+    )
     out["study"] = out["study"] or []
     if any(s.kind == "activation" for s in campaign.studies) and not out["study"]:
         missing.append(
@@ -292,26 +236,24 @@ def _utc(epoch: int, pattern: str) -> str | None:
     return datetime.fromtimestamp(epoch, UTC).strftime(pattern) if epoch else None
 
 
-def build_context(
-    campaign: Any,
-    layout: Any,
-    run_figures: dict[str, sections.RunFigures] | None = None,
-    campaign_figures: Any = None,
-    progress: Callable[[str], None] | None = None,
-) -> dict[str, Any]:
-    """The template context of a campaign's report; ``run_figures`` (per-run figures, keyed by
-    run id) and ``campaign_figures`` are figures already built from the same store by
-    ``aptmd run``. They leave out the runs' PSDs, which come from the process stage's
-    spectra table, so they serve only when that table has them. ``progress(step)`` is told
-    each step as it begins: one per run, then the campaign figures."""
+def build_context(campaign: Any, layout: Any) -> dict[str, Any]:
+    """The template context of a campaign's report, from the store: the tables, and the
+    figures drawn ahead of it as files (:mod:`pipeline.report.figure_files`)."""
     inputs = load_inputs(campaign, layout)
     view = model_view.model_view(campaign, inputs.fitted, inputs.missing)
-    table_psd = bool(sections.table_spectra(inputs))
-    run_figs = _run_figures(inputs, run_figures or {}, table_psd, progress)
+    kept = read_run_figures(campaign, layout)
+    run_figs = []
+    for item in inputs.runs:
+        figures = kept.get(item.run.id)
+        if figures is None and item.signal_path is not None:
+            inputs.missing.append(
+                f"The figures of run {item.run.id} are not drawn yet "
+                f"(run `aptmd report {campaign.id}` or `aptmd run {campaign.id}`)."
+            )
+        inputs.missing.extend(figures.missing if figures else [])
+        run_figs.append(figures or sections.RunFigures(item.run.id))
     frames = tables.frame_rows(inputs.metrics, campaign)
-    if progress is not None:
-        progress("campaign figures")
-    parts = _parts(inputs, view, run_figs, frames, campaign_figures if table_psd else None)
+    parts = _parts(inputs, run_figs, frames, read_campaign_figures(campaign, layout))
     adaptive = adaptive_section(campaign, layout, inputs.missing)
     prov = details.provenance(inputs)
     epoch = source_date_epoch(inputs)

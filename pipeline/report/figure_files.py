@@ -3,15 +3,16 @@
 ``aptmd run`` draws each run's figures in a step of its own (``figures/<run>``), the campaign
 figures once the tables are written (``campaign-figures``), and the report step embeds them.
 
-The figures are those the report would draw itself (:func:`sections.reduce_run`,
-:func:`context.campaign_figures`); the step graph redraws them whenever what they are drawn
-from changes.
+``aptmd report`` draws them with the same functions (:func:`draw_figures`) before it renders;
+the step graph redraws them whenever what they are drawn from changes. A figure that cannot
+be drawn is stated in its description (``missing``) and then in the report, never fatal.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +23,7 @@ from pipeline.config import Campaign
 from pipeline.layout import Layout
 from pipeline.report import figures as fg
 from pipeline.report import model_view, sections, tables
-from pipeline.report.context import campaign_figures
-from pipeline.report.inputs import load_tables, run_inputs
+from pipeline.report.inputs import ReportInputs, load_tables, run_inputs
 from pipeline.stages.run_data import read_run_data
 
 
@@ -60,15 +60,19 @@ def _entry(description: Path, doc: dict[str, Any] | None) -> sections.FigureEntr
 
 
 def build_run_figures(campaign: Campaign, layout: Layout, run_id: str) -> None:
-    """Draw one run's figures (its PSD comes from the spectra table) and keep them."""
+    """Draw one run's figures (its PSD is in the spectra table) and keep them."""
     run = campaign.run(run_id)
     item = run_inputs(campaign, layout, run, hash_file=None)  # problems: stated by the report
     data = read_run_data(layout, campaign, run)
     frame = next((row for row in (data.rows if data else []) if row.get("role") == "frame"), {})
     settling = tables.number(frame.get("settling_time_s"))
-    figures = sections.reduce_run(campaign, item, settling, spectrum=False)
+    missing: list[str] = []
+    figures = sections.safely(
+        missing, f"figures of run {run.id}", sections.reduce_run, campaign, item, settling
+    ) or sections.RunFigures(run.id)
     entries = {"time_history": figures.time_history, "overlay": figures.overlay}
-    extra = {"run": run.id, "origin": figures.origin, "frame": _trace_doc(figures.frame)}
+    extra = {"run": run.id, "origin": figures.origin, "frame": _trace_doc(figures.frame),
+             "missing": missing}  # fmt: skip
     _write(layout.run_figures(campaign.id, run.id), entries, extra)
 
 
@@ -92,7 +96,7 @@ def _trace(doc: dict[str, Any] | None) -> fg.Trace | None:
 
 def read_run_figures(campaign: Campaign, layout: Layout) -> dict[str, sections.RunFigures]:
     """The kept figures of the campaign's runs, by run id (absent or unreadable ones are left
-    out: the report then draws those runs itself)."""
+    out: the report says they are not drawn)."""
     out = {}
     for run in campaign.runs:
         path = layout.run_figures(campaign.id, run.id)
@@ -104,12 +108,31 @@ def read_run_figures(campaign: Campaign, layout: Layout) -> dict[str, sections.R
                 _entry(path, doc["overlay"]),
                 frame=_trace(doc["frame"]),
                 origin=doc["origin"],
+                missing=list(doc["missing"]),
             )
         except (OSError, ValueError, KeyError, TypeError):
             continue
         if doc.get("run") == run.id:
             out[run.id] = figures
     return out
+
+
+def campaign_figures(
+    inputs: ReportInputs, view: Any, frames: dict[str, Any], missing: list[str]
+) -> dict[str, sections.FigureEntry | None]:
+    """The figures drawn from the campaign tables and the model: the spectra and the response
+    against length (None where there is nothing to draw; a failure is stated in ``missing``)."""
+    campaign, safely = inputs.campaign, sections.safely
+    curves = safely(missing, "model curves", model_view.transmissibility_curves, campaign, view)
+    return {
+        "spectra": safely(
+            missing, "spectra figure", sections.spectra_entry, inputs, curves or [], frames
+        ),
+        "length": safely(
+            missing, "length figure", model_view.length_entry, campaign, inputs.metrics, view,
+            sections.campaign_origin(inputs),
+        ),
+    }  # fmt: skip
 
 
 def build_campaign_figures(campaign: Campaign, layout: Layout, run_id: None = None) -> None:
@@ -119,14 +142,27 @@ def build_campaign_figures(campaign: Campaign, layout: Layout, run_id: None = No
     view = model_view.model_view(campaign, inputs.fitted, [])
     frames = tables.frame_rows(inputs.metrics, campaign)
     missing: list[str] = []
-    figures = campaign_figures(inputs, view, [], frames, missing)
-    entries = {"spectra": figures["spectra"], "length": figures["length"]}
-    _write(layout.campaign_figures(campaign.id), entries, {"missing": missing})
+    entries = campaign_figures(inputs, view, frames, missing)
+    _write(layout.campaign_figures(campaign.id), dict(entries), {"missing": missing})
+
+
+def draw_figures(
+    campaign: Campaign, layout: Layout, progress: Callable[[str], None] | None = None
+) -> None:
+    """Every figure file of the campaign, as ``aptmd run``'s figure steps draw them: each
+    run's, then the campaign's. ``progress(what)`` is told each as it begins."""
+    for run in campaign.runs:
+        if progress is not None:
+            progress(f"figures of run {run.id}")
+        build_run_figures(campaign, layout, run.id)
+    if progress is not None:
+        progress("campaign figures")
+    build_campaign_figures(campaign, layout)
 
 
 def read_campaign_figures(campaign: Campaign, layout: Layout) -> CampaignFigures | None:
-    """The kept campaign figures (None when absent or unreadable: the report then draws them
-    itself)."""
+    """The kept campaign figures (None when absent or unreadable: the report says they are not
+    drawn)."""
     path = layout.campaign_figures(campaign.id)
     try:
         doc = json.loads(path.read_bytes())

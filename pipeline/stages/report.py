@@ -13,7 +13,7 @@ from typing import Any
 from pipeline.atomic import write_bytes_atomic
 from pipeline.errors import ConfigError
 from pipeline.report.context import build_context
-from pipeline.report.figure_files import read_campaign_figures, read_run_figures
+from pipeline.report.figure_files import draw_figures
 from pipeline.report.render import render_html, render_pdf
 
 FORMATS = ("html", "pdf")
@@ -33,22 +33,18 @@ def report_campaign(
     layout: Any,
     formats: str | tuple[str, ...] = "all",
     *,
-    kept_figures: bool = False,
+    drawn: bool = False,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> list[Path]:
     """Render the campaign's report; return the paths written (HTML first).
 
-    ``kept_figures``: use the figures ``aptmd run`` built in its ``figures/<run>`` and
-    ``campaign-figures`` steps (see :mod:`pipeline.report.figure_files`) instead of drawing them
-    again. ``progress(step, done, total)`` is told each step as it begins (each run's
-    figures, the campaign figures, the HTML, the PDF).
+    The figures are drawn first, as files (:func:`~pipeline.report.figure_files.draw_figures`),
+    unless ``drawn``: ``aptmd run``'s figure steps have drawn them. ``progress(step, done,
+    total)`` is told each step as it begins (each run's figures, the campaign figures, the
+    HTML, the PDF).
     """
     wanted = check_formats(formats)
-    run_figures, campaign_figures = None, None
-    if kept_figures:
-        run_figures = read_run_figures(campaign, layout)
-        campaign_figures = read_campaign_figures(campaign, layout)
-    total = len(campaign.runs) + 1 + len(wanted)
+    total = (0 if drawn else len(campaign.runs) + 1) + 1 + ("pdf" in wanted)  # + HTML (+ PDF)
     done = 0
 
     def step(what: str) -> None:
@@ -57,9 +53,10 @@ def report_campaign(
             progress(what, done, total)
         done += 1
 
-    context = build_context(campaign, layout, run_figures, campaign_figures, progress=step)
+    if not drawn:
+        draw_figures(campaign, layout, progress=step)
     step("HTML")
-    html = render_html(context)
+    html = render_html(build_context(campaign, layout))
     written = []
     if "html" in wanted:
         path = layout.report_html(campaign.id)
@@ -77,4 +74,4 @@ def report_campaign(
 
 def report_step(campaign: Any, layout: Any, run_id: None = None) -> None:
     """``aptmd run``'s report, from the figures its figure steps drew."""
-    report_campaign(campaign, layout, formats=("html", "pdf"), kept_figures=True)
+    report_campaign(campaign, layout, formats=("html", "pdf"), drawn=True)
