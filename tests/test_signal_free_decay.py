@@ -42,7 +42,7 @@ def test_estimators_meet_the_stated_accuracy(spc: int, zeta: float) -> None:
         # the stated standard deviations are of the size of the errors
         assert abs(r.natural_frequency_hz - F_N) < 4 * r.natural_frequency_hz_std
         assert abs(r.damping_ratio_envelope - zeta) < 4 * r.damping_ratio_envelope_std
-        assert abs(r.damping_ratio_logdec - zeta) < 8 * r.damping_ratio_logdec_std
+        assert abs(r.damping_ratio_logdec - zeta) < 4 * r.damping_ratio_logdec_std
         assert 0 < r.damping_ratio_envelope_std < 0.02 * zeta
 
 

@@ -7,12 +7,14 @@ The response after its largest excursion is modelled as a damped sine,
 - **Frequency** ``f_d``: first from the mean crossings (a start value), then from the
   envelope fit. ``natural_frequency_hz`` is ``f_n = sqrt(f_d^2 + (sigma / 2 pi)^2)``,
   ``sigma = zeta w_n`` the envelope's decay rate.
-- **Logarithmic decrement**: the amplitude ``a_k`` of each whole cycle k (a least-squares sine
-  at ``f_d`` over the cycle's samples, so that sparse samples that miss the crest do not
-  matter), ``ln a_k`` regressed on the cycle times: slope ``-sigma``, ``delta = sigma / f_d``,
+- **Logarithmic decrement**: the amplitude ``a_k`` of each whole cycle k at its centre (a
+  least-squares sine at ``f_d``, decaying within the cycle at the envelope fit's rate, over the
+  cycle's samples, so that sparse samples that miss the crest do not matter), ``ln a_k``
+  regressed on the cycle times, weighted by ``a_k sqrt(m_k)`` (the inverse of its standard
+  deviation, m_k samples in the cycle): slope ``-sigma``, ``delta = sigma / f_d``,
   ``zeta = delta / sqrt(4 pi^2 + delta^2)``. Cycles whose amplitude is below
-  ``NOISE_CYCLES`` times the record's noise are left out. Standard deviation: the regression
-  slope's.
+  ``NOISE_CYCLES`` times the record's noise are left out. Standard deviation: the weighted
+  regression slope's.
 - **Envelope fit**: the damped sine fitted to every sample of the decay (variable projection:
   ``A``, ``phi``, ``c`` linear, ``sigma`` and ``w_d`` by ``scipy.optimize.least_squares``);
   ``zeta = sigma / w_n``. Standard deviations from the fit's covariance
@@ -25,9 +27,7 @@ Accuracy (held by ``tests/test_signal_free_decay.py``: damped sines at f_n = 3 H
 and 0.05, Gaussian noise of 1 % of the initial amplitude, 10 seeds each): at 8 samples per cycle
 the natural frequency is within 0.1 %, the envelope-fit damping ratio within 2 % and the
 logarithmic-decrement one within 5 % of the true value; at 1000 samples per cycle within
-0.01 %, 1 % and 1 %. The errors stay within 4 stated standard deviations for the frequency
-and the envelope fit; the decrement's (a regression's) standard deviation leaves out a
-systematic part of the per-cycle amplitudes, its errors reach 8 of them.
+0.01 %, 1 % and 1 %. The errors stay within 4 stated standard deviations for each of them.
 """
 
 from __future__ import annotations
@@ -83,12 +83,14 @@ def _basis(tau: np.ndarray, sigma: float, wd: float) -> np.ndarray:
 
 
 def _cycle_amplitudes(
-    tau: np.ndarray, x: np.ndarray, fd: float, noise: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """(centre time, amplitude) of each whole cycle whose amplitude is well above the noise."""
+    tau: np.ndarray, x: np.ndarray, fd: float, noise: float, sigma: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centre time, amplitude, samples) of each whole cycle whose amplitude is well above the
+    noise: a sine at ``fd`` decaying at ``sigma`` within the cycle, its amplitude at the
+    cycle's centre."""
     period = 1.0 / fd
     wd = 2.0 * np.pi * fd
-    times, amps = [], []
+    times, amps, counts = [], [], []
     cycles = int(np.floor(tau[-1] / period + 1e-9))
     bounds = np.searchsorted(tau, np.arange(cycles + 1) * period)
     for k in range(cycles):
@@ -96,14 +98,18 @@ def _cycle_amplitudes(
         if hi - lo < 4:
             continue
         ts = tau[lo:hi]
-        basis = np.column_stack([np.cos(wd * ts), np.sin(wd * ts), np.ones_like(ts)])
+        decay = np.exp(-sigma * (ts - (k + 0.5) * period))
+        basis = np.column_stack(
+            [decay * np.cos(wd * ts), decay * np.sin(wd * ts), np.ones_like(ts)]
+        )
         coef, *_ = np.linalg.lstsq(basis, x[lo:hi], rcond=None)
         amp = float(np.hypot(coef[0], coef[1]))
         if not amp > NOISE_CYCLES * noise:
             break
         times.append((k + 0.5) * period)
         amps.append(amp)
-    return np.asarray(times), np.asarray(amps)
+        counts.append(hi - lo)
+    return np.asarray(times), np.asarray(amps), np.asarray(counts, dtype=float)
 
 
 def _zeta(sigma: float, wd: float) -> float:
@@ -226,7 +232,7 @@ def free_decay(
                             "problems": tuple(problems)})  # fmt: skip
     # start value of the decay rate: the cycles' decrement at the crossings' frequency, else
     # the strong part's span, ln(peak / 3 noise)
-    times0, amps0 = _cycle_amplitudes(tau, centred, fd0, noise)
+    times0, amps0, _ = _cycle_amplitudes(tau, centred, fd0, noise)
     if amps0.size >= 2 and amps0[-1] < amps0[0]:
         sigma0 = -float(np.polyfit(times0, np.log(amps0), 1)[0])
     else:
@@ -247,13 +253,15 @@ def free_decay(
         sigma, wd = sigma0, 2 * np.pi * fd0
     fd = wd / (2 * np.pi)
     fn = float(np.hypot(sigma, wd) / (2 * np.pi))
-    times, amps = _cycle_amplitudes(tau, centred, fd, noise)
+    times, amps, counts = _cycle_amplitudes(tau, centred, fd, noise, sigma)
     zeta_ld = zeta_ld_std = nan
     if amps.size >= MIN_CYCLES:
-        slope, intercept = np.polyfit(times, np.log(amps), 1)
-        resid = np.log(amps) - (slope * times + intercept)
-        sxx = float(np.sum((times - times.mean()) ** 2))
-        slope_std = float(np.sqrt(resid @ resid / max(amps.size - 2, 1) / sxx))
+        # ln a_k has the standard deviation noise / (a_k sqrt(m_k / 2)): weighted regression
+        weight = amps * np.sqrt(counts)
+        (slope, _), cov = np.polyfit(times, np.log(amps), 1, w=weight, cov="unscaled")
+        residual = weight * (np.log(amps) - np.polyval([slope, _], times))
+        scale = float(residual @ residual) / max(amps.size - 2, 1)
+        slope_std = float(np.sqrt(cov[0, 0] * scale))
         zeta_ld = _zeta(-float(slope), wd)
         zeta_ld_std = abs(_zeta(-float(slope) + slope_std, wd) - zeta_ld)
     else:
