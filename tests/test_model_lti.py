@@ -17,9 +17,9 @@ from pipeline.model import (
     transmissibility,
 )
 from pipeline.model.solve_lti import (
-    _discretise_modal,
-    _modes,
     discretise,
+    discretise_modal,
+    modal_decomposition,
     propagate_sampled,
     state_space,
 )
@@ -58,10 +58,10 @@ def test_modal_discretisation_matches_the_matrix_exponential(
     """The closed form per mode (small |lambda h| by its series) gives the augmented-matrix
     exponential's Phi, G0 and G1, from slow sampling to a MHz rate."""
     a, b = state_space(STAND, 0.02, kind="base", pendulum=pendulum)
-    modes = _modes(a)
+    modes = modal_decomposition(a)
     assert modes is not None
     exact = discretise(a, b, 1.0 / rate_hz, hold)
-    closed = _discretise_modal(modes, b, 1.0 / rate_hz, hold)
+    closed = discretise_modal(modes, b, 1.0 / rate_hz, hold)
     for got, want in zip(closed, exact, strict=True):
         scale = max(float(np.max(np.abs(want))), 1e-300)
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-11 * scale)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,6 +17,9 @@ from pipeline.report.inputs import ReportInputs, RunInputs, data_origin, read_re
 from pipeline.report.svg import figure_svg
 from pipeline.report.tables import number
 from pipeline.store import run_time_bounds
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
 
 DETAIL_S = 1.0
 TRANSIENT_MIN_S = 2.0
@@ -68,7 +71,7 @@ def safely(
         return None
 
 
-def channel_name(campaign: Any, role: str) -> str | None:
+def channel_name(campaign: Campaign, role: str) -> str | None:
     channel = campaign.channel_for_role(role)
     return channel.name if channel else None
 
@@ -87,7 +90,7 @@ class RunFigures:
     missing: list[str] = field(default_factory=list)  # what could not be drawn, and why
 
 
-def run_label(run: Any) -> str:
+def run_label(run: Run) -> str:
     """A short legend label: the run id and its damper setting."""
     if run.pendulum in ("absent", "locked"):
         return plain(f"{run.id} ({run.pendulum})")
@@ -95,7 +98,7 @@ def run_label(run: Any) -> str:
 
 
 def _traces(
-    campaign: Any, path: Any, spans: list[tuple[float, float]], origin: str = ""
+    campaign: Campaign, path: Any, spans: list[tuple[float, float]], origin: str = ""
 ) -> tuple[fg.Trace | None, fg.Trace | None]:
     """The table and frame signals of a run file, reduced in one pass: the envelope of the
     whole run and the samples inside ``spans`` (or, for a short run, all of them)."""
@@ -114,7 +117,7 @@ def _traces(
     return trace("table", names[0]), trace("frame", names[1])
 
 
-def reduce_run(campaign: Any, item: RunInputs, settling_s: float | None) -> RunFigures:
+def reduce_run(campaign: Campaign, item: RunInputs, settling_s: float | None) -> RunFigures:
     """Read one run (cleaned if processed, else raw) and its simulation; build its figures
     (its PSD is the process stage's, in the spectra table)."""
     run = item.run
@@ -205,7 +208,7 @@ def _rate_of(time_s: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(time_s))) if time_s.size > 1 else 1.0
 
 
-def _spectrum_max_hz(campaign: Any) -> float:
+def _spectrum_max_hz(campaign: Campaign) -> float:
     freqs = [r.excitation_hz for r in campaign.runs if r.excitation_hz]
     stand = campaign.stand
     frame_hz = 0.0
@@ -214,14 +217,14 @@ def _spectrum_max_hz(campaign: Any) -> float:
     return float(max([3.0 * max(freqs, default=0.0), 2.5 * frame_hz, 10.0]))
 
 
-def _overlay_spans(run: Any, start_s: float, end_s: float) -> list[tuple[float, float]]:
+def _overlay_spans(run: Run, start_s: float, end_s: float) -> list[tuple[float, float]]:
     """The overlay's windows: the first and the last seconds after the activation."""
     start = max(run.activation_s, start_s)
     return [(start, start + OVERLAY_S), (max(end_s - OVERLAY_S, start), end_s + 1e-9)]
 
 
 def _overlay(
-    campaign: Any, item: RunInputs, measured: fg.Trace, spans: list[tuple[float, float]]
+    campaign: Campaign, item: RunInputs, measured: fg.Trace, spans: list[tuple[float, float]]
 ) -> FigureEntry | None:
     """The run's row of the model-against-measurement figure: measured and simulated frame
     signal over the overlay windows."""
@@ -286,7 +289,7 @@ def table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarra
     return out
 
 
-def _peaks_text(campaign: Any, frames: dict[str, Any]) -> str:
+def _peaks_text(campaign: Campaign, frames: dict[str, Any]) -> str:
     parts = []
     for run in campaign.runs:
         row = frames.get(run.id, {})
@@ -341,7 +344,7 @@ def campaign_origin(inputs: ReportInputs) -> str:
     return "measured and virtual stand" if origins else "measured"
 
 
-def comparison_entry(campaign: Any, runs: list[RunFigures]) -> FigureEntry | None:
+def comparison_entry(campaign: Campaign, runs: list[RunFigures]) -> FigureEntry | None:
     """Each run with a reference drawn over its reference on shared axes (with and without
     the damper, tuned and detuned), one row per run."""
     by_id = {r.run_id: r for r in runs}
