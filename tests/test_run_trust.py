@@ -171,3 +171,192 @@ def test_a_standalone_process_then_aptmd_run_redoes_nothing_it_did(tmp_path: Pat
     steps = statuses(doc)
     redone = {k for k, v in steps.items() if v == "done"}
     assert redone == {"figures/ref", "figures/l020", "campaign-figures", "report"}, steps
+
+
+def flip_in_place(path: Path, offset: int | None = None) -> None:
+    """One flipped bit, the modification time kept."""
+    st = path.stat()
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2 if offset is None else offset] ^= 0x10
+    path.write_bytes(bytes(data))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+
+
+def test_a_derived_file_changed_in_place_is_rebuilt(built: Path, tmp_path: Path) -> None:
+    """A cleaned run, a simulation and the PDF, each with one bit flipped and the mtime
+    kept: `aptmd run` rebuilds each (the same bytes again) and leaves the raw files alone."""
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    damaged = [layout.clean_run("demo", "l020"), layout.sim_run("demo", "ref"),
+               layout.report_pdf("demo")]  # fmt: skip
+    before = {p: p.read_bytes() for p in damaged}
+    raws = {p: p.read_bytes() for p in layout.raw_dir("demo").glob("*.parquet")}
+    for path in damaged:
+        flip_in_place(path)
+    code, doc = run_json(root)
+    assert code == 0 and doc["ok"], doc
+    (campaign,) = doc["campaigns"]
+    reasons = {s["key"]: (s["status"], s["reason"]) for s in campaign["steps"]}
+    for key, name in (("clean/l020", "l020.parquet"), ("simulate/ref", "ref.parquet"),
+                      ("report", "report.pdf")):  # fmt: skip
+        assert reasons[key] == ("done", f"output changed since it was written: {name}"), key
+    assert {p: p.read_bytes() for p in damaged} == before
+    assert {p: p.read_bytes() for p in raws} == raws
+    assert statuses(run_json(root)[1])["clean/l020"] == "skipped"
+
+
+def test_verify_rebuilds_a_damaged_file_whose_stat_is_unchanged(
+    built: Path, tmp_path: Path
+) -> None:
+    """Bit rot on the disk keeps every stat field: a plain `aptmd run` cannot see it without
+    reading the bytes (it trusts the hash cached by stat); `aptmd run --verify` reads them."""
+    from pipeline.incremental import Manifest, _stat
+
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    aptmd(root, "run")  # the copy's new inodes are hashed once
+    path = layout.clean_run("demo", "ref")
+    before = path.read_bytes()
+    flip_in_place(path)
+    manifest = Manifest(layout.manifest("demo"))
+    manifest._hashes[str(path)].update(_stat(path.stat()))  # as if the stat had not changed
+    manifest.save()
+    assert statuses(run_json(root)[1])["clean/ref"] == "skipped"
+    code, out, err = aptmd(root, "run", "--verify")
+    assert code == 0, err
+    assert "clean/ref          done     output changed since it was written: ref.parquet" in out
+    assert path.read_bytes() == before
+
+
+def test_a_damaged_raw_file_fails_run_and_report_naming_it(built: Path, tmp_path: Path) -> None:
+    """Exit status 1 for both (so that a timer notices), one `Error:` line naming the raw file
+    and what to do (restore it or record it again: no step of `aptmd run` can mend it)."""
+    root = copy_root(built, tmp_path / "r")
+    layout = Layout(root)
+    raw = layout.raw_run("demo", "l020")
+    html = layout.report_html("demo").read_bytes()
+    flip_in_place(raw)
+    for command in (("run",), ("report", "demo")):
+        code, _, err = aptmd(root, *command)
+        assert code == 1, command
+        (line,) = err.strip().splitlines()
+        assert line.startswith("Error: ") and f"{raw}: damaged or changed raw run file" in line
+        assert "restore the file from a backup, or record or ingest the run again" in line
+    assert layout.report_html("demo").read_bytes() == html
+    code, doc = run_json(root)
+    assert code == 1 and doc["ok"] is False
+    steps = statuses(doc)
+    assert "failed" in {steps.get("clean/l020"), steps.get("simulate/l020")}
+
+
+LONG_ID = "l020-" + "x" * 235  # accepted before ids were limited; 240 characters
+
+
+def journal_under_long_id(root: Path) -> tuple[Path, np.ndarray]:
+    """A journal as an aptmd killed while recording a run with a 240-character id left it,
+    written by the journal module (the id can name the folder, not the raw file's temporary
+    file)."""
+    import dataclasses
+
+    campaign = load_campaign(root / "campaigns" / "demo.toml")
+    run = dataclasses.replace(campaign.run("l020"), id=LONG_ID)
+    rng = np.random.default_rng(5)
+    chunks = [Chunk(rng.standard_normal((2, 500))) for _ in range(5)]
+    source = ScriptedSource(campaign, chunks, rate_hz=1000.0, total=4000)
+    folder = Layout(root).raw_dir("demo") / ".journal" / LONG_ID
+    folder.mkdir(parents=True)
+    manifest = _new_manifest(campaign, run, source, replace=False, note="")
+    manifest["meta"]["start_time"] = source.start()
+    write_manifest(folder, manifest)
+    with JournalWriter(folder, 2) as writer:
+        for chunk in chunks:
+            writer.append(chunk.data)
+    return folder, np.concatenate([c.data for c in chunks], axis=1)
+
+
+def check_recovered(root: Path, folder: Path, expected: np.ndarray) -> Path:
+    from pipeline.config_rules import shortened_id
+
+    short = shortened_id(LONG_ID)
+    assert len(short) <= 64 and short.startswith("l020-xxx")
+    raw = read_raw_run(Layout(root).raw_run("demo", short))
+    np.testing.assert_array_equal(raw.channels["table"], expected[0])
+    np.testing.assert_array_equal(raw.channels["frame"], expected[1])
+    assert raw.meta["run"] == short and raw.meta["recorded_run_id"] == LONG_ID
+    assert raw.meta["status"] == "partial"
+    assert any(f"recovered under the run id {short!r}" in w for w in raw.meta["warnings"])
+    assert not folder.exists()
+    return raw.path
+
+
+def test_acquire_recover_keeps_a_journal_of_an_over_long_id_under_a_stated_name(
+    tmp_path: Path,
+) -> None:
+    from pipeline.config_rules import shortened_id
+
+    root = tmp_path / "r"
+    write_campaign(root)
+    folder, expected = journal_under_long_id(root)
+    code, out, err = aptmd(root, "acquire", "demo", "--recover")
+    assert code == 0, err
+    path = check_recovered(root, folder, expected)
+    short = shortened_id(LONG_ID)
+    assert f"{short}: partial, 2,500 samples per channel -> {path}" in out + err
+    assert f"add a run with id = {short!r}" in err and "Traceback" not in out + err
+
+
+def test_aptmd_run_recovers_a_journal_of_an_over_long_id_and_says_so(tmp_path: Path) -> None:
+    """The campaign no longer declares the id (it could not load with it): the recording is
+    recovered, the campaign fails once naming the file and the fix, then runs clean."""
+    root = tmp_path / "r"
+    write_campaign(root)
+    folder, expected = journal_under_long_id(root)
+    code, _, err = aptmd(root, "run")
+    assert code == 1
+    (line,) = err.strip().splitlines()
+    path = check_recovered(root, folder, expected)
+    assert line.startswith("Error: demo: recover/") and f"{path}: recovered a recording" in line
+    assert "add a run with id = " in line
+    assert aptmd(root, "run")[0] == 0
+
+
+def test_aptmd_run_recovers_it_into_the_run_renamed_as_the_error_suggests(tmp_path: Path) -> None:
+    """The campaign's id shortened as the load error suggests: recovered and processed."""
+    from pipeline.config_rules import id_problem, shortened_id
+
+    root = tmp_path / "r"
+    short = shortened_id(LONG_ID)
+    problem = id_problem(LONG_ID)
+    assert problem is not None and repr(short) in problem[1]
+    write_campaign(root)
+    folder, expected = journal_under_long_id(root)
+    toml = (root / "campaigns" / "demo.toml").read_text().replace('id = "l020"', f'id = "{short}"')
+    (root / "campaigns" / "demo.toml").write_text(toml)
+    code, doc = run_json(root)
+    assert code == 0 and doc["ok"], doc
+    steps = statuses(doc)
+    assert steps[f"recover/{short}"] == "done" and f"acquire/{short}" not in steps
+    assert steps[f"clean/{short}"] == "done"
+    check_recovered(root, folder, expected)
+
+
+def test_a_journal_killed_before_its_first_sample_leaves_the_run_to_record(
+    tmp_path: Path,
+) -> None:
+    """Killed between the journal's creation and the first read: nothing to recover, so the
+    same `aptmd run` records the run (its steps used to fail on a raw file never written)."""
+    root = tmp_path / "r"
+    write_campaign(root)
+    campaign = load_campaign(root / "campaigns" / "demo.toml")
+    source = ScriptedSource(campaign, [], rate_hz=1000.0, total=4000)
+    folder = Layout(root).journal_dir("demo", "l020")
+    folder.mkdir(parents=True)
+    write_manifest(folder, _new_manifest(campaign, campaign.run("l020"), source, replace=False,
+                                         note=""))  # fmt: skip
+    JournalWriter(folder, 2).close()
+    code, doc = run_json(root)
+    assert code == 0 and doc["ok"], doc
+    steps = statuses(doc)
+    assert steps["recover/l020"] == steps["clean/l020"] == steps["report"] == "done"
+    assert read_raw_run(Layout(root).raw_run("demo", "l020")).meta["status"] == "complete"
+    assert not folder.exists()

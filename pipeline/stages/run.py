@@ -33,7 +33,7 @@ from typing import ParamSpec, TypeVar
 
 from pipeline.atomic import remove_stale_temporaries
 from pipeline.config import Campaign, load_campaign
-from pipeline.errors import AptmdError, StageError
+from pipeline.errors import AptmdError, StageError, os_error_message
 from pipeline.incremental import Manifest, output_records
 from pipeline.layout import Layout
 from pipeline.stages import worker
@@ -217,11 +217,13 @@ def run_pipeline(
     force: bool = False,
     acquire_hardware: bool = False,
     wait_s: float = 0.0,
+    verify: bool = False,
     on_step: Callable[[str, StepResult], None] | None = None,
     on_plan: Callable[[int], None] | None = None,
 ) -> list[CampaignResult]:
     """Run every campaign's step graph; return one result per campaign (never raises for a
-    campaign's failure: it is recorded in its result). ``on_plan(steps)`` is told how many
+    campaign's failure: it is recorded in its result). ``verify``: hash every input and output
+    in full instead of trusting the hashes cached by stat. ``on_plan(steps)`` is told how many
     steps there are once they are declared, ``on_step(campaign_id, result)`` of each step as
     it ends (or is skipped, or cannot run)."""
     began = time.time()
@@ -252,7 +254,7 @@ def run_pipeline(
                 results[str(path)] = result
                 continue
             results[campaign.id] = result
-            manifests[campaign.id] = Manifest(layout.manifest(campaign.id))
+            manifests[campaign.id] = Manifest(layout.manifest(campaign.id), verify=verify)
             for n in notices:
                 note(campaign.id, StepResult(n.key, n.status, n.reason))
             writers = {path: step for step in steps for path in step.writes}
@@ -360,6 +362,8 @@ def _failure(exc: BaseException) -> str:
     """A failed step's message: the stage's own error, or what happened to the worker."""
     if isinstance(exc, AptmdError):
         return str(exc)
+    if isinstance(exc, OSError):
+        return os_error_message(exc)  # a full disk, a read-only folder: the path and the fix
     if isinstance(exc, BrokenExecutor):
         return (
             "a worker process died (killed by the system, out of memory?) before this step "
