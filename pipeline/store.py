@@ -25,7 +25,7 @@ import sys
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +40,9 @@ from pipeline.integrity import (  # noqa: F401  (verify_raw_run: the store's API
     seal_file_hash,
     verify_raw_run,
 )
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
 
 TIME_COLUMN = "time_s"
 ROW_GROUP_ROWS = 262_144
@@ -361,8 +364,8 @@ def _package_versions() -> dict[str, str]:
 
 
 def run_metadata(
-    campaign: Any,
-    run: Any,
+    campaign: Campaign,
+    run: Run,
     *,
     source: Mapping[str, Any],
     status: str,

@@ -5,8 +5,9 @@ of the windows drawn in detail), so memory does not grow with the length of a ru
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +17,9 @@ from pipeline.report.inputs import ReportInputs, RunInputs, data_origin, read_re
 from pipeline.report.svg import figure_svg
 from pipeline.report.tables import number
 from pipeline.store import run_time_bounds
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
 
 DETAIL_S = 1.0
 TRANSIENT_MIN_S = 2.0
@@ -55,26 +59,38 @@ def render(key: str, title: str, caption: str, fig: Any) -> FigureEntry:
     return FigureEntry(key, title, caption, figure_svg(fig, key), axis_labels=labels)
 
 
-def channel_name(campaign: Any, role: str) -> str | None:
+def safely(
+    missing: list[str], what: str, build: Callable[..., Any], *args: Any, **kwargs: Any
+) -> Any:
+    """Build one part of the report; a failure becomes a statement in the report, not a crash
+    (the rest of the report is still worth having)."""
+    try:
+        return build(*args, **kwargs)
+    except Exception as exc:  # any failure of one part: stated, the other parts go on
+        missing.append(f"The {what} could not be made ({type(exc).__name__}: {exc}).")
+        return None
+
+
+def channel_name(campaign: Campaign, role: str) -> str | None:
     channel = campaign.channel_for_role(role)
     return channel.name if channel else None
 
 
 @dataclass
 class RunFigures:
-    """What the report keeps of one run's signals once they are read: its time-history figure,
-    its row of the model-against-measurement figure and its frame PSD. Plain data, so
-    that ``aptmd run`` can build it in a step of its own, one run per worker, and keep it."""
+    """What the report keeps of one run's signals once they are read: its time-history figure
+    and its row of the model-against-measurement figure. Plain data, drawn in a step of its
+    own (:mod:`pipeline.report.figure_files`) and kept as files."""
 
     run_id: str
     time_history: FigureEntry | None = None
     overlay: FigureEntry | None = None
-    spectrum: tuple[str, np.ndarray, np.ndarray] | None = None
     frame: fg.Trace | None = None  # the frame signal as reduced, for the comparison figure
     origin: str = "measured"  # "measured" (a recording) | "virtual stand" (simulated data)
+    missing: list[str] = field(default_factory=list)  # what could not be drawn, and why
 
 
-def run_label(run: Any) -> str:
+def run_label(run: Run) -> str:
     """A short legend label: the run id and its damper setting."""
     if run.pendulum in ("absent", "locked"):
         return plain(f"{run.id} ({run.pendulum})")
@@ -82,7 +98,7 @@ def run_label(run: Any) -> str:
 
 
 def _traces(
-    campaign: Any, path: Any, spans: list[tuple[float, float]], origin: str = ""
+    campaign: Campaign, path: Any, spans: list[tuple[float, float]], origin: str = ""
 ) -> tuple[fg.Trace | None, fg.Trace | None]:
     """The table and frame signals of a run file, reduced in one pass: the envelope of the
     whole run and the samples inside ``spans`` (or, for a short run, all of them)."""
@@ -101,14 +117,9 @@ def _traces(
     return trace("table", names[0]), trace("frame", names[1])
 
 
-def reduce_run(
-    campaign: Any, item: RunInputs, settling_s: float | None, *, spectrum: bool = True
-) -> RunFigures:
-    """Read one run (cleaned if processed, else raw) and its simulation; build its figures.
-
-    ``spectrum=False`` leaves out the frame's PSD, which the report computes only when the
-    process stage's spectra table is absent (streamed, as the process stage computes it).
-    """
+def reduce_run(campaign: Campaign, item: RunInputs, settling_s: float | None) -> RunFigures:
+    """Read one run (cleaned if processed, else raw) and its simulation; build its figures
+    (its PSD is the process stage's, in the spectra table)."""
     run = item.run
     out = RunFigures(run.id)
     path = item.signal_path
@@ -142,8 +153,6 @@ def reduce_run(
     out.time_history = render(f"th-{run.id}", f"Time histories, run {run.id}", caption, fig)
     if frame is not None:
         out.frame = frame
-        if spectrum:
-            out.spectrum = _spectrum(campaign, run, path)
         out.overlay = _overlay(campaign, item, frame, overlay)
     return out
 
@@ -194,37 +203,12 @@ def _time_history_caption(
     return text + f". Middle: the first seconds after {start}; right: the last {DETAIL_S:g} s."
 
 
-def _spectrum(campaign: Any, run: Any, path: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
-    """The frame's Welch PSD over the whole run, as the process stage computes it for its
-    spectra table (10 s Hann segments, 50 % overlap), streamed row group by row group."""
-    from pipeline.signal.channel import WELCH_SEGMENT_S
-    from pipeline.signal.spectra import WelchStream
-    from pipeline.store import iter_run_blocks, read_run_schema, run_rows
-
-    name = channel_name(campaign, "frame")
-    meta, fields = read_run_schema(path)
-    samples = run_rows(path)
-    if name not in fields or samples < 8:
-        return None
-    rate = meta.get("sample_rate_hz")
-    rate = rate.get("actual") if isinstance(rate, dict) else rate
-    if not rate:  # irregular times: the mean rate
-        start_s, end_s = run_time_bounds(path)
-        rate = (samples - 1) / (end_s - start_s)
-    welch = WelchStream(float(rate), max(8, min(round(WELCH_SEGMENT_S * rate), samples)))
-    for block in iter_run_blocks(path, [name]):
-        welch.push(block[name])
-    f, psd = welch.result()
-    keep = (f > 0) & (f <= _spectrum_max_hz(campaign))
-    return run_label(run), f[keep], psd[keep]
-
-
 def _rate_of(time_s: np.ndarray) -> float:
     """The sample rate of a time column without a recorded one (median interval)."""
     return 1.0 / float(np.median(np.diff(time_s))) if time_s.size > 1 else 1.0
 
 
-def _spectrum_max_hz(campaign: Any) -> float:
+def _spectrum_max_hz(campaign: Campaign) -> float:
     freqs = [r.excitation_hz for r in campaign.runs if r.excitation_hz]
     stand = campaign.stand
     frame_hz = 0.0
@@ -233,14 +217,14 @@ def _spectrum_max_hz(campaign: Any) -> float:
     return float(max([3.0 * max(freqs, default=0.0), 2.5 * frame_hz, 10.0]))
 
 
-def _overlay_spans(run: Any, start_s: float, end_s: float) -> list[tuple[float, float]]:
+def _overlay_spans(run: Run, start_s: float, end_s: float) -> list[tuple[float, float]]:
     """The overlay's windows: the first and the last seconds after the activation."""
     start = max(run.activation_s, start_s)
     return [(start, start + OVERLAY_S), (max(end_s - OVERLAY_S, start), end_s + 1e-9)]
 
 
 def _overlay(
-    campaign: Any, item: RunInputs, measured: fg.Trace, spans: list[tuple[float, float]]
+    campaign: Campaign, item: RunInputs, measured: fg.Trace, spans: list[tuple[float, float]]
 ) -> FigureEntry | None:
     """The run's row of the model-against-measurement figure: measured and simulated frame
     signal over the overlay windows."""
@@ -305,7 +289,7 @@ def table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarra
     return out
 
 
-def _peaks_text(campaign: Any, frames: dict[str, Any]) -> str:
+def _peaks_text(campaign: Campaign, frames: dict[str, Any]) -> str:
     parts = []
     for run in campaign.runs:
         row = frames.get(run.id, {})
@@ -318,12 +302,9 @@ def _peaks_text(campaign: Any, frames: dict[str, Any]) -> str:
 
 
 def spectra_entry(
-    inputs: ReportInputs,
-    runs: list[RunFigures],
-    model_curves: list[Any],
-    frames: dict[str, Any],
+    inputs: ReportInputs, model_curves: list[Any], frames: dict[str, Any]
 ) -> FigureEntry | None:
-    measured = table_spectra(inputs) or [r.spectrum for r in runs if r.spectrum is not None]
+    measured = table_spectra(inputs)
     if not measured and not model_curves:
         return None
     freqs = [r.excitation_hz for r in inputs.campaign.runs if r.excitation_hz]
@@ -363,7 +344,7 @@ def campaign_origin(inputs: ReportInputs) -> str:
     return "measured and virtual stand" if origins else "measured"
 
 
-def comparison_entry(campaign: Any, runs: list[RunFigures]) -> FigureEntry | None:
+def comparison_entry(campaign: Campaign, runs: list[RunFigures]) -> FigureEntry | None:
     """Each run with a reference drawn over its reference on shared axes (with and without
     the damper, tuned and detuned), one row per run."""
     by_id = {r.run_id: r for r in runs}

@@ -7,12 +7,14 @@ The response after its largest excursion is modelled as a damped sine,
 - **Frequency** ``f_d``: first from the mean crossings (a start value), then from the
   envelope fit. ``natural_frequency_hz`` is ``f_n = sqrt(f_d^2 + (sigma / 2 pi)^2)``,
   ``sigma = zeta w_n`` the envelope's decay rate.
-- **Logarithmic decrement**: the amplitude ``a_k`` of each whole cycle k (a least-squares sine
-  at ``f_d`` over the cycle's samples, so that sparse samples that miss the crest do not
-  matter), ``ln a_k`` regressed on the cycle times: slope ``-sigma``, ``delta = sigma / f_d``,
+- **Logarithmic decrement**: the amplitude ``a_k`` of each whole cycle k at its centre (a
+  least-squares sine at ``f_d``, decaying within the cycle at the envelope fit's rate, over the
+  cycle's samples, so that sparse samples that miss the crest do not matter), ``ln a_k``
+  regressed on the cycle times, weighted by ``a_k sqrt(m_k)`` (the inverse of its standard
+  deviation, m_k samples in the cycle): slope ``-sigma``, ``delta = sigma / f_d``,
   ``zeta = delta / sqrt(4 pi^2 + delta^2)``. Cycles whose amplitude is below
-  ``NOISE_CYCLES`` times the record's noise are left out. Standard deviation: the regression
-  slope's.
+  ``NOISE_CYCLES`` times the record's noise are left out. Standard deviation: the weighted
+  regression slope's.
 - **Envelope fit**: the damped sine fitted to every sample of the decay (variable projection:
   ``A``, ``phi``, ``c`` linear, ``sigma`` and ``w_d`` by ``scipy.optimize.least_squares``);
   ``zeta = sigma / w_n``. Standard deviations from the fit's covariance
@@ -25,9 +27,7 @@ Accuracy (held by ``tests/test_signal_free_decay.py``: damped sines at f_n = 3 H
 and 0.05, Gaussian noise of 1 % of the initial amplitude, 10 seeds each): at 8 samples per cycle
 the natural frequency is within 0.1 %, the envelope-fit damping ratio within 2 % and the
 logarithmic-decrement one within 5 % of the true value; at 1000 samples per cycle within
-0.01 %, 1 % and 1 %. The errors stay within 4 stated standard deviations for the frequency
-and the envelope fit; the decrement's (a regression's) standard deviation leaves out a
-systematic part of the per-cycle amplitudes, its errors reach 8 of them.
+0.01 %, 1 % and 1 %. The errors stay within 4 stated standard deviations for each of them.
 """
 
 from __future__ import annotations
@@ -35,7 +35,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pipeline.arrays import FloatArray
 from pipeline.signal._checks import InsufficientSignalError
 
 MIN_SAMPLES_PER_CYCLE = 3.0
@@ -62,7 +64,7 @@ class FreeDecay:
     problems: tuple[str, ...] = ()
 
 
-def _crossing_frequency(t: np.ndarray, x: np.ndarray, noise: float) -> float:
+def _crossing_frequency(t: FloatArray, x: FloatArray, noise: float) -> float:
     """Damped frequency from the mean crossings, with hysteresis: only samples beyond
     ``3 noise`` count, so that noise near zero adds no crossings; a crossing lies midway
     between the last sample beyond the level on one side and the first on the other."""
@@ -77,18 +79,20 @@ def _crossing_frequency(t: np.ndarray, x: np.ndarray, noise: float) -> float:
     return float((change.size - 1) / (2.0 * (tc[-1] - tc[0])))
 
 
-def _basis(tau: np.ndarray, sigma: float, wd: float) -> np.ndarray:
+def _basis(tau: FloatArray, sigma: float, wd: float) -> FloatArray:
     e = np.exp(-sigma * tau)
     return np.column_stack([e * np.cos(wd * tau), e * np.sin(wd * tau), np.ones_like(tau)])
 
 
 def _cycle_amplitudes(
-    tau: np.ndarray, x: np.ndarray, fd: float, noise: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """(centre time, amplitude) of each whole cycle whose amplitude is well above the noise."""
+    tau: FloatArray, x: FloatArray, fd: float, noise: float, sigma: float = 0.0
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(centre time, amplitude, samples) of each whole cycle whose amplitude is well above the
+    noise: a sine at ``fd`` decaying at ``sigma`` within the cycle, its amplitude at the
+    cycle's centre."""
     period = 1.0 / fd
     wd = 2.0 * np.pi * fd
-    times, amps = [], []
+    times, amps, counts = [], [], []
     cycles = int(np.floor(tau[-1] / period + 1e-9))
     bounds = np.searchsorted(tau, np.arange(cycles + 1) * period)
     for k in range(cycles):
@@ -96,27 +100,31 @@ def _cycle_amplitudes(
         if hi - lo < 4:
             continue
         ts = tau[lo:hi]
-        basis = np.column_stack([np.cos(wd * ts), np.sin(wd * ts), np.ones_like(ts)])
+        decay = np.exp(-sigma * (ts - (k + 0.5) * period))
+        basis = np.column_stack(
+            [decay * np.cos(wd * ts), decay * np.sin(wd * ts), np.ones_like(ts)]
+        )
         coef, *_ = np.linalg.lstsq(basis, x[lo:hi], rcond=None)
         amp = float(np.hypot(coef[0], coef[1]))
         if not amp > NOISE_CYCLES * noise:
             break
         times.append((k + 0.5) * period)
         amps.append(amp)
-    return np.asarray(times), np.asarray(amps)
+        counts.append(hi - lo)
+    return np.asarray(times), np.asarray(amps), np.asarray(counts, dtype=float)
 
 
 def _zeta(sigma: float, wd: float) -> float:
-    return sigma / np.hypot(sigma, wd)
+    return float(sigma / np.hypot(sigma, wd))
 
 
 def _envelope_fit(
-    tau: np.ndarray, x: np.ndarray, sigma0: float, wd0: float
+    tau: FloatArray, x: FloatArray, sigma0: float, wd0: float
 ) -> tuple[float, float, float, float, float]:
     """(sigma, w_d, zeta std, f_n std, residual rms) of the damped-sine least-squares fit."""
     from scipy.optimize import least_squares
 
-    def residual(p: np.ndarray) -> np.ndarray:
+    def residual(p: FloatArray) -> FloatArray:
         basis = _basis(tau, p[0], p[1])
         coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
         return basis @ coef - x
@@ -149,7 +157,7 @@ def _envelope_fit(
     return sigma, wd, zeta_std, fn_std, float(np.sqrt(s2))
 
 
-def _settling(t: np.ndarray, x: np.ndarray, start_s: float, band: float) -> tuple[float, list[str]]:
+def _settling(t: FloatArray, x: FloatArray, start_s: float, band: float) -> tuple[float, list[str]]:
     after = t >= start_s
     peak = float(np.max(np.abs(x[after])))
     outside = np.flatnonzero(after & (np.abs(x) > band * peak))
@@ -159,9 +167,7 @@ def _settling(t: np.ndarray, x: np.ndarray, start_s: float, band: float) -> tupl
     return float(t[last + 1] - start_s), []
 
 
-def free_decay(
-    time_s: np.ndarray, x: np.ndarray, band: float, *, start_s: float = 0.0
-) -> FreeDecay:
+def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float = 0.0) -> FreeDecay:
     """Natural frequency, damping ratios and settling time of a free decay.
 
     Parameters
@@ -204,7 +210,10 @@ def free_decay(
     if not noise > 0:  # a quantised, quiet tail: half its resolution
         gaps = np.diff(np.unique(tail))
         noise = 0.5 * float(gaps.min()) if gaps.size else 1e-12 * float(np.max(np.abs(seg)))
-    strong = np.abs(seg) > 3 * noise
+    # the decay ends at the last sample that noise alone would not reach in a record this long
+    # (Gaussian extremes grow as sqrt(2 ln n)); with 3 noise, a long quiet tail's own excursions
+    # would stretch it, and their sparse crossings would pull the frequency down
+    strong = np.abs(seg) > max(3.0, np.sqrt(2.0 * np.log(seg.size)) + 1.0) * noise
     last_strong = int(np.flatnonzero(strong)[-1]) if strong.any() else seg.size - 1
     centred = seg - np.median(tail)
     fd0 = _crossing_frequency(tau[: last_strong + 1], centred[: last_strong + 1], noise)
@@ -226,7 +235,7 @@ def free_decay(
                             "problems": tuple(problems)})  # fmt: skip
     # start value of the decay rate: the cycles' decrement at the crossings' frequency, else
     # the strong part's span, ln(peak / 3 noise)
-    times0, amps0 = _cycle_amplitudes(tau, centred, fd0, noise)
+    times0, amps0, _ = _cycle_amplitudes(tau, centred, fd0, noise)
     if amps0.size >= 2 and amps0[-1] < amps0[0]:
         sigma0 = -float(np.polyfit(times0, np.log(amps0), 1)[0])
     else:
@@ -247,13 +256,15 @@ def free_decay(
         sigma, wd = sigma0, 2 * np.pi * fd0
     fd = wd / (2 * np.pi)
     fn = float(np.hypot(sigma, wd) / (2 * np.pi))
-    times, amps = _cycle_amplitudes(tau, centred, fd, noise)
+    times, amps, counts = _cycle_amplitudes(tau, centred, fd, noise, sigma)
     zeta_ld = zeta_ld_std = nan
     if amps.size >= MIN_CYCLES:
-        slope, intercept = np.polyfit(times, np.log(amps), 1)
-        resid = np.log(amps) - (slope * times + intercept)
-        sxx = float(np.sum((times - times.mean()) ** 2))
-        slope_std = float(np.sqrt(resid @ resid / max(amps.size - 2, 1) / sxx))
+        # ln a_k has the standard deviation noise / (a_k sqrt(m_k / 2)): weighted regression
+        weight = amps * np.sqrt(counts)
+        (slope, _), cov = np.polyfit(times, np.log(amps), 1, w=weight, cov="unscaled")
+        residual = weight * (np.log(amps) - np.polyval([slope, _], times))
+        scale = float(residual @ residual) / max(amps.size - 2, 1)
+        slope_std = float(np.sqrt(cov[0, 0] * scale))
         zeta_ld = _zeta(-float(slope), wd)
         zeta_ld_std = abs(_zeta(-float(slope) + slope_std, wd) - zeta_ld)
     else:
