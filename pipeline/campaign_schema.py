@@ -41,12 +41,33 @@ DESCRIPTIONS = {
     "acquisition.duration_s": "Length of one recorded run.",
     "acquisition.channels": "The channels, one [[acquisition.channels]] block each.",
     "acquisition.channels.name": "The column name everywhere downstream.",
-    "acquisition.channels.role": "What the sensor measures: table, frame, pendulum or other.",
+    "acquisition.channels.role": "What the sensor measures: table, frame, pendulum, length (a "
+    "cable-length sensor, in m) or other.",
     "acquisition.channels.physical_channel": "NI-DAQmx channel, e.g. cDAQ1Mod1/ai0 (daqmx).",
     "acquisition.channels.sensitivity_mv_per_g": "Accelerometer sensitivity (daqmx).",
     "acquisition.channels.range_g": "Input range, +- this value (daqmx; the virtual ADC too).",
     "acquisition.channels.coupling": "ac or dc input coupling (daqmx).",
-    "acquisition.channels.iepe_current_ma": "IEPE excitation current (0: IEPE off; daqmx).",
+    "acquisition.channels.iepe_current_ma": "IEPE excitation current (0: IEPE off; daqmx; "
+    "0 for a length channel).",
+    "acquisition.channels.sensitivity_v_per_m": "A length sensor's output per metre of cable "
+    "(role length; daqmx, and for a recording in V).",
+    "acquisition.channels.offset_v": "A length sensor's output at zero length (role length).",
+    "acquisition.channels.range_v": "A length sensor's input range, +- this value (role length; "
+    "daqmx; the virtual ADC too).",
+    "acquisition.actuator": "The cable actuator of a run with a policy: its limits (the virtual "
+    "stand's cable follows them) and, for daqmx, the analog output that commands it.",
+    "acquisition.actuator.min_length_m": "Shortest cable length the actuator gives.",
+    "acquisition.actuator.max_length_m": "Longest cable length the actuator gives.",
+    "acquisition.actuator.max_rate_m_per_s": "Fastest cable speed.",
+    "acquisition.actuator.max_accel_m_per_s2": "Largest cable acceleration.",
+    "acquisition.actuator.dead_band_m": "A new command this close to the target is ignored.",
+    "acquisition.actuator.lag_s": "First-order lag of the cable towards its target.",
+    "acquisition.actuator.physical_channel": "NI-DAQmx analog output, e.g. cDAQ1Mod3/ao0 (daqmx).",
+    "acquisition.actuator.volts_per_m": "Output volts per metre of cable (daqmx).",
+    "acquisition.actuator.offset_v": "Output volts at zero length (daqmx).",
+    "acquisition.actuator.min_v": "Lowest output voltage (daqmx).",
+    "acquisition.actuator.max_v": "Highest output voltage (daqmx).",
+    "acquisition.virtual.length_noise_rms_m": "A length sensor's noise.",
     "acquisition.virtual": "The simulated stand: realistic, seeded, deterministic.",
     "acquisition.virtual.seed": "Seed of every random stream (with the run id).",
     "acquisition.virtual.table_accel_amplitude_m_per_s2": "Table acceleration amplitude.",
@@ -75,6 +96,19 @@ DESCRIPTIONS = {
     "runs.note": "Free text kept with the run.",
     "runs.expected_peak_m_s2": "A peak measured elsewhere (e.g. a paper), compared in the report.",
     "runs.expected_note": "Where the expected peak comes from.",
+    "runs.duration_s": "Length of this recorded run (default: acquisition.duration_s).",
+    "runs.policy": "A retuning policy in the loop while the run records: nominal, peak-picking "
+    "or zero-crossing (needs a frame and a length channel).",
+    "runs.update_s": "The policy's update interval (default as a study's).",
+    "runs.window_s": "The policy's identification window (default as a study's).",
+    "runs.identify_low_hz": "Low edge of the band the policy searches.",
+    "runs.identify_high_hz": "High edge of the band the policy searches.",
+    "runs.drift": "ramp or step: how the virtual stand's frame changes (policy runs).",
+    "runs.stiffness_change": "Fraction of [stand] k the virtual frame changes by (-0.2: 20 % "
+    "softer; policy runs on the virtual stand).",
+    "runs.damping_change": "Fraction of [stand] c the virtual frame changes by.",
+    "runs.change_s": "When the virtual frame's change begins.",
+    "runs.change_duration_s": "Duration of the ramp (or of a step's quick transition).",
     "studies": "Simulation-only studies shown in the report.",
     "studies.kind": "The study: activation (the paper's activation-time study).",
     "studies.length_m": "Cable length.",
@@ -86,7 +120,7 @@ DESCRIPTIONS = {
 
 # read only when present, so optional whatever the request says ([stand] is needed only for
 # simulation, [acquisition] only for recorded runs: the loader says so when they are missing)
-OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual"}
+OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual", "acquisition.actuator"}
 # defaults that depend on other keys (the title defaults to the id)
 DERIVED_DEFAULTS = {"campaign.title"}
 
@@ -95,8 +129,9 @@ LIST_ITEMS = {("studies.activation_s", "activation"): {"type": "number", "minimu
 
 UNITS = (  # key-name suffix -> unit, longest first
     ("_n_s_per_m", "N s/m"), ("_n_per_m", "N/m"), ("_n_m_s", "N m s"), ("_m_per_s2", "m/s²"),
-    ("_mv_per_g", "mV/g"), ("_per_s", "1/s"), ("_kg", "kg"), ("_hz", "Hz"), ("_ma", "mA"),
-    ("_s", "s"), ("_m", "m"), ("_g", "g"),
+    ("volts_per_m", "V/m"), ("_mv_per_g", "mV/g"), ("_v_per_m", "V/m"), ("_m_per_s", "m/s"),
+    ("_per_s", "1/s"), ("_kg", "kg"), ("_hz", "Hz"), ("_ma", "mA"),
+    ("_s", "s"), ("_m", "m"), ("_g", "g"), ("_v", "V"),
 )  # fmt: skip
 
 
@@ -152,7 +187,7 @@ def _trace(study_kind: str) -> list[Key]:
 
     doc: dict[str, Any] = {
         "stand": {},
-        "acquisition": {"virtual": {}},
+        "acquisition": {"virtual": {}, "actuator": {}},
         "studies": [{"kind": study_kind}],
     }
     seen: dict[tuple[str, str], Key] = {}

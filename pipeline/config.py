@@ -15,10 +15,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline.config_adaptive import (
+    check_channel_keys,
+    check_policy_needs,
+    check_run_policy,
+    daqmx_channel_keys,
+    load_stand_actuator,
+    run_policy_keys,
+)
 from pipeline.config_rules import ID_PATTERN, Section, check_limits, combined_message, id_problem
 from pipeline.errors import ConfigError
 
-ROLES = ("table", "frame", "pendulum", "other")
+ROLES = ("table", "frame", "pendulum", "length", "other")
 PENDULUM_STATES = ("free", "absent", "locked")
 BACKENDS = ("virtual", "daqmx")
 STUDY_KINDS = ("activation", "adaptive")
@@ -47,6 +55,9 @@ class Channel:
     range_g: float | None = None
     coupling: str = "ac"
     iepe_current_ma: float = 2.0
+    sensitivity_v_per_m: float | None = None  # a length sensor's output (role "length")
+    offset_v: float = 0.0  # its output at zero length
+    range_v: float | None = None  # its analog-input range, +- this value (daqmx)
 
 
 @dataclass(frozen=True)
@@ -57,6 +68,7 @@ class Virtual:
     table_accel_amplitude_m_per_s2: float = 0.383
     noise_rms_m_per_s2: float = 0.02
     spikes_per_s: float = 0.5
+    length_noise_rms_m: float = 1e-5  # a cable-length sensor's noise
 
 
 @dataclass(frozen=True)
@@ -71,6 +83,7 @@ class Acquisition:
     channels: tuple[Channel, ...]
     virtual: Virtual = field(default_factory=Virtual)
     declared: bool = True
+    actuator: Any = None  # StandActuator (pipeline.config_adaptive): [acquisition.actuator]
 
 
 @dataclass(frozen=True)
@@ -102,11 +115,24 @@ class Run:
     note: str = ""
     expected_peak_m_s2: float | None = None  # a published or expected value to compare with
     expected_note: str = ""  # where the expected value comes from
+    duration_s: float | None = None  # None: [acquisition]'s duration_s
+    # a retuning policy in the loop (pipeline.config_adaptive.RUN_POLICY_KEYS), with its keys
+    policy: str | None = None
+    update_s: float | None = None
+    window_s: float | None = None
+    identify_low_hz: float | None = None
+    identify_high_hz: float | None = None
+    drift: str | None = None
+    stiffness_change: float | None = None
+    damping_change: float | None = None
+    change_s: float | None = None
+    change_duration_s: float | None = None
 
     @property
     def has_damper_setting(self) -> bool:
-        """False for foreign data: no length and no absent/locked pendulum declared."""
-        return self.length_m is not None or self.pendulum in ("absent", "locked")
+        """False for foreign data: no length, no policy and no absent/locked pendulum."""
+        known = self.length_m is not None or self.policy is not None
+        return known or self.pendulum in ("absent", "locked")
 
 
 @dataclass(frozen=True)
@@ -150,6 +176,10 @@ class Campaign:
     def channel_for_role(self, role: str) -> Channel | None:
         """The first channel with this role, or None."""
         return next((c for c in self.acquisition.channels if c.role == role), None)
+
+    def duration_s(self, run: Run) -> float:
+        """How long aptmd records ``run``: its own ``duration_s``, else [acquisition]'s."""
+        return float(run.duration_s or self.acquisition.duration_s)
 
     def table_amplitude_m_s2(self, run: Run) -> float:
         """The table amplitude for nominal simulation and the virtual stand."""
@@ -305,6 +335,7 @@ def _check_needs(
             "acquisition is missing: [[studies]] are simulated at [acquisition]'s sample_rate_hz; "
             "add an [acquisition] table, or remove the [[studies]] blocks"
         )
+    check_policy_needs(acquisition, runs, problems)
     if stand is None and studies:
         problems.append(
             "stand is missing: [[studies]] are simulated with the model; add a [stand] table, or "
@@ -340,16 +371,22 @@ def _load_acquisition(path: Path, s: Section) -> Acquisition:
     channels = []
     for i, item in enumerate(raw_channels):
         c = Section(path, f"acquisition.channels[{i}]", item, s.problems)
+        name, role = c.get("name", "string", id=True), c.get("role", "string", choices=ROLES)
+        length = role == "length"  # a cable-length sensor: a voltage, no IEPE, DC
         channel = Channel(
-            name=c.get("name", "string", id=True),
-            role=c.get("role", "string", choices=ROLES),
+            name=name,
+            role=role,
             physical_channel=c.get("physical_channel", "string", None),
             sensitivity_mv_per_g=c.get("sensitivity_mv_per_g", "number", None, gt=0),
             range_g=c.get("range_g", "number", None, gt=0),
-            coupling=c.get("coupling", "string", "ac", choices=("ac", "dc")),
-            iepe_current_ma=c.get("iepe_current_ma", "number", 2.0, ge=0),
+            coupling=c.get("coupling", "string", "dc" if length else "ac", choices=("ac", "dc")),
+            iepe_current_ma=c.get("iepe_current_ma", "number", 0.0 if length else 2.0, ge=0),
+            sensitivity_v_per_m=c.get("sensitivity_v_per_m", "number", None),
+            offset_v=c.get("offset_v", "number", 0.0),
+            range_v=c.get("range_v", "number", None, gt=0),
         )
         c.finish()
+        check_channel_keys(c, f"acquisition.channels[{i}]", channel)
         if channel.name in ("time_s",) or channel.name in [ch.name for ch in channels]:
             c.fail(
                 f"acquisition.channels[{i}].name",
@@ -358,7 +395,7 @@ def _load_acquisition(path: Path, s: Section) -> Acquisition:
                 "give every channel its own name",
             )
         if backend == "daqmx":
-            for key in ("physical_channel", "sensitivity_mv_per_g", "range_g"):
+            for key in daqmx_channel_keys(channel):
                 if getattr(channel, key) is None:
                     c.fail(
                         f"acquisition.channels[{i}].{key}",
@@ -377,10 +414,18 @@ def _load_acquisition(path: Path, s: Section) -> Acquisition:
             ),
             noise_rms_m_per_s2=v.get("noise_rms_m_per_s2", "number", 0.02, ge=0),
             spikes_per_s=v.get("spikes_per_s", "number", 0.5, ge=0),
+            length_noise_rms_m=v.get("length_noise_rms_m", "number", 1e-5, ge=0),
         )
         v.finish()
+    actuator = None
+    if "actuator" in s.table:
+        actuator = load_stand_actuator(
+            Section(path, "acquisition.actuator", s.get("actuator", "table"), s.problems),
+            backend,
+        )
+    s.used.add("actuator")
     s.finish()
-    return Acquisition(backend, rate, duration, tuple(channels), virtual)
+    return Acquisition(backend, rate, duration, tuple(channels), virtual, actuator=actuator)
 
 
 def _load_processing(s: Section) -> Processing:
@@ -427,8 +472,11 @@ def _load_runs(
             note=r.get("note", "string", ""),
             expected_peak_m_s2=r.get("expected_peak_m_s2", "number", None, gt=0),
             expected_note=r.get("expected_note", "string", ""),
+            duration_s=r.get("duration_s", "number", None, gt=0),
+            **run_policy_keys(r),
         )
         r.finish()
+        check_run_policy(r, f"runs[{i}]", run)
         key = f"runs[{i}]"
         if run.id in {x.id for x in runs}:
             r.fail(f"{key}.id", run.id, "must be unique in the campaign", "rename one of the runs")

@@ -217,8 +217,19 @@ def check_limits(campaign: Any, path: Path | None = None) -> None:
                 f"is above {MAX_LENGTH_M:g} m",
                 "give the cable length in metres (2 cm is 0.02)",
             )
+        if run.source is not None and run.duration_s is not None:
+            fail(f"{key}.duration_s", run.duration_s, "applies to a run aptmd records (this one "
+                 "is ingested: its recording's length is its own)", "remove it")  # fmt: skip
         if run.source is not None or acq is None:
             continue  # ingested: the recording's own length is known only when it is read
+        duration = float(run.duration_s or acq.duration_s)
+        duration_key = "duration_s" if run.duration_s else "acquisition.duration_s"
+        if run.duration_s is not None:
+            _check_duration(fail, f"{key}.duration_s", duration, rate)
+        window = getattr(run, "window_s", None)
+        if run.policy is not None and (window or 4.0) >= duration:
+            fail(f"{key}.window_s", window or 4.0, f"must be shorter than the run ({duration:g} s)",
+                 "use a shorter identification window or a longer run")  # fmt: skip
         if run.excitation_hz is not None and run.excitation_hz >= rate / 2:
             fail(
                 f"{key}.excitation_hz",
@@ -226,11 +237,11 @@ def check_limits(campaign: Any, path: Path | None = None) -> None:
                 f"is at or above half the sample rate ({rate / 2:g} Hz), so it cannot be seen",
                 "raise acquisition.sample_rate_hz or check the frequency",
             )
-        if run.activation_s >= acq.duration_s:
+        if run.activation_s >= duration:
             fail(
                 f"{key}.activation_s",
                 run.activation_s,
-                f"is not within the run (acquisition.duration_s = {acq.duration_s:g} s), so "
+                f"is not within the run ({duration_key} = {duration:g} s), so "
                 "no transient could be measured",
                 "use a time before the run's end",
             )

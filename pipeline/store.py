@@ -386,6 +386,7 @@ def run_metadata(
             "excitation_hz": run.excitation_hz,
             "activation_s": run.activation_s,
             "reference": run.reference,
+            **({"policy": run.policy} if getattr(run, "policy", None) else {}),
         },
         "warnings": list(warnings),
         "versions": package_versions(),
@@ -399,6 +400,16 @@ def channel_metadata(channel: Any, **extra: Any) -> dict[str, Any]:
     ``extra`` adds or overrides keys (``source_column``, ``source_unit``, ``unit``...);
     None values are dropped when the schema is written.
     """
+    if channel.role == "length":  # a cable-length sensor, in m
+        meta = {
+            "unit": "m",
+            "role": channel.role,
+            "sensitivity_v_per_m": channel.sensitivity_v_per_m,
+            "offset_v": channel.offset_v if channel.sensitivity_v_per_m else None,
+            "range_v": channel.range_v,
+        }
+        meta.update(extra)
+        return meta
     meta: dict[str, Any] = {
         "unit": "m/s^2",
         "role": channel.role,

@@ -8,6 +8,11 @@ is converted with an exact factor (standard gravity g0 = 9.80665 m/s^2). Voltage
 channel of role ``other`` they are kept in V with a warning; on an acceleration channel without
 a sensitivity the ingest stops and says how to fix it. Forces (N, kN, lbf) and other quantities
 are accepted only on ``other`` channels, converted to their SI unit.
+
+A ``length`` channel (a cable-length sensor: draw-wire potentiometer or encoder) is stored in m.
+It accepts lengths (m, cm, mm, um, in), or volts through the campaign entry's
+``sensitivity_v_per_m`` and ``offset_v`` (l = (u - offset_v) / sensitivity_v_per_m); an
+acceleration or any other quantity on it is an error.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ from pipeline.errors import DataError
 STANDARD_GRAVITY_M_S2 = 9.80665
 ACCEL_SI = "m/s^2"
 ACCELERATION_ROLES = ("table", "frame", "pendulum")
+LENGTH_ROLE = "length"
+LENGTH_SI = "m"
 
 
 @dataclass(frozen=True)
@@ -47,6 +54,11 @@ _UNITS = (
     Unit("N", "force", "N", 1.0),
     Unit("kN", "force", "N", 1e3),
     Unit("lbf", "force", "N", 4.4482216152605),
+    Unit("m", "length", "m", 1.0),
+    Unit("cm", "length", "m", 1e-2),
+    Unit("mm", "length", "m", 1e-3),
+    Unit("um", "length", "m", 1e-6),
+    Unit("in", "length", "m", 0.0254),
     Unit("s", "time", "s", 1.0),
     Unit("ms", "time", "s", 1e-3),
 )
@@ -92,6 +104,19 @@ _ALIASES = {
     "lbs": "lbf",
     "pound": "lbf",
     "pounds": "lbf",
+    "m": "m",
+    "metre": "m",
+    "metres": "m",
+    "meter": "m",
+    "meters": "m",
+    "cm": "cm",
+    "mm": "mm",
+    "um": "um",
+    "µm": "um",
+    "micron": "um",
+    "in": "in",
+    "inch": "in",
+    "inches": "in",
     "s": "s",
     "sec": "s",
     "second": "s",
@@ -158,11 +183,14 @@ def to_si(
     role: str,
     sensitivity_mv_per_g: float | None = None,
     where: str = "",
+    sensitivity_v_per_m: float | None = None,
+    offset_v: float = 0.0,
 ) -> Conversion:
     """Convert a channel's values from ``unit_text`` to SI, following the module's rules.
 
     ``where`` names the file and column for messages. Raises DataError for an unknown unit or
-    one that cannot be an acceleration on an acceleration channel.
+    one that cannot be an acceleration on an acceleration channel (or a length on a length
+    channel).
     """
     unit = parse_unit(unit_text)
     if unit is None:
@@ -171,6 +199,8 @@ def to_si(
             "Give the right one with --unit CHANNEL=UNIT or the run's units = { ... }"
         )
     data = np.asarray(values, dtype=np.float64)
+    if role == LENGTH_ROLE:
+        return _length_to_si(data, unit, unit_text, sensitivity_v_per_m, offset_v, where)
     accel = role in ACCELERATION_ROLES
     if unit.quantity == "acceleration":
         return Conversion(_scale(data, unit.factor), ACCEL_SI, unit_text)
@@ -198,3 +228,32 @@ def to_si(
 
 def _scale(data: np.ndarray, factor: float) -> np.ndarray:
     return data if factor == 1.0 else data * factor
+
+
+def _length_to_si(
+    data: np.ndarray,
+    unit: Unit,
+    unit_text: str,
+    sensitivity_v_per_m: float | None,
+    offset_v: float,
+    where: str,
+) -> Conversion:
+    """A length channel's values in m (see the module docstring)."""
+    if unit.quantity == "length":
+        return Conversion(_scale(data, unit.factor), LENGTH_SI, unit_text)
+    if unit.quantity == "voltage" and sensitivity_v_per_m:
+        volts = _scale(data, unit.factor)
+        note = (
+            f"{where}: converted from {unit_text} to m through the campaign's "
+            f"sensitivity_v_per_m = {sensitivity_v_per_m:g} and offset_v = {offset_v:g}"
+        )
+        return Conversion((volts - offset_v) / sensitivity_v_per_m, LENGTH_SI, unit_text, (note,))
+    fix = (
+        "declare sensitivity_v_per_m (and offset_v) for this channel in the campaign"
+        if unit.quantity == "voltage"
+        else "map this channel to the column of the cable-length sensor"
+    )
+    raise DataError(
+        f"{where}: unit {unit_text!r} ({unit.quantity}) cannot be a cable length on a length "
+        f"channel; {fix}, or give --unit CHANNEL=m (or mm) if the values already are lengths"
+    )

@@ -22,6 +22,7 @@ from pipeline.campaign_schema import (
     reference_markdown,
     schema_text,
 )
+from pipeline.config_adaptive import StandActuator
 from pipeline.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,6 +61,7 @@ TABLES = {
     "acquisition": (config.Acquisition, {"declared"}),  # declared: whether the file has one
     "acquisition.channels": (config.Channel, set()),
     "acquisition.virtual": (config.Virtual, set()),
+    "acquisition.actuator": (StandActuator, set()),
     "processing": (config.Processing, set()),
     "runs": (config.Run, set()),
     "studies": (config.Study, set()),

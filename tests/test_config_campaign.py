@@ -157,9 +157,11 @@ def test_campaign_objects_are_frozen(tmp_path: Path) -> None:
          "processing.window = 2: unknown key"),
         ('id = "l020"', 'id = "l020"\nlenght_m = 0.02',
          "runs[1].lenght_m = 0.02: unknown key; check the spelling; the keys here are: "
-         "activation_s, columns, excitation_hz, expected_note, expected_peak_m_s2, id, label, "
-         "length_m, note, pendulum, reference, sample_rate_hz, source, "
-         "table_accel_amplitude_m_per_s2, time_column, units"),
+         "activation_s, change_duration_s, change_s, columns, damping_change, drift, "
+         "duration_s, excitation_hz, expected_note, expected_peak_m_s2, id, "
+         "identify_high_hz, identify_low_hz, label, length_m, note, pendulum, policy, "
+         "reference, sample_rate_hz, source, stiffness_change, "
+         "table_accel_amplitude_m_per_s2, time_column, units, update_s, window_s"),
     ],
 )  # fmt: skip
 def test_unknown_keys_are_rejected(tmp_path: Path, old: str, new: str, message: str) -> None:
@@ -192,8 +194,8 @@ def test_unknown_top_level_table_and_study_key(tmp_path: Path) -> None:
         ("duration_s = 4", "duration_s = true",
          "acquisition.duration_s = True: must be a finite number; write a plain number"),
         ('name = "frame"\nrole = "frame"', 'name = "frame"\nrole = "frme"',
-         "acquisition.channels[1].role = 'frme': must be one of table, frame, pendulum, other; "
-         "pick one of those"),
+         "acquisition.channels[1].role = 'frme': must be one of table, frame, pendulum, length, "
+         "other; pick one of those"),
         ('name = "frame"', 'name = "table"',
          "acquisition.channels[1].name = 'table': must be unique and not 'time_s'; give every "
          "channel its own name"),

@@ -1,4 +1,5 @@
-"""The NI-DAQmx backend: IEPE accelerometers on a cDAQ chassis (NI-9230), through ``nidaqmx``.
+"""The NI-DAQmx backend: IEPE accelerometers on a cDAQ chassis (NI-9230), through ``nidaqmx``,
+and a cable-length sensor (role ``length``: a voltage channel, e.g. on an NI-9215, scaled to m).
 
 This is the only module that imports ``nidaqmx``, and only inside functions, so aptmd works
 (and ``aptmd --help`` stays instant) on machines without the NI driver. One task holds an
@@ -23,6 +24,7 @@ from pipeline.acquire.base import Chunk, chunk_samples, utc_now_iso
 from pipeline.errors import HardwareError
 
 G_M_S2 = 9.80665
+DEFAULT_LENGTH_RANGE_V = 10.0  # a length sensor's input range when range_v is not given
 BUFFER_S = 10.0  # driver buffer: ten seconds of samples per channel
 CATCH_UP_READS = 10  # a read after a stall takes up to ten normal reads' worth at once
 NO_DRIVER = (
@@ -208,6 +210,13 @@ def _rate_problems(device: DeviceInfo, n_channels: int, rate_hz: float) -> list[
     return problems
 
 
+def _scaling(channel: Any) -> tuple[float, float]:
+    """(factor, shift) from what the driver reads to SI: g to m/s^2, or V to m of cable."""
+    if channel.role == "length":
+        return 1.0 / channel.sensitivity_v_per_m, -channel.offset_v / channel.sensitivity_v_per_m
+    return G_M_S2, 0.0
+
+
 class DaqmxSource:
     """One run recorded from NI-DAQmx hardware, as a :class:`~pipeline.acquire.base.RunSource`.
 
@@ -237,7 +246,7 @@ class DaqmxSource:
         except Exception as exc:
             raise _hardware_error(nidaqmx, exc, "creating the NI-DAQmx task") from None
         try:
-            self._configure(acq.duration_s)
+            self._configure(campaign.duration_s(run))
         except Exception as exc:
             self.task.close()
             if isinstance(exc, HardwareError):
@@ -247,6 +256,17 @@ class DaqmxSource:
     def _configure(self, duration_s: float) -> None:
         constants = self._nidaqmx.constants
         for ch in self.channels:
+            if ch.role == "length":  # a cable-length sensor: a voltage, scaled to m on read
+                volts = float(ch.range_v or DEFAULT_LENGTH_RANGE_V)
+                self.task.ai_channels.add_ai_voltage_chan(
+                    ch.physical_channel,
+                    name_to_assign_to_channel=ch.name,
+                    terminal_config=constants.TerminalConfiguration.DEFAULT,
+                    min_val=-volts,
+                    max_val=volts,
+                    units=constants.VoltageUnits.VOLTS,
+                )
+                continue
             excitation = ch.iepe_current_ma > 0
             chan = self.task.ai_channels.add_ai_accel_chan(
                 ch.physical_channel,
@@ -284,6 +304,10 @@ class DaqmxSource:
         # one flat buffer; a read of n samples uses its first channels x n values, C-contiguous
         self._buffer = np.zeros(len(self.channels) * self.chunk * CATCH_UP_READS)
         self._reader = self._nidaqmx.stream_readers.AnalogMultiChannelReader(self.task.in_stream)
+        # accelerometers read in g; a length sensor in V: l = (u - offset_v) / sensitivity
+        self._scale, self._shift = (
+            np.array(v)[:, None] for v in zip(*map(_scaling, self.channels), strict=True)
+        )
         self._index = {ch.name: i for i, ch in enumerate(self.channels)}
         self._index.update({ch.physical_channel: i for i, ch in enumerate(self.channels)})
         self._done = 0
@@ -322,7 +346,7 @@ class DaqmxSource:
                 raise error from None
             self._pending_error, got = error, min(salvaged, n)
         self._done += got
-        return Chunk(buffer[:, :got] * G_M_S2, self._overloaded())
+        return Chunk(buffer[:, :got] * self._scale + self._shift, self._overloaded())
 
     def _read_size(self) -> int:
         """A tenth of a second, or more when the program fell behind (a slow disk, a busy

@@ -132,6 +132,7 @@ class ControlledSource:
     context: Context
     frame_index: int
     commands: list[tuple[int, float, float]] = field(default_factory=list)
+    info: dict[str, Any] = field(default_factory=dict)  # more for the raw file's ``source``
 
     def __post_init__(self) -> None:
         self.kind = self.source.kind
@@ -143,7 +144,7 @@ class ControlledSource:
         self._samples = 0
 
     def source_info(self) -> dict[str, Any]:
-        return {**self.source.source_info(), "policy": self.policy.describe()}
+        return {**self.source.source_info(), "policy": self.policy.describe(), **self.info}
 
     def start(self) -> str:
         command = self.policy.start(self.context)

@@ -16,6 +16,10 @@ What a run of the virtual stand holds:
 - the sensor: Gaussian noise, occasional single-sample gross errors (spikes of 0.5-1.5 g, a
   Poisson process at ``spikes_per_s`` per channel), and a 24-bit ADC over the channel's range
   (the NI-9230's +-30 g when the campaign gives none) that clips and reports an overload.
+- **length** (a cable-length sensor): the cable's length, with Gaussian noise of
+  ``length_noise_rms_m`` and no gross errors, over a 24-bit ADC of +-range_v (or +-1 m); the
+  run's fixed length here, the produced one with a policy in the loop
+  (:mod:`pipeline.acquire.virtual_cable`).
 
 Every random stream has its own generator seeded from (seed, run id), and the deterministic
 parts are closed forms of time or exact recursions, so a run is the same sample for sample
@@ -41,6 +45,8 @@ CRANK_ROD_RATIO = 0.08  # r / L of the table's slider-crank
 SPEED_WOBBLE = 0.004  # relative crank speed variation
 WOBBLE_HZ = 0.3
 SPIKE_RANGE_G = (0.5, 1.5)
+DEFAULT_LENGTH_RANGE_V = 10.0
+DEFAULT_LENGTH_RANGE_M = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,6 +79,17 @@ class CrankTable:
         )
 
 
+def _range_si(channel: Any) -> float:
+    """The channel's ADC range in SI units: +-range_g, or for a length sensor +-range_v over
+    its sensitivity (1 m without one)."""
+    if channel.role == "length":
+        if channel.sensitivity_v_per_m:
+            volts = channel.range_v or DEFAULT_LENGTH_RANGE_V
+            return abs(volts / channel.sensitivity_v_per_m)
+        return DEFAULT_LENGTH_RANGE_M
+    return (channel.range_g or DEFAULT_RANGE_G) * G_M_S2
+
+
 class _Structure:
     """Frame (and pendulum) response, chunk by chunk, through the model's exact stepper."""
 
@@ -96,6 +113,11 @@ class _Structure:
         a, b = self._state_space(self.params, self.length_m, kind="base", pendulum=mode)
         self.a, self.b = a, b
         return self._stepper_cls(a, b, self.dt_s, state)
+
+    def cable_length_m(self, n: int) -> np.ndarray:
+        """What a cable-length sensor reads over the last ``n`` samples: the run's length
+        (0 for a run without one, an absent pendulum)."""
+        return np.full(n, self.length_m if self.final_mode != "absent" else 0.0)
 
     def response(self, table: np.ndarray, first: int) -> tuple[np.ndarray, np.ndarray]:
         """Absolute frame and pendulum-bob accelerations (m/s^2) for table samples from
@@ -137,7 +159,7 @@ class VirtualSource:
         self.channels = acq.channels
         self.settings = acq.virtual
         self.requested_rate_hz = self.actual_rate_hz = float(acq.sample_rate_hz)
-        self.total_samples = round(acq.duration_s * self.actual_rate_hz)
+        self.total_samples = round(campaign.duration_s(run) * self.actual_rate_hz)
         self.chunk = chunk or chunk_samples(self.actual_rate_hz)
         self.realtime = realtime
         self.warnings: list[str] = []
@@ -148,7 +170,7 @@ class VirtualSource:
         self.table = table or self._crank(campaign, run, np.random.default_rng(phases))
         self._structure = _Structure(campaign, run, self.actual_rate_hz)
         self._next_spike = [self._spike_gap(rng) for rng in self._spikes]
-        ranges = [(c.range_g or DEFAULT_RANGE_G) * G_M_S2 for c in self.channels]
+        ranges = [_range_si(c) for c in self.channels]
         self._range = np.array(ranges)[:, None]
         self._lsb = 2 * self._range / 2**ADC_BITS
         self._done = 0
@@ -214,12 +236,15 @@ class VirtualSource:
         t_s = (first + np.arange(n)) / self.actual_rate_hz
         table = np.zeros(n) if self.table is None else self.table(t_s)
         frame, bob = self._structure.response(table, first)
-        signals = {"table": table, "frame": frame, "pendulum": bob}
+        length = self._structure.cable_length_m(n)
+        signals = {"table": table, "frame": frame, "pendulum": bob, "length": length}
         data = np.empty((len(self.channels), n))
-        noise_rms = self.settings.noise_rms_m_per_s2
         for i, channel in enumerate(self.channels):
             data[i] = signals.get(channel.role, 0.0)
-            data[i] += noise_rms * self._noise[i].standard_normal(n)
+            if channel.role == "length":  # a draw-wire sensor: its own noise, no gross errors
+                data[i] += self.settings.length_noise_rms_m * self._noise[i].standard_normal(n)
+                continue
+            data[i] += self.settings.noise_rms_m_per_s2 * self._noise[i].standard_normal(n)
             self._add_spikes(i, data[i], first)
         return np.round(data / self._lsb) * self._lsb
 

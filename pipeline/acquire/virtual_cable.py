@@ -23,20 +23,25 @@ from pipeline.adaptive.actuator import Actuator, CableState
 from pipeline.adaptive.policies import Context, Policy
 from pipeline.adaptive.solver import ChunkSolver
 from pipeline.model import StandParameters
+from pipeline.model.drift import FrameDrift
 
 
 class CabledStructure:
     """The virtual stand's structure with a moving cable (the interface of ``_Structure``)."""
 
     def __init__(self, params: StandParameters, actuator: Actuator, length_m: float,
-                 rate_hz: float) -> None:  # fmt: skip
+                 rate_hz: float, drift: FrameDrift | None = None) -> None:  # fmt: skip
         self.params = params
         self.cable = CableState(actuator, length_m)
-        self.solver = ChunkSolver(params, None, rate_hz)
+        self.solver = ChunkSolver(params, drift, rate_hz)
         self.dt_s = 1.0 / rate_hz
         self.state = np.zeros(4)
         self.length_m: list[np.ndarray] = []
         self._last_table: float | None = None
+
+    def cable_length_m(self, n: int) -> np.ndarray:
+        """The produced cable length at the last chunk's ``n`` samples (the length sensor)."""
+        return self.length_m[-1][-n:]
 
     def response(self, table: np.ndarray, first: int) -> tuple[np.ndarray, np.ndarray]:
         """Absolute frame and bob accelerations for the table samples from ``first``."""
@@ -84,14 +89,17 @@ def controlled_virtual_source(
     *,
     realtime: bool = False,
     chunk: int | None = None,
+    drift: FrameDrift | None = None,
 ) -> ControlledSource:
     """A virtual-stand run of ``run`` with ``policy`` retuning the cable through ``actuator``
-    (the run's ``length_m``, or the actuator's range midpoint, to begin with)."""
+    (from the run's ``length_m``, else from the policy's first command), on a frame
+    whose stiffness and damping follow ``drift`` (None: constant, those of ``[stand]``)."""
     source = VirtualSource(campaign, run, realtime=realtime, chunk=chunk)
     params = StandParameters(**dataclasses.asdict(campaign.stand))
-    start = run.length_m or 0.5 * (actuator.min_length_m + actuator.max_length_m)
-    structure = CabledStructure(params, actuator, start, source.actual_rate_hz)
+    context = Context(source.actual_rate_hz, params, actuator.min_length_m, actuator.max_length_m)
+    start = run.length_m or policy.start(context).length_m  # else where the policy begins
+    structure = CabledStructure(params, actuator, actuator.clip(start), source.actual_rate_hz,
+                                drift)  # fmt: skip
     source._structure = structure  # the virtual stand's structure, now with a moving cable
     frame = next(i for i, c in enumerate(source.channels) if c.role == "frame")
-    context = Context(source.actual_rate_hz, params, actuator.min_length_m, actuator.max_length_m)
     return ControlledSource(source, policy, VirtualCableOutput(structure), context, frame)

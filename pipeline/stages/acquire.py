@@ -27,6 +27,7 @@ from pipeline.acquire.recorder import (
     recover_journal,
 )
 from pipeline.config import BACKENDS
+from pipeline.config_adaptive import daqmx_channel_keys
 from pipeline.errors import AptmdError, ConfigError, StageError
 
 Confirm = Callable[[str], bool]
@@ -101,22 +102,45 @@ def open_source(
     name = backend or campaign.acquisition.backend
     if name not in BACKENDS:
         raise ConfigError(f"backend {name!r}: expected one of {', '.join(BACKENDS)}")
+    from pipeline.stages.simulate import require_stand
+
     if name == "daqmx":
         from pipeline.acquire.daqmx import DaqmxSource
 
         for ch in campaign.acquisition.channels:
-            for key in ("physical_channel", "sensitivity_mv_per_g", "range_g"):
+            for key in daqmx_channel_keys(ch):
                 if getattr(ch, key) is None:
                     raise ConfigError(
                         f"{campaign.path}: acquisition channel {ch.name!r} has no {key}; the "
                         "daqmx backend needs it (add it, or use --backend virtual)"
                     )
-        return DaqmxSource(campaign, run)
-    from pipeline.acquire.virtual import VirtualSource
-    from pipeline.stages.simulate import require_stand
+        if run.policy is None:
+            return DaqmxSource(campaign, run)
+        _check_actuator_output(campaign, run)
+        require_stand(campaign, f"run {run.id!r}'s policy has no model to tune the length with")
+    else:
+        require_stand(campaign, "the virtual stand has no model to simulate the run with")
+    if run.policy is not None:
+        from pipeline.acquire.controlled import controlled_source
 
-    require_stand(campaign, "the virtual stand has no model to simulate the run with")
+        return controlled_source(campaign, run, name, realtime=realtime)
+    from pipeline.acquire.virtual import VirtualSource
+
     return VirtualSource(campaign, run, realtime=realtime)
+
+
+def _check_actuator_output(campaign: Any, run: Any) -> None:
+    """A run with a policy on hardware writes its command to [acquisition.actuator]'s output
+    (checked here too: ``--backend daqmx`` may override a virtual campaign's backend)."""
+    actuator = campaign.acquisition.actuator
+    missing = [k for k in ("physical_channel", "volts_per_m") if getattr(actuator, k, None) is None]
+    if missing:
+        raise ConfigError(
+            f"{campaign.path}: run {run.id!r} has policy = {run.policy!r}, and on the daqmx "
+            f"backend its length command goes to an analog output: acquisition.actuator."
+            f"{missing[0]} is missing; add [acquisition.actuator] with physical_channel and "
+            "volts_per_m, or use --backend virtual"
+        )
 
 
 @contextlib.contextmanager
@@ -150,6 +174,8 @@ def _stand_message(run: Any) -> str:
         parts.append(f"table at {run.excitation_hz:g} Hz")
     if run.activation_s:
         parts.append(f"release the damper at t = {run.activation_s:g} s")
+    if run.policy is not None:
+        parts.append(f"cable actuator connected (policy {run.policy} retunes the length)")
     return f"Set the stand for run {run.id!r} ({run.label or 'no label'}): " + ", ".join(parts)
 
 

@@ -411,6 +411,8 @@ def _columns(
             role=ch.role,
             sensitivity_mv_per_g=ch.sensitivity_mv_per_g,
             where=where,
+            sensitivity_v_per_m=ch.sensitivity_v_per_m,
+            offset_v=ch.offset_v,
         )
         conv = convert(np.empty(0))  # the unit's checks and notes, before any sample is read
         warnings.extend(w.replace(f"{rec.path}: ", "") for w in conv.warnings)
@@ -425,7 +427,8 @@ def _columns(
     return out
 
 
-HARDWARE_KEYS = ("sensitivity_mv_per_g", "range_g", "coupling", "iepe_current_ma")
+HARDWARE_KEYS = ("sensitivity_mv_per_g", "range_g", "coupling", "iepe_current_ma",
+                 "sensitivity_v_per_m", "offset_v", "range_v")  # fmt: skip
 
 
 def _declared_channel_keys(campaign: Campaign) -> dict[str, set[str]]:

@@ -12,6 +12,7 @@ definitions: README, section "Metrics".
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -187,7 +188,25 @@ def _plan_cleaning(
     for name in src.names:
         coupling = src.fields[name].get("coupling")
         specs[name], tails[name] = plan_cleaning(proc, fs, n, block[name], start - first, coupling)
+        if name in _length_channels(src):
+            specs[name] = dataclasses.replace(
+                specs[name], applied=False, reason=LENGTH_NOT_CLEANED, dc_removed=False,
+                dc_offset=0.0, dc_rule="kept: a cable length",
+            )  # fmt: skip
+            raw = np.asarray(block[name][start - first :], dtype=float)
+            tails[name] = HampelResult(raw, np.zeros(raw.size, dtype=bool))
     return specs, tails
+
+
+LENGTH_NOT_CLEANED = (
+    "a cable-length channel: a slow trace in m, not an accelerometer's; the Hampel filter's "
+    "noise model does not fit it (a moving cable is not a gross error), so it is kept as recorded"
+)
+
+
+def _length_channels(src: RunSource) -> list[str]:
+    """The channels of role length: cleaned and measured apart from the accelerations."""
+    return [n for n in src.names if src.fields[n].get("role") == "length"]
 
 
 def _measured_frequency(
@@ -231,7 +250,11 @@ def process_run(
     window, _ = window_for(proc, fs)
     start = _steady_window(src, proc.steady_window_s, run.excitation_hz is not None, warnings)
     specs, tails = _plan_cleaning(src, proc, window)
+    lengths = _length_channels(src)
+    measured = [n for n in src.names if n not in lengths]  # the acceleration metrics' channels
     for name, spec in specs.items():
+        if name in lengths:
+            continue  # the reason is in the clean file's cleaning metadata
         if not spec.applied:
             warnings.append(f"{name}: outlier removal not applied: {spec.reason}")
         if spec.dc_removed and src.fields[name].get("coupling") != "dc":
@@ -240,7 +263,7 @@ def process_run(
     table = _role_channel(src, "table")
     f_exc = _measured_frequency(run, table, steady, fs, warnings)
     results: dict[str, SteadyResult] = {}
-    for name in src.names:
+    for name in measured:
         remove = specs[name].dc_removed
         results[name] = steady_analysis(steady[name], fs, f_exc, remove_dc=remove)
         warnings.extend(f"{name}: {p}" for p in results[name].problems)
@@ -251,7 +274,7 @@ def process_run(
     halo = halo_for(window)
     split = start + halo if start > 2 * halo else src.samples
     _stream_to_clean(src, streams, clean_path, specs, window, split, tails, advance)
-    summaries = {name: s.summary() for name, s in streams.items()}
+    summaries = {name: s.summary() for name, s in streams.items() if name in measured}
     use_recorded_amplitudes(src, specs, summaries, warnings)
     decays = free_decays(run, src, specs, clean_path, proc.settling_band, table, warnings)
     for name, decay in decays.items():  # the envelope stream needs 8 samples per cycle
@@ -275,10 +298,10 @@ def process_run(
                 "extreme values (sensor or ADC saturated); peaks there are underestimated"
             )
     data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings, decays)
-    data.rows = [metrics_row(data, name, src.fields[name], results, table) for name in src.names]
+    data.rows = [metrics_row(data, name, src.fields[name], results, table) for name in measured]
     data.spectra = [
         piece
-        for name in src.names
+        for name in measured
         for piece in spectra_pieces(run.id, name, results[name], summaries[name])
     ]
     return data
@@ -294,7 +317,7 @@ def _channel_streams(
     table: str | None,
 ) -> dict[str, ChannelStream]:
     activation = min(src.samples - 1, round(run.activation_s * src.sample_rate_hz))
-    return {
+    streams = {
         name: ChannelStream(
             src.sample_rate_hz,
             specs[name],
@@ -306,8 +329,12 @@ def _channel_streams(
             total_samples=src.samples,
             settling=name != table and run.activation_s < (src.samples - 1) / src.sample_rate_hz,
         )
-        for name in src.names
+        for name in results
     }
+    for name in _length_channels(src):  # passed through to the clean file as recorded
+        streams[name] = ChannelStream(src.sample_rate_hz, specs[name], settling=False,
+                                      total_samples=src.samples)  # fmt: skip
+    return {name: streams[name] for name in src.names}
 
 
 def _role_channel(src: RunSource, role: str) -> str | None:

@@ -68,7 +68,7 @@ def free_decays(
 
     if run.excitation_hz is not None:
         return {}
-    names = [n for n in src.names if n != table]
+    names = [n for n in src.names if n != table and src.fields[n].get("role") != "length"]
     if src.recorded is not None:
         signals = {n: recorded_signal(src, specs[n], n) for n in names}
     else:
