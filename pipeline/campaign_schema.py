@@ -79,6 +79,8 @@ DESCRIPTIONS = {
     "processing.settling_band": "Settling band, a fraction of the steady amplitude.",
     "processing.steady_window_s": "The final window where steady-state metrics are taken.",
     "processing.error_windows": "Successive intervals for the model-vs-experiment error.",
+    "processing.length_window_s": "Savitzky-Golay window smoothing a measured cable length "
+    "before it is differentiated for the matching case.",
     "runs": "The runs, one [[runs]] block each.",
     "runs.id": "Names the run's files.",
     "runs.label": "Shown in the report.",

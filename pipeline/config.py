@@ -93,6 +93,7 @@ class Processing:
     settling_band: float = 0.05
     steady_window_s: float = 20.0
     error_windows: int = 5
+    length_window_s: float = 0.1  # Savitzky-Golay window of a measured cable length
 
 
 @dataclass(frozen=True)
@@ -435,6 +436,7 @@ def _load_processing(s: Section) -> Processing:
         settling_band=s.get("settling_band", "number", 0.05, gt=0, lt=1),
         steady_window_s=s.get("steady_window_s", "number", 20.0, gt=0),
         error_windows=s.get("error_windows", "integer", 5, ge=1),
+        length_window_s=s.get("length_window_s", "number", 0.1, gt=0),
     )
     s.finish()
     return p

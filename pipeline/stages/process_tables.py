@@ -116,7 +116,7 @@ def _reductions(metrics: Any, warnings: list[str]) -> None:
 
 def _repeat_errors(metrics: Any) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
-    frame = metrics[metrics["role"] == "frame"]
+    frame = metrics[(metrics["role"] == "frame") & (metrics["policy"] == "")]  # retuned: none
     keyed = frame.assign(
         _len=frame["length_m"].fillna(-1.0), _exc=frame["excitation_hz"].fillna(-1.0)
     )
@@ -247,6 +247,7 @@ def metrics_row(
         "label": run.label,
         "pendulum": run.pendulum,
         "length_m": _nan(run.length_m),
+        "policy": getattr(run, "policy", None) or "",  # a retuning policy in the loop
         "excitation_hz": _nan(run.excitation_hz),
         "excitation_hz_measured": _nan(data.excitation_hz),
         "activation_s": float(run.activation_s),

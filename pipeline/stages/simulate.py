@@ -30,6 +30,7 @@ from pipeline.errors import ConfigError, DataError
 from pipeline.model import Sine, StandParameters, simulate, simulate_activation
 from pipeline.model.result import SimResult
 from pipeline.stages.drive import Drive, measured_drive, nominal_drive
+from pipeline.stages.measured_length import MeasuredLength, SampledLength
 from pipeline.stages.progress import Advance, Progress, run_progress
 
 RUN_BEFORE_ACTIVATION = "locked"
@@ -139,6 +140,9 @@ def simulate_run(
     drive = run_drive(campaign, layout, run)
     if drive is None:
         return None
+    length = run_length(campaign, layout, run, drive)
+    if length is None and run.pendulum == "free" and run.length_m is None:
+        return None  # a policy run not yet recorded: its length is known only once measured
     params, origin = stand_parameters(campaign, layout, parameters)
     path = layout.sim_run(campaign.id, run.id)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -147,9 +151,15 @@ def simulate_run(
             f"{campaign.path}: run {run.id!r} would be simulated over {drive.samples} sample(s) "
             "(duration_s x sample_rate_hz); at least 2 are needed"
         )
-    pieces = _advancing(matching_case(params, run, drive), drive.samples, advance)
+    drift = _imposed_drift(campaign, run, layout)
+    case = matching_case(params, run, drive, length, drift)
+    pieces = _advancing(case, drive.samples, advance)
     first = next(pieces)
     extra = {"model": case_metadata(params, run, drive, first), "parameters_source": origin}
+    if length is not None:
+        extra["measured_length"] = length.description
+    if drift is not None and length is not None and length.schedule is not None:
+        extra["imposed_drift"] = drift.describe()
     return write_simulation(path, campaign, run, drive, itertools.chain([first], pieces), extra)
 
 
@@ -174,9 +184,57 @@ Piece = tuple[np.ndarray, SimResult]
 """The table acceleration over a stretch of a simulated run and the simulation there."""
 
 
-def matching_case(params: StandParameters, run: Any, drive: Drive) -> Iterator[Piece]:
+def _imposed_drift(campaign: Any, run: Any, layout: Any) -> Any:
+    """The frame drift a policy run's keys imposed on the virtual stand, when its raw file
+    says the virtual stand recorded it (a real structure's drift is what the model lacks)."""
+    from pipeline.acquire.controlled import run_drift
+    from pipeline.store import read_run_schema
+
+    raw_path = layout.raw_run(campaign.id, run.id)
+    if run.policy is None or not raw_path.exists():
+        return None
+    meta, _ = read_run_schema(raw_path)
+    if (meta.get("source") or {}).get("kind") != "virtual":
+        return None
+    return run_drift(campaign, run)
+
+
+def run_length(campaign: Any, layout: Any, run: Any, drive: Drive) -> MeasuredLength | None:
+    """The measured cable length of a recorded run with a length channel, smoothed
+    (:mod:`pipeline.stages.measured_length`); None without one, for a pendulum that is not
+    free, or a run whose damper is released later (its matching case keeps ``length_m``)."""
+    from pipeline.stages.measured_length import measured_length
+    from pipeline.store import read_run_schema
+
+    channel = campaign.channel_for_role("length")
+    raw_path = layout.raw_run(campaign.id, run.id)
+    if channel is None or not raw_path.exists() or run.pendulum != "free":
+        return None
+    if run.activation_s or drive.sine is not None or drive.warnings:
+        return None  # a release, no measured drive, or a resampled one
+    _, fields = read_run_schema(raw_path)
+    if channel.name not in fields:
+        return None
+    window = campaign.processing.length_window_s
+    return measured_length(raw_path, channel.name, drive.sample_rate_hz, window)
+
+
+def matching_case(
+    params: StandParameters,
+    run: Any,
+    drive: Drive,
+    length: MeasuredLength | None = None,
+    drift: Any = None,
+) -> Iterator[Piece]:
     """Simulate one run's damper setting under its drive, chunk by chunk: each chunk continues
-    from the state the one before ended in (consecutive chunks share their boundary sample)."""
+    from the state the one before ended in (consecutive chunks share their boundary sample).
+    ``length``: the measured cable length, which replaces ``run.length_m``; ``drift``: the
+    frame's k(t), c(t) that a policy run imposed on the virtual stand (with a moving cable)."""
+    if length is not None and length.schedule is not None:
+        yield from _measured_length_case(params, drive, length.schedule, drift)
+        return
+    if length is not None:
+        run = dataclasses.replace(run, length_m=length.constant_m)
     state = None
     released = None
     for t, table in drive.chunks():
@@ -192,6 +250,22 @@ def matching_case(params: StandParameters, run: Any, drive: Drive) -> Iterator[P
             result = simulate(params, t, excitation=excitation, length=run.length_m,
                               pendulum=run.pendulum, initial_state=state)  # fmt: skip
         state = result.final_state()
+        yield table, result
+
+
+def _measured_length_case(
+    params: StandParameters, drive: Drive, schedule: SampledLength, drift: Any
+) -> Iterator[Piece]:
+    """The matching case through the variable-length equations (Magnus, sample by sample)
+    with the measured l, l', l'' (and the imposed k(t), c(t) of ``drift`` when given)."""
+    state, lo = None, 0
+    frame = {} if drift is None else {"stiffness": drift.stiffness, "damping": drift.damping}
+    for t, table in drive.chunks():
+        hi = lo + t.size - 1
+        piece = dataclasses.replace(schedule.piece(lo, hi), start_s=float(t[0]))
+        result = simulate(params, t, excitation=drive.excitation(t, table), length=piece,
+                          solver="magnus", initial_state=state, **frame)  # fmt: skip
+        state, lo = result.final_state(), hi
         yield table, result
 
 
@@ -283,6 +357,7 @@ def _role_values(role: str, table: np.ndarray, result: SimResult) -> np.ndarray 
         "table": table,
         "frame": result.frame_accel_m_s2,
         "pendulum": result.pendulum_accel_m_s2,
+        "length": result.length_m,
     }.get(role)
     return values if values is not None and np.all(np.isfinite(values)) else None
 

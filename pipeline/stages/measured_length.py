@@ -1,0 +1,131 @@
+"""The measured cable length of a run, smoothed and differentiated for its matching case.
+
+A run whose raw file has a channel of role ``length`` (a draw-wire potentiometer or encoder
+on the cable, in m) is simulated with the length it recorded, through the variable-length
+equations, which need l, l' and l''. Differentiating a sampled, noisy trace amplifies its
+noise (by 1 / h per derivative), so the trace is first smoothed: a Savitzky-Golay filter
+(:func:`scipy.signal.savgol_filter`: a least-squares cubic over a sliding window of
+``length_window_s``, the window's own derivatives taken analytically; the ends fitted by the
+polynomial of the first and last window) gives l, l' and l'' on the run's samples. Between
+samples they are interpolated linearly (:class:`SampledLength`), which is what the Magnus
+integrator evaluates at its Gauss points.
+
+Its accuracy (tests/test_measured_length.py, for l(t) = 2 cm + 5 mm sin(2 pi 0.2 t) sampled at
+1 kHz with 10 um of sensor noise and the default 0.1 s window): l within 3 um, l' within
+0.5 mm/s (0.8 % of its 6.3 mm/s amplitude), l'' within 0.02 m/s^2 of the closed forms.
+
+A cable that stood still (the smoothed length within ``STILL_M`` of its median throughout: a
+fixed-length run recorded with a length sensor) is taken as constant at its median, and the
+exact constant-length solution applies, as for a run without a length channel.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import DataError
+from pipeline.model.schedules import LengthSchedule
+
+STILL_M = 1e-4
+"""A smoothed length that stays this close to its median is a cable standing still (0.1 mm,
+the actuator's default dead band)."""
+POLYORDER = 3
+MIN_WINDOW = POLYORDER + 2
+
+
+@dataclasses.dataclass(frozen=True)
+class SampledLength(LengthSchedule):
+    """l, l', l'' given on a uniform grid from ``start_s`` at ``sample_rate_hz``, linear
+    between samples (held at the ends)."""
+
+    length_m: np.ndarray
+    rate_m_s: np.ndarray
+    accel_m_s2: np.ndarray
+    sample_rate_hz: float
+    start_s: float = 0.0
+
+    def __call__(self, t_s: Any) -> tuple[Any, Any, Any]:
+        t = np.asarray(t_s, dtype=float)
+        grid = self.start_s + np.arange(self.length_m.size) / self.sample_rate_hz
+        return tuple(np.interp(t, grid, v) for v in (self.length_m, self.rate_m_s,
+                                                    self.accel_m_s2))  # fmt: skip
+
+    def piece(self, lo: int, hi: int) -> SampledLength:
+        """Samples ``lo..hi`` (inclusive), their grid starting at sample ``lo``."""
+        return SampledLength(self.length_m[lo : hi + 1], self.rate_m_s[lo : hi + 1],
+                             self.accel_m_s2[lo : hi + 1], self.sample_rate_hz,
+                             self.start_s + lo / self.sample_rate_hz)  # fmt: skip
+
+    def describe(self) -> dict[str, Any]:
+        return {"schedule": "measured length (Savitzky-Golay, linear between samples)"}
+
+
+def smoothed_length(
+    values_m: np.ndarray, sample_rate_hz: float, window_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """l, l', l'' of a sampled length trace by a Savitzky-Golay filter.
+
+    Parameters
+    ----------
+    values_m : ndarray
+        The recorded length, m, uniformly sampled.
+    sample_rate_hz : float
+    window_s : float
+        The filter's window (rounded to an odd number of samples, at least 5 and at most the
+        record's length).
+
+    Returns
+    -------
+    (l_m, ld_m_s, ldd_m_s2) : tuple of ndarray
+    """
+    from scipy.signal import savgol_filter
+
+    x = np.asarray(values_m, dtype=float)
+    if x.size < MIN_WINDOW:
+        raise DataError(f"{x.size} length samples; at least {MIN_WINDOW} are needed to smooth")
+    window = max(MIN_WINDOW, round(window_s * sample_rate_hz) | 1)
+    window = min(window, x.size if x.size % 2 else x.size - 1)
+    h = 1.0 / sample_rate_hz
+    out = [savgol_filter(x, window, POLYORDER, deriv=d, delta=h, mode="interp") for d in (0, 1, 2)]
+    return out[0], out[1], out[2]
+
+
+@dataclasses.dataclass(frozen=True)
+class MeasuredLength:
+    """A run's measured length for its matching case: a schedule, or a constant when the
+    cable stood still (``constant_m``)."""
+
+    schedule: SampledLength | None
+    constant_m: float | None
+    description: dict[str, Any]
+
+
+def measured_length(raw_path: Path, channel: str, sample_rate_hz: float,
+                    window_s: float) -> MeasuredLength:  # fmt: skip
+    """The length channel ``channel`` of a raw run, smoothed (see the module docstring)."""
+    from pipeline.store import iter_run_blocks
+
+    values = np.concatenate([b[channel] for b in iter_run_blocks(raw_path, [channel])])
+    if np.any(~(values > 0)):
+        bad = int(np.flatnonzero(~(values > 0))[0])
+        raise DataError(
+            f"{raw_path}: length channel {channel!r} reads {values[bad]!r} m at sample {bad}; a "
+            "cable length must be > 0 (check the sensor's sensitivity_v_per_m and offset_v)"
+        )
+    l, ld, ldd = smoothed_length(values, sample_rate_hz, window_s)  # noqa: E741
+    median = float(np.median(l))
+    moved_m = float(np.max(np.abs(l - median)))
+    description = {
+        "channel": channel, "method": "Savitzky-Golay", "polyorder": POLYORDER,
+        "window_s": window_s, "moved_m": moved_m, "still_m": STILL_M,
+    }  # fmt: skip
+    if moved_m <= STILL_M:
+        return MeasuredLength(None, median, {**description, "used": "median (cable still)"})
+    if np.any(~(l > 0)):
+        raise DataError(f"{raw_path}: the smoothed length of {channel!r} is not > 0 everywhere")
+    schedule = SampledLength(l, ld, ldd, sample_rate_hz)
+    return MeasuredLength(schedule, None, {**description, "used": "smoothed trace"})
