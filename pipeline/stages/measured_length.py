@@ -10,9 +10,14 @@ polynomial of the first and last window) gives l, l' and l'' on the run's sample
 samples they are interpolated linearly (:class:`SampledLength`), which is what the Magnus
 integrator evaluates at its Gauss points.
 
-Its accuracy (tests/test_measured_length.py, for l(t) = 2 cm + 5 mm sin(2 pi 0.2 t) sampled at
-1 kHz with 10 um of sensor noise and the default 0.1 s window): l within 3 um, l' within
-0.5 mm/s (0.8 % of its 6.3 mm/s amplitude), l'' within 0.02 m/s^2 of the closed forms.
+Its accuracy (tests/test_adaptive_runs.py, for l(t) = 2 cm + 5 mm sin(2 pi 0.2 t) sampled at
+1 kHz with 10 um of sensor noise and the default 0.1 s window), against the closed forms: l
+within 10 um (RMS 1.5 um), l' within 0.5 mm/s (RMS 0.09 mm/s, 1.4 % of its 6.3 mm/s
+amplitude), l'' within 0.025 m/s^2 (RMS 2.7 mm/s^2, a third of its 7.9 mm/s^2 amplitude: the
+second derivative of a noisy trace is noise-dominated at this window; a 0.5 s window brings it
+to a tenth, but smears a quick change of length). The model feels l'' only through
+m_p l'' sin(phi) and 2 m_p l' terms of the pendulum equation, so the frame's response follows
+l and l' (the matching-case test checks the result against the recorded frame).
 
 A cable that stood still (the smoothed length within ``STILL_M`` of its median throughout: a
 fixed-length run recorded with a length sensor) is taken as constant at its median, and the

@@ -1,0 +1,188 @@
+"""Adaptive runs on the virtual stand: the length role (config, units, ingest, process), a run
+with a policy recorded with the controller in the loop, the measured length's smoothing and
+differentiation against a closed form, and the matching case driven by the measured length."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+from conftest import CAMPAIGN_TOML, write_campaign
+
+from pipeline.config import load_campaign
+from pipeline.errors import ConfigError, DataError
+from pipeline.layout import Layout
+from pipeline.stages.acquire import acquire
+from pipeline.stages.measured_length import SampledLength, smoothed_length
+from pipeline.stages.process import process_campaign
+from pipeline.stages.simulate import simulate_campaign
+from pipeline.store import read_raw_run
+from pipeline.units import to_si
+
+LENGTH = '\n[[acquisition.channels]]\nname = "length"\nrole = "length"\n'
+ADAPTIVE = """
+[[runs]]
+id = "l-adapt"
+label = "peak picking"
+policy = "peak-picking"
+length_m = 0.02
+excitation_hz = 5.0
+reference = "ref"
+duration_s = 12.0
+update_s = 0.5
+window_s = 2.0
+"""
+TEXT = (
+    CAMPAIGN_TOML.replace("duration_s = 4", "duration_s = 12")
+    .replace("steady_window_s = 2.0", "steady_window_s = 4.0")
+    .replace("[acquisition.virtual]", LENGTH + "\n[acquisition.virtual]")
+    + ADAPTIVE
+)
+
+
+def _error(tmp_path: Path, text: str) -> str:
+    with pytest.raises(ConfigError) as info:
+        load_campaign(write_campaign(tmp_path, text))
+    return str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('policy = "peak-picking"', 'policy = "oracle"',
+         "runs[2].policy = 'oracle': must be one of nominal, peak-picking, zero-crossing (the "
+         "oracle needs the true structure"),
+        ('policy = "peak-picking"\n', "",
+         "runs[2].update_s = 0.5: applies only to a run with a policy"),
+        ('policy = "peak-picking"', 'policy = "peak-picking"\npendulum = "locked"',
+         "runs[2].policy = 'peak-picking': needs a free pendulum"),
+        ("window_s = 2.0", "window_s = 12.0", "runs[2].window_s = 12.0: must be shorter than"),
+        ('role = "length"\n', 'role = "length"\nsensitivity_mv_per_g = 100.0\n',
+         "acquisition.channels[2].sensitivity_mv_per_g = 100.0: does not apply to a length "
+         "channel"),
+        ("duration_s = 12.0", "duration_s = 12.0\nstiffness_change = -1.5",
+         "runs[2].stiffness_change = -1.5: must be greater than -1.0"),
+    ],
+)  # fmt: skip
+def test_bad_policy_and_length_keys_give_one_line(tmp_path: Path, old, new, message) -> None:
+    assert old in TEXT
+    assert message in _error(tmp_path, TEXT.replace(old, new, 1))
+
+
+def test_a_policy_run_needs_a_length_channel(tmp_path: Path) -> None:
+    text = TEXT.replace(LENGTH, "")
+    assert "needs a channel of role length (records the cable)" in _error(tmp_path, text)
+
+
+def test_length_units() -> None:
+    mm = to_si(np.array([20.0]), "mm", role="length")
+    assert mm.unit == "m" and mm.values[0] == pytest.approx(0.02)
+    volts = to_si(np.array([2.5]), "V", role="length", sensitivity_v_per_m=100.0, offset_v=0.5)
+    assert volts.values[0] == pytest.approx(0.02) and "sensitivity_v_per_m" in volts.warnings[0]
+    with pytest.raises(DataError, match="cannot be a cable length"):
+        to_si(np.array([1.0]), "g", role="length", where="f.csv: column 'l'")
+    with pytest.raises(DataError, match="declare sensitivity_v_per_m"):
+        to_si(np.array([1.0]), "V", role="length")
+    with pytest.raises(DataError, match="cannot be an acceleration"):
+        to_si(np.array([1.0]), "mm", role="frame")
+
+
+def test_savitzky_golay_length_meets_its_stated_accuracy() -> None:
+    """l(t) = 2 cm + 5 mm sin(2 pi 0.2 t) at 1 kHz with 10 um of noise, 0.1 s window: the
+    accuracy the module docstring states (interior and ends)."""
+    fs, w = 1000.0, 2 * np.pi * 0.2
+    t = np.arange(int(30 * fs)) / fs
+    exact = (0.02 + 0.005 * np.sin(w * t), 0.005 * w * np.cos(w * t),
+             -0.005 * w**2 * np.sin(w * t))  # fmt: skip
+    noisy = exact[0] + 1e-5 * np.random.default_rng(1).standard_normal(t.size)
+    l, ld, ldd = smoothed_length(noisy, fs, 0.1)  # noqa: E741
+    assert np.max(np.abs(l - exact[0])) < 1e-5
+    assert np.max(np.abs(ld - exact[1])) < 5e-4
+    assert np.max(np.abs(ldd - exact[2])) < 2.5e-2
+    rms = [float(np.sqrt(np.mean((a - b) ** 2))) for a, b in zip((l, ld, ldd), exact, strict=True)]
+    assert rms[0] < 2e-6 and rms[1] < 1.2e-4 and rms[2] < 4e-3
+    # a 0.5 s window: l'' to a tenth of its 7.9 mm/s^2 amplitude, at the cost of a smeared step
+    rough = smoothed_length(noisy, fs, 0.5)[2]
+    assert float(np.sqrt(np.mean((rough - exact[2])[500:-500] ** 2))) < 8e-4
+    schedule = SampledLength(l, ld, ldd, fs)
+    mid = schedule(t[:-1] + 0.5 / fs)[0]  # linear between samples
+    assert np.max(np.abs(mid - 0.5 * (l[:-1] + l[1:]))) < 1e-15
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory):
+    root = tmp_path_factory.mktemp("adaptive-runs")
+    campaign = load_campaign(write_campaign(root, TEXT))
+    layout = Layout(root)
+    summary = acquire(layout, campaign)
+    assert [r.status for r in summary.recorded] == ["complete"] * 3
+    simulate_campaign(campaign, layout, studies=False)
+    process_campaign(campaign, layout)
+    return layout, campaign
+
+
+def test_a_policy_run_records_the_produced_cable_length(recorded) -> None:
+    layout, _ = recorded
+    raw = read_raw_run(layout.raw_run("demo", "l-adapt"))
+    length, t = raw.channels["length"], raw.time_s
+    assert raw.channel_meta["length"]["unit"] == "m" and raw.time_s[-1] == pytest.approx(
+        12.0, abs=1e-2
+    )
+    assert length[:10].mean() == pytest.approx(0.02, abs=5e-5)  # from length_m
+    # peak picking identifies the crank's 5 Hz: the length tuned to it on [stand], 1.36 cm
+    assert np.median(length[t > 4]) == pytest.approx(0.0136, abs=3e-4)
+    assert np.std(length[t > 8]) < 3e-5  # standing still, the sensor's 10 um noise
+    assert raw.meta["source"]["policy"]["name"] == "peak-picking"
+    fixed = read_raw_run(layout.raw_run("demo", "l020")).channels["length"]
+    assert np.mean(fixed) == pytest.approx(0.02, abs=1e-5) and np.std(fixed) < 2e-5
+    absent = read_raw_run(layout.raw_run("demo", "ref")).channels["length"]
+    assert abs(np.mean(absent)) < 2e-6  # no cable: zero, with the sensor's noise
+
+
+def test_a_policy_run_is_the_same_twice(recorded, tmp_path: Path) -> None:
+    layout, _ = recorded
+    campaign = load_campaign(write_campaign(tmp_path, TEXT))
+    acquire(Layout(tmp_path), campaign, run_ids=["l-adapt"])
+    again = read_raw_run(Layout(tmp_path).raw_run("demo", "l-adapt"))
+    first = read_raw_run(layout.raw_run("demo", "l-adapt"))
+    for name in ("table", "frame", "length"):
+        np.testing.assert_array_equal(again.channels[name], first.channels[name])
+
+
+def test_processing_keeps_the_length_and_measures_only_accelerations(recorded) -> None:
+    layout, _ = recorded
+    metrics = pd.read_parquet(layout.metrics("demo"))
+    assert "length" not in set(metrics["channel"])
+    assert set(metrics[metrics["run"] == "l-adapt"]["policy"]) == {"peak-picking"}
+    clean = pq.read_table(layout.clean_run("demo", "l-adapt"))
+    raw = read_raw_run(layout.raw_run("demo", "l-adapt"))
+    np.testing.assert_array_equal(clean.column("length").to_numpy(), raw.channels["length"])
+    assert not clean.column("length_outlier").to_numpy().any()
+    errors = pd.read_parquet(layout.errors("demo"))
+    assert "l-adapt" not in set(errors[errors["kind"] == "repeat"]["run"])  # not a repeat
+
+
+def test_the_matching_case_with_the_measured_length_reproduces_the_run(recorded) -> None:
+    """Consistency: driven by the recorded table and cable length, the model reproduces the
+    recorded frame as closely as it does a fixed-length run's; holding the start length
+    instead (the length channel ignored) misses by far more."""
+    layout, _ = recorded
+    errors = pd.read_parquet(layout.errors("demo"))
+    frame = errors[(errors["channel"] == "frame") & (errors["kind"] == "interval")]
+    adaptive = frame[frame["run"] == "l-adapt"]["error_pct"].to_numpy()
+    fixed = frame[frame["run"] == "l020"]["error_pct"].to_numpy()
+    assert adaptive.max() < 4.0 and adaptive.max() < fixed.max() + 2.0
+    sim = pq.read_table(layout.sim_run("demo", "l-adapt"))
+    meta = read_raw_run(layout.sim_run("demo", "l-adapt")).meta
+    assert meta["measured_length"]["used"] == "smoothed trace"
+    assert "Magnus" in meta["model"]["solver"]
+    recorded_length = read_raw_run(layout.raw_run("demo", "l-adapt")).channels["length"]
+    assert np.max(np.abs(sim.column("length").to_numpy() - recorded_length)) < 1e-3
+    still = read_raw_run(layout.sim_run("demo", "l020")).meta["measured_length"]
+    assert still["used"] == "median (cable still)"
+    ignored = frame[frame["run"] == "l-adapt"]["measured_m_s2"].to_numpy()
+    held = frame[frame["run"] == "l020"]["compared_m_s2"].to_numpy()  # the model at 2 cm
+    assert np.min(np.abs(held - ignored) / ignored) > 0.2
