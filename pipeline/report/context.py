@@ -331,7 +331,7 @@ def build_context(
         "virtual_runs": virtual,
         "simulates": campaign.simulates,
         "has_lengths": bool(model_view.main_group(campaign)),
-        "time_histories": [r.time_history for r in run_figs if r.time_history],
+        "time_histories": [f for r in run_figs for f in (r.time_history, r.length) if f],
         **parts,
         "adaptive": adaptive,
         "adaptive_items": [item for view in adaptive for item in view.items],

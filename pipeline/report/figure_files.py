@@ -67,7 +67,8 @@ def build_run_figures(campaign: Campaign, layout: Layout, run_id: str) -> None:
     frame = next((row for row in (data.rows if data else []) if row.get("role") == "frame"), {})
     settling = tables.number(frame.get("settling_time_s"))
     figures = sections.reduce_run(campaign, item, settling, spectrum=False)
-    entries = {"time_history": figures.time_history, "overlay": figures.overlay}
+    entries = {"time_history": figures.time_history, "overlay": figures.overlay,
+               "length": figures.length}  # fmt: skip
     extra = {"run": run.id, "origin": figures.origin, "frame": _trace_doc(figures.frame)}
     _write(layout.run_figures(campaign.id, run.id), entries, extra)
 
@@ -104,6 +105,7 @@ def read_run_figures(campaign: Campaign, layout: Layout) -> dict[str, sections.R
                 _entry(path, doc["overlay"]),
                 frame=_trace(doc["frame"]),
                 origin=doc["origin"],
+                length=_entry(path, doc.get("length")),
             )
         except (OSError, ValueError, KeyError, TypeError):
             continue

@@ -190,6 +190,18 @@ def time_history_figure(
     return fig
 
 
+def cable_length_figure(recorded: Trace, policy: str | None) -> Any:
+    """A run's recorded cable length (cm) over time: what the length sensor saw the
+    actuator produce while the run's policy (if any) retuned it."""
+    fig, (ax,) = new_figure(1.9)
+    label = recorded.label + (f" (policy {policy})" if policy else "")
+    ax.plot(recorded.time_s, 100 * recorded.values, color=FRAME_COLOUR, lw=0.9, label=label)
+    ax.set_xlabel(TIME)
+    ax.set_ylabel("cable length (cm)")
+    ax.legend(loc="upper right", frameon=False)
+    return fig
+
+
 def line_colours(n: int) -> list[Any]:
     """Colours for n curves: the palette while it lasts; beyond it a sequential map in the
     curves' order (a length sweep reads from dark to light), so that no two curves share one."""

@@ -72,6 +72,7 @@ class RunFigures:
     spectrum: tuple[str, np.ndarray, np.ndarray] | None = None
     frame: fg.Trace | None = None  # the frame signal as reduced, for the comparison figure
     origin: str = "measured"  # "measured" (a recording) | "virtual stand" (simulated data)
+    length: FigureEntry | None = None  # the recorded cable length, when it moved
 
 
 def run_label(run: Any) -> str:
@@ -99,6 +100,39 @@ def _traces(
         return fg.Trace(label, *reduction.kept(), band=reduction.band())
 
     return trace("table", names[0]), trace("frame", names[1])
+
+
+LENGTH_POINTS = 2000  # a cable length is slow: this many samples draw it faithfully
+
+
+def _length_entry(campaign: Any, run: Any, path: Any, origin: str) -> FigureEntry | None:
+    """The figure of a run's recorded cable length, when it has a length channel whose
+    length moved (by more than the still-cable tolerance of the matching case)."""
+    import pyarrow.parquet as pq
+
+    from pipeline.stages.measured_length import STILL_M
+
+    name = channel_name(campaign, "length")
+    if name is None:
+        return None
+    try:
+        table = pq.read_table(path, columns=["time_s", name])
+    except Exception:  # no such column (recorded before the channel was declared)
+        return None
+    t, length = (table.column(c).to_numpy() for c in ("time_s", name))
+    if length.size < 2 or np.ptp(length) <= 2 * STILL_M:
+        return None
+    step = max(1, length.size // LENGTH_POINTS)
+    trace = fg.Trace(f"cable length, {origin}", t[::step], length[::step])
+    fig = fg.styled(fg.cable_length_figure, trace, getattr(run, "policy", None))
+    caption = (
+        f"Cable length of run {run.id} as its length sensor ({name}) recorded it"
+        + (f", retuned by the {run.policy} policy" if getattr(run, "policy", None) else "")
+        + f"; from {100 * length[0]:.2f} cm to {100 * length[-1]:.2f} cm (every {step}th "
+        "sample drawn). The matching case is driven by this length, smoothed and "
+        "differentiated (Savitzky-Golay)."
+    )
+    return render(f"len-{run.id}", f"Cable length, run {run.id}", caption, fig)
 
 
 def reduce_run(
@@ -140,6 +174,7 @@ def reduce_run(
     )
     caption = _time_history_caption(item, table, frame, settling_s, released, path)
     out.time_history = render(f"th-{run.id}", f"Time histories, run {run.id}", caption, fig)
+    out.length = _length_entry(campaign, run, path, origin)
     if frame is not None:
         out.frame = frame
         if spectrum:
