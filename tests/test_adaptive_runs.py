@@ -186,3 +186,50 @@ def test_the_matching_case_with_the_measured_length_reproduces_the_run(recorded)
     ignored = frame[frame["run"] == "l-adapt"]["measured_m_s2"].to_numpy()
     held = frame[frame["run"] == "l020"]["compared_m_s2"].to_numpy()  # the model at 2 cm
     assert np.min(np.abs(held - ignored) / ignored) > 0.2
+
+
+def test_a_recorded_length_column_is_ingested_in_m(tmp_path: Path) -> None:
+    """CSV in mm (a foreign campaign: channels named by role), and a voltage through the
+    channel's sensitivity and offset."""
+    from pipeline.stages.ingest import ingest_campaign
+
+    t = np.arange(4000) / 1000.0
+    length_mm = 20.0 - 6.4 * np.clip(t - 1.0, 0.0, 0.5) / 0.5  # 2 cm, then 1.36 cm
+    frame_g = 0.1 * np.sin(2 * np.pi * 5 * t)
+    (tmp_path / "rec").mkdir()
+    pd.DataFrame({"t": t, "a_g (g)": 0.04 * np.sin(2 * np.pi * 5 * t), "a_f (g)": frame_g,
+                  "wire (mm)": length_mm, "pot (V)": 0.5 + 0.1 * length_mm}).to_csv(
+        tmp_path / "rec" / "adaptive.csv", index=False)  # fmt: skip
+    text = """
+[campaign]
+id = "old"
+
+[[runs]]
+id = "adaptive"
+length_m = 0.02
+excitation_hz = 5.0
+source = "../rec/adaptive.csv"
+time_column = "t"
+columns = { table = "a_g (g)", frame = "a_f (g)", length = "wire (mm)" }
+"""
+    campaign = load_campaign(write_campaign(tmp_path, text, "old"))
+    assert campaign.channel_for_role("length").name == "length"
+    ingest_campaign(campaign, Layout(tmp_path))
+    raw = read_raw_run(Layout(tmp_path).raw_run("old", "adaptive"))
+    np.testing.assert_allclose(raw.channels["length"], length_mm / 1000, rtol=1e-12)
+    assert raw.channel_meta["length"]["unit"] == "m"
+    assert raw.channel_meta["length"]["source_unit"] == "mm"
+    volts = text.replace('length = "wire (mm)"', 'length = "pot (V)"')
+    volts = volts.replace("[[runs]]", '[acquisition]\nsample_rate_hz = 1000\nduration_s = 4\n\n'
+                          '[[acquisition.channels]]\nname = "table"\nrole = "table"\n\n'
+                          '[[acquisition.channels]]\nname = "frame"\nrole = "frame"\n\n'
+                          '[[acquisition.channels]]\nname = "length"\nrole = "length"\n'
+                          "sensitivity_v_per_m = 100.0\noffset_v = 0.5\n\n[[runs]]")  # fmt: skip
+    other = tmp_path / "v"
+    (other / "rec").mkdir(parents=True)
+    (other / "rec" / "adaptive.csv").write_bytes((tmp_path / "rec" / "adaptive.csv").read_bytes())
+    campaign = load_campaign(write_campaign(other, volts, "old"))
+    ingest_campaign(campaign, Layout(other))
+    raw = read_raw_run(Layout(other).raw_run("old", "adaptive"))
+    np.testing.assert_allclose(raw.channels["length"], length_mm / 1000, rtol=1e-9)
+    assert raw.channel_meta["length"]["sensitivity_v_per_m"] == 100.0

@@ -54,7 +54,11 @@ class CabledStructure:
         out = self.solver.advance(t, joined, motion, self.state)
         self.state = out.states[:, -1]
         l, ld, ldd = motion.at_samples()  # noqa: E741 (l is the cable length)
-        _, phidd = accelerations(self.params, tuple(out.states), (l, ld, ldd), 0.0, joined)
+        params = self.params
+        if self.solver.drift is not None:  # the frame's k and c at the chunk's middle
+            k, c = (float(v) for v in self.solver.drift.at(0.5 * (t[0] + t[-1])))
+            params = params.replace(frame_stiffness_n_per_m=k, frame_damping_n_s_per_m=c)
+        _, phidd = accelerations(params, tuple(out.states), (l, ld, ldd), 0.0, joined)
         _, phi, _, phid = out.states
         bob = out.frame_m_s2 + l * phidd + 2 * ld * phid + ldd * phi
         keep = slice(joined.size - table.size, None)
