@@ -233,3 +233,29 @@ columns = { table = "a_g (g)", frame = "a_f (g)", length = "wire (mm)" }
     raw = read_raw_run(Layout(other).raw_run("old", "adaptive"))
     np.testing.assert_allclose(raw.channels["length"], length_mm / 1000, rtol=1e-9)
     assert raw.channel_meta["length"]["sensitivity_v_per_m"] == 100.0
+
+
+def test_without_sensor_noise_the_matching_case_is_the_recorded_frame(tmp_path: Path) -> None:
+    """Consistency without the noise: a policy run on a drifting virtual frame (k -20 % over
+    the run), simulated from its recorded table and cable length, gives the recorded frame
+    amplitude per interval to better than 0.1 % (the smoothed length and the virtual stand's
+    chunk-wise held k(t) are all that differ); with the noise the per-cycle peaks of both are
+    biased by it (tests above)."""
+    text = (
+        TEXT.replace("noise_rms_m_per_s2 = 0.02", "noise_rms_m_per_s2 = 0.0")
+        .replace("spikes_per_s = 0.5", "spikes_per_s = 0.0")
+        .replace(
+            "window_s = 2.0", "window_s = 2.0\nstiffness_change = -0.2\nchange_duration_s = 12.0"
+        )
+    )
+    campaign = load_campaign(write_campaign(tmp_path, text))
+    layout = Layout(tmp_path)
+    acquire(layout, campaign)
+    simulate_campaign(campaign, layout, run_ids=["l-adapt"])
+    process_campaign(campaign, layout)
+    errors = pd.read_parquet(layout.errors("demo"))
+    rows = errors[(errors["run"] == "l-adapt") & (errors["kind"] == "interval")]
+    assert len(rows) == 5 and rows["error_pct"].max() < 0.1
+    frame = rows["measured_m_s2"].to_numpy()
+    assert frame[-1] < 0.8 * frame[0]  # the frame did drift away from the crank's 5 Hz
+    assert read_raw_run(layout.sim_run("demo", "l-adapt")).meta["imposed_drift"] is not None
