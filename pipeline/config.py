@@ -15,15 +15,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.config_adaptive import (
+from pipeline.config_foreign import acquisition_from_runs, check_needs
+from pipeline.config_rules import ID_PATTERN, Section, check_limits, combined_message, id_problem
+from pipeline.config_stand import (
     check_channel_keys,
-    check_policy_needs,
     check_run_policy,
     daqmx_channel_keys,
     load_stand_actuator,
     run_policy_keys,
 )
-from pipeline.config_rules import ID_PATTERN, Section, check_limits, combined_message, id_problem
 from pipeline.errors import ConfigError
 
 ROLES = ("table", "frame", "pendulum", "length", "other")
@@ -83,7 +83,7 @@ class Acquisition:
     channels: tuple[Channel, ...]
     virtual: Virtual = field(default_factory=Virtual)
     declared: bool = True
-    actuator: Any = None  # StandActuator (pipeline.config_adaptive): [acquisition.actuator]
+    actuator: Any = None  # StandActuator (pipeline.config_stand): [acquisition.actuator]
 
 
 @dataclass(frozen=True)
@@ -117,7 +117,7 @@ class Run:
     expected_peak_m_s2: float | None = None  # a published or expected value to compare with
     expected_note: str = ""  # where the expected value comes from
     duration_s: float | None = None  # None: [acquisition]'s duration_s
-    # a retuning policy in the loop (pipeline.config_adaptive.RUN_POLICY_KEYS), with its keys
+    # a retuning policy in the loop (pipeline.config_stand.RUN_POLICIES), with its keys
     policy: str | None = None
     update_s: float | None = None
     window_s: float | None = None
@@ -268,80 +268,15 @@ def _load_parts(path: Path, doc: dict[str, Any], problems: list[str]) -> tuple[A
         acquisition = _load_acquisition(path, Section(path, "acquisition", table, problems))
     else:
         top.used.add("acquisition")
-        acquisition = _acquisition_from_runs(path, doc.get("runs"))
+        acquisition = acquisition_from_runs(path, doc.get("runs"))
     processing = _load_processing(
         Section(path, "processing", top.get("processing", "table", {}), problems)
     )
     runs = _load_runs(path, top.get("runs", "array of tables"), acquisition, problems)
     studies = _load_studies(path, top.get("studies", "array of tables", []), problems)
     top.finish()
-    _check_needs(path, stand, acquisition, runs, studies, problems)
+    check_needs(path, stand, acquisition, runs, studies, problems)
     return cid, title, operator, notes, stand, acquisition, processing, runs, studies
-
-
-def _acquisition_from_runs(path: Path, items: Any) -> Acquisition:
-    """The channels of a campaign without ``[acquisition]``: those the runs' ``columns`` and
-    ``units`` name, in order of appearance; a channel named like a role (table, frame,
-    pendulum) has that role, any other the role "other"."""
-    names: list[str] = []
-    for i, item in enumerate(items if isinstance(items, list) else []):
-        for what in ("columns", "units"):
-            mapping = item.get(what) if isinstance(item, dict) else None
-            for name in mapping if isinstance(mapping, dict) else ():
-                if name in names:
-                    continue
-                if not isinstance(name, str) or not ID_PATTERN.match(name) or name == "time_s":
-                    raise ConfigError(
-                        f"{path}: runs[{i}].{what}.{name} = {mapping[name]!r}: a channel name "
-                        "must match [a-z0-9][a-z0-9_-]* and not be 'time_s'; name the channel "
-                        'by its role, e.g. frame = "..."'
-                    )
-                names.append(name)
-    channels = tuple(Channel(n, n if n in ROLES else "other") for n in names)
-    return Acquisition(None, None, None, channels, declared=False)
-
-
-def _check_needs(
-    path: Path,
-    stand: Stand | None,
-    acquisition: Acquisition,
-    runs: tuple[Run, ...],
-    studies: tuple[Study, ...],
-    problems: list[str],
-) -> None:
-    """What a campaign needs for what it asks: channels; an ``[acquisition]`` for runs aptmd
-    records; a ``[stand]`` for the virtual stand and for simulation-only studies."""
-    recorded = [r for r in runs if r.source is None]
-    if not acquisition.channels:
-        problems.append(
-            "no channels: a campaign declares its channels with [[acquisition.channels]] blocks "
-            'or through its runs\' columns (e.g. columns = { frame = "Acceleration" })'
-        )
-    if not acquisition.declared:
-        for run in recorded:
-            i = runs.index(run)
-            problems.append(
-                f"runs[{i}].source is missing: run {run.id!r} has no recording to ingest and the "
-                'campaign has no [acquisition] to record it with; add source = "<file>" '
-                "(relative to the campaign file), or an [acquisition] table"
-            )
-    if stand is None and acquisition.backend == "virtual" and recorded:
-        problems.append(
-            "stand is missing: the virtual stand simulates the runs it records "
-            f"({', '.join(r.id for r in recorded)}) with the model; add a [stand] table "
-            "(design/physics.md), or give those runs a source"
-        )
-    if studies and not acquisition.declared:
-        problems.append(
-            "acquisition is missing: [[studies]] are simulated at [acquisition]'s sample_rate_hz; "
-            "add an [acquisition] table, or remove the [[studies]] blocks"
-        )
-    check_policy_needs(acquisition, runs, problems)
-    if stand is None and studies:
-        problems.append(
-            "stand is missing: [[studies]] are simulated with the model; add a [stand] table, or "
-            "remove the [[studies]] blocks"
-        )
 
 
 def _load_stand(s: Section) -> Stand:

@@ -22,7 +22,7 @@ from pipeline.campaign_schema import (
     reference_markdown,
     schema_text,
 )
-from pipeline.config_adaptive import StandActuator
+from pipeline.config_stand import StandActuator
 from pipeline.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]

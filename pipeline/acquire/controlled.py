@@ -25,7 +25,7 @@ from typing import Any
 
 from pipeline.adaptive.actuator import Actuator
 from pipeline.adaptive.policies import Context, FixedLength, PeakPicking, Policy, ZeroCrossing
-from pipeline.config_adaptive import StandActuator, run_setting
+from pipeline.config_stand import StandActuator, run_setting
 from pipeline.model import StandParameters, tuned_length_m
 from pipeline.model.drift import FrameDrift
 

@@ -26,9 +26,6 @@ from pipeline.model.scenarios import (
     sweep,
 )
 
-EXCITATIONS = ("follow", "sweep", "step", "sine", "random")
-DRIFTS = ("ramp", "step")
-
 
 @dataclasses.dataclass(frozen=True)
 class Scenario:

@@ -27,7 +27,7 @@ from pipeline.acquire.recorder import (
     recover_journal,
 )
 from pipeline.config import BACKENDS
-from pipeline.config_adaptive import daqmx_channel_keys
+from pipeline.config_stand import daqmx_channel_keys
 from pipeline.errors import AptmdError, ConfigError, StageError
 
 Confirm = Callable[[str], bool]
