@@ -259,3 +259,15 @@ def test_without_sensor_noise_the_matching_case_is_the_recorded_frame(tmp_path: 
     frame = rows["measured_m_s2"].to_numpy()
     assert frame[-1] < 0.8 * frame[0]  # the frame did drift away from the crank's 5 Hz
     assert read_raw_run(layout.sim_run("demo", "l-adapt")).meta["imposed_drift"] is not None
+
+
+def test_the_fft_savitzky_golay_is_scipys_filter() -> None:
+    from scipy.signal import savgol_filter
+
+    from pipeline.stages.measured_length import _savgol
+
+    x = np.random.default_rng(2).standard_normal(20000).cumsum() * 1e-6 + 0.02
+    for deriv in (0, 1, 2):
+        want = savgol_filter(x, 101, 3, deriv=deriv, delta=1e-3, mode="interp")
+        got = _savgol(x, 101, deriv, 1e-3)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.max(np.abs(want)))

@@ -60,6 +60,12 @@ def _channel_text(channel: Any) -> str:
     parts = [channel.role]
     if channel.physical_channel:
         parts.append(channel.physical_channel)
+    if channel.role == "length":
+        if channel.sensitivity_v_per_m:
+            parts.append(f"{channel.sensitivity_v_per_m:g} V/m, offset {channel.offset_v:g} V")
+        if channel.range_v:
+            parts.append(f"±{channel.range_v:g} V")
+        return f"{channel.name} ({', '.join(parts)})"
     if channel.sensitivity_mv_per_g:
         parts.append(f"{channel.sensitivity_mv_per_g:g} mV/g")
     if channel.range_g:
@@ -97,9 +103,21 @@ def _outlier_filter_text(inputs: ReportInputs) -> str:
             f"and by more than the channel's noise floor ({min(floors):.3g} to "
             f"{max(floors):.3g} m/s², the level its own noise reaches about once per record)"
         )
-    skipped = [f"{run}/{name}: {spec.reason}" for run, name, spec in specs if not spec.applied]
+    from pipeline.stages.process import LENGTH_NOT_CLEANED
+
+    skipped = [
+        f"{run}/{name}: {spec.reason}"
+        for run, name, spec in specs
+        if not spec.applied and spec.reason != LENGTH_NOT_CLEANED
+    ]
+    lengths = sorted({name for _, name, s in specs if s.reason == LENGTH_NOT_CLEANED})
     if skipped:
         parts.append("not applied to " + "; ".join(skipped))
+    if lengths:
+        parts.append(
+            f"not applied to the cable-length channel {', '.join(lengths)} of any run (a slow "
+            "trace in m: a moving cable is no gross error; kept as recorded)"
+        )
     return "; ".join(parts)
 
 

@@ -85,6 +85,9 @@ def _pm(value: Any, std: Any, digits: int) -> Cell:
 def _length_text(run: Any) -> Cell:
     if run.pendulum in ("absent", "locked"):
         return Cell(f"{run.pendulum}")
+    if getattr(run, "policy", None) is not None:  # where the cable started: then retuned
+        start = f"from {100 * run.length_m:.1f}, " if run.length_m else ""
+        return Cell(f"{start}retuned")
     return num_cell(run.length_m, 1, 100.0)
 
 

@@ -79,8 +79,9 @@ def table_rows(metrics: Any) -> dict[str, dict[str, Any]]:
 
 
 def best_lengths(campaign: Any, metrics: Any) -> list[dict[str, Any]]:
-    """Per nominal excitation frequency, the damper run with the largest headline reduction
-    (:func:`pipeline.report.headline.headline_reduction`: steady, else peak, ...)."""
+    """Per nominal excitation frequency, the fixed-length damper run with the largest headline
+    reduction (:func:`pipeline.report.headline.headline_reduction`: steady, else peak, ...);
+    runs with a policy are not fixed lengths."""
     from pipeline.report.headline import headline_reduction
 
     frames = frame_rows(metrics, campaign)
@@ -89,6 +90,8 @@ def best_lengths(campaign: Any, metrics: Any) -> list[dict[str, Any]]:
         row = frames.get(run.id)
         if row is None or run.length_m is None or run.pendulum != "free":
             continue
+        if getattr(run, "policy", None) is not None:
+            continue  # retuned while it ran: its length_m is where the cable started
         head = headline_reduction(row)
         if head is None:
             continue

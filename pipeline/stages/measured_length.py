@@ -19,9 +19,10 @@ to a tenth, but smears a quick change of length). The model feels l'' only throu
 m_p l'' sin(phi) and 2 m_p l' terms of the pendulum equation, so the frame's response follows
 l and l' (the matching-case test checks the result against the recorded frame).
 
-A cable that stood still (the smoothed length within ``STILL_M`` of its median throughout: a
-fixed-length run recorded with a length sensor) is taken as constant at its median, and the
-exact constant-length solution applies, as for a run without a length channel.
+A cable that stood still (the length's moving mean over the window within ``STILL_M`` of its
+median throughout: a fixed-length run recorded with a length sensor) is taken as constant at
+that median, and the exact constant-length solution applies, as for a run without a length
+channel.
 """
 
 from __future__ import annotations
@@ -87,16 +88,47 @@ def smoothed_length(
     -------
     (l_m, ld_m_s, ldd_m_s2) : tuple of ndarray
     """
-    from scipy.signal import savgol_filter
-
     x = np.asarray(values_m, dtype=float)
     if x.size < MIN_WINDOW:
         raise DataError(f"{x.size} length samples; at least {MIN_WINDOW} are needed to smooth")
-    window = max(MIN_WINDOW, round(window_s * sample_rate_hz) | 1)
-    window = min(window, x.size if x.size % 2 else x.size - 1)
+    window = _window(window_s, sample_rate_hz, x.size)
     h = 1.0 / sample_rate_hz
-    out = [savgol_filter(x, window, POLYORDER, deriv=d, delta=h, mode="interp") for d in (0, 1, 2)]
+    out = [_savgol(x, window, d, h) for d in (0, 1, 2)]
     return out[0], out[1], out[2]
+
+
+def _window(window_s: float, sample_rate_hz: float, samples: int) -> int:
+    """The filter's odd window in samples (at least 5, at most the record)."""
+    window = max(MIN_WINDOW, round(window_s * sample_rate_hz) | 1)
+    return min(window, samples if samples % 2 else samples - 1)
+
+
+def _savgol(x: np.ndarray, window: int, deriv: int, h: float) -> np.ndarray:
+    """:func:`scipy.signal.savgol_filter` (mode "interp"), its interior convolved by FFT
+    (overlap-add): the same values to round-off, in O(n log w) instead of O(n w)."""
+    from scipy.signal import oaconvolve, savgol_coeffs, savgol_filter
+
+    if x.size < 4 * window:
+        return savgol_filter(x, window, POLYORDER, deriv=deriv, delta=h, mode="interp")
+    coeffs = savgol_coeffs(window, POLYORDER, deriv=deriv, delta=h)
+    out = oaconvolve(x, coeffs, mode="same")
+    half, edge = window // 2, 2 * window
+    out[:half] = savgol_filter(x[:edge], window, POLYORDER, deriv=deriv, delta=h,
+                               mode="interp")[:half]  # fmt: skip
+    out[-half:] = savgol_filter(x[-edge:], window, POLYORDER, deriv=deriv, delta=h,
+                                mode="interp")[-half:]  # fmt: skip
+    return out
+
+
+def _still(x: np.ndarray, window: int) -> tuple[bool, float, float]:
+    """Whether a trace's moving mean over ``window`` stays within ``STILL_M`` of its median
+    (O(n): the Savitzky-Golay filter is not needed for a cable that stood), with that median
+    and the largest departure."""
+    sums = np.cumsum(np.concatenate([[0.0], x]))
+    mean = (sums[window:] - sums[:-window]) / window
+    median = float(np.median(mean))
+    moved = float(np.max(np.abs(mean - median)))
+    return moved <= STILL_M, median, moved
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,15 +153,14 @@ def measured_length(raw_path: Path, channel: str, sample_rate_hz: float,
             f"{raw_path}: length channel {channel!r} reads {values[bad]!r} m at sample {bad}; a "
             "cable length must be > 0 (check the sensor's sensitivity_v_per_m and offset_v)"
         )
-    l, ld, ldd = smoothed_length(values, sample_rate_hz, window_s)  # noqa: E741
-    median = float(np.median(l))
-    moved_m = float(np.max(np.abs(l - median)))
+    still, median, moved_m = _still(values, _window(window_s, sample_rate_hz, values.size))
     description = {
         "channel": channel, "method": "Savitzky-Golay", "polyorder": POLYORDER,
         "window_s": window_s, "moved_m": moved_m, "still_m": STILL_M,
     }  # fmt: skip
-    if moved_m <= STILL_M:
+    if still:
         return MeasuredLength(None, median, {**description, "used": "median (cable still)"})
+    l, ld, ldd = smoothed_length(values, sample_rate_hz, window_s)  # noqa: E741
     if np.any(~(l > 0)):
         raise DataError(f"{raw_path}: the smoothed length of {channel!r} is not > 0 everywhere")
     schedule = SampledLength(l, ld, ldd, sample_rate_hz)
