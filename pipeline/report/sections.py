@@ -79,6 +79,8 @@ def run_label(run: Any) -> str:
     """A short legend label: the run id and its damper setting."""
     if run.pendulum in ("absent", "locked"):
         return plain(f"{run.id} ({run.pendulum})")
+    if getattr(run, "policy", None) is not None:
+        return plain(f"{run.id} ({run.policy})")
     return plain(f"{run.id} ({100 * run.length_m:g} cm)" if run.length_m else run.id)
 
 
