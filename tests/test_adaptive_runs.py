@@ -271,3 +271,25 @@ def test_the_fft_savitzky_golay_is_scipys_filter() -> None:
         want = savgol_filter(x, 101, 3, deriv=deriv, delta=1e-3, mode="interp")
         got = _savgol(x, 101, deriv, 1e-3)
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.max(np.abs(want)))
+
+
+def test_the_live_panel_shows_the_cable_length_in_cm(tmp_path: Path) -> None:
+    from rich.console import Console
+
+    from pipeline.acquire.base import Chunk
+    from pipeline.acquire.controlled import controlled_source
+    from pipeline.cli.acquire import RichRunDisplay
+    from pipeline.stages.acquire import LiveStats
+
+    campaign = load_campaign(write_campaign(tmp_path, TEXT))
+    run = campaign.run("l-adapt")
+    source = controlled_source(campaign, run, "virtual")
+    display = RichRunDisplay(run, source)
+    stats = LiveStats(display.names)
+    stats.add(Chunk(np.array([[0.1, -0.2], [1.0, 2.0], [0.0200, 0.0136]])))
+    display.samples, display.stats = 2, stats
+    console = Console(width=100, record=True)
+    console.print(display._render())
+    text = console.export_text()
+    assert "1.36 cm now" in text and "0.014" not in text  # not a peak in m/s^2
+    assert "2.000" in text  # the frame's peak

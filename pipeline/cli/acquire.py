@@ -70,7 +70,10 @@ class RichRunDisplay:
         for i, name in enumerate(self.names):
             peak = rms = "-"
             clip = ""
-            if self.stats is not None:
+            if self.stats is not None and self.source.channels[i].role == "length":
+                peak = f"{100 * self.stats.last[i]:.2f} cm now"  # a cable length, not an accel.
+                clip = "ok" if not self.stats.overload_reads[i] else "[bold red]OVERLOAD[/]"
+            elif self.stats is not None:
                 peak, rms = f"{self.stats.peak_m_s2[i]:.3f}", f"{self.stats.rms_m_s2[i]:.3f}"
                 reads = int(self.stats.overload_reads[i])
                 clip = f"[bold red]OVERLOAD in {reads} reads[/]" if reads else "ok"

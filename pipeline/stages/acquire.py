@@ -54,11 +54,13 @@ class LiveStats:
         self.peak_m_s2 = np.zeros(len(names))
         self.rms_m_s2 = np.zeros(len(names))
         self.overload_reads = np.zeros(len(names), dtype=int)
+        self.last = np.full(len(names), np.nan)  # each channel's latest sample (a cable length)
 
     def add(self, chunk: Chunk) -> None:
         if chunk.samples:
             np.maximum(self.peak_m_s2, np.abs(chunk.data).max(axis=1), out=self.peak_m_s2)
             self.rms_m_s2 = np.sqrt(np.mean(chunk.data**2, axis=1))
+            self.last = chunk.data[:, -1].copy()
         for index in chunk.overloaded:
             self.overload_reads[index] += 1
 
