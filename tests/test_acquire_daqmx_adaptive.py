@@ -203,3 +203,26 @@ def test_a_policy_run_on_hardware_needs_the_actuator_output(tmp_path: Path) -> N
         open_source(virtual, virtual.run("l-adapt"), backend="daqmx")
     with pytest.raises(ConfigError, match="imposed on the virtual stand only"):
         load_campaign(write_campaign(tmp_path, CAMPAIGN + "stiffness_change = -0.2\n"))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("volts_per_m = 100.0\noffset_v = -1.0", "volts_per_m = 500.0\noffset_v = -1.0",
+         "acquisition.actuator.volts_per_m = 500.0: length 0.08 m maps to 39.000 V, outside the "
+         "output's [-10.0, 10.0] V"),
+        ('physical_channel = "cDAQ1Mod3/ao0"\n', "",
+         "acquisition.actuator.physical_channel = None: is required for the daqmx backend"),
+        ("max_length_m = 0.08", "max_length_m = 0.001",
+         "acquisition.actuator.max_length_m = 0.001: must exceed min_length_m = 0.005"),
+        ("sensitivity_v_per_m = 100.0", "sensitivity_v_per_m = 0.0",
+         "acquisition.channels[2].sensitivity_v_per_m = 0.0: must not be zero"),
+        ("sensitivity_v_per_m = 100.0\n", "",
+         "acquisition.channels[2].sensitivity_v_per_m = None: is required for the daqmx backend"),
+    ],
+)  # fmt: skip
+def test_bad_actuator_and_length_keys(tmp_path: Path, old: str, new: str, message: str) -> None:
+    assert old in CAMPAIGN
+    with pytest.raises(ConfigError) as info:
+        load_campaign(write_campaign(tmp_path, CAMPAIGN.replace(old, new, 1)))
+    assert message in str(info.value)
