@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pipeline.config_adaptive import POLICIES
+
 SCHEMA_PATH = Path(__file__).with_name("campaign.schema.json")
 SCHEMA_ID = "https://aptmd.example/campaign.schema.json"
 
@@ -119,6 +121,56 @@ DESCRIPTIONS = {
     "studies.duration_s": "Length of each simulation.",
 }
 
+# the keys of an adaptive study (docs/adaptive.md), where they differ from an activation study's
+ADAPTIVE_DESCRIPTIONS = {
+    "studies.kind": "The study: adaptive (retuning policies through a drifting scenario).",
+    "studies.duration_s": "Length of each policy's simulation.",
+    "studies.sample_rate_hz": "Simulation rate (default: acquisition.sample_rate_hz).",
+    "studies.chunk_s": "The controller is stepped once per chunk.",
+    "studies.excitation": "follow (the frame's current resonance), sweep, step, sine or random.",
+    "studies.amplitude_m_per_s2": "Table amplitude (RMS for random; default: the virtual stand's).",
+    "studies.start_hz": "Sweep start, frequency before a step, or the sine's frequency.",
+    "studies.end_hz": "Sweep end, or frequency after a step.",
+    "studies.low_hz": "Random excitation band, low edge.",
+    "studies.high_hz": "Random excitation band, high edge.",
+    "studies.seed": "Seed of the random excitation and of the controllers' sensor noise.",
+    "studies.drift": "ramp or step: how the frame changes.",
+    "studies.stiffness_change": "Fraction of [stand] k the frame changes by (-0.2: 20 % softer).",
+    "studies.damping_change": "Fraction of [stand] c the frame changes by.",
+    "studies.change_s": "When the change (and a frequency step) begins.",
+    "studies.change_duration_s": "Ramp duration (a step: its quick transition).",
+    "studies.policies": "The policies compared: none, nominal, best-fixed, oracle, "
+    "peak-picking, zero-crossing.",
+    "studies.fixed_lengths_m": "Extra fixed lengths compared.",
+    "studies.update_s": "The identification controllers' update interval.",
+    "studies.window_s": "The identification controllers' window.",
+    "studies.identify_low_hz": "Low edge of the band the controllers search.",
+    "studies.identify_high_hz": "High edge of the band the controllers search.",
+    "studies.noise_rms_m_per_s2": "Sensor noise the controllers see.",
+    "studies.objective": "What the best-fixed search minimises: rms (over the run) or steady.",
+    "studies.steady_window_s": "The final window of the steady amplitude.",
+    "studies.intervals": "The run cut into this many intervals for the amplitude table.",
+    "studies.retune_tolerance_m": "Retuned when within this of the oracle's length.",
+    "studies.robustness_samples": "Stands drawn around [stand] for the robustness comparison.",
+    "studies.stiffness_spread": "Drawn k within +- this fraction (uniform).",
+    "studies.pendulum_damping_spread": "Drawn c_p within +- this fraction (uniform).",
+    "studies.robustness_seed": "Seed of the drawn stands.",
+    "studies.actuator": "The cable actuator's limits and dynamics.",
+    "studies.actuator.min_length_m": "Shortest cable length.",
+    "studies.actuator.max_length_m": "Longest cable length.",
+    "studies.actuator.max_rate_m_per_s": "Fastest cable speed.",
+    "studies.actuator.max_accel_m_per_s2": "Largest cable acceleration.",
+    "studies.actuator.dead_band_m": "A new command this close to the target is ignored.",
+    "studies.actuator.lag_s": "First-order lag of the cable towards its target.",
+}
+
+
+def description(dotted: str, variant: str | None) -> str | None:
+    """What a key means, for its study kind (``variant``) where it has one."""
+    if variant == "adaptive":
+        return ADAPTIVE_DESCRIPTIONS.get(dotted)
+    return DESCRIPTIONS.get(dotted)
+
 
 # read only when present, so optional whatever the request says ([stand] is needed only for
 # simulation, [acquisition] only for recorded runs: the loader says so when they are missing)
@@ -127,7 +179,11 @@ OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual", "acquisition.a
 DERIVED_DEFAULTS = {"campaign.title"}
 
 # the items of list keys, which the loader checks itself (not through Section rules)
-LIST_ITEMS = {("studies.activation_s", "activation"): {"type": "number", "minimum": 0}}
+LIST_ITEMS = {
+    ("studies.activation_s", "activation"): {"type": "number", "minimum": 0},
+    ("studies.policies", "adaptive"): {"enum": list(POLICIES)},
+    ("studies.fixed_lengths_m", "adaptive"): {"type": "number", "exclusiveMinimum": 0},
+}
 
 UNITS = (  # key-name suffix -> unit, longest first
     ("_n_s_per_m", "N s/m"), ("_n_per_m", "N/m"), ("_n_m_s", "N m s"), ("_m_per_s2", "m/s²"),
@@ -247,9 +303,10 @@ def _property(key: Key) -> dict[str, Any]:
     from pipeline.config_rules import ID_PATTERN
 
     prop: dict[str, Any] = {"type": _TYPES[key.kind]}
-    if key.dotted in DESCRIPTIONS and key.variant in (None, "activation"):
+    meaning = description(key.dotted, key.variant)
+    if meaning is not None:
         unit = unit_of(key.name)
-        prop["description"] = DESCRIPTIONS[key.dotted] + (f" Unit: {unit}." if unit else "")
+        prop["description"] = meaning + (f" Unit: {unit}." if unit else "")
     bounds = {"gt": "exclusiveMinimum", "ge": "minimum", "lt": "exclusiveMaximum"}
     for rule, word in bounds.items():
         if rule in key.rules:
@@ -261,7 +318,8 @@ def _property(key: Key) -> dict[str, Any]:
     if key.kind == "mapping":
         prop["additionalProperties"] = {"type": "string"}
     if key.kind == "list":
-        prop["minItems"] = 1
+        if key.default != []:  # an empty list is the default of some (fixed_lengths_m)
+            prop["minItems"] = 1
         if (key.dotted, key.variant) in LIST_ITEMS:
             prop["items"] = LIST_ITEMS[(key.dotted, key.variant)]
     if key.kind == "array of tables" and key.required:
@@ -369,15 +427,14 @@ def reference_markdown() -> str:
         if variant is not None:
             heading += f' with `kind = "{variant}"`'
         out += [f"### {heading}", ""]
-        if table in DESCRIPTIONS and variant in (None, "activation"):
-            out += [DESCRIPTIONS[table], ""]
+        if description(table, variant) is not None:
+            out += [str(description(table, variant)), ""]
         out += [
             "| key | type | unit | default | rule | meaning |",
             "|---|---|---|---|---|---|",
         ]
         for key in (k for k in keys if (k.table, k.variant) == (table, variant)):
-            described = variant in (None, "activation")
-            meaning = DESCRIPTIONS.get(key.dotted, "") if described else ""
+            meaning = description(key.dotted, variant) or ""
             out.append(
                 f"| `{key.name}` | {key.kind} | {unit_of(key.name)} | {_default_text(key)} "
                 f"| {_rules_text(key)} | {meaning} |"

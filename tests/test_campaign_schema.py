@@ -116,3 +116,28 @@ def test_what_the_loader_refuses_the_schema_refuses(tmp_path: Path, good: str, b
     with pytest.raises(ConfigError):
         config.load_campaign(write_campaign(tmp_path, text))
     assert not VALIDATOR.is_valid(tomllib.loads(text))
+
+
+def test_every_adaptive_key_and_run_policy_key_is_described() -> None:
+    from pipeline.campaign_schema import ADAPTIVE_DESCRIPTIONS
+
+    keys = campaign_keys()
+    adaptive = {k.dotted for k in keys if k.variant == "adaptive"}
+    assert adaptive == set(ADAPTIVE_DESCRIPTIONS)
+    runs = {k.name for k in keys if k.table == "runs"}
+    assert {"policy", "update_s", "window_s", "stiffness_change", "duration_s"} <= runs
+    actuator = {k.name for k in keys if k.table == "acquisition.actuator"}
+    assert {"physical_channel", "volts_per_m", "max_rate_m_per_s"} <= actuator
+    schema = json.loads(SCHEMA_PATH.read_text())
+    text = json.dumps(schema)
+    for name in ("peak-picking", "length_noise_rms_m", "sensitivity_v_per_m", "length_window_s"):
+        assert name in text
+
+
+def test_the_schema_refuses_a_bad_adaptive_policy_and_accepts_no_fixed_lengths() -> None:
+    doc = tomllib.loads((ROOT / "campaigns" / "paper-5hz.toml").read_text())
+    study = next(s for s in doc["studies"] if s["kind"] == "adaptive")
+    assert VALIDATOR.is_valid({**doc, "studies": [{**study, "fixed_lengths_m": []}]})
+    assert not VALIDATOR.is_valid({**doc, "studies": [{**study, "policies": ["psychic"]}]})
+    run = next(r for r in doc["runs"] if r.get("policy"))
+    assert not VALIDATOR.is_valid({**doc, "runs": [{**run, "colour": "red"}]})
