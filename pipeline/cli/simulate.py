@@ -68,5 +68,12 @@ def simulate(
         remember(camp, st.layout(), keys)
     for path in paths:
         st.info(f"wrote {path}")
-    if not paths:
+    waiting = [r.id for r in camp.runs if r.policy and (not run or r.id in run)
+               and not st.layout().raw_run(camp.id, r.id).exists()]  # fmt: skip
+    if waiting:
+        st.warn(
+            f"not simulated: {', '.join(waiting)} (a policy in the loop: the matching case "
+            f"needs the cable length the run records; record it with aptmd acquire {camp.id})"
+        )
+    if not paths and not waiting:
         st.warn("nothing to simulate: no run has a raw file or an excitation_hz")

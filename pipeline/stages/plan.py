@@ -160,7 +160,13 @@ def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> l
         "acquisition": [acq.sample_rate_hz, acq.duration_s, acq.channels, acq.virtual],
     }
     shown = {"campaign": campaign.sha256}  # labels, notes: everything a figure may show
-    simulated = [run for run in campaign.runs if campaign.simulates and run.has_damper_setting]
+    simulated = [
+        run
+        for run in campaign.runs
+        if campaign.simulates
+        and run.has_damper_setting
+        and (run.policy is None or run in recorded)  # a retuned run: from its recorded length
+    ]
     sims = tuple(layout.sim_run(cid, run.id) for run in simulated)
     steps = [
         step(
@@ -168,7 +174,11 @@ def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> l
             "pipeline.stages.simulate:simulate_step",
             run.id,
             reads=(layout.raw_run(cid, run.id), fitted),
-            sections={**model, "run": _settings(run)},
+            sections={
+                **model,
+                "run": _settings(run),
+                "length_window_s": campaign.processing.length_window_s,
+            },
             writes=(layout.sim_run(cid, run.id),),
         )
         for run in simulated

@@ -141,7 +141,7 @@ def simulate_run(
     if drive is None:
         return None
     length = run_length(campaign, layout, run, drive)
-    if length is None and run.pendulum == "free" and run.length_m is None:
+    if length is None and run.pendulum == "free" and (run.length_m is None or run.policy):
         return None  # a policy run not yet recorded: its length is known only once measured
     params, origin = stand_parameters(campaign, layout, parameters)
     path = layout.sim_run(campaign.id, run.id)
