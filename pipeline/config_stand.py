@@ -45,21 +45,13 @@ class StandActuator(ActuatorSettings):
     min_v: float = -10.0
     max_v: float = 10.0
 
-    def output_settings(self) -> Any:
-        """The :class:`~pipeline.acquire.length_output.ActuatorOutputSettings` of the output."""
-        from pipeline.acquire.length_output import ActuatorOutputSettings
-
-        assert self.physical_channel is not None and self.volts_per_m is not None
-        return ActuatorOutputSettings(
-            self.physical_channel, self.volts_per_m, self.offset_v, self.min_length_m,
-            self.max_length_m, self.min_v, self.max_v,
-        )  # fmt: skip
+    def volts(self, length_m: float) -> float:
+        """The output's voltage for a cable length (as the NI output writes it)."""
+        return self.offset_v + (self.volts_per_m or 0.0) * length_m
 
 
 def load_stand_actuator(a: Section, backend: str | None) -> StandActuator:
     """Read ``[acquisition.actuator]`` (``a``); the daqmx backend needs its output keys."""
-    from pipeline.errors import ConfigError
-
     out = StandActuator(
         **mechanics(a),
         physical_channel=a.get("physical_channel", "string", None),
@@ -81,11 +73,13 @@ def load_stand_actuator(a: Section, backend: str | None) -> StandActuator:
                 example = 'e.g. physical_channel = "cDAQ1Mod3/ao0", volts_per_m = 100.0'
                 a.fail(f"{a.key}.{name}", None, "is required for the daqmx backend",
                        f"add it ({example})")  # fmt: skip
-        try:
-            out.output_settings()
-        except ConfigError as exc:
-            a.fail(f"{a.key}.volts_per_m", out.volts_per_m, str(exc).split(";")[0],
-                   "change volts_per_m, offset_v or the length range")  # fmt: skip
+        for length in (out.min_length_m, out.max_length_m):
+            volts = out.volts(length)
+            if not out.min_v <= volts <= out.max_v:
+                a.fail(f"{a.key}.volts_per_m", out.volts_per_m,
+                       f"length {length!r} m maps to {volts:.3f} V, outside the output's "
+                       f"[{out.min_v}, {out.max_v}] V",
+                       "change volts_per_m, offset_v or the length range")  # fmt: skip
     return out
 
 

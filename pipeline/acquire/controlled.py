@@ -25,6 +25,7 @@ from typing import Any
 
 from pipeline.adaptive.actuator import Actuator
 from pipeline.adaptive.policies import Context, FixedLength, PeakPicking, Policy, ZeroCrossing
+from pipeline.adaptive.scenario import run_drift
 from pipeline.config_stand import StandActuator, run_setting
 from pipeline.model import StandParameters, tuned_length_m
 from pipeline.model.drift import FrameDrift
@@ -58,15 +59,16 @@ def run_policy(campaign: Any, run: Any) -> Policy:
     return PeakPicking(**common) if run.policy == "peak-picking" else ZeroCrossing(**common)
 
 
-def run_drift(campaign: Any, run: Any) -> FrameDrift | None:
-    """The virtual frame's k(t) and c(t) from the run's drift keys (None: no drift)."""
-    from pipeline.adaptive.scenario import Scenario
+def output_settings(settings: StandActuator) -> Any:
+    """The :class:`~pipeline.acquire.length_output.ActuatorOutputSettings` of the actuator's
+    analog output."""
+    from pipeline.acquire.length_output import ActuatorOutputSettings
 
-    keys = ("drift", "stiffness_change", "damping_change", "change_s", "change_duration_s")
-    scenario = Scenario(**{key: run_setting(run, key) for key in keys})
-    if scenario.stiffness_change == 0 and scenario.damping_change == 0:
-        return None
-    return scenario.frame_drift(StandParameters(**dataclasses.asdict(campaign.stand)))
+    assert settings.physical_channel is not None and settings.volts_per_m is not None
+    return ActuatorOutputSettings(
+        settings.physical_channel, settings.volts_per_m, settings.offset_v,
+        settings.min_length_m, settings.max_length_m, settings.min_v, settings.max_v,
+    )  # fmt: skip
 
 
 def controlled_source(campaign: Any, run: Any, backend: str, *, realtime: bool = False) -> Any:
@@ -77,7 +79,7 @@ def controlled_source(campaign: Any, run: Any, backend: str, *, realtime: bool =
     if backend == "virtual":
         from pipeline.acquire.virtual_cable import controlled_virtual_source
 
-        drift = run_drift(campaign, run)
+        drift = run_drift(campaign.stand, run)
         source = controlled_virtual_source(
             campaign, run, policy, actuator, realtime=realtime, drift=drift
         )
@@ -86,7 +88,7 @@ def controlled_source(campaign: Any, run: Any, backend: str, *, realtime: bool =
     from pipeline.acquire.daqmx import DaqmxSource
     from pipeline.acquire.length_output import ControlledSource, DaqmxLengthOutput
 
-    output = DaqmxLengthOutput(settings.output_settings())
+    output = DaqmxLengthOutput(output_settings(settings))
     source = DaqmxSource(campaign, run)
     stand = StandParameters(**dataclasses.asdict(campaign.stand))
     frame = next(i for i, c in enumerate(source.channels) if c.role == "frame")

@@ -101,3 +101,16 @@ class Scenario:
         out = dataclasses.asdict(self)
         out["change_window_s"] = self.change_window_s
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in out.items()}
+
+
+def run_drift(stand: Any, run: Any) -> FrameDrift | None:
+    """A recorded run's imposed k(t) and c(t) on the virtual stand, from its drift keys
+    (defaults as an adaptive study's), around ``stand`` (the campaign's ``[stand]``); None
+    when it imposes no change."""
+    from pipeline.config_stand import run_setting
+
+    keys = ("drift", "stiffness_change", "damping_change", "change_s", "change_duration_s")
+    scenario = Scenario(**{key: run_setting(run, key) for key in keys})
+    if scenario.stiffness_change == 0 and scenario.damping_change == 0:
+        return None
+    return scenario.frame_drift(StandParameters(**dataclasses.asdict(stand)))

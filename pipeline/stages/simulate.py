@@ -187,7 +187,7 @@ Piece = tuple[np.ndarray, SimResult]
 def _imposed_drift(campaign: Any, run: Any, layout: Any) -> Any:
     """The frame drift a policy run's keys imposed on the virtual stand, when its raw file
     says the virtual stand recorded it (a real structure's drift is what the model lacks)."""
-    from pipeline.acquire.controlled import run_drift
+    from pipeline.adaptive.scenario import run_drift
     from pipeline.store import read_run_schema
 
     raw_path = layout.raw_run(campaign.id, run.id)
@@ -196,7 +196,7 @@ def _imposed_drift(campaign: Any, run: Any, layout: Any) -> Any:
     meta, _ = read_run_schema(raw_path)
     if (meta.get("source") or {}).get("kind") != "virtual":
         return None
-    return run_drift(campaign, run)
+    return run_drift(campaign.stand, run)
 
 
 def run_length(campaign: Any, layout: Any, run: Any, drive: Drive) -> MeasuredLength | None:
