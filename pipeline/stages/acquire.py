@@ -209,7 +209,7 @@ def acquire(
             summary.skipped.append((run.id, reason))
             say(f"{run.id}: skipped ({reason})")
             continue
-        check_disk_space(layout, campaign)
+        check_disk_space(layout, campaign, run)
         source = open_source(campaign, run, backend=name, realtime=realtime)
         for warning in source.warnings:
             say(f"{run.id}: warning: {warning}")
@@ -224,13 +224,14 @@ def acquire(
     return summary
 
 
-def check_disk_space(layout: Any, campaign: Any) -> None:
+def check_disk_space(layout: Any, campaign: Any, run: Any = None) -> None:
     """Refuse to start a run the disk cannot hold: its journal and, while it is finalised, its
     raw file (each 8 bytes per sample and channel at most) must fit beside each other."""
     import shutil
 
     acq = campaign.acquisition
-    needed = 2 * 8 * (len(acq.channels) + 1) * acq.sample_rate_hz * acq.duration_s
+    duration_s = acq.duration_s if run is None else campaign.duration_s(run)
+    needed = 2 * 8 * (len(acq.channels) + 1) * acq.sample_rate_hz * duration_s
     folder = layout.root
     for candidate in (layout.raw_dir(campaign.id), layout.root / "raw"):
         if candidate.is_dir():
@@ -239,7 +240,7 @@ def check_disk_space(layout: Any, campaign: Any) -> None:
     free = shutil.disk_usage(folder).free
     if needed > free:
         raise StageError(
-            f"{folder}: a run of {acq.duration_s:g} s at {acq.sample_rate_hz:g} Hz needs about "
+            f"{folder}: a run of {duration_s:g} s at {acq.sample_rate_hz:g} Hz needs about "
             f"{needed / 1e9:.3g} GB (its journal and raw file), but only {free / 1e9:.3g} GB are "
             "free; free disk space, or shorten acquisition.duration_s"
         )
