@@ -14,7 +14,7 @@ import signal
 import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -29,6 +29,10 @@ from pipeline.acquire.recorder import (
 from pipeline.config import BACKENDS
 from pipeline.config_stand import daqmx_channel_keys
 from pipeline.errors import AptmdError, ConfigError, StageError
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
+    from pipeline.layout import Layout
 
 Confirm = Callable[[str], bool]
 
@@ -75,7 +79,7 @@ class AcquireSummary:
     interrupted: bool = False
 
 
-def acquired_runs(campaign: Any, run_ids: list[str] | None = None) -> list[Any]:
+def acquired_runs(campaign: Campaign, run_ids: list[str] | None = None) -> list[Any]:
     """The runs to record: the given ids (checked), or every run without a ``source``."""
     if not run_ids:
         return [run for run in campaign.runs if run.source is None and run.has_damper_setting]
@@ -98,7 +102,7 @@ def acquired_runs(campaign: Any, run_ids: list[str] | None = None) -> list[Any]:
 
 
 def open_source(
-    campaign: Any, run: Any, *, backend: str | None = None, realtime: bool = False
+    campaign: Campaign, run: Run, *, backend: str | None = None, realtime: bool = False
 ) -> RunSource:
     """Configure one run's source: the NI-DAQmx task or the virtual stand."""
     name = backend or campaign.acquisition.backend
@@ -168,7 +172,7 @@ def stop_on_signals(stop: threading.Event) -> Iterator[None]:
             signal.signal(s, old)
 
 
-def _stand_message(run: Any) -> str:
+def _stand_message(run: Run) -> str:
     parts = [f"pendulum {run.pendulum}"]
     if run.length_m is not None:
         parts.append(f"cable length {run.length_m * 100:g} cm")
@@ -182,8 +186,8 @@ def _stand_message(run: Any) -> str:
 
 
 def acquire(
-    layout: Any,
-    campaign: Any,
+    layout: Layout,
+    campaign: Campaign,
     *,
     run_ids: list[str] | None = None,
     backend: str | None = None,
@@ -224,7 +228,7 @@ def acquire(
     return summary
 
 
-def check_disk_space(layout: Any, campaign: Any, run: Any = None) -> None:
+def check_disk_space(layout: Layout, campaign: Campaign, run: Run | None = None) -> None:
     """Refuse to start a run the disk cannot hold: its journal and, while it is finalised, its
     raw file (each 8 bytes per sample and channel at most) must fit beside each other."""
     import shutil
@@ -247,7 +251,12 @@ def check_disk_space(layout: Any, campaign: Any, run: Any = None) -> None:
 
 
 def _skip_reason(
-    layout: Any, campaign: Any, run: Any, replace: bool, confirm: Confirm | None, backend: str
+    layout: Layout,
+    campaign: Campaign,
+    run: Run,
+    replace: bool,
+    confirm: Confirm | None,
+    backend: str,
 ) -> str | None:
     folder = layout.journal_dir(campaign.id, run.id)
     if folder.exists() and journal_is_live(folder):
@@ -266,9 +275,9 @@ def _skip_reason(
 
 
 def _record_one(
-    layout: Any,
-    campaign: Any,
-    run: Any,
+    layout: Layout,
+    campaign: Campaign,
+    run: Run,
     source: RunSource,
     replace: bool,
     note: str,
@@ -296,12 +305,12 @@ def _record_one(
         )
 
 
-def recover(layout: Any, campaign: Any) -> list[RecordResult]:
+def recover(layout: Layout, campaign: Campaign) -> list[RecordResult]:
     """Finalise every journal of the campaign left by an interrupted recording."""
     return [recover_journal(layout, campaign.id, f) for f in pending_journals(layout, campaign.id)]
 
 
-def acquire_step(campaign: Any, layout: Any, run_id: str, backend: str) -> None:
+def acquire_step(campaign: Campaign, layout: Layout, run_id: str, backend: str) -> None:
     """``aptmd run``'s recording of one run with no raw file yet."""
     summary = acquire(layout, campaign, run_ids=[run_id], backend=backend)
     failed = [r for r in summary.recorded if r.error is not None]
@@ -310,10 +319,22 @@ def acquire_step(campaign: Any, layout: Any, run_id: str, backend: str) -> None:
         raise StageError(f"acquire/{run_id}: {why}")
 
 
-def recover_step(campaign: Any, layout: Any, run_id: str) -> None:
+def recover_step(
+    campaign: Campaign,
+    layout: Layout,
+    run_id: str,
+    journal: str | None = None,
+    backend: str | None = None,
+) -> None:
     """``aptmd run``'s finalising of a recording left waiting in its journal (as
-    ``aptmd acquire --recover`` does); one that cannot be finalised fails the campaign."""
-    folder = layout.journal_dir(campaign.id, run_id)
+    ``aptmd acquire --recover`` does); one that cannot be finalised fails the campaign.
+    ``journal``: the journal folder's name when it is not ``run_id`` (a journal left under an
+    id that can no longer name a file, recovered as ``run_id``). A recording of a run the
+    campaign does not declare is recovered, then fails the campaign once, naming its file. A
+    journal that holds no sample (killed before the first read) is removed and the run
+    recorded with ``backend`` (when it is None: the campaign fails, saying what to run)."""
+    folder = layout.raw_dir(campaign.id) / ".journal" / journal if journal else None
+    folder = folder or layout.journal_dir(campaign.id, run_id)
     try:
         result = recover_journal(layout, campaign.id, folder)
     except AptmdError as exc:
@@ -325,4 +346,19 @@ def recover_step(campaign: Any, layout: Any, run_id: str) -> None:
         raise StageError(
             f"{folder}: a recording waits there and could not be finalised ({result.error}); "
             f"see `aptmd acquire {campaign.id} --recover`"
+        )
+    declared = run_id in {r.id for r in campaign.runs}
+    if result.path is None and declared and backend is not None:
+        acquire_step(campaign, layout, run_id, backend)
+    elif result.path is None and declared:
+        raise StageError(
+            f"{folder}: the interrupted recording of run {run_id!r} held no sample (its "
+            f"journal is removed); record the run with `aptmd acquire {campaign.id} --run "
+            f"{run_id}`"
+        )
+    elif result.path is not None and not declared:
+        raise StageError(
+            f"{result.path}: recovered a recording of run {run_id!r} from {folder}, which the "
+            f"campaign does not declare; add a run with id = {run_id!r} to "
+            f"{campaign.path} to process it (or move the file away)"
         )
