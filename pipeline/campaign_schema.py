@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pipeline.config_adaptive import POLICIES
+
 SCHEMA_PATH = Path(__file__).with_name("campaign.schema.json")
 SCHEMA_ID = "https://aptmd.example/campaign.schema.json"
 
@@ -41,12 +43,33 @@ DESCRIPTIONS = {
     "acquisition.duration_s": "Length of one recorded run.",
     "acquisition.channels": "The channels, one [[acquisition.channels]] block each.",
     "acquisition.channels.name": "The column name everywhere downstream.",
-    "acquisition.channels.role": "What the sensor measures: table, frame, pendulum or other.",
+    "acquisition.channels.role": "What the sensor measures: table, frame, pendulum, length (a "
+    "cable-length sensor, in m) or other.",
     "acquisition.channels.physical_channel": "NI-DAQmx channel, e.g. cDAQ1Mod1/ai0 (daqmx).",
     "acquisition.channels.sensitivity_mv_per_g": "Accelerometer sensitivity (daqmx).",
     "acquisition.channels.range_g": "Input range, +- this value (daqmx; the virtual ADC too).",
     "acquisition.channels.coupling": "ac or dc input coupling (daqmx).",
-    "acquisition.channels.iepe_current_ma": "IEPE excitation current (0: IEPE off; daqmx).",
+    "acquisition.channels.iepe_current_ma": "IEPE excitation current (0: IEPE off; daqmx; "
+    "0 for a length channel).",
+    "acquisition.channels.sensitivity_v_per_m": "A length sensor's output per metre of cable "
+    "(role length; daqmx, and for a recording in V).",
+    "acquisition.channels.offset_v": "A length sensor's output at zero length (role length).",
+    "acquisition.channels.range_v": "A length sensor's input range, +- this value (role length; "
+    "daqmx; the virtual ADC too).",
+    "acquisition.actuator": "The cable actuator of a run with a policy: its limits (the virtual "
+    "stand's cable follows them) and, for daqmx, the analog output that commands it.",
+    "acquisition.actuator.min_length_m": "Shortest cable length the actuator gives.",
+    "acquisition.actuator.max_length_m": "Longest cable length the actuator gives.",
+    "acquisition.actuator.max_rate_m_per_s": "Fastest cable speed.",
+    "acquisition.actuator.max_accel_m_per_s2": "Largest cable acceleration.",
+    "acquisition.actuator.dead_band_m": "A new command this close to the target is ignored.",
+    "acquisition.actuator.lag_s": "First-order lag of the cable towards its target.",
+    "acquisition.actuator.physical_channel": "NI-DAQmx analog output, e.g. cDAQ1Mod3/ao0 (daqmx).",
+    "acquisition.actuator.volts_per_m": "Output volts per metre of cable (daqmx).",
+    "acquisition.actuator.offset_v": "Output volts at zero length (daqmx).",
+    "acquisition.actuator.min_v": "Lowest output voltage (daqmx).",
+    "acquisition.actuator.max_v": "Highest output voltage (daqmx).",
+    "acquisition.virtual.length_noise_rms_m": "A length sensor's noise.",
     "acquisition.virtual": "The simulated stand: realistic, seeded, deterministic.",
     "acquisition.virtual.seed": "Seed of every random stream (with the run id).",
     "acquisition.virtual.table_accel_amplitude_m_per_s2": "Table acceleration amplitude.",
@@ -58,6 +81,8 @@ DESCRIPTIONS = {
     "processing.settling_band": "Settling band, a fraction of the steady amplitude.",
     "processing.steady_window_s": "The final window where steady-state metrics are taken.",
     "processing.error_windows": "Successive intervals for the model-vs-experiment error.",
+    "processing.length_window_s": "Savitzky-Golay window smoothing a measured cable length "
+    "before it is differentiated for the matching case.",
     "runs": "The runs, one [[runs]] block each.",
     "runs.id": "Names the run's files.",
     "runs.label": "Shown in the report.",
@@ -75,6 +100,19 @@ DESCRIPTIONS = {
     "runs.note": "Free text kept with the run.",
     "runs.expected_peak_m_s2": "A peak measured elsewhere (e.g. a paper), compared in the report.",
     "runs.expected_note": "Where the expected peak comes from.",
+    "runs.duration_s": "Length of this recorded run (default: acquisition.duration_s).",
+    "runs.policy": "A retuning policy in the loop while the run records: nominal, peak-picking "
+    "or zero-crossing (needs a frame and a length channel).",
+    "runs.update_s": "The policy's update interval (default as a study's).",
+    "runs.window_s": "The policy's identification window (default as a study's).",
+    "runs.identify_low_hz": "Low edge of the band the policy searches.",
+    "runs.identify_high_hz": "High edge of the band the policy searches.",
+    "runs.drift": "ramp or step: how the virtual stand's frame changes (policy runs).",
+    "runs.stiffness_change": "Fraction of [stand] k the virtual frame changes by (-0.2: 20 % "
+    "softer; policy runs on the virtual stand).",
+    "runs.damping_change": "Fraction of [stand] c the virtual frame changes by.",
+    "runs.change_s": "When the virtual frame's change begins.",
+    "runs.change_duration_s": "Duration of the ramp (or of a step's quick transition).",
     "studies": "Simulation-only studies shown in the report.",
     "studies.kind": "The study: activation (the paper's activation-time study).",
     "studies.length_m": "Cable length.",
@@ -83,20 +121,75 @@ DESCRIPTIONS = {
     "studies.duration_s": "Length of each simulation.",
 }
 
+# the keys of an adaptive study (docs/adaptive.md), where they differ from an activation study's
+ADAPTIVE_DESCRIPTIONS = {
+    "studies.kind": "The study: adaptive (retuning policies through a drifting scenario).",
+    "studies.duration_s": "Length of each policy's simulation.",
+    "studies.sample_rate_hz": "Simulation rate (default: acquisition.sample_rate_hz).",
+    "studies.chunk_s": "The controller is stepped once per chunk.",
+    "studies.excitation": "follow (the frame's current resonance), sweep, step, sine or random.",
+    "studies.amplitude_m_per_s2": "Table amplitude (RMS for random; default: the virtual stand's).",
+    "studies.start_hz": "Sweep start, frequency before a step, or the sine's frequency.",
+    "studies.end_hz": "Sweep end, or frequency after a step.",
+    "studies.low_hz": "Random excitation band, low edge.",
+    "studies.high_hz": "Random excitation band, high edge.",
+    "studies.seed": "Seed of the random excitation and of the controllers' sensor noise.",
+    "studies.drift": "ramp or step: how the frame changes.",
+    "studies.stiffness_change": "Fraction of [stand] k the frame changes by (-0.2: 20 % softer).",
+    "studies.damping_change": "Fraction of [stand] c the frame changes by.",
+    "studies.change_s": "When the change (and a frequency step) begins.",
+    "studies.change_duration_s": "Ramp duration (a step: its quick transition).",
+    "studies.policies": "The policies compared: none, nominal, best-fixed, oracle, "
+    "peak-picking, zero-crossing.",
+    "studies.fixed_lengths_m": "Extra fixed lengths compared.",
+    "studies.update_s": "The identification controllers' update interval.",
+    "studies.window_s": "The identification controllers' window.",
+    "studies.identify_low_hz": "Low edge of the band the controllers search.",
+    "studies.identify_high_hz": "High edge of the band the controllers search.",
+    "studies.noise_rms_m_per_s2": "Sensor noise the controllers see.",
+    "studies.objective": "What the best-fixed search minimises: rms (over the run) or steady.",
+    "studies.steady_window_s": "The final window of the steady amplitude.",
+    "studies.intervals": "The run cut into this many intervals for the amplitude table.",
+    "studies.retune_tolerance_m": "Retuned when within this of the oracle's length.",
+    "studies.robustness_samples": "Stands drawn around [stand] for the robustness comparison.",
+    "studies.stiffness_spread": "Drawn k within +- this fraction (uniform).",
+    "studies.pendulum_damping_spread": "Drawn c_p within +- this fraction (uniform).",
+    "studies.robustness_seed": "Seed of the drawn stands.",
+    "studies.actuator": "The cable actuator's limits and dynamics.",
+    "studies.actuator.min_length_m": "Shortest cable length.",
+    "studies.actuator.max_length_m": "Longest cable length.",
+    "studies.actuator.max_rate_m_per_s": "Fastest cable speed.",
+    "studies.actuator.max_accel_m_per_s2": "Largest cable acceleration.",
+    "studies.actuator.dead_band_m": "A new command this close to the target is ignored.",
+    "studies.actuator.lag_s": "First-order lag of the cable towards its target.",
+}
+
+
+def description(dotted: str, variant: str | None) -> str | None:
+    """What a key means, for its study kind (``variant``) where it has one."""
+    if variant == "adaptive":
+        return ADAPTIVE_DESCRIPTIONS.get(dotted)
+    return DESCRIPTIONS.get(dotted)
+
 
 # read only when present, so optional whatever the request says ([stand] is needed only for
 # simulation, [acquisition] only for recorded runs: the loader says so when they are missing)
-OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual"}
+OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual", "acquisition.actuator"}
 # defaults that depend on other keys (the title defaults to the id)
 DERIVED_DEFAULTS = {"campaign.title"}
 
 # the items of list keys, which the loader checks itself (not through Section rules)
-LIST_ITEMS = {("studies.activation_s", "activation"): {"type": "number", "minimum": 0}}
+LIST_ITEMS = {
+    ("studies.activation_s", "activation"): {"type": "number", "minimum": 0},
+    ("studies.policies", "adaptive"): {"enum": list(POLICIES)},
+    ("studies.fixed_lengths_m", "adaptive"): {"type": "number", "exclusiveMinimum": 0},
+}
 
 UNITS = (  # key-name suffix -> unit, longest first
     ("_n_s_per_m", "N s/m"), ("_n_per_m", "N/m"), ("_n_m_s", "N m s"), ("_m_per_s2", "m/s²"),
-    ("_mv_per_g", "mV/g"), ("_per_s", "1/s"), ("_kg", "kg"), ("_hz", "Hz"), ("_ma", "mA"),
-    ("_s", "s"), ("_m", "m"), ("_g", "g"),
+    ("volts_per_m", "V/m"), ("_mv_per_g", "mV/g"), ("_v_per_m", "V/m"), ("_m_per_s", "m/s"),
+    ("_per_s", "1/s"), ("_kg", "kg"), ("_hz", "Hz"), ("_ma", "mA"),
+    ("_s", "s"), ("_m", "m"), ("_g", "g"), ("_v", "V"),
 )  # fmt: skip
 
 
@@ -152,7 +245,7 @@ def _trace(study_kind: str) -> list[Key]:
 
     doc: dict[str, Any] = {
         "stand": {},
-        "acquisition": {"virtual": {}},
+        "acquisition": {"virtual": {}, "actuator": {}},
         "studies": [{"kind": study_kind}],
     }
     seen: dict[tuple[str, str], Key] = {}
@@ -210,9 +303,10 @@ def _property(key: Key) -> dict[str, Any]:
     from pipeline.config_rules import ID_PATTERN
 
     prop: dict[str, Any] = {"type": _TYPES[key.kind]}
-    if key.dotted in DESCRIPTIONS and key.variant in (None, "activation"):
+    meaning = description(key.dotted, key.variant)
+    if meaning is not None:
         unit = unit_of(key.name)
-        prop["description"] = DESCRIPTIONS[key.dotted] + (f" Unit: {unit}." if unit else "")
+        prop["description"] = meaning + (f" Unit: {unit}." if unit else "")
     bounds = {"gt": "exclusiveMinimum", "ge": "minimum", "lt": "exclusiveMaximum"}
     for rule, word in bounds.items():
         if rule in key.rules:
@@ -224,7 +318,8 @@ def _property(key: Key) -> dict[str, Any]:
     if key.kind == "mapping":
         prop["additionalProperties"] = {"type": "string"}
     if key.kind == "list":
-        prop["minItems"] = 1
+        if key.default != []:  # an empty list is the default of some (fixed_lengths_m)
+            prop["minItems"] = 1
         if (key.dotted, key.variant) in LIST_ITEMS:
             prop["items"] = LIST_ITEMS[(key.dotted, key.variant)]
     if key.kind == "array of tables" and key.required:
@@ -332,15 +427,14 @@ def reference_markdown() -> str:
         if variant is not None:
             heading += f' with `kind = "{variant}"`'
         out += [f"### {heading}", ""]
-        if table in DESCRIPTIONS and variant in (None, "activation"):
-            out += [DESCRIPTIONS[table], ""]
+        if description(table, variant) is not None:
+            out += [str(description(table, variant)), ""]
         out += [
             "| key | type | unit | default | rule | meaning |",
             "|---|---|---|---|---|---|",
         ]
         for key in (k for k in keys if (k.table, k.variant) == (table, variant)):
-            described = variant in (None, "activation")
-            meaning = DESCRIPTIONS.get(key.dotted, "") if described else ""
+            meaning = description(key.dotted, variant) or ""
             out.append(
                 f"| `{key.name}` | {key.kind} | {unit_of(key.name)} | {_default_text(key)} "
                 f"| {_rules_text(key)} | {meaning} |"

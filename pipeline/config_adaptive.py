@@ -111,22 +111,31 @@ def _policies(s: Section, key: str) -> tuple[str, ...]:
     return tuple(values)
 
 
-def _actuator(path: Path, key: str, table: Any, problems: list[str] | None) -> ActuatorSettings:
-    a = Section(path, f"{key}.actuator", table, problems)
-    out = ActuatorSettings(
-        min_length_m=a.get("min_length_m", "number", 0.005, gt=0),
-        max_length_m=a.get("max_length_m", "number", 0.08, gt=0),
-        max_rate_m_per_s=a.get("max_rate_m_per_s", "number", 0.01, gt=0),
-        max_accel_m_per_s2=a.get("max_accel_m_per_s2", "number", 0.1, gt=0),
-        dead_band_m=a.get("dead_band_m", "number", 1e-4, ge=0),
-        lag_s=a.get("lag_s", "number", 0.05, gt=0),
-    )
-    a.finish()
+def mechanics(a: Section) -> dict[str, float]:
+    """The actuator's length range, rate and acceleration limits, dead band and lag."""
+    return {
+        "min_length_m": a.get("min_length_m", "number", 0.005, gt=0),
+        "max_length_m": a.get("max_length_m", "number", 0.08, gt=0),
+        "max_rate_m_per_s": a.get("max_rate_m_per_s", "number", 0.01, gt=0),
+        "max_accel_m_per_s2": a.get("max_accel_m_per_s2", "number", 0.1, gt=0),
+        "dead_band_m": a.get("dead_band_m", "number", 1e-4, ge=0),
+        "lag_s": a.get("lag_s", "number", 0.05, gt=0),
+    }
+
+
+def check_range(a: Section, out: ActuatorSettings) -> None:
     if not out.max_length_m > out.min_length_m:
         a.fail(
-            f"{key}.actuator.max_length_m", out.max_length_m,
+            f"{a.key}.max_length_m", out.max_length_m,
             f"must exceed min_length_m = {out.min_length_m}", "widen the length range",
         )  # fmt: skip
+
+
+def _actuator(path: Path, key: str, table: Any, problems: list[str] | None) -> ActuatorSettings:
+    a = Section(path, f"{key}.actuator", table, problems)
+    out = ActuatorSettings(**mechanics(a))
+    a.finish()
+    check_range(a, out)
     return out
 
 

@@ -70,7 +70,8 @@ def build_run_figures(campaign: Campaign, layout: Layout, run_id: str) -> None:
     figures = sections.safely(
         missing, f"figures of run {run.id}", sections.reduce_run, campaign, item, settling
     ) or sections.RunFigures(run.id)
-    entries = {"time_history": figures.time_history, "overlay": figures.overlay}
+    entries = {"time_history": figures.time_history, "overlay": figures.overlay,
+               "length": figures.length}  # fmt: skip
     extra = {"run": run.id, "origin": figures.origin, "frame": _trace_doc(figures.frame),
              "missing": missing}  # fmt: skip
     _write(layout.run_figures(campaign.id, run.id), entries, extra)
@@ -109,6 +110,7 @@ def read_run_figures(campaign: Campaign, layout: Layout) -> dict[str, sections.R
                 frame=_trace(doc["frame"]),
                 origin=doc["origin"],
                 missing=list(doc["missing"]),
+                length=_entry(path, doc.get("length")),
             )
         except (OSError, ValueError, KeyError, TypeError):
             continue

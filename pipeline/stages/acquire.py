@@ -27,6 +27,7 @@ from pipeline.acquire.recorder import (
     recover_journal,
 )
 from pipeline.config import BACKENDS
+from pipeline.config_stand import daqmx_channel_keys
 from pipeline.errors import AptmdError, ConfigError, StageError
 
 if TYPE_CHECKING:
@@ -57,11 +58,13 @@ class LiveStats:
         self.peak_m_s2 = np.zeros(len(names))
         self.rms_m_s2 = np.zeros(len(names))
         self.overload_reads = np.zeros(len(names), dtype=int)
+        self.last = np.full(len(names), np.nan)  # each channel's latest sample (a cable length)
 
     def add(self, chunk: Chunk) -> None:
         if chunk.samples:
             np.maximum(self.peak_m_s2, np.abs(chunk.data).max(axis=1), out=self.peak_m_s2)
             self.rms_m_s2 = np.sqrt(np.mean(chunk.data**2, axis=1))
+            self.last = chunk.data[:, -1].copy()
         for index in chunk.overloaded:
             self.overload_reads[index] += 1
 
@@ -105,22 +108,45 @@ def open_source(
     name = backend or campaign.acquisition.backend
     if name not in BACKENDS:
         raise ConfigError(f"backend {name!r}: expected one of {', '.join(BACKENDS)}")
+    from pipeline.stages.simulate import require_stand
+
     if name == "daqmx":
         from pipeline.acquire.daqmx import DaqmxSource
 
         for ch in campaign.acquisition.channels:
-            for key in ("physical_channel", "sensitivity_mv_per_g", "range_g"):
+            for key in daqmx_channel_keys(ch):
                 if getattr(ch, key) is None:
                     raise ConfigError(
                         f"{campaign.path}: acquisition channel {ch.name!r} has no {key}; the "
                         "daqmx backend needs it (add it, or use --backend virtual)"
                     )
-        return DaqmxSource(campaign, run)
-    from pipeline.acquire.virtual import VirtualSource
-    from pipeline.stages.simulate import require_stand
+        if run.policy is None:
+            return DaqmxSource(campaign, run)
+        _check_actuator_output(campaign, run)
+        require_stand(campaign, f"run {run.id!r}'s policy has no model to tune the length with")
+    else:
+        require_stand(campaign, "the virtual stand has no model to simulate the run with")
+    if run.policy is not None:
+        from pipeline.acquire.controlled import controlled_source
 
-    require_stand(campaign, "the virtual stand has no model to simulate the run with")
+        return controlled_source(campaign, run, name, realtime=realtime)
+    from pipeline.acquire.virtual import VirtualSource
+
     return VirtualSource(campaign, run, realtime=realtime)
+
+
+def _check_actuator_output(campaign: Any, run: Any) -> None:
+    """A run with a policy on hardware writes its command to [acquisition.actuator]'s output
+    (checked here too: ``--backend daqmx`` may override a virtual campaign's backend)."""
+    actuator = campaign.acquisition.actuator
+    missing = [k for k in ("physical_channel", "volts_per_m") if getattr(actuator, k, None) is None]
+    if missing:
+        raise ConfigError(
+            f"{campaign.path}: run {run.id!r} has policy = {run.policy!r}, and on the daqmx "
+            f"backend its length command goes to an analog output: acquisition.actuator."
+            f"{missing[0]} is missing; add [acquisition.actuator] with physical_channel and "
+            "volts_per_m, or use --backend virtual"
+        )
 
 
 @contextlib.contextmanager
@@ -154,6 +180,8 @@ def _stand_message(run: Run) -> str:
         parts.append(f"table at {run.excitation_hz:g} Hz")
     if run.activation_s:
         parts.append(f"release the damper at t = {run.activation_s:g} s")
+    if run.policy is not None:
+        parts.append(f"cable actuator connected (policy {run.policy} retunes the length)")
     return f"Set the stand for run {run.id!r} ({run.label or 'no label'}): " + ", ".join(parts)
 
 
@@ -185,7 +213,7 @@ def acquire(
             summary.skipped.append((run.id, reason))
             say(f"{run.id}: skipped ({reason})")
             continue
-        check_disk_space(layout, campaign)
+        check_disk_space(layout, campaign, run)
         source = open_source(campaign, run, backend=name, realtime=realtime)
         for warning in source.warnings:
             say(f"{run.id}: warning: {warning}")
@@ -200,13 +228,14 @@ def acquire(
     return summary
 
 
-def check_disk_space(layout: Layout, campaign: Campaign) -> None:
+def check_disk_space(layout: Layout, campaign: Campaign, run: Run | None = None) -> None:
     """Refuse to start a run the disk cannot hold: its journal and, while it is finalised, its
     raw file (each 8 bytes per sample and channel at most) must fit beside each other."""
     import shutil
 
     acq = campaign.acquisition
-    needed = 2 * 8 * (len(acq.channels) + 1) * acq.sample_rate_hz * acq.duration_s
+    duration_s = acq.duration_s if run is None else campaign.duration_s(run)
+    needed = 2 * 8 * (len(acq.channels) + 1) * acq.sample_rate_hz * duration_s
     folder = layout.root
     for candidate in (layout.raw_dir(campaign.id), layout.root / "raw"):
         if candidate.is_dir():
@@ -215,7 +244,7 @@ def check_disk_space(layout: Layout, campaign: Campaign) -> None:
     free = shutil.disk_usage(folder).free
     if needed > free:
         raise StageError(
-            f"{folder}: a run of {acq.duration_s:g} s at {acq.sample_rate_hz:g} Hz needs about "
+            f"{folder}: a run of {duration_s:g} s at {acq.sample_rate_hz:g} Hz needs about "
             f"{needed / 1e9:.3g} GB (its journal and raw file), but only {free / 1e9:.3g} GB are "
             "free; free disk space, or shorten acquisition.duration_s"
         )
