@@ -1,7 +1,9 @@
 """Everything the report templates show, gathered into one plain mapping.
 
-``build_context(campaign, layout)`` reads what the store holds (each piece optional), builds the
-figures and tables, numbers them in reading order, and writes down what is missing.
+``build_context(campaign, layout)`` reads what the store holds (each piece optional): the tables,
+and the figures drawn ahead of it as files (:mod:`pipeline.report.figure_files`); it builds the
+tables and the figures drawn from several runs, numbers them in reading order, and writes down
+what is missing.
 """
 
 from __future__ import annotations
