@@ -173,6 +173,25 @@ def test_a_standalone_process_then_aptmd_run_redoes_nothing_it_did(tmp_path: Pat
     assert redone == {"figures/ref", "figures/l020", "campaign-figures", "report"}, steps
 
 
+def test_a_standalone_command_beside_aptmd_run_leaves_the_manifest_to_it(tmp_path: Path) -> None:
+    """While an aptmd run holds the campaign's lock, ``aptmd process`` does its work but does
+    not write the manifest the run will save (one would lose the other's records); it says so,
+    and records once the lock is free."""
+    from filelock import FileLock
+
+    root = tmp_path / "r"
+    write_campaign(root)
+    assert aptmd(root, "acquire", "demo", "--yes")[0] == 0
+    manifest = Layout(root).manifest("demo")
+    with FileLock(Layout(root).lock("demo")):
+        code, _, err = aptmd(root, "process", "demo")
+    assert code == 0, err
+    assert "an aptmd run is processing campaign 'demo'" in err
+    assert not manifest.exists()
+    assert aptmd(root, "process", "demo")[0] == 0
+    assert "clean/l020" in json.loads(manifest.read_text())["steps"]
+
+
 def flip_in_place(path: Path, offset: int | None = None) -> None:
     """One flipped bit, the modification time kept."""
     st = path.stat()

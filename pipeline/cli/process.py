@@ -133,7 +133,9 @@ def process(
     with progress_bar(st.show_progress and not as_json) as tick:
         result = process_campaign(camp, layout, progress=tick)
     done = [r.id for r in camp.runs if layout.raw_run(camp.id, r.id).exists()]
-    remember(camp, layout, ["process", *(f"clean/{rid}" for rid in done)])
+    note = remember(camp, layout, ["process", *(f"clean/{rid}" for rid in done)])
+    if note:
+        st.warn(note)
     for line in result.warnings:
         st.warn(line)
     if as_json:

@@ -55,6 +55,8 @@ def report(
     with progress_bar(st.show_progress) as tick:
         written = report_campaign(camp, st.layout(), format.value, progress=tick)
     drawn = [f"figures/{r.id}" for r in camp.runs] + ["campaign-figures"]
-    remember(camp, st.layout(), drawn)  # as aptmd run draws them: its steps need not run again
+    note = remember(camp, st.layout(), drawn)  # as aptmd run draws them: no need to redo them
+    if note:
+        st.warn(note)
     for path in written:
         typer.echo(str(path))

@@ -65,7 +65,9 @@ def simulate(
         keys = [f"simulate/{r.id}" for r in camp.runs if st.layout().sim_run(camp.id, r.id) in made]
         if studies and not run:
             keys += [f"studies/{kind}" for kind in dict.fromkeys(s.kind for s in camp.studies)]
-        remember(camp, st.layout(), keys)
+        note = remember(camp, st.layout(), keys)
+        if note:
+            st.warn(note)
     for path in paths:
         st.info(f"wrote {path}")
     waiting = [r.id for r in camp.runs if r.policy and (not run or r.id in run)

@@ -372,19 +372,30 @@ def _failure(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def remember(campaign: Campaign, layout: Layout, keys: Iterable[str]) -> None:
+def remember(campaign: Campaign, layout: Layout, keys: Iterable[str]) -> str | None:
     """Record in the campaign's manifest the steps (by key) that a stage's own command
-    (``aptmd process``, ``aptmd simulate``) has just done, as ``aptmd run`` would have, so
-    that a following ``aptmd run`` does not redo them."""
+    (``aptmd process``, ``aptmd simulate``, ``aptmd report``) has just done, as ``aptmd run``
+    would have, so that a following ``aptmd run`` does not redo them. Under the campaign's
+    lock: while an ``aptmd run`` holds it (and will save its own manifest) nothing is
+    recorded, and a note saying so is returned (else None)."""
     wanted = set(keys)
-    manifest = Manifest(layout.manifest(campaign.id))
-    steps, _ = campaign_steps(campaign, layout)
-    for step in steps:
-        if step.key in wanted and all(p.exists() for p in step.writes):
-            written = output_records(step.writes)
-            manifest.remember(written)
-            manifest.record(step.key, fingerprint_of(step, manifest), list(step.writes), written)
-    manifest.save()
+    try:
+        with campaign_lock(layout, campaign.id, 0.0):
+            manifest = Manifest(layout.manifest(campaign.id))
+            steps, _ = campaign_steps(campaign, layout)
+            for step in steps:
+                if step.key in wanted and all(p.exists() for p in step.writes):
+                    written = output_records(step.writes)
+                    manifest.remember(written)
+                    inputs = fingerprint_of(step, manifest)
+                    manifest.record(step.key, inputs, list(step.writes), written)
+            manifest.save()
+    except StageError:
+        return (
+            f"not recorded in {layout.manifest(campaign.id)}: an aptmd run is processing "
+            f"campaign {campaign.id!r}; the next aptmd run redoes these steps"
+        )
+    return None
 
 
 def stale_results(campaign: Campaign, layout: Layout) -> str | None:
