@@ -4,24 +4,29 @@ leaves its temporary file, which :func:`remove_stale_temporaries` clears)."""
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import errno
-import functools
 import json
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from pipeline.errors import AptmdError, RunExistsError
 
+_LIVE: set[Path] = set()
+"""The temporary files of this process's writers in progress (see :func:`discard_live`)."""
+
 
 @contextlib.contextmanager
 def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success fsync it and rename it into place.
 
-    On any exception the temporary file is removed and ``path`` is untouched.
+    On any exception the temporary file is removed and ``path`` is untouched. The temporary
+    file is registered before it is created, so that a process ending at any instant removes
+    it with :func:`discard_live`.
     """
     path = Path(path)
     if not replace and path.exists():
@@ -31,13 +36,18 @@ def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
         )
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     except OSError as exc:
         raise _naming(exc, path) from None
-    tmp = Path(tmp_name)
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
+    _LIVE.add(tmp)
     try:  # from here on, an interrupt (Ctrl-C) leaves no temporary file behind
-        os.close(fd)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are for everyone
+        try:
+            _create(tmp)
+        except FileExistsError:  # another writer's name: never removed by this one
+            _LIVE.discard(tmp)
+            tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+            _LIVE.add(tmp)
+            _create(tmp)
         yield tmp
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
@@ -51,6 +61,25 @@ def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
         raise _naming(exc, path) from None
     finally:
         tmp.unlink(missing_ok=True)
+        _LIVE.discard(tmp)
+
+
+def _create(tmp: Path) -> None:
+    """Create the empty file ``tmp``, which must not exist, readable by everyone the umask
+    allows (outputs are for everyone)."""
+    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+
+
+def discard_live() -> None:
+    """Remove the temporary files of writers that will never finish: called by a process
+    about to end at once (``os._exit``), where a writer's own clean-up will not run."""
+    for tmp in list(_LIVE):
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        _LIVE.discard(tmp)
+
+
+atexit.register(discard_live)  # an exception held to the end can keep a writer suspended
 
 
 def _naming(exc: OSError, path: Path) -> OSError:
@@ -95,14 +124,6 @@ def remove_stale_temporaries(folder: Path, *, recursive: bool = False) -> tuple[
         except FileNotFoundError:  # its writer finished or removed it meanwhile
             continue
     return count, size
-
-
-@functools.cache
-def _umask() -> int:
-    """The process's umask, read once (reading it means setting it, which races threads)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def fsync_dir(folder: Path) -> None:

@@ -8,7 +8,6 @@ import contextlib
 import errno
 import os
 import subprocess
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -99,14 +98,16 @@ def test_a_permission_error_names_the_folder_and_the_fix(
 ) -> None:
     """As a user without write permission meets it (root is never refused by chmod)."""
     make_runs(tmp_path)
-    real = tempfile.mkstemp
+    from pipeline import atomic
 
-    def refused(*args, dir=None, **kwargs):
-        if "processed" in str(dir):
-            raise PermissionError(errno.EACCES, "Permission denied", str(dir))
-        return real(*args, dir=dir, **kwargs)
+    real = atomic._create
 
-    monkeypatch.setattr(tempfile, "mkstemp", refused)
+    def refused(tmp: Path) -> None:
+        if "processed" in str(tmp):
+            raise PermissionError(errno.EACCES, "Permission denied", str(tmp.parent))
+        real(tmp)
+
+    monkeypatch.setattr(atomic, "_create", refused)
     line = one_error(run(tmp_path, "process", "demo"))
     assert "processed/demo/clean/ref.parquet: cannot write it (Permission denied); make it" in line
     assert "writable for you, or use another --root" in line

@@ -82,6 +82,35 @@ def test_a_stop_signal_unwinds_a_running_step_and_ends_the_worker(
     assert _leftovers(tmp_path) == []
 
 
+def _stopped_before_its_writer_enters_its_clean_up(folder: Path) -> None:
+    """A writer whose file exists but whose ``with`` block has not begun (as a signal finds a
+    ``RunWriter`` between its ``atomic_path`` and its own ``__enter__``'s end)."""
+    writer = atomic_path(folder / "out.parquet")
+    writer.__enter__()
+    (folder / "ready").touch()
+    time.sleep(30)
+
+
+def _worker_of(step: Any) -> Any:
+    def run(folder: Path) -> None:
+        worker.init()
+        worker.call(step, folder)
+
+    return run
+
+
+def test_a_stopped_worker_removes_a_temporary_file_its_writer_left_suspended(
+    tmp_path: Path,
+) -> None:
+    """The worker ends with ``os._exit``, where a suspended writer's clean-up never runs: the
+    temporary file goes all the same."""
+    proc = _start(tmp_path, _worker_of(_stopped_before_its_writer_enters_its_clean_up))
+    os.kill(proc.pid, signal.SIGHUP)
+    proc.join(10)
+    assert proc.exitcode == worker.TERMINATED
+    assert _leftovers(tmp_path) == []
+
+
 def _idle_for_a_second(folder: Path) -> None:
     worker.init()
     worker.call(lambda p: p.touch(), folder / "first-step-ran")

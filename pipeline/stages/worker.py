@@ -72,14 +72,23 @@ def call(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
     finally:
         _state["in_step"] = False
         if _state["terminated"]:
-            os._exit(TERMINATED)
+            _end()
+
+
+def _end() -> None:
+    """End the worker now, removing the temporary files of writers its step left suspended
+    (a writer interrupted between creating its file and entering its clean-up)."""
+    from pipeline.atomic import discard_live
+
+    discard_live()
+    os._exit(TERMINATED)
 
 
 def _on_signal(signum: int, _frame: Any) -> None:
     _state["terminated" if signum in STOPS else "interrupted"] = True
     if not _state["in_step"]:
         if signum in STOPS:
-            os._exit(TERMINATED)
+            _end()
         return  # Ctrl-C: the main process shuts the pool down
     if _state["unwinding"]:  # the step's clean-up runs to its end first
         return
