@@ -19,8 +19,23 @@ The response after its largest excursion is modelled as a damped sine,
   ``A``, ``phi``, ``c`` linear, ``sigma`` and ``w_d`` by ``scipy.optimize.least_squares``);
   ``zeta = sigma / w_n``. Standard deviations from the fit's covariance
   ``s^2 (J^T J)^-1``.
+- **Is it a decay at all**: a record without excitation may be a release or an impact, or an
+  ambient (wind, traffic) or random response. The analysis needs the former: the RMS over the
+  first tenth of the record after its largest excursion must be at least
+  ``DECAY_RMS_RATIO`` (3) times that over its last quarter. A stationary random response gives
+  a ratio near 1 (0.98 to 1.56 on 20 ambient and white-noise channels of real structures); a
+  decay recorded over more than about 1.5 time constants gives more (4.8 to 92 on the real
+  free decays and impacts). Otherwise every estimate is NaN, the settling time included, and
+  ``is_decay`` is False.
+- **A fit that fails** (it runs to a bound: no single damped sine fits, as for several modes
+  beating or a multi-modal impact response) leaves every frequency and damping estimate NaN: the
+  crossings' frequency of such a record is no natural frequency.
 - **Settling time**: from ``start_s`` to the first sample after the last one with
-  ``|x| > band x peak``. Its resolution is half a damped period (the envelope is only seen at
+  ``|x| > band x peak``; not given when the band is narrower than ``BAND_NOISE_RATIO`` (2)
+  times the noise (robust sigma of the record's last quarter after the peak: Gaussian noise
+  leaves a 2-sigma band on 5 % of its samples, so the last exit would mark the record's end),
+  and said when a second event (another impact) leaves the band after a long settled stretch.
+  Its resolution is half a damped period (the envelope is only seen at
   the crests) or the largest sampling step, whichever is longer; it is a number at any rate.
 
 Accuracy (held by ``tests/test_signal_free_decay.py``: damped sines at f_n = 3 Hz, zeta = 0.02
@@ -43,6 +58,8 @@ from pipeline.signal._checks import InsufficientSignalError
 MIN_SAMPLES_PER_CYCLE = 3.0
 MIN_CYCLES = 3
 NOISE_CYCLES = 10.0  # cycles with an amplitude below this many noise sigmas are left out
+BAND_NOISE_RATIO = 2.0  # a settling band narrower than this many noise sigmas is noise's
+DECAY_RMS_RATIO = 3.0  # RMS of the first tenth after the largest excursion / of the last quarter
 
 
 @dataclass(frozen=True)
@@ -62,6 +79,8 @@ class FreeDecay:
     settling_time_s: float
     settling_time_resolution_s: float
     problems: tuple[str, ...] = ()
+    is_decay: bool = True  # False: an ambient or random response, no decay to analyse
+    band_in_noise: bool = False  # True: the settling band is noise's; no settling time
 
 
 def _crossing_frequency(t: FloatArray, x: FloatArray, noise: float) -> float:
@@ -164,7 +183,21 @@ def _settling(t: FloatArray, x: FloatArray, start_s: float, band: float) -> tupl
     last = int(outside[-1])
     if last + 1 >= t.size:
         return float("nan"), ["settling time: the decay is still outside the band at the end"]
-    return float(t[last + 1] - start_s), []
+    problems = []
+    # a second event (another impact, a knock) after the response had settled: the band is
+    # left again after a long quiet stretch; the settling time then runs to the last decay
+    gaps = np.diff(t[outside])
+    if gaps.size:
+        k = int(np.argmax(gaps))
+        before, later = np.max(np.abs(x[outside[: k + 1]])), np.max(np.abs(x[outside[k + 1 :]]))
+        if gaps[k] > 0.2 * (t[-1] - start_s) and min(before, later) > 0.3 * peak:
+            problems.append(
+                f"settling time: the response settled at {t[outside[k] + 1] - start_s:.4g} s, "
+                f"then a second event at {t[outside[k + 1]]:.4g} s (up to "
+                f"{100 * later / peak:.0f} % of the peak) left the band "
+                "again: several impacts in one record; the settling time runs to the last one"
+            )
+    return float(t[last + 1] - start_s), problems
 
 
 def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float = 0.0) -> FreeDecay:
@@ -215,11 +248,34 @@ def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float =
     # would stretch it, and their sparse crossings would pull the frequency down
     strong = np.abs(seg) > max(3.0, np.sqrt(2.0 * np.log(seg.size)) + 1.0) * noise
     last_strong = int(np.flatnonzero(strong)[-1]) if strong.any() else seg.size - 1
+    level = band * float(np.max(np.abs(y[after])))
+    if np.isfinite(settling) and level < BAND_NOISE_RATIO * noise:
+        problems = [p for p in problems if not p.startswith("settling")]
+        problems.append(
+            f"settling time: the band ({level:.3g}) is only {level / noise:.2g} times the noise "
+            f"(robust sigma {noise:.3g} of the record's end): noise alone leaves it, so its last "
+            "exit says how long the record is, not when the decay ended; not given (widen "
+            "settling_band)"
+        )
+        settling = nan
+    in_noise = bool(problems and "noise alone leaves it" in problems[-1])
     centred = seg - np.median(tail)
+    head = centred[: max(8, seg.size // 10)]
+    ratio = float(np.sqrt(np.mean(head**2)) / max(np.sqrt(np.mean((tail - np.median(tail)) ** 2)),
+                                                 1e-300))  # fmt: skip
+    if ratio < DECAY_RMS_RATIO:
+        problems = [
+            f"no free decay: after its largest excursion (at {t[i0]:.4g} s) the response's RMS "
+            f"over the next tenth of the record is {ratio:.2f} times that over its last quarter "
+            f"(a decay gives more than {DECAY_RMS_RATIO:g}): an ambient or random response, so no "
+            "natural frequency, damping ratio or settling time is given"
+        ]
+        return FreeDecay(nan, nan, nan, nan, nan, nan, nan, 0, nan, float(t[i0]), nan,
+                         nan, tuple(problems), is_decay=False)  # fmt: skip
     fd0 = _crossing_frequency(tau[: last_strong + 1], centred[: last_strong + 1], noise)
     step = float(np.max(np.diff(t))) if t.size > 1 else nan
     empty = FreeDecay(nan, nan, nan, nan, nan, nan, nan, 0, nan, float(t[i0]), settling,
-                      step, tuple(problems))  # fmt: skip
+                      step, tuple(problems), band_in_noise=in_noise)  # fmt: skip
     if not np.isfinite(fd0) or fd0 <= 0:
         problems.append("free decay: fewer than two oscillation cycles above the noise")
         return FreeDecay(**{**empty.__dict__, "problems": tuple(problems)})
@@ -250,10 +306,12 @@ def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float =
     if not 0 < sigma < 0.99 * wd0 or not 0.71 * wd0 < wd < 1.29 * wd0:
         problems.append(
             "envelope fit: no damped sine fits the decay (the fit ran to its bounds: zeta "
-            f"{zeta_env:.3g}, {wd / (2 * np.pi):.3g} Hz); two beating modes, or no free decay?"
+            f"{zeta_env:.3g}, {wd / (2 * np.pi):.3g} Hz): several modes, or no single-mode "
+            "decay; no natural frequency or damping ratio is given"
         )
-        zeta_env = zeta_env_std = float("nan")
-        sigma, wd = sigma0, 2 * np.pi * fd0
+        return FreeDecay(**{**empty.__dict__, "samples_per_cycle": spc,
+                            "settling_time_resolution_s": resolution,
+                            "problems": tuple(problems)})  # fmt: skip
     fd = wd / (2 * np.pi)
     fn = float(np.hypot(sigma, wd) / (2 * np.pi))
     times, amps, counts = _cycle_amplitudes(tau, centred, fd, noise, sigma)
@@ -286,4 +344,5 @@ def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float =
         settling_time_s=settling,
         settling_time_resolution_s=max(0.5 / fd, step),
         problems=tuple(problems),
+        band_in_noise=in_noise,
     )

@@ -293,6 +293,10 @@ def process_run(
     decays = free_decays(run, src, specs, clean_path, proc.settling_band, table, warnings)
     for name, decay in decays.items():  # the envelope stream needs 8 samples per cycle
         s = summaries[name]
+        if not decay.is_decay or decay.band_in_noise:  # no decay, or a band within the noise
+            s.settling_time_s = float("nan")
+            s.problems = [p for p in s.problems if not p.startswith(("settling", "envelope"))]
+            continue
         if np.isnan(s.settling_time_s) and np.isfinite(decay.settling_time_s):
             s.settling_time_s = decay.settling_time_s
             s.problems = [p for p in s.problems if not p.startswith(("settling", "envelope"))]

@@ -6,7 +6,8 @@
   warning states what the grid would have cost.
 - A run without steady excitation (no ``excitation_hz``: a release or an impact) gets the
   free-decay analysis of :mod:`pipeline.signal.free_decay` on each non-table channel, on the
-  recorded samples.
+  recorded samples. A channel in which that analysis finds no decay (an ambient or random
+  response) has ``response_kind = "ambient"`` and no settling time.
 """
 
 from __future__ import annotations
@@ -114,8 +115,11 @@ def decay_columns(data: Any, name: str, table: str | None) -> dict[str, Any]:
     """The metrics-table columns of the free-decay analysis (NaN where it does not apply),
     and the settling time's resolution (half a period of the envelope, either kind)."""
     decay = data.decays.get(name)
+    kind = "forced" if data.excitation_hz is not None else "free_decay"
+    if decay is not None and not decay.is_decay:
+        kind = "ambient"
     row: dict[str, Any] = {
-        "response_kind": "forced" if data.excitation_hz is not None else "free_decay",
+        "response_kind": kind,
         **{col: float("nan") for col in FREE_DECAY_COLUMNS},
         "settling_time_resolution_s": float("nan"),
     }
