@@ -59,7 +59,7 @@ def test_noise_alone_is_not_a_gross_error_but_spikes_are() -> None:
     assert res.outlier[spikes].all()
     assert res.count - spikes.size <= 2  # the floor: about one false alarm per record
     # without the floor the same 3-sigma Hampel filter calls dozens of noise samples errors
-    assert hampel(x, 25, 3.0).count > spikes.size + 50
+    assert hampel(x, 25, 3.0).count > spikes.size + 30
 
 
 def test_quantised_tail_and_crests_stay() -> None:

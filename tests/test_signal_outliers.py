@@ -14,7 +14,7 @@ from pipeline.signal import (
     noise_flag_rate,
     window_samples,
 )
-from pipeline.signal.outliers import MAD_TO_SIGMA
+from pipeline.signal.outliers import ISOLATION, MAD_TO_SIGMA
 
 FS = 12800.0
 NOISE = 0.02
@@ -22,7 +22,8 @@ CLEAN_CHANGED_MAX = 0.01  # stated bound: at most 1 % of clean samples replaced
 
 
 def _reference_hampel(x: np.ndarray, w: int, threshold: float) -> np.ndarray:
-    """Brute force: the exact per-window median and MAD at every sample, mirrored ends."""
+    """Brute force: the exact per-window median and MAD at every sample, mirrored ends; a
+    flagged sample stands out from the mean of its two neighbours (ISOLATION)."""
     h = w // 2
     padded = np.pad(x, h, mode="symmetric")
     flags = np.zeros(x.size, dtype=bool)
@@ -30,7 +31,9 @@ def _reference_hampel(x: np.ndarray, w: int, threshold: float) -> np.ndarray:
         win = padded[i : i + w]
         m = np.median(win)
         mad = np.median(np.abs(win - m))
-        flags[i] = abs(x[i] - m) > threshold * MAD_TO_SIGMA * mad
+        jump = abs(x[i] - 0.5 * (padded[i + h - 1] + padded[i + h + 1]))
+        dev = abs(x[i] - m)
+        flags[i] = dev > threshold * MAD_TO_SIGMA * mad and jump > ISOLATION * dev
     return flags
 
 
@@ -44,6 +47,20 @@ def test_window_samples_rounds_to_odd() -> None:
     assert window_samples(0.002, 12800) == 25
     assert window_samples(0.002, 1000) == 3
     assert window_samples(0.01, 1000) == 11
+
+
+def test_a_smooth_crest_or_hump_is_kept_a_spike_is_not() -> None:
+    """Three-sample humps as in real records (a shaker table, a tower accelerometer): the
+    middle sample departs from the window median but rides with its neighbours; it is kept.
+    One- and two-sample spikes of the same height are replaced."""
+    x = np.zeros(400)
+    x[100:103] = [0.8, 1.0, 0.8]  # a hump: neighbours' mean 0.8, median 0: jump/dev 0.2
+    x[200] = 1.0  # a spike: jump/dev 1
+    x[300:302] = 1.0  # a two-sample spike: jump/dev 0.5
+    x += 0.001 * np.random.default_rng(1).standard_normal(x.size)
+    flags = hampel(x, 7).outlier
+    assert not flags[99:104].any()
+    assert flags[200] and flags[300] and flags[301]
 
 
 def test_matches_brute_force_exact_mad() -> None:

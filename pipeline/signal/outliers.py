@@ -4,12 +4,15 @@ Definition (held by ``tests/test_signal_outliers.py``): for a window of ``w = 2h
 centred on sample i, ``m_i`` is the window median and ``MAD_i`` the median of ``|x_j - m_i|``
 over the same window (the exact per-window MAD, not the rolling median of ``|x - m|``, which
 under-estimates the spread and replaces several times more clean samples). Sample i is a gross
-error when ``|x_i - m_i| > max(threshold * 1.4826 * MAD_i, floor)``; it is then replaced by
-``m_i``. The ``floor`` (an absolute deviation, unit of ``x``, default 0) keeps a window whose MAD
-is tiny (a few samples, a quantised tail, a crest seen by three samples) from calling ordinary
-samples gross errors; :mod:`pipeline.signal.cleaning` sets it from the channel's own noise. At
-the ends the signal is mirrored (``d c b a | a b c d``), so every sample has a full window and
-no output is NaN.
+error when ``|x_i - m_i| > max(threshold * 1.4826 * MAD_i, floor)`` and it stands out from
+its two neighbours, ``|x_i - (x_{i-1} + x_{i+1}) / 2| > ISOLATION |x_i - m_i|`` (a spike one or
+two samples wide does; a smooth crest, dip or hump of three or more samples, which real
+records hold, does not, and replacing its middle sample alone would cut a notch into it); it
+is then replaced by ``m_i``. The ``floor`` (an absolute deviation, unit of ``x``, default 0)
+keeps a window whose MAD is tiny (a few samples, a quantised tail, a crest seen by three
+samples) from calling ordinary samples gross errors; :mod:`pipeline.signal.cleaning` sets it
+from the channel's own noise. At the ends the signal is mirrored (``d c b a | a b c d``), so
+every sample has a full window and no output is NaN.
 
 The exact MAD is evaluated only where it can matter. In a sorted window ``s_0 <= ... <= s_2h``
 with ``m = s_h``, at least ``h + 1`` samples lie within ``MAD`` of ``m`` and they are contiguous
@@ -36,6 +39,11 @@ MAD_BLOCK_VALUES = 2**21  # window values held at once for the exact MADs (16 MB
 NOISE_RATE_SAMPLES = 2**18
 NOISE_RATE_SEED = 20261213
 KNOWN_SIGMA_WINDOW = 2001
+ISOLATION = 0.4
+"""A flagged sample must depart from the mean of its two neighbours by more than this fraction
+of its departure from the window median: a gross error one or two samples wide does (1 and
+0.5), a crest or dip three or more samples wide does not (a sine's crest seen by 7 samples a
+cycle: 0.31)."""
 
 
 @dataclass(frozen=True)
@@ -151,6 +159,10 @@ def _hampel_core(
             c = cand[i : i + block]
             mad[i : i + block] = np.partition(np.abs(windows[c] - med[c, None]), h, axis=1)[:, h]
         flagged = cand[dev[cand] > np.maximum(limit * mad, floor)]
+        if flagged.size:  # a spike stands out from its neighbours, a crest rides with them
+            xp = np.pad(x, 1, mode="symmetric")
+            jump = np.abs(x[flagged] - 0.5 * (xp[flagged] + xp[flagged + 2]))
+            flagged = flagged[jump > ISOLATION * dev[flagged]]
         if rough_size and flagged.size:  # and beyond what the local roughness explains
             flagged = flagged[dev[flagged] > floor_z * roughness_sigma(x, flagged, rough_size)]
         outlier[flagged] = True
