@@ -227,8 +227,44 @@ def test_iitgn_campaign_ingests_processes_and_reports_first_try(tmp_path: Path) 
     assert 'id="fig-comparison"' in html
     metrics = pd.read_parquet(tmp_path / "processed" / "iitgn-free-decay" / "metrics.parquet")
     head = headline_reduction(metrics.set_index("run").loc["with"].to_dict())
-    assert head is not None and f"by {head.value_pct:.1f} %" in text  # summary = Table 1
+    assert head is not None and f"by {head.value_pct:+.1f} %" in text  # summary = Table 1
+    # the envelope fit's +7 % is within the estimates' uncertainty and the logarithmic
+    # decrement moves the other way: the summary does not claim a damping increase
+    assert "its damping ratio differs by +" in text and "raises the frame's damping" not in text
+    assert "these records show no clear change in damping" in text
+    assert "its peak falls by 28.9 % (a free decay's peak is set by how far it was released" in text
     for command in ("simulate", "fit", "tune"):
         result = runner.invoke(app, [*root, command, str(IITGN)])
         assert result.exit_code == 1, command
         assert "stand is missing: the campaign has no [stand]" in result.output
+
+
+@pytest.mark.parametrize(
+    ("direction", "value", "verb", "past"),
+    [("reduction", 40.9, "reduces", "falls"), ("reduction", -40.9, "raises", "rises"),
+     ("increase", 7.2, "raises", "rises"), ("increase", -7.2, "reduces", "falls")],
+)  # fmt: skip
+def test_a_negative_change_is_said_the_other_way(
+    direction: str, value: float, verb: str, past: str
+) -> None:
+    """ "its peak falls by -40.9 %" says the opposite of what happened: the verb carries the
+    direction, the number its size."""
+    from pipeline.report.headline import Headline
+
+    head = Headline("reduction_peak_pct", "peak", direction, value)
+    assert (head.verb, head.verb_past, head.magnitude_pct) == (verb, past, abs(value))
+
+
+def test_damping_change_within_the_uncertainty_is_not_claimed() -> None:
+    from pipeline.report.headline import damping_evidence
+
+    ref = {"damping_ratio_envelope": 0.0281, "damping_ratio_envelope_std": 0.0010,
+           "damping_ratio_logdec": 0.0289}  # fmt: skip
+    close = {"damping_ratio_envelope": 0.0302, "damping_ratio_envelope_std": 0.0011,
+             "damping_ratio_logdec": 0.0286}  # fmt: skip
+    shown, note = damping_evidence(close, ref)
+    assert not shown
+    assert "within twice" in note and "the other way" in note
+    clear = {"damping_ratio_envelope": 0.0600, "damping_ratio_envelope_std": 0.0012,
+             "damping_ratio_logdec": 0.0590}  # fmt: skip
+    assert damping_evidence(clear, ref) == (True, "")

@@ -11,7 +11,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
-from pipeline.report import details, headline, model_view, sections, tables
+from pipeline.report import cleaning_view, details, headline, model_view, sections, tables
 from pipeline.report import study as study_view
 from pipeline.report.adaptive import adaptive_section
 from pipeline.report.figure_files import read_campaign_figures, read_run_figures
@@ -38,9 +38,9 @@ def _summary(campaign: Campaign, metrics: Any, view: Any) -> dict[str, Any]:
                 "headline": head,
                 "value": tables.fmt(row.get(column), 2),
                 "ref_value": tables.fmt(ref.get(column), 2),
-                "peak_reduction": tables.fmt(row.get("reduction_peak_pct"), 1)
+                "peak": headline.headline_of(row, "reduction_peak_pct")
                 if head.column != "reduction_peak_pct"
-                else "–",
+                else None,
             }
         )
     design = view.tuned_length_m if view else None
@@ -118,7 +118,10 @@ def _outlier_filter_text(inputs: ReportInputs) -> str:
     ]
     lengths = sorted({name for _, name, s in specs if s.reason == LENGTH_NOT_CLEANED})
     if skipped:
-        parts.append("not applied to " + "; ".join(skipped))
+        parts.append(
+            f"not applied to {len(skipped)} channel{'s' if len(skipped) > 1 else ''} (left as "
+            "recorded; the table below says per channel what was done and why)"
+        )
     if lengths:
         parts.append(
             f"not applied to the cable-length channel {', '.join(lengths)} of any run (a slow "
@@ -192,6 +195,7 @@ def _number(context: dict[str, Any]) -> None:
     fig_no, tab_no = 0, 0
     for key in (
         "summary_tables",
+        "cleaning_tables",
         "time_histories",
         "comparisons",
         "spectra",
@@ -283,6 +287,9 @@ def build_context(campaign: Campaign, layout: Layout) -> dict[str, Any]:
     epoch = source_date_epoch(inputs)
     origin = sections.campaign_origin(inputs)
     expected = headline.expected_table(campaign, inputs.metrics, origin)
+    cleaned = sections.safely(
+        inputs.missing, "outlier-filter table", cleaning_view.cleaning_table, inputs
+    )
     virtual = sorted(rid for rid, o in run_origins(inputs).items() if o == "virtual stand")
     context = {
         "campaign": campaign,
@@ -293,6 +300,7 @@ def build_context(campaign: Campaign, layout: Layout) -> dict[str, Any]:
         "summary": _summary(campaign, inputs.metrics, view),
         "summary_tables": [headline.headline_table(campaign, inputs.metrics, origin)]
         + ([expected] if expected else []),
+        "cleaning_tables": [cleaned] if cleaned else [],
         "origin": origin,
         "virtual_runs": virtual,
         "simulates": campaign.simulates,

@@ -48,14 +48,25 @@ class Headline:
     value_pct: float
 
     @property
+    def _up(self) -> bool:
+        """True when the run's metric is above its reference's."""
+        return (self.direction == "increase") == (self.value_pct >= 0)
+
+    @property
     def verb(self) -> str:
-        """ "reduces" or "raises" (the run against its reference; a negative value is the
-        opposite change)."""
-        return "reduces" if self.direction == "reduction" else "raises"
+        """ "reduces" or "raises": the run's change against its reference, whichever way it
+        went (a negative reduction raises), to be read with :attr:`magnitude_pct`."""
+        return "raises" if self._up else "reduces"
 
     @property
     def verb_past(self) -> str:
-        return "falls" if self.direction == "reduction" else "rises"
+        """ "falls" or "rises", as :attr:`verb`."""
+        return "rises" if self._up else "falls"
+
+    @property
+    def magnitude_pct(self) -> float:
+        """The size of the change in percent (its direction is in the verb)."""
+        return abs(self.value_pct)
 
     @property
     def text(self) -> str:
@@ -73,6 +84,21 @@ def headline_reduction(row: dict[str, Any]) -> Headline | None:
         value = number(row.get(column))
         if value is not None:
             return Headline(column, basis, direction, value)
+    return None
+
+
+def setting_text(run: Run) -> str | None:
+    """The run's label, else its pendulum setting; None for foreign data without a label (its
+    damper setting is not known, so "free" would be a guess)."""
+    return run.label or (run.pendulum if run.has_damper_setting else None)
+
+
+def headline_of(row: dict[str, Any], column: str) -> Headline | None:
+    """The row's change in one of the headline columns (None when it has no value)."""
+    for col, basis, direction in FREE_DECAY_BASES + FORCED_BASES:
+        value = number(row.get(col))
+        if col == column and value is not None:
+            return Headline(col, basis, direction, value)
     return None
 
 
@@ -130,7 +156,7 @@ def _columns(campaign: Campaign) -> list[tuple[str, Any, str]]:
 
     out = [
         ("Run", lambda run, f, t: text_cell(run.id), "always"),
-        ("Setting", lambda run, f, t: text_cell(run.label or run.pendulum), "always"),
+        ("Setting", lambda run, f, t: text_cell(setting_text(run)), "always"),
         ("Length (cm)", lambda run, f, t: _length_text(run), "setting"),
         ("Excitation, nominal (Hz)", lambda run, f, t: num_cell(run.excitation_hz, 2), "excited"),
         ("Excitation, measured (Hz)", excitation, "excited"),
@@ -212,6 +238,7 @@ def comparisons(campaign: Campaign, metrics: Any) -> list[dict[str, Any]]:
         if head is None:
             continue
         ref_row = frames.get(run.reference, {})
+        damping = damping_evidence(row, ref_row)
         others = []
         for column, basis, direction in FREE_DECAY_BASES if is_free_decay(row) else FORCED_BASES:
             value = number(row.get(column))
@@ -227,9 +254,41 @@ def comparisons(campaign: Campaign, metrics: Any) -> list[dict[str, Any]]:
                 "ref_peak": number(ref_row.get("peak_m_s2")),
                 "zeta": number(row.get("damping_ratio_envelope")),
                 "ref_zeta": number(ref_row.get("damping_ratio_envelope")),
+                "free_decay": is_free_decay(row),
+                "damping_shown": damping[0],
+                "damping_note": damping[1],
             }
         )
     return out
+
+
+def damping_evidence(row: dict[str, Any], ref_row: dict[str, Any]) -> tuple[bool, str]:
+    """(whether the records show the damping-ratio change, what qualifies it).
+
+    The change is shown when the envelope-fit ratios differ by more than twice their combined
+    standard deviation and the logarithmic decrement, where both runs have one, moves the same
+    way; otherwise the note says which test it fails, with the numbers."""
+    z, zs = number(row.get("damping_ratio_envelope")), number(row.get("damping_ratio_envelope_std"))
+    r, rs = (
+        number(ref_row.get("damping_ratio_envelope")),
+        number(ref_row.get("damping_ratio_envelope_std")),
+    )
+    if z is None or r is None:
+        return False, ""
+    notes = []
+    if zs is not None and rs is not None:
+        combined = (zs**2 + rs**2) ** 0.5
+        if abs(z - r) <= 2.0 * combined:
+            notes.append(
+                f"the difference, {z - r:+.4f}, is within twice the two estimates' combined "
+                f"standard deviation (±{combined:.4f})"
+            )
+    zl, rl = number(row.get("damping_ratio_logdec")), number(ref_row.get("damping_ratio_logdec"))
+    if zl is not None and rl is not None and (zl - rl) * (z - r) <= 0:
+        notes.append(f"the logarithmic decrement gives ζ {rl:.4f} → {zl:.4f}, the other way")
+    if not notes:
+        return True, ""
+    return False, " and ".join(notes) + ": these records show no clear change in damping"
 
 
 def expected_table(campaign: Campaign, metrics: Any, origin: str) -> Table | None:
@@ -247,7 +306,7 @@ def expected_table(campaign: Campaign, metrics: Any, origin: str) -> Table | Non
         rows.append(
             [
                 text_cell(run.id),
-                text_cell(run.label or run.pendulum),
+                text_cell(setting_text(run)),
                 num_cell(run.expected_peak_m_s2, 2),
                 text_cell(run.expected_note or None),
                 num_cell(peak, 2),

@@ -71,6 +71,13 @@ def safely(
         return None
 
 
+def _setting_suffix(run: Any) -> str:
+    from pipeline.report.headline import setting_text
+
+    text = setting_text(run)
+    return f" ({text})" if text else ""
+
+
 def channel_name(campaign: Campaign, role: str) -> str | None:
     channel = campaign.channel_for_role(role)
     return channel.name if channel else None
@@ -230,7 +237,7 @@ def _time_history_caption(
     how = "as a min/max envelope over the whole run" if long else "every sample of the run"
     start = f"the release at {run.activation_s:g} s" if released else "the start"
     text = (
-        f"Run {run.id} ({run.label or run.pendulum}): {' and '.join(drawn)} "
+        f"Run {run.id}{_setting_suffix(run)}: {' and '.join(drawn)} "
         f"acceleration, {origin}, {kind} signal, {how}"
     )
     if released:

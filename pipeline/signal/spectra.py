@@ -156,7 +156,10 @@ def spectral_peaks(
     min_relative_height: float = 0.05,
     min_separation_hz: float = 0.2,
 ) -> tuple[FloatArray, FloatArray]:
-    """The largest local maxima of a spectrum (e.g. the two peaks of a split resonance).
+    """The largest local maxima of a spectrum (e.g. the two peaks of a split resonance), each
+    frequency refined between bins by a parabola through the log-values of the peak bin and its
+    two neighbours (as :func:`interpolated_peak_hz`): a Welch PSD's bins are often wider than
+    the shift a damper or a detuned crank causes, and a bin's centre is no measured frequency.
 
     Parameters
     ----------
@@ -172,7 +175,7 @@ def spectral_peaks(
     Returns
     -------
     peak_frequency_hz, peak_values : ndarray
-        Sorted by decreasing value.
+        Sorted by decreasing value; the frequencies refined, the values those of the peak bins.
     """
     from scipy.signal import find_peaks
 
@@ -182,7 +185,14 @@ def spectral_peaks(
     distance = max(1, round(min_separation_hz / df))
     idx, _ = find_peaks(v, height=min_relative_height * v.max(), distance=distance)
     idx = idx[np.argsort(v[idx])[::-1][:max_peaks]]
-    return f[idx], v[idx]
+    refined = f[idx].astype(float)
+    for j, k in enumerate(idx):
+        if 0 < k < v.size - 1 and np.all(v[k - 1 : k + 2] > 0):
+            la, lb, lc = np.log(v[k - 1 : k + 2])
+            denom = la - 2 * lb + lc
+            if denom < 0:
+                refined[j] = f[k] + 0.5 * (la - lc) / denom * df
+    return refined, v[idx]
 
 
 def interpolated_peak_hz(
