@@ -34,7 +34,7 @@ from pipeline.signal.outliers import HampelResult
 from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces, write_campaign_tables
 from pipeline.stages.progress import Advance, Progress, run_progress
-from pipeline.stages.recorded import free_decays, use_recorded_amplitudes
+from pipeline.stages.recorded import MAX_DECAY_SAMPLES, free_decays, use_recorded_amplitudes
 from pipeline.stages.run_data import ProcessResult, RunData, read_run_data, write_run_data
 from pipeline.store import (
     READ_OPTIONS,
@@ -297,7 +297,10 @@ def process_run(
             s.settling_time_s = float("nan")
             s.problems = [p for p in s.problems if not p.startswith(("settling", "envelope"))]
             continue
-        if np.isnan(s.settling_time_s) and np.isfinite(decay.settling_time_s):
+        # the decay analysis's settling time is taken on the recorded samples, with the
+        # resolution the metrics table states; the envelope stream's where it did not see all
+        whole = src.samples <= MAX_DECAY_SAMPLES
+        if np.isfinite(decay.settling_time_s) and (whole or np.isnan(s.settling_time_s)):
             s.settling_time_s = decay.settling_time_s
             s.problems = [p for p in s.problems if not p.startswith(("settling", "envelope"))]
     for name, s in summaries.items():
