@@ -8,16 +8,19 @@ misspelt key silently ignored is the worst bug a lab configuration can have.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from pipeline.config_adaptive import AdaptiveStudy
 from pipeline.config_foreign import acquisition_from_runs, check_needs
 from pipeline.config_rules import ID_PATTERN, Section, check_limits, combined_message, id_problem
 from pipeline.config_stand import (
+    StandActuator,
     check_channel_keys,
     check_run_policy,
     daqmx_channel_keys,
@@ -25,6 +28,9 @@ from pipeline.config_stand import (
     run_policy_keys,
 )
 from pipeline.errors import ConfigError
+
+if TYPE_CHECKING:
+    from pipeline.model import StandParameters
 
 ROLES = ("table", "frame", "pendulum", "length", "other")
 PENDULUM_STATES = ("free", "absent", "locked")
@@ -83,7 +89,7 @@ class Acquisition:
     channels: tuple[Channel, ...]
     virtual: Virtual = field(default_factory=Virtual)
     declared: bool = True
-    actuator: Any = None  # StandActuator (pipeline.config_stand): [acquisition.actuator]
+    actuator: StandActuator | None = None  # [acquisition.actuator]
 
 
 @dataclass(frozen=True)
@@ -159,7 +165,7 @@ class Campaign:
     acquisition: Acquisition
     processing: Processing
     runs: tuple[Run, ...]
-    studies: tuple[Any, ...]  # Study, or AdaptiveStudy (pipeline.config_adaptive)
+    studies: tuple[Study | AdaptiveStudy, ...]
     document: Mapping[str, Any] = field(repr=False, compare=False, default_factory=dict)
 
     def run(self, run_id: str) -> Run:
@@ -168,6 +174,14 @@ class Campaign:
                 return run
         known = ", ".join(r.id for r in self.runs)
         raise ConfigError(f"{self.path}: no run {run_id!r} in this campaign (runs: {known})")
+
+    def stand_parameters(self) -> StandParameters:
+        """The model's parameters, from ``[stand]``."""
+        from pipeline.model import StandParameters  # the model's solvers import scipy
+
+        if self.stand is None:
+            raise ConfigError(f"{self.path}: no [stand]: the model's parameters are needed here")
+        return StandParameters(**dataclasses.asdict(self.stand))
 
     @property
     def simulates(self) -> bool:
@@ -180,7 +194,10 @@ class Campaign:
 
     def duration_s(self, run: Run) -> float:
         """How long aptmd records ``run``: its own ``duration_s``, else [acquisition]'s."""
-        return float(run.duration_s or self.acquisition.duration_s)
+        duration = run.duration_s or self.acquisition.duration_s
+        if duration is None:
+            raise ConfigError(f"{self.path}: run {run.id!r}: no duration_s, and no [acquisition]")
+        return float(duration)
 
     def table_amplitude_m_s2(self, run: Run) -> float:
         """The table amplitude for nominal simulation and the virtual stand."""
@@ -304,7 +321,7 @@ def _load_acquisition(path: Path, s: Section) -> Acquisition:
             "must list at least one channel",
             "add [[acquisition.channels]] blocks with name and role",
         )
-    channels = []
+    channels: list[Channel] = []
     for i, item in enumerate(raw_channels):
         c = Section(path, f"acquisition.channels[{i}]", item, s.problems)
         name, role = c.get("name", "string", id=True), c.get("role", "string", choices=ROLES)
@@ -437,12 +454,14 @@ def _load_runs(
     return tuple(runs)
 
 
-def _load_studies(path: Path, items: Any, problems: list[str] | None = None) -> tuple[Study, ...]:
+def _load_studies(
+    path: Path, items: Any, problems: list[str] | None = None
+) -> tuple[Study | AdaptiveStudy, ...]:
     if not isinstance(items, list):
         raise ConfigError(
             f"{path}: studies = {items!r}: must be an array of tables; write [[studies]] blocks"
         )
-    studies = []
+    studies: list[Study | AdaptiveStudy] = []
     for i, item in enumerate(items):
         s = Section(path, f"studies[{i}]", item, problems)
         if item.get("kind") == "adaptive":

@@ -6,11 +6,15 @@ with a policy), reported with every other problem of the file at once."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.config_rules import ID_PATTERN
 from pipeline.config_stand import check_policy_needs
 from pipeline.errors import ConfigError
+
+if TYPE_CHECKING:
+    from pipeline.config import Acquisition, Run, Stand, Study
+    from pipeline.config_adaptive import AdaptiveStudy
 
 
 def acquisition_from_runs(path: Path, items: Any) -> Any:
@@ -23,7 +27,8 @@ def acquisition_from_runs(path: Path, items: Any) -> Any:
     for i, item in enumerate(items if isinstance(items, list) else []):
         for what in ("columns", "units"):
             mapping = item.get(what) if isinstance(item, dict) else None
-            for name in mapping if isinstance(mapping, dict) else ():
+            mapping = mapping if isinstance(mapping, dict) else {}
+            for name in mapping:
                 if name in names:
                     continue
                 if not isinstance(name, str) or not ID_PATTERN.match(name) or name == "time_s":
@@ -39,10 +44,10 @@ def acquisition_from_runs(path: Path, items: Any) -> Any:
 
 def check_needs(
     path: Path,
-    stand: Any,
-    acquisition: Any,
-    runs: tuple[Any, ...],
-    studies: tuple[Any, ...],
+    stand: Stand | None,
+    acquisition: Acquisition,
+    runs: tuple[Run, ...],
+    studies: tuple[Study | AdaptiveStudy, ...],
     problems: list[str],
 ) -> None:
     """What a campaign needs for what it asks: channels; an ``[acquisition]`` for runs aptmd

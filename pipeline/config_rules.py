@@ -11,9 +11,13 @@ import difflib
 import math
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from pipeline.errors import ConfigError
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Study
+    from pipeline.config_adaptive import AdaptiveStudy
 
 ID_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*\Z")
 ID_MAX_CHARS = 64
@@ -172,9 +176,8 @@ def check_value(section: Section, name: str, value: Any, kind: str, rules: dict[
         choices = rules.get("choices")
         if choices and value not in choices:
             section.fail(key, value, f"must be one of {', '.join(choices)}", "pick one of those")
-        if rules.get("id") and not ID_PATTERN.match(value):
-            section.fail(key, value, *id_problem(value))
-        if rules.get("id") and name in ("id", "reference") and (problem := id_problem(value)):
+        problem = id_problem(value) if rules.get("id") else None
+        if problem and (name in ("id", "reference") or not ID_PATTERN.match(value)):
             section.fail(key, value, *problem)  # campaign and run ids name folders and files
     elif kind == "mapping":
         if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
@@ -195,7 +198,7 @@ MAX_LENGTH_M = 100.0
 overflow the model's matrices."""
 
 
-def check_limits(campaign: Any, path: Path | None = None) -> None:
+def check_limits(campaign: Campaign, path: Path | None = None) -> None:
     """Sanity limits of a loaded campaign against what its backend and the model can do:
     rates, durations, samples per run, activation times within the run, cable lengths.
 
@@ -212,8 +215,10 @@ def check_limits(campaign: Any, path: Path | None = None) -> None:
     acq = getattr(campaign, "acquisition", None)
     if acq is not None and not acq.declared:
         acq = None  # channels declared by the runs alone: nothing is recorded
-    rate = None if acq is None else float(acq.sample_rate_hz)
+    rate: float | None = None
     if acq is not None:
+        assert acq.sample_rate_hz is not None and acq.duration_s is not None  # declared
+        rate = float(acq.sample_rate_hz)
         # daqmx: the device's own maximum (NI-9230: 12.8 kS/s) is checked when the task is
         # configured (acquire.daqmx), since another C-series module may be faster
         if acq.backend != "daqmx" and rate > VIRTUAL_MAX_RATE_HZ:
@@ -239,6 +244,7 @@ def check_limits(campaign: Any, path: Path | None = None) -> None:
                  "is ingested: its recording's length is its own)", "remove it")  # fmt: skip
         if run.source is not None or acq is None:
             continue  # ingested: the recording's own length is known only when it is read
+        assert rate is not None and acq.duration_s is not None
         duration = float(run.duration_s or acq.duration_s)
         duration_key = "duration_s" if run.duration_s else "acquisition.duration_s"
         if run.duration_s is not None:
@@ -265,9 +271,11 @@ def check_limits(campaign: Any, path: Path | None = None) -> None:
     for i, study in enumerate(campaign.studies):
         key = f"studies[{i}]"
         if study.kind == "adaptive":  # pipeline.config_adaptive checks its own keys
-            _check_duration(fail, f"{key}.duration_s", float(study.duration_s),
-                            study.sample_rate_hz or rate)  # fmt: skip
+            adaptive = cast("AdaptiveStudy", study)
+            _check_duration(fail, f"{key}.duration_s", float(adaptive.duration_s),
+                            adaptive.sample_rate_hz or rate)  # fmt: skip
             continue
+        study = cast("Study", study)
         if study.length_m > MAX_LENGTH_M:
             fail(
                 f"{key}.length_m",

@@ -6,8 +6,9 @@ value, the rule and a fix."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.config_adaptive import (
     DRIFTS,
@@ -18,6 +19,9 @@ from pipeline.config_adaptive import (
     mechanics,
 )
 from pipeline.config_rules import Section
+
+if TYPE_CHECKING:
+    from pipeline.config import Acquisition, Channel, Run
 
 RUN_POLICIES = ("nominal", "peak-picking", "zero-crossing")
 """Policies a recorded run can have in its loop: those that see only what the stand measures."""
@@ -100,13 +104,13 @@ def run_policy_keys(r: Section) -> dict[str, Any]:
     }
 
 
-def run_setting(run: Any, name: str) -> Any:
+def run_setting(run: Run, name: str) -> Any:
     """A policy or drift key of a run, or its default."""
     value = getattr(run, name)
     return RUN_DEFAULTS[name] if value is None else value
 
 
-def check_run_policy(r: Section, key: str, run: Any) -> None:
+def check_run_policy(r: Section, key: str, run: Run) -> None:
     """The rules of a run's policy keys, each with the key to change."""
     if run.policy is None:
         for name in POLICY_KEYS + DRIFT_KEYS:
@@ -136,14 +140,14 @@ LENGTH_KEYS = ("sensitivity_v_per_m", "offset_v", "range_v")
 ACCEL_KEYS = ("sensitivity_mv_per_g", "range_g", "iepe_current_ma")
 
 
-def daqmx_channel_keys(channel: Any) -> tuple[str, ...]:
+def daqmx_channel_keys(channel: Channel) -> tuple[str, ...]:
     """The keys the daqmx backend needs on a channel of this role."""
     if channel.role == "length":
         return ("physical_channel", "sensitivity_v_per_m")
     return ("physical_channel", "sensitivity_mv_per_g", "range_g")
 
 
-def check_channel_keys(c: Section, key: str, channel: Any) -> None:
+def check_channel_keys(c: Section, key: str, channel: Channel) -> None:
     """An accelerometer's keys on a length channel, or a length sensor's on another, are
     errors (each names the keys the role takes)."""
     given = set(c.table)
@@ -162,7 +166,7 @@ def check_channel_keys(c: Section, key: str, channel: Any) -> None:
                "give the sensor's output in V per m of cable (negative if it falls)")  # fmt: skip
 
 
-def check_policy_needs(acquisition: Any, runs: Any, problems: list[str]) -> None:
+def check_policy_needs(acquisition: Acquisition, runs: Sequence[Run], problems: list[str]) -> None:
     """What a campaign with runs that have a policy needs: a frame channel (what the
     controller sees), a length channel (what the run records of the cable) and, on the daqmx
     backend, an ``[acquisition.actuator]`` output and no imposed drift."""

@@ -12,9 +12,12 @@ from __future__ import annotations
 import datetime as dt
 import os
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from pipeline.config import Channel
 
 READS_PER_S = 10  # hardware reads about ten times a second (design/facts.md)
 
@@ -43,7 +46,7 @@ class RunSource(Protocol):
     """A configured acquisition of one run."""
 
     kind: str  # "daqmx" | "virtual"
-    channels: tuple[Any, ...]  # the campaign's channels, in data order
+    channels: tuple[Channel, ...]  # the campaign's channels, in data order
     requested_rate_hz: float
     actual_rate_hz: float
     total_samples: int

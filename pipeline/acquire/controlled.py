@@ -21,17 +21,20 @@ records the cable length (the produced one on the virtual stand; the sensor's on
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.adaptive.actuator import Actuator
 from pipeline.adaptive.policies import Context, FixedLength, PeakPicking, Policy, ZeroCrossing
 from pipeline.adaptive.scenario import run_drift
 from pipeline.config_stand import StandActuator, run_setting
-from pipeline.model import StandParameters, tuned_length_m
+from pipeline.model import tuned_length_m
 from pipeline.model.drift import FrameDrift
 
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
 
-def stand_actuator(campaign: Any) -> StandActuator:
+
+def stand_actuator(campaign: Campaign) -> StandActuator:
     """``[acquisition.actuator]``, or its defaults (those of ``[studies.actuator]``)."""
     return campaign.acquisition.actuator or StandActuator()
 
@@ -45,10 +48,10 @@ def actuator_model(settings: StandActuator) -> Actuator:
     )  # fmt: skip
 
 
-def run_policy(campaign: Any, run: Any) -> Policy:
+def run_policy(campaign: Campaign, run: Run) -> Policy:
     """The policy a run names, with its update interval, window and band."""
     if run.policy == "nominal":
-        stand = StandParameters(**dataclasses.asdict(campaign.stand))
+        stand = campaign.stand_parameters()
         return FixedLength(tuned_length_m(stand), name="nominal")
     common = {
         "update_s": run_setting(run, "update_s"),
@@ -71,7 +74,7 @@ def output_settings(settings: StandActuator) -> Any:
     )  # fmt: skip
 
 
-def controlled_source(campaign: Any, run: Any, backend: str, *, realtime: bool = False) -> Any:
+def controlled_source(campaign: Campaign, run: Run, backend: str, *, realtime: bool = False) -> Any:
     """The run's source with its policy in the loop (see the module docstring)."""
     settings = stand_actuator(campaign)
     actuator = actuator_model(settings)
@@ -79,7 +82,7 @@ def controlled_source(campaign: Any, run: Any, backend: str, *, realtime: bool =
     if backend == "virtual":
         from pipeline.acquire.virtual_cable import controlled_virtual_source
 
-        drift = run_drift(campaign.stand, run)
+        drift = run_drift(campaign.stand_parameters(), run)
         source = controlled_virtual_source(
             campaign, run, policy, actuator, realtime=realtime, drift=drift
         )
@@ -89,12 +92,12 @@ def controlled_source(campaign: Any, run: Any, backend: str, *, realtime: bool =
     from pipeline.acquire.length_output import ControlledSource, DaqmxLengthOutput
 
     output = DaqmxLengthOutput(output_settings(settings))
-    source = DaqmxSource(campaign, run)
-    stand = StandParameters(**dataclasses.asdict(campaign.stand))
-    frame = next(i for i, c in enumerate(source.channels) if c.role == "frame")
-    context = Context(source.actual_rate_hz, stand, settings.min_length_m, settings.max_length_m)
+    daq = DaqmxSource(campaign, run)
+    stand = campaign.stand_parameters()
+    frame = next(i for i, c in enumerate(daq.channels) if c.role == "frame")
+    context = Context(daq.actual_rate_hz, stand, settings.min_length_m, settings.max_length_m)
     info = {"actuator": {**actuator.describe(), "output": dataclasses.asdict(settings)}}
-    return ControlledSource(source, policy, output, context, frame, info=info)
+    return ControlledSource(daq, policy, output, context, frame, info=info)
 
 
 def _describe(drift: FrameDrift | None) -> dict[str, Any] | None:

@@ -16,12 +16,17 @@ from __future__ import annotations
 import contextlib
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.acquire.base import Chunk, chunk_samples, utc_now_iso
 from pipeline.errors import HardwareError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from pipeline.config import Campaign, Channel, Run
 
 G_M_S2 = 9.80665
 DEFAULT_LENGTH_RANGE_V = 10.0  # a length sensor's input range when range_v is not given
@@ -141,7 +146,9 @@ def list_devices() -> list[DeviceInfo]:
     return [_describe(device) for device in _local_devices(nidaqmx)]
 
 
-def check_configuration(channels: Any, rate_hz: float, devices: list[DeviceInfo]) -> list[str]:
+def check_configuration(
+    channels: Sequence[Channel], rate_hz: float, devices: list[DeviceInfo]
+) -> list[str]:
     """Every way the campaign's channels and rate disagree with the devices (empty: all fine)."""
     by_name = {d.name: d for d in devices}
     problems: list[str] = []
@@ -210,9 +217,10 @@ def _rate_problems(device: DeviceInfo, n_channels: int, rate_hz: float) -> list[
     return problems
 
 
-def _scaling(channel: Any) -> tuple[float, float]:
+def _scaling(channel: Channel) -> tuple[float, float]:
     """(factor, shift) from what the driver reads to SI: g to m/s^2, or V to m of cable."""
     if channel.role == "length":
+        assert channel.sensitivity_v_per_m is not None  # a daqmx length channel's key (at load)
         return 1.0 / channel.sensitivity_v_per_m, -channel.offset_v / channel.sensitivity_v_per_m
     return G_M_S2, 0.0
 
@@ -226,9 +234,10 @@ class DaqmxSource:
 
     kind = "daqmx"
 
-    def __init__(self, campaign: Any, run: Any) -> None:
+    def __init__(self, campaign: Campaign, run: Run) -> None:
         self._nidaqmx = nidaqmx = _driver()
         acq = campaign.acquisition
+        assert acq.sample_rate_hz is not None  # a campaign that records declares its rate
         self.channels = acq.channels
         self.requested_rate_hz = float(acq.sample_rate_hz)
         self.warnings: list[str] = []
@@ -268,6 +277,7 @@ class DaqmxSource:
                 )
                 continue
             excitation = ch.iepe_current_ma > 0
+            assert ch.range_g is not None and ch.sensitivity_mv_per_g is not None  # at load
             chan = self.task.ai_channels.add_ai_accel_chan(
                 ch.physical_channel,
                 name_to_assign_to_channel=ch.name,
@@ -309,7 +319,9 @@ class DaqmxSource:
             np.array(v)[:, None] for v in zip(*map(_scaling, self.channels), strict=True)
         )
         self._index = {ch.name: i for i, ch in enumerate(self.channels)}
-        self._index.update({ch.physical_channel: i for i, ch in enumerate(self.channels)})
+        self._index.update(
+            {ch.physical_channel: i for i, ch in enumerate(self.channels) if ch.physical_channel}
+        )
         self._done = 0
 
     def source_info(self) -> dict[str, Any]:

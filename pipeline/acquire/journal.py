@@ -148,7 +148,7 @@ class JournalWriter:
             raise ValueError(
                 f"a chunk must be {self.n_channels} channels x samples, not shape {block.shape}"
             )
-        payload = memoryview(block).cast("B")
+        payload = block.data.cast("B")
         header = RECORD_HEADER.pack(
             RECORD_MAGIC, self.n_channels, block.shape[1], overload_mask, zlib.crc32(payload)
         )

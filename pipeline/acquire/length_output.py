@@ -19,11 +19,11 @@ from __future__ import annotations
 import contextlib
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from pipeline.acquire.base import Chunk
+from pipeline.acquire.base import Chunk, RunSource
 from pipeline.adaptive.policies import Command, Context, Policy
 from pipeline.errors import ConfigError, HardwareError
 
@@ -58,6 +58,14 @@ class ActuatorOutputSettings:
 
     def volts(self, length_m: float) -> float:
         return self.offset_v + self.volts_per_m * length_m
+
+
+class LengthOutput(Protocol):
+    """Where a length command goes: an analog output, or the virtual stand's cable."""
+
+    def open(self, length_m: float) -> None: ...
+    def write(self, length_m: float) -> None: ...
+    def hold(self) -> None: ...
 
 
 class DaqmxLengthOutput:
@@ -126,9 +134,9 @@ class ControlledSource:
     records (sample index, commanded length in m, identified frequency in Hz) per read.
     """
 
-    source: Any
+    source: RunSource
     policy: Policy
-    output: Any
+    output: LengthOutput
     context: Context
     frame_index: int
     commands: list[tuple[int, float, float]] = field(default_factory=list)

@@ -17,7 +17,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +44,10 @@ from pipeline.store import (
     run_rows,
 )
 
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
+    from pipeline.layout import Layout
+
 ChunkCallback = Callable[[Chunk, int], None]
 JOURNAL_MKDIR_TRIES = 100  # each lost only to another run's recording ending at that instant
 
@@ -62,9 +66,9 @@ class RecordResult:
 
 
 def record_run(
-    layout: Any,
-    campaign: Any,
-    run: Any,
+    layout: Layout,
+    campaign: Campaign,
+    run: Run,
     source: RunSource,
     *,
     replace: bool = False,
@@ -94,7 +98,7 @@ def record_run(
         )
 
 
-def _claim(folder: Path, raw_path: Path, campaign: Any, run: Any, replace: bool) -> None:
+def _claim(folder: Path, raw_path: Path, campaign: Campaign, run: Run, replace: bool) -> None:
     """Create the run's journal folder, refusing an existing run or a pending journal."""
     if raw_path.exists() and not replace:
         raise RunExistsError(f"{raw_path}: already recorded; use --replace to record it again")
@@ -128,8 +132,8 @@ def _claim(folder: Path, raw_path: Path, campaign: Any, run: Any, replace: bool)
 def _record_locked(
     folder: Path,
     raw_path: Path,
-    campaign: Any,
-    run: Any,
+    campaign: Campaign,
+    run: Run,
     source: RunSource,
     replace: bool,
     note: str,
@@ -160,7 +164,7 @@ def _record_locked(
 
 
 def _new_manifest(
-    campaign: Any, run: Any, source: RunSource, *, replace: bool, note: str
+    campaign: Campaign, run: Run, source: RunSource, *, replace: bool, note: str
 ) -> dict[str, Any]:
     channels = campaign.acquisition.channels
     meta = run_metadata(
@@ -289,7 +293,7 @@ def _renamed(manifest: dict[str, Any], run_id: str) -> dict[str, Any]:
 
 def _final_meta(
     manifest: dict[str, Any], contents: JournalContents, status: str, disk_full: bool
-) -> dict:
+) -> dict[str, Any]:
     meta = dict(manifest["meta"])
     warnings = list(meta.get("warnings", []))
     if manifest["state"] == "acquiring" and disk_full:
@@ -315,7 +319,7 @@ def _final_meta(
     for name, chunks, first in zip(
         manifest["channels"], contents.overload_chunks, contents.overload_first_sample, strict=True
     ):
-        if chunks:
+        if chunks and first is not None:
             first_s = round(first / rate_hz, 6)
             overloads[name] = {"chunks": chunks, "first_time_s": first_s}
             warnings.append(
@@ -377,7 +381,7 @@ def remove_journal(folder: Path) -> None:
     fsync_dir(parent.parent)
 
 
-def pending_journals(layout: Any, campaign_id: str) -> list[Path]:
+def pending_journals(layout: Layout, campaign_id: str) -> list[Path]:
     """Journal folders of a campaign left by interrupted recordings, sorted by run id."""
     base = layout.raw_dir(campaign_id) / ".journal"
     if not base.is_dir():
@@ -394,7 +398,7 @@ def recovered_run_id(folder: Path) -> str:
     return shortened_id(folder.name)
 
 
-def recover_journal(layout: Any, campaign_id: str, folder: Path) -> RecordResult:
+def recover_journal(layout: Layout, campaign_id: str, folder: Path) -> RecordResult:
     """Finalise one leftover journal of ``campaign_id`` into its raw run (under
     :func:`recovered_run_id`)."""
     manifest = read_manifest(folder)

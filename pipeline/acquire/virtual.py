@@ -32,11 +32,14 @@ import dataclasses
 import math
 import time
 import zlib
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from pipeline.acquire.base import Chunk, chunk_samples, pinned_or_now_iso
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Channel, Run
 
 G_M_S2 = 9.80665
 ADC_BITS = 24
@@ -73,13 +76,16 @@ class CrankTable:
         speed = 1 + self.wobble * np.cos(slow)  # theta' / w0
         accel = -self.wobble * (ww / w0) * np.sin(slow)  # theta'' / w0^2
         lam = self.rod_ratio
-        return -self.amplitude_m_s2 * (
-            speed**2 * (np.cos(theta) + lam * np.cos(2 * theta))
-            + accel * (np.sin(theta) + 0.5 * lam * np.sin(2 * theta))
+        return np.asarray(
+            -self.amplitude_m_s2
+            * (
+                speed**2 * (np.cos(theta) + lam * np.cos(2 * theta))
+                + accel * (np.sin(theta) + 0.5 * lam * np.sin(2 * theta))
+            )
         )
 
 
-def _range_si(channel: Any) -> float:
+def _range_si(channel: Channel) -> float:
     """The channel's ADC range in SI units: +-range_g, or for a length sensor +-range_v over
     its sensitivity (1 m without one)."""
     if channel.role == "length":
@@ -90,16 +96,23 @@ def _range_si(channel: Any) -> float:
     return (channel.range_g or DEFAULT_RANGE_G) * G_M_S2
 
 
+class Structure(Protocol):
+    """What the virtual stand's frame is: its response to the table, chunk by chunk, and the
+    cable's length over those samples."""
+
+    def cable_length_m(self, n: int) -> np.ndarray: ...
+    def response(self, table: np.ndarray, first: int) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 class _Structure:
     """Frame (and pendulum) response, chunk by chunk, through the model's exact stepper."""
 
-    def __init__(self, campaign: Any, run: Any, rate_hz: float) -> None:
-        from pipeline.model.parameters import StandParameters
+    def __init__(self, campaign: Campaign, run: Run, rate_hz: float) -> None:
         from pipeline.model.solve_lti import state_space
         from pipeline.model.stepper import SampledStepper
 
         self._state_space, self._stepper_cls = state_space, SampledStepper
-        self.params = StandParameters(**dataclasses.asdict(campaign.stand))
+        self.params = campaign.stand_parameters()
         self.length_m = run.length_m if run.length_m is not None else 1.0
         self.dt_s = 1.0 / rate_hz
         free = run.pendulum == "free" and self.params.pendulum_mass_kg > 0
@@ -148,14 +161,15 @@ class VirtualSource:
 
     def __init__(
         self,
-        campaign: Any,
-        run: Any,
+        campaign: Campaign,
+        run: Run,
         *,
         realtime: bool = False,
         chunk: int | None = None,
         table: CrankTable | None = None,
     ) -> None:
         acq = campaign.acquisition
+        assert acq.sample_rate_hz is not None  # a campaign that records declares its rate
         self.channels = acq.channels
         self.settings = acq.virtual
         self.requested_rate_hz = self.actual_rate_hz = float(acq.sample_rate_hz)
@@ -168,7 +182,7 @@ class VirtualSource:
         self._noise = [np.random.default_rng(s) for s in streams[: len(self.channels)]]
         self._spikes = [np.random.default_rng(s) for s in streams[len(self.channels) :]]
         self.table = table or self._crank(campaign, run, np.random.default_rng(phases))
-        self._structure = _Structure(campaign, run, self.actual_rate_hz)
+        self._structure: Structure = _Structure(campaign, run, self.actual_rate_hz)
         self._next_spike = [self._spike_gap(rng) for rng in self._spikes]
         ranges = [_range_si(c) for c in self.channels]
         self._range = np.array(ranges)[:, None]
@@ -176,7 +190,7 @@ class VirtualSource:
         self._done = 0
         self._t0 = 0.0
 
-    def _crank(self, campaign: Any, run: Any, rng: np.random.Generator) -> CrankTable | None:
+    def _crank(self, campaign: Campaign, run: Run, rng: np.random.Generator) -> CrankTable | None:
         phase, wobble_phase = rng.uniform(0, 2 * math.pi, 2)
         if run.excitation_hz is None:
             return None  # ambient or free-decay record: the table stands still
@@ -246,7 +260,7 @@ class VirtualSource:
                 continue
             data[i] += self.settings.noise_rms_m_per_s2 * self._noise[i].standard_normal(n)
             self._add_spikes(i, data[i], first)
-        return np.round(data / self._lsb) * self._lsb
+        return np.asarray(np.round(data / self._lsb) * self._lsb)
 
     def _add_spikes(self, i: int, row: np.ndarray, first: int) -> None:
         rng = self._spikes[i]

@@ -13,7 +13,7 @@ is kept per sample (``length_m``), the trace a cable-length sensor would record.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from pipeline.adaptive.policies import Context, Policy
 from pipeline.adaptive.solver import ChunkSolver
 from pipeline.model import StandParameters
 from pipeline.model.drift import FrameDrift
+
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
 
 
 class CabledStructure:
@@ -86,8 +89,8 @@ class VirtualCableOutput:
 
 
 def controlled_virtual_source(
-    campaign: Any,
-    run: Any,
+    campaign: Campaign,
+    run: Run,
     policy: Policy,
     actuator: Actuator,
     *,
@@ -99,7 +102,7 @@ def controlled_virtual_source(
     (from the run's ``length_m``, else from the policy's first command), on a frame
     whose stiffness and damping follow ``drift`` (None: constant, those of ``[stand]``)."""
     source = VirtualSource(campaign, run, realtime=realtime, chunk=chunk)
-    params = StandParameters(**dataclasses.asdict(campaign.stand))
+    params = campaign.stand_parameters()
     context = Context(source.actual_rate_hz, params, actuator.min_length_m, actuator.max_length_m)
     start = run.length_m or policy.start(context).length_m  # else where the policy begins
     structure = CabledStructure(params, actuator, actuator.clip(start), source.actual_rate_hz,

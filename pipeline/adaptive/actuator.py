@@ -77,7 +77,7 @@ class Motion:
     @property
     def moving(self) -> np.ndarray:
         """True for the intervals over which the length changes."""
-        return (self.rate_m_s != 0) | (self.accel_m_s2 != 0)
+        return np.asarray((self.rate_m_s != 0) | (self.accel_m_s2 != 0))
 
     def at_samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(l, l', l'') at the n + 1 samples; l'' right-continuous (at the end: the last

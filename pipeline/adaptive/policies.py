@@ -73,7 +73,7 @@ class Policy(abc.ABC):
         """The command after the chunk (times ``t_s``, frame acceleration in m/s^2)."""
 
     def describe(self) -> dict[str, Any]:
-        fields = dataclasses.asdict(self) if dataclasses.is_dataclass(self) else {}
+        fields: dict[str, Any] = dataclasses.asdict(self) if dataclasses.is_dataclass(self) else {}
         return {"policy": type(self).__name__, "name": self.name, **fields}
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,9 @@ from pipeline.model.scenarios import (
     frequency_step,
     sweep,
 )
+
+if TYPE_CHECKING:
+    from pipeline.config import Run
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,7 +106,7 @@ class Scenario:
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in out.items()}
 
 
-def run_drift(stand: Any, run: Any) -> FrameDrift | None:
+def run_drift(stand: StandParameters, run: Run) -> FrameDrift | None:
     """A recorded run's imposed k(t) and c(t) on the virtual stand, from its drift keys
     (defaults as an adaptive study's), around ``stand`` (the campaign's ``[stand]``); None
     when it imposes no change."""
@@ -113,4 +116,4 @@ def run_drift(stand: Any, run: Any) -> FrameDrift | None:
     scenario = Scenario(**{key: run_setting(run, key) for key in keys})
     if scenario.stiffness_change == 0 and scenario.damping_change == 0:
         return None
-    return scenario.frame_drift(StandParameters(**dataclasses.asdict(stand)))
+    return scenario.frame_drift(stand)

@@ -122,7 +122,7 @@ class ChunkSolver:
                 if moves:
                     local = Motion(self.step_s, l[p : q + 1], motion.rate_m_s[p:q],
                                    motion.accel_m_s2[p:q])  # fmt: skip
-                    grid = np.arange(q - p + 1) * self.step_s
+                    grid = np.arange(q - p + 1, dtype=np.float64) * self.step_s
                     out = propagate_magnus(
                         params, grid, schedule=QuadraticMotion(local),
                         excitation=Sampled(u, self.fs), kind="base", equations="correct",

@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,6 +42,9 @@ from pipeline.adaptive.runner import AdaptiveRun, run_policy
 from pipeline.adaptive.scenario import Scenario
 from pipeline.adaptive.tuning import best_length_m
 from pipeline.model import StandParameters, tuned_length_m
+
+if TYPE_CHECKING:
+    from pipeline.config_adaptive import AdaptiveStudy
 
 GOLDEN = (math.sqrt(5) - 1) / 2
 SEARCH_STEPS = 8
@@ -64,7 +67,7 @@ class StudyResult:
     actuator: Actuator
 
 
-def scenario_of(study: Any, default_amplitude_m_s2: float) -> Scenario:
+def scenario_of(study: AdaptiveStudy, default_amplitude_m_s2: float) -> Scenario:
     amplitude = study.amplitude_m_per_s2 or default_amplitude_m_s2
     return Scenario(
         excitation=study.excitation, amplitude_m_s2=amplitude, start_hz=study.start_hz,
@@ -75,7 +78,7 @@ def scenario_of(study: Any, default_amplitude_m_s2: float) -> Scenario:
     )  # fmt: skip
 
 
-def actuator_of(study: Any) -> Actuator:
+def actuator_of(study: AdaptiveStudy) -> Actuator:
     a = study.actuator
     return Actuator(
         min_length_m=a.min_length_m, max_length_m=a.max_length_m,
@@ -87,7 +90,7 @@ def actuator_of(study: Any) -> Actuator:
 class _Runner:
     """Runs policies for one true stand with the study's settings."""
 
-    def __init__(self, stand: StandParameters, nominal: StandParameters, study: Any,
+    def __init__(self, stand: StandParameters, nominal: StandParameters, study: AdaptiveStudy,
                  scenario: Scenario, actuator: Actuator, fs: float) -> None:  # fmt: skip
         self.stand, self.nominal, self.study = stand, nominal, study
         self.scenario, self.actuator, self.fs = scenario, actuator, fs
@@ -129,11 +132,13 @@ class _Runner:
         return low, min(a.max_length_m, max(1.4 * max(values), 1.01 * low))
 
 
-def best_fixed_length(runner: _Runner, progress: Progress | None = None) -> tuple[float, list]:
+def best_fixed_length(
+    runner: _Runner, progress: Progress | None = None
+) -> tuple[float, list[dict[str, Any]]]:
     """Golden-section search over log(length) for the best fixed length (see the module doc)."""
     low, high = (math.log(v) for v in runner.quasi_static_range())
     cache: dict[float, float] = {}
-    evaluated = []
+    evaluated: list[dict[str, float]] = []
 
     def cost(x: float) -> float:
         if x not in cache:
@@ -157,9 +162,11 @@ def best_fixed_length(runner: _Runner, progress: Progress | None = None) -> tupl
     return math.exp(best), sorted(evaluated, key=lambda row: row["length_m"])
 
 
-def make_policy(name: str, study: Any, runner: _Runner, best_fixed_m: float) -> Policy | None:
+def make_policy(
+    name: str, study: AdaptiveStudy, runner: _Runner, best_fixed_m: float
+) -> Policy | None:
     """The policy of that name (None for "none")."""
-    common = {"update_s": study.update_s, "window_s": study.window_s,
+    common: dict[str, Any] = {"update_s": study.update_s, "window_s": study.window_s,
               "low_hz": study.identify_low_hz, "high_hz": study.identify_high_hz}  # fmt: skip
     if name == "none":
         return None
@@ -177,7 +184,7 @@ def make_policy(name: str, study: Any, runner: _Runner, best_fixed_m: float) -> 
     return FixedLength(length, name=name)
 
 
-def policy_names(study: Any) -> list[str]:
+def policy_names(study: AdaptiveStudy) -> list[str]:
     names = list(study.policies)
     if "none" not in names:
         names.insert(0, "none")  # every reduction is taken against it
@@ -198,7 +205,7 @@ def _compare(rows: list[dict[str, Any]]) -> None:
 
 def run_study(
     stand: StandParameters,
-    study: Any,
+    study: AdaptiveStudy,
     sample_rate_hz: float,
     default_amplitude_m_s2: float,
     progress: Progress | None = None,
@@ -209,7 +216,7 @@ def run_study(
     actuator = actuator_of(study)
     runner = _Runner(stand, stand, study, scenario, actuator, fs)
     names = policy_names(study)
-    best, search = math.nan, []
+    best, search = math.nan, list[dict[str, Any]]()
     needs_best = "best-fixed" in names or study.robustness_samples > 0
     if needs_best:
         best, search = best_fixed_length(runner, progress)
@@ -236,7 +243,7 @@ def run_study(
 
 def _robustness(
     stand: StandParameters,
-    study: Any,
+    study: AdaptiveStudy,
     scenario: Scenario,
     actuator: Actuator,
     fs: float,

@@ -33,7 +33,7 @@ def transmissibility_grid(
     b1, b2 = -(mt + mp), -mp * l
     det = a11 * a22 - a12 * a12
     x = (b1 * a22 - a12 * b2) / det
-    return np.abs(1 - w**2 * x)
+    return np.asarray(np.abs(1 - w**2 * x))
 
 
 def best_length_m(

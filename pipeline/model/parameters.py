@@ -1,7 +1,7 @@
 """Stand parameters: the frame (trolley) and pendulum of the APTMD model.
 
 Field names follow the campaign file's ``[stand]`` keys, so a campaign's stand converts with
-``StandParameters(**dataclasses.asdict(campaign.stand))``.
+``campaign.stand_parameters()`` (:meth:`pipeline.config.Campaign.stand_parameters`).
 """
 
 from __future__ import annotations

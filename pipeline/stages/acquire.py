@@ -135,7 +135,7 @@ def open_source(
     return VirtualSource(campaign, run, realtime=realtime)
 
 
-def _check_actuator_output(campaign: Any, run: Any) -> None:
+def _check_actuator_output(campaign: Campaign, run: Run) -> None:
     """A run with a policy on hardware writes its command to [acquisition.actuator]'s output
     (checked here too: ``--backend daqmx`` may override a virtual campaign's backend)."""
     actuator = campaign.acquisition.actuator

@@ -13,7 +13,6 @@ import numpy as np
 
 from pipeline import __version__
 from pipeline.errors import StageError
-from pipeline.model import StandParameters
 from pipeline.model.frequency import transmissibility
 
 if TYPE_CHECKING:
@@ -114,7 +113,7 @@ def fit_stand(campaign: Campaign, metrics: Any, method: str = "stepwise") -> dic
             "transmissibility; run 'aptmd process' first (runs need excitation_hz and table "
             "and frame channels)"
         )
-    base = StandParameters(**dataclasses.asdict(campaign.stand))
+    base = campaign.stand_parameters()
     steps: list[FitStep] = []
     if method == "time":
         raise StageError("the time-history fit needs the cleaned runs: use fit_campaign")

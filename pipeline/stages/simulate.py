@@ -70,7 +70,7 @@ def stand_parameters(
     if source not in PARAMETER_SOURCES:
         raise ConfigError(f"parameters = {source!r}; expected one of {PARAMETER_SOURCES}")
     require_stand(campaign, "the model has no parameters")
-    configured = StandParameters(**dataclasses.asdict(campaign.stand))
+    configured = campaign.stand_parameters()
     path = None if layout is None else layout.fitted_parameters(campaign.id)
     if source == "campaign" or path is None or (source == "auto" and not path.exists()):
         return configured, {"source": "campaign [stand]"}
@@ -204,7 +204,7 @@ def _imposed_drift(campaign: Campaign, run: Run, layout: Layout) -> Any:
     meta, _ = read_run_schema(raw_path)
     if (meta.get("source") or {}).get("kind") != "virtual":
         return None
-    return run_drift(campaign.stand, run)
+    return run_drift(campaign.stand_parameters(), run)
 
 
 def run_length(campaign: Campaign, layout: Layout, run: Run, drive: Drive) -> MeasuredLength | None:
