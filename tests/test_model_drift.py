@@ -19,7 +19,7 @@ from pipeline.model import (
     simulate,
     simulate_base,
 )
-from pipeline.model.equations import energy_terms, jacobi_rate
+from pipeline.model.invariants import energy_terms, jacobi_rate
 from pipeline.model.scenarios import (
     band_limited_random,
     following_resonance,

@@ -17,13 +17,8 @@ from pipeline.model import (
     StandParameters,
     simulate,
 )
-from pipeline.model.equations import (
-    accelerations,
-    energy_terms,
-    horizontal_momentum,
-    jacobi_rate,
-    jacobian,
-)
+from pipeline.model.equations import accelerations, jacobian
+from pipeline.model.invariants import energy_terms, horizontal_momentum, jacobi_rate
 
 STAND = StandParameters(0.7, 0.1, 690.8723, 1.759292, 3.543558e-4)
 FREE = StandParameters(0.7, 0.1, 0.0, 0.0, 0.0)  # k = c = c_p = 0

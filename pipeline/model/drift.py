@@ -3,7 +3,7 @@
 Damage or a loosening support changes the frame while the damper works. k(t) enters the frame
 equation as k(t) x (base excitation: k(t) z, z = x - x_g) and c(t) as c(t) x'; neither has a
 derivative term in the equations of motion, but the Jacobi energy balance gains the explicit
-+1/2 k'(t) x^2 (:func:`pipeline.model.equations.jacobi_rate`). Every schedule is called with
++1/2 k'(t) x^2 (:func:`pipeline.model.invariants.jacobi_rate`). Every schedule is called with
 a time (float or array, s) and returns ``(value, rate)`` (rate per second).
 
 :class:`RampCoefficient` is linear (its rate jumps at the corners, which is harmless: no
