@@ -21,7 +21,9 @@ the file, the dotted key, the value, the rule and a fix. Example::
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -84,6 +86,16 @@ class AdaptiveStudy:
     actuator: ActuatorSettings = field(default_factory=ActuatorSettings)
 
 
+def _with_defaults(s: Section, settings: type) -> Callable[..., Any]:
+    """``s.get`` with each key's default taken from the dataclass ``settings`` (one place)."""
+    defaults = {f.name: f.default for f in dataclasses.fields(settings)}
+
+    def get(name: str, kind: str, **rules: Any) -> Any:
+        return s.get(name, kind, defaults[name], **rules)
+
+    return get
+
+
 def _numbers(s: Section, key: str, name: str, default: tuple[float, ...]) -> tuple[float, ...]:
     values = s.get(name, "list", list(default))
     ok = isinstance(values, list) and all(
@@ -113,13 +125,14 @@ def _policies(s: Section, key: str) -> tuple[str, ...]:
 
 def mechanics(a: Section) -> dict[str, float]:
     """The actuator's length range, rate and acceleration limits, dead band and lag."""
+    get = _with_defaults(a, ActuatorSettings)
     return {
-        "min_length_m": a.get("min_length_m", "number", 0.005, gt=0),
-        "max_length_m": a.get("max_length_m", "number", 0.08, gt=0),
-        "max_rate_m_per_s": a.get("max_rate_m_per_s", "number", 0.01, gt=0),
-        "max_accel_m_per_s2": a.get("max_accel_m_per_s2", "number", 0.1, gt=0),
-        "dead_band_m": a.get("dead_band_m", "number", 1e-4, ge=0),
-        "lag_s": a.get("lag_s", "number", 0.05, gt=0),
+        "min_length_m": get("min_length_m", "number", gt=0),
+        "max_length_m": get("max_length_m", "number", gt=0),
+        "max_rate_m_per_s": get("max_rate_m_per_s", "number", gt=0),
+        "max_accel_m_per_s2": get("max_accel_m_per_s2", "number", gt=0),
+        "dead_band_m": get("dead_band_m", "number", ge=0),
+        "lag_s": get("lag_s", "number", gt=0),
     }
 
 
@@ -143,38 +156,39 @@ def load_adaptive_study(s: Section, path: Path, index: int) -> AdaptiveStudy:
     """Read one ``[[studies]]`` table of kind "adaptive" (``s`` is its Section)."""
     key = f"studies[{index}]"
     fraction = {"gt": -1.0, "lt": 10.0}
+    get = _with_defaults(s, AdaptiveStudy)
     study = AdaptiveStudy(
         kind=s.get("kind", "string"),
-        duration_s=s.get("duration_s", "number", gt=0),
-        sample_rate_hz=s.get("sample_rate_hz", "number", None, gt=0),
-        chunk_s=s.get("chunk_s", "number", 0.1, gt=0),
-        excitation=s.get("excitation", "string", "follow", choices=EXCITATIONS),
-        amplitude_m_per_s2=s.get("amplitude_m_per_s2", "number", None, gt=0),
-        start_hz=s.get("start_hz", "number", 5.0, gt=0),
-        end_hz=s.get("end_hz", "number", 5.0, gt=0),
-        low_hz=s.get("low_hz", "number", 2.0, gt=0),
-        high_hz=s.get("high_hz", "number", 10.0, gt=0),
-        seed=s.get("seed", "integer", 1, ge=0),
-        drift=s.get("drift", "string", "ramp", choices=DRIFTS),
-        stiffness_change=s.get("stiffness_change", "number", 0.0, **fraction),
-        damping_change=s.get("damping_change", "number", 0.0, **fraction),
-        change_s=s.get("change_s", "number", 0.0, ge=0),
-        change_duration_s=s.get("change_duration_s", "number", 0.05, gt=0),
+        duration_s=s.get("duration_s", "number", gt=0),  # required
+        sample_rate_hz=get("sample_rate_hz", "number", gt=0),
+        chunk_s=get("chunk_s", "number", gt=0),
+        excitation=get("excitation", "string", choices=EXCITATIONS),
+        amplitude_m_per_s2=get("amplitude_m_per_s2", "number", gt=0),
+        start_hz=get("start_hz", "number", gt=0),
+        end_hz=get("end_hz", "number", gt=0),
+        low_hz=get("low_hz", "number", gt=0),
+        high_hz=get("high_hz", "number", gt=0),
+        seed=get("seed", "integer", ge=0),
+        drift=get("drift", "string", choices=DRIFTS),
+        stiffness_change=get("stiffness_change", "number", **fraction),
+        damping_change=get("damping_change", "number", **fraction),
+        change_s=get("change_s", "number", ge=0),
+        change_duration_s=get("change_duration_s", "number", gt=0),
         policies=_policies(s, key),
         fixed_lengths_m=_numbers(s, key, "fixed_lengths_m", ()),
-        update_s=s.get("update_s", "number", 1.0, gt=0),
-        window_s=s.get("window_s", "number", 4.0, gt=0),
-        identify_low_hz=s.get("identify_low_hz", "number", 2.0, gt=0),
-        identify_high_hz=s.get("identify_high_hz", "number", 10.0, gt=0),
-        noise_rms_m_per_s2=s.get("noise_rms_m_per_s2", "number", 0.02, ge=0),
-        objective=s.get("objective", "string", "rms", choices=OBJECTIVES),
-        steady_window_s=s.get("steady_window_s", "number", 10.0, gt=0),
-        intervals=s.get("intervals", "integer", 10, ge=1),
-        retune_tolerance_m=s.get("retune_tolerance_m", "number", 5e-4, gt=0),
-        robustness_samples=s.get("robustness_samples", "integer", 0, ge=0),
-        stiffness_spread=s.get("stiffness_spread", "number", 0.1, ge=0, lt=1),
-        pendulum_damping_spread=s.get("pendulum_damping_spread", "number", 0.5, ge=0, lt=1),
-        robustness_seed=s.get("robustness_seed", "integer", 1, ge=0),
+        update_s=get("update_s", "number", gt=0),
+        window_s=get("window_s", "number", gt=0),
+        identify_low_hz=get("identify_low_hz", "number", gt=0),
+        identify_high_hz=get("identify_high_hz", "number", gt=0),
+        noise_rms_m_per_s2=get("noise_rms_m_per_s2", "number", ge=0),
+        objective=get("objective", "string", choices=OBJECTIVES),
+        steady_window_s=get("steady_window_s", "number", gt=0),
+        intervals=get("intervals", "integer", ge=1),
+        retune_tolerance_m=get("retune_tolerance_m", "number", gt=0),
+        robustness_samples=get("robustness_samples", "integer", ge=0),
+        stiffness_spread=get("stiffness_spread", "number", ge=0, lt=1),
+        pendulum_damping_spread=get("pendulum_damping_spread", "number", ge=0, lt=1),
+        robustness_seed=get("robustness_seed", "integer", ge=0),
         actuator=_actuator(path, key, s.get("actuator", "table", {}), s.problems),
     )
     s.finish()

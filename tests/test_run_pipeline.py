@@ -633,7 +633,9 @@ def test_a_signal_stops_a_parallel_run_promptly_and_cleanly(
     assert finished in manifest["steps"], sorted(manifest["steps"])  # not redone next time
     done = subprocess.run([*cmd, "--json"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert statuses(json.loads(done.stdout))[finished] == "skipped"
+    steps = next(c for c in json.loads(done.stdout)["campaigns"] if c["id"] == "demo")["steps"]
+    again = next(s for s in steps if s["key"] == finished)
+    assert again["status"] == "skipped", (again, manifest["steps"][finished])
 
 
 def _group_ends(pgid: int, within_s: float) -> bool:
