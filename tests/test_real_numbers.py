@@ -288,3 +288,60 @@ def test_ambient_tower_is_no_free_decay(tower: tuple) -> None:
     row = metrics.loc[("ambient", "frame")]
     got = np.sort([row.psd_peak_1_hz, row.psd_peak_2_hz])
     np.testing.assert_allclose(got, top, atol=0.5 * bin_hz)
+
+
+def main() -> None:
+    """Print aptmd's numbers beside the independent ones (the docs' table)."""
+    import tempfile
+
+    root = Path(tempfile.mkdtemp(prefix="aptmd-real-numbers-"))
+    text = (REPO / "campaigns" / "iitgn-free-decay.toml").read_text()
+    text = text.replace("../../shared/real-data", REAL_DATA.resolve().as_posix())
+    layout, metrics = _processed(root / "iitgn", "iitgn-free-decay", text)
+    print(f"{'run':9} {'quantity':26} {'aptmd':>10} {'independent':>12}  method")
+    for run in ("without", "with"):
+        row = metrics.loc[(run, "frame")]
+        raw = _raw(layout, "iitgn-free-decay", run)
+        t, x = raw["time_s"], raw["frame"]
+        y = x - x.mean()
+        i0 = int(np.argmax(np.abs(y)))
+        fn, zeta, _ = _damped_sine_fit(t[i0:] - t[i0], y[i0:])
+        crests, _ = signal.find_peaks(y[i0:])
+        crests = crests[y[i0:][crests] > 0.1]
+        slope = np.polyfit(t[i0:][crests], np.log(y[i0:][crests]), 1)[0]
+        outside = np.flatnonzero(np.abs(x) > 0.05 * row.peak_m_s2)
+        for name, mine, theirs, how in (
+            ("peak m/s2", row.peak_m_s2, np.abs(x).max(), "max |x|, recorded samples"),
+            ("natural frequency Hz", row.natural_frequency_hz, fn, "curve_fit damped sine"),
+            ("zeta, envelope fit", row.damping_ratio_envelope, zeta, "curve_fit damped sine"),
+            ("zeta, log. decrement", row.damping_ratio_logdec, -slope / (2 * np.pi * fn),
+             "ln(sampled crests) regression"),
+            ("settling time s", row.settling_time_s, t[outside[-1] + 1] - t[0],
+             "last sample outside 5 % of peak"),
+        ):  # fmt: skip
+            print(f"{run:9} {name:26} {mine:10.4f} {theirs:12.4f}  {how}")
+    layout, metrics = _processed(root / "shaker", "shaker", SHAKER.format(data=REAL_DATA))
+    for run in ("vib", "vibshock"):
+        frame = metrics.loc[(run, "frame")]
+        raw = _raw(layout, "shaker", run)
+        t, base, board = raw["time_s"], raw["table"], raw["frame"]
+        fs = 1.0 / float(np.median(np.diff(t)))
+        f, p = signal.periodogram(base - base.mean(), fs, window="hann", nfft=64 * base.size)
+        band = (f > 1.0) & (f < 15.0)
+        fx, sxy = signal.csd(base, board, fs, nperseg=4096)
+        _, sxx = signal.welch(base, fs, nperseg=4096)
+        f_exc = float(f[band][np.argmax(p[band])])
+        k = int(np.argmin(np.abs(fx - f_exc)))
+        for name, mine, theirs, how in (
+            ("excitation Hz", frame.excitation_hz_measured, f_exc, "zero-padded periodogram"),
+            ("transmissibility", frame.transmissibility, abs(sxy[k] / sxx[k]), "H1 = |Sxy/Sxx|"),
+            ("peak m/s2", frame.peak_m_s2, np.abs(board).max(), "max |x|"),
+            ("RMS m/s2", frame.rms_m_s2, np.sqrt(np.mean(board**2)), "RMS of the samples"),
+            ("steady amplitude m/s2", frame.steady_amplitude_m_s2,
+             _cycles_peak(t, board, frame.excitation_hz_measured), "median per-cycle max |x|"),
+        ):  # fmt: skip
+            print(f"{run:9} {name:26} {mine:10.4f} {theirs:12.4f}  {how}")
+
+
+if __name__ == "__main__":
+    main()

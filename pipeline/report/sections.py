@@ -365,6 +365,13 @@ def spectra_entry(
             "; the forced response sits at the excitation frequency (dotted), the transient "
             "and the noise show the system's modes."
         )
+    elif measured and any(
+        str(row.get("response_kind") or "") == "ambient" for row in frames.values()
+    ):
+        caption += (
+            "; in an ambient or random response (no decay in the record) its peaks are the "
+            "frame's modes or lines of whatever drives it, which the record cannot tell apart."
+        )
     elif measured:
         caption += "; its peaks are the frame's modes."
     else:
