@@ -23,10 +23,10 @@ The response after its largest excursion is modelled as a damped sine,
   ambient (wind, traffic) or random response. The analysis needs the former: the RMS over the
   first tenth of the record after its largest excursion must be at least
   ``DECAY_RMS_RATIO`` (3) times that over its last quarter. A stationary random response gives
-  a ratio near 1 (0.98 to 1.56 on 20 ambient and white-noise channels of real structures); a
-  decay recorded over more than about 1.5 time constants gives more (4.8 to 92 on the real
-  free decays and impacts). Otherwise every estimate is NaN, the settling time included, and
-  ``is_decay`` is False.
+  a ratio near 1 (0.98 to 1.81 on 21 ambient, white-noise and shaker-driven channels of real
+  structures); a decay recorded over more than about 1.5 time constants gives more (4.8 to 92
+  on 6 real free decays and impacts). Otherwise every estimate is NaN, the settling time
+  included, and ``is_decay`` is False.
 - **A fit that fails** (it runs to a bound: no single damped sine fits, as for several modes
   beating or a multi-modal impact response) leaves every frequency and damping estimate NaN: the
   crossings' frequency of such a record is no natural frequency.
@@ -267,8 +267,9 @@ def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float =
         problems = [
             f"no free decay: after its largest excursion (at {t[i0]:.4g} s) the response's RMS "
             f"over the next tenth of the record is {ratio:.2f} times that over its last quarter "
-            f"(a decay gives more than {DECAY_RMS_RATIO:g}): an ambient or random response, so no "
-            "natural frequency, damping ratio or settling time is given"
+            f"(a decay gives more than {DECAY_RMS_RATIO:g}): a sustained response (ambient, "
+            "random, or driven by an excitation the campaign does not declare), so no natural "
+            "frequency, damping ratio or settling time is given"
         ]
         return FreeDecay(nan, nan, nan, nan, nan, nan, nan, 0, nan, float(t[i0]), nan,
                          nan, tuple(problems), is_decay=False)  # fmt: skip
