@@ -256,6 +256,36 @@ def test_hammer_impacts_say_what_cannot_be_measured(hammer: tuple) -> None:
                      r"second event at 8\.08", warnings)  # fmt: skip
 
 
+def test_the_report_says_per_channel_what_the_outlier_filter_did(hammer: tuple, tower: tuple):
+    """Hammer: the filter ran on both responses and replaced one isolated one-sample jump of
+    m_1 (0.58 m/s² off its neighbours' mean), named by its time; tower: it stood aside on the
+    channels too broadband for it, with the numbers that decided it."""
+    from pipeline.report.cleaning_view import cleaning_table
+    from pipeline.report.inputs import load_inputs
+
+    layout, _ = hammer
+    campaign = load_campaign(layout.root / "campaigns" / "hammer.toml")
+    rows = {(r[0].text, r[1].text): r for r in cleaning_table(load_inputs(campaign, layout)).rows}
+    m1 = rows[("impact", "frame")]
+    assert (m1[2].text, m1[3].text) == ("applied", "1")
+    assert "replaced 1 sample at 8.255 s" in m1[4].text
+    raw = _raw(layout, "hammer", "impact")
+    i = int(np.argmin(np.abs(raw["time_s"] - 8.2547)))
+    x = raw["frame"]
+    assert abs(x[i] - 0.5 * (x[i - 1] + x[i + 1])) > 0.55  # an isolated jump, not a crest
+    assert rows[("impact", "response2")][3].text == "0"
+    layout, _ = tower
+    campaign = load_campaign(layout.root / "campaigns" / "tower.toml")
+    rows = {(r[0].text, r[1].text): r for r in cleaning_table(load_inputs(campaign, layout)).rows}
+    frame = rows[("ambient", "frame")]
+    assert (frame[2].text, frame[3].text) == ("not applied", "none")
+    assert re.search(
+        r"left as recorded: the signal holds content up to [\d.]+ Hz, only "
+        r"[\d.]+ samples per cycle at 30 Hz \(the filter needs 14\)",
+        frame[4].text,
+    )
+
+
 def test_ambient_tower_is_no_free_decay(tower: tuple) -> None:
     """Ten minutes of wind-driven tower vibration: stationary (the RMS of each half within
     20 % of the other's), so no free decay to take a frequency, damping or settling time

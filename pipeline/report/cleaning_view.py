@@ -74,9 +74,10 @@ def plain_reason(spec: CleaningSpec, times: np.ndarray | None) -> str:
             f"than {spec.floor:.3g} (the level the channel's own noise reaches about once per "
             "record) while standing out from its two neighbours"
         )
+    each = "each" if count > 1 else "it"
     return (
         f"ran, replaced {count} sample{'s' if count > 1 else ''} {_times_text(times)} by the "
-        f"median of the {spec.window_samples} around it: each departed from that median by more "
+        f"median of the {spec.window_samples} around it: {each} departed from that median by more "
         f"than {spec.floor:.3g}, beyond the channel's noise, and stood out from its two neighbours "
         "as a spike does (look at the raw signal there)"
     )
