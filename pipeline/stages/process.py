@@ -291,7 +291,7 @@ def process_run(
     summaries = {name: s.summary() for name, s in streams.items() if name in measured}
     use_recorded_amplitudes(src, specs, summaries, warnings)
     decays = free_decays(run, src, specs, clean_path, proc.settling_band, table, warnings)
-    for name, decay in decays.items():  # the envelope stream needs 8 samples per cycle
+    for name, decay in decays.items():
         s = summaries[name]
         if not decay.is_decay or decay.band_in_noise:  # no decay, or a band within the noise
             s.settling_time_s = float("nan")
