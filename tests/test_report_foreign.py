@@ -268,3 +268,22 @@ def test_damping_change_within_the_uncertainty_is_not_claimed() -> None:
     clear = {"damping_ratio_envelope": 0.0600, "damping_ratio_envelope_std": 0.0012,
              "damping_ratio_logdec": 0.0590}  # fmt: skip
     assert damping_evidence(clear, ref) == (True, "")
+
+
+def test_settling_summary_names_the_damper_runs_that_never_settle(tmp_path: Path) -> None:
+    """ "every damper run settles within ..." only when every one does; the others are named."""
+    from conftest import CAMPAIGN_TOML
+
+    from pipeline.report.tables import transient_summary
+
+    text = CAMPAIGN_TOML + '\n[[runs]]\nid = "l050"\nlength_m = 0.05\nexcitation_hz = 5.0\n'
+    campaign = load_campaign(write_campaign(tmp_path, text))
+    rows = [{"run": "ref", "role": "frame", "settling_time_s": 3.0},
+            {"run": "l020", "role": "frame", "settling_time_s": 1.5},
+            {"run": "l050", "role": "frame", "settling_time_s": 2.5}]  # fmt: skip
+    summary = transient_summary(campaign, pd.DataFrame(rows))
+    assert summary is not None and summary["unsettled"] == [] and summary["max_s"] == 2.5
+    rows[2]["settling_time_s"] = float("nan")
+    summary = transient_summary(campaign, pd.DataFrame(rows))
+    assert summary is not None
+    assert (summary["count"], summary["unsettled"], summary["max_s"]) == (1, ["l050"], 1.5)

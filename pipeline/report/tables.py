@@ -118,6 +118,7 @@ def transient_summary(campaign: Campaign, metrics: Any) -> dict[str, Any] | None
         for r in campaign.runs
         if r.id in frames and r.pendulum == "free" and r.length_m is not None
     ]
+    unsettled = [r.id for t, r in times if t is None]
     times = [(t, r) for t, r in times if t is not None]
     if not times:
         return None
@@ -132,6 +133,7 @@ def transient_summary(campaign: Campaign, metrics: Any) -> dict[str, Any] | None
         "max_s": worst[0],
         "run": worst[1],
         "count": len(times),
+        "unsettled": unsettled,  # damper runs whose response never stays in the band
         "reference_s": max(refs) if refs else None,
     }
 
