@@ -58,16 +58,18 @@ class Layout:
         return folder / f"{rid}.json", folder / f"{rid}.steady.parquet"
 
     def figures_dir(self, cid: str) -> Path:
-        """The report's figures drawn ahead of it (SVG files, each with a JSON description)."""
+        """The report's figures drawn ahead of it: a folder per run (``runs/<run>``) and one for
+        the campaign's tables (``campaign``)."""
         return self.processed_dir(cid) / "figures"
 
     def run_figures(self, cid: str, rid: str) -> Path:
-        """The description of one run's report figures (beside them: ``<run>.<key>.svg``)."""
-        return self.figures_dir(cid) / f"{validate_id(rid, 'run id')}.json"
+        """The folder of one run's report figures: ``<key>.svg`` files and their description,
+        ``figures.json``."""
+        return self.figures_dir(cid) / "runs" / validate_id(rid, "run id")
 
     def campaign_figures(self, cid: str) -> Path:
-        """The description of the campaign figures drawn from its tables."""
-        return self.figures_dir(cid) / "campaign.json"
+        """The folder of the campaign figures drawn from its tables (as a run's)."""
+        return self.figures_dir(cid) / "campaign"
 
     def sim_run(self, cid: str, rid: str) -> Path:
         return self.processed_dir(cid) / "sim" / f"{validate_id(rid, 'run id')}.parquet"

@@ -142,7 +142,7 @@ def test_the_report_from_kept_figures_is_the_one_aptmd_report_draws(
     assert [p.read_bytes() for p in (layout.report_html("demo"), layout.report_pdf("demo"))] == made
 
 
-def test_a_damaged_kept_figure_is_drawn_again(built: Path, tmp_path: Path) -> None:
+def test_a_damaged_or_edited_kept_figure_is_drawn_again(built: Path, tmp_path: Path) -> None:
     """By its step, which finds its output is not what it wrote; and by ``aptmd report``, which
     draws the figures with the same functions before it renders."""
     from pipeline.config import load_campaign
@@ -151,7 +151,7 @@ def test_a_damaged_kept_figure_is_drawn_again(built: Path, tmp_path: Path) -> No
     root = copy_root(built, tmp_path / "r")
     layout = Layout(root)
     html = layout.report_html("demo").read_bytes()
-    kept = layout.run_figures("demo", "l020")
+    kept = layout.run_figures("demo", "l020") / "figures.json"
     drawn = kept.read_bytes()
     kept.write_bytes(b"not JSON")
     layout.report_html("demo").unlink()
@@ -162,6 +162,12 @@ def test_a_damaged_kept_figure_is_drawn_again(built: Path, tmp_path: Path) -> No
     campaign = load_campaign(root / "campaigns" / "demo.toml")
     report_campaign(campaign, layout, formats="html")
     assert kept.read_bytes() == drawn
+    assert layout.report_html("demo").read_bytes() == html
+    svg = layout.run_figures("demo", "l020") / "time_history.svg"  # edited by hand
+    svg.write_bytes(svg.read_bytes().replace(b"</svg>", b"<!-- edited --></svg>"))
+    steps = statuses(run_json(root))  # drawn again as it was: the report has nothing new
+    assert steps["figures/l020"] == "done" and steps["report"] == "skipped"
+    assert svg.read_bytes().count(b"edited") == 0
     assert layout.report_html("demo").read_bytes() == html
 
 
@@ -245,7 +251,7 @@ def test_kept_figures_are_svg_files_the_report_embeds_and_follow_the_tables(
     campaign = load_campaign(root / "campaigns" / "demo.toml")
     kept = read_campaign_figures(campaign, layout)
     assert kept is not None and kept.spectra is not None and kept.length is not None
-    svg = layout.figures_dir("demo") / "campaign.spectra.svg"
+    svg = layout.campaign_figures("demo") / "spectra.svg"
     assert svg.read_text(encoding="utf-8") == kept.spectra.svg
     assert kept.spectra.svg in layout.report_html("demo").read_text(encoding="utf-8")
     assert not list(root.rglob("*.pickle"))
@@ -256,7 +262,7 @@ def test_kept_figures_are_svg_files_the_report_embeds_and_follow_the_tables(
     steps = statuses(run_json(root))
     assert steps["process"] == "done" and metrics.read_bytes() == made  # made again
     assert steps["campaign-figures"] == "skipped"  # its input is what it was drawn from
-    layout.campaign_figures("demo").write_bytes(b"not JSON")
+    (layout.campaign_figures("demo") / "figures.json").write_bytes(b"not JSON")
     assert read_campaign_figures(campaign, layout) is None
 
 

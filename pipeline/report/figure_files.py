@@ -37,24 +37,34 @@ class CampaignFigures:
     missing: list[str] = dataclasses.field(default_factory=list)
 
 
-def _write(description: Path, entries: dict[str, Any], extra: dict[str, Any]) -> None:
-    """Each figure entry's SVG beside ``description`` (``<stem>.<key>.svg``), then the JSON."""
+DESCRIPTION = "figures.json"
+"""The description of a folder's figures (each entry's caption, labels and SVG file)."""
+
+
+def _write(folder: Path, entries: dict[str, Any], extra: dict[str, Any]) -> None:
+    """Each figure entry's SVG in ``folder`` (``<key>.svg``), then the description; files of
+    figures no longer drawn are removed (the folder is the step's output, file by file)."""
     doc: dict[str, Any] = dict(extra)
+    kept = {DESCRIPTION}
     for name, entry in entries.items():
         if entry is None:
             doc[name] = None
             continue
-        svg = description.with_name(f"{description.stem}.{name}.svg")
+        svg = folder / f"{name}.svg"
         write_bytes_atomic(svg, entry.svg.encode("utf-8"))
         doc[name] = {**dataclasses.asdict(entry), "svg": svg.name}
+        kept.add(svg.name)
     text = json.dumps(doc, indent=1, sort_keys=True) + "\n"
-    write_bytes_atomic(description, text.encode("utf-8"))
+    write_bytes_atomic(folder / DESCRIPTION, text.encode("utf-8"))
+    for old in folder.glob("*.svg"):
+        if old.name not in kept:
+            old.unlink(missing_ok=True)
 
 
-def _entry(description: Path, doc: dict[str, Any] | None) -> sections.FigureEntry | None:
+def _entry(folder: Path, doc: dict[str, Any] | None) -> sections.FigureEntry | None:
     if doc is None:
         return None
-    svg = description.with_name(doc["svg"]).read_text(encoding="utf-8")
+    svg = (folder / doc["svg"]).read_text(encoding="utf-8")
     labels = [tuple(pair) for pair in doc["axis_labels"]]
     return sections.FigureEntry(**{**doc, "svg": svg, "axis_labels": labels})
 
@@ -102,7 +112,7 @@ def read_run_figures(campaign: Campaign, layout: Layout) -> dict[str, sections.R
     for run in campaign.runs:
         path = layout.run_figures(campaign.id, run.id)
         try:
-            doc = json.loads(path.read_bytes())
+            doc = json.loads((path / DESCRIPTION).read_bytes())
             figures = sections.RunFigures(
                 run.id,
                 _entry(path, doc["time_history"]),
@@ -167,7 +177,7 @@ def read_campaign_figures(campaign: Campaign, layout: Layout) -> CampaignFigures
     drawn)."""
     path = layout.campaign_figures(campaign.id)
     try:
-        doc = json.loads(path.read_bytes())
+        doc = json.loads((path / DESCRIPTION).read_bytes())
         spectra, length = _entry(path, doc["spectra"]), _entry(path, doc["length"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
