@@ -41,7 +41,8 @@ def prepare(campaign_file: Path, root: Path) -> str:
     campaign, layout = load_campaign(target), Layout(root)
     acquire(layout, campaign, backend="virtual", replace=True)
     try:
-        from pipeline.stages.simulate import simulate_campaign, simulate_studies
+        from pipeline.stages.simulate import simulate_campaign
+        from pipeline.stages.studies import simulate_studies
     except ImportError:
         print("  simulate stage not available: the report will say so")
     else:

@@ -1,11 +1,6 @@
 """aptmd: lab data pipeline and reports for adaptive pendulum tuned mass damper experiments."""
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("aptmd")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0+unknown"
+from pipeline.version import __version__
 
 
 def open_campaign(campaign, root=None):  # type: ignore[no-untyped-def]

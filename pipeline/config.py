@@ -8,13 +8,12 @@ misspelt key silently ignored is the worst bug a lab configuration can have.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from pipeline.config_adaptive import AdaptiveStudy
 from pipeline.config_foreign import acquisition_from_runs, check_needs
@@ -28,9 +27,6 @@ from pipeline.config_stand import (
     run_policy_keys,
 )
 from pipeline.errors import ConfigError
-
-if TYPE_CHECKING:
-    from pipeline.model import StandParameters
 
 ROLES = ("table", "frame", "pendulum", "length", "other")
 PENDULUM_STATES = ("free", "absent", "locked")
@@ -174,14 +170,6 @@ class Campaign:
                 return run
         known = ", ".join(r.id for r in self.runs)
         raise ConfigError(f"{self.path}: no run {run_id!r} in this campaign (runs: {known})")
-
-    def stand_parameters(self) -> StandParameters:
-        """The model's parameters, from ``[stand]``."""
-        from pipeline.model import StandParameters  # the model's solvers import scipy
-
-        if self.stand is None:
-            raise ConfigError(f"{self.path}: no [stand]: the model's parameters are needed here")
-        return StandParameters(**dataclasses.asdict(self.stand))
 
     @property
     def simulates(self) -> bool:

@@ -119,7 +119,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory):
     layout = Layout(root)
     summary = acquire(layout, campaign)
     assert [r.status for r in summary.recorded] == ["complete"] * 3
-    simulate_campaign(campaign, layout, studies=False)
+    simulate_campaign(campaign, layout)
     process_campaign(campaign, layout)
     return layout, campaign
 

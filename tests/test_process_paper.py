@@ -85,7 +85,7 @@ def series(tmp_path_factory: pytest.TempPathFactory) -> tuple:
     campaign = load_campaign(write_campaign(root, SERIES, "paper-5hz"))
     layout = Layout(root)
     acquire(layout, campaign)
-    simulate_campaign(campaign, layout, studies=False, parameters="campaign")
+    simulate_campaign(campaign, layout, parameters="campaign")
     return campaign, layout, process_campaign(campaign, layout)
 
 

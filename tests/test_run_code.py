@@ -24,6 +24,8 @@ def test_the_closure_follows_imports_inside_functions_and_not_unrelated_modules(
     simulate, _ = closure("pipeline.stages.simulate")
     process, libraries = closure("pipeline.stages.process")
     assert "pipeline.model.solve_lti" in simulate and "pipeline.signal.metrics" not in simulate
+    assert "pipeline.adaptive.study" not in simulate  # a run's matching case: not the studies
+    assert "pipeline.adaptive.study" in closure("pipeline.stages.studies")[0]
     assert "pipeline.signal.metrics" in process and "pipeline.model.solve_lti" not in process
     assert "pipeline.report.render" in closure("pipeline.stages.report")[0]
     assert "numpy" in libraries and "weasyprint" not in libraries

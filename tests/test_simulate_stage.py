@@ -15,7 +15,9 @@ from pipeline.layout import Layout
 from pipeline.model import StandParameters, simulate_base, transmissibility
 from pipeline.signal.cleaning import CleaningSpec
 from pipeline.signal.outliers import hampel, window_samples
-from pipeline.stages.simulate import simulate_campaign, stand_parameters
+from pipeline.stages.simulate import simulate_campaign
+from pipeline.stages.simulation_files import stand_parameters
+from pipeline.stages.studies import simulate_studies
 from pipeline.store import channel_metadata, read_raw_run, read_table, run_metadata, write_run
 from tests.conftest import CAMPAIGN_TOML, write_campaign
 
@@ -74,7 +76,7 @@ def steady(t: np.ndarray, y: np.ndarray, f_hz: float) -> complex:
 
 def test_nominal_matching_cases(setup: tuple) -> None:
     campaign, layout = setup
-    paths = simulate_campaign(campaign, layout, studies=False)
+    paths = simulate_campaign(campaign, layout)
     names = sorted(p.stem for p in paths)
     assert names == ["l020", "late", "ref"]  # foreign data and the unexcited decay are skipped
     run = read_raw_run(layout.sim_run(campaign.id, "l020"))
@@ -125,7 +127,7 @@ def test_late_activation_run(setup: tuple) -> None:
 
 def test_activation_study(setup: tuple) -> None:
     campaign, layout = setup
-    paths = simulate_campaign(campaign, layout, run_ids=None)
+    paths = simulate_studies(campaign, layout)
     folder = layout.study_dir(campaign.id, "activation")
     assert sorted(p.name for p in folder.iterdir()) == [
         "spectra.parquet", "t0-0s.parquet", "t0-10s.parquet", "t0-20s.parquet",
@@ -151,7 +153,7 @@ def test_stale_study_files_are_removed(setup: tuple) -> None:
     folder = layout.study_dir(campaign.id, "activation")
     folder.mkdir(parents=True)
     (folder / "t0-45s.parquet").write_bytes(b"old")
-    simulate_campaign(campaign, layout)
+    simulate_studies(campaign, layout)
     assert not (folder / "t0-45s.parquet").exists()
 
 
@@ -268,7 +270,7 @@ def test_a_run_simulated_in_chunks_is_the_run_simulated_whole(
     whole = {}
     for size in (10**9, chunk):
         monkeypatch.setattr(drive, "CHUNK_SAMPLES", size)
-        simulate_campaign(campaign, layout, studies=False)
+        simulate_campaign(campaign, layout)
         sims = {r.id: read_raw_run(layout.sim_run(campaign.id, r.id)) for r in campaign.runs}
         whole = whole or sims
     for run_id, sim in sims.items():
@@ -362,7 +364,6 @@ def test_the_activation_study_simulated_in_chunks_is_the_study_simulated_whole(
     chunk, inside a later one or on a chunk's first sample (500: t0 = 10 s is sample 10000),
     and one never within the study (t0 = 20 s)."""
     from pipeline.stages import drive
-    from pipeline.stages.simulate import simulate_studies
 
     campaign, layout = setup
     folder = layout.study_dir(campaign.id, "activation")

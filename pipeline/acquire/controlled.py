@@ -27,7 +27,7 @@ from pipeline.adaptive.actuator import Actuator
 from pipeline.adaptive.policies import Context, FixedLength, PeakPicking, Policy, ZeroCrossing
 from pipeline.adaptive.scenario import run_drift
 from pipeline.config_stand import StandActuator, run_setting
-from pipeline.model import tuned_length_m
+from pipeline.model import StandParameters, tuned_length_m
 from pipeline.model.drift import FrameDrift
 
 if TYPE_CHECKING:
@@ -51,7 +51,7 @@ def actuator_model(settings: StandActuator) -> Actuator:
 def run_policy(campaign: Campaign, run: Run) -> Policy:
     """The policy a run names, with its update interval, window and band."""
     if run.policy == "nominal":
-        stand = campaign.stand_parameters()
+        stand = StandParameters.from_stand(campaign.stand)
         return FixedLength(tuned_length_m(stand), name="nominal")
     common = {
         "update_s": run_setting(run, "update_s"),
@@ -82,7 +82,7 @@ def controlled_source(campaign: Campaign, run: Run, backend: str, *, realtime: b
     if backend == "virtual":
         from pipeline.acquire.virtual_cable import controlled_virtual_source
 
-        drift = run_drift(campaign.stand_parameters(), run)
+        drift = run_drift(StandParameters.from_stand(campaign.stand), run)
         source = controlled_virtual_source(
             campaign, run, policy, actuator, realtime=realtime, drift=drift
         )
@@ -93,7 +93,7 @@ def controlled_source(campaign: Campaign, run: Run, backend: str, *, realtime: b
 
     output = DaqmxLengthOutput(output_settings(settings))
     daq = DaqmxSource(campaign, run)
-    stand = campaign.stand_parameters()
+    stand = StandParameters.from_stand(campaign.stand)
     frame = next(i for i, c in enumerate(daq.channels) if c.role == "frame")
     context = Context(daq.actual_rate_hz, stand, settings.min_length_m, settings.max_length_m)
     info = {"actuator": {**actuator.describe(), "output": dataclasses.asdict(settings)}}

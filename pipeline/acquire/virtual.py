@@ -108,11 +108,12 @@ class _Structure:
     """Frame (and pendulum) response, chunk by chunk, through the model's exact stepper."""
 
     def __init__(self, campaign: Campaign, run: Run, rate_hz: float) -> None:
+        from pipeline.model.parameters import StandParameters
         from pipeline.model.solve_lti import state_space
         from pipeline.model.stepper import SampledStepper
 
         self._state_space, self._stepper_cls = state_space, SampledStepper
-        self.params = campaign.stand_parameters()
+        self.params = StandParameters.from_stand(campaign.stand)
         self.length_m = run.length_m if run.length_m is not None else 1.0
         self.dt_s = 1.0 / rate_hz
         free = run.pendulum == "free" and self.params.pendulum_mass_kg > 0

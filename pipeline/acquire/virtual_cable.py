@@ -102,7 +102,7 @@ def controlled_virtual_source(
     (from the run's ``length_m``, else from the policy's first command), on a frame
     whose stiffness and damping follow ``drift`` (None: constant, those of ``[stand]``)."""
     source = VirtualSource(campaign, run, realtime=realtime, chunk=chunk)
-    params = campaign.stand_parameters()
+    params = StandParameters.from_stand(campaign.stand)
     context = Context(source.actual_rate_hz, params, actuator.min_length_m, actuator.max_length_m)
     start = run.length_m or policy.start(context).length_m  # else where the policy begins
     structure = CabledStructure(params, actuator, actuator.clip(start), source.actual_rate_hz,

@@ -47,7 +47,9 @@ def simulate(
 
     Example: aptmd simulate paper-5hz --run l020
     """
-    from pipeline.stages.simulate import require_stand, simulate_campaign
+    from pipeline.stages.simulate import simulate_campaign
+    from pipeline.stages.simulation_files import require_stand
+    from pipeline.stages.studies import simulate_studies
 
     st = state(ctx)
     camp = st.campaign(campaign)
@@ -55,9 +57,10 @@ def simulate(
 
     with progress_bar(st.show_progress) as tick:
         paths = simulate_campaign(
-            camp, st.layout(), run_ids=run or None, progress=tick, studies=studies,
-            parameters=parameters.value,
-        )  # fmt: skip
+            camp, st.layout(), run_ids=run or None, progress=tick, parameters=parameters.value
+        )
+        if studies and not run:
+            paths += simulate_studies(camp, st.layout(), tick, parameters.value)
     if parameters.value == "auto":  # as aptmd run simulates: its steps need not run again
         from pipeline.stages.run import remember
 

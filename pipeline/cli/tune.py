@@ -26,7 +26,7 @@ def _stand(
     """Stand parameters from a campaign and/or the options (options override the campaign)."""
     from pipeline.errors import ConfigError
     from pipeline.model import StandParameters
-    from pipeline.stages.simulate import stand_parameters
+    from pipeline.stages.simulation_files import stand_parameters
 
     base = None
     if campaign is not None:

@@ -1,7 +1,7 @@
 """Stand parameters: the frame (trolley) and pendulum of the APTMD model.
 
 Field names follow the campaign file's ``[stand]`` keys, so a campaign's stand converts with
-``campaign.stand_parameters()`` (:meth:`pipeline.config.Campaign.stand_parameters`).
+``StandParameters.from_stand(campaign.stand)``.
 """
 
 from __future__ import annotations
@@ -117,6 +117,13 @@ class StandParameters:
     def replace(self, **changes: Any) -> StandParameters:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_stand(cls, stand: object) -> StandParameters:
+        """The parameters of a campaign's ``[stand]`` (a dataclass with these fields)."""
+        if not dataclasses.is_dataclass(stand) or isinstance(stand, type):
+            raise ConfigError("the campaign has no [stand]: the model's parameters are needed")
+        return cls(**dataclasses.asdict(stand))
 
     def as_dict(self) -> dict[str, float]:
         """The parameters as a plain dict, keyed like the campaign's ``[stand]`` table."""

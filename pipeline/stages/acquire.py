@@ -108,7 +108,7 @@ def open_source(
     name = backend or campaign.acquisition.backend
     if name not in BACKENDS:
         raise ConfigError(f"backend {name!r}: expected one of {', '.join(BACKENDS)}")
-    from pipeline.stages.simulate import require_stand
+    from pipeline.stages.simulation_files import require_stand
 
     if name == "daqmx":
         from pipeline.acquire.daqmx import DaqmxSource

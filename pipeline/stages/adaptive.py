@@ -53,7 +53,7 @@ def adaptive_study(
 
     params, origin = parameters if parameters is not None else (None, {})
     if params is None:
-        params = campaign.stand_parameters()
+        params = StandParameters.from_stand(campaign.stand)
     folder = layout.study_dir(campaign.id, "adaptive")
     folder.mkdir(parents=True, exist_ok=True)
     prefix = _prefix(campaign, index)

@@ -27,7 +27,7 @@ from pipeline.atomic import write_json_atomic
 from pipeline.errors import ConfigError
 from pipeline.stages.fit_frequency import METHODS, SCHEMA, fit_stand
 from pipeline.stages.fit_time import time_fit
-from pipeline.stages.simulate import require_stand
+from pipeline.stages.simulation_files import require_stand
 from pipeline.store import read_table
 
 if TYPE_CHECKING:

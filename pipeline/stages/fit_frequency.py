@@ -11,9 +11,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline import __version__
 from pipeline.errors import StageError
 from pipeline.model.frequency import transmissibility
+from pipeline.model.parameters import StandParameters
+from pipeline.version import __version__
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign
@@ -113,7 +114,7 @@ def fit_stand(campaign: Campaign, metrics: Any, method: str = "stepwise") -> dic
             "transmissibility; run 'aptmd process' first (runs need excitation_hz and table "
             "and frame channels)"
         )
-    base = campaign.stand_parameters()
+    base = StandParameters.from_stand(campaign.stand)
     steps: list[FitStep] = []
     if method == "time":
         raise StageError("the time-history fit needs the cleaned runs: use fit_campaign")

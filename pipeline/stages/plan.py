@@ -33,7 +33,7 @@ RECOVER = "pipeline.stages.acquire:recover_step"
 INGEST = "pipeline.stages.ingest:ingest_step"
 FIGURES = "pipeline.report.figure_files:"
 PROCESS = "pipeline.stages.process:"
-SIMULATE = "pipeline.stages.simulate:"
+STUDIES = "pipeline.stages.studies:studies_step"
 ORDER = (*RECORD, "studies", "process", "campaign-figures", "report", "simulate", "clean")
 """Which ready step goes first: recordings, then the campaign's long single steps (the tables
 and figures end a campaign), then the per-run steps, a run's figures last."""
@@ -215,7 +215,7 @@ def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> l
     kinds = dict.fromkeys(s.kind for s in campaign.studies) if campaign.simulates else {}
     for kind in kinds:  # one step per study folder: the studies of that kind
         study = {**model, "studies": [s for s in campaign.studies if s.kind == kind]}
-        steps.append(step("studies", f"{SIMULATE}studies_step", kind, reads=(fitted,),
+        steps.append(step("studies", STUDIES, kind, reads=(fitted,),
                           sections=study, writes=(layout.study_dir(cid, kind),)))  # fmt: skip
     summaries: list[Path] = []
     for run in recorded:

@@ -370,7 +370,7 @@ def _stream_to_clean(
     the end of the run)."""
     import pyarrow as pa
 
-    from pipeline import __version__
+    from pipeline.version import __version__
 
     meta = dict(src.meta)
     meta["processing"] = {

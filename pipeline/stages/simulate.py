@@ -20,76 +20,27 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from pipeline.errors import ConfigError, DataError
+from pipeline.errors import ConfigError
 from pipeline.model import Sine, StandParameters, simulate, simulate_activation
-from pipeline.model.result import SimResult
 from pipeline.stages.drive import Drive, measured_drive, nominal_drive
 from pipeline.stages.measured_length import MeasuredLength, SampledLength
 from pipeline.stages.progress import Advance, Progress, run_progress
+from pipeline.stages.simulation_files import (
+    Piece,
+    model_metadata,
+    stand_parameters,
+    write_simulation,
+)
 
 if TYPE_CHECKING:
-    from pipeline.config import Campaign, Run, Study
+    from pipeline.config import Campaign, Run
     from pipeline.layout import Layout
 
 RUN_BEFORE_ACTIVATION = "locked"
-STUDY_BEFORE_ACTIVATION = "absent"
-STATE_COLUMNS = ("x_m", "phi_rad", "xd_m_s", "phid_rad_s")
-SPECTRUM_MAX_HZ = 50.0
-
-
-PARAMETER_SOURCES = ("auto", "campaign", "fitted")
-
-
-def require_stand(campaign: Campaign, what: str) -> None:
-    """Raise a clear error when a campaign without ``[stand]`` is asked for model work."""
-    if campaign.stand is None:
-        raise ConfigError(
-            f"{campaign.path}: stand is missing: the campaign has no [stand], so {what}; add a "
-            "[stand] table with the frame and pendulum parameters (design/physics.md) to use "
-            "the model"
-        )
-
-
-def stand_parameters(
-    campaign: Campaign, layout: Layout | None = None, source: str = "campaign"
-) -> tuple[StandParameters, dict[str, Any]]:
-    """Model parameters and where they come from.
-
-    ``"campaign"``: the campaign's ``[stand]``. ``"fitted"``: ``fitted_parameters.json`` from
-    ``aptmd fit`` (an error when missing or fitted to another version of the campaign file).
-    ``"auto"``: the fitted ones when present and current, else the campaign's.
-    """
-    import json
-
-    if source not in PARAMETER_SOURCES:
-        raise ConfigError(f"parameters = {source!r}; expected one of {PARAMETER_SOURCES}")
-    require_stand(campaign, "the model has no parameters")
-    configured = campaign.stand_parameters()
-    path = None if layout is None else layout.fitted_parameters(campaign.id)
-    if source == "campaign" or path is None or (source == "auto" and not path.exists()):
-        return configured, {"source": "campaign [stand]"}
-    try:
-        doc = json.loads(path.read_text())
-        stand = StandParameters(**doc["stand"])
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no fitted parameters; run 'aptmd fit' first") from None
-    except (ValueError, KeyError, TypeError) as exc:
-        message = f"{path}: not a fitted-parameters document ({exc}); re-run 'aptmd fit'"
-        raise DataError(message) from None
-    if doc.get("campaign_sha256") != campaign.sha256:
-        if source == "fitted":
-            raise DataError(f"{path}: fitted to another version of {campaign.path}; re-run fit")
-        return configured, {
-            "source": "campaign [stand]",
-            "note": f"{path.name} ignored: fitted to another version of the campaign file",
-        }
-    return stand, {"source": f"fitted ({path.name}, method {doc.get('method')})"}
 
 
 def simulate_campaign(
@@ -98,11 +49,10 @@ def simulate_campaign(
     run_ids: list[str] | None = None,
     progress: Progress | None = None,
     *,
-    studies: bool = True,
     parameters: str = "auto",
 ) -> list[Path]:
-    """Simulate the matching case of every run (or of ``run_ids``) and, unless ``run_ids`` is
-    given or ``studies`` is false, every study. Returns the files written.
+    """Simulate the matching case of every run (or of ``run_ids``); return the files written
+    (the studies: :func:`pipeline.stages.studies.simulate_studies`).
 
     ``parameters``: see :func:`stand_parameters` (by default the fitted parameters of
     ``aptmd fit`` when present and current, else the campaign's ``[stand]``).
@@ -131,8 +81,6 @@ def simulate_campaign(
             written.append(path)
     if progress is not None:
         progress("", len(runs), len(runs))
-    if studies and not run_ids:
-        written.extend(simulate_studies(campaign, layout, progress, parameters))
     return written
 
 
@@ -188,10 +136,6 @@ def run_drive(campaign: Campaign, layout: Layout, run: Run) -> Drive | None:
     return nominal_drive(sine, fs, round(acq.duration_s * fs), warnings)
 
 
-Piece = tuple[np.ndarray, SimResult]
-"""The table acceleration over a stretch of a simulated run and the simulation there."""
-
-
 def _imposed_drift(campaign: Campaign, run: Run, layout: Layout) -> Any:
     """The frame drift a policy run's keys imposed on the virtual stand, when its raw file
     says the virtual stand recorded it (a real structure's drift is what the model lacks)."""
@@ -204,7 +148,7 @@ def _imposed_drift(campaign: Campaign, run: Run, layout: Layout) -> Any:
     meta, _ = read_run_schema(raw_path)
     if (meta.get("source") or {}).get("kind") != "virtual":
         return None
-    return run_drift(campaign.stand_parameters(), run)
+    return run_drift(StandParameters.from_stand(campaign.stand), run)
 
 
 def run_length(campaign: Campaign, layout: Layout, run: Run, drive: Drive) -> MeasuredLength | None:
@@ -311,242 +255,6 @@ def case_metadata(params: StandParameters, run: Run, drive: Drive, first: Piece)
     return model
 
 
-def write_simulation(
-    path: Path,
-    campaign: Campaign,
-    run: Run,
-    drive: Drive,
-    pieces: Iterable[Piece],
-    extra_meta: dict[str, Any] | None = None,
-) -> Path:
-    """Write a simulated run piece by piece in the raw format (channels by role) plus the
-    model's states. A piece's last sample is the next piece's first: it is written once, from
-    the later piece (which has the pendulum released, at a release on that sample)."""
-    import pyarrow as pa
-
-    from pipeline.store import RunWriter, channel_metadata, run_metadata
-
-    pieces = iter(pieces)
-    table, result = next(pieces)
-    channels = [
-        c for c in campaign.acquisition.channels if _role_values(c.role, table, result) is not None
-    ]
-    names = [c.name for c in channels]
-    channel_meta = {c.name: channel_metadata(c, source="simulation") for c in channels}
-    meta = run_metadata(
-        campaign, run, source={"kind": "simulation", "drive": drive.description},
-        status="complete", requested_hz=drive.sample_rate_hz, actual_hz=drive.sample_rate_hz,
-        start_time=drive.start_time, warnings=list(drive.warnings),
-    )  # fmt: skip
-    meta["model"] = model_metadata(result)
-    meta.update(extra_meta or {})
-    states = dict.fromkeys(STATE_COLUMNS, pa.float64())
-    with RunWriter(path, names, channel_meta, meta, replace=True, extra_columns=states) as writer:
-        while True:
-            following = next(pieces, None)
-            rows = slice(None, -1 if following is not None else None)
-            columns = {"time_s": result.time_s[rows]}
-            for channel in channels:
-                values = _role_values(channel.role, table, result)
-                if values is None:
-                    raise DataError(f"{path}: no {channel.role} signal in a later stretch")
-                columns[channel.name] = values[rows]
-            columns.update({name: getattr(result, name)[rows] for name in STATE_COLUMNS})
-            writer.write(columns)
-            if following is None:
-                return path
-            table, result = following
-
-
-def _role_values(role: str, table: np.ndarray, result: SimResult) -> np.ndarray | None:
-    """What a channel of this role reads in the simulation (None: nothing, e.g. the pendulum
-    accelerometer of an absent pendulum, or an "other" channel)."""
-    values = {
-        "table": table,
-        "frame": result.frame_accel_m_s2,
-        "pendulum": result.pendulum_accel_m_s2,
-        "length": result.length_m,
-    }.get(role)
-    return values if values is not None and np.all(np.isfinite(values)) else None
-
-
-def model_metadata(result: SimResult) -> dict[str, Any]:
-    """Parameters, equations, solver and tolerance of a simulation, JSON-ready."""
-    keys = ("parameters", "kind", "pendulum", "equations", "nonlinear", "solver", "tolerance")
-    model = {key: result.metadata.get(key) for key in keys}
-    model["length"] = result.metadata.get("length")
-    model["hold"] = result.metadata.get("excitation", {}).get("hold")
-    if "activation" in result.metadata:
-        model["activation"] = result.metadata["activation"]
-    return model
-
-
-def simulate_studies(
-    campaign: Campaign,
-    layout: Layout,
-    progress: Progress | None = None,
-    parameters: str = "auto",
-    kind: str | None = None,
-) -> list[Path]:
-    """Every ``[[studies]]`` entry (or those of one ``kind``): time histories per activation
-    time and their spectra, and the adaptive studies' tables (:mod:`pipeline.stages.adaptive`)."""
-    written: list[Path] = []
-    params = stand_parameters(campaign, layout, parameters)
-    for index, study in enumerate(campaign.studies):
-        if kind is not None and study.kind != kind:
-            continue
-        if study.kind == "adaptive":
-            from pipeline.stages.adaptive import adaptive_study
-
-            written.extend(adaptive_study(campaign, layout, study, index, progress, params))
-            continue
-        if study.kind != "activation":
-            raise ConfigError(f"{campaign.path}: studies[{index}].kind = {study.kind!r} unknown")
-        written.extend(activation_study(campaign, layout, study, index, progress, params))
-    return written
-
-
-def _activation_prefix(campaign: Campaign, index: int) -> str:
-    """ "<index>-" when the campaign has more than one activation study, else ""."""
-    several = sum(s.kind == "activation" for s in campaign.studies) > 1
-    return f"{index}-" if several else ""
-
-
-def _study_names(campaign: Campaign, index: int, activation_s: float) -> str:
-    prefix = _activation_prefix(campaign, index)
-    return f"{prefix}t0-{activation_s:g}s"
-
-
-def activation_study(
-    campaign: Campaign,
-    layout: Layout,
-    study: Study,
-    index: int,
-    progress: Progress | None = None,
-    parameters: tuple[StandParameters, dict[str, Any]] | None = None,
-) -> list[Path]:
-    """The paper's activation-time study: released at each activation time, nominal sine.
-    Each case is simulated and written chunk by chunk; only its frame acceleration is held,
-    for its spectrum."""
-    import pandas as pd
-
-    from pipeline.store import write_table
-
-    folder = layout.study_dir(campaign.id, study.kind)
-    folder.mkdir(parents=True, exist_ok=True)
-    fs = float(campaign.acquisition.sample_rate_hz)
-    amplitude = campaign.acquisition.virtual.table_accel_amplitude_m_per_s2
-    sine = Sine(amplitude, float(study.excitation_hz))
-    params, origin = parameters or stand_parameters(campaign, layout, "campaign")
-    drive = nominal_drive(sine, fs, round(study.duration_s * fs))
-    run = _study_run(study)
-    written, spectra = [], []
-    for i, t0 in enumerate(study.activation_s):
-        if progress is not None:
-            progress(f"{study.kind} t0 = {t0:g} s", i, len(study.activation_s))
-        info = {**dataclasses.asdict(study), "index": index, "before": STUDY_BEFORE_ACTIVATION}
-        info["activation_s"] = float(t0)
-        path = folder / f"{_study_names(campaign, index, t0)}.parquet"
-        frame: list[np.ndarray] = []
-        pieces = _kept_frame(study_case(params, study, drive, float(t0)), frame)
-        first = next(pieces)
-        extra = {
-            "model": _released_metadata(params, study, drive, first, float(t0)),
-            "study": info, "activation_s": float(t0), "parameters_source": origin,
-        }  # fmt: skip
-        written.append(write_simulation(path, campaign, run(t0), drive,
-                                        itertools.chain([first], pieces), extra))  # fmt: skip
-        spectra.append(_spectrum(np.concatenate(frame), fs, float(t0)))
-    table = pd.concat(spectra, ignore_index=True)
-    prefix = _activation_prefix(campaign, index)
-    spectra_path = folder / f"{prefix}spectra.parquet"
-    written.append(write_table(spectra_path, table, {"study": dataclasses.asdict(study)}))
-    _remove_stale(folder, written, prefix)
-    return written
-
-
-def study_case(params: StandParameters, study: Study, drive: Drive, t0: float) -> Iterator[Piece]:
-    """One case of the activation study, chunk by chunk (as :func:`matching_case`): without
-    the pendulum mass until ``t0``, then released at the study's length."""
-    state = None
-    for t, table in drive.chunks():
-        result = simulate_activation(
-            params, t, excitation=drive.excitation(t, table), length_m=study.length_m,
-            activation_s=t0, before=STUDY_BEFORE_ACTIVATION, initial_state=state,
-        )  # fmt: skip
-        state = result.final_state()
-        yield table, result
-
-
-def _kept_frame(pieces: Iterator[Piece], frame: list[np.ndarray]) -> Iterator[Piece]:
-    """The pieces, their frame acceleration appended to ``frame`` (boundary samples once)."""
-    for table, result in pieces:
-        frame.append(result.frame_accel_m_s2[1:] if frame else result.frame_accel_m_s2)
-        yield table, result
-
-
-def _released_metadata(
-    params: StandParameters, study: Study, drive: Drive, first: Piece, t0: float
-) -> dict[str, Any]:
-    """A study case's model metadata: that of the model after the release (a two-sample probe
-    when the first chunk ends before it; none when the release is never within the study)
-    and the activation."""
-    _, result = first
-    t = result.time_s
-    never = t0 >= (drive.samples - 1) / drive.sample_rate_hz
-    if t0 < t[-1] or never:
-        model = model_metadata(result)
-    else:
-        probe = simulate_activation(
-            params, t[:2], excitation=drive.sine, length_m=study.length_m, activation_s=t[0],
-            before=STUDY_BEFORE_ACTIVATION,
-        )  # fmt: skip
-        model = model_metadata(probe)
-    model["activation"] = {
-        "activation_s": t0, "before": STUDY_BEFORE_ACTIVATION, "length_m": study.length_m,
-    }  # fmt: skip
-    return model
-
-
-def _study_run(study: Study) -> Callable[[float], Any]:
-    """A stand-in run (id, settings) for the metadata of one case of the study."""
-    from pipeline.config import Run
-
-    def run(t0: float) -> Any:
-        return Run(
-            id=f"t0-{t0:g}s".replace(".", "p"), label=f"activation at {t0:g} s",
-            length_m=study.length_m, excitation_hz=study.excitation_hz, activation_s=float(t0),
-        )  # fmt: skip
-
-    return run
-
-
-def _spectrum(values: np.ndarray, fs: float, activation_s: float) -> Any:
-    """One-sided amplitude spectrum (Hann window, amplitude-corrected), m/s^2, to 50 Hz."""
-    import pandas as pd
-
-    window = np.hanning(values.size)
-    amplitude = 2 * np.abs(np.fft.rfft(values * window)) / window.sum()
-    f = np.fft.rfftfreq(values.size, 1 / fs)
-    keep = f <= SPECTRUM_MAX_HZ
-    return pd.DataFrame(
-        {"activation_s": activation_s, "frequency_hz": f[keep], "amplitude_m_s2": amplitude[keep]}
-    )
-
-
-def _remove_stale(folder: Path, written: list[Path], prefix: str) -> None:
-    """Remove this study's files from an earlier configuration (processed/ is rebuildable)."""
-    keep = {p.name for p in written}
-    for path in folder.glob(f"{prefix}*.parquet"):
-        if path.name not in keep and (prefix or path.name[:1] in ("t", "s")):
-            path.unlink()
-
-
 def simulate_step(campaign: Campaign, layout: Layout, run_id: str) -> None:
     """``aptmd run``'s simulation of one run's matching case."""
-    simulate_campaign(campaign, layout, run_ids=[run_id], studies=False)
-
-
-def studies_step(campaign: Campaign, layout: Layout, kind: str) -> None:
-    """``aptmd run``'s simulation of the campaign's studies of one kind (one folder)."""
-    simulate_studies(campaign, layout, kind=kind)
+    simulate_campaign(campaign, layout, run_ids=[run_id])
