@@ -10,19 +10,18 @@ from typing import TYPE_CHECKING, Any
 
 from pipeline.config_rules import ID_PATTERN
 from pipeline.config_stand import check_policy_needs
+from pipeline.config_types import ROLES, Acquisition, Channel
 from pipeline.errors import ConfigError
 
 if TYPE_CHECKING:
-    from pipeline.config import Acquisition, Run, Stand, Study
     from pipeline.config_adaptive import AdaptiveStudy
+    from pipeline.config_types import Run, Stand, Study
 
 
 def acquisition_from_runs(path: Path, items: Any) -> Any:
     """The channels of a campaign without ``[acquisition]``: those the runs' ``columns`` and
     ``units`` name, in order of appearance; a channel named like a role (table, frame,
     pendulum) has that role, any other the role "other"."""
-    from pipeline.config import ROLES, Acquisition, Channel
-
     names: list[str] = []
     for i, item in enumerate(items if isinstance(items, list) else []):
         for what in ("columns", "units"):

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Any, cast
 from pipeline.errors import ConfigError
 
 if TYPE_CHECKING:
-    from pipeline.config import Campaign, Study
     from pipeline.config_adaptive import AdaptiveStudy
+    from pipeline.config_types import Campaign, Study
 
 ID_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*\Z")
 ID_MAX_CHARS = 64

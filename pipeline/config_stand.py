@@ -21,7 +21,7 @@ from pipeline.config_adaptive import (
 from pipeline.config_rules import Section
 
 if TYPE_CHECKING:
-    from pipeline.config import Acquisition, Channel, Run
+    from pipeline.config_types import Acquisition, Channel, Run
 
 RUN_POLICIES = ("nominal", "peak-picking", "zero-crossing")
 """Policies a recorded run can have in its loop: those that see only what the stand measures."""
