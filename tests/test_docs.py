@@ -44,7 +44,7 @@ def test_the_cli_reference_shows_each_commands_help() -> None:
 
 def test_readme_test_command_is_the_one_ci_runs() -> None:
     ci = (ROOT / ".ci" / "run").read_text()
-    command = "uv run ruff check . && uv run ruff format --check . && uv run pytest"
+    command = "uv run ruff check . && uv run ruff format --check . && uv run mypy && uv run pytest"
     assert command in README and command in ci
     docs = "uv run sphinx-build -W -b html docs docs/_build/html"
     assert docs in README and docs in ci
