@@ -36,9 +36,9 @@ def report(
     Example: aptmd report paper-5hz --format pdf
     """
     from pipeline.errors import DataError, StageError
+    from pipeline.integrity import verify_raw_run
     from pipeline.stages.report import report_campaign
     from pipeline.stages.run import remember, stale_results
-    from pipeline.store import verify_raw_run
 
     st = state(ctx)
     camp = st.campaign(campaign)

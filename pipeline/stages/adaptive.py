@@ -25,7 +25,8 @@ import numpy as np
 from pipeline.model import StandParameters
 
 if TYPE_CHECKING:
-    from pipeline.config import Campaign, Study
+    from pipeline.config import Campaign
+    from pipeline.config_adaptive import AdaptiveStudy
     from pipeline.layout import Layout
 
 COLUMNS = ("table_m_s2", "frame_m_s2", "commanded_length_m", "length_m", "rate_m_s",
@@ -40,7 +41,7 @@ def _prefix(campaign: Campaign, index: int) -> str:
 def adaptive_study(
     campaign: Campaign,
     layout: Layout,
-    study: Study,
+    study: AdaptiveStudy,
     index: int,
     progress: Any = None,
     parameters: tuple[StandParameters, dict[str, Any]] | None = None,

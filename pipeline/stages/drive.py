@@ -52,7 +52,7 @@ class Drive:
             return self.sine
         return Sampled(table, self.sample_rate_hz, start_s=float(time_s[0]))
 
-    def chunks(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def chunks(self) -> Iterator[tuple[np.ndarray, ...]]:
         """The drive as chunks of ``CHUNK_SAMPLES + 1`` samples (fewer in the last one), each
         starting on the last sample of the one before, so that a simulation continued from a
         chunk's final state covers the whole run."""
@@ -76,7 +76,9 @@ def _regroup(blocks: Blocks, bounds: list[tuple[int, int]]) -> Iterator[tuple[np
         held, start = [tuple(a[hi - start :] for a in joined)], hi
 
 
-def nominal_drive(sine: Sine, sample_rate_hz: float, samples: int, warnings: tuple = ()) -> Drive:
+def nominal_drive(
+    sine: Sine, sample_rate_hz: float, samples: int, warnings: tuple[str, ...] = ()
+) -> Drive:
     """The nominal sine on the grid k / sample_rate_hz, k = 0 .. samples - 1."""
 
     def blocks() -> Blocks:
@@ -91,8 +93,9 @@ def nominal_drive(sine: Sine, sample_rate_hz: float, samples: int, warnings: tup
 def measured_drive(campaign: Campaign, raw_path: Path, table_name: str) -> Drive:
     """The table channel of a raw run, cleaned as the process stage cleans it, on its uniform
     time grid."""
+    from pipeline.integrity import verify_raw_run
     from pipeline.signal.cleaning import plan_cleaning, steady_probe, window_for
-    from pipeline.store import read_run_schema, run_rows, verify_raw_run
+    from pipeline.store import read_run_schema, run_rows
 
     verify_raw_run(raw_path)  # a raw file that changed since it was written is never used
     meta, fields = read_run_schema(raw_path)
@@ -136,8 +139,7 @@ def measured_drive(campaign: Campaign, raw_path: Path, table_name: str) -> Drive
         "cleaning": spec.as_metadata(),
         "hold": "foh",
     }
-    start = meta.get("start_time")
-    return Drive(float(fs), samples, blocks, description, start, warnings)
+    return Drive(float(fs), samples, blocks, description, meta.get("start_time"), warnings)
 
 
 def _file_blocks(path: Path, name: str) -> Callable[[], Blocks]:

@@ -73,6 +73,6 @@ def fit_campaign(
         doc = time_fit(campaign, layout, metrics, bootstrap, progress)
     else:
         doc = fit_stand(campaign, metrics, method)
-    doc = _finite(doc)
+    doc = dict(_finite(doc))
     write_json_atomic(layout.fitted_parameters(campaign.id), doc)
     return doc

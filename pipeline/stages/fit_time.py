@@ -110,7 +110,7 @@ def time_fit(
 ) -> dict[str, Any]:
 
     start_doc = fit_stand(campaign, metrics, "stepwise")
-    keys = FRAME_KEYS + PENDULUM_KEYS
+    keys: tuple[str, ...] = FRAME_KEYS + PENDULUM_KEYS
     hist = histories(campaign, layout, metrics)
     if not hist:
         raise StageError(f"campaign {campaign.id!r}: no cleaned run with table and frame")
@@ -197,7 +197,8 @@ def _bootstrap(
                            pendulum=h.pendulum).frame_accel_m_s2 for h in hist]  # fmt: skip
 
     def noise(rng: Any, h: History, sd: float, size: int) -> np.ndarray:
-        return resample_poly(rng.normal(0.0, sd, h.recorded_samples), 1, h.decimation)[:size]
+        noisy = resample_poly(rng.normal(0.0, sd, h.recorded_samples), 1, h.decimation)
+        return np.asarray(noisy[:size])
 
     start = [getattr(params, k) for k in keys]
     out = np.empty((refits, len(keys)))

@@ -7,6 +7,7 @@ store), sample count, rate, time span and range, plus the problems and notes the
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -62,7 +63,7 @@ def _time_summary(name: str, time_s: Samples, span: tuple[Any, Any]) -> dict[str
 
 
 def _channel_summary(
-    ch: SourceChannel, time_columns: dict[str, Samples], spans: dict[str, tuple[Any, Any]]
+    ch: SourceChannel, time_columns: Mapping[str, Samples], spans: dict[str, tuple[Any, Any]]
 ) -> dict[str, Any]:
     low, high = _finite_range(ch.data)
     start_s = end_s = None
@@ -88,10 +89,11 @@ def _channel_summary(
 
 
 def _time_span(
-    ch: SourceChannel, time_columns: dict[str, Samples], spans: dict[str, tuple[Any, Any]]
+    ch: SourceChannel, time_columns: Mapping[str, Samples], spans: dict[str, tuple[Any, Any]]
 ) -> tuple[Any, Any]:
     """A channel's first and last time: its time column's span when the channel covers the
     column, else that of the channel's samples."""
+    assert ch.time_s is not None  # a channel with a time base (the caller's test)
     name = ch.time_column or ""
     if time_columns.get(name) is ch.time_s and ch.data.size >= ch.time_s.size:
         return spans[name]

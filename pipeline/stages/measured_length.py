@@ -109,7 +109,7 @@ def _savgol(x: np.ndarray, window: int, deriv: int, h: float) -> np.ndarray:
     from scipy.signal import oaconvolve, savgol_coeffs, savgol_filter
 
     if x.size < 4 * window:
-        return savgol_filter(x, window, POLYORDER, deriv=deriv, delta=h, mode="interp")
+        return np.asarray(savgol_filter(x, window, POLYORDER, deriv=deriv, delta=h, mode="interp"))
     coeffs = savgol_coeffs(window, POLYORDER, deriv=deriv, delta=h)
     out = oaconvolve(x, coeffs, mode="same")
     half, edge = window // 2, 2 * window
@@ -117,7 +117,7 @@ def _savgol(x: np.ndarray, window: int, deriv: int, h: float) -> np.ndarray:
                                mode="interp")[:half]  # fmt: skip
     out[-half:] = savgol_filter(x[-edge:], window, POLYORDER, deriv=deriv, delta=h,
                                 mode="interp")[-half:]  # fmt: skip
-    return out
+    return np.asarray(out)
 
 
 def _still(x: np.ndarray, window: int) -> tuple[bool, float, float]:

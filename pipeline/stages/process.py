@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipeline.errors import DataError, StageError
+from pipeline.integrity import verify_raw_run
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, SteadyResult, steady_analysis
 from pipeline.signal.cleaning import (
@@ -41,7 +42,6 @@ from pipeline.store import (
     TIME_COLUMN,
     RunWriter,
     read_run_schema,
-    verify_raw_run,
 )
 
 if TYPE_CHECKING:

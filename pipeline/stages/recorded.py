@@ -32,7 +32,9 @@ def recorded_signal(src: Any, spec: Any, name: str) -> tuple[np.ndarray, np.ndar
     return t, (y - spec.dc_offset if spec.dc_removed else y)
 
 
-def use_recorded_amplitudes(src: Any, specs: dict, summaries: dict, warnings: list[str]) -> None:
+def use_recorded_amplitudes(
+    src: Any, specs: dict[str, Any], summaries: dict[str, Any], warnings: list[str]
+) -> None:
     """Peak, peak-to-peak and RMS of an irregular run from its recorded samples (in place),
     with a warning saying how much the resampled grid would have lowered them."""
     if src.recorded is None:
@@ -60,7 +62,7 @@ def use_recorded_amplitudes(src: Any, specs: dict, summaries: dict, warnings: li
 def free_decays(
     run: Run,
     src: Any,
-    specs: dict,
+    specs: dict[str, Any],
     clean_path: Path,
     band: float,
     table: str | None,

@@ -130,7 +130,7 @@ def run_drive(campaign: Campaign, layout: Layout, run: Run) -> Drive | None:
         return None
     fs = float(acq.sample_rate_hz)
     sine = Sine(campaign.table_amplitude_m_s2(run), float(run.excitation_hz))
-    warnings = ()
+    warnings: tuple[str, ...] = ()
     if raw_path.exists():
         warnings = ("the campaign declares no table channel: driven by the nominal sine",)
     return nominal_drive(sine, fs, round(acq.duration_s * fs), warnings)
@@ -194,6 +194,7 @@ def matching_case(
         if released is None:
             released = run.pendulum == "free" and float(run.activation_s or 0.0) > t[0]
         if released:
+            assert run.length_m is not None  # a free pendulum has its length (at load)
             result = simulate_activation(
                 params, t, excitation=excitation, length_m=run.length_m,
                 activation_s=run.activation_s, before=RUN_BEFORE_ACTIVATION, initial_state=state,
@@ -231,7 +232,7 @@ def _advancing(pieces: Iterator[Piece], total: int, advance: Advance | None) -> 
             advance(min(done + 1, total), total)
 
 
-def case_metadata(params: StandParameters, run: Run, drive: Drive, first: Piece) -> dict:
+def case_metadata(params: StandParameters, run: Run, drive: Drive, first: Piece) -> dict[str, Any]:
     """The model's metadata for a run's matching case, known before its chunks are simulated:
     that of the model after the release (a two-sample probe on the first chunk's grid), and
     the release time, which a sampled drive moves to the first sample at or after it."""

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.config_adaptive import AdaptiveStudy
 from pipeline.errors import ConfigError
 from pipeline.model import Sine, StandParameters, simulate_activation
 from pipeline.stages.drive import Drive, nominal_drive
@@ -51,7 +52,7 @@ def simulate_studies(
     for index, study in enumerate(campaign.studies):
         if kind is not None and study.kind != kind:
             continue
-        if study.kind == "adaptive":
+        if isinstance(study, AdaptiveStudy):
             from pipeline.stages.adaptive import adaptive_study
 
             written.extend(adaptive_study(campaign, layout, study, index, progress, params))
@@ -90,6 +91,7 @@ def activation_study(
 
     folder = layout.study_dir(campaign.id, study.kind)
     folder.mkdir(parents=True, exist_ok=True)
+    assert campaign.acquisition.sample_rate_hz is not None  # a campaign with [stand] records
     fs = float(campaign.acquisition.sample_rate_hz)
     amplitude = campaign.acquisition.virtual.table_accel_amplitude_m_per_s2
     sine = Sine(amplitude, float(study.excitation_hz))
@@ -153,6 +155,7 @@ def _released_metadata(
     if t0 < t[-1] or never:
         model = model_metadata(result)
     else:
+        assert drive.sine is not None  # a study is driven by the nominal sine
         probe = simulate_activation(
             params, t[:2], excitation=drive.sine, length_m=study.length_m, activation_s=t[0],
             before=STUDY_BEFORE_ACTIVATION,
