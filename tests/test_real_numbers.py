@@ -213,6 +213,23 @@ def test_forced_numbers_of_the_shaker(shaker: tuple, run: str) -> None:
     assert frame.steady_amplitude_m_s2 == pytest.approx(
         _cycles_peak(t, board, frame.excitation_hz_measured), rel=0.01
     )
+    # settling time: the last sample at which the peak envelope (max |x| over a centred
+    # one-period window, numpy's sliding windows over the edge-padded signal, its cut last
+    # half period left unjudged) lies outside 5 % of the steady amplitude; the same
+    # definition, another implementation: within one sample
+    size = round(fs / frame.excitation_hz_measured)
+    padded = np.pad(np.abs(board), size // 2, mode="edge")
+    env = np.lib.stride_tricks.sliding_window_view(padded, size).max(axis=1)[: board.size]
+    a = frame.steady_amplitude_m_s2
+    judged = env[: env.size - size // 2]
+    last = int(np.flatnonzero(np.abs(judged - a) > 0.05 * a)[-1])
+    assert abs(frame.settling_time_s - (last + 1) / fs) <= 1.5 / fs
+    if run == "vib":  # steady from its second cycle: every later cycle's peak within 3 %
+        period = 1.0 / frame.excitation_hz_measured
+        k = np.floor((t - t[0]) / period).astype(int)
+        peaks = np.array([np.abs(board[k == i]).max() for i in range(1, k.max())])
+        assert np.all(np.abs(peaks / a - 1) < 0.03)
+        assert frame.settling_time_s < 2 * period
     # the two largest PSD peaks: the excitation and its 4th harmonic, as the zero-padded
     # periodogram of the frame finds them, within half a Welch bin of aptmd's spectrum
     spectra = pd.read_parquet(layout.processed_dir("shaker") / "spectra.parquet")

@@ -20,6 +20,7 @@ from pipeline.signal._checks import InsufficientSignalError, as_signal
 from pipeline.signal.cleaning import CleaningSpec
 from pipeline.signal.metrics import peak, rms, steady_amplitude
 from pipeline.signal.outliers import HampelResult
+from pipeline.signal.settling import envelope_edge
 from pipeline.signal.spectra import SineFit, WelchStream, amplitude_spectrum, sine_fit
 from pipeline.signal.streaming import (
     ClippingStream,
@@ -175,7 +176,12 @@ class ChannelStream:
             else None
         )
         self._tracker = (
-            SettlingTracker(steady_amplitude, band * steady_amplitude, start_index)
+            SettlingTracker(
+                steady_amplitude,
+                band * steady_amplitude,
+                start_index,
+                edge=envelope_edge(self.fs, frequency_hz) if frequency_hz else 0,
+            )
             if banded
             else None
         )

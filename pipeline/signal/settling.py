@@ -6,7 +6,10 @@ which the response lies outside a band; it is 0 when the response never leaves t
 when it is still outside at the end of the record.
 
 - Forced response: the response is the peak envelope (:func:`pipeline.signal.metrics.envelope`,
-  one excitation period wide), the band ``band x A`` around the steady amplitude ``A``.
+  one excitation period wide), the band ``band x A`` around the steady amplitude ``A``. Its
+  last half period is not judged (:func:`envelope_edge`): the window is cut short there and,
+  on a response whose positive and negative crests differ (a sensor offset, a harmonic), sees
+  only the smaller, so a settled response would seem to leave the band at the very end.
 - Free decay: the response is the peak envelope at the dominant frequency, the band
   ``band x peak`` around zero, ``peak`` being the largest envelope value after the start.
 
@@ -20,7 +23,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from pipeline.arrays import FloatArray
-from pipeline.signal._checks import InsufficientSignalError, as_signal, check_positive
+from pipeline.signal._checks import (
+    InsufficientSignalError,
+    as_signal,
+    check_positive,
+    samples_per_cycle,
+)
 from pipeline.signal.metrics import envelope
 
 
@@ -116,9 +124,19 @@ def forced_settling_time_s(
     """
     a = check_positive(steady_amplitude, "steady_amplitude")
     env = envelope(x, sample_rate_hz, frequency_hz)
+    edge = envelope_edge(sample_rate_hz, frequency_hz)
+    if 0 < edge < env.size:  # the envelope's window is cut short there: not judged
+        env = env[: env.size - edge]
     return settling_time_s(
         env, sample_rate_hz, a, check_positive(band, "band") * a, start_s=start_s
     )
+
+
+def envelope_edge(sample_rate_hz: float, frequency_hz: float) -> int:
+    """Samples at the record's end whose peak envelope is not judged for settling: half the
+    envelope's one-period window, where it is cut short and may see only the smaller of the
+    positive and negative crests (an offset, a harmonic) of a response that has settled."""
+    return max(1, round(samples_per_cycle(sample_rate_hz, frequency_hz, "envelope"))) // 2
 
 
 def free_decay_settling_time_s(

@@ -143,30 +143,40 @@ def abs_envelope_stream(sample_rate_hz: float, frequency_hz: float) -> OverlapSt
 class SettlingTracker:
     """Chunked settling index: the last sample at or after ``start_index`` outside a band.
 
-    Feed consecutive pieces of the response (e.g. from :func:`envelope_stream`).
+    Feed consecutive pieces of the response (e.g. from :func:`envelope_stream`). The last
+    ``edge`` samples are not judged: a peak envelope's window is cut to half a period at the
+    record's end, where it may see only the smaller of a response's positive and negative
+    crests (a sensor offset, a harmonic) and leave the band although the response did not.
     """
 
-    def __init__(self, target: float, tolerance: float, start_index: int = 0) -> None:
+    def __init__(
+        self, target: float, tolerance: float, start_index: int = 0, edge: int = 0
+    ) -> None:
         self.target, self.tolerance, self.start_index = float(target), float(tolerance), start_index
+        self.edge = max(0, int(edge))
         self.seen = 0
-        self.last_outside = -1
+        self.last_outside = -1  # among the samples before the held ones
+        self._held = np.zeros(0, dtype=bool)  # outside flags of the last ``edge`` samples
 
     def push(self, response: ArrayLike) -> None:
         """Add the next piece of the response."""
         arr = np.asarray(response, dtype=float)
-        first = max(0, self.start_index - self.seen)
-        if first < arr.size:
-            part = arr[first:]
-            outside = np.abs(part - self.target) > self.tolerance
-            if outside[-1] or outside.any():
-                last = part.size - 1 - int(np.argmax(outside[::-1]))
-                self.last_outside = self.seen + first + last
+        flags = np.abs(arr - self.target) > self.tolerance
+        flags[: max(0, self.start_index - self.seen)] = False
+        held = np.concatenate([self._held, flags])
+        first = self.seen + arr.size - held.size  # index of held[0]
+        keep = min(self.edge, held.size)
+        done = held[: held.size - keep]
+        if done.any():
+            self.last_outside = first + int(np.flatnonzero(done)[-1])
+        self._held = held[held.size - keep :]
         self.seen += arr.size
 
     def settling_time_s(self, sample_rate_hz: float) -> float:
         """Seconds from ``start_index`` to the first sample after the last one outside; NaN
-        when the last sample is outside, 0 when none is."""
-        if self.last_outside >= self.seen - 1 and self.last_outside >= 0:
+        when the last judged sample is outside, 0 when none is."""
+        judged = self.seen - self._held.size
+        if self.last_outside >= judged - 1 and self.last_outside >= 0:
             return float("nan")
         settled = max(self.last_outside + 1, self.start_index)
         return (settled - self.start_index) / sample_rate_hz
