@@ -379,6 +379,12 @@ def main() -> None:
         _, sxx = signal.welch(base, fs, nperseg=4096)
         f_exc = float(f[band][np.argmax(p[band])])
         k = int(np.argmin(np.abs(fx - f_exc)))
+        size = round(fs / frame.excitation_hz_measured)
+        padded = np.pad(np.abs(board), size // 2, mode="edge")
+        env = np.lib.stride_tricks.sliding_window_view(padded, size).max(axis=1)[: board.size]
+        judged = env[: env.size - size // 2]
+        a = frame.steady_amplitude_m_s2
+        settled = (int(np.flatnonzero(np.abs(judged - a) > 0.05 * a)[-1]) + 1) / fs
         for name, mine, theirs, how in (
             ("excitation Hz", frame.excitation_hz_measured, f_exc, "zero-padded periodogram"),
             ("transmissibility", frame.transmissibility, abs(sxy[k] / sxx[k]), "H1 = |Sxy/Sxx|"),
@@ -386,6 +392,7 @@ def main() -> None:
             ("RMS m/s2", frame.rms_m_s2, np.sqrt(np.mean(board**2)), "RMS of the samples"),
             ("steady amplitude m/s2", frame.steady_amplitude_m_s2,
              _cycles_peak(t, board, frame.excitation_hz_measured), "median per-cycle max |x|"),
+            ("settling time s", frame.settling_time_s, settled, "numpy one-period envelope"),
         ):  # fmt: skip
             print(f"{run:9} {name:26} {mine:10.4f} {theirs:12.4f}  {how}")
 
