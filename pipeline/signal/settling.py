@@ -135,7 +135,18 @@ def forced_settling_time_s(
 def envelope_edge(sample_rate_hz: float, frequency_hz: float) -> int:
     """Samples at the record's end whose peak envelope is not judged for settling: half the
     envelope's one-period window, where it is cut short and may see only the smaller of the
-    positive and negative crests (an offset, a harmonic) of a response that has settled."""
+    positive and negative crests (an offset, a harmonic) of a response that has settled.
+
+    Parameters
+    ----------
+    sample_rate_hz, frequency_hz : float
+        Sample rate and the excitation frequency in Hz.
+
+    Returns
+    -------
+    int
+        Half the envelope window, in samples.
+    """
     return max(1, round(samples_per_cycle(sample_rate_hz, frequency_hz, "envelope"))) // 2
 
 
