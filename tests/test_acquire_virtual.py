@@ -134,6 +134,29 @@ def test_noise_spikes_quantisation_and_clipping(tmp_path: Path) -> None:
     assert not any(0 in c.overloaded for c in chunks)
 
 
+@pytest.mark.parametrize("reads_per_s", [1, 10, 7])
+def test_raw_file_bytes_do_not_depend_on_the_read_size(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, reads_per_s: int
+) -> None:
+    """The journal's reads are joined into row groups of a fixed size, so an unpaced run (a
+    second per read) writes the same raw file as one read at the hardware's ten a second."""
+    import pipeline.acquire.recorder as recorder
+    import pipeline.stages.acquire as stage
+    import pipeline.store as store
+
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    monkeypatch.setattr(recorder, "ROW_GROUP_ROWS", 1500)  # several row groups in 4 s at 1 kHz
+    monkeypatch.setattr(store, "ROW_GROUP_ROWS", 1500)
+    files = {}
+    for reads in (reads_per_s, 10):
+        monkeypatch.setattr(stage, "UNPACED_READS_PER_S", reads)
+        root = tmp_path / f"reads-{reads}"
+        campaign = _campaign(root)
+        acquire(Layout(root), campaign, run_ids=["l020"])
+        files[reads] = Layout(root).raw_run("demo", "l020").read_bytes()
+    assert files[reads_per_s] == files[10]
+
+
 def _fit_wave(clean: np.ndarray, source: VirtualSource, keep: np.ndarray) -> np.ndarray:
     t_s = (np.arange(keep.size) / source.actual_rate_hz)[keep]
     return source.table(t_s)
@@ -148,7 +171,9 @@ def test_virtual_stage_records_every_run_with_overload_metadata(tmp_path: Path) 
     summary = acquire(layout, campaign)
     assert [r.run_id for r in summary.recorded] == ["ref", "l020"]
     ref = read_raw_run(layout.raw_run("demo", "ref"))
-    assert ref.meta["overloads"]["frame"]["chunks"] > 10
+    # unpaced, the virtual stand reads a second at a time: the frame clips in each of the 4
+    assert ref.meta["overloads"]["frame"]["chunks"] == 4
+    assert ref.meta["overloads"]["frame"]["first_time_s"] < 1.0
     assert any("overloaded" in w for w in ref.meta["warnings"])
     assert ref.meta["source"]["kind"] == "virtual" and ref.meta["status"] == "complete"
     assert ref.channel_meta["frame"]["range_g"] == 0.2

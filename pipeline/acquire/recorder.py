@@ -329,7 +329,9 @@ def _final_meta(
 
 
 def _blocks(folder: Path, samples: int) -> Any:
-    """Chunks of the journal joined into blocks of about ROW_GROUP_ROWS samples."""
+    """The journal's first ``samples`` samples in blocks of ROW_GROUP_ROWS (the last one
+    shorter), so that the raw file's row groups, and its bytes, do not depend on the reads'
+    size."""
     pending: list[np.ndarray] = []
     size = first = done = 0
     for chunk in iter_journal(folder):
@@ -337,13 +339,15 @@ def _blocks(folder: Path, samples: int) -> Any:
         pending.append(chunk)
         size += chunk.shape[1]
         done += chunk.shape[1]
-        if size >= ROW_GROUP_ROWS or done >= samples:
-            yield np.concatenate(pending, axis=1), first
-            first += size
-            pending, size = [], 0
+        while size >= ROW_GROUP_ROWS:
+            joined = np.concatenate(pending, axis=1)
+            yield joined[:, :ROW_GROUP_ROWS], first
+            first += ROW_GROUP_ROWS
+            size -= ROW_GROUP_ROWS
+            pending = [joined[:, ROW_GROUP_ROWS:]] if size else []
         if done >= samples:
-            return
-    if pending:
+            break
+    if size:
         yield np.concatenate(pending, axis=1), first
 
 

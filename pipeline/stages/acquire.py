@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from pipeline.acquire.base import Chunk, RunSource
+from pipeline.acquire.base import Chunk, RunSource, chunk_samples
 from pipeline.acquire.journal import journal_is_live
 from pipeline.acquire.recorder import (
     RecordResult,
@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from pipeline.layout import Layout
 
 Confirm = Callable[[str], bool]
+UNPACED_READS_PER_S = 1  # the virtual stand's reads when not paced by the wall clock
 
 
 class RunDisplay(Protocol):
@@ -132,7 +133,11 @@ def open_source(
         return controlled_source(campaign, run, name, realtime=realtime)
     from pipeline.acquire.virtual import VirtualSource
 
-    return VirtualSource(campaign, run, realtime=realtime)
+    # Unpaced, the virtual stand hands over a second per read instead of the hardware's tenth:
+    # its samples do not depend on the chunk size, and each read costs a journal fsync.
+    rate_hz = float(campaign.acquisition.sample_rate_hz)
+    chunk = None if realtime else chunk_samples(rate_hz, UNPACED_READS_PER_S)
+    return VirtualSource(campaign, run, realtime=realtime, chunk=chunk)
 
 
 def _check_actuator_output(campaign: Any, run: Any) -> None:
