@@ -17,14 +17,13 @@ from pipeline.signal.metrics import steady_amplitude
 from pipeline.signal.spectra import spectral_peaks
 from pipeline.signal.streaming import CyclePeakStream
 from pipeline.stages.recorded import decay_columns
-from pipeline.stages.run_data import ProcessResult
+from pipeline.stages.run_data import MIN_PSD_BINS, SPECTRUM_MAX_HZ, ProcessResult
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign
     from pipeline.layout import Layout
 
-SPECTRUM_MAX_HZ = 100.0
 WARNING_SEPARATOR = " | "  # between a run's warnings in the metrics table (they hold "; ")
 ERROR_COLUMNS = [
     "run", "channel", "kind", "interval", "start_s", "end_s", "cycles",
@@ -285,7 +284,7 @@ def metrics_row(
 def _psd_peaks(s: Any) -> tuple[float, float]:
     """The two largest PSD peaks up to ``SPECTRUM_MAX_HZ``; NaN where the spectrum has too few
     bins there (a short run at a high rate has bins tens of Hz wide)."""
-    if s.psd.size < 8:
+    if s.psd.size < MIN_PSD_BINS:
         return float("nan"), float("nan")
     keep = (s.psd_hz > 2 * s.psd_hz[1]) & (s.psd_hz <= SPECTRUM_MAX_HZ)
     if np.count_nonzero(keep) < 3:

@@ -2,11 +2,12 @@
 
 The clean step of a run measures it (:func:`pipeline.stages.process.process_run`) and keeps
 the result as real data beside the cleaned signals: ``processed/<id>/summaries/<run>.json``
-(the metrics rows, warnings, whole-run summaries, spectra) and ``<run>.steady.parquet`` (the
-cleaned steady window, which the model-vs-experiment error compares). The campaign tables are
-made from these files, by ``aptmd process`` and ``aptmd run`` alike. Floats go through JSON
-as Python writes them (shortest round-trip text; NaN as ``NaN``), so the tables are the same
-bytes as from the values in memory.
+(the metrics rows, warnings, whole-run summaries with their PSD up to the highest frequency
+the tables use, spectra) and ``<run>.steady.parquet`` (the cleaned steady window, which the
+model-vs-experiment error compares). The campaign tables are made from these files, by
+``aptmd process`` and ``aptmd run`` alike. Floats go through JSON as Python writes them
+(shortest round-trip text; NaN as ``NaN``), so the tables are the same bytes as from the
+values in memory.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from pipeline.signal.channel import ChannelSummary
 from pipeline.store import READ_OPTIONS
 
 SUMMARY_ARRAYS = ("cycle_peaks", "psd_hz", "psd")
+SPECTRUM_MAX_HZ = 100.0  # the highest frequency of the spectra table and of the PSD peaks
+MIN_PSD_BINS = 8  # fewer bins than this give no PSD peaks (process_tables)
 
 
 @dataclass
@@ -67,6 +70,14 @@ def _plain(value: Any) -> Any:
     raise TypeError(f"not JSON data: {type(value).__name__}")
 
 
+def _kept(summary: dict[str, Any]) -> dict[str, Any]:
+    """A channel summary with its PSD up to ``SPECTRUM_MAX_HZ`` (and at least MIN_PSD_BINS
+    bins), all that the tables read of it: a sixty-fourth of the text for a 100 s run at
+    12.8 kHz. The frequencies ascend, so the bins kept are the first ones."""
+    bins = max(MIN_PSD_BINS, int(np.count_nonzero(summary["psd_hz"] <= SPECTRUM_MAX_HZ)))
+    return {**summary, "psd_hz": summary["psd_hz"][:bins], "psd": summary["psd"][:bins]}
+
+
 def write_run_data(layout: Layout, campaign_id: str, data: RunData) -> tuple[Path, Path]:
     """Keep ``data`` in its two files; return their paths."""
     import pyarrow as pa
@@ -79,7 +90,7 @@ def write_run_data(layout: Layout, campaign_id: str, data: RunData) -> tuple[Pat
         "excitation_hz": data.excitation_hz,
         "steady_start": data.steady_start,
         "rows": data.rows,
-        "summaries": {k: dataclasses.asdict(v) for k, v in data.summaries.items()},
+        "summaries": {k: _kept(dataclasses.asdict(v)) for k, v in data.summaries.items()},
         "spectra": data.spectra,
         "warnings": data.warnings,
     }
