@@ -162,3 +162,57 @@ def test_a_fixed_length_is_solved_in_one_piece_and_agrees_with_the_loop() -> Non
     assert fixed.stats["solver"].startswith("exact")
     scale = np.max(np.abs(fixed.frame_m_s2))
     assert np.max(np.abs(fixed.frame_m_s2 - looped.frame_m_s2)) < 1e-9 * scale
+
+
+@pytest.mark.parametrize("length_m", [0.014, 0.03])
+def test_a_fixed_length_on_a_drifting_frame_is_batched_and_agrees_with_the_loop(
+    length_m: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The batched pieces (solve_pieces) against the chunk loop with a constant command (the
+    same pieces, one ``propagate_sampled`` each) and against the exact-k(t) Magnus solution."""
+
+    class Constant(Hold):
+        def start(self, context: Context) -> Command:
+            return Command(length_m)
+
+        def step(self, t_s: np.ndarray, frame_m_s2: np.ndarray) -> Command:
+            return Command(length_m)
+
+    scenario = Scenario(excitation="follow", stiffness_change=-0.2, change_s=1.0,
+                        change_duration_s=8.0)  # fmt: skip
+    import pipeline.adaptive.solver as solver
+
+    with monkeypatch.context() as patch:  # the chunk loop's solver is not called
+        patch.setattr(solver, "propagate_sampled", None)
+        fixed = run_policy(STAND, scenario, FixedLength(length_m), Actuator(), 10.0, FS)
+    looped = run_policy(STAND, scenario, Constant(), Actuator(), 10.0, FS)
+    assert "solver" not in fixed.stats  # not the one-piece LTI solution: the frame drifts
+    scale = np.max(np.abs(looped.frame_m_s2))
+    assert np.max(np.abs(fixed.frame_m_s2 - looped.frame_m_s2)) < 1e-12 * scale
+    for key in ("exact_samples", "magnus_samples", "pieces"):
+        assert fixed.stats[key] == looped.stats[key]
+    assert fixed.stats["pieces"] > 100  # the drift is held over many pieces
+    for name in ("length_m", "commanded_length_m", "rate_m_s", "frame_hz"):
+        np.testing.assert_array_equal(getattr(fixed, name), getattr(looped, name))
+    drift = scenario.frame_drift(STAND)
+    exact = simulate(STAND, fixed.time_s, excitation=Sampled(fixed.table_m_s2, FS),
+                     length=length_m, stiffness=drift.stiffness, solver="magnus")  # fmt: skip
+    error = np.max(np.abs(fixed.frame_m_s2 - exact.frame_accel_m_s2))
+    assert error < 2e-3 * np.max(np.abs(exact.frame_accel_m_s2))
+
+
+def test_pieces_with_a_real_mode_are_left_to_the_loop() -> None:
+    """An overdamped pendulum (a real mode): the batch declines, the loop solves it."""
+    from pipeline.model.solve_lti import propagate_sampled, state_space
+    from pipeline.model.solve_pieces import propagate_pieces
+
+    stiff = STAND.replace(pendulum_damping_n_m_s=50 * STAND.pendulum_damping_n_m_s)
+    a, b = state_space(stiff, 0.005, kind="base")
+    u = np.sin(np.arange(101) / 10)
+    assert propagate_pieces(a[None], b[None], u, [(0, 100)], 1 / FS, np.zeros(4)) is None
+    a, b = state_space(STAND, 0.02, kind="base")
+    one, _ = propagate_sampled(a, b, u, 1 / FS, initial_state=np.full(4, 1e-3))
+    two = propagate_pieces(np.stack([a, a]), np.stack([b, b]), u, [(0, 40), (40, 100)],
+                           1 / FS, np.full(4, 1e-3))  # fmt: skip
+    assert two is not None
+    np.testing.assert_allclose(two, one, rtol=0, atol=1e-12 * np.max(np.abs(one)))

@@ -27,7 +27,9 @@ from pipeline.adaptive.scenario import Scenario
 from pipeline.adaptive.solver import ChunkSolver
 from pipeline.errors import ConfigError
 from pipeline.model import Sampled, StandParameters, simulate
+from pipeline.model.equations import accelerations
 from pipeline.model.solve_lti import propagate_sampled, state_space
+from pipeline.model.solve_pieces import propagate_pieces
 
 
 @dataclasses.dataclass
@@ -80,6 +82,50 @@ def _fixed_run(
     )  # fmt: skip
 
 
+def _fixed_drifting_run(
+    solver: ChunkSolver,
+    scenario: Scenario,
+    policy: FixedLength,
+    actuator: Actuator,
+    t: np.ndarray,
+    table: np.ndarray,
+    excitation_hz: np.ndarray,
+    chunk: int,
+) -> AdaptiveRun | None:
+    """A fixed length on a drifting frame: the chunk loop's pieces (the same hold of k and c)
+    solved in one batch (:func:`pipeline.model.solve_pieces.propagate_pieces`), as the cable
+    never moves and the policy never changes its answer. None where the batch does not apply
+    (a piece with a real mode): the loop solves it then."""
+    began = time.perf_counter()
+    n, length = t.size, actuator.clip(policy.length_m)
+    pieces = []
+    for i0 in range(0, n - 1, chunk):
+        i1 = min(i0 + chunk, n - 1)
+        pieces += [(i0 + lo, i0 + hi, p) for lo, hi, p in solver._pieces(t[i0 : i1 + 1])]
+    matrices = [state_space(p, length, kind="base") for _, _, p in pieces]
+    a = np.stack([m[0] for m in matrices])
+    b = np.stack([m[1] for m in matrices])
+    bounds = [(lo, hi) for lo, hi, _ in pieces]
+    states = propagate_pieces(a, b, table, bounds, solver.step_s, np.zeros(4))
+    if states is None:
+        return None
+    frame = np.empty(n)
+    for lo, hi, params in pieces:
+        rows = slice(lo, hi + 1)
+        still = (np.full(hi - lo + 1, length), np.zeros(hi - lo + 1), np.zeros(hi - lo + 1))
+        xdd, _ = accelerations(params, tuple(states[:, rows]), still, 0.0, table[rows])
+        frame[rows] = xdd + table[rows]
+    full = np.full(n, length)
+    stats = {"exact_samples": n - 1, "magnus_samples": 0, "pieces": len(pieces),
+             "compute_s": time.perf_counter() - began, "policy_s": 0.0}  # fmt: skip
+    return AdaptiveRun(
+        policy=policy.name, time_s=t, table_m_s2=table, frame_m_s2=frame,
+        commanded_length_m=full, length_m=full.copy(), rate_m_s=np.zeros(n),
+        identified_hz=np.full(n, np.nan), excitation_hz=excitation_hz,
+        frame_hz=scenario.true_frame_hz(solver.params, t), stats=stats,
+    )  # fmt: skip
+
+
 def run_policy(
     stand: StandParameters,
     scenario: Scenario,
@@ -119,6 +165,11 @@ def run_policy(
     if isinstance(policy, FixedLength) and drift.is_constant:
         return _fixed_run(stand, scenario, policy, actuator, t, table, excitation_hz)
     solver = ChunkSolver(stand, drift, sample_rate_hz)
+    if isinstance(policy, FixedLength) and progress is None:
+        run = _fixed_drifting_run(solver, scenario, policy, actuator, t, table, excitation_hz,
+                                  chunk)  # fmt: skip
+        if run is not None:
+            return run
     frame = np.empty(n)
     length, rate, commanded = np.full(n, np.nan), np.zeros(n), np.full(n, np.nan)
     identified = np.full(n, np.nan)

@@ -129,18 +129,26 @@ class _Runner:
         return low, min(a.max_length_m, max(1.4 * max(values), 1.01 * low))
 
 
-def best_fixed_length(runner: _Runner, progress: Progress | None = None) -> tuple[float, list]:
-    """Golden-section search over log(length) for the best fixed length (see the module doc)."""
+def best_fixed_length(
+    runner: _Runner, progress: Progress | None = None
+) -> tuple[float, list, AdaptiveRun]:
+    """Golden-section search over log(length) for the best fixed length (see the module doc);
+    returns the length, the lengths tried and the run of the best one (the study's
+    ``best-fixed`` run, not solved again)."""
     low, high = (math.log(v) for v in runner.quasi_static_range())
     cache: dict[float, float] = {}
     evaluated = []
+    kept: dict[str, Any] = {}  # the best run so far (only that one: runs can be large)
 
     def cost(x: float) -> float:
         if x not in cache:
             length = math.exp(x)
             if progress is not None:
                 progress(f"best fixed length: trying {100 * length:.3f} cm")
-            cache[x] = runner.objective(runner.run(FixedLength(length)))
+            run = runner.run(FixedLength(length))
+            cache[x] = runner.objective(run)
+            if not kept or cache[x] < kept["cost"]:  # ties: the first, as min() below
+                kept.update(cost=cache[x], run=run)
             evaluated.append({"length_m": length, "objective_m_s2": cache[x]})
         return cache[x]
 
@@ -154,7 +162,7 @@ def best_fixed_length(runner: _Runner, progress: Progress | None = None) -> tupl
             a, c = c, d
             d = a + GOLDEN * (b - a)
     best = min(cache, key=cache.get)  # type: ignore[arg-type]
-    return math.exp(best), sorted(evaluated, key=lambda row: row["length_m"])
+    return math.exp(best), sorted(evaluated, key=lambda row: row["length_m"]), kept["run"]
 
 
 def make_policy(name: str, study: Any, runner: _Runner, best_fixed_m: float) -> Policy | None:
@@ -209,10 +217,10 @@ def run_study(
     actuator = actuator_of(study)
     runner = _Runner(stand, stand, study, scenario, actuator, fs)
     names = policy_names(study)
-    best, search = math.nan, []
+    best, search, best_run = math.nan, [], None
     needs_best = "best-fixed" in names or study.robustness_samples > 0
     if needs_best:
-        best, search = best_fixed_length(runner, progress)
+        best, search, best_run = best_fixed_length(runner, progress)
     window = scenario.change_window_s
     change = window[0] if window is not None else None
     oracle_lengths = runner.oracle_lengths()
@@ -220,7 +228,10 @@ def run_study(
     for name in names:
         if progress is not None:
             progress(f"policy {name}")
-        run = runner.run(make_policy(name, study, runner, best))
+        if name == "best-fixed" and best_run is not None:
+            run = best_run  # FixedLength(best) through the same runner: the search's run
+        else:
+            run = runner.run(make_policy(name, study, runner, best))
         run.policy = name
         runs[name] = run
         metrics = run_metrics(run, study.steady_window_s, oracle_lengths, change,
