@@ -47,7 +47,9 @@ def _write(description: Path, entries: dict[str, Any], extra: dict[str, Any]) ->
         svg = description.with_name(f"{description.stem}.{name}.svg")
         write_bytes_atomic(svg, entry.svg.encode("utf-8"))
         doc[name] = {**dataclasses.asdict(entry), "svg": svg.name}
-    text = json.dumps(doc, indent=1, sort_keys=True) + "\n"
+    # compact: the C encoder (an indented document goes through the pure-Python one, 2-3x
+    # slower on a run's reduced frame signal of some 10^5 numbers)
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":")) + "\n"
     write_bytes_atomic(description, text.encode("utf-8"))
 
 
