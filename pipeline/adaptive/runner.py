@@ -150,7 +150,8 @@ def run_policy(
     chunk_s : the acquisition's chunk: the policy is stepped once per chunk.
     controller_stand : the controller's model of the stand (default: ``stand``).
     noise_rms_m_s2, noise_seed : white noise added to what the policy sees.
-    progress : called with (chunks done, chunks) after each chunk.
+    progress : called with (chunks done, chunks) after each chunk (given, a fixed length on a
+        drifting frame goes through the chunk loop instead of the batch).
     """
     n = round(duration_s * sample_rate_hz) + 1
     chunk = max(1, round(chunk_s * sample_rate_hz))
