@@ -54,7 +54,9 @@ def _write(folder: Path, entries: dict[str, Any], extra: dict[str, Any]) -> None
         write_bytes_atomic(svg, entry.svg.encode("utf-8"))
         doc[name] = {**dataclasses.asdict(entry), "svg": svg.name}
         kept.add(svg.name)
-    text = json.dumps(doc, indent=1, sort_keys=True) + "\n"
+    # compact: the C encoder (an indented document goes through the pure-Python one, 2-3x
+    # slower on a run's reduced frame signal of some 10^5 numbers)
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":")) + "\n"
     write_bytes_atomic(folder / DESCRIPTION, text.encode("utf-8"))
     for old in folder.glob("*.svg"):
         if old.name not in kept:
