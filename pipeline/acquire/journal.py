@@ -45,6 +45,10 @@ STATES = ("acquiring", "complete", "partial")
 MAX_CHANNELS = 64  # the overload mask is a 64-bit word
 
 
+class DamagedJournalError(DataError):
+    """A journal damaged in its middle: intact records follow a damaged one."""
+
+
 @contextlib.contextmanager
 def journal_lock(folder: Path) -> Iterator[None]:
     """Hold the journal folder's lock: the recording process holds it from the manifest to the
@@ -265,7 +269,7 @@ def _refuse_damaged_middle(
         while at >= 0:
             fh.seek(at)
             if _read_record(fh, n_channels) is not None:
-                raise DataError(
+                raise DamagedJournalError(
                     f"{path}: record {info.records + 1} (at byte {position}) is damaged and "
                     f"intact records follow it (from byte {at}): the journal is damaged in its "
                     f"middle, not cut by a crash, so it is kept as it is ({info.samples} "

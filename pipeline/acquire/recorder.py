@@ -23,6 +23,7 @@ import numpy as np
 
 from pipeline.acquire.base import Chunk, RunSource
 from pipeline.acquire.journal import (
+    DamagedJournalError,
     JournalContents,
     JournalWriter,
     iter_journal,
@@ -59,6 +60,7 @@ class RecordResult:
     warnings: list[str] = field(default_factory=list)
     stop_reason: str | None = None  # why a partial run stopped
     error: Exception | None = None  # a driver or disk error that stopped the run
+    kept: Path | None = None  # where a salvaged journal was moved (kept, not deleted)
 
 
 def record_run(
@@ -394,9 +396,14 @@ def recovered_run_id(folder: Path) -> str:
     return shortened_id(folder.name)
 
 
-def recover_journal(layout: Any, campaign_id: str, folder: Path) -> RecordResult:
+def recover_journal(
+    layout: Any, campaign_id: str, folder: Path, *, salvage: bool = False
+) -> RecordResult:
     """Finalise one leftover journal of ``campaign_id`` into its raw run (under
-    :func:`recovered_run_id`)."""
+    :func:`recovered_run_id`); with ``salvage``, one damaged in its middle too
+    (:func:`pipeline.acquire.salvage.salvage_journal`)."""
+    from pipeline.acquire.salvage import salvage_journal
+
     manifest = read_manifest(folder)
     if manifest.get("campaign") != campaign_id or manifest.get("run") != folder.name:
         raise DataError(
@@ -409,4 +416,12 @@ def recover_journal(layout: Any, campaign_id: str, folder: Path) -> RecordResult
         # a finalisation killed half-way leaves the store's temporary file: drop it
         for stale in raw_path.parent.glob(f".{raw_path.name}.*.tmp"):
             stale.unlink(missing_ok=True)
-        return finalise_journal(folder, raw_path, run_id)
+        if salvage:
+            return salvage_journal(folder, raw_path, run_id)  # type: ignore[no-any-return]
+        try:
+            return finalise_journal(folder, raw_path, run_id)
+        except DamagedJournalError as exc:
+            raise DamagedJournalError(
+                f"{exc}; `aptmd acquire {campaign_id} --recover --salvage` writes the intact "
+                "records before and after the damage into the raw run, stating the gap"
+            ) from None

@@ -107,6 +107,11 @@ def _report(st: Any, result: Any) -> None:
     st.info(f"{result.run_id}: {result.status}, {result.samples:,} samples per channel{where}")
     for warning in result.warnings:
         st.warn(f"{result.run_id}: {warning}")
+    if result.kept is not None:
+        st.info(
+            f"{result.run_id}: the damaged journal is kept in {result.kept}; remove it once "
+            "the raw run and the journal are backed up"
+        )
 
 
 @app.command()
@@ -133,6 +138,14 @@ def acquire(
         bool,
         typer.Option("--recover", help="Finalise journals left by an interrupted recording."),
     ] = False,
+    salvage: Annotated[
+        bool,
+        typer.Option(
+            "--salvage",
+            help="With --recover: also finalise a journal damaged in its middle, keeping the "
+            "intact records before and after the damage (a partial run stating each gap).",
+        ),
+    ] = False,
 ) -> None:
     """Record a campaign's runs into raw/ from NI-DAQmx hardware or the virtual stand.
 
@@ -143,11 +156,13 @@ def acquire(
     """
     from pipeline.stages import acquire as stage
 
+    if salvage and not recover:
+        raise typer.BadParameter("--salvage goes with --recover", param_hint="--salvage")
     st = state(ctx)
     camp = st.campaign(campaign)
     layout = st.layout()
     if recover:
-        results = stage.recover(layout, camp)
+        results = stage.recover(layout, camp, salvage=salvage)
         if not results:
             st.info(f"{camp.id}: no interrupted recording to recover")
         declared = {r.id for r in camp.runs}

@@ -305,9 +305,13 @@ def _record_one(
         )
 
 
-def recover(layout: Layout, campaign: Campaign) -> list[RecordResult]:
-    """Finalise every journal of the campaign left by an interrupted recording."""
-    return [recover_journal(layout, campaign.id, f) for f in pending_journals(layout, campaign.id)]
+def recover(layout: Layout, campaign: Campaign, *, salvage: bool = False) -> list[RecordResult]:
+    """Finalise every journal of the campaign left by an interrupted recording (with
+    ``salvage``, those damaged in their middle too, keeping the intact records)."""
+    return [
+        recover_journal(layout, campaign.id, f, salvage=salvage)
+        for f in pending_journals(layout, campaign.id)
+    ]
 
 
 def acquire_step(campaign: Campaign, layout: Layout, run_id: str, backend: str) -> None:

@@ -91,11 +91,13 @@ def nominal_drive(sine: Sine, sample_rate_hz: float, samples: int, warnings: tup
 def measured_drive(campaign: Campaign, raw_path: Path, table_name: str) -> Drive:
     """The table channel of a raw run, cleaned as the process stage cleans it, on its uniform
     time grid."""
+    from pipeline.acquire.salvage import refuse_gapped_run
     from pipeline.signal.cleaning import plan_cleaning, steady_probe, window_for
     from pipeline.store import read_run_schema, run_rows, verify_raw_run
 
     verify_raw_run(raw_path)  # a raw file that changed since it was written is never used
     meta, fields = read_run_schema(raw_path)
+    refuse_gapped_run(raw_path, meta)
     if table_name not in fields:
         raise DataError(f"{raw_path}: no table column {table_name!r} to drive the simulation")
     fs = (meta.get("sample_rate_hz") or {}).get("actual")

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.acquire.salvage import refuse_gapped_run
 from pipeline.errors import DataError, StageError
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, SteadyResult, steady_analysis
@@ -62,6 +63,7 @@ class RunSource:
         self.path = path
         verify_raw_run(path)  # a raw file that changed since it was written is never used
         self.meta, self.fields = read_run_schema(path)
+        refuse_gapped_run(path, self.meta)
         self.names = list(self.fields)
         self._pf = pq.ParquetFile(path, **READ_OPTIONS)
         self.samples = self._pf.metadata.num_rows

@@ -1,0 +1,258 @@
+"""Salvaging a journal damaged in its middle: every intact record reaches the raw run at its
+recorded time, the gap is stated, and the journal is kept until (and after) the file is sealed.
+
+The journals are written by the real recorder in a real acquisition process killed with
+SIGKILL (once per module; each test works on a copy), then damaged as a disk would damage them.
+"""
+
+from __future__ import annotations
+
+import errno
+import shutil
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import write_campaign
+from test_acquire_process import LONG, _expected, _start, _wait_for_records
+from typer.testing import CliRunner
+
+from pipeline.acquire.journal import (
+    FILE_HEADER,
+    JOURNAL_NAME,
+    RECORD_HEADER,
+    JournalWriter,
+    read_manifest,
+    write_manifest,
+)
+from pipeline.acquire.salvage import SALVAGED_DIR, plan_salvage
+from pipeline.cli import app
+from pipeline.config import load_campaign
+from pipeline.errors import DataError
+from pipeline.integrity import verify_raw_run
+from pipeline.layout import Layout
+from pipeline.store import read_raw_run
+
+RECORDS = 6
+
+
+@pytest.fixture(scope="module")
+def killed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A root whose run l020 was being recorded when the process was SIGKILLed."""
+    root = tmp_path_factory.mktemp("killed")
+    write_campaign(root, LONG)
+    folder = Layout(root).journal_dir("demo", "l020")
+    process = _start(root)
+    _wait_for_records(folder, RECORDS, process)
+    process.send_signal(signal.SIGKILL)
+    process.communicate(timeout=10)
+    assert read_manifest(folder)["state"] == "acquiring"
+    return root
+
+
+@pytest.fixture
+def root(killed: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "lab"
+    shutil.copytree(killed, copy)
+    return copy
+
+
+def _records(folder: Path) -> list[tuple[int, int]]:
+    """(byte offset, samples) of each record of a journal, read from the bytes."""
+    data = (folder / JOURNAL_NAME).read_bytes()
+    at, out = FILE_HEADER.size, []
+    while at + RECORD_HEADER.size <= len(data):
+        _, channels, samples, _, _ = RECORD_HEADER.unpack_from(data, at)
+        size = RECORD_HEADER.size + channels * samples * 8
+        if at + size > len(data):
+            break
+        out.append((at, samples))
+        at += size
+    return out
+
+
+def _flip(folder: Path, byte: int) -> None:
+    path = folder / JOURNAL_NAME
+    data = bytearray(path.read_bytes())
+    data[byte] ^= 0x10
+    path.write_bytes(bytes(data))
+
+
+def _cli(root: Path, *args: str):
+    return CliRunner().invoke(app, ["--root", str(root), *args])
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.name != "lock"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("where", ["payload", "header", "two records"])
+def test_salvage_keeps_every_intact_record_at_its_time(root: Path, where: str) -> None:
+    layout = Layout(root)
+    folder = layout.journal_dir("demo", "l020")
+    records = _records(folder)
+    assert len(records) >= RECORDS
+    (at2, n2), (_, n3) = records[2], records[3]
+    damaged = [2, 3] if where == "two records" else [2]
+    if where == "payload":
+        _flip(folder, at2 + RECORD_HEADER.size + 100)
+    else:
+        for i in damaged:  # the record's magic: its header no longer tells its length
+            _flip(folder, records[i][0] + 1)
+    before = _snapshot(folder)
+
+    refused = _cli(root, "acquire", "demo", "--recover")
+    assert refused.exit_code == 1
+    (line,) = refused.output.strip().splitlines()
+    assert line.startswith("Error: ") and "record 3 (at byte" in line
+    assert "aptmd acquire demo --recover --salvage" in line
+    assert _snapshot(folder) == before and not layout.raw_run("demo", "l020").exists()
+
+    result = _cli(root, "acquire", "demo", "--recover", "--salvage")
+    assert result.exit_code == 0, result.output
+    lost = n2 + (n3 if where == "two records" else 0)
+    total = sum(n for _, n in records)
+    kept = total - lost
+    assert f"l020: partial, {kept:,} samples per channel" in result.output
+    first = sum(n for _, n in records[:2])
+    assert f"gap: {lost} samples per channel lost at t = {first / 1000:.6g}-" in result.output
+    raw_path = layout.raw_run("demo", "l020")
+    verify_raw_run(raw_path)
+    raw = read_raw_run(raw_path)
+    assert raw.meta["status"] == "partial"
+    assert raw.meta["gaps"] == [
+        {
+            "after_sample": first,
+            "samples_lost": lost,
+            "start_s": first / 1000,
+            "end_s": (first + lost) / 1000,
+            "journal_bytes": [
+                at2,
+                at2 + sum(RECORD_HEADER.size + 16 * records[i][1] for i in damaged),
+            ],
+        }
+    ]
+    index = np.r_[0:first, first + lost : total]  # the samples kept, by their index
+    np.testing.assert_array_equal(raw.time_s, index / 1000.0)
+    expected = _expected(root, total)
+    np.testing.assert_array_equal(raw.channels["table"], expected[0][index])
+    np.testing.assert_array_equal(raw.channels["frame"], expected[1][index])
+    assert any("salvaged from a journal damaged in its middle" in w for w in raw.meta["warnings"])
+    # the journal is kept, byte for byte, beside the raw runs
+    assert not folder.exists()
+    moved = layout.raw_dir("demo") / SALVAGED_DIR / "l020"
+    assert _snapshot(moved) == before
+    assert f"the damaged journal is kept in {moved}" in result.output.replace("\n", " ")
+    assert (
+        "no interrupted recording to recover" in _cli(root, "acquire", "demo", "--recover").output
+    )
+
+
+@pytest.mark.slow
+def test_processing_a_run_with_a_gap_is_one_error_line(root: Path) -> None:
+    layout = Layout(root)
+    folder = layout.journal_dir("demo", "l020")
+    _flip(folder, _records(folder)[1][0] + 200)
+    assert _cli(root, "acquire", "demo", "--recover", "--salvage").exit_code == 0
+    for command in ("process", "simulate"):
+        result = (
+            _cli(root, command, "demo", "--run", "l020")
+            if command == "simulate"
+            else _cli(root, command, "demo")
+        )
+        assert result.exit_code == 1, result.output
+        (line,) = [x for x in result.output.strip().splitlines() if x.startswith("Error")]
+        assert "l020.parquet: the run has 1 gap(s)" in line
+        assert "does not interpolate across one" in line
+
+
+@pytest.mark.slow
+def test_aptmd_run_names_the_damaged_journal_and_the_salvage(root: Path) -> None:
+    folder = Layout(root).journal_dir("demo", "l020")
+    _flip(folder, _records(folder)[2][0] + 50)
+    before = _snapshot(folder)
+    result = _cli(root, "run", "demo")
+    assert result.exit_code == 1
+    assert "aptmd acquire demo --recover --salvage" in result.output
+    assert _snapshot(folder) == before
+
+
+@pytest.mark.slow
+def test_nothing_leaves_the_journal_until_the_raw_file_is_sealed(
+    root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A disk that fills while the salvaged run is written: no raw file, no temporary file,
+    the journal as it was; then the salvage completes."""
+    from pipeline import store
+
+    layout = Layout(root)
+    folder = layout.journal_dir("demo", "l020")
+    _flip(folder, _records(folder)[2][0] + 50)
+    before = _snapshot(folder)
+    real_write = store.RunWriter.write
+
+    def full(self, columns):
+        real_write(self, columns)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(store.RunWriter, "write", full)
+    result = _cli(root, "acquire", "demo", "--recover", "--salvage")
+    assert result.exit_code == 1
+    assert "No space left" in result.output or "disk is full" in result.output
+    assert _snapshot(folder) == before
+    assert [p.name for p in layout.raw_dir("demo").iterdir()] == [".journal"]
+    monkeypatch.undo()
+    assert _cli(root, "acquire", "demo", "--recover", "--salvage").exit_code == 0
+    assert layout.raw_run("demo", "l020").exists()
+
+
+@pytest.mark.slow
+def test_killed_after_the_seal_the_salvage_only_moves_the_journal(root: Path) -> None:
+    layout = Layout(root)
+    folder = layout.journal_dir("demo", "l020")
+    _flip(folder, _records(folder)[3][0] + 60)
+    backup = root.parent / "backup"
+    shutil.copytree(folder, backup)
+    assert _cli(root, "acquire", "demo", "--recover", "--salvage").exit_code == 0
+    sealed = layout.raw_run("demo", "l020").read_bytes()
+    shutil.rmtree(layout.raw_dir("demo") / SALVAGED_DIR)
+    shutil.copytree(backup, folder)  # as if killed between the seal and the move
+    result = _cli(root, "acquire", "demo", "--recover", "--salvage")
+    assert result.exit_code == 0, result.output
+    assert layout.raw_run("demo", "l020").read_bytes() == sealed
+    assert not folder.exists() and (layout.raw_dir("demo") / SALVAGED_DIR / "l020").exists()
+
+
+def test_salvage_without_recover_is_a_usage_error(tmp_path: Path) -> None:
+    write_campaign(tmp_path, LONG)
+    result = _cli(tmp_path, "acquire", "demo", "--salvage")
+    assert result.exit_code == 2 and "--salvage goes with --recover" in result.output
+
+
+def test_a_gap_whose_size_is_unknown_is_refused_and_the_journal_kept(campaign_file: Path) -> None:
+    """Records of different sizes and a damaged header: the samples after the gap cannot be
+    placed in time, so nothing is written."""
+    from test_acquire_journal import ScriptedSource, _chunks
+
+    from pipeline.acquire.recorder import _new_manifest, recover_journal
+
+    campaign = load_campaign(campaign_file)
+    layout = Layout(campaign_file.parents[1])
+    folder = layout.journal_dir("demo", "l020")
+    folder.mkdir(parents=True)
+    source = ScriptedSource(campaign, _chunks(3), total=1000)
+    manifest = _new_manifest(campaign, campaign.run("l020"), source, replace=False, note="")
+    write_manifest(folder, manifest)
+    with JournalWriter(folder, 2) as writer:
+        for size in (7, 5, 9, 7):
+            writer.append(np.ones((2, size)))
+    _flip(folder, FILE_HEADER.size + RECORD_HEADER.size + 2 * 7 * 8 + 1)  # record 2's magic
+    before = _snapshot(folder)
+    with pytest.raises(DataError, match="do not tell how many samples they held"):
+        plan_salvage(folder)
+    with pytest.raises(DataError, match="do not tell how many samples they held"):
+        recover_journal(layout, "demo", folder, salvage=True)
+    assert _snapshot(folder) == before
+    assert not layout.raw_run("demo", "l020").exists()
