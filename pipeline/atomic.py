@@ -60,7 +60,11 @@ def atomic_path(path: Path, *, replace: bool = True) -> Iterator[Path]:
             raise
         raise _naming(exc, path) from None
     finally:
-        tmp.unlink(missing_ok=True)
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:  # a read-only file system refuses even to unlink a missing file
+            if os.path.lexists(tmp):
+                raise
         _LIVE.discard(tmp)
 
 
@@ -101,6 +105,15 @@ _ERRNO_TEXT = {
 }
 
 
+def cannot_write_here(exc: OSError, folder: Path) -> bool:
+    """Whether ``exc`` (met creating a file in ``folder``) means that nothing can be written
+    there at all: a read-only file system, or a folder not writable for this user. (A lock
+    file that cannot be taken because another user owns it is not such a case.)"""
+    if exc.errno == errno.EROFS:
+        return True
+    return exc.errno in (errno.EACCES, errno.EPERM) and not os.access(folder, os.W_OK)
+
+
 STALE_AFTER_S = 600.0
 """A temporary file of ``atomic_path`` untouched this long belongs to a process that died: its
 writers touch it at least every few seconds."""
@@ -123,6 +136,10 @@ def remove_stale_temporaries(folder: Path, *, recursive: bool = False) -> tuple[
                 count, size = count + 1, size + stat.st_size
         except FileNotFoundError:  # its writer finished or removed it meanwhile
             continue
+        except OSError as exc:
+            if not cannot_write_here(exc, tmp.parent):
+                raise
+            continue  # a read-only folder: nothing to tidy there, and nothing written
     return count, size
 
 

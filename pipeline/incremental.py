@@ -24,7 +24,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from pipeline.atomic import write_json_atomic
+from pipeline.atomic import cannot_write_here, write_json_atomic
 from pipeline.store import sha256_file
 
 MANIFEST_VERSION = 2
@@ -85,6 +85,8 @@ class Manifest:
         self.steps: dict[str, Any] = doc.get("steps", {})
         self._hashes: dict[str, Any] = doc.get("file_hashes", {})
         self._read: set[str] = set()  # files hashed in full by this process
+        self._saved = doc.get("sha256") if doc else None  # the digest of the one on disk
+        self._saved_steps: dict[str, Any] = json.loads(json.dumps(self.steps))
 
     def file_hash(self, path: Path, trust_stat: bool = True) -> str | None:
         """Content hash of ``path`` (None when it does not exist; a folder's from those of its
@@ -172,8 +174,23 @@ class Manifest:
         self.steps.pop(key, None)
 
     def save(self) -> None:
+        """Write the manifest, unless it would be the very document already on disk (a run
+        with nothing to do writes nothing, so it succeeds beside a read-only processed/)."""
         doc = {"version": MANIFEST_VERSION, "steps": self.steps, "file_hashes": self._hashes}
-        write_json_atomic(self.path, {**doc, "sha256": fingerprint(doc)})
+        digest = fingerprint(doc)
+        if digest == self._saved and self.path.exists():
+            return
+        try:
+            write_json_atomic(self.path, {**doc, "sha256": digest})
+        except OSError as exc:
+            kept = all(self._saved_steps.get(k) == v for k, v in self.steps.items())
+            if kept and cannot_write_here(exc, self.path.parent):
+                # only the file-hash cache changed, or steps that failed were forgotten: the
+                # manifest on disk is still true (nothing could be written beside it), and
+                # the next run fills the cache again and redoes those steps
+                return
+            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
+        self._saved, self._saved_steps = digest, json.loads(json.dumps(self.steps))
 
 
 def _same(cached: dict[str, Any], now: dict[str, int]) -> bool:

@@ -78,7 +78,8 @@ def test_a_read_only_processed_folder_is_one_error_line(tmp_path: Path, command:
     (tmp_path / "processed" / "demo").mkdir(parents=True)
     with read_only(tmp_path / "processed"):
         line = one_error(run(tmp_path, command, "demo"))
-    assert f"Error: {tmp_path / 'processed' / 'demo'}" in line
+    where = "Error: demo: simulate/ref: " if command == "run" else "Error: "
+    assert f"{where}{tmp_path / 'processed' / 'demo'}" in line
     assert "Read-only file system" in line and "mounted read-only: remount it" in line
     assert not any((tmp_path / "processed").rglob("*.parquet"))
 
@@ -198,3 +199,30 @@ def test_a_full_disk_in_aptmd_run_is_one_error_line_then_it_completes(
         result = run(root, "run")
         assert result.exit_code == 0, result.output
         assert (root / "reports" / "demo" / "report.pdf").exists()
+
+
+@pytest.mark.slow
+def test_aptmd_run_with_nothing_to_do_succeeds_beside_a_read_only_processed_folder(
+    tmp_path: Path,
+) -> None:
+    """Every step up to date: nothing to write, so a read-only processed/ (an archive, a
+    mounted snapshot) is no error; a step that must write fails in one line naming its file
+    (not a temporary one), and the manifest on disk stays as it was."""
+    make_runs(tmp_path)
+    assert run(tmp_path, "run", "demo").exit_code == 0
+    manifest = tmp_path / "processed" / "demo" / "manifest.json"
+    run(tmp_path, "run", "demo")  # settles the file-hash cache
+    before = manifest.read_bytes()
+    with read_only(tmp_path / "processed"):
+        for jobs in ("1", "2"):
+            result = run(tmp_path, "run", "demo", "--jobs", jobs)
+            assert result.exit_code == 0, result.output
+            assert "demo: up to date" in result.stdout and result.stderr == ""
+        campaign = tmp_path / "campaigns" / "demo.toml"
+        text = campaign.read_text()
+        campaign.write_text(text.replace("[processing]", "[processing]\nsettling_band = 0.06"))
+        line = one_error(run(tmp_path, "run", "demo"))
+        assert "processed/demo/clean/" in line and ".parquet: cannot write it" in line, line
+        assert ".tmp" not in line and "mounted read-only: remount it" in line
+    assert manifest.read_bytes() == before
+    assert temporaries(tmp_path) == []

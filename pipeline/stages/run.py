@@ -31,7 +31,7 @@ from multiprocessing.context import BaseContext
 from pathlib import Path
 from typing import ParamSpec, TypeVar
 
-from pipeline.atomic import remove_stale_temporaries
+from pipeline.atomic import cannot_write_here, remove_stale_temporaries
 from pipeline.config import Campaign, load_campaign
 from pipeline.errors import AptmdError, StageError, os_error_message
 from pipeline.incremental import Manifest, output_records
@@ -88,6 +88,14 @@ def campaign_lock(layout: Layout, campaign_id: str, wait_s: float) -> Iterator[N
     lock = FileLock(path, timeout=wait_s)
     try:
         lock.acquire()
+    except OSError as exc:
+        if not cannot_write_here(exc, path.parent):
+            raise
+        # nothing can be written in processed/ (read-only), by this process or by another
+        # through this lock: a run with nothing to do succeeds, a step that must write fails
+        log.info("%s: %s cannot be created (%s); going on without it", campaign_id, path, exc)
+        yield
+        return
     except Timeout:
         raise StageError(
             f"campaign {campaign_id!r} is being processed by another aptmd process (lock "
