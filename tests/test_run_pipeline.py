@@ -705,11 +705,13 @@ def test_a_run_killed_outright_leaves_no_pool_process_behind(tmp_path: Path) -> 
     try:
         _busy_worker(proc.pid, within_s=60)
         os.kill(proc.pid, signal.SIGKILL)
-        proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=60)  # the helpers hold the pipe until they end
         deadline = time.monotonic() + 20
         while _session_processes(proc.pid) and time.monotonic() < deadline:
             time.sleep(0.2)
         assert _session_processes(proc.pid) == []
+        # the resource tracker removes the pool's semaphores without a warning about them
+        assert "leaked semaphore" not in err and "resource_tracker" not in err, err
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)

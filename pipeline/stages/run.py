@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import (
@@ -181,9 +182,11 @@ def _start_server() -> None:
     if threading.current_thread() is not threading.main_thread():
         hangup = None
     previous = signal.signal(hangup, signal.SIG_IGN) if hangup else None
+    sys.warnoptions.append(worker.TRACKER_QUIET)  # passed to the tracker's interpreter
     try:
         forkserver.ensure_running()  # starts the resource tracker first
     finally:
+        sys.warnoptions.remove(worker.TRACKER_QUIET)
         if hangup:
             signal.signal(hangup, previous)
 

@@ -36,6 +36,12 @@ if hasattr(signal, "SIGHUP"):
     STOPS[signal.SIGHUP] = "hangup (the terminal closed)"
 
 
+TRACKER_QUIET = "ignore:resource_tracker:UserWarning:multiprocessing.resource_tracker"
+"""The warnings filter the resource tracker is started with: when a killed ``aptmd run``
+leaves the pool's named semaphores behind, the tracker removes them (its job) and would print
+``There appear to be 5 leaked semaphore objects`` on the terminal, long after the run ended,
+about a clean-up that succeeded."""
+
 PARENT_POLL_S = 0.5
 
 
