@@ -172,6 +172,38 @@ RAW_FIX = (
 DERIVED_FIX = "aptmd will not use it; delete it and rebuild it with `aptmd run`"
 
 
+class RewrittenFileError(DataError):
+    """A run file whose bytes changed but whose content (values, fields, the ``aptmd``
+    document) is exactly what was written: saved again by another program."""
+
+
+REWRITTEN_FIX = (
+    "a raw file is written once, so aptmd uses it only as it was written: put the original "
+    "back from a backup, or, to keep this copy as the run, move it out of raw/ and ingest it "
+    "(`aptmd ingest {campaign} --run {run} FILE --replace`), which records where it came from"
+)
+
+
+def _ids(pf: Any) -> dict[str, str]:
+    import json
+
+    try:
+        doc = json.loads((pf.metadata.metadata or {}).get(META_KEY, b"{}"))
+        return {"campaign": str(doc["campaign"]), "run": str(doc["run"])}
+    except (ValueError, KeyError, TypeError):
+        return {"campaign": "CAMPAIGN", "run": "RUN"}
+
+
+def _rewritten(pf: Any, stored: str | None) -> bool:
+    """Whether a file whose bytes changed still holds exactly what was written."""
+    plain = (pf.metadata.metadata or {}).get(META_KEY)
+    arrow = (pf.schema_arrow.metadata or {}).get(META_KEY)
+    try:
+        return stored is not None and plain == arrow and _computed(pf) == stored
+    except Exception:  # a damaged page: damaged, not rewritten
+        return False
+
+
 def verify_raw_run(path: Path) -> str:
     """:func:`verify_run_file` for a raw file (restored from a backup or recorded again)."""
     return verify_run_file(path)
@@ -227,6 +259,15 @@ def _verified(path: Path, what: str, fix: str) -> str:
     if stored_file is not None:
         with open(path, "rb") as fh:
             actual_file = _file_digest(fh, stored_file)
+        if actual_file != stored_file and _rewritten(pf, stored):
+            raise RewrittenFileError(
+                f"{path}: damaged or changed {what}: its bytes no longer match the file hash "
+                f"stored when it was written ({stored_file[:12]}..., now "
+                f"{actual_file[:12]}...), but its values and metadata still match its content "
+                "hash: another program saved it again (pyarrow's write_table, pandas' "
+                "to_parquet...), or bytes beside the values (statistics) were damaged; "
+                + REWRITTEN_FIX.format(**_ids(pf))
+            )
         if actual_file != stored_file:
             raise DataError(
                 f"{path}: damaged or changed {what}: its bytes no longer match the file hash "

@@ -223,3 +223,61 @@ def test_ingesting_a_changed_aptmd_run_file_is_refused(tmp_path: Path) -> None:
     (line,) = result.stderr.strip().splitlines()
     assert line.startswith(f"Error: {copy}: damaged or changed Parquet run file")
     assert not (tmp_path / "raw" / "demo" / "l020.parquet").exists()
+
+
+def _resave(src: Path, dst: Path, **options) -> None:
+    """What a user's script does: read with pyarrow, write again keeping the footer's
+    key-value metadata (aptmd's document and both hashes)."""
+    pf = pq.ParquetFile(src)
+    table = pf.read().replace_schema_metadata(pf.metadata.metadata)
+    pq.write_table(table, dst, **options)
+
+
+@pytest.mark.parametrize("options", [{}, {"compression": "zstd", "row_group_size": 999}])
+def test_a_raw_file_saved_again_by_pyarrow_is_refused_as_rewritten(
+    tmp_path: Path, options: dict
+) -> None:
+    """A rewrite is a change of the write-once file, even with every value the same: refused,
+    the message saying what happened (not "damaged") and what to do; aptmd run too."""
+    make_runs(tmp_path)
+    raw = tmp_path / "raw" / "demo" / "l020.parquet"
+    original = read_raw_run(raw)
+    _resave(raw, raw, **options)
+    for command in ("process", "run"):
+        result = runner.invoke(app, ["--root", str(tmp_path), command, "demo"])
+        assert result.exit_code == 1, result.output
+        line = next(x for x in result.stderr.strip().splitlines() if x.startswith("Error: "))
+        assert f"{raw}: damaged or changed raw run file: its bytes no longer match" in line
+        assert "but its values and metadata still match its content hash" in line
+        assert "another program saved it again" in line
+        assert "put the original back from a backup" in line
+        assert "`aptmd ingest demo --run l020 FILE --replace`" in line
+    assert original.meta["run"] == "l020"
+    # a changed value is damage, as before (no word of a rewrite)
+    other = _write(tmp_path / "other.parquet")
+    _flip(other, _data_offset(other, 2))
+    with pytest.raises(DataError, match="damaged or changed raw run file") as info:
+        verify_raw_run(other)
+    assert "saved it again" not in str(info.value)
+
+
+def test_a_rewritten_copy_can_be_ingested_as_the_run_saying_so(tmp_path: Path) -> None:
+    """The way out the message gives: the copy is ingested (its values proven unchanged by
+    the content hash), with a warning in the new raw file's metadata."""
+    import pipeline.cli.ingest  # noqa: F401  (registers the command)
+
+    make_runs(tmp_path)
+    raw = tmp_path / "raw" / "demo" / "l020.parquet"
+    original = read_raw_run(raw)
+    copy = tmp_path / "copy.parquet"
+    _resave(raw, copy)
+    result = runner.invoke(
+        app, ["--root", str(tmp_path), "ingest", "demo", "--run", "l020", str(copy), "--replace",
+              "--yes"],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "saved again by another program" in result.stderr
+    again = read_raw_run(raw)
+    np.testing.assert_array_equal(again.channels["frame"], original.channels["frame"])
+    assert any("saved again by another program" in w for w in again.meta["warnings"])
+    verify_raw_run(raw)

@@ -29,20 +29,29 @@ def read_parquet(path: Path, **hints: Any) -> Recording:
     group by row group as they are used). Close the recording when done."""
     import pyarrow.parquet as pq
 
-    from pipeline.integrity import stored_content_hash, verify_run_file
+    from pipeline.integrity import RewrittenFileError, stored_content_hash, verify_run_file
     from pipeline.store import TIME_COLUMN, read_run_schema
 
     path = Path(path)
     meta, fields = read_run_schema(path)
+    rewritten = None
     if stored_content_hash(path) is not None:  # an aptmd run file: it must hold what it held
-        verify_run_file(
-            path, what="Parquet run file", fix="ingest an undamaged copy (from a backup)"
-        )
+        try:
+            verify_run_file(
+                path, what="Parquet run file", fix="ingest an undamaged copy (from a backup)"
+            )
+        except RewrittenFileError:  # saved again by another program, its content intact
+            rewritten = (
+                "a copy of an aptmd run file saved again by another program: its bytes differ "
+                "from those aptmd wrote, its values and metadata match its content hash"
+            )
     try:
         pf = pq.ParquetFile(path)
     except Exception as exc:  # pyarrow raises several types for a damaged file
         raise DataError(f"{path}: not a readable Parquet file ({exc})") from None
     rec = Recording(path=path, format="parquet", channels=[], properties={"aptmd": meta})
+    if rewritten:
+        rec.problems.append(rewritten)
     rec.closers.append(pf.close)
     time_s = _column(pf, TIME_COLUMN, path) if TIME_COLUMN in pf.schema_arrow.names else None
     try:
