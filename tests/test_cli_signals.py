@@ -42,3 +42,33 @@ def test_a_stop_signal_unwinds_the_command_and_exits_128_plus_it(
     assert result.stderr.strip() == f"Error: {message}"
     assert cleaned == [True] and "aptmd" not in result.stdout
     assert signal.getsignal(signum) is before  # the handler is the command's only
+
+
+CTRL_C_WHILE_IMPORTING = """
+import builtins, os, signal
+real = builtins.__import__
+
+def importing(name, *args, **kwargs):
+    if name == "pipeline.blas":  # the first import of the command line's own modules
+        os.kill(os.getpid(), signal.SIGINT)
+    return real(name, *args, **kwargs)
+
+builtins.__import__ = importing
+from pipeline.cli import main
+main()
+"""
+
+
+def test_ctrl_c_while_the_command_starts_is_one_line(tmp_path: Path) -> None:
+    """Importing the command modules takes seconds on a loaded machine; Ctrl-C then printed a
+    KeyboardInterrupt traceback from deep in an import."""
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [sys.executable, "-c", CTRL_C_WHILE_IMPORTING, "--root", str(tmp_path), "run"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 130, result.stderr
+    assert result.stderr == "Error: interrupted before the command started; nothing was done\n"
+    assert list(tmp_path.iterdir()) == []

@@ -8,8 +8,28 @@ before any command module imports numpy.
 """
 
 import gc
+import os
+import signal
+import sys
+import threading
 
-from pipeline.blas import one_thread
+
+def _interrupted_while_starting(signum: int, frame: object) -> None:
+    """Ctrl-C while the command modules are imported (seconds on a loaded machine): one line,
+    not a traceback of an import; nothing has been done yet."""
+    sys.stderr.write("Error: interrupted before the command started; nothing was done\n")
+    sys.stderr.flush()
+    os._exit(130)
+
+
+_STARTING = (
+    threading.current_thread() is threading.main_thread()
+    and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+)  # not when a program that imports aptmd has its own handler
+if _STARTING:
+    signal.signal(signal.SIGINT, _interrupted_while_starting)
+
+from pipeline.blas import one_thread  # noqa: E402
 
 one_thread()
 
@@ -27,6 +47,9 @@ from pipeline.cli import (  # noqa: E402, F401
     version,
 )
 from pipeline.cli.app import app  # noqa: E402
+
+if _STARTING:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 __all__ = ["app", "main"]
 
