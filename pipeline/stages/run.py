@@ -89,6 +89,11 @@ def campaign_lock(layout: Layout, campaign_id: str, wait_s: float) -> Iterator[N
     lock = FileLock(path, timeout=wait_s)
     try:
         lock.acquire()
+    except Timeout:  # a TimeoutError, so an OSError: first
+        raise StageError(
+            f"campaign {campaign_id!r} is being processed by another aptmd process (lock "
+            f"{path}); wait for it to finish, or pass --wait SECONDS"
+        ) from None
     except OSError as exc:
         if not cannot_write_here(exc, path.parent):
             raise
@@ -97,11 +102,6 @@ def campaign_lock(layout: Layout, campaign_id: str, wait_s: float) -> Iterator[N
         log.info("%s: %s cannot be created (%s); going on without it", campaign_id, path, exc)
         yield
         return
-    except Timeout:
-        raise StageError(
-            f"campaign {campaign_id!r} is being processed by another aptmd process (lock "
-            f"{path}); wait for it to finish, or pass --wait SECONDS"
-        ) from None
     try:
         yield
     finally:
