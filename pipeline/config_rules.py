@@ -193,6 +193,11 @@ minimum)."""
 MAX_LENGTH_M = 100.0
 """Far beyond any pendulum damper's cable (Taipei 101's is about 42 m); much larger lengths
 overflow the model's matrices."""
+MIN_LENGTH_M = 1e-4
+"""A tenth of a millimetre: shorter than any cable a pendulum hangs on; far shorter lengths
+(1e-300) overflow the model's matrices (a singular-matrix error while recording)."""
+MIN_SAMPLES_PER_CYCLE = 8
+"""What the per-cycle peaks (the steady amplitude) need at the excitation frequency."""
 
 
 def check_limits(campaign: Any, path: Path | None = None) -> None:
@@ -234,6 +239,9 @@ def check_limits(campaign: Any, path: Path | None = None) -> None:
                 f"is above {MAX_LENGTH_M:g} m",
                 "give the cable length in metres (2 cm is 0.02)",
             )
+        if run.length_m is not None and run.length_m < MIN_LENGTH_M:
+            fail(f"{key}.length_m", run.length_m, f"is below {MIN_LENGTH_M:g} m, shorter than "
+                 "any cable", "give the cable length in metres (2 cm is 0.02)")  # fmt: skip
         if run.source is not None and run.duration_s is not None:
             fail(f"{key}.duration_s", run.duration_s, "applies to a run aptmd records (this one "
                  "is ingested: its recording's length is its own)", "remove it")  # fmt: skip
@@ -253,6 +261,16 @@ def check_limits(campaign: Any, path: Path | None = None) -> None:
                 run.excitation_hz,
                 f"is at or above half the sample rate ({rate / 2:g} Hz), so it cannot be seen",
                 "raise acquisition.sample_rate_hz or check the frequency",
+            )
+        if run.excitation_hz is not None and run.excitation_hz > rate / MIN_SAMPLES_PER_CYCLE:
+            fail(
+                f"{key}.excitation_hz",
+                run.excitation_hz,
+                f"gives {rate / run.excitation_hz:.3g} samples per cycle at {rate:g} Hz; the "
+                f"steady amplitude (per-cycle peaks) needs at least {MIN_SAMPLES_PER_CYCLE}, so "
+                "the run could be recorded but never processed",
+                f"raise acquisition.sample_rate_hz to at least "
+                f"{MIN_SAMPLES_PER_CYCLE * run.excitation_hz:g} or check the frequency",
             )
         if run.activation_s >= duration:
             fail(
@@ -275,6 +293,9 @@ def check_limits(campaign: Any, path: Path | None = None) -> None:
                 f"is above {MAX_LENGTH_M:g} m",
                 "give the cable length in metres (2 cm is 0.02)",
             )
+        if study.length_m < MIN_LENGTH_M:
+            fail(f"{key}.length_m", study.length_m, f"is below {MIN_LENGTH_M:g} m, shorter than "
+                 "any cable", "give the cable length in metres (2 cm is 0.02)")  # fmt: skip
         _check_duration(fail, f"{key}.duration_s", float(study.duration_s), rate)
         for t0 in study.activation_s:  # at the end: the damper is never released (a case)
             if not math.isfinite(t0) or t0 > study.duration_s:

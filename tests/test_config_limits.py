@@ -107,6 +107,15 @@ def test_a_campaign_file_with_a_utf8_bom_loads(tmp_path: Path) -> None:
          "no transient could be measured; use a time before the run's end"),
         ("length_m = 0.02", "length_m = 1e300",
          "runs[1].length_m = 1e+300: is above 100 m; give the cable length in metres"),
+        ("length_m = 0.02", "length_m = 1e-300",  # a singular-matrix traceback in acquire
+         "runs[1].length_m = 1e-300: is below 0.0001 m, shorter than any cable; give the cable "
+         "length in metres"),
+        ('kind = "activation"\nlength_m = 0.02', 'kind = "activation"\nlength_m = 1e-300',
+         "studies[0].length_m = 1e-300: is below 0.0001 m"),
+        ("excitation_hz = 5.0\nreference", "excitation_hz = 499.99\nreference",
+         "runs[1].excitation_hz = 499.99: gives 2 samples per cycle at 1000 Hz; the steady "
+         "amplitude (per-cycle peaks) needs at least 8, so the run could be recorded but never "
+         "processed; raise acquisition.sample_rate_hz to at least 3999.92"),
         ("activation_s = [0.0, 2.0]", "activation_s = [0.0, inf]",
          "studies[0].activation_s = [0.0, inf]: holds inf, after the study's end (4 s)"),
         ("activation_s = [0.0, 2.0]", "activation_s = [0.0, 5.0]",
