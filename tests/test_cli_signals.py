@@ -59,14 +59,32 @@ main()
 """
 
 
-def test_ctrl_c_while_the_command_starts_is_one_line(tmp_path: Path) -> None:
-    """Importing the command modules takes seconds on a loaded machine; Ctrl-C then printed a
-    KeyboardInterrupt traceback from deep in an import."""
+CTRL_C_WHILE_PARSING = """
+import os, signal
+from pipeline.cli import main
+from pipeline.cli.app import _AptmdGroup
+real = _AptmdGroup.parse_args
+
+def parse_args(self, ctx, args):  # the command line being parsed, the command not started
+    os.kill(os.getpid(), signal.SIGINT)
+    return real(self, ctx, args)
+
+_AptmdGroup.parse_args = parse_args
+main()
+"""
+
+
+@pytest.mark.parametrize("when", [CTRL_C_WHILE_IMPORTING, CTRL_C_WHILE_PARSING],
+                         ids=["importing", "parsing"])  # fmt: skip
+def test_ctrl_c_while_the_command_starts_is_one_line(tmp_path: Path, when: str) -> None:
+    """Importing the command modules and parsing the command line take seconds on a loaded
+    machine; Ctrl-C then printed a KeyboardInterrupt traceback from deep in an import, or
+    (parsing) nothing at all, with status 130."""
     import subprocess
     import sys
 
     result = subprocess.run(
-        [sys.executable, "-c", CTRL_C_WHILE_IMPORTING, "--root", str(tmp_path), "run"],
+        [sys.executable, "-c", when, "--root", str(tmp_path), "run"],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert result.returncode == 130, result.stderr

@@ -15,8 +15,9 @@ import threading
 
 
 def _interrupted_while_starting(signum: int, frame: object) -> None:
-    """Ctrl-C while the command modules are imported (seconds on a loaded machine): one line,
-    not a traceback of an import; nothing has been done yet."""
+    """Ctrl-C while the command modules are imported and the command line is parsed (seconds
+    on a loaded machine): one line, not a traceback of an import; nothing has been done yet.
+    The command's own handling takes over when it starts (``app._AptmdGroup.invoke``)."""
     sys.stderr.write("Error: interrupted before the command started; nothing was done\n")
     sys.stderr.flush()
     os._exit(130)
@@ -60,6 +61,8 @@ def main() -> None:
     WeasyPrint's objects, millions after a report). Frozen, they are skipped; the rest of
     Python's teardown (exit handlers, closing files and processes) runs as before. That took
     0.5-1.5 s at the end of a serial ``aptmd run`` of eight runs, and takes 0.1-0.2 s now."""
+    if _STARTING:
+        signal.signal(signal.SIGINT, _interrupted_while_starting)
     try:
         app(prog_name="aptmd")
     finally:

@@ -164,6 +164,9 @@ def plain_help(command: click.Command) -> None:
 
 class _AptmdGroup(TyperGroup):
     def invoke(self, ctx: click.Context) -> Any:
+        handler = signal.getsignal(signal.SIGINT)
+        if getattr(handler, "__name__", "") == "_interrupted_while_starting":
+            signal.signal(signal.SIGINT, signal.default_int_handler)  # the command's own now
         try:
             with sigterm_stops():  # clean-up code runs: no temporary file is left behind
                 return super().invoke(ctx)
