@@ -256,3 +256,17 @@ def test_a_gap_whose_size_is_unknown_is_refused_and_the_journal_kept(campaign_fi
         recover_journal(layout, "demo", folder, salvage=True)
     assert _snapshot(folder) == before
     assert not layout.raw_run("demo", "l020").exists()
+
+
+@pytest.mark.slow
+def test_the_report_says_a_run_has_gaps(root: Path) -> None:
+    import re
+
+    layout = Layout(root)
+    folder = layout.journal_dir("demo", "l020")
+    _flip(folder, _records(folder)[2][0] + 50)
+    assert _cli(root, "acquire", "demo", "--recover", "--salvage").exit_code == 0
+    assert _cli(root, "report", "demo", "--format", "html").exit_code == 0
+    text = re.sub(r"\s+", " ", layout.report_html("demo").read_text())
+    assert "salvaged from a damaged journal with 1 gap(s)" in text
+    assert "aptmd does not measure or simulate it" in text

@@ -214,6 +214,14 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
     for item in runs:
         if not item.has_raw:
             inputs.missing.append(f"Run {item.run.id}: no recording in raw/ yet.")
+        elif item.raw_meta.get("gaps"):
+            gaps = item.raw_meta["gaps"]
+            lost = sum(int(g.get("samples_lost", 0)) for g in gaps)
+            inputs.missing.append(
+                f"Run {item.run.id}: the recording is partial, salvaged from a damaged journal "
+                f"with {len(gaps)} gap(s) ({lost} samples per channel lost); aptmd does not "
+                "measure or simulate it."
+            )
         elif item.raw_meta.get("status") == "partial":
             inputs.missing.append(f"Run {item.run.id}: the recording is partial.")
         if not campaign.simulates:
