@@ -90,3 +90,35 @@ def test_ctrl_c_while_the_command_starts_is_one_line(tmp_path: Path, when: str) 
     assert result.returncode == 130, result.stderr
     assert result.stderr == "Error: interrupted before the command started; nothing was done\n"
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("when", ["mid-run", "after the last read"])
+def test_ctrl_c_while_aptmd_run_records_stops_the_run_and_keeps_the_recording(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, when: str
+) -> None:
+    """The recording step turns Ctrl-C into a clean stop (what was read is kept); aptmd run
+    then stopped its campaign with "acquire/ref: acquire/ref: run 'ref' stopped early: None"
+    (the stop came as the run ended) and status 1, instead of stopping as interrupted."""
+    from conftest import write_campaign
+
+    from pipeline.acquire.virtual import VirtualSource
+    from pipeline.store import read_raw_run
+
+    write_campaign(tmp_path)
+    real_read = VirtualSource.read
+    reads = []
+
+    def read(self):
+        chunk = real_read(self)
+        reads.append(chunk)
+        if (when == "mid-run" and len(reads) == 3) or (when != "mid-run" and chunk is None):
+            os.kill(os.getpid(), signal.SIGINT)
+        return chunk
+
+    monkeypatch.setattr(VirtualSource, "read", read)
+    result = CliRunner().invoke(app, ["--root", str(tmp_path), "run", "demo", "--jobs", "1"])
+    assert result.exit_code == 130, result.output
+    assert result.stderr.strip().splitlines()[-1] == "Error: interrupted"
+    raw = read_raw_run(tmp_path / "raw" / "demo" / "ref.parquet")
+    assert raw.meta["status"] == ("partial" if when == "mid-run" else "complete")
+    assert not (tmp_path / "raw" / "demo" / "l020.parquet").exists()

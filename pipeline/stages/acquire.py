@@ -77,6 +77,13 @@ class AcquireSummary:
     skipped: list[tuple[str, str]] = field(default_factory=list)
     stopped: str | None = None  # set when an interruption or an error ended the stage early
     interrupted: bool = False
+    signum: int | None = None  # the signal that interrupted it
+
+
+class StopEvent(threading.Event):
+    """The recording's stop request, with the signal that made it (None: not a signal)."""
+
+    signum: int | None = None
 
 
 def acquired_runs(campaign: Campaign, run_ids: list[str] | None = None) -> list[Any]:
@@ -162,6 +169,8 @@ def stop_on_signals(stop: threading.Event) -> Iterator[None]:
     def handler(signum: int, frame: Any) -> None:
         if stop.is_set() and signum == signal.SIGINT:
             raise KeyboardInterrupt
+        if isinstance(stop, StopEvent):
+            stop.signum = signum
         stop.set()
 
     previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, *STOPS)}
@@ -206,7 +215,7 @@ def acquire(
     summary = AcquireSummary()
     say = on_message or (lambda message: None)
     name = backend or campaign.acquisition.backend
-    stop = threading.Event()
+    stop = StopEvent()
     for run in acquired_runs(campaign, run_ids):
         reason = _skip_reason(layout, campaign, run, replace, confirm, name)
         if reason is not None:
@@ -222,8 +231,13 @@ def acquire(
         if on_result is not None:
             on_result(result)
         if result.error is not None or stop.is_set():
-            summary.interrupted = stop.is_set()
+            summary.interrupted, summary.signum = stop.is_set(), stop.signum
             summary.stopped = f"run {run.id!r} stopped early: {result.stop_reason}"
+            if result.stop_reason is None:  # the stop came as the run ended: it is whole
+                summary.stopped = (
+                    f"interrupted after run {run.id!r} was recorded whole; no further run "
+                    "was recorded"
+                )
             break
     return summary
 
@@ -317,6 +331,10 @@ def recover(layout: Layout, campaign: Campaign, *, salvage: bool = False) -> lis
 def acquire_step(campaign: Campaign, layout: Layout, run_id: str, backend: str) -> None:
     """``aptmd run``'s recording of one run with no raw file yet."""
     summary = acquire(layout, campaign, run_ids=[run_id], backend=backend)
+    if summary.signum is not None and threading.current_thread() is threading.main_thread():
+        # Ctrl-C or SIGTERM stopped the recording (what was read is kept): aptmd run now
+        # stops as the signal asks, with its own handling of it
+        signal.raise_signal(summary.signum)
     failed = [r for r in summary.recorded if r.error is not None]
     if failed or summary.stopped or not summary.recorded:
         why = failed[0].error if failed else summary.stopped or summary.skipped[0][1]
