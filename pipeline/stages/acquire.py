@@ -338,7 +338,7 @@ def acquire_step(campaign: Campaign, layout: Layout, run_id: str, backend: str) 
     failed = [r for r in summary.recorded if r.error is not None]
     if failed or summary.stopped or not summary.recorded:
         why = failed[0].error if failed else summary.stopped or summary.skipped[0][1]
-        raise StageError(f"acquire/{run_id}: {why}")
+        raise StageError(str(why))  # aptmd run names the step (acquire/<run>) itself
 
 
 def recover_step(
