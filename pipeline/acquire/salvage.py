@@ -166,7 +166,7 @@ def _next_intact(view: Any, after: int, n_channels: int) -> int:
     at = view.find(RECORD_MAGIC, after + 1)
     while at >= 0:
         if _read_at(view, at, n_channels) is not None:
-            return at
+            return int(at)
         at = view.find(RECORD_MAGIC, at + 1)
     return -1
 

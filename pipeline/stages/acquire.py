@@ -115,7 +115,7 @@ def open_source(
     name = backend or campaign.acquisition.backend
     if name not in BACKENDS:
         raise ConfigError(f"backend {name!r}: expected one of {', '.join(BACKENDS)}")
-    from pipeline.stages.simulate import require_stand
+    from pipeline.stages.simulation_files import require_stand
 
     if name == "daqmx":
         from pipeline.acquire.daqmx import DaqmxSource
@@ -142,7 +142,7 @@ def open_source(
     return VirtualSource(campaign, run, realtime=realtime)
 
 
-def _check_actuator_output(campaign: Any, run: Any) -> None:
+def _check_actuator_output(campaign: Campaign, run: Run) -> None:
     """A run with a policy on hardware writes its command to [acquisition.actuator]'s output
     (checked here too: ``--backend daqmx`` may override a virtual campaign's backend)."""
     actuator = campaign.acquisition.actuator

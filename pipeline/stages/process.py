@@ -22,6 +22,7 @@ import numpy as np
 
 from pipeline.acquire.salvage import refuse_gapped_run
 from pipeline.errors import DataError, StageError
+from pipeline.integrity import verify_raw_run
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, SteadyResult, steady_analysis
 from pipeline.signal.cleaning import (
@@ -42,7 +43,6 @@ from pipeline.store import (
     TIME_COLUMN,
     RunWriter,
     read_run_schema,
-    verify_raw_run,
 )
 
 if TYPE_CHECKING:
@@ -372,7 +372,7 @@ def _stream_to_clean(
     the end of the run)."""
     import pyarrow as pa
 
-    from pipeline import __version__
+    from pipeline.version import __version__
 
     meta = dict(src.meta)
     meta["processing"] = {
