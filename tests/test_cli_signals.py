@@ -42,3 +42,83 @@ def test_a_stop_signal_unwinds_the_command_and_exits_128_plus_it(
     assert result.stderr.strip() == f"Error: {message}"
     assert cleaned == [True] and "aptmd" not in result.stdout
     assert signal.getsignal(signum) is before  # the handler is the command's only
+
+
+CTRL_C_WHILE_IMPORTING = """
+import builtins, os, signal
+real = builtins.__import__
+
+def importing(name, *args, **kwargs):
+    if name == "pipeline.blas":  # the first import of the command line's own modules
+        os.kill(os.getpid(), signal.SIGINT)
+    return real(name, *args, **kwargs)
+
+builtins.__import__ = importing
+from pipeline.cli import main
+main()
+"""
+
+
+CTRL_C_WHILE_PARSING = """
+import os, signal
+from pipeline.cli import main
+from pipeline.cli.app import _AptmdGroup
+real = _AptmdGroup.parse_args
+
+def parse_args(self, ctx, args):  # the command line being parsed, the command not started
+    os.kill(os.getpid(), signal.SIGINT)
+    return real(self, ctx, args)
+
+_AptmdGroup.parse_args = parse_args
+main()
+"""
+
+
+@pytest.mark.parametrize("when", [CTRL_C_WHILE_IMPORTING, CTRL_C_WHILE_PARSING],
+                         ids=["importing", "parsing"])  # fmt: skip
+def test_ctrl_c_while_the_command_starts_is_one_line(tmp_path: Path, when: str) -> None:
+    """Importing the command modules and parsing the command line take seconds on a loaded
+    machine; Ctrl-C then printed a KeyboardInterrupt traceback from deep in an import, or
+    (parsing) nothing at all, with status 130."""
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [sys.executable, "-c", when, "--root", str(tmp_path), "run"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 130, result.stderr
+    assert result.stderr == "Error: interrupted before the command started; nothing was done\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("when", ["mid-run", "after the last read"])
+def test_ctrl_c_while_aptmd_run_records_stops_the_run_and_keeps_the_recording(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, when: str
+) -> None:
+    """The recording step turns Ctrl-C into a clean stop (what was read is kept); aptmd run
+    then stopped its campaign with "acquire/ref: acquire/ref: run 'ref' stopped early: None"
+    (the stop came as the run ended) and status 1, instead of stopping as interrupted."""
+    from conftest import write_campaign
+
+    from pipeline.acquire.virtual import VirtualSource
+    from pipeline.store import read_raw_run
+
+    write_campaign(tmp_path)
+    real_read = VirtualSource.read
+    reads = []
+
+    def read(self):
+        chunk = real_read(self)
+        reads.append(chunk)
+        if (when == "mid-run" and len(reads) == 3) or (when != "mid-run" and chunk is None):
+            os.kill(os.getpid(), signal.SIGINT)
+        return chunk
+
+    monkeypatch.setattr(VirtualSource, "read", read)
+    result = CliRunner().invoke(app, ["--root", str(tmp_path), "run", "demo", "--jobs", "1"])
+    assert result.exit_code == 130, result.output
+    assert result.stderr.strip().splitlines()[-1] == "Error: interrupted"
+    raw = read_raw_run(tmp_path / "raw" / "demo" / "ref.parquet")
+    assert raw.meta["status"] == ("partial" if when == "mid-run" else "complete")
+    assert not (tmp_path / "raw" / "demo" / "l020.parquet").exists()

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import (
@@ -31,7 +32,7 @@ from multiprocessing.context import BaseContext
 from pathlib import Path
 from typing import ParamSpec, TypeVar
 
-from pipeline.atomic import remove_stale_temporaries
+from pipeline.atomic import cannot_write_here, remove_stale_temporaries
 from pipeline.config import Campaign, load_campaign
 from pipeline.errors import AptmdError, StageError, os_error_message
 from pipeline.incremental import Manifest, output_records
@@ -88,11 +89,19 @@ def campaign_lock(layout: Layout, campaign_id: str, wait_s: float) -> Iterator[N
     lock = FileLock(path, timeout=wait_s)
     try:
         lock.acquire()
-    except Timeout:
+    except Timeout:  # a TimeoutError, so an OSError: first
         raise StageError(
             f"campaign {campaign_id!r} is being processed by another aptmd process (lock "
             f"{path}); wait for it to finish, or pass --wait SECONDS"
         ) from None
+    except OSError as exc:
+        if not cannot_write_here(exc, path.parent):
+            raise
+        # nothing can be written in processed/ (read-only), by this process or by another
+        # through this lock: a run with nothing to do succeeds, a step that must write fails
+        log.info("%s: %s cannot be created (%s); going on without it", campaign_id, path, exc)
+        yield
+        return
     try:
         yield
     finally:
@@ -173,9 +182,11 @@ def _start_server() -> None:
     if threading.current_thread() is not threading.main_thread():
         hangup = None
     previous = signal.signal(hangup, signal.SIG_IGN) if hangup else None
+    sys.warnoptions.append(worker.TRACKER_QUIET)  # passed to the tracker's interpreter
     try:
         forkserver.ensure_running()  # starts the resource tracker first
     finally:
+        sys.warnoptions.remove(worker.TRACKER_QUIET)
         if hangup:
             signal.signal(hangup, previous)
 
