@@ -175,10 +175,26 @@ def test_a_processing_key_change_reprocesses_without_resimulating(
     built: Path, tmp_path: Path
 ) -> None:
     root = copy_root(built, tmp_path / "r")
-    write_campaign(root, CAMPAIGN_TOML.replace("steady_window_s = 2.0", "steady_window_s = 1.5"))
+    write_campaign(root, CAMPAIGN_TOML.replace("steady_window_s = 2.0", SETTLING_BAND_CHANGED))
     steps = statuses(run_json(root))
     assert steps["simulate/ref"] == steps["simulate/l020"] == "skipped"
-    assert steps["process"] == "done" and steps["report"] == "done"
+    assert steps["clean/ref"] == steps["process"] == steps["report"] == "done"
+
+
+def test_a_cleaning_key_change_resimulates_the_measured_drives(built: Path, tmp_path: Path) -> None:
+    """The matching case is driven by the table channel cleaned as the clean step cleans it:
+    the steady window (whose probe decides the filter and the DC offset) changes it, and a
+    fresh run from the same files must give what the incremental one gives."""
+    root = copy_root(built, tmp_path / "r")
+    write_campaign(root, CAMPAIGN_TOML.replace("steady_window_s = 2.0", "steady_window_s = 1.5"))
+    steps = statuses(run_json(root))
+    assert steps["simulate/ref"] == steps["simulate/l020"] == "done"
+    code, _, err = aptmd(root, "run", "--check")
+    assert code == 0, err
+
+
+SETTLING_BAND_CHANGED = "steady_window_s = 2.0\nsettling_band = 0.1"
+"""A processing key that only the measurements read (not the cleaning)."""
 
 
 def test_a_stand_parameter_change_resimulates_every_run(built: Path, tmp_path: Path) -> None:
@@ -387,7 +403,7 @@ def test_a_killed_run_keeps_the_steps_it_finished(built: Path, tmp_path: Path) -
     root = copy_root(built, tmp_path / "r")
     campaign = root / "campaigns" / "demo.toml"
     text = campaign.read_text()
-    campaign.write_text(text.replace("steady_window_s = 2.0", "steady_window_s = 1.5"))
+    campaign.write_text(text.replace("steady_window_s = 2.0", SETTLING_BAND_CHANGED))
     killed = subprocess.run(
         [sys.executable, "-c", KILLED_AFTER_ONE_STEP, str(root)],
         capture_output=True, text=True, check=False,

@@ -197,17 +197,20 @@ def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> l
         and (run.policy is None or run in recorded)  # a retuned run: from its recorded length
     ]
     sims = tuple(layout.sim_run(cid, run.id) for run in simulated)
+    proc = campaign.processing
+    drive = {  # the measured drive is the table channel cleaned as the clean step cleans it
+        "outlier_window_s": proc.outlier_window_s,
+        "outlier_threshold": proc.outlier_threshold,
+        "steady_window_s": proc.steady_window_s,
+        "length_window_s": proc.length_window_s,  # and a retuned cable's measured length
+    }
     steps = [
         step(
             "simulate",
             "pipeline.stages.simulate:simulate_step",
             run.id,
             reads=(layout.raw_run(cid, run.id), fitted),
-            sections={
-                **model,
-                "run": _settings(run),
-                "length_window_s": campaign.processing.length_window_s,
-            },
+            sections={**model, "run": _settings(run), "drive": drive},
             writes=(layout.sim_run(cid, run.id),),
         )
         for run in simulated
