@@ -142,6 +142,39 @@ def test_a_policy_run_records_the_produced_cable_length(recorded) -> None:
     assert abs(np.mean(absent)) < 2e-6  # no cable: zero, with the sensor's noise
 
 
+def test_a_policy_run_keeps_its_commands_in_the_raw_file(recorded) -> None:
+    """What the controller decided, as it decided it: the commanded length from each read on
+    and the frequency it identified, within the actuator's range, the first at the start."""
+    layout, _ = recorded
+    raw = read_raw_run(layout.raw_run("demo", "l-adapt"))
+    commands = raw.meta["source"]["commands"]
+    sample = np.asarray(commands["sample"])
+    length = np.asarray(commands["commanded_length_m"])
+    assert sample[0] == 0 and np.all(np.diff(sample) > 0) and sample[-1] <= raw.time_s.size
+    assert sample.size == 12 * 10 + 1  # the start, then one command per 0.1 s read of 12 s
+    assert np.all((length >= 0.005) & (length <= 0.08))
+    identified = [hz for hz in commands["identified_hz"] if hz is not None]
+    assert identified and np.median(identified) == pytest.approx(5.0, abs=0.1)  # the crank
+    produced = raw.channels["length"][raw.time_s > 8]  # the cable reached the last command
+    assert np.median(produced) == pytest.approx(length[-1], abs=1e-4)
+    assert "commands" not in read_raw_run(layout.raw_run("demo", "l020")).meta["source"]
+
+
+def test_commands_cut_by_a_kill_keep_those_before(tmp_path: Path) -> None:
+    from pipeline.acquire.recorder import COMMANDS_NAME, add_commands
+
+    (tmp_path / COMMANDS_NAME).write_text(
+        '{"sample": 0, "commanded_length_m": 0.02, "identified_hz": null}\n'
+        '{"sample": 100, "commanded_length_m": 0.015, "identified_hz": 5.0}\n'
+        '{"sample": 200, "commanded_length_m": 0.0'
+    )
+    meta: dict = {"source": {"kind": "virtual"}}
+    add_commands(meta, tmp_path, samples=150)
+    assert meta["source"]["commands"] == {
+        "sample": [0, 100], "commanded_length_m": [0.02, 0.015], "identified_hz": [None, 5.0],
+    }  # fmt: skip
+
+
 def test_a_policy_run_is_the_same_twice(recorded, tmp_path: Path) -> None:
     layout, _ = recorded
     campaign = load_campaign(write_campaign(tmp_path, TEXT))
