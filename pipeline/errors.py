@@ -55,5 +55,5 @@ def os_error_message(exc: OSError) -> str:
         errno.ENAMETOOLONG: "use shorter campaign and run ids, or a shorter --root path",
         errno.ENOENT: "check the path",
     }
-    fix = fixes.get(exc.errno, "fix that, then run the command again")
+    fix = fixes.get(exc.errno or 0, "fix that, then run the command again")
     return f"{where}: {reason}; {fix}"

@@ -415,6 +415,7 @@ def channel_metadata(channel: Any, **extra: Any) -> dict[str, Any]:
     ``extra`` adds or overrides keys (``source_column``, ``source_unit``, ``unit``...);
     None values are dropped when the schema is written.
     """
+    meta: dict[str, Any]
     if channel.role == "length":  # a cable-length sensor, in m
         meta = {
             "unit": "m",
@@ -425,7 +426,7 @@ def channel_metadata(channel: Any, **extra: Any) -> dict[str, Any]:
         }
         meta.update(extra)
         return meta
-    meta: dict[str, Any] = {
+    meta = {
         "unit": "m/s^2",
         "role": channel.role,
         "sensitivity_mv_per_g": channel.sensitivity_mv_per_g,

@@ -31,6 +31,7 @@ from pipeline.model import StandParameters, tuned_length_m
 from pipeline.model.drift import FrameDrift
 
 if TYPE_CHECKING:
+    from pipeline.acquire.length_output import ControlledSource
     from pipeline.config import Campaign, Run
 
 
@@ -74,7 +75,9 @@ def output_settings(settings: StandActuator) -> Any:
     )  # fmt: skip
 
 
-def controlled_source(campaign: Campaign, run: Run, backend: str, *, realtime: bool = False) -> Any:
+def controlled_source(
+    campaign: Campaign, run: Run, backend: str, *, realtime: bool = False
+) -> ControlledSource:
     """The run's source with its policy in the loop (see the module docstring)."""
     settings = stand_actuator(campaign)
     actuator = actuator_model(settings)

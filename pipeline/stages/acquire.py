@@ -142,6 +142,7 @@ def open_source(
 
     # Unpaced, the virtual stand hands over a second per read instead of the hardware's tenth:
     # its samples do not depend on the chunk size, and each read costs a journal fsync.
+    assert campaign.acquisition.sample_rate_hz is not None  # a campaign that records
     rate_hz = float(campaign.acquisition.sample_rate_hz)
     chunk = None if realtime else chunk_samples(rate_hz, UNPACED_READS_PER_S)
     return VirtualSource(campaign, run, realtime=realtime, chunk=chunk)
@@ -254,6 +255,8 @@ def check_disk_space(layout: Layout, campaign: Campaign, run: Run | None = None)
 
     acq = campaign.acquisition
     duration_s = acq.duration_s if run is None else campaign.duration_s(run)
+    if duration_s is None or acq.sample_rate_hz is None:
+        return  # nothing is recorded: foreign data
     needed = 2 * 8 * (len(acq.channels) + 1) * acq.sample_rate_hz * duration_s
     folder = layout.root
     for candidate in (layout.raw_dir(campaign.id), layout.root / "raw"):
@@ -275,7 +278,7 @@ def _skip_reason(
     run: Run,
     replace: bool,
     confirm: Confirm | None,
-    backend: str,
+    backend: str | None,
 ) -> str | None:
     folder = layout.journal_dir(campaign.id, run.id)
     if folder.exists() and journal_is_live(folder):

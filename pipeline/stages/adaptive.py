@@ -66,6 +66,7 @@ def adaptive_study(
             progress(f"adaptive: {what}", steps["n"], steps["n"] + 1)
 
     acq = campaign.acquisition
+    assert acq.sample_rate_hz is not None  # a campaign with [stand] records
     result = run_study(params, study, float(acq.sample_rate_hz),
                        acq.virtual.table_accel_amplitude_m_per_s2, tell)  # fmt: skip
     meta = {

@@ -94,8 +94,9 @@ def ingest_campaign(
                 f"{campaign.id} --run ID FILE"
             )
     return [
-        _ingest(campaign, layout, run, run.source, {}, {}, None, None, replace, progress, confirm)
+        _ingest(campaign, layout, run, source, {}, {}, None, None, replace, progress, confirm)
         for run in runs
+        if (source := run.source) is not None
     ]
 
 
@@ -215,7 +216,8 @@ def _convert(
         if rec.partial:
             warnings.append("the source file is truncated: the run is partial")
         status = "partial" if rec.partial else "complete"
-        starts = [s.start_time for _, s in pairs if s.start_time] or [rec.start_time]
+        starts: list[str | None] = [s.start_time for _, s in pairs if s.start_time]
+        starts = starts or [rec.start_time]
 
         def meta_of(digest: str) -> dict[str, Any]:
             return run_metadata(

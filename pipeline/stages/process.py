@@ -189,7 +189,7 @@ def _steady_window(src: RunSource, steady_s: float, forced: bool, warnings: list
                 f"steady window: steady_window_s = {steady_s:g} s is not shorter than the "
                 f"{n / fs:.3g} s run; the whole run is used"
             )
-    return n - steady_n
+    return int(n - steady_n)
 
 
 def _plan_cleaning(
@@ -226,7 +226,7 @@ def _length_channels(src: RunSource) -> list[str]:
 
 
 def _measured_frequency(
-    run: Run, table: str | None, steady: dict, fs: float, warnings: list[str]
+    run: Run, table: str | None, steady: dict[str, Any], fs: float, warnings: list[str]
 ) -> float | None:
     if run.excitation_hz is None:
         return None
@@ -412,7 +412,7 @@ def _stream_to_clean(
         _write_block(w, pending_t, last)
 
 
-def _write_block(writer: RunWriter, pending_t: list[np.ndarray], outs: dict) -> None:
+def _write_block(writer: RunWriter, pending_t: list[np.ndarray], outs: dict[str, Any]) -> None:
     k = next(iter(outs.values())).cleaned.size
     if k == 0:
         return

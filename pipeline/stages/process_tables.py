@@ -36,7 +36,7 @@ MODEL_COLUMNS = [
 
 def write_campaign_tables(
     campaign: Campaign, layout: Layout, done: list[Any], paths: list[Path], skipped: list[str]
-) -> Any:
+) -> ProcessResult:
     """Add the campaign-level columns, write the tables and return a ``ProcessResult``."""
     import pandas as pd
 
@@ -70,7 +70,7 @@ def write_campaign_tables(
     return ProcessResult(metrics, errors, spectra, out, warnings + skipped, skipped)
 
 
-def _spectra_table(pieces: list[tuple]) -> Any:
+def _spectra_table(pieces: list[tuple[Any, ...]]) -> Any:
     """One tidy table: run, channel, kind (amplitude | psd), frequency_hz, value, unit."""
     import pandas as pd
 
@@ -139,7 +139,7 @@ def _repeat_errors(metrics: Any) -> list[dict[str, Any]]:
 
 
 def _error_row(run: str, channel: str, kind: str, **values: Any) -> dict[str, Any]:
-    row = dict.fromkeys(ERROR_COLUMNS, np.nan)
+    row: dict[str, Any] = dict.fromkeys(ERROR_COLUMNS, np.nan)
     row.update(run=run, channel=channel, kind=kind, interval=0)
     row.update(
         measured_m_s2=values.get("measured", np.nan),
@@ -231,7 +231,7 @@ def _nan(value: float | None) -> float:
 
 
 def metrics_row(
-    data: Any, name: str, fields: dict, results: dict[str, Any], table: str | None
+    data: Any, name: str, fields: dict[str, Any], results: dict[str, Any], table: str | None
 ) -> dict[str, Any]:
     run, s, r = data.run, data.summaries[name], results[name]
     trans, phase, rel_std = float("nan"), float("nan"), float("nan")
@@ -289,12 +289,12 @@ def _psd_peaks(s: Any) -> tuple[float, float]:
     keep = (s.psd_hz > 2 * s.psd_hz[1]) & (s.psd_hz <= SPECTRUM_MAX_HZ)
     if np.count_nonzero(keep) < 3:
         return float("nan"), float("nan")
-    f, _ = spectral_peaks(s.psd_hz[keep], s.psd[keep], max_peaks=2)
-    f = list(f) + [float("nan")] * 2
+    peaks, _ = spectral_peaks(s.psd_hz[keep], s.psd[keep], max_peaks=2)
+    f = [*peaks, float("nan"), float("nan")]
     return float(f[0]), float(f[1])
 
 
-def spectra_pieces(run_id: str, name: str, r: Any, s: Any) -> list[tuple]:
+def spectra_pieces(run_id: str, name: str, r: Any, s: Any) -> list[tuple[Any, ...]]:
     """(run, channel, kind, unit, frequencies, values) pieces of the tidy spectra table."""
     out = []
     for kind, f, v, unit in (
