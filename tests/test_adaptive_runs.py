@@ -166,13 +166,17 @@ def test_commands_cut_by_a_kill_keep_those_before(tmp_path: Path) -> None:
     (tmp_path / COMMANDS_NAME).write_text(
         '{"sample": 0, "commanded_length_m": 0.02, "identified_hz": null}\n'
         '{"sample": 100, "commanded_length_m": 0.015, "identified_hz": 5.0}\n'
-        '{"sample": 200, "commanded_length_m": 0.0'
+        '{"sample": 120, "commanded_length_m": 0.0'
     )
     meta: dict = {"source": {"kind": "virtual"}}
     add_commands(meta, tmp_path, samples=150)
     assert meta["source"]["commands"] == {
         "sample": [0, 100], "commanded_length_m": [0.02, 0.015], "identified_hz": [None, 5.0],
     }  # fmt: skip
+    (tmp_path / COMMANDS_NAME).write_text('{"sample": 0}\n')  # damaged: not a command
+    meta = {"source": {"kind": "virtual"}}
+    add_commands(meta, tmp_path, samples=150)
+    assert "commands" not in meta["source"]
 
 
 def test_a_policy_run_is_the_same_twice(recorded, tmp_path: Path) -> None:

@@ -260,16 +260,17 @@ def add_commands(meta: dict[str, Any], folder: Path, samples: int) -> None:
         text = (folder / COMMANDS_NAME).read_text(encoding="utf-8")
     except FileNotFoundError:
         return
+    keys = ("sample", "commanded_length_m", "identified_hz")
     rows = []
     for line in text.splitlines():
         try:
             row = json.loads(line)
-        except ValueError:
+            if not row["sample"] <= samples:
+                continue
+            rows.append({k: row[k] for k in keys})
+        except (ValueError, KeyError, TypeError):  # cut or damaged: those after it are left
             break
-        if row["sample"] <= samples:
-            rows.append(row)
     if rows:
-        keys = ("sample", "commanded_length_m", "identified_hz")
         meta["source"] = {**meta["source"], "commands": {k: [r[k] for r in rows] for k in keys}}
 
 
