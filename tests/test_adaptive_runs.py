@@ -161,7 +161,7 @@ def test_a_policy_run_keeps_its_commands_in_the_raw_file(recorded) -> None:
 
 
 def test_commands_cut_by_a_kill_keep_those_before(tmp_path: Path) -> None:
-    from pipeline.acquire.recorder import COMMANDS_NAME, add_commands
+    from pipeline.acquire.commands import COMMANDS_NAME, add_commands
 
     (tmp_path / COMMANDS_NAME).write_text(
         '{"sample": 0, "commanded_length_m": 0.02, "identified_hz": null}\n'

@@ -14,6 +14,7 @@ from pipeline.report import figures as fg
 from pipeline.report import svg as svg_text
 from pipeline.report.model_view import _length_curve, main_group, model_view
 from pipeline.report.sections import _label
+from pipeline.report.study_figures import activation_figure
 
 
 def test_time_history_band_spans_the_signal_and_marks_activation() -> None:
@@ -131,7 +132,7 @@ def test_every_path_in_a_figure_is_compacted_filled_bands_too() -> None:
 def test_svg_is_deterministic_with_prefixed_ids_and_no_date() -> None:
     def build() -> str:
         t = np.linspace(0, 1, 500)
-        fig = fg.styled(fg.activation_figure, [fg.Trace("a <b>", t, np.sin(9 * t))], [0.5])
+        fig = fg.styled(activation_figure, [fg.Trace("a <b>", t, np.sin(9 * t))], [0.5])
         return svg_text.figure_svg(fig, "fig-x")
 
     first, second = build(), build()

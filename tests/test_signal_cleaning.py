@@ -10,11 +10,10 @@ from pipeline.config import Processing
 from pipeline.signal.cleaning import (
     DEFAULT_WINDOW_SAMPLES,
     CleaningSpec,
-    channel_noise,
     dc_decision,
-    extreme_z,
     plan_cleaning,
 )
+from pipeline.signal.noise import channel_noise, extreme_z
 from pipeline.signal.outliers import HampelStream, hampel
 
 FS = 1000.0

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.acquire.commands import add_commands
 from pipeline.acquire.journal import (
     FILE_HEADER,
     JOURNAL_NAME,
@@ -273,7 +274,7 @@ def salvage_journal(folder: Path, raw_path: Path, run_id: str | None = None) -> 
     assert plan.contents is not None
     disk_full = (folder / recorder.DISK_FULL_MARK).exists()
     meta = recorder._final_meta(manifest, plan.contents, "partial", disk_full)
-    recorder.add_commands(meta, folder, plan.total_samples)
+    add_commands(meta, folder, plan.total_samples)
     rate_hz = float(meta["sample_rate_hz"]["actual"])
     lost = sum(int(g.samples_lost or 0) for g in plan.gaps)
     meta["warnings"] += [

@@ -44,6 +44,7 @@ BAND_MIN_SAMPLES = 16 * BAND_BINS  # fewer: drawn as a line through every bin's 
 DETAIL_BINS = 150
 SPECTRUM_BINS = 600
 OVERLAY_ROW_IN = 1.3
+LINESTYLES = ("-", "--", "-.", ":")
 PALETTE = ("#1f5fa8", "#d9661a", "#2a9d5b", "#a23b72", "#6b4c9a", "#8c6d1f", "#17becf")
 
 
@@ -112,7 +113,7 @@ def _legend(ax: Any, **kwargs: Any) -> None:
         ax.legend(**kwargs)
 
 
-def _envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> None:
+def envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> None:
     """A filled min/max band for long signals, a peak-keeping line for short ones."""
     band = trace.band
     if band is None and trace.values.size >= BAND_MIN_SAMPLES:
@@ -171,7 +172,7 @@ def time_history_figure(
     traces = ((frame, FRAME_COLOUR), (table, TABLE_COLOUR))
     for trace, colour in traces:
         if trace is not None:
-            _envelope_band(ax, trace, colour)
+            envelope_band(ax, trace, colour)
     _mark_activation(ax, activation_s, settling_time_s, activation_line)
     handles, labels = ax.get_legend_handles_labels()
     if handles:
@@ -332,7 +333,7 @@ def comparison_figure(pairs: Sequence[tuple[Trace, Trace]], detail_s: float | No
     for row, (reference, run) in enumerate(pairs):
         ax = axes[row, 0]
         for trace, colour, alpha in ((reference, REFERENCE_COLOUR, 0.45), (run, FRAME_COLOUR, 0.7)):
-            _envelope_band(ax, trace, colour, alpha)
+            envelope_band(ax, trace, colour, alpha)
         ax.set_ylabel("a (m/s²)")
         ax.set_xlabel(TIME)
         _legend(ax, loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False, ncols=2,
@@ -374,51 +375,6 @@ def overlay_row_figure(label: str, windows: Sequence[tuple[Trace, Trace]]) -> An
             ax.set_ylabel("a (m/s²)")
         else:
             ax.tick_params(labelleft=False)
-    return fig
-
-
-def activation_figure(cases: Sequence[Trace], activation_s: Sequence[float]) -> Any:
-    """The activation-time study: frame acceleration for each activation time (envelopes),
-    one row each on a shared scale, the activation time dashed."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(WIDTH_IN, 0.75 + 0.95 * len(cases)))
-    axes = fig.subplots(len(cases), 1, sharex=True, sharey=True, squeeze=False)[:, 0]
-    fit_margins(fig, len(cases), 1, top_in=0.2)
-    for i, (ax, case, t0) in enumerate(zip(axes, cases, activation_s, strict=True)):
-        _envelope_band(ax, case, PALETTE[i % len(PALETTE)])
-        if t0 <= case.time_s[-1]:
-            ax.axvline(t0, color="black", linestyle="--", linewidth=0.8)
-        ax.set_ylabel("a (m/s²)")
-        ax.set_title(case.label, loc="left", fontsize=8)
-    axes[-1].set_xlabel(TIME)  # shared by the rows above
-    return fig
-
-
-LINESTYLES = ("-", "--", "-.", ":")
-
-
-def activation_spectra_figure(
-    spectra: Sequence[tuple[str, np.ndarray, np.ndarray]], excitation_hz: float | None = None
-) -> Any:
-    """Frame amplitude spectra of the activation study, one line per activation time: on a
-    log scale over the whole band (left), on a linear scale around the excitation (right)."""
-    fig, (ax, ax_zoom) = new_figure(2.7, 2, top_in=0.5)
-    top = max((float(np.max(a)) for _, _, a in spectra if len(a)), default=1.0)
-    span = (0.96 * excitation_hz, 1.04 * excitation_hz) if excitation_hz else None
-    for i, (label, f, a) in enumerate(spectra):
-        style = {"color": PALETTE[i % len(PALETTE)], "linestyle": LINESTYLES[i % 4]}
-        floor = np.maximum(a, top * 1e-10)
-        ax.semilogy(*signals.envelope_line(f, floor, SPECTRUM_BINS), label=label, **style)
-        near = slice(None) if span is None else (f >= span[0]) & (f <= span[1])
-        ax_zoom.plot(f[near], a[near], label=label, **style)  # every bin: the peaks are narrow
-    ax.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)")
-    ax.set_ylim(top * 1e-9, top * 3)
-    ax_zoom.set(xlabel="Frequency (Hz)", ylabel="Amplitude (m/s²)")
-    ax_zoom.set_ylim(0.0, top * 1.1)
-    handles, labels = ax.get_legend_handles_labels()
-    if handles:
-        fig.legend(handles, labels, loc="upper center", ncols=4, frameon=False)
     return fig
 
 

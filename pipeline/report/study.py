@@ -13,7 +13,7 @@ import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.report import figures as fg
-from pipeline.report import signals
+from pipeline.report import signals, study_figures
 from pipeline.report.inputs import ReportInputs, read_signals
 from pipeline.report.sections import (
     FigureEntry,
@@ -114,10 +114,12 @@ def study_entries(inputs: ReportInputs) -> list[FigureEntry]:
         )
         suffix = f"-{index}" if index else ""
         hist = fg.styled(
-            fg.activation_figure, [c.trace for c in group], [c.activation_s for c in group]
+            study_figures.activation_figure,
+            [c.trace for c in group],
+            [c.activation_s for c in group],
         )
         spec = fg.styled(
-            fg.activation_spectra_figure,
+            study_figures.activation_spectra_figure,
             [(c.trace.label, *c.spectrum) for c in group],
             study.excitation_hz if study else None,
         )

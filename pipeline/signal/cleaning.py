@@ -47,7 +47,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pipeline.signal.outliers import MAD_TO_SIGMA, HampelResult, HampelStream, hampel, hampel_halo
+from pipeline.signal.noise import EDGE_POWER_FRACTION, ChannelNoise, channel_noise, extreme_z
+from pipeline.signal.outliers import HampelResult, HampelStream, hampel, hampel_halo
 
 if TYPE_CHECKING:
     from pipeline.config import Processing
@@ -56,86 +57,8 @@ DEFAULT_WINDOW_SAMPLES = 7
 ROUGHNESS_WINDOW = 31  # samples over which the local roughness (second differences) is judged
 MIN_WINDOW_SAMPLES = 5
 MIN_SAMPLES_PER_CYCLE = 8
-EDGE_POWER_FRACTION = 0.95
 DC_OFFSET_RATIO = 0.5
 MIN_PROBE_SAMPLES = 16
-WELCH_SEGMENTS = 8  # at least this many (overlapping) Welch segments, so that the median
-WELCH_SEGMENT_SAMPLES = (64, 1024)  # ignores the few a gross error falls in; segment bounds
-
-
-@dataclass(frozen=True)
-class ChannelNoise:
-    """What the cleaning rules need to know of a channel (unit of the signal, Hz).
-
-    Attributes
-    ----------
-    noise_sigma : float
-        Robust noise: ``1.4826 MAD`` of the second differences over ``sqrt(6)``, at least the
-        quantisation step.
-    resolution : float
-        Smallest step between distinct values (the quantisation step of an ADC), 0 if unknown.
-    edge_hz : float
-        Frequency below which ``EDGE_POWER_FRACTION`` of the AC power lies.
-    """
-
-    noise_sigma: float
-    resolution: float
-    edge_hz: float
-
-
-def channel_noise(x: ArrayLike, sample_rate_hz: float) -> ChannelNoise:
-    """Robust noise, resolution and spectral edge of a signal.
-
-    Parameters
-    ----------
-    x : array_like, shape (n,)
-        The raw signal (any unit), ``n >= MIN_PROBE_SAMPLES``.
-    sample_rate_hz : float
-        Its sample rate in Hz.
-
-    Returns
-    -------
-    ChannelNoise
-        The robust noise sigma, the quantisation step (0 when none shows) and the spectral edge
-        in Hz.
-    """
-    from scipy.signal import welch
-
-    arr = np.asarray(x, dtype=float)
-    d2 = np.diff(arr, 2)
-    sigma = MAD_TO_SIGMA * float(np.median(np.abs(d2 - np.median(d2)))) / np.sqrt(6.0)
-    values = np.unique(arr)
-    gaps = np.diff(values)
-    gaps = gaps[gaps > 0]
-    resolution = float(gaps.min()) if gaps.size and values.size < arr.size else 0.0
-    lo, hi = WELCH_SEGMENT_SAMPLES
-    segment = min(arr.size, max(lo, min(hi, arr.size // WELCH_SEGMENTS)))
-    f, p = welch(arr, sample_rate_hz, nperseg=segment, average="median")  # mean removed per
-    power = np.cumsum(p)  # segment, so the first bin holds only the lowest frequencies
-    if power.size == 0 or not power[-1] > 0:
-        edge = 0.0
-    else:
-        edge = float(f[np.searchsorted(power / power[-1], EDGE_POWER_FRACTION)])
-    return ChannelNoise(max(sigma, resolution), resolution, edge)
-
-
-def extreme_z(samples: int) -> float:
-    """The level Gaussian noise exceeds (in magnitude) about once in two records of
-    ``samples`` samples: ``z`` with ``2 n Phi(-z) = 1/2``.
-
-    Parameters
-    ----------
-    samples : int
-        The record's length n.
-
-    Returns
-    -------
-    float
-        The level in standard deviations.
-    """
-    from scipy.stats import norm
-
-    return float(norm.isf(0.25 / max(int(samples), 1)))
 
 
 @dataclass(frozen=True)
