@@ -23,6 +23,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from pipeline.atomic import discard_live
+
 TERMINATED = 128 + signal.SIGTERM  # the exit status of a process ended by SIGTERM
 
 _state = {"in_step": False, "unwinding": False, "interrupted": False, "terminated": False}
@@ -84,8 +86,6 @@ def call(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
 def _end() -> None:
     """End the worker now, removing the temporary files of writers its step left suspended
     (a writer interrupted between creating its file and entering its clean-up)."""
-    from pipeline.atomic import discard_live
-
     discard_live()
     os._exit(TERMINATED)
 
