@@ -130,6 +130,10 @@ def check_run_policy(r: Section, key: str, run: Run) -> None:
     if run.pendulum != "free":
         r.fail(f"{key}.policy", run.policy, f"needs a free pendulum (pendulum = {run.pendulum!r})",
                'remove policy, or set pendulum = "free"')  # fmt: skip
+    if run.activation_s > 0:  # the controller retunes a pendulum that swings from the start
+        r.fail(f"{key}.policy", run.policy, "needs a damper free from the start (activation_s = "
+               f"{run.activation_s:g} releases it later)", "remove activation_s, or remove "
+               "policy")  # fmt: skip
     low, high = run_setting(run, "identify_low_hz"), run_setting(run, "identify_high_hz")
     if not high > low:
         r.fail(f"{key}.identify_high_hz", high, f"must exceed identify_low_hz = {low:g}",

@@ -65,6 +65,9 @@ def _error(tmp_path: Path, text: str) -> str:
          "channel"),
         ("duration_s = 12.0", "duration_s = 12.0\nstiffness_change = -1.5",
          "runs[2].stiffness_change = -1.5: must be greater than -1.0"),
+        ("duration_s = 12.0", "duration_s = 12.0\nactivation_s = 3.0",
+         "runs[2].policy = 'peak-picking': needs a damper free from the start (activation_s = 3 "
+         "releases it later)"),
     ],
 )  # fmt: skip
 def test_bad_policy_and_length_keys_give_one_line(tmp_path: Path, old, new, message) -> None:
@@ -330,3 +333,54 @@ def test_the_live_panel_shows_the_cable_length_in_cm(tmp_path: Path) -> None:
     text = console.export_text()
     assert "1.36 cm now" in text and "0.014" not in text  # not a peak in m/s^2
     assert "2.000" in text  # the frame's peak
+
+
+def test_a_released_run_is_simulated_at_its_measured_still_length(tmp_path: Path) -> None:
+    """A fixed run released at 4 s with a length sensor: its matching case holds the measured
+    median length (the sensor's reading, not the campaign's length_m) and is released there."""
+    text = TEXT.replace(ADAPTIVE, "").replace('reference = "ref"', 'reference = "ref"\n'
+                                               "activation_s = 4.0")  # fmt: skip
+    campaign = load_campaign(write_campaign(tmp_path, text))
+    layout = Layout(tmp_path)
+    acquire(layout, campaign)
+    simulate_campaign(campaign, layout, run_ids=["l020"])
+    meta = read_raw_run(layout.sim_run("demo", "l020")).meta
+    assert meta["measured_length"]["used"] == "median (cable still)"
+    assert meta["model"]["activation"]["activation_s"] == 4.0
+
+
+def test_a_released_run_whose_cable_moved_has_no_matching_case(tmp_path: Path) -> None:
+    """An ingested release test whose length channel moves by 6.4 mm: no matching case at one
+    length pretends to match it; one error names the file, the run and the fix."""
+    t = np.arange(4000) / 1000.0
+    length_mm = 20.0 - 6.4 * np.clip(t - 1.0, 0.0, 0.5) / 0.5
+    (tmp_path / "rec").mkdir()
+    pd.DataFrame({"t": t, "a_g (g)": 0.04 * np.sin(2 * np.pi * 5 * t),
+                  "a_f (g)": 0.1 * np.sin(2 * np.pi * 5 * t), "wire (mm)": length_mm}).to_csv(
+        tmp_path / "rec" / "release.csv", index=False)  # fmt: skip
+    text = (
+        CAMPAIGN_TOML.split("[[runs]]")[0].replace(
+            "[acquisition.virtual]", LENGTH + "\n[acquisition.virtual]"
+        )
+        + """
+[[runs]]
+id = "release"
+length_m = 0.02
+excitation_hz = 5.0
+activation_s = 2.0
+source = "../rec/release.csv"
+time_column = "t"
+columns = { table = "a_g (g)", frame = "a_f (g)", length = "wire (mm)" }
+"""
+    )
+    from pipeline.stages.ingest import ingest_campaign
+
+    campaign = load_campaign(write_campaign(tmp_path, text))
+    layout = Layout(tmp_path)
+    ingest_campaign(campaign, layout)
+    with pytest.raises(DataError) as info:
+        simulate_campaign(campaign, layout, run_ids=["release"])
+    message = str(info.value)
+    assert "release.parquet: run 'release' is released at activation_s = 2 s" in message
+    assert "departs from its median by up to 6.4 mm" in message
+    assert "remove activation_s" in message and not layout.sim_run("demo", "release").exists()

@@ -24,7 +24,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pipeline.errors import ConfigError
+from pipeline.errors import ConfigError, DataError
 from pipeline.model import Sine, StandParameters, simulate, simulate_activation
 from pipeline.stages.drive import Drive, measured_drive, nominal_drive
 from pipeline.stages.measured_length import MeasuredLength, SampledLength
@@ -154,7 +154,9 @@ def _imposed_drift(campaign: Campaign, run: Run, layout: Layout) -> Any:
 def run_length(campaign: Campaign, layout: Layout, run: Run, drive: Drive) -> MeasuredLength | None:
     """The measured cable length of a recorded run with a length channel, smoothed
     (:mod:`pipeline.stages.measured_length`); None without one, for a pendulum that is not
-    free, or a run whose damper is released later (its matching case keeps ``length_m``)."""
+    free, or without a measured drive (or with a resampled one). A run whose damper is
+    released later (``activation_s > 0``) is simulated at one length: the measured one when
+    the cable stood still, and a :class:`DataError` when it moved."""
     from pipeline.stages.measured_length import measured_length
     from pipeline.store import read_run_schema
 
@@ -162,13 +164,22 @@ def run_length(campaign: Campaign, layout: Layout, run: Run, drive: Drive) -> Me
     raw_path = layout.raw_run(campaign.id, run.id)
     if channel is None or not raw_path.exists() or run.pendulum != "free":
         return None
-    if run.activation_s or drive.sine is not None or drive.warnings:
-        return None  # a release, no measured drive, or a resampled one
+    if drive.sine is not None or drive.warnings:
+        return None  # no measured drive, or a resampled one
     _, fields = read_run_schema(raw_path)
     if channel.name not in fields:
         return None
     window = campaign.processing.length_window_s
-    return measured_length(raw_path, channel.name, drive.sample_rate_hz, window)
+    length = measured_length(raw_path, channel.name, drive.sample_rate_hz, window)
+    if run.activation_s and length.schedule is not None:
+        moved_mm = 1e3 * float(length.description["moved_m"])
+        raise DataError(
+            f"{raw_path}: run {run.id!r} is released at activation_s = {run.activation_s:g} s, "
+            f"and its length channel {channel.name!r} departs from its median by up to "
+            f"{moved_mm:.1f} mm; the matching case of a release holds one cable length, so "
+            "this run has none: remove activation_s if the damper swung from the start"
+        )
+    return length
 
 
 def matching_case(
