@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import REAL_DATA, write_campaign
+from conftest import CAMPAIGN_TOML, REAL_DATA, write_campaign
 from test_report_fixtures import (  # noqa: F401
     drawn_context,
     shared_context,
@@ -287,3 +287,26 @@ def test_settling_summary_names_the_damper_runs_that_never_settle(tmp_path: Path
     summary = transient_summary(campaign, pd.DataFrame(rows))
     assert summary is not None
     assert (summary["count"], summary["unsettled"], summary["max_s"]) == (1, ["l050"], 1.5)
+
+
+def test_recordings_made_elsewhere_show_no_backend_even_with_an_acquisition_block(
+    tmp_path: Path,
+) -> None:
+    """A foreign campaign that declares [acquisition] for its channels' sensitivities: the
+    report names the channels, not a backend ("virtual", the default) or a planned rate and
+    duration that no recording followed."""
+    from pipeline.report.context import _settings
+    from pipeline.report.inputs import ReportInputs
+
+    block = (
+        "[acquisition]\nsample_rate_hz = 100\nduration_s = 400\n\n[[acquisition.channels]]\n"
+        'name = "frame"\nrole = "frame"\nsensitivity_mv_per_g = 100.0\n\n[[runs]]'
+    )
+    text = FOREIGN.replace("[[runs]]", block, 1).replace('columns = { frame = "a" }\n', "")
+    campaign = load_campaign(write_campaign(tmp_path, text, "decay"))
+    rows = dict(_settings(campaign, ReportInputs(campaign, Layout(tmp_path), [])))
+    assert "Backend" not in rows and "Sample rate" not in rows and "Planned duration" not in rows
+    assert rows["Channels"].startswith("frame (frame, 100 mV/g")
+    campaign = load_campaign(write_campaign(tmp_path, CAMPAIGN_TOML))  # aptmd records its runs
+    rows = dict(_settings(campaign, ReportInputs(campaign, Layout(tmp_path), [])))
+    assert rows["Backend"] == "virtual" and rows["Sample rate"] == "1000 Hz"

@@ -150,18 +150,19 @@ def _derived_channels_text(campaign: Campaign) -> str:
 
 
 def _settings(campaign: Campaign, inputs: ReportInputs) -> list[tuple[str, str]]:
-    """The campaign's settings as given: no acquisition for recordings made elsewhere, no stand
-    when nothing is simulated; processing settings the file leaves out are marked default."""
+    """The campaign's settings as given: the backend, rate and duration only when aptmd
+    records a run (recordings made elsewhere have their own), no stand when nothing is
+    simulated; processing settings the file leaves out are marked default."""
     acq, proc, stand = campaign.acquisition, campaign.processing, campaign.stand
     out = []
     if acq.declared:
-        channels = "; ".join(_channel_text(c) for c in acq.channels)
-        out += [
-            ("Backend", acq.backend),
-            ("Sample rate", f"{acq.sample_rate_hz:g} Hz"),
-            ("Planned duration", f"{acq.duration_s:g} s"),
-            ("Channels", channels),
-        ]
+        if any(run.source is None and run.has_damper_setting for run in campaign.runs):
+            out += [
+                ("Backend", acq.backend),
+                ("Sample rate", f"{acq.sample_rate_hz:g} Hz"),
+                ("Planned duration", f"{acq.duration_s:g} s"),
+            ]
+        out.append(("Channels", "; ".join(_channel_text(c) for c in acq.channels)))
     else:
         out.append(("Channels (from the runs' columns)", _derived_channels_text(campaign)))
     filter_text = _outlier_filter_text(inputs)
