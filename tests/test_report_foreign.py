@@ -310,3 +310,24 @@ def test_recordings_made_elsewhere_show_no_backend_even_with_an_acquisition_bloc
     campaign = load_campaign(write_campaign(tmp_path, CAMPAIGN_TOML))  # aptmd records its runs
     rows = dict(_settings(campaign, ReportInputs(campaign, Layout(tmp_path), [])))
     assert rows["Backend"] == "virtual" and rows["Sample rate"] == "1000 Hz"
+
+
+def test_the_settling_band_is_stated_only_for_responses_that_settle(tmp_path: Path) -> None:
+    """Ambient records (wind, white noise) have no settling time: the settings name no band;
+    a campaign with a forced run and a free decay states the basis of each."""
+    from pipeline.report.context import _settings
+    from pipeline.report.inputs import ReportInputs
+
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
+
+    def settling(*kinds: str) -> str | None:
+        metrics = pd.DataFrame({"run": ["without", "with"][: len(kinds)], "role": "frame",
+                                "response_kind": list(kinds)})  # fmt: skip
+        inputs = ReportInputs(campaign, Layout(tmp_path), [], metrics=metrics)
+        return dict(_settings(campaign, inputs)).get("Settling band (default)")
+
+    assert settling("ambient", "ambient") is None
+    assert settling("free_decay", "ambient") == "5 % of the peak (free decay)"
+    assert settling("forced", "free_decay") == (
+        "5 % of the steady amplitude, of the peak for a free decay"
+    )

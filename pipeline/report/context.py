@@ -171,11 +171,13 @@ def _settings(campaign: Campaign, inputs: ReportInputs) -> list[tuple[str, str]]
     if forced:
         out.append(("Steady window" + _given(campaign, "steady_window_s"),
                     f"last {proc.steady_window_s:g} s"))  # fmt: skip
-    of = "the steady amplitude" if forced else "the peak (free decay)"
-    if forced and any(not r.excitation_hz for r in campaign.runs):
-        of += ", of the peak for a free decay"
-    out.append(("Settling band" + _given(campaign, "settling_band"),
-                f"{100 * proc.settling_band:g} % of {of}"))  # fmt: skip
+    kinds = _response_kinds(campaign, inputs)
+    basis = ["the steady amplitude"] if "forced" in kinds else []
+    if "free_decay" in kinds:
+        basis.append("of the peak for a free decay" if basis else "the peak (free decay)")
+    if basis:  # an ambient record has no settling time
+        out.append(("Settling band" + _given(campaign, "settling_band"),
+                    f"{100 * proc.settling_band:g} % of {', '.join(basis)}"))  # fmt: skip
     if stand is not None:
         out += [
             (
@@ -189,6 +191,17 @@ def _settings(campaign: Campaign, inputs: ReportInputs) -> list[tuple[str, str]]
             ),
         ]
     return out
+
+
+def _response_kinds(campaign: Campaign, inputs: ReportInputs) -> set[str]:
+    """The kinds of the frames' responses (forced, free_decay, ambient) as the process stage
+    classified them; before it has run, as the runs declare them (forced when excited)."""
+    metrics = inputs.metrics
+    if metrics is not None and "response_kind" in metrics and "role" in metrics:
+        kinds = metrics.loc[metrics["role"] == "frame", "response_kind"].dropna()
+        if len(kinds):
+            return {str(k) for k in kinds}
+    return {"forced" if r.excitation_hz else "free_decay" for r in campaign.runs}
 
 
 def _number(context: dict[str, Any]) -> None:
