@@ -331,3 +331,24 @@ def test_the_settling_band_is_stated_only_for_responses_that_settle(tmp_path: Pa
     assert settling("forced", "free_decay") == (
         "5 % of the steady amplitude, of the peak for a free decay"
     )
+
+
+def test_the_spectra_reach_past_the_peaks_the_caption_names(tmp_path: Path) -> None:
+    """A hammer test without excitation or stand whose frame peaks at 19.8 and 21.1 Hz: the
+    spectrum is drawn to 1.5 times the highest peak, not cut at the 10 Hz floor."""
+    from pipeline.report.inputs import ReportInputs
+    from pipeline.report.sections import table_spectra
+
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
+    f = np.arange(0.0, 100.0, 0.25)
+    psd = {"channel": "frame", "kind": "psd", "frequency_hz": f, "value": 1 / (1 + (f - 20) ** 2)}
+    spectra = pd.concat(pd.DataFrame({"run": run, **psd}) for run in ("without", "with"))
+    metrics = pd.DataFrame(
+        {"run": ["without", "with"], "role": "frame", "psd_peak_1_hz": [19.76, 19.8],
+         "psd_peak_2_hz": [21.13, np.nan]}
+    )  # fmt: skip
+    inputs = ReportInputs(campaign, Layout(tmp_path), [], metrics=metrics, spectra=spectra)
+    (_, f_hz, _), _ = table_spectra(inputs)
+    assert f_hz.max() == pytest.approx(1.5 * 21.13, abs=0.25)
+    inputs.metrics = None  # no measured peaks: the floor
+    assert table_spectra(inputs)[0][1].max() == 10.0

@@ -252,13 +252,26 @@ def _rate_of(time_s: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(time_s))) if time_s.size > 1 else 1.0
 
 
-def _spectrum_max_hz(campaign: Campaign) -> float:
+def _spectrum_max_hz(campaign: Campaign, peaks_hz: list[float] | None = None) -> float:
+    """Where the spectra figures end: past the excitations, the stand's frame frequency and
+    the measured frames' spectral peaks and natural frequencies (``peaks_hz``), at least 10 Hz."""
     freqs = [r.excitation_hz for r in campaign.runs if r.excitation_hz]
     stand = campaign.stand
     frame_hz = 0.0
     if stand is not None:
         frame_hz = np.sqrt(stand.frame_stiffness_n_per_m / stand.frame_mass_kg) / (2 * np.pi)
-    return float(max([3.0 * max(freqs, default=0.0), 2.5 * frame_hz, 10.0]))
+    peak_hz = max(peaks_hz or [], default=0.0)
+    return float(max([3.0 * max(freqs, default=0.0), 2.5 * frame_hz, 1.5 * peak_hz, 10.0]))
+
+
+def _measured_peaks_hz(metrics: Any) -> list[float]:
+    """The frames' spectral peaks and natural frequencies in the metrics table."""
+    columns = ("psd_peak_1_hz", "psd_peak_2_hz", "natural_frequency_hz")
+    if metrics is None or "role" not in metrics:
+        return []
+    frames = metrics[metrics["role"] == "frame"]
+    values = [frames[c].to_numpy(dtype=float) for c in columns if c in frames]
+    return [float(v) for v in np.concatenate(values) if np.isfinite(v)] if values else []
 
 
 def _overlay_spans(run: Run, start_s: float, end_s: float) -> list[tuple[float, float]]:
@@ -323,10 +336,11 @@ def table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarra
         return []
     df = df[(df["channel"] == frame) & (df["kind"] == "psd")]
     out = []
+    f_max = _spectrum_max_hz(inputs.campaign, _measured_peaks_hz(inputs.metrics))
     for run in inputs.campaign.runs:
         part = df[df["run"] == run.id].sort_values("frequency_hz")
         f_hz = part["frequency_hz"].to_numpy()
-        keep = (f_hz > 0) & (f_hz <= _spectrum_max_hz(inputs.campaign))
+        keep = (f_hz > 0) & (f_hz <= f_max)
         if keep.any():
             f, v = f_hz[keep], part["value"].to_numpy()[keep]
             out.append((run_label(run), f, v))
