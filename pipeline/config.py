@@ -223,6 +223,7 @@ def _load_processing(s: Section) -> Processing:
         steady_window_s=s.get("steady_window_s", "number", 20.0, gt=0),
         error_windows=s.get("error_windows", "integer", 5, ge=1),
         length_window_s=s.get("length_window_s", "number", 0.1, gt=0),
+        spectrum_max_hz=s.get("spectrum_max_hz", "number", None, gt=0),
     )
     s.finish()
     return p

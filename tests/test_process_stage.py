@@ -283,8 +283,9 @@ def test_very_short_run_gives_warnings_not_errors(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("bins", [64001, 10, 5])
 def test_kept_psd_gives_the_tables_the_same_peaks_and_spectra(bins: int) -> None:
-    """The summary file keeps the PSD up to the tables' highest frequency (at least 8 bins):
-    the PSD peaks and the spectra table come out the same as from the whole PSD."""
+    """The summary file keeps the PSD up to the tables' highest frequency (spectrum_max_hz =
+    100 here; at least 8 bins): the PSD peaks and the spectra table come out the same as from
+    the whole PSD."""
     from types import SimpleNamespace
 
     from pipeline.stages.process_tables import _psd_peaks, spectra_pieces
@@ -293,14 +294,14 @@ def test_kept_psd_gives_the_tables_the_same_peaks_and_spectra(bins: int) -> None
     psd_hz = np.linspace(0.0, 6400.0, bins)
     psd = 1.0 / (1.0 + (psd_hz - 5.0) ** 2) + 0.5 / (1.0 + (psd_hz - 41.0) ** 2)
     whole = {"psd_hz": psd_hz, "psd": psd, "cycle_peaks": np.zeros(3)}
-    kept = _kept(whole)
+    kept = _kept(whole, 100.0)
     assert kept["psd_hz"].size == {64001: 1001, 10: 8, 5: 5}[bins]
     r = SimpleNamespace(spectrum_hz=psd_hz, spectrum=psd)
     full_s, kept_s = SimpleNamespace(**whole), SimpleNamespace(**kept)
-    np.testing.assert_array_equal(_psd_peaks(full_s), _psd_peaks(kept_s))
-    for a, b in zip(spectra_pieces("r", "c", r, full_s), spectra_pieces("r", "c", r, kept_s),
-                    strict=True):  # fmt: skip
+    np.testing.assert_array_equal(_psd_peaks(full_s, 100.0), _psd_peaks(kept_s, 100.0))
+    pieces = [spectra_pieces("r", "c", r, s, 100.0) for s in (full_s, kept_s)]
+    for a, b in zip(*pieces, strict=True):
         np.testing.assert_array_equal(a[4], b[4])
         np.testing.assert_array_equal(a[5], b[5])
     if bins == 64001:
-        assert _psd_peaks(kept_s)[0] == pytest.approx(5.0, abs=0.1)
+        assert _psd_peaks(kept_s, 100.0)[0] == pytest.approx(5.0, abs=0.1)

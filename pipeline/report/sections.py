@@ -356,7 +356,9 @@ def _peaks_text(campaign: Campaign, frames: dict[str, Any]) -> str:
         if peaks:
             parts.append(f"{run.id} " + " and ".join(f"{p:.2f}" for p in peaks) + " Hz")
     split = any(" and " in p for p in parts)
-    return f" Largest PSD peaks of the frame: {'; '.join(parts)}." if split else ""
+    given = campaign.processing.spectrum_max_hz
+    band = f"up to {given:g} Hz" if given else "up to each run's Nyquist frequency"
+    return f" Largest PSD peaks of the frame ({band}): {'; '.join(parts)}." if split else ""
 
 
 def spectra_entry(

@@ -168,7 +168,8 @@ def spectral_peaks(
     max_peaks : int
         Most peaks returned, largest first.
     min_relative_height : float
-        Peaks below this fraction of the largest value are ignored.
+        Peaks below this fraction of the largest peak are ignored (the largest peak, not the
+        largest value: a spectrum rising to its edge or to DC has no peak there).
     min_separation_hz : float
         Minimum distance between reported peaks in Hz.
 
@@ -183,7 +184,9 @@ def spectral_peaks(
     v = as_signal(values, "values", min_samples=3)
     df = f[1] - f[0]
     distance = max(1, round(min_separation_hz / df))
-    idx, _ = find_peaks(v, height=min_relative_height * v.max(), distance=distance)
+    idx, _ = find_peaks(v, distance=distance)
+    if idx.size:
+        idx = idx[v[idx] >= min_relative_height * v[idx].max()]
     idx = idx[np.argsort(v[idx])[::-1][:max_peaks]]
     refined = f[idx].astype(float)
     for j, k in enumerate(idx):

@@ -37,7 +37,13 @@ from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces, write_campaign_tables
 from pipeline.stages.progress import Advance, Progress, run_progress
 from pipeline.stages.recorded import MAX_DECAY_SAMPLES, free_decays, use_recorded_amplitudes
-from pipeline.stages.run_data import ProcessResult, RunData, read_run_data, write_run_data
+from pipeline.stages.run_data import (
+    ProcessResult,
+    RunData,
+    read_run_data,
+    spectrum_max_hz,
+    write_run_data,
+)
 from pipeline.store import (
     READ_OPTIONS,
     TIME_COLUMN,
@@ -320,12 +326,14 @@ def process_run(
                 f"{name}: clipped: {s.clipped_samples} samples in {s.clipped_runs} runs at the "
                 "extreme values (sensor or ADC saturated); peaks there are underestimated"
             )
-    data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings, decays)
+    max_hz = spectrum_max_hz(campaign, fs)
+    data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings,
+                   max_hz, decays)  # fmt: skip
     data.rows = [metrics_row(data, name, src.fields[name], results, table) for name in measured]
     data.spectra = [
         piece
         for name in measured
-        for piece in spectra_pieces(run.id, name, results[name], summaries[name])
+        for piece in spectra_pieces(run.id, name, results[name], summaries[name], max_hz)
     ]
     return data
 

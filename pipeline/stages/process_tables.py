@@ -17,7 +17,7 @@ from pipeline.signal.metrics import steady_amplitude
 from pipeline.signal.spectra import spectral_peaks
 from pipeline.signal.streaming import CyclePeakStream
 from pipeline.stages.recorded import decay_columns
-from pipeline.stages.run_data import MIN_PSD_BINS, SPECTRUM_MAX_HZ, ProcessResult
+from pipeline.stages.run_data import MIN_PSD_BINS, ProcessResult
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 if TYPE_CHECKING:
@@ -242,7 +242,7 @@ def metrics_row(
         # white-noise standard uncertainty of the two sine fits, relative (= phase std, rad)
         rel_std = float(np.hypot(r.fit.amplitude_std / r.fit.amplitude,
                                  tfit.amplitude_std / tfit.amplitude))  # fmt: skip
-    peaks_hz = _psd_peaks(s)
+    peaks_hz = _psd_peaks(s, data.spectrum_max_hz)
     return {
         "run": run.id,
         "channel": name,
@@ -281,12 +281,12 @@ def metrics_row(
     }
 
 
-def _psd_peaks(s: Any) -> tuple[float, float]:
-    """The two largest PSD peaks up to ``SPECTRUM_MAX_HZ``; NaN where the spectrum has too few
-    bins there (a short run at a high rate has bins tens of Hz wide)."""
+def _psd_peaks(s: Any, max_hz: float) -> tuple[float, float]:
+    """The two largest PSD peaks up to ``max_hz``; NaN where the spectrum has too few bins
+    there (a short run at a high rate has bins tens of Hz wide)."""
     if s.psd.size < MIN_PSD_BINS:
         return float("nan"), float("nan")
-    keep = (s.psd_hz > 2 * s.psd_hz[1]) & (s.psd_hz <= SPECTRUM_MAX_HZ)
+    keep = (s.psd_hz > 2 * s.psd_hz[1]) & (s.psd_hz <= max_hz)
     if np.count_nonzero(keep) < 3:
         return float("nan"), float("nan")
     peaks, _ = spectral_peaks(s.psd_hz[keep], s.psd[keep], max_peaks=2)
@@ -294,13 +294,13 @@ def _psd_peaks(s: Any) -> tuple[float, float]:
     return float(f[0]), float(f[1])
 
 
-def spectra_pieces(run_id: str, name: str, r: Any, s: Any) -> list[tuple[Any, ...]]:
+def spectra_pieces(run_id: str, name: str, r: Any, s: Any, max_hz: float) -> list[tuple[Any, ...]]:
     """(run, channel, kind, unit, frequencies, values) pieces of the tidy spectra table."""
     out = []
     for kind, f, v, unit in (
         ("amplitude", r.spectrum_hz, r.spectrum, "m/s^2"),
         ("psd", s.psd_hz, s.psd, "(m/s^2)^2/Hz"),
     ):
-        keep = f <= SPECTRUM_MAX_HZ
+        keep = f <= max_hz
         out.append((run_id, name, kind, unit, f[keep], v[keep]))
     return out

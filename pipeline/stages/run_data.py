@@ -28,8 +28,14 @@ from pipeline.signal.channel import ChannelSummary
 from pipeline.store import READ_OPTIONS
 
 SUMMARY_ARRAYS = ("cycle_peaks", "psd_hz", "psd")
-SPECTRUM_MAX_HZ = 100.0  # the highest frequency of the spectra table and of the PSD peaks
 MIN_PSD_BINS = 8  # fewer bins than this give no PSD peaks (process_tables)
+
+
+def spectrum_max_hz(campaign: Campaign, sample_rate_hz: float) -> float:
+    """The highest frequency of a run's spectra and PSD peaks: ``[processing]
+    spectrum_max_hz``, else the run's Nyquist frequency."""
+    given = campaign.processing.spectrum_max_hz
+    return min(given, sample_rate_hz / 2) if given else sample_rate_hz / 2
 
 
 @dataclass
@@ -46,6 +52,7 @@ class RunData:
     summaries: dict[str, ChannelSummary]
     spectra: list[Any] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    spectrum_max_hz: float = float("inf")  # where the kept PSD ends (spectrum_max_hz)
     # free-decay analysis per channel: its values are in ``rows``, so it is not kept in the files
     decays: dict[str, Any] = field(default_factory=dict)
 
@@ -70,11 +77,10 @@ def _plain(value: Any) -> Any:
     raise TypeError(f"not JSON data: {type(value).__name__}")
 
 
-def _kept(summary: dict[str, Any]) -> dict[str, Any]:
-    """A channel summary with its PSD up to ``SPECTRUM_MAX_HZ`` (and at least MIN_PSD_BINS
-    bins), all that the tables read of it: a sixty-fourth of the text for a 100 s run at
-    12.8 kHz. The frequencies ascend, so the bins kept are the first ones."""
-    bins = max(MIN_PSD_BINS, int(np.count_nonzero(summary["psd_hz"] <= SPECTRUM_MAX_HZ)))
+def _kept(summary: dict[str, Any], max_hz: float) -> dict[str, Any]:
+    """A channel summary with its PSD up to ``max_hz`` (and at least MIN_PSD_BINS bins), all
+    that the tables read of it. The frequencies ascend, so the bins kept are the first ones."""
+    bins = max(MIN_PSD_BINS, int(np.count_nonzero(summary["psd_hz"] <= max_hz)))
     return {**summary, "psd_hz": summary["psd_hz"][:bins], "psd": summary["psd"][:bins]}
 
 
@@ -90,9 +96,12 @@ def write_run_data(layout: Layout, campaign_id: str, data: RunData) -> tuple[Pat
         "excitation_hz": data.excitation_hz,
         "steady_start": data.steady_start,
         "rows": data.rows,
-        "summaries": {k: _kept(dataclasses.asdict(v)) for k, v in data.summaries.items()},
+        "summaries": {
+            k: _kept(dataclasses.asdict(v), data.spectrum_max_hz) for k, v in data.summaries.items()
+        },
         "spectra": data.spectra,
         "warnings": data.warnings,
+        "spectrum_max_hz": data.spectrum_max_hz,
     }
     summary, steady = layout.run_summary(campaign_id, data.run.id)
     text = json.dumps(doc, default=_plain, separators=(",", ":"))  # rows keep their column order
@@ -134,4 +143,5 @@ def read_run_data(layout: Layout, campaign: Campaign, run: Run) -> RunData | Non
         summaries,
         spectra,
         doc["warnings"],
+        doc.get("spectrum_max_hz", float("inf")),
     )
