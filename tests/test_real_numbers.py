@@ -245,7 +245,8 @@ def test_forced_numbers_of_the_shaker(shaker: tuple, run: str) -> None:
 def test_hammer_impacts_say_what_cannot_be_measured(hammer: tuple) -> None:
     """Two impacts 8 s apart, multi-modal responses: no single damped sine fits, so no natural
     frequency or damping ratio; on m_1 the 5 % band lies within the noise, so no settling
-    time; on m_2 the settling time runs to the second impact's decay, which is said."""
+    time; on m_2 the settling time is that of the second, larger impact, measured from its
+    onset, which is said."""
     layout, metrics = hammer
     raw = _raw(layout, "hammer", "impact")
     t = raw["time_s"]
@@ -260,17 +261,20 @@ def test_hammer_impacts_say_what_cannot_be_measured(hammer: tuple) -> None:
     noise = 1.4826 * np.median(np.abs(tail - np.median(tail)))
     assert 0.05 * np.abs(m1).max() < 2 * noise  # the band is noise's
     assert np.isnan(metrics.loc[("impact", "frame")].settling_time_s)
-    # m_2: settled after the first impact, then struck again at 8.08 s
+    # m_2: settled after the first impact, then struck again at 8.08 s, harder (its peak):
+    # the settling time runs from that impact's onset to the last exit of the band
     m2 = raw["response2"] - metrics.loc[("impact", "response2")].dc_offset_m_s2
     out = np.flatnonzero(np.abs(m2) > 0.05 * np.abs(m2).max())
     gap = int(np.argmax(np.diff(t[out])))
-    assert 7.5 < t[out[gap + 1]] < 8.5
-    assert metrics.loc[("impact", "response2")].settling_time_s == pytest.approx(
-        t[out[-1] + 1] - t[0], abs=metrics.loc[("impact", "response2")].settling_time_resolution_s
+    assert 7.5 < t[out[gap + 1]] < 8.5 and np.argmax(np.abs(m2)) > out[gap]
+    row = metrics.loc[("impact", "response2")]
+    assert row.settling_from_s == t[out[gap + 1]]
+    assert row.settling_time_s == pytest.approx(
+        t[out[-1] + 1] - t[out[gap + 1]], abs=row.settling_time_resolution_s
     )
-    warnings = str(metrics.loc[("impact", "response2")].warnings)
-    assert re.search(r"response2: settling time: the response settled at [\d.]+ s, then a "
-                     r"second event at 8\.08", warnings)  # fmt: skip
+    assert "response2: settling time: measured from the decay's onset at 8.084 s" in str(
+        row.warnings
+    )
 
 
 def test_the_report_says_per_channel_what_the_outlier_filter_did(hammer: tuple, tower: tuple):

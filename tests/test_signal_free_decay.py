@@ -92,6 +92,43 @@ def test_the_decay_starts_at_the_largest_excursion_after_the_release() -> None:
     assert r.damping_ratio_envelope == pytest.approx(0.03, rel=0.02)
 
 
+def test_settling_is_measured_from_the_onset_of_a_decay_after_a_quiet_stretch() -> None:
+    """An impact 3 s into a record (a pre-trigger stretch of noise before it): the settling
+    time is the decay's own, within its resolution of the closed form, not 3 s longer, and a
+    note says where it was measured from. From the onset of a decay released at the start,
+    nothing changes and nothing is said."""
+    zeta, spc = 0.03, 200
+    t, x = damped(spc, zeta, 1, noise=1e-4)
+    exact = np.log(1 / 0.05) / (zeta * 2 * np.pi * F_N)
+    quiet = np.arange(3 * spc * F_N) / (spc * F_N)
+    noise = 1e-4 * np.random.default_rng(5).standard_normal(quiet.size)
+    r = free_decay(np.concatenate([quiet, t + 3.0]), np.concatenate([noise, x]), 0.05)
+    assert r.settling_from_s == pytest.approx(3.0, abs=1e-9)
+    assert exact - r.settling_time_resolution_s - 1 / (spc * F_N) <= r.settling_time_s <= exact
+    assert "settling time: measured from the decay's onset at 3 s" in " ".join(r.problems)
+    r = free_decay(t, x, 0.05)
+    assert r.settling_from_s == 0.0 and not any("onset" in p for p in r.problems)
+
+
+def test_a_later_smaller_impact_extends_the_settling_time_and_is_said() -> None:
+    """Two impacts 6 s apart, the second at half the first: the settling time runs from the
+    first's onset to the second's last exit; a note names the second event."""
+    zeta, spc = 0.03, 200
+    t, x = damped(spc, zeta, 1, noise=1e-4)  # 9.4 s, inside the band from 5.2 s
+    gap = np.arange(0.5 * spc * F_N) / (spc * F_N)  # then 0.5 s of noise: 4.7 s of quiet
+    t2 = np.concatenate([t, t[-1] + 1 / (spc * F_N) + gap, t + t[-1] + 0.5 + 2 / (spc * F_N)])
+    x2 = np.concatenate([x, 1e-4 * np.random.default_rng(2).standard_normal(gap.size), 0.5 * x])
+    r = free_decay(t2, x2, 0.05)
+    exact = np.log(1 / 0.05) / (zeta * 2 * np.pi * F_N)
+    second = t[-1] + 0.5 + 2 / (spc * F_N)
+    assert r.settling_from_s == 0.0
+    # the second decay leaves the 5 % band (of the first's peak) until its envelope is at 10 %
+    expected = second + np.log(0.5 / 0.05) / (zeta * 2 * np.pi * F_N)
+    assert r.settling_time_s == pytest.approx(expected, abs=r.settling_time_resolution_s + 1 / spc)
+    assert any(p.startswith("settling time: the response settled at") for p in r.problems)
+    assert exact < second
+
+
 def test_noise_alone_and_too_sparse_samples_are_said() -> None:
     rng = np.random.default_rng(0)
     t = np.arange(500) / 100.0

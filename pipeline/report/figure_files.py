@@ -78,9 +78,10 @@ def build_run_figures(campaign: Campaign, layout: Layout, run_id: str) -> None:
     data = read_run_data(layout, campaign, run)
     frame = next((row for row in (data.rows if data else []) if row.get("role") == "frame"), {})
     settling = tables.number(frame.get("settling_time_s"))
+    onset = tables.number(frame.get("settling_from_s"))
     missing: list[str] = []
     figures = sections.safely(
-        missing, f"figures of run {run.id}", sections.reduce_run, campaign, item, settling
+        missing, f"figures of run {run.id}", sections.reduce_run, campaign, item, settling, onset
     ) or sections.RunFigures(run.id)
     entries = {"time_history": figures.time_history, "overlay": figures.overlay,
                "length": figures.length}  # fmt: skip

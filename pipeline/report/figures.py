@@ -129,17 +129,23 @@ def envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> No
 
 
 def _mark_activation(
-    ax: Any, activation_s: float | None, settling_time_s: float | None, line: bool = True
+    ax: Any,
+    activation_s: float | None,
+    settling_time_s: float | None,
+    line: bool = True,
+    from_s: float | None = None,
 ) -> None:
-    """The activation (a dashed line, when ``line``) and the transient after it (shaded)."""
+    """The activation (a dashed line, when ``line``) and the transient (shaded) from
+    ``from_s`` (a free decay's onset), by default from the activation."""
     if activation_s is None:
         return
     if line:
         ax.axvline(activation_s, color="black", linestyle="--", linewidth=0.8, label="activation")
+    start = activation_s if from_s is None else from_s
     if settling_time_s is not None and np.isfinite(settling_time_s) and settling_time_s > 0:
         ax.axvspan(
-            activation_s,
-            activation_s + settling_time_s,
+            start,
+            start + settling_time_s,
             color="#f2c14e",
             alpha=0.35,
             linewidth=0,
@@ -164,6 +170,7 @@ def time_history_figure(
     transient_s: tuple[float, float] | None = None,
     steady_s: tuple[float, float] | None = None,
     activation_line: bool = True,
+    transient_from_s: float | None = None,
 ) -> Any:
     """Table and frame acceleration over the whole run (envelope) with the activation (a
     dashed line when ``activation_line``) and the transient marked, then the first seconds
@@ -173,13 +180,15 @@ def time_history_figure(
     for trace, colour in traces:
         if trace is not None:
             envelope_band(ax, trace, colour)
-    _mark_activation(ax, activation_s, settling_time_s, activation_line)
+    _mark_activation(ax, activation_s, settling_time_s, activation_line, transient_from_s)
     handles, labels = ax.get_legend_handles_labels()
     if handles:
         fig.legend(handles, labels, loc="upper center", ncols=4, frameon=False)
     if transient_s is not None:
         _detail(ax_transient, traces, transient_s)
-        _mark_activation(ax_transient, activation_s, settling_time_s, activation_line)
+        _mark_activation(
+            ax_transient, activation_s, settling_time_s, activation_line, transient_from_s
+        )
     if steady_s is not None:
         _detail(ax_steady, traces, steady_s)
     ax.set_ylabel(ACCEL)

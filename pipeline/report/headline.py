@@ -216,8 +216,9 @@ def _note(titles: list[str], origin: str = "measured") -> str:
         parts.append("Free-decay estimates are given ± their standard deviation.")
     if "Transient time (s)" in titles:
         parts.append(
-            "The transient time runs from the activation (or the run start) to the last exit "
-            "of the settling band, ± its time resolution where stated."
+            "The transient time runs from the activation (or the run start; for a free decay, "
+            "from its onset, where the response first leaves the band) to the last exit of the "
+            "settling band, ± its time resolution where stated."
         )
     if "Model error (%)" in titles:
         parts.append("The model error is the frame-amplitude error of the simulated matching case.")

@@ -160,9 +160,15 @@ def _length_entry(campaign: Any, run: Any, path: Any, origin: str) -> FigureEntr
     return render(f"len-{run.id}", f"Cable length, run {run.id}", caption, fig)
 
 
-def reduce_run(campaign: Campaign, item: RunInputs, settling_s: float | None) -> RunFigures:
+def reduce_run(
+    campaign: Campaign,
+    item: RunInputs,
+    settling_s: float | None,
+    settling_from_s: float | None = None,
+) -> RunFigures:
     """Read one run (cleaned if processed, else raw) and its simulation; build its figures
-    (its PSD is the process stage's, in the spectra table)."""
+    (its PSD is the process stage's, in the spectra table). ``settling_from_s``: where the
+    settling time starts (a free decay's onset), by default the activation."""
     run = item.run
     out = RunFigures(run.id)
     path = item.signal_path
@@ -174,8 +180,10 @@ def reduce_run(campaign: Campaign, item: RunInputs, settling_s: float | None) ->
         return out
     out.origin = origin = data_origin(item.raw_meta)
     act = min(max(run.activation_s, start_s), end_s)
+    onset = None if settling_from_s is None else min(max(settling_from_s, start_s), end_s)
     span = min(max(TRANSIENT_MIN_S, 1.5 * (settling_s or 0.0)), TRANSIENT_MAX_S)
-    transient = (max(act - 0.1 * span, start_s), min(act + span, end_s))
+    begin = act if onset is None else onset
+    transient = (max(begin - 0.1 * span, start_s), min(begin + span, end_s))
     steady = (max(end_s - DETAIL_S, start_s), end_s)
     overlay = _overlay_spans(run, start_s, end_s)
     table, frame = _traces(campaign, path, [transient, steady, *overlay], origin)
@@ -191,8 +199,9 @@ def reduce_run(campaign: Campaign, item: RunInputs, settling_s: float | None) ->
         transient_s=transient,
         steady_s=steady,
         activation_line=released,
+        transient_from_s=onset,
     )
-    caption = _time_history_caption(item, table, frame, settling_s, released, path)
+    caption = _time_history_caption(item, table, frame, settling_s, released, path, onset)
     out.time_history = render(f"th-{run.id}", f"Time histories, run {run.id}", caption, fig)
     out.length = _length_entry(campaign, run, path, origin)
     if frame is not None:
@@ -219,6 +228,7 @@ def _time_history_caption(
     settling_s: float | None,
     released: bool,
     path: Any,
+    onset_s: float | None = None,
 ) -> str:
     """What the time-history figure draws: its channels, how, and the marks on it."""
     run = item.run
@@ -236,6 +246,9 @@ def _time_history_caption(
     long = any(t is not None and t.band is not None for t in (table, frame))
     how = "as a min/max envelope over the whole run" if long else "every sample of the run"
     start = f"the release at {run.activation_s:g} s" if released else "the start"
+    later = onset_s is not None and onset_s > max(run.activation_s, 0.0) + 1e-9
+    if later:
+        start = f"the decay's onset at {onset_s:.3g} s"
     text = (
         f"Run {run.id}{_setting_suffix(run)}: {' and '.join(drawn)} "
         f"acceleration, {origin}, {kind} signal, {how}"
@@ -244,6 +257,8 @@ def _time_history_caption(
         text += f"; dashed line: the release (activation) at {run.activation_s:g} s"
     if settling_s:
         text += f"; shaded: the transient, {settling_s:.2f} s"
+        if later:
+            text += f" from the decay's onset at {onset_s:.3g} s"
     return text + f". Middle: the first seconds after {start}; right: the last {DETAIL_S:g} s."
 
 

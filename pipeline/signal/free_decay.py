@@ -62,6 +62,11 @@ BAND_NOISE_RATIO = 2.0  # a settling band narrower than this many noise sigmas i
 DECAY_RMS_RATIO = 3.0  # RMS of the first tenth after the largest excursion / of the last quarter
 
 
+EVENT_GAP = 0.2
+"""A stay inside the settling band longer than this fraction of the record separates two
+events (impacts, knocks) in one record."""
+
+
 @dataclass(frozen=True)
 class FreeDecay:
     """Free-decay estimates (Hz, dimensionless, s); NaN where they cannot be had."""
@@ -81,6 +86,7 @@ class FreeDecay:
     problems: tuple[str, ...] = ()
     is_decay: bool = True  # False: an ambient or random response, no decay to analyse
     band_in_noise: bool = False  # True: the settling band is noise's; no settling time
+    settling_from_s: float = float("nan")  # the decay's onset, where the settling time starts
 
 
 def _crossing_frequency(t: FloatArray, x: FloatArray, noise: float) -> float:
@@ -176,28 +182,47 @@ def _envelope_fit(
     return sigma, wd, zeta_std, fn_std, float(np.sqrt(s2))
 
 
-def _settling(t: FloatArray, x: FloatArray, start_s: float, band: float) -> tuple[float, list[str]]:
+def _settling(
+    t: FloatArray, x: FloatArray, start_s: float, band: float
+) -> tuple[float, float, list[str]]:
+    """The settling time, measured from the decay's onset, that onset, and notes.
+
+    The samples outside the band form events, apart where the response stays inside it for
+    more than a fifth of the record (``EVENT_GAP``). The onset is the first sample of the event
+    that holds the peak: the release or the impact as the record shows it, later than
+    ``start_s`` when a quiet stretch (a pre-trigger, a lone noise sample) comes first. The
+    settling time runs to the last exit of the band, in a later event too (said)."""
     after = t >= start_s
     peak = float(np.max(np.abs(x[after])))
     outside = np.flatnonzero(after & (np.abs(x) > band * peak))
-    last = int(outside[-1])
-    if last + 1 >= t.size:
-        return float("nan"), ["settling time: the decay is still outside the band at the end"]
+    quiet_s = EVENT_GAP * (t[-1] - start_s)
+    breaks = np.flatnonzero(np.diff(t[outside]) > quiet_s)  # an event ends at outside[b]
+    at_peak = int(np.argmax(np.abs(x[outside])))
+    earlier = breaks[breaks < at_peak]
+    first = int(earlier[-1]) + 1 if earlier.size else 0
+    onset, last = float(t[outside[first]]), int(outside[-1])
     problems = []
-    # a second event (another impact, a knock) after the response had settled: the band is
-    # left again after a long quiet stretch; the settling time then runs to the last decay
-    gaps = np.diff(t[outside])
-    if gaps.size:
-        k = int(np.argmax(gaps))
-        before, later = np.max(np.abs(x[outside[: k + 1]])), np.max(np.abs(x[outside[k + 1 :]]))
-        if gaps[k] > 0.2 * (t[-1] - start_s) and min(before, later) > 0.3 * peak:
-            problems.append(
-                f"settling time: the response settled at {t[outside[k] + 1] - start_s:.4g} s, "
-                f"then a second event at {t[outside[k + 1]]:.4g} s (up to "
-                f"{100 * later / peak:.0f} % of the peak) left the band "
-                "again: several impacts in one record; the settling time runs to the last one"
-            )
-    return float(t[last + 1] - start_s), problems
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    if onset - start_s > max(0.01 * (t[-1] - start_s), 2.0 * dt):
+        since = f"activation_s = {start_s:g} s" if start_s > t[0] else "the record's start"
+        problems.append(
+            f"settling time: measured from the decay's onset at {onset:.4g} s, where the "
+            f"response leaves the band for the event that holds its peak ({since} is earlier)"
+        )
+    if last + 1 >= t.size:
+        problems.append("settling time: the decay is still outside the band at the end")
+        return float("nan"), onset, problems
+    later = breaks[breaks >= at_peak]
+    again = float(np.max(np.abs(x[outside[later[0] + 1 :]]))) if later.size else 0.0
+    if again > 0.3 * peak:  # another impact, a knock, after the response had settled
+        k = int(later[0])
+        problems.append(
+            f"settling time: the response settled at {t[outside[k] + 1] - onset:.4g} s, "
+            f"then a second event at {t[outside[k + 1]]:.4g} s (up to "
+            f"{100 * again / peak:.0f} % of the peak) left the band "
+            "again: several impacts in one record; the settling time runs to the last one"
+        )
+    return float(t[last + 1] - onset), onset, problems
 
 
 def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float = 0.0) -> FreeDecay:
@@ -212,8 +237,9 @@ def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float =
     band : float
         Settling band as a fraction of the peak ``max |x|`` after ``start_s``.
     start_s : float
-        The release or impact instant in s (the settling time is measured from it; the decay
-        analysed starts at the largest excursion after it).
+        The release or impact instant in s, or earlier: the settling time is measured from the
+        decay's onset, the first sample at or after it outside the band; the decay analysed
+        starts at the largest excursion after it.
 
     Returns
     -------
@@ -234,7 +260,7 @@ def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float =
         )
     nan = float("nan")
     problems: list[str] = []
-    settling, said = _settling(t, y, start_s, band)
+    settling, onset, said = _settling(t, y, start_s, band)
     problems += said
     i0 = int(np.flatnonzero(after)[np.argmax(np.abs(y[after]))])
     tau, seg = t[i0:] - t[i0], y[i0:]
@@ -276,7 +302,8 @@ def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float =
     fd0 = _crossing_frequency(tau[: last_strong + 1], centred[: last_strong + 1], noise)
     step = float(np.max(np.diff(t))) if t.size > 1 else nan
     empty = FreeDecay(nan, nan, nan, nan, nan, nan, nan, 0, nan, float(t[i0]), settling,
-                      step, tuple(problems), band_in_noise=in_noise)  # fmt: skip
+                      step, tuple(problems), band_in_noise=in_noise,
+                      settling_from_s=onset)  # fmt: skip
     if not np.isfinite(fd0) or fd0 <= 0:
         problems.append("free decay: fewer than two oscillation cycles above the noise")
         return FreeDecay(**{**empty.__dict__, "problems": tuple(problems)})
@@ -346,4 +373,5 @@ def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float =
         settling_time_resolution_s=max(0.5 / fd, step),
         problems=tuple(problems),
         band_in_noise=in_noise,
+        settling_from_s=onset,
     )

@@ -311,6 +311,8 @@ def process_run(
         if np.isfinite(decay.settling_time_s) and (whole or np.isnan(s.settling_time_s)):
             s.settling_time_s = decay.settling_time_s
             s.problems = [p for p in s.problems if not p.startswith(("settling", "envelope"))]
+        else:  # the envelope stream's settling time, from the activation
+            decays[name] = dataclasses.replace(decay, settling_from_s=float(run.activation_s))
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
         flagged = s.outliers / max(src.samples, 1)

@@ -124,10 +124,13 @@ def decay_columns(data: Any, name: str, table: str | None) -> dict[str, Any]:
         "response_kind": kind,
         **{col: float("nan") for col in FREE_DECAY_COLUMNS},
         "settling_time_resolution_s": float("nan"),
+        "settling_from_s": float(data.run.activation_s),  # where the settling time starts
     }
     if data.excitation_hz is not None and name != table:
         row["settling_time_resolution_s"] = 0.5 / data.excitation_hz
     if decay is not None:
         row.update({col: getattr(decay, col) for col in FREE_DECAY_COLUMNS})
         row["settling_time_resolution_s"] = decay.settling_time_resolution_s
+        if np.isfinite(decay.settling_from_s):
+            row["settling_from_s"] = decay.settling_from_s
     return row
