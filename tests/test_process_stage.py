@@ -305,3 +305,15 @@ def test_kept_psd_gives_the_tables_the_same_peaks_and_spectra(bins: int) -> None
         np.testing.assert_array_equal(a[5], b[5])
     if bins == 64001:
         assert _psd_peaks(kept_s, 100.0)[0] == pytest.approx(5.0, abs=0.1)
+
+
+def test_the_metric_definitions_page_lists_every_metrics_column(tmp_path: Path) -> None:
+    """docs/metric-definitions.md names the metrics table's columns, in their order."""
+    import re
+
+    campaign, layout, _ = make_runs(tmp_path, spikes=1)
+    columns = list(process_campaign(campaign, layout).metrics.columns)
+    page = (Path(__file__).resolve().parents[1] / "docs" / "metric-definitions.md").read_text()
+    listed = re.search(r"has no row\): `([^`]+)`", page)
+    assert listed is not None
+    assert [c.strip() for c in listed.group(1).split(",")] == columns
