@@ -103,6 +103,8 @@ DESCRIPTIONS = {
     "runs.expected_peak_m_s2": "A peak measured elsewhere (e.g. a paper), compared in the report.",
     "runs.expected_note": "Where the expected peak comes from.",
     "runs.duration_s": "Length of this recorded run (default: acquisition.duration_s).",
+    "runs.steady_window_s": "This run's steady window (default: processing.steady_window_s), "
+    "e.g. the last seconds of a short or retuned run.",
     "runs.policy": "A retuning policy in the loop while the run records: nominal, peak-picking "
     "or zero-crossing (needs a frame and a length channel).",
     "runs.update_s": "The policy's update interval (default as a study's).",

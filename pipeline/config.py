@@ -262,6 +262,7 @@ def _load_runs(
             expected_peak_m_s2=r.get("expected_peak_m_s2", "number", None, gt=0),
             expected_note=r.get("expected_note", "string", ""),
             duration_s=r.get("duration_s", "number", None, gt=0),
+            steady_window_s=r.get("steady_window_s", "number", None, gt=0),
             **run_policy_keys(r),
         )
         r.finish()

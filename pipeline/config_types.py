@@ -3,6 +3,7 @@ checked by :func:`pipeline.config.load_campaign`, which is where they are import
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,6 +105,7 @@ class Run:
     expected_peak_m_s2: float | None = None  # a published or expected value to compare with
     expected_note: str = ""  # where the expected value comes from
     duration_s: float | None = None  # None: [acquisition]'s duration_s
+    steady_window_s: float | None = None  # None: [processing]'s steady_window_s
     # a retuning policy in the loop (pipeline.config_stand.RUN_POLICIES), with its keys
     policy: str | None = None
     update_s: float | None = None
@@ -171,6 +173,13 @@ class Campaign:
         if duration is None:
             raise ConfigError(f"{self.path}: run {run.id!r}: no duration_s, and no [acquisition]")
         return float(duration)
+
+    def processing_for(self, run: Run) -> Processing:
+        """The processing settings of ``run``: [processing]'s, with the run's own
+        ``steady_window_s`` where it gives one (a short or retuned run's steady state)."""
+        if run.steady_window_s is None:
+            return self.processing
+        return dataclasses.replace(self.processing, steady_window_s=run.steady_window_s)
 
     def table_amplitude_m_s2(self, run: Run) -> float:
         """The table amplitude for nominal simulation and the virtual stand."""

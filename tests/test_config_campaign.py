@@ -160,7 +160,7 @@ def test_campaign_objects_are_frozen(tmp_path: Path) -> None:
          "activation_s, change_duration_s, change_s, columns, damping_change, drift, "
          "duration_s, excitation_hz, expected_note, expected_peak_m_s2, id, "
          "identify_high_hz, identify_low_hz, label, length_m, note, pendulum, policy, "
-         "reference, sample_rate_hz, source, stiffness_change, "
+         "reference, sample_rate_hz, source, steady_window_s, stiffness_change, "
          "table_accel_amplitude_m_per_s2, time_column, units, update_s, window_s"),
     ],
 )  # fmt: skip

@@ -317,3 +317,25 @@ def test_the_metric_definitions_page_lists_every_metrics_column(tmp_path: Path) 
     listed = re.search(r"has no row\): `([^`]+)`", page)
     assert listed is not None
     assert [c.strip() for c in listed.group(1).split(",")] == columns
+
+
+def test_a_run_s_own_steady_window_is_used_for_that_run_only(tmp_path: Path) -> None:
+    """runs[].steady_window_s: l020's steady window is its last 1 s, ref's [processing]'s
+    2 s; the report's settings say so."""
+    from pipeline.report.context import _settings
+    from pipeline.report.inputs import ReportInputs
+    from pipeline.stages.run_data import read_run_data
+
+    text = CAMPAIGN_TOML.replace('reference = "ref"', 'reference = "ref"\nsteady_window_s = 1.0')
+    campaign, layout, _ = make_runs(tmp_path, text, spikes=1)
+    assert campaign.processing_for(campaign.run("l020")).steady_window_s == 1.0
+    assert campaign.processing_for(campaign.run("ref")) is campaign.processing
+    result = process_campaign(campaign, layout)
+    frame = result.metrics[result.metrics["role"] == "frame"].set_index("run")
+    fs = campaign.acquisition.sample_rate_hz
+    for run_id, window_s in (("l020", 1.0), ("ref", 2.0)):
+        data = read_run_data(layout, campaign, campaign.run(run_id))
+        assert data.steady_start == data.samples - round(window_s * fs)
+        assert "steady window" not in str(frame.at[run_id, "warnings"])
+    rows = dict(_settings(campaign, ReportInputs(campaign, layout, [])))
+    assert rows["Steady window"] == "last 2 s (l020: last 1 s)"

@@ -169,8 +169,10 @@ def _settings(campaign: Campaign, inputs: ReportInputs) -> list[tuple[str, str]]
     out.append(("Outlier filter" + _given(campaign, "outlier_window_s"), filter_text))
     forced = any(r.excitation_hz for r in campaign.runs)
     if forced:
-        out.append(("Steady window" + _given(campaign, "steady_window_s"),
-                    f"last {proc.steady_window_s:g} s"))  # fmt: skip
+        own = [f"{r.id}: last {r.steady_window_s:g} s" for r in campaign.runs
+               if r.steady_window_s is not None]  # fmt: skip
+        window = f"last {proc.steady_window_s:g} s" + (f" ({'; '.join(own)})" if own else "")
+        out.append(("Steady window" + _given(campaign, "steady_window_s"), window))
     kinds = _response_kinds(campaign, inputs)
     basis = ["the steady amplitude"] if "forced" in kinds else []
     if "free_decay" in kinds:

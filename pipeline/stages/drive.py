@@ -21,7 +21,7 @@ from pipeline.errors import DataError
 from pipeline.model import Sampled, Sine
 
 if TYPE_CHECKING:
-    from pipeline.config import Campaign
+    from pipeline.config import Campaign, Run
 
 CHUNK_SAMPLES = 1 << 17
 """Samples per simulated chunk (10 s at 12.8 kHz): a chunk's simulation holds about 50 MB."""
@@ -90,7 +90,7 @@ def nominal_drive(
     return Drive(sample_rate_hz, samples, blocks, description, None, warnings, sine)
 
 
-def measured_drive(campaign: Campaign, raw_path: Path, table_name: str) -> Drive:
+def measured_drive(campaign: Campaign, run: Run, raw_path: Path, table_name: str) -> Drive:
     """The table channel of a raw run, cleaned as the process stage cleans it, on its uniform
     time grid."""
     from pipeline.acquire.salvage import refuse_gapped_run
@@ -113,7 +113,7 @@ def measured_drive(campaign: Campaign, raw_path: Path, table_name: str) -> Drive
     else:
         raw, fs = _resampled(raw_path, table_name)
         warnings = (f"irregular sampling: the table signal was resampled at {fs:.6g} Hz",)
-    proc = campaign.processing
+    proc = campaign.processing_for(run)
     window, _ = window_for(proc, fs)
     first = steady_probe(samples, fs, proc.steady_window_s, window)
     start = samples - min(samples, round(proc.steady_window_s * fs))

@@ -257,7 +257,7 @@ def process_run(
     """Clean and measure one run; write its cleaned signals to ``clean_path``.
 
     ``advance(done, total)``: samples streamed so far, called after each block."""
-    proc = campaign.processing
+    proc = campaign.processing_for(run)
     src = RunSource(raw)
     warnings = list(src.warnings)
     if src.meta.get("status") == "partial":

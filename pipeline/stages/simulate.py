@@ -124,7 +124,7 @@ def run_drive(campaign: Campaign, layout: Layout, run: Run) -> Drive | None:
     raw_path = layout.raw_run(campaign.id, run.id)
     table = campaign.channel_for_role("table")
     if raw_path.exists() and table is not None:
-        return measured_drive(campaign, raw_path, table.name)
+        return measured_drive(campaign, run, raw_path, table.name)
     acq = campaign.acquisition
     if run.excitation_hz is None or acq.sample_rate_hz is None or acq.duration_s is None:
         return None
