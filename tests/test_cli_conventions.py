@@ -275,3 +275,22 @@ def test_inspect_fits_80_columns_without_cutting_headings_or_names(
     assert any(line.split()[:1] == [name] for line in table)
     if len(name) < 20:
         assert max(len(line) for line in table) <= 80, result.output
+
+
+def test_a_reader_that_leaves_early_ends_the_output_quietly() -> None:
+    """``aptmd version | head -1``: no "Error: ... Broken pipe" line when the reader has
+    closed the pipe before aptmd writes (here before it starts, so that every write fails)."""
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        done = subprocess.run([sys.executable, "-m", "pipeline.cli", "version"],
+                              stdout=write, stderr=subprocess.PIPE, timeout=120)  # fmt: skip
+    finally:
+        os.close(write)
+    err = done.stderr.decode()
+    assert "Error" not in err and "Traceback" not in err, err
+    assert done.returncode == 1

@@ -173,6 +173,8 @@ class _AptmdGroup(TyperGroup):
         except AptmdError as exc:
             typer.echo(f"Error: {exc}", err=True)
             raise typer.Exit(1) from None
+        except BrokenPipeError:  # the reader left (aptmd ... | head): Click ends quietly
+            raise
         except OSError as exc:  # a read-only folder, a full disk: the path and the fix
             typer.echo(f"Error: {os_error_message(exc)}", err=True)
             raise typer.Exit(1) from None
