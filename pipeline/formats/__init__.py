@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from pipeline.errors import DataError, UnknownFormatError
 from pipeline.formats.base import Recording, SourceChannel, reading, require_regular_file
@@ -104,7 +103,7 @@ def _reader(fmt: str) -> Callable[..., Recording]:
     return read_csv
 
 
-def read_recording(path: str | Path, **hints: Any) -> Recording:
+def read_recording(path: str | Path, **hints: str | None) -> Recording:
     """Read any supported recording. Raises UnknownFormatError or DataError naming the file."""
     path = Path(path)
     return _reader(sniff_format(path))(path, **hints)

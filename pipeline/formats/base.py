@@ -14,12 +14,16 @@ import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, BinaryIO, overload
 
 import numpy as np
+import numpy.typing as npt
 
 from pipeline.errors import DataError
 from pipeline.store import ROW_GROUP_ROWS
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TIME_NAMES = re.compile(
     r"^(time|timed|times|t|time_s|t_s|time_sec|x_value|seconds|sec|secs|elapsed|elapsed time"
@@ -52,7 +56,12 @@ class SampleSource:
     def __len__(self) -> int:
         return self.size
 
-    def __getitem__(self, key: Any) -> Any:
+    @overload
+    def __getitem__(self, key: int | np.integer[Any]) -> float: ...
+    @overload
+    def __getitem__(self, key: slice | np.ndarray) -> np.ndarray: ...
+
+    def __getitem__(self, key: int | np.integer[Any] | slice | np.ndarray) -> float | np.ndarray:
         if isinstance(key, slice):
             start, stop, step = key.indices(self.size)
             if step == 1:
@@ -61,14 +70,15 @@ class SampleSource:
             index = int(key) + self.size if key < 0 else int(key)
             if not 0 <= index < self.size:
                 raise IndexError(f"sample {key} of {self.size}")
-            return self._read(index, 1)[0]
+            value: float = self._read(index, 1)[0]  # a float64, as numpy's indexing gives
+            return value
         return np.asarray(self)[key]
 
     def head(self, count: int) -> SampleSource:
         """The first ``count`` samples, still read on demand."""
         return SampleSource(min(count, self.size), self._read)
 
-    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+    def __array__(self, dtype: npt.DTypeLike | None = None, copy: bool | None = None) -> np.ndarray:
         values = self._read(0, self.size)
         return values if dtype is None else values.astype(dtype, copy=False)
 
@@ -95,10 +105,10 @@ class SourceChannel:
     """
 
     name: str
-    data: np.ndarray
+    data: Samples
     unit: str | None = None
     sample_rate_hz: float | None = None
-    time_s: np.ndarray | None = None
+    time_s: Samples | None = None
     time_column: str | None = None
     start_time: str | None = None
     group: str | None = None
@@ -124,7 +134,7 @@ class Recording:
     problems: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     partial: bool = False
-    time_columns: dict[str, np.ndarray] = field(default_factory=dict)
+    time_columns: dict[str, Samples] = field(default_factory=dict)
     properties: dict[str, Any] = field(default_factory=dict)
     closers: list[Callable[[], None]] = field(default_factory=list, repr=False)
 
@@ -324,7 +334,7 @@ def rows_at_most(nbytes: int, sample: list[str]) -> int:
 
 
 def parse_columns(
-    source: Any,
+    source: Path | BinaryIO,
     *,
     sep: str,
     ncols: int,
@@ -390,7 +400,7 @@ def ragged_end(values: np.ndarray) -> np.ndarray:
     return values[:last]
 
 
-def _numbers(column: Any) -> tuple[np.ndarray, int]:
+def _numbers(column: pd.Series) -> tuple[np.ndarray, int]:
     """A parsed column as float64 (empty cells NaN) and how many cells held text that is not
     a number (read as NaN; quotes around a number are ignored)."""
     import pandas as pd

@@ -22,7 +22,7 @@ from __future__ import annotations
 import csv
 import re
 from pathlib import Path
-from typing import Any
+from typing import BinaryIO
 
 import numpy as np
 
@@ -49,7 +49,7 @@ _NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$|^[+-]?(nan|
 _DECIMAL_COMMA = re.compile(r"^[+-]?\d*,\d+([eE][+-]?\d+)?$")
 
 
-def _encoding(fh: Any, notes: list[str]) -> str:
+def _encoding(fh: BinaryIO, notes: list[str]) -> str:
     """The file's text encoding: a byte-order mark's, else UTF-8 when every byte decodes as
     UTF-8, else Windows-1252."""
     head = fh.read(3)
@@ -147,7 +147,7 @@ def _table(
         raise DataError(f"{path}: the data rows cannot be parsed ({exc})") from None
 
 
-def read_csv(path: Path, **hints: Any) -> Recording:
+def read_csv(path: Path, **hints: str | None) -> Recording:
     """Read delimited text into a Recording (data in file units).
 
     ``time_column`` (hint) names the column holding time for every channel.
@@ -243,7 +243,8 @@ def _bind_time(
     times: list[tuple[int, str]] = []
     for i, (name, base, unit, values) in enumerate(parsed):
         if _is_time(name, base, unit, hint):
-            factor = parse_unit(unit).factor if parse_unit(unit) else 1.0
+            time_unit = parse_unit(unit)
+            factor = time_unit.factor if time_unit else 1.0
             rec.time_columns[name] = values * factor if factor != 1.0 else values
             times.append((i, name))
     if hint and not times:
@@ -270,6 +271,7 @@ def _bind_time(
 
 
 def _check_time(rec: Recording, ch: SourceChannel) -> None:
+    assert ch.time_s is not None  # set by the caller (_bind_time)
     time_s = ch.time_s[: ch.data.size]
     steps = time_steps(time_s)
     if np.isnan(time_s).any() or steps.first_non_increasing is not None:

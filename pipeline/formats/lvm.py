@@ -23,13 +23,14 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.formats.base import (
     Recording,
+    Samples,
     SourceChannel,
     first_non_increasing,
     looks_like_time,
@@ -74,7 +75,7 @@ class _Segment:
     sample: list[str] = field(default_factory=list)  # the first and last rows, as text
 
 
-def _encoding(fh: Any) -> str:
+def _encoding(fh: BinaryIO) -> str:
     """UTF-8 (with or without a byte-order mark) when every byte decodes as such, else
     Windows-1252, else Latin-1 (which decodes anything)."""
     return next((e for e in ("utf-8-sig", "cp1252") if decodes(fh, e)), "latin-1")
@@ -134,6 +135,7 @@ def _segments(file: TextFile, start: int, line_no: int, sep: str) -> list[_Segme
                     current = _Segment(first_line=line_no)
                     segments.append(current)
                     in_header = True
+                assert current is not None  # a header line follows its segment's first
                 current.header[key] = [f.strip() for f in fields[1:]]
                 continue
             if current is None or current.rows is not None:  # data without a channel header
@@ -173,9 +175,12 @@ def _parse_rows(
     """The segment's data as float columns (empty cells NaN); a line of separators only is
     no row."""
 
+    assert seg.rows is not None  # segments without data rows are dropped (_read)
+    span = seg.rows
+
     def parse(ncols: int) -> list[np.ndarray]:
         try:
-            return parse_columns(file.range(*seg.rows), sep=sep, ncols=ncols, decimal=decimal,
+            return parse_columns(file.range(*span), sep=sep, ncols=ncols, decimal=decimal,
                                  encoding=file.tail_codec, rows_hint=rows,
                                  drop_blank_rows=True).values  # fmt: skip
         except ValueError as exc:  # pandas's ParserError is one
@@ -183,7 +188,7 @@ def _parse_rows(
             raise DataError(message) from None
 
     ncols = max(line.count(sep) for line in seg.sample) + 1
-    rows = rows_at_most(seg.rows[1] - seg.rows[0], seg.sample)
+    rows = rows_at_most(span[1] - span[0], seg.sample)
     try:
         return parse(ncols)
     except DataError:  # a row in the middle may have more fields than the first and last
@@ -340,7 +345,7 @@ def _check_channel(rec: Recording, ch: SourceChannel, declared_samples: int) -> 
         _check_rate(rec, ch, ch.time_s)
 
 
-def _check_rate(rec: Recording, ch: SourceChannel, time_s: np.ndarray) -> None:
+def _check_rate(rec: Recording, ch: SourceChannel, time_s: Samples) -> None:
     """Compare a header's Delta_X with the time column; the time column wins."""
     declared = ch.properties.get("declared_rate_hz")
     steps = time_steps(time_s)
@@ -375,7 +380,7 @@ def _adopt_time_column(rec: Recording, hint: str | None) -> None:
         return
 
 
-def read_lvm(path: Path, **hints: Any) -> Recording:
+def read_lvm(path: Path, **hints: str | None) -> Recording:
     """Read an LVM file into a Recording (data in file units).
 
     ``time_column`` (hint) names a channel holding time when the file has no X column.
@@ -386,7 +391,7 @@ def read_lvm(path: Path, **hints: Any) -> Recording:
         return _read(path, TextFile(fh, _encoding(fh)), hints)
 
 
-def _read(path: Path, file: TextFile, hints: dict[str, Any]) -> Recording:
+def _read(path: Path, file: TextFile, hints: dict[str, str | None]) -> Recording:
     head = [line for _, (_, line, _) in zip(range(40), file.lines(0), strict=False)]
     if not any(line.strip() for line in head):
         raise DataError(f"{path}: the file is empty")

@@ -9,7 +9,7 @@ run is never held whole.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,10 +21,14 @@ from pipeline.formats.base import (
     regular_rate_hz,
 )
 
+if TYPE_CHECKING:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
 MAGIC = b"PAR1"
 
 
-def read_parquet(path: Path, **hints: Any) -> Recording:
+def read_parquet(path: Path, **hints: str | None) -> Recording:
     """Open a Parquet file as a Recording (float columns, and ``time_s`` as the time, read row
     group by row group as they are used). Close the recording when done."""
     import pyarrow.parquet as pq
@@ -82,7 +86,7 @@ def read_parquet(path: Path, **hints: Any) -> Recording:
     return rec
 
 
-def _column(pf: Any, name: str, path: Path) -> SampleSource:
+def _column(pf: pq.ParquetFile, name: str, path: Path) -> SampleSource:
     """A column as float64, read by the row groups a block spans (the last one decoded kept,
     so that a file written in a few large row groups is still read once)."""
     sizes = [pf.metadata.row_group(i).num_rows for i in range(pf.num_row_groups)]
@@ -113,7 +117,7 @@ def _column(pf: Any, name: str, path: Path) -> SampleSource:
     return SampleSource(int(starts[-1]), read)
 
 
-def _numeric(dtype: Any) -> bool:
+def _numeric(dtype: pa.DataType) -> bool:
     import pyarrow as pa
 
     return bool(pa.types.is_floating(dtype) or pa.types.is_integer(dtype))

@@ -19,12 +19,15 @@ import contextlib
 import logging
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.formats.base import Recording, SampleSource, SourceChannel
+
+if TYPE_CHECKING:
+    from nptdms import TdmsChannel, TdmsFile
 
 MAGIC = b"TDSm"
 
@@ -72,7 +75,7 @@ def _plain(value: Any) -> Any:
     return value if isinstance(value, str | int | float | bool) else str(value)
 
 
-def _samples(ch: Any, path: Path, partial: bool) -> SampleSource:
+def _samples(ch: TdmsChannel, path: Path, partial: bool) -> SampleSource:
     """The channel's scaled samples as float64, read on demand (npTDMS's log kept off the
     console: what it says about the data was met when the file was opened)."""
 
@@ -90,7 +93,7 @@ def _samples(ch: Any, path: Path, partial: bool) -> SampleSource:
 
 
 def _channel(
-    ch: Any, group: str, problems: list[str], path: Path, partial: bool
+    ch: TdmsChannel, group: str, problems: list[str], path: Path, partial: bool
 ) -> SourceChannel | None:
     props = dict(ch.properties)
     address = ch.path
@@ -124,7 +127,7 @@ def _channel(
     )
 
 
-def read_tdms(path: Path, **hints: Any) -> Recording:
+def read_tdms(path: Path, **hints: str | None) -> Recording:
     """Open a TDMS file as a Recording (data in file units, scaled, read on demand: close the
     recording when done)."""
     from nptdms import TdmsFile
@@ -153,7 +156,7 @@ def read_tdms(path: Path, **hints: Any) -> Recording:
     return rec
 
 
-def _recording(tdms: Any, path: Path, log: list[str]) -> Recording:
+def _recording(tdms: TdmsFile, path: Path, log: list[str]) -> Recording:
     problems: list[str] = []
     channels = []
     status = tdms.file_status

@@ -4,7 +4,7 @@ prefix of the true one). CSV files and LVM segments use them."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol
 
@@ -113,7 +113,7 @@ def drop_last_row(table: Columns) -> Columns:
 def check_segment_rows(
     path: Path,
     file: TextFile,
-    segments: list[Segment],
+    segments: Sequence[Segment],
     tables: list[list[np.ndarray]],
     sep: str,
     rec: Recording,
@@ -128,6 +128,7 @@ def check_segment_rows(
         if seg.names and len(table) > width:
             columns = Columns(table, [0] * len(table))
             where = f"the names line of the segment at line {seg.first_line}"
+            assert seg.rows is not None  # segments without data rows are dropped (lvm._read)
             skip = lines_before(path, seg.rows[0])
             refuse_extra_fields(path, columns, width, file.tail_codec, skip, where)
     cut = cut_last_line(path, segments[-1].sample, lambda line: line.split(sep))
@@ -146,4 +147,5 @@ def lines_before(path: Path, offset: int) -> int:
 def field_count(file: TextFile, seg: Segment, sep: str) -> int:
     """The most fields any of the segment's rows holds (the whole range read block by block)."""
     separator = sep.encode()
+    assert seg.rows is not None  # segments without data rows are dropped (lvm._read)
     return max((line.count(separator) for line in file.range(*seg.rows)), default=0) + 1

@@ -10,13 +10,13 @@ import codecs
 import io
 import re
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, BinaryIO
 
 CHUNK_BYTES = 1 << 20
 """What is read at a time, and how much of a range's start and end is sampled."""
 
 
-def decodes(fh: Any, encoding: str) -> bool:
+def decodes(fh: BinaryIO, encoding: str) -> bool:
     """Whether the whole open binary file decodes in ``encoding`` (read block by block)."""
     fh.seek(0)
     decoder = codecs.getincrementaldecoder(encoding)()
@@ -34,7 +34,7 @@ def decodes(fh: Any, encoding: str) -> bool:
 class TextFile:
     """An open binary file read as text in ``encoding`` (undecodable bytes replaced)."""
 
-    def __init__(self, fh: Any, encoding: str) -> None:
+    def __init__(self, fh: BinaryIO, encoding: str) -> None:
         self.fh, self.encoding = fh, encoding
         self.size = fh.seek(0, io.SEEK_END)
         fh.seek(0)
@@ -92,13 +92,13 @@ class TextFile:
 class _Range(io.RawIOBase):
     """Bytes ``start`` to ``end`` of an open file."""
 
-    def __init__(self, fh: Any, start: int, end: int) -> None:
+    def __init__(self, fh: BinaryIO, start: int, end: int) -> None:
         self.fh, self.pos, self.end = fh, start, end
 
     def readable(self) -> bool:
         return True
 
-    def readinto(self, buffer: Any) -> int:
+    def readinto(self, buffer: Any) -> int:  # a writable memoryview (typeshed: Buffer)
         count = min(len(buffer), self.end - self.pos)
         if count <= 0:
             return 0
@@ -113,7 +113,7 @@ class _CarriageReturns(io.RawIOBase):
     """An open binary file with each carriage return read as a line feed: the same bytes at
     the same offsets otherwise."""
 
-    def __init__(self, fh: Any) -> None:
+    def __init__(self, fh: BinaryIO) -> None:
         self.fh = fh
 
     def readable(self) -> bool:
@@ -128,13 +128,13 @@ class _CarriageReturns(io.RawIOBase):
     def tell(self) -> int:
         return int(self.fh.tell())
 
-    def readinto(self, buffer: Any) -> int:
+    def readinto(self, buffer: Any) -> int:  # a writable memoryview (typeshed: Buffer)
         data = self.fh.read(len(buffer)).replace(b"\r", b"\n")
         buffer[: len(data)] = data
         return len(data)
 
 
-def lines_by_line_feed(fh: Any) -> Any:
+def lines_by_line_feed(fh: BinaryIO) -> BinaryIO:
     """The open binary file as it is, or, when its lines end in a carriage return alone (its
     first megabyte holds carriage returns and no line feed; LabVIEW on classic Mac OS), read
     with line feeds instead, so that lines, offsets and pandas see the usual line breaks.

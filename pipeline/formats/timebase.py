@@ -40,7 +40,8 @@ class TimeBase:
     def block(self, start: int, stop: int) -> np.ndarray:
         """Seconds from the run start of samples ``start`` to ``stop``."""
         if self.time_s is not None:
-            return self.time_s[start:stop] - self.offset_s
+            return np.asarray(self.time_s[start:stop], dtype=np.float64) - self.offset_s
+        assert self.actual_hz is not None  # a time base without a time column has its rate
         return np.arange(start, stop, dtype=np.float64) / self.actual_hz
 
 
@@ -65,6 +66,8 @@ def time_base(
     if len(set(lengths.values())) > 1:
         desc = ", ".join(f"{k}: {v}" for k, v in lengths.items())
         warnings.append(f"columns differ in length ({desc}): the run keeps the first {samples}")
+    name: str | None
+    time: Samples | None
     if time_column:
         name, time = rec.time_column(time_column)
     else:
@@ -99,9 +102,7 @@ def time_base(
     return TimeBase(samples, requested, actual, name, float(time[0]), time)
 
 
-def shared_time(
-    rec: Recording, sources: list[SourceChannel]
-) -> tuple[str | None, np.ndarray | None]:
+def shared_time(rec: Recording, sources: list[SourceChannel]) -> tuple[str | None, Samples | None]:
     own = [(src.time_column, src.time_s) for src in sources if src.time_s is not None]
     if not own:
         return None, None
