@@ -289,6 +289,15 @@ def test_the_fitted_table_says_when_its_uncertainties_are_lower_bounds(tmp_path:
     assert "Uncertainties: lower bounds: they leave out the table noise." in plain
 
 
+def test_the_fitted_table_of_a_campaign_without_a_stand_shows_the_fitted_values() -> None:
+    from pipeline.report.details import fitted_table
+
+    doc = {"stand": {"frame_mass_kg": 2.5}, "uncertainty": {"frame_mass_kg": 0.01}}
+    table = fitted_table(doc, None)  # [stand] removed from the campaign after the fit
+    assert table is not None
+    assert [c.text for c in table.rows[0]] == ["frame_mass_kg", "2.500", "0.010", "–"]
+
+
 def test_sample_rate_coercion_is_warned(store) -> None:  # noqa: F811
     from pipeline.store import read_raw_run, write_run
 

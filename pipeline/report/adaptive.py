@@ -24,6 +24,9 @@ from pipeline.report.sections import FigureEntry, render
 from pipeline.report.tables import Cell, Table, num_cell, text_cell
 
 if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
     from pipeline.config import Campaign
     from pipeline.layout import Layout
 
@@ -52,7 +55,8 @@ def _label(name: str) -> str:
 def _read(folder: Path, prefix: str) -> dict[str, Any] | None:
     import pyarrow.parquet as pq
 
-    from pipeline.store import META_KEY, read_table
+    from pipeline.integrity import META_KEY
+    from pipeline.store import read_table
 
     metrics = folder / f"{prefix}metrics.parquet"
     if not metrics.exists():
@@ -166,7 +170,7 @@ def _response_figure(series: dict[str, Any]) -> Any:
     return fig
 
 
-def _interval_figure(intervals: Any) -> Any:
+def _interval_figure(intervals: pd.DataFrame) -> Figure:
     fig, (ax,) = fg.new_figure(2.6)
     for i, (name, group) in enumerate(intervals.groupby("policy", sort=False)):
         if name == "none":
@@ -180,7 +184,7 @@ def _interval_figure(intervals: Any) -> Any:
     return fig
 
 
-def _robustness_figure(robustness: Any) -> Any:
+def _robustness_figure(robustness: pd.DataFrame) -> Figure:
     fig, (left, right) = fg.new_figure(3.0, 2, bottom_in=0.95)
     names = [n for n in robustness["policy"].unique() if n != "none"]
     for i, name in enumerate(names):
@@ -201,7 +205,7 @@ def _robustness_figure(robustness: Any) -> Any:
     return fig
 
 
-def _metrics_table(metrics: Any, key: str) -> Table:
+def _metrics_table(metrics: pd.DataFrame, key: str) -> Table:
     columns = ["Policy", "Peak (m/s²)", "RMS (m/s²)", "Steady (m/s²)", "vs none (%)",
                "vs best fixed (%)", "vs oracle (%)", "Retune (s)", "Travel (mm)",
                "Peak speed (mm/s)", "Final length (cm)"]  # fmt: skip
@@ -222,7 +226,7 @@ def _metrics_table(metrics: Any, key: str) -> Table:
     return Table(key, "Adaptive retuning: each policy", columns, rows, note)
 
 
-def _robustness_table(robustness: Any, key: str) -> Table:
+def _robustness_table(robustness: pd.DataFrame, key: str) -> Table:
     columns = ["Policy", "Samples", "Steady median (m/s²)", "vs best fixed: min (%)",
                "median (%)", "max (%)", "vs none median (%)"]  # fmt: skip
     rows = []
@@ -237,7 +241,7 @@ def _robustness_table(robustness: Any, key: str) -> Table:
     return Table(key, "Adaptive retuning: robustness over the stand sample", columns, rows)
 
 
-def summary_sentence(metrics: Any, meta: dict[str, Any]) -> str:
+def summary_sentence(metrics: pd.DataFrame, meta: dict[str, Any]) -> str:
     """By how much the best identification controller beats the best fixed length."""
     rows = metrics.set_index("policy")
     controllers = [n for n in CONTROLLERS if n in rows.index]

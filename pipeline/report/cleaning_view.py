@@ -8,7 +8,8 @@ process stage took, not recomputed here) and the clean file's ``<channel>_outlie
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,7 +22,7 @@ if TYPE_CHECKING:
 MAX_TIMES = 5  # replaced samples listed by time; more are counted
 
 
-def _flag_times(path: Any, names: list[str]) -> dict[str, np.ndarray]:
+def _flag_times(path: Path, names: list[str]) -> dict[str, np.ndarray]:
     """Times (s) of the replaced samples of each channel, from the clean file (empty when it
     has no such column or cannot be read)."""
     import pyarrow.parquet as pq
@@ -67,13 +68,13 @@ def plain_reason(spec: CleaningSpec, times: np.ndarray | None) -> str:
                 "a gross error cannot be told from the signal"
             )
         return f"left as recorded: {spec.reason}"
-    count = 0 if times is None else int(times.size)
-    if count == 0:
+    if times is None or times.size == 0:
         return (
             f"ran, replaced nothing: no sample departed from the median of its window by more "
             f"than {spec.floor:.3g} (the level the channel's own noise reaches about once per "
             "record) while standing out from its two neighbours"
         )
+    count = int(times.size)
     each = "each" if count > 1 else "it"
     return (
         f"ran, replaced {count} sample{'s' if count > 1 else ''} {_times_text(times)} by the "

@@ -14,15 +14,20 @@ from typing import TYPE_CHECKING, Any
 from pipeline.report import cleaning_view, details, headline, model_view, sections, tables
 from pipeline.report import study as study_view
 from pipeline.report.adaptive import adaptive_section
-from pipeline.report.figure_files import read_campaign_figures, read_run_figures
+from pipeline.report.figure_files import CampaignFigures, read_campaign_figures, read_run_figures
 from pipeline.report.inputs import ReportInputs, load_inputs, run_origins, source_date_epoch
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from pipeline.config import Campaign
+    from pipeline.config_types import Channel
     from pipeline.layout import Layout
 
 
-def _summary(campaign: Campaign, metrics: Any, view: Any) -> dict[str, Any]:
+def _summary(
+    campaign: Campaign, metrics: pd.DataFrame | None, view: model_view.ModelView | None
+) -> dict[str, Any]:
     """The summary's statements, each from the same metrics row and rounding as Table 1."""
     best = []
     frames = tables.frame_rows(metrics, campaign)
@@ -61,7 +66,7 @@ def _summary(campaign: Campaign, metrics: Any, view: Any) -> dict[str, Any]:
     }
 
 
-def _channel_text(channel: Any) -> str:
+def _channel_text(channel: Channel) -> str:
     """A channel with its hardware settings where the campaign gives them."""
     parts = [channel.role]
     if channel.physical_channel:
@@ -149,7 +154,7 @@ def _derived_channels_text(campaign: Campaign) -> str:
     return "; ".join(parts)
 
 
-def _settings(campaign: Campaign, inputs: ReportInputs) -> list[tuple[str, str]]:
+def _settings(campaign: Campaign, inputs: ReportInputs) -> list[tuple[str, str | None]]:
     """The campaign's settings as given: no acquisition for recordings made elsewhere, no stand
     when nothing is simulated; processing settings the file leaves out are marked default."""
     acq, proc, stand = campaign.acquisition, campaign.processing, campaign.stand
@@ -217,7 +222,10 @@ def _number(context: dict[str, Any]) -> None:
 
 
 def _parts(
-    inputs: ReportInputs, run_figs: list[sections.RunFigures], frames: dict, kept: Any
+    inputs: ReportInputs,
+    run_figs: list[sections.RunFigures],
+    frames: dict[str, dict[str, Any]],
+    kept: CampaignFigures | None,
 ) -> dict[str, Any]:
     """Every figure and table after the summary, each built on its own (see ``safely``);
     ``kept``: the campaign figures drawn in their own step, or None."""

@@ -6,12 +6,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.report.tables import DASH, Cell, Table, num_cell, number, text_cell
 
+if TYPE_CHECKING:
+    import pandas as pd
 
-def _interval_rows(errors: Any) -> Any:
+    from pipeline.config_types import Stand
+    from pipeline.report.inputs import ReportInputs
+
+
+def _interval_rows(errors: pd.DataFrame | None) -> pd.DataFrame | None:
     """The per-interval rows of the process stage's error table (kind "interval")."""
     needed = {"run", "interval", "error_pct"}
     if errors is None or len(errors) == 0 or not needed <= set(errors.columns):
@@ -21,7 +27,9 @@ def _interval_rows(errors: Any) -> Any:
     return errors.sort_values(["run", "interval"], kind="stable") if len(errors) else None
 
 
-def error_table(errors: Any, run_order: list[str], frames: dict[str, Any]) -> Table | None:
+def error_table(
+    errors: pd.DataFrame | None, run_order: list[str], frames: dict[str, Any]
+) -> Table | None:
     """Runs as rows, successive intervals as columns (frame-amplitude error in percent), then
     the steady-state amplitude error and the waveform NRMSE from the metrics table."""
     rows_in = _interval_rows(errors)
@@ -63,7 +71,7 @@ def error_table(errors: Any, run_order: list[str], frames: dict[str, Any]) -> Ta
     return Table("errors", "Model-vs-experiment error", columns, rows, note)
 
 
-def _span_title(i: int, start: Any, stop: Any) -> str:
+def _span_title(i: int, start: object, stop: object) -> str:
     a, b = number(start), number(stop)
     if a is None or b is None:
         return f"Interval {i + 1} (%)"
@@ -77,25 +85,31 @@ def _fit_entries(doc: dict[str, Any]) -> list[tuple[str, Any, Any]]:
     set under ``stand``, the names fitted under ``fitted``, their standard uncertainties under
     ``uncertainty`` and derived quantities as ``{"value", "std"}`` under ``derived``.
     """
-    stand = doc.get("stand") if isinstance(doc.get("stand"), dict) else {}
-    sigmas = doc.get("uncertainty") if isinstance(doc.get("uncertainty"), dict) else {}
-    fitted = doc.get("fitted") if isinstance(doc.get("fitted"), list) else sorted(sigmas)
+    stand, sigmas, derived = (_table_of(doc, key) for key in ("stand", "uncertainty", "derived"))
+    listed = doc.get("fitted")
+    fitted = listed if isinstance(listed, list) else sorted(sigmas)
     out = [(str(k), stand.get(k), sigmas.get(k)) for k in fitted if k in stand]
-    derived = doc.get("derived") if isinstance(doc.get("derived"), dict) else {}
     for name, entry in derived.items():
         if isinstance(entry, dict):
             out.append((f"{name} (derived)", entry.get("value"), entry.get("std")))
     return out
 
 
-def fitted_table(doc: dict[str, Any] | None, stand: Any) -> Table | None:
-    """Fitted parameters with their standard uncertainties, beside the campaign's values."""
+def _table_of(doc: dict[str, Any], key: str) -> dict[str, Any]:
+    """A table of the document (empty when absent or not a table)."""
+    value = doc.get(key)
+    return value if isinstance(value, dict) else {}
+
+
+def fitted_table(doc: dict[str, Any] | None, stand: Stand | None) -> Table | None:
+    """Fitted parameters with their standard uncertainties, beside the campaign's values (a
+    dash where the campaign declares no ``[stand]``)."""
     if not doc:
         return None
     entries = _fit_entries(doc)
     if not entries:
         return None
-    nominal = asdict(stand)
+    nominal = asdict(stand) if stand is not None else {}
     rows = []
     for name, value, sigma in entries:
         value_text, sigma_text = with_uncertainty(value, sigma)
@@ -118,7 +132,7 @@ def fitted_table(doc: dict[str, Any] | None, stand: Any) -> Table | None:
     return Table("fit", "Fitted stand parameters", columns, rows, note.strip())
 
 
-def with_uncertainty(value: Any, sigma: Any) -> tuple[str, str]:
+def with_uncertainty(value: object, sigma: object) -> tuple[str, str]:
     """A value and its standard uncertainty as written in measurement reports: the
     uncertainty to two significant digits, the value to the same last decimal place
     (690.8780 and 0.0038; 3.54315e-04 and 2.8e-08)."""
@@ -136,12 +150,14 @@ def with_uncertainty(value: Any, sigma: Any) -> tuple[str, str]:
     return f"{round(x, -exponent):.{max(0, -exponent)}f}", u_text
 
 
-def _sig(value: Any) -> str:
+def _sig(value: object) -> str:
     x = number(value)
     return DASH if x is None else f"{x:.4g}"
 
 
-def pipeline_warnings(inputs: Any, frames: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+def pipeline_warnings(
+    inputs: ReportInputs, frames: dict[str, dict[str, Any]]
+) -> list[dict[str, Any]]:
     """The warnings met on the way, one entry per run and stage (recording, cleaning,
     simulation, processing), in campaign order: ``{"run", "stage", "messages": [(text,
     count)]}``. A message shown for an earlier stage of the run is not repeated; one met several
@@ -201,7 +217,7 @@ def _versions() -> dict[str, str]:
     return dict(sorted(out.items()))
 
 
-def raw_files_table(inputs: Any) -> Table:
+def raw_files_table(inputs: ReportInputs) -> Table:
     """Each raw file with its sha256 and where it came from."""
     rows = []
     for item in inputs.runs:
@@ -238,12 +254,13 @@ def _rate_cell(meta: dict[str, Any]) -> Cell:
 _MODEL_KEYS = ("equations", "solver", "method", "hold", "tolerance", "nonlinear", "pendulum")
 
 
-def solver_entries(inputs: Any) -> list[tuple[str, str]]:
+def solver_entries(inputs: ReportInputs) -> list[tuple[str, str]]:
     """The model settings recorded in the simulated runs' metadata (distinct values)."""
     seen: dict[str, list[str]] = {}
     for item in inputs.runs:
         meta = item.sim_meta or {}
-        model = dict(meta.get("model") if isinstance(meta.get("model"), dict) else meta)
+        settings = meta.get("model")
+        model = dict(settings if isinstance(settings, dict) else meta)
         origin = meta.get("parameters_source")
         if isinstance(origin, dict) and origin.get("source"):
             model["parameters"] = origin["source"]
@@ -256,7 +273,7 @@ def solver_entries(inputs: Any) -> list[tuple[str, str]]:
     return [(key, ", ".join(values)) for key, values in seen.items()]
 
 
-def provenance(inputs: Any) -> dict[str, Any]:
+def provenance(inputs: ReportInputs) -> dict[str, Any]:
     campaign = inputs.campaign
     return {
         "versions": _versions(),

@@ -132,7 +132,10 @@ def read_run_figures(campaign: Campaign, layout: Layout) -> dict[str, sections.R
 
 
 def campaign_figures(
-    inputs: ReportInputs, view: Any, frames: dict[str, Any], missing: list[str]
+    inputs: ReportInputs,
+    view: model_view.ModelView | None,
+    frames: dict[str, Any],
+    missing: list[str],
 ) -> dict[str, sections.FigureEntry | None]:
     """The figures drawn from the campaign tables and the model: the spectra and the response
     against length (None where there is nothing to draw; a failure is stated in ``missing``)."""

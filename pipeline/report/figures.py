@@ -6,14 +6,21 @@ SVG text comes from :mod:`pipeline.report.svg`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, ParamSpec
 
 import numpy as np
 
 from pipeline.report import signals
 from pipeline.report.svg import SVG_FONTTYPE
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from matplotlib.typing import ColorType, RcKeyType
+
+P = ParamSpec("P")
 
 WIDTH_IN = 6.7
 TABLE_COLOUR = "#7f7f7f"
@@ -21,7 +28,7 @@ FRAME_COLOUR = "#1f5fa8"
 SIM_COLOUR = "#d9661a"
 ACCEL = "Acceleration (m/s²)"
 TIME = "Time (s)"
-STYLE = {
+STYLE: dict[RcKeyType, Any] = {
     "font.family": "DejaVu Sans",
     "font.size": 8.5,
     "axes.titlesize": 9,
@@ -67,7 +74,7 @@ def new_figure(
     *,
     top_in: float = 0.32,
     bottom_in: float = 0.46,
-) -> tuple[Any, list[Any]]:
+) -> tuple[Figure, list[Axes]]:
     """A Figure with a row of axes, built without pyplot (no global state).
 
     Margins are fixed in inches (a constrained layout costs about 3x the drawing time), so every
@@ -83,7 +90,7 @@ def new_figure(
 
 
 def fit_margins(
-    fig: Any,
+    fig: Figure,
     nrows: int = 1,
     ncols: int = 1,
     *,
@@ -107,13 +114,13 @@ def fit_margins(
     )
 
 
-def _legend(ax: Any, **kwargs: Any) -> None:
+def _legend(ax: Axes, **kwargs: Any) -> None:
     """A legend when the axes hold labelled artists (matplotlib warns otherwise)."""
     if ax.get_legend_handles_labels()[0]:
         ax.legend(**kwargs)
 
 
-def envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> None:
+def envelope_band(ax: Axes, trace: Trace, colour: str, alpha: float = 0.85) -> None:
     """A filled min/max band for long signals, a peak-keeping line for short ones."""
     band = trace.band
     if band is None and trace.values.size >= BAND_MIN_SAMPLES:
@@ -129,7 +136,7 @@ def envelope_band(ax: Any, trace: Trace, colour: str, alpha: float = 0.85) -> No
 
 
 def _mark_activation(
-    ax: Any, activation_s: float | None, settling_time_s: float | None, line: bool = True
+    ax: Axes, activation_s: float | None, settling_time_s: float | None, line: bool = True
 ) -> None:
     """The activation (a dashed line, when ``line``) and the transient after it (shaded)."""
     if activation_s is None:
@@ -147,7 +154,9 @@ def _mark_activation(
         )
 
 
-def _detail(ax: Any, traces: Sequence[tuple[Trace | None, str]], span: tuple[float, float]) -> None:
+def _detail(
+    ax: Axes, traces: Sequence[tuple[Trace | None, str]], span: tuple[float, float]
+) -> None:
     for trace, colour in traces:
         if trace is not None:
             t, v = signals.window(trace.time_s, trace.values, *span)
@@ -164,7 +173,7 @@ def time_history_figure(
     transient_s: tuple[float, float] | None = None,
     steady_s: tuple[float, float] | None = None,
     activation_line: bool = True,
-) -> Any:
+) -> Figure:
     """Table and frame acceleration over the whole run (envelope) with the activation (a
     dashed line when ``activation_line``) and the transient marked, then the first seconds
     after activation and the last second in full detail (like the paper's Figs 5-8)."""
@@ -191,7 +200,7 @@ def time_history_figure(
     return fig
 
 
-def cable_length_figure(recorded: Trace, policy: str | None) -> Any:
+def cable_length_figure(recorded: Trace, policy: str | None) -> Figure:
     """A run's recorded cable length (cm) over time: what the length sensor saw the
     actuator produce while the run's policy (if any) retuned it."""
     fig, (ax,) = new_figure(1.9)
@@ -203,7 +212,7 @@ def cable_length_figure(recorded: Trace, policy: str | None) -> Any:
     return fig
 
 
-def line_colours(n: int) -> list[Any]:
+def line_colours(n: int) -> list[ColorType]:
     """Colours for n curves: the palette while it lasts; beyond it a sequential map in the
     curves' order (a length sweep reads from dark to light), so that no two curves share one."""
     if n <= len(PALETTE):
@@ -224,7 +233,7 @@ def spectra_figure(
     excitation_hz: float | None,
     ylabel: str = "Amplitude (m/s²)",
     origin: str = "measured",
-) -> Any:
+) -> Figure:
     """Left: the frame amplitude spectra per run (``origin``: measured, virtual stand); right,
     when there are model curves: the model's transmissibility per configuration, where the
     reference's single resonance splits into two with the damper. More curves than the palette
@@ -263,12 +272,14 @@ def spectra_figure(
 
 
 def length_figure(
-    measured: Sequence[tuple[float, ...]],
+    measured: Sequence[
+        tuple[float, float, float | None] | tuple[float, float, float | None, float | None]
+    ],
     curve: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     reference: tuple[float | None, float | None],
     tuned_length_m: float | None,
     origin: str = "measured",
-) -> Any:
+) -> Figure:
     """Transmissibility and reduction against pendulum length: the runs' points (length m,
     frame/table transmissibility, reduction %, and optionally the transmissibility's standard
     deviation, drawn as an error bar), the model over a fine grid, the design length.
@@ -319,7 +330,7 @@ def length_figure(
 REFERENCE_COLOUR = "#555555"
 
 
-def comparison_figure(pairs: Sequence[tuple[Trace, Trace]], detail_s: float | None) -> Any:
+def comparison_figure(pairs: Sequence[tuple[Trace, Trace]], detail_s: float | None) -> Figure:
     """Runs against their reference on shared axes, one row per run: the reference (grey)
     and the run (blue) frame acceleration over the whole run (a min/max envelope for long
     signals, every sample for short ones), and with ``detail_s`` the last seconds in full."""
@@ -338,7 +349,7 @@ def comparison_figure(pairs: Sequence[tuple[Trace, Trace]], detail_s: float | No
         ax.set_xlabel(TIME)
         _legend(ax, loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False, ncols=2,
                 borderaxespad=0.1)  # fmt: skip
-        if detail:
+        if detail_s is not None:
             ax_detail = axes[row, 1]
             end = max(float(reference.time_s[-1]), float(run.time_s[-1]))
             for trace, colour in ((reference, REFERENCE_COLOUR), (run, FRAME_COLOUR)):
@@ -354,7 +365,7 @@ def comparison_figure(pairs: Sequence[tuple[Trace, Trace]], detail_s: float | No
     return fig
 
 
-def overlay_row_figure(label: str, windows: Sequence[tuple[Trace, Trace]]) -> Any:
+def overlay_row_figure(label: str, windows: Sequence[tuple[Trace, Trace]]) -> Figure:
     """One run's row of the model-against-measurement figure: simulated over measured frame
     acceleration, one panel per window (just after activation, end of the run) on one scale;
     each pair is (measured, simulated), already cut. Rows are drawn one run at a time (in
@@ -378,7 +389,7 @@ def overlay_row_figure(label: str, windows: Sequence[tuple[Trace, Trace]]) -> An
     return fig
 
 
-def styled(builder: Any, *args: Any, **kwargs: Any) -> Any:
+def styled(builder: Callable[P, Figure], *args: P.args, **kwargs: P.kwargs) -> Figure:
     """Call a figure builder under the report's matplotlib style, then thin the ticks."""
     import matplotlib
 
@@ -388,17 +399,17 @@ def styled(builder: Any, *args: Any, **kwargs: Any) -> Any:
     with matplotlib.rc_context(STYLE):
         fig = builder(*args, **kwargs)
         for ax in fig.axes:
-            _thin_ticks(ax)
+            _thin_ticks(ax, fig)
     return fig
 
 
-def _thin_ticks(ax: Any) -> None:
+def _thin_ticks(ax: Axes, fig: Figure) -> None:
     """At most about five labelled ticks per axis and no minor ticks: as readable, and tick
     labels are most of the drawing time and of the SVG's text."""
     from matplotlib.ticker import LogLocator, MaxNLocator, NullLocator
 
     box = ax.get_position()
-    width_in, height_in = ax.figure.get_size_inches()
+    width_in, height_in = fig.get_size_inches()
     sizes = (box.width * width_in, box.height * height_in)
     for axis, scale, size_in in zip(
         (ax.xaxis, ax.yaxis), (ax.get_xscale(), ax.get_yscale()), sizes, strict=True

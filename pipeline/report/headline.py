@@ -24,6 +24,8 @@ from pipeline.report.tables import (
 )
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from pipeline.config import Campaign, Run
 
 # (metrics column, what it measures, the direction a good damper moves it)
@@ -102,7 +104,7 @@ def headline_of(row: dict[str, Any], column: str) -> Headline | None:
     return None
 
 
-def _pm(value: Any, std: Any, digits: int) -> Cell:
+def _pm(value: object, std: object, digits: int) -> Cell:
     """A value with its standard deviation (or range) as "0.85 ± 0.02"; a dash when absent."""
     x, s = number(value), number(std)
     if x is None:
@@ -151,7 +153,7 @@ def _columns(campaign: Campaign) -> list[tuple[str, Any, str]]:
             return lambda run, f, t: num_cell(f.get(column), digits)
         return lambda run, f, t: _pm(f.get(column), f.get(std), digits)
 
-    def excitation(run: Run, f: dict, t: dict) -> Cell:
+    def excitation(run: Run, f: dict[str, Any], t: dict[str, Any]) -> Cell:
         return num_cell(_measured_hz(f, t), 3)
 
     out = [
@@ -168,7 +170,9 @@ def _columns(campaign: Campaign) -> list[tuple[str, Any, str]]:
     return out
 
 
-def _shown(campaign: Campaign, when: str, frames: dict[str, dict[str, Any]], tables: dict) -> bool:
+def _shown(
+    campaign: Campaign, when: str, frames: dict[str, dict[str, Any]], tables: dict[str, Any]
+) -> bool:
     if when == "always":
         return True
     if when == "setting":
@@ -182,7 +186,9 @@ def _shown(campaign: Campaign, when: str, frames: dict[str, dict[str, Any]], tab
     return any(number(row.get(when)) is not None for row in frames.values())
 
 
-def headline_table(campaign: Campaign, metrics: Any, origin: str = "measured") -> Table:
+def headline_table(
+    campaign: Campaign, metrics: pd.DataFrame | None, origin: str = "measured"
+) -> Table:
     """One row per run: the setting and the frame's metrics against the reference, with only
     the columns that apply to the campaign (a column no run has a value in is left out);
     ``origin`` says where the data come from (measured, virtual stand)."""
@@ -225,7 +231,7 @@ def _note(titles: list[str], origin: str = "measured") -> str:
     return " ".join(parts)
 
 
-def comparisons(campaign: Campaign, metrics: Any) -> list[dict[str, Any]]:
+def comparisons(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[str, Any]]:
     """The runs with a reference and a headline change against it, for the summary (runs
     with a length are the best-length statements instead)."""
     frames = frame_rows(metrics, campaign)
@@ -291,23 +297,23 @@ def damping_evidence(row: dict[str, Any], ref_row: dict[str, Any]) -> tuple[bool
     return False, " and ".join(notes) + ": these records show no clear change in damping"
 
 
-def expected_table(campaign: Campaign, metrics: Any, origin: str) -> Table | None:
+def expected_table(campaign: Campaign, metrics: pd.DataFrame | None, origin: str) -> Table | None:
     """The runs' peaks beside the expected values the campaign gives (``expected_peak_m_s2``,
     e.g. a paper's measurements), with the difference in percent. ``origin``: what aptmd's
     values are ("measured", "virtual stand")."""
-    runs = [r for r in campaign.runs if r.expected_peak_m_s2 is not None]
+    runs = [(r, r.expected_peak_m_s2) for r in campaign.runs if r.expected_peak_m_s2 is not None]
     if not runs:
         return None
     frames = frame_rows(metrics, campaign)
     rows = []
-    for run in runs:
+    for run, expected in runs:
         peak = number(frames.get(run.id, {}).get("peak_m_s2"))
-        diff = None if peak is None else 100.0 * (peak / run.expected_peak_m_s2 - 1.0)
+        diff = None if peak is None else 100.0 * (peak / expected - 1.0)
         rows.append(
             [
                 text_cell(run.id),
                 text_cell(setting_text(run)),
-                num_cell(run.expected_peak_m_s2, 2),
+                num_cell(expected, 2),
                 text_cell(run.expected_note or None),
                 num_cell(peak, 2),
                 num_cell(diff, 1),

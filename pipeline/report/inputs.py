@@ -20,8 +20,12 @@ from pipeline.integrity import DERIVED_FIX
 from pipeline.store import sha256_file
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from pipeline.config import Campaign, Run
     from pipeline.layout import Layout
+    from pipeline.report.signals import Reduction
+    from pipeline.store import RawRun
 
 
 @dataclass
@@ -55,9 +59,9 @@ class ReportInputs:
     campaign: Campaign
     layout: Layout
     runs: list[RunInputs]
-    metrics: Any = None
-    errors: Any = None
-    spectra: Any = None
+    metrics: pd.DataFrame | None = None
+    errors: pd.DataFrame | None = None
+    spectra: pd.DataFrame | None = None
     fitted: dict[str, Any] | None = None
     study_files: list[Path] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
@@ -147,7 +151,7 @@ def run_inputs(
     return item
 
 
-def _table(path: Path, missing: list[str], what: str, fix: str) -> Any:
+def _table(path: Path, missing: list[str], what: str, fix: str) -> pd.DataFrame | None:
     from pipeline.store import read_table
 
     if not path.exists():
@@ -212,7 +216,7 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
         folder = layout.study_dir(cid, "activation")
         inputs.study_files = sorted(folder.rglob("*.parquet")) if folder.is_dir() else []
     for item in runs:
-        if not item.has_raw:
+        if item.raw_meta is None:
             inputs.missing.append(f"Run {item.run.id}: no recording in raw/ yet.")
         elif item.raw_meta.get("gaps"):
             gaps = item.raw_meta["gaps"]
@@ -237,7 +241,7 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
     return inputs
 
 
-def read_signals(path: Path, names: list[str]) -> Any:
+def read_signals(path: Path, names: list[str]) -> RawRun | None:
     """Read the given columns of a run file (those present); None when it cannot be read."""
     from pipeline.store import read_raw_run, read_run_schema
 
@@ -250,7 +254,7 @@ def read_signals(path: Path, names: list[str]) -> Any:
 
 def read_reduced(
     path: Path, names: list[str], spans: list[tuple[float, float]], n_bins: int, keep_all_below: int
-) -> dict[str, Any] | None:
+) -> dict[str, Reduction] | None:
     """The given columns of a run file (those present) reduced in one pass over its row
     groups (:class:`~pipeline.report.signals.Reduction`); None when it cannot be read."""
     from pipeline.report.signals import Reduction

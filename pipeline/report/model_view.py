@@ -16,7 +16,11 @@ from pipeline.report.sections import FigureEntry, plain, render
 from pipeline.report.tables import frame_rows, number, table_rows
 
 if TYPE_CHECKING:
-    from pipeline.config import Campaign
+    import pandas as pd
+
+    from pipeline.arrays import ComplexArray
+    from pipeline.config import Campaign, Run
+    from pipeline.model import StandParameters
 
 LENGTH_POINTS = 400
 FREQUENCY_POINTS = 1200
@@ -26,9 +30,9 @@ FREQUENCY_POINTS = 1200
 class ModelView:
     """The stand parameters used for the model curves and where they came from."""
 
-    params: Any
+    params: StandParameters
     source: str
-    transmissibility: Callable[..., Any]
+    transmissibility: Callable[..., ComplexArray]  # pipeline.model.transmissibility
     tuned_length_m: float | None
 
 
@@ -70,16 +74,16 @@ def _fitted_values(doc: dict[str, Any] | None, known: dict[str, Any]) -> dict[st
     return {k: v for k, v in out.items() if v is not None}
 
 
-def _excitation_hz(campaign: Campaign, runs: list[Any], tables: dict[str, Any]) -> float | None:
-    measured = [number(tables.get(r.id, {}).get("excitation_hz_measured")) for r in runs]
-    measured = [m for m in measured if m is not None]
+def _excitation_hz(campaign: Campaign, runs: list[Run], tables: dict[str, Any]) -> float | None:
+    found = [number(tables.get(r.id, {}).get("excitation_hz_measured")) for r in runs]
+    measured = [m for m in found if m is not None]
     if measured:
         return float(np.median(measured))
     nominal = [r.excitation_hz for r in runs if r.excitation_hz]
     return float(np.median(nominal)) if nominal else None
 
 
-def main_group(campaign: Campaign) -> list[Any]:
+def main_group(campaign: Campaign) -> list[Run]:
     """The damper runs at the most common nominal excitation frequency (and their reference)."""
     free = [r for r in campaign.runs if r.pendulum == "free" and r.length_m is not None]
     if not free:
@@ -89,13 +93,22 @@ def main_group(campaign: Campaign) -> list[Any]:
     return [r for r in free if r.excitation_hz == common]
 
 
-def _reference(campaign: Campaign, group: list[Any]) -> Any:
+def _length_m(run: Run) -> float:
+    """A main-group run's cable length (each has one: :func:`main_group`)."""
+    assert run.length_m is not None
+    return run.length_m
+
+
+def _reference(campaign: Campaign, group: list[Run]) -> Run | None:
     refs = [r.reference for r in group if r.reference]
     return campaign.run(max(set(refs), key=refs.count)) if refs else None
 
 
 def length_entry(
-    campaign: Campaign, metrics: Any, view: ModelView | None, origin: str = "measured"
+    campaign: Campaign,
+    metrics: pd.DataFrame | None,
+    view: ModelView | None,
+    origin: str = "measured",
 ) -> FigureEntry | None:
     """Frame/table transmissibility (± its standard deviation) and steady reduction against
     length: the runs' points (``origin``: measured, virtual stand), the model over a fine
@@ -106,14 +119,15 @@ def length_entry(
     frames, tables = frame_rows(metrics, campaign), table_rows(metrics)
     ref = _reference(campaign, group)
     measured = []
-    for run in sorted(group, key=lambda r: r.length_m):
+    for run in sorted(group, key=_length_m):
         row = frames.get(run.id, {})
         trans = number(row.get("transmissibility"))
         if trans is not None:
             std = number(row.get("transmissibility_std"))
-            measured.append((run.length_m, trans, number(row.get("reduction_steady_pct")), std))
+            measured.append((_length_m(run), trans, number(row.get("reduction_steady_pct")), std))
     ref_measured = number(frames.get(ref.id, {}).get("transmissibility")) if ref else None
-    curve, ref_model, f_hz = None, None, _excitation_hz(campaign, group + [ref] * bool(ref), tables)
+    f_hz = _excitation_hz(campaign, group + ([ref] if ref else []), tables)
+    curve, ref_model = None, None
     if view is not None and f_hz is not None:
         curve, ref_model = _length_curve(view, group, ref, f_hz)
     if not measured and curve is None:
@@ -131,9 +145,9 @@ def length_entry(
 
 
 def _length_curve(
-    view: ModelView, group: list[Any], ref: Any, f_hz: float
+    view: ModelView, group: list[Run], ref: Run | None, f_hz: float
 ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], float | None]:
-    lengths = [r.length_m for r in group] + ([view.tuned_length_m] if view.tuned_length_m else [])
+    lengths = [_length_m(r) for r in group] + ([view.tuned_length_m] if view.tuned_length_m else [])
     grid = np.linspace(0.5 * min(lengths), 1.5 * max(lengths), LENGTH_POINTS)
     trans = np.array([abs(view.transmissibility(view.params, L, f_hz)[0]) for L in grid])
     ref_trans = None
@@ -147,7 +161,7 @@ def _length_curve(
 
 
 def _length_caption(
-    view: ModelView | None, f_hz: float | None, ref: Any, origin: str, bars: bool
+    view: ModelView | None, f_hz: float | None, ref: Run | None, origin: str, bars: bool
 ) -> str:
     of = "from the virtual stand" if origin == "virtual stand" else origin
     text = (
@@ -182,7 +196,11 @@ def transmissibility_curves(
         if (mode == "free" and run.length_m is None) or key in seen:
             continue
         seen.add(key)
-        label = mode if mode != "free" else f"l = {100 * run.length_m:g} cm"
+        label = (
+            f"l = {100 * run.length_m:g} cm"
+            if mode == "free" and run.length_m is not None
+            else mode
+        )
         t = view.transmissibility(view.params, run.length_m, f, pendulum=mode)
         curves.append((key, label, f, np.abs(t)))
     curves.sort(key=lambda c: (c[0][0] == "free", c[0][1] or 0.0))
@@ -195,4 +213,5 @@ def transmissibility_curves(
 
 def _frame_hz(campaign: Campaign) -> float:
     stand = campaign.stand
+    assert stand is not None  # a model view exists for a campaign with [stand] only
     return float(np.sqrt(stand.frame_stiffness_n_per_m / stand.frame_mass_kg) / (2 * np.pi))

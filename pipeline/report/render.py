@@ -18,14 +18,17 @@ import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.report.svg import SVG_NS
+
+if TYPE_CHECKING:
+    import jinja2
 
 TEMPLATES = Path(__file__).with_name("templates")
 
 
-def environment() -> Any:
+def environment() -> jinja2.Environment:
     """The Jinja2 environment: autoescaping everywhere, strict undefined, stable whitespace."""
     import jinja2
 
@@ -43,7 +46,8 @@ def environment() -> Any:
 
 def render_html(context: dict[str, Any]) -> str:
     """The report as one self-contained HTML document."""
-    return environment().get_template("report.html.j2").render(**context)
+    html: str = environment().get_template("report.html.j2").render(**context)
+    return html
 
 
 _INLINE_SVG = re.compile(r"<svg\b.*?</svg>", re.DOTALL)
@@ -110,12 +114,13 @@ def render_pdf(html: str) -> bytes:
         fonts = FontConfiguration()
         faces = weasyprint.CSS(string=font_face_css(), font_config=fonts, url_fetcher=fetcher)
         document = weasyprint.HTML(string=print_html(html), url_fetcher=fetcher, base_url=None)
-        return document.write_pdf(
+        pdf: bytes = document.write_pdf(
             stylesheets=[faces],
             font_config=fonts,
             pdf_identifier=identifier,
             uncompressed_pdf=False,
         )
+        return pdf
 
 
 NO_PANGO = (

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 
@@ -19,7 +20,13 @@ from pipeline.report.tables import number
 from pipeline.store import run_time_bounds
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
     from pipeline.config import Campaign, Run
+
+P = ParamSpec("P")
+T = TypeVar("T")
 
 DETAIL_S = 1.0
 TRANSIENT_MIN_S = 2.0
@@ -43,7 +50,7 @@ def plain(text: str) -> str:
     return text.replace("$", r"\$")
 
 
-def _label(ax: Any, which: str) -> str:
+def _label(ax: Axes, which: str) -> str:
     """The axes' label, or that of an axes sharing the axis (stacked rows, side-by-side
     panels on one scale), where the label is written once."""
     own = ax.get_xlabel() if which == "x" else ax.get_ylabel()
@@ -54,14 +61,14 @@ def _label(ax: Any, which: str) -> str:
     return next((text for text in labels if text), "")
 
 
-def render(key: str, title: str, caption: str, fig: Any) -> FigureEntry:
+def render(key: str, title: str, caption: str, fig: Figure) -> FigureEntry:
     labels = [(_label(ax, "x"), _label(ax, "y")) for ax in fig.axes]
     return FigureEntry(key, title, caption, figure_svg(fig, key), axis_labels=labels)
 
 
 def safely(
-    missing: list[str], what: str, build: Callable[..., Any], *args: Any, **kwargs: Any
-) -> Any:
+    missing: list[str], what: str, build: Callable[P, T], *args: P.args, **kwargs: P.kwargs
+) -> T | None:
     """Build one part of the report; a failure becomes a statement in the report, not a crash
     (the rest of the report is still worth having)."""
     try:
@@ -71,7 +78,7 @@ def safely(
         return None
 
 
-def _setting_suffix(run: Any) -> str:
+def _setting_suffix(run: Run) -> str:
     from pipeline.report.headline import setting_text
 
     text = setting_text(run)
@@ -108,7 +115,7 @@ def run_label(run: Run) -> str:
 
 
 def _traces(
-    campaign: Campaign, path: Any, spans: list[tuple[float, float]], origin: str = ""
+    campaign: Campaign, path: Path, spans: list[tuple[float, float]], origin: str = ""
 ) -> tuple[fg.Trace | None, fg.Trace | None]:
     """The table and frame signals of a run file, reduced in one pass: the envelope of the
     whole run and the samples inside ``spans`` (or, for a short run, all of them)."""
@@ -130,7 +137,7 @@ def _traces(
 LENGTH_POINTS = 2000  # a cable length is slow: this many samples draw it faithfully
 
 
-def _length_entry(campaign: Any, run: Any, path: Any, origin: str) -> FigureEntry | None:
+def _length_entry(campaign: Campaign, run: Run, path: Path, origin: str) -> FigureEntry | None:
     """The figure of a run's recorded cable length, when it has a length channel whose
     length moved (by more than the still-cable tolerance of the matching case)."""
     import pyarrow.parquet as pq
@@ -201,7 +208,7 @@ def reduce_run(campaign: Campaign, item: RunInputs, settling_s: float | None) ->
     return out
 
 
-def _signal_kind(item: RunInputs, path: Any) -> str:
+def _signal_kind(item: RunInputs, path: Path) -> str:
     """What the drawn signal is: raw, cleaned, or passed through unchanged by the cleaning
     (the specs the process stage stored in the clean file say which)."""
     if path != item.clean_path:
@@ -218,7 +225,7 @@ def _time_history_caption(
     frame: fg.Trace | None,
     settling_s: float | None,
     released: bool,
-    path: Any,
+    path: Path,
 ) -> str:
     """What the time-history figure draws: its channels, how, and the marks on it."""
     run = item.run
@@ -337,8 +344,8 @@ def _peaks_text(campaign: Campaign, frames: dict[str, Any]) -> str:
     parts = []
     for run in campaign.runs:
         row = frames.get(run.id, {})
-        peaks = [number(row.get(k)) for k in ("psd_peak_1_hz", "psd_peak_2_hz")]
-        peaks = sorted(p for p in peaks if p is not None)
+        found = [number(row.get(k)) for k in ("psd_peak_1_hz", "psd_peak_2_hz")]
+        peaks = sorted(p for p in found if p is not None)
         if peaks:
             parts.append(f"{run.id} " + " and ".join(f"{p:.2f}" for p in peaks) + " Hz")
     split = any(" and " in p for p in parts)
@@ -401,7 +408,9 @@ def comparison_entry(campaign: Campaign, runs: list[RunFigures]) -> FigureEntry 
     by_id = {r.run_id: r for r in runs}
     pairs, names = [], []
     for run in campaign.runs:
-        mine, ref = by_id.get(run.id), by_id.get(run.reference or "")
+        if run.reference is None:
+            continue
+        mine, ref = by_id.get(run.id), by_id.get(run.reference)
         if mine is None or ref is None or mine.frame is None or ref.frame is None:
             continue
         reference = campaign.run(run.reference)

@@ -162,4 +162,5 @@ class Reduction:
         """The kept samples, in time order: times and values."""
         if not self._kept:
             return np.zeros(0), np.zeros(0)
-        return tuple(np.concatenate(parts) for parts in zip(*self._kept, strict=True))  # type: ignore[return-value]
+        times, values = zip(*self._kept, strict=True)
+        return np.concatenate(times), np.concatenate(values)

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config_types import Study
 from pipeline.errors import DataError
 from pipeline.report import figures as fg
 from pipeline.report import signals, study_figures
@@ -105,7 +106,8 @@ def study_entries(inputs: ReportInputs) -> list[FigureEntry]:
     entries = []
     for index in sorted({c.index for c in cases}):
         group = [c for c in cases if c.index == index]
-        study = inputs.campaign.studies[index] if index < len(inputs.campaign.studies) else None
+        listed = inputs.campaign.studies[index] if index < len(inputs.campaign.studies) else None
+        study = listed if isinstance(listed, Study) else None  # the activation study written
         what = (
             f"l = {100 * study.length_m:g} cm at {study.excitation_hz:g} Hz, damper inactive (no "
             "pendulum mass) until t0, then released"

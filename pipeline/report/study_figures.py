@@ -4,7 +4,7 @@ time and their amplitude spectra (the shared drawing helpers: :mod:`pipeline.rep
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,8 +21,11 @@ from pipeline.report.figures import (
     new_figure,
 )
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
-def activation_figure(cases: Sequence[Trace], activation_s: Sequence[float]) -> Any:
+
+def activation_figure(cases: Sequence[Trace], activation_s: Sequence[float]) -> Figure:
     """The activation-time study: frame acceleration for each activation time (envelopes),
     one row each on a shared scale, the activation time dashed."""
     from matplotlib.figure import Figure
@@ -42,14 +45,14 @@ def activation_figure(cases: Sequence[Trace], activation_s: Sequence[float]) -> 
 
 def activation_spectra_figure(
     spectra: Sequence[tuple[str, np.ndarray, np.ndarray]], excitation_hz: float | None = None
-) -> Any:
+) -> Figure:
     """Frame amplitude spectra of the activation study, one line per activation time: on a
     log scale over the whole band (left), on a linear scale around the excitation (right)."""
     fig, (ax, ax_zoom) = new_figure(2.7, 2, top_in=0.5)
     top = max((float(np.max(a)) for _, _, a in spectra if len(a)), default=1.0)
     span = (0.96 * excitation_hz, 1.04 * excitation_hz) if excitation_hz else None
     for i, (label, f, a) in enumerate(spectra):
-        style = {"color": PALETTE[i % len(PALETTE)], "linestyle": LINESTYLES[i % 4]}
+        style: dict[str, Any] = {"color": PALETTE[i % len(PALETTE)], "linestyle": LINESTYLES[i % 4]}
         floor = np.maximum(a, top * 1e-10)
         ax.semilogy(*signals.envelope_line(f, floor, SPECTRUM_BINS), label=label, **style)
         near = slice(None) if span is None else (f >= span[0]) & (f <= span[1])

@@ -9,7 +9,12 @@ from __future__ import annotations
 
 import io
 import re
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import xml.etree.ElementTree as ET
+
+    from matplotlib.figure import Figure
 
 SVG_FONTTYPE = "none"  # text stays text: searchable, and 3x faster in WeasyPrint than glyph paths
 SVG_NS = "http://www.w3.org/2000/svg"
@@ -45,7 +50,7 @@ def _round_number(token: str) -> str:
     return "0" if text in ("-0", "") else text
 
 
-def figure_svg(fig: Any, prefix: str) -> str:
+def figure_svg(fig: Figure, prefix: str) -> str:
     """The figure as deterministic inline SVG (no XML prolog, no date, ids prefixed)."""
     import matplotlib
 
@@ -70,8 +75,8 @@ def _without_bare_groups(svg: str) -> str:
     root = ET.fromstring(svg)
     group = f"{{{SVG_NS}}}g"
 
-    def splice(element: Any) -> None:
-        children = []
+    def splice(element: ET.Element) -> None:
+        children: list[ET.Element] = []
         for child in element:
             splice(child)
             if child.tag == group and set(child.attrib) <= {"id"}:

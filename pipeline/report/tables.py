@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, SupportsFloat, SupportsIndex
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from pipeline.config import Campaign
 
 DASH = "–"
@@ -35,9 +37,11 @@ class Table:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def number(value: Any) -> float | None:
+def number(value: object) -> float | None:
     """A finite float, or None for missing, NaN, NA and non-numbers."""
     if value is None or isinstance(value, bool | str):
+        return None
+    if not isinstance(value, SupportsFloat | SupportsIndex):  # pandas's NA among others
         return None
     try:
         out = float(value)
@@ -46,22 +50,22 @@ def number(value: Any) -> float | None:
     return out if math.isfinite(out) else None
 
 
-def fmt(value: Any, digits: int = 2, scale: float = 1.0) -> str:
+def fmt(value: object, digits: int = 2, scale: float = 1.0) -> str:
     """Fixed-point text with ``digits`` decimals (after ``scale``), or a dash."""
     x = number(value)
     return DASH if x is None else f"{x * scale:.{digits}f}"
 
 
-def num_cell(value: Any, digits: int = 2, scale: float = 1.0) -> Cell:
+def num_cell(value: object, digits: int = 2, scale: float = 1.0) -> Cell:
     x = number(value)
     return Cell(fmt(x, digits, scale), x, numeric=True)
 
 
-def text_cell(text: Any) -> Cell:
+def text_cell(text: object) -> Cell:
     return Cell(DASH if text is None or text == "" else str(text))
 
 
-def frame_rows(metrics: Any, campaign: Campaign) -> dict[str, dict[str, Any]]:
+def frame_rows(metrics: pd.DataFrame | None, campaign: Campaign) -> dict[str, dict[str, Any]]:
     """The metrics table's frame-channel row of each run, as plain dicts keyed by run id."""
     if metrics is None or "run" not in metrics.columns:
         return {}
@@ -73,7 +77,7 @@ def frame_rows(metrics: Any, campaign: Campaign) -> dict[str, dict[str, Any]]:
     return {str(r["run"]): r for r in rows.to_dict("records")}
 
 
-def table_rows(metrics: Any) -> dict[str, dict[str, Any]]:
+def table_rows(metrics: pd.DataFrame | None) -> dict[str, dict[str, Any]]:
     """The metrics table's table-channel row of each run (the excitation)."""
     if metrics is None or "role" not in metrics.columns or "run" not in metrics.columns:
         return {}
@@ -81,7 +85,7 @@ def table_rows(metrics: Any) -> dict[str, dict[str, Any]]:
     return {str(r["run"]): r for r in rows.to_dict("records")}
 
 
-def best_lengths(campaign: Campaign, metrics: Any) -> list[dict[str, Any]]:
+def best_lengths(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[str, Any]]:
     """Per nominal excitation frequency, the fixed-length damper run with the largest headline
     reduction (:func:`pipeline.report.headline.headline_reduction`: steady, else peak, ...);
     runs with a policy are not fixed lengths."""
@@ -110,25 +114,25 @@ def best_lengths(campaign: Campaign, metrics: Any) -> list[dict[str, Any]]:
     return [best[k] for k in sorted(best, key=lambda k: (k is None, k or 0.0))]
 
 
-def transient_summary(campaign: Campaign, metrics: Any) -> dict[str, Any] | None:
+def transient_summary(campaign: Campaign, metrics: pd.DataFrame | None) -> dict[str, Any] | None:
     """The longest transient (settling) time among the damper runs."""
     frames = frame_rows(metrics, campaign)
-    times = [
+    found = [
         (number(frames[r.id].get("settling_time_s")), r)
         for r in campaign.runs
         if r.id in frames and r.pendulum == "free" and r.length_m is not None
     ]
-    unsettled = [r.id for t, r in times if t is None]
-    times = [(t, r) for t, r in times if t is not None]
+    unsettled = [r.id for t, r in found if t is None]
+    times = [(t, r) for t, r in found if t is not None]
     if not times:
         return None
     worst = max(times, key=lambda item: item[0])
-    refs = [
+    ref_times = [
         number(frames[r.id].get("settling_time_s"))
         for r in campaign.runs
         if r.id in frames and r.pendulum in ("absent", "locked")
     ]
-    refs = [t for t in refs if t is not None]
+    refs = [t for t in ref_times if t is not None]
     return {
         "max_s": worst[0],
         "run": worst[1],
@@ -138,10 +142,10 @@ def transient_summary(campaign: Campaign, metrics: Any) -> dict[str, Any] | None
     }
 
 
-def model_error_summary(campaign: Campaign, metrics: Any) -> dict[str, Any] | None:
+def model_error_summary(campaign: Campaign, metrics: pd.DataFrame | None) -> dict[str, Any] | None:
     frames = frame_rows(metrics, campaign)
-    errors = [number(r.get("model_error_pct")) for r in frames.values()]
-    errors = sorted(e for e in errors if e is not None)
+    found = [number(r.get("model_error_pct")) for r in frames.values()]
+    errors = sorted(e for e in found if e is not None)
     if not errors:
         return None
     middle = len(errors) // 2

@@ -94,7 +94,7 @@ def url_fetcher() -> Any:
 
     allowed = {path.as_uri(): path for path in font_files()}
 
-    class ReportFetcher(URLFetcher):
+    class ReportFetcher(URLFetcher):  # type: ignore[misc]  # WeasyPrint ships no type hints
         def fetch(self, url: str, headers: Any = None) -> Any:
             if url in allowed:
                 return URLFetcherResponse(url, body=allowed[url].read_bytes())
