@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -179,7 +180,7 @@ OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual", "acquisition.a
 DERIVED_DEFAULTS = {"campaign.title"}
 
 # the items of list keys, which the loader checks itself (not through Section rules)
-LIST_ITEMS = {
+LIST_ITEMS: dict[tuple[str, str | None], dict[str, Any]] = {
     ("studies.activation_s", "activation"): {"type": "number", "minimum": 0},
     ("studies.policies", "adaptive"): {"enum": list(POLICIES)},
     ("studies.fixed_lengths_m", "adaptive"): {"type": "number", "exclusiveMinimum": 0},
@@ -251,7 +252,7 @@ def _trace(study_kind: str) -> list[Key]:
     seen: dict[tuple[str, str], Key] = {}
     original = Section.get
 
-    def recording(section: Any, name: str, kind: str, default: Any = ..., **rules: Any) -> Any:
+    def recording(section: Section, name: str, kind: str, default: Any = ..., **rules: Any) -> Any:
         table = _table_of(section.key)
         dotted = f"{table}.{name}" if table else name
         variant = study_kind if table.startswith("studies") else None
@@ -268,7 +269,7 @@ def _trace(study_kind: str) -> list[Key]:
         path.write_text("", encoding="utf-8")
         with (
             mock.patch.object(Section, "get", recording),
-            mock.patch.object(config.tomllib, "loads", lambda _text: doc),
+            mock.patch.object(tomllib, "loads", lambda _text: doc),  # the loader's parser
         ):
             while True:
                 asked = len(seen), json.dumps(doc, sort_keys=True, default=str)
@@ -364,7 +365,11 @@ def json_schema() -> dict[str, Any]:
             owner = tables[(parent, variant if parent.startswith("studies") else None)]
             _nest(owner["properties"][child], body)
         if name == "studies":
-            bodies = {v: {k: x for k, x in b.items() if k != "type"} for v, b in variants.items()}
+            bodies = {  # a study's keys carry its kind
+                v: {k: x for k, x in b.items() if k != "type"}
+                for v, b in variants.items()
+                if v is not None
+            }
             tables[("", None)]["properties"]["studies"]["items"] = {
                 "type": "object",
                 "required": ["kind"],

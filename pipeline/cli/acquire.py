@@ -13,7 +13,13 @@ from pipeline.cli.app import app, state
 from pipeline.errors import AptmdError
 
 if TYPE_CHECKING:
+    from rich.console import Group
+
+    from pipeline.acquire.base import Chunk, RunSource
+    from pipeline.acquire.recorder import RecordResult
+    from pipeline.cli.app import State
     from pipeline.config import Run
+    from pipeline.stages.acquire import LiveStats
 
 
 class Backend(StrEnum):
@@ -24,14 +30,15 @@ class Backend(StrEnum):
 class RichRunDisplay:
     """A live Rich panel for one run: progress, samples, peak and RMS per channel, clipping."""
 
-    def __init__(self, run: Run, source: Any) -> None:
+    def __init__(self, run: Run, source: RunSource) -> None:
         from rich.console import Console
 
         self.run, self.source = run, source
         self.names = [c.name for c in source.channels]
         self.console = Console(stderr=True)
         self.total_s = source.total_samples / source.actual_rate_hz
-        self.samples, self.stats = 0, None
+        self.samples = 0
+        self.stats: LiveStats | None = None
         self.t0 = time.monotonic()
         self.last_draw = 0.0
 
@@ -46,14 +53,14 @@ class RichRunDisplay:
         self.live.update(self._render())
         self.live.__exit__(None, None, None)
 
-    def update(self, chunk: Any, samples: int, stats: Any) -> None:
+    def update(self, chunk: Chunk, samples: int, stats: LiveStats) -> None:
         self.samples, self.stats = samples, stats
         now = time.monotonic()
         if now - self.last_draw >= 0.2:
             self.last_draw = now
             self.live.update(self._render())
 
-    def _render(self) -> Any:
+    def _render(self) -> Group:
         from rich.console import Group
         from rich.progress_bar import ProgressBar
         from rich.table import Table
@@ -102,7 +109,7 @@ def _confirmer(yes: bool) -> Any:
     return confirm
 
 
-def _report(st: Any, result: Any) -> None:
+def _report(st: State, result: RecordResult) -> None:
     where = f" -> {result.path}" if result.path is not None else ""
     st.info(f"{result.run_id}: {result.status}, {result.samples:,} samples per channel{where}")
     for warning in result.warnings:

@@ -16,14 +16,23 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
-import click
 import typer
 from typer.core import TyperArgument, TyperGroup, TyperOption
 
 from pipeline.errors import AptmdError, os_error_message
 from pipeline.stages.worker import STOPS
+
+if TYPE_CHECKING:
+    from types import FrameType
+
+    # Typer (0.29) vendors Click as typer._click and passes its classes, not the click
+    # package's: contexts, commands, parameters and help formatters are typer._click's.
+    from typer import _click
+
+    from pipeline.config import Campaign
+    from pipeline.layout import Layout
 
 COMMAND_ORDER = (
     "acquire",
@@ -54,7 +63,7 @@ def sigterm_stops() -> Iterator[None]:
     """Within this block a stop signal raises ``Terminated``, so that clean-up code runs (only
     the main thread can handle signals; elsewhere this does nothing)."""
 
-    def handler(signum: int, _frame: Any) -> None:
+    def handler(signum: int, _frame: FrameType | None) -> None:
         raise Terminated(signum)
 
     if threading.current_thread() is not threading.main_thread():
@@ -72,9 +81,9 @@ _CLICK_TYPES = {"str": "TEXT", "int": "INTEGER", "float": "FLOAT", "bool": "BOOL
                 "dir": "DIRECTORY", "file": "FILE", "path": "PATH"}  # fmt: skip
 
 
-def _click_type(param: Any, ctx: Any) -> str:
+def _click_type(param: TyperOption | TyperArgument, ctx: _click.Context) -> str:
     """A parameter's value as Click names it (TEXT, FLOAT, INTEGER RANGE, [a|b], FILE)."""
-    shown = TyperOption.display_type(param, ctx).strip("<>")
+    shown = param.display_type(ctx).strip("<>")
     if shown.startswith("list[") and shown.endswith("]"):
         shown = shown[5:-1]
     if "|" in shown:
@@ -88,7 +97,7 @@ class _ClickStyleOption(TyperOption):
     """An option shown as Click shows it: ``--run TEXT``, ``--jobs INTEGER RANGE``, a flag
     with nothing after it."""
 
-    def display_type_rich(self, ctx: Any) -> str | None:
+    def display_type_rich(self, ctx: _click.Context) -> str | None:
         if self.metavar is not None:
             return self.metavar
         if self.is_flag or self.type_descriptor.annotation is bool:
@@ -110,11 +119,11 @@ class _ClickStyleArgument(TyperArgument):
     def get_error_hint(self) -> str:
         return f"'{self._metavar()}'"
 
-    def display_type_rich(self, ctx: Any) -> str | None:
+    def display_type_rich(self, ctx: _click.Context) -> str | None:
         return _click_type(self, ctx)
 
 
-def _click_style(command: Any, ctx: Any) -> None:
+def _click_style(command: _click.Command, ctx: _click.Context) -> None:
     """Show the command's parameters with Click's metavars (Typer writes ``{campaign}``,
     ``<bool>`` and ``<list[str]>``)."""
     help_option = command.get_help_option(ctx)
@@ -125,12 +134,12 @@ def _click_style(command: Any, ctx: Any) -> None:
             param.__class__ = _ClickStyleArgument
 
 
-def _set_verbosity(ctx: Any, param: Any, value: bool) -> None:
+def _set_verbosity(ctx: _click.Context, param: _click.Parameter, value: bool) -> None:
     if value:
         state(ctx).verbosity = 1 if param.name == "verbose" else -1
 
 
-def _verbosity_options(group: Any, command: Any) -> None:
+def _verbosity_options(group: _click.Command, command: _click.Command) -> None:
     """``-v`` and ``-q`` after the command as before it (``aptmd report -q X`` as
     ``aptmd -q report X``): the app's own options, copied onto the command, setting the same
     verbosity and passing nothing to the command's function."""
@@ -142,10 +151,10 @@ def _verbosity_options(group: Any, command: Any) -> None:
             option = copy.copy(param)
             option.expose_value, option.callback = False, _set_verbosity
             command.params.append(option)
-    command._aptmd_verbosity = True
+    command._aptmd_verbosity = True  # type: ignore[attr-defined]  # a marker of our own
 
 
-def plain_help(command: click.Command) -> None:
+def plain_help(command: _click.Command) -> None:
     """Help texts shown as written: brackets (``[stand]``, ``[[studies]]``) kept rather than read
     as Rich markup, and the docstrings' line breaks inside a paragraph joined, so that the
     terminal's width wraps them."""
@@ -157,13 +166,13 @@ def plain_help(command: click.Command) -> None:
         paragraphs = inspect.cleandoc(command.help).split("\n\n")
         command.help = "\n\n".join(escape(" ".join(p.split("\n"))) for p in paragraphs)
     for param in command.params:
-        if getattr(param, "help", None):
-            param.help = escape(param.help)  # type: ignore[attr-defined]
-    command._aptmd_plain = True  # type: ignore[attr-defined]
+        if isinstance(param, TyperOption | TyperArgument) and param.help:
+            param.help = escape(param.help)
+    command._aptmd_plain = True  # type: ignore[attr-defined]  # a marker of our own
 
 
 class _AptmdGroup(TyperGroup):
-    def invoke(self, ctx: click.Context) -> Any:
+    def invoke(self, ctx: _click.Context) -> Any:
         handler = signal.getsignal(signal.SIGINT)
         if getattr(handler, "__name__", "") == "_interrupted_while_starting":
             signal.signal(signal.SIGINT, signal.default_int_handler)  # the command's own now
@@ -177,13 +186,13 @@ class _AptmdGroup(TyperGroup):
             typer.echo(f"Error: {os_error_message(exc)}", err=True)
             raise typer.Exit(1) from None
         except Terminated as stop:
-            typer.echo(f"Error: {STOPS[stop.signum]}", err=True)
+            typer.echo(f"Error: {STOPS[signal.Signals(stop.signum)]}", err=True)
             raise typer.Exit(128 + stop.signum) from None
         except KeyboardInterrupt:
             typer.echo("Error: interrupted", err=True)
             raise typer.Exit(130) from None
 
-    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+    def get_command(self, ctx: _click.Context, name: str) -> _click.Command | None:
         command = super().get_command(ctx, name)
         if command is not None:
             plain_help(command)
@@ -191,12 +200,12 @@ class _AptmdGroup(TyperGroup):
             _click_style(command, ctx)
         return command
 
-    def format_help(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+    def format_help(self, ctx: _click.Context, formatter: _click.HelpFormatter) -> None:
         plain_help(self)
         _click_style(self, ctx)
         super().format_help(ctx, formatter)
 
-    def list_commands(self, ctx: click.Context) -> list[str]:
+    def list_commands(self, ctx: _click.Context) -> list[str]:
         # the pipeline's order, not alphabetical
         rank = {name: i for i, name in enumerate(COMMAND_ORDER)}
         return sorted(self.commands, key=lambda name: (rank.get(name, len(rank)), name))
@@ -217,12 +226,12 @@ class State:
     root: Path
     verbosity: int = 0
 
-    def layout(self) -> Any:
+    def layout(self) -> Layout:
         from pipeline.layout import Layout
 
         return Layout(self.root)
 
-    def campaign(self, arg: str) -> Any:
+    def campaign(self, arg: str) -> Campaign:
         """Load a CAMPAIGN argument: a campaign file path or an id under campaigns/."""
         from pipeline.config import load_campaign, resolve_campaign
 
@@ -241,7 +250,7 @@ class State:
         return self.verbosity >= 0 and sys.stderr.isatty()
 
 
-def state(ctx: typer.Context) -> State:
+def state(ctx: _click.Context) -> State:
     obj = ctx.find_root().obj
     if not isinstance(obj, State):  # a command invoked without the callback (tests)
         obj = State(Path.cwd())

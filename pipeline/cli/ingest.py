@@ -5,13 +5,17 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from pipeline.cli.app import app, state
 from pipeline.cli.progress import progress_bar
 from pipeline.errors import AptmdError
+
+if TYPE_CHECKING:
+    from pipeline.cli.app import State
+    from pipeline.stages.ingest import IngestResult
 
 
 def _pairs(values: list[str], option: str) -> dict[str, str]:
@@ -44,7 +48,7 @@ def _check_usage(
     sample_rate: float | None,
     time_column: str | None,
 ) -> None:
-    ad_hoc = {"--column": column, "--unit": unit, "--sample-rate": sample_rate}
+    ad_hoc: dict[str, object] = {"--column": column, "--unit": unit, "--sample-rate": sample_rate}
     ad_hoc["--time-column"] = time_column
     if file is None:
         used = [k for k, v in ad_hoc.items() if v]
@@ -57,7 +61,7 @@ def _check_usage(
         raise typer.BadParameter(f"{sample_rate:g}: must be > 0 Hz", param_hint="--sample-rate")
 
 
-def _report(st: Any, results: list[Any]) -> None:
+def _report(st: State, results: list[IngestResult]) -> None:
     for result in results:
         for warning in result.warnings:
             st.warn(f"{result.run_id}: {warning}")

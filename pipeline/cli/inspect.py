@@ -66,7 +66,8 @@ def _render(summary: dict[str, Any]) -> None:
         wide = console.options.update_width(10_000)
         console.width = max(80, console.measure(table, options=wide).maximum)
     console.print(table)
-    console.width = width
+    if width is not None:
+        console.width = width
     if summary["channels"] and any(ch["sample_rate_hz"] is None for ch in summary["channels"]):
         console.print("rate '-': irregular sampling or no rate in the file")
     for title, items in (("problems", summary["problems"]), ("notes", summary["notes"])):

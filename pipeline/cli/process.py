@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from pipeline.cli.app import app, state
 from pipeline.cli.progress import progress_bar
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from rich.table import Table
 
 SUMMARY_COLUMNS = (
     ("run", "run", "{}"),
@@ -36,7 +40,7 @@ BASIS_SHORT = {"steady amplitude": "steady", "damping ratio": "zeta +", "settlin
 WIDTH = 80  # the table's width when stdout is not a terminal
 
 
-def _cell(value: Any, fmt: str) -> str:
+def _cell(value: object, fmt: str) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return ""
     return fmt.format(value)
@@ -50,12 +54,12 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def records(metrics: Any) -> list[dict[str, Any]]:
+def records(metrics: pd.DataFrame) -> list[dict[str, Any]]:
     """The metrics table as JSON-ready records (NaN -> null)."""
     return [{k: _plain(v) for k, v in row.items()} for row in metrics.to_dict(orient="records")]
 
 
-def _print_summary(metrics: Any) -> None:
+def _print_summary(metrics: pd.DataFrame) -> None:
     from rich.console import Console
 
     console = Console()
@@ -64,7 +68,7 @@ def _print_summary(metrics: Any) -> None:
     console.print(summary_table(metrics))
 
 
-def summary_table(metrics: Any) -> Any:
+def summary_table(metrics: pd.DataFrame) -> Table:
     """The non-table channels' metrics as a Rich table that fits 80 columns: headings on two
     lines where they would be wide, never cut; long run or channel names fold instead."""
     from rich import box

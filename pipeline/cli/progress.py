@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich.console import Console
+    from rich.progress import Progress
 
 Tick = Callable[[str, int, int], None]
 
 
 @contextlib.contextmanager
-def progress_bar(enabled: bool, console: Any = None) -> Iterator[Tick | None]:
+def progress_bar(enabled: bool, console: Console | None = None) -> Iterator[Tick | None]:
     """Yield ``tick(description, done, total)`` driving one Rich bar, or None when disabled.
 
     Stages take the tick as their ``progress`` callback (what they are at, how far of how much).
@@ -35,7 +39,7 @@ class StepsBar:
     """The bar of ``aptmd run``: its steps ended (done or skipped) of all, over every campaign
     and worker, with the time elapsed; the step lines print above it."""
 
-    def __init__(self, bar: Any) -> None:
+    def __init__(self, bar: Progress) -> None:
         self._bar = bar
         self._task = bar.add_task("planning", total=None)
 
@@ -48,7 +52,7 @@ class StepsBar:
 
 
 @contextlib.contextmanager
-def steps_bar(enabled: bool, console: Any = None) -> Iterator[StepsBar | None]:
+def steps_bar(enabled: bool, console: Console | None = None) -> Iterator[StepsBar | None]:
     """Yield a ``StepsBar`` on stderr, or None when disabled. While it shows, what the command
     prints to stdout goes above it if stdout is the same terminal (and straight on if not)."""
     if not enabled:

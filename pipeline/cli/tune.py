@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from pipeline.cli.app import app, state
+
+if TYPE_CHECKING:
+    from pipeline.model import StandParameters
 
 DETUNING = (-0.3, -0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2, 0.3)
 
@@ -62,7 +65,7 @@ def _stand(
     return stand
 
 
-def design(stand: Any, lengths: list[float] | None) -> dict[str, Any]:
+def design(stand: StandParameters, lengths: list[float] | None) -> dict[str, Any]:
     """The design document: tuned length and damping, and the mistuning table."""
     from pipeline import model
 
