@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import REAL_DATA, write_campaign
+from conftest import CAMPAIGN_TOML, REAL_DATA, write_campaign
 from test_report_fixtures import (  # noqa: F401
     drawn_context,
     shared_context,
@@ -287,3 +287,68 @@ def test_settling_summary_names_the_damper_runs_that_never_settle(tmp_path: Path
     summary = transient_summary(campaign, pd.DataFrame(rows))
     assert summary is not None
     assert (summary["count"], summary["unsettled"], summary["max_s"]) == (1, ["l050"], 1.5)
+
+
+def test_recordings_made_elsewhere_show_no_backend_even_with_an_acquisition_block(
+    tmp_path: Path,
+) -> None:
+    """A foreign campaign that declares [acquisition] for its channels' sensitivities: the
+    report names the channels, not a backend ("virtual", the default) or a planned rate and
+    duration that no recording followed."""
+    from pipeline.report.context import _settings
+    from pipeline.report.inputs import ReportInputs
+
+    block = (
+        "[acquisition]\nsample_rate_hz = 100\nduration_s = 400\n\n[[acquisition.channels]]\n"
+        'name = "frame"\nrole = "frame"\nsensitivity_mv_per_g = 100.0\n\n[[runs]]'
+    )
+    text = FOREIGN.replace("[[runs]]", block, 1).replace('columns = { frame = "a" }\n', "")
+    campaign = load_campaign(write_campaign(tmp_path, text, "decay"))
+    rows = dict(_settings(campaign, ReportInputs(campaign, Layout(tmp_path), [])))
+    assert "Backend" not in rows and "Sample rate" not in rows and "Planned duration" not in rows
+    assert rows["Channels"].startswith("frame (frame, 100 mV/g")
+    campaign = load_campaign(write_campaign(tmp_path, CAMPAIGN_TOML))  # aptmd records its runs
+    rows = dict(_settings(campaign, ReportInputs(campaign, Layout(tmp_path), [])))
+    assert rows["Backend"] == "virtual" and rows["Sample rate"] == "1000 Hz"
+
+
+def test_the_settling_band_is_stated_only_for_responses_that_settle(tmp_path: Path) -> None:
+    """Ambient records (wind, white noise) have no settling time: the settings name no band;
+    a campaign with a forced run and a free decay states the basis of each."""
+    from pipeline.report.context import _settings
+    from pipeline.report.inputs import ReportInputs
+
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
+
+    def settling(*kinds: str) -> str | None:
+        metrics = pd.DataFrame({"run": ["without", "with"][: len(kinds)], "role": "frame",
+                                "response_kind": list(kinds)})  # fmt: skip
+        inputs = ReportInputs(campaign, Layout(tmp_path), [], metrics=metrics)
+        return dict(_settings(campaign, inputs)).get("Settling band (default)")
+
+    assert settling("ambient", "ambient") is None
+    assert settling("free_decay", "ambient") == "5 % of the peak (free decay)"
+    assert settling("forced", "free_decay") == (
+        "5 % of the steady amplitude, of the peak for a free decay"
+    )
+
+
+def test_the_spectra_reach_past_the_peaks_the_caption_names(tmp_path: Path) -> None:
+    """A hammer test without excitation or stand whose frame peaks at 19.8 and 21.1 Hz: the
+    spectrum is drawn to 1.5 times the highest peak, not cut at the 10 Hz floor."""
+    from pipeline.report.inputs import ReportInputs
+    from pipeline.report.sections import table_spectra
+
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
+    f = np.arange(0.0, 100.0, 0.25)
+    psd = {"channel": "frame", "kind": "psd", "frequency_hz": f, "value": 1 / (1 + (f - 20) ** 2)}
+    spectra = pd.concat(pd.DataFrame({"run": run, **psd}) for run in ("without", "with"))
+    metrics = pd.DataFrame(
+        {"run": ["without", "with"], "role": "frame", "psd_peak_1_hz": [19.76, 19.8],
+         "psd_peak_2_hz": [21.13, np.nan]}
+    )  # fmt: skip
+    inputs = ReportInputs(campaign, Layout(tmp_path), [], metrics=metrics, spectra=spectra)
+    (_, f_hz, _), _ = table_spectra(inputs)
+    assert f_hz.max() == pytest.approx(1.5 * 21.13, abs=0.25)
+    inputs.metrics = None  # no measured peaks: the floor
+    assert table_spectra(inputs)[0][1].max() == 10.0
