@@ -46,7 +46,7 @@ def _cell(value: object, fmt: str) -> str:
     return fmt.format(value)
 
 
-def _plain(value: Any) -> Any:
+def _plain(value: object) -> object:
     if hasattr(value, "item"):  # numpy scalars
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):

@@ -19,7 +19,7 @@ import contextlib
 import logging
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -60,14 +60,14 @@ def _captured_nptdms_log() -> Iterator[list[str]]:
         log_manager.console_handler.setLevel(level)
 
 
-def _utc_iso(value: Any, offset_s: float = 0.0) -> str | None:
+def _utc_iso(value: object, offset_s: float = 0.0) -> str | None:
     if not isinstance(value, np.datetime64):
         return None
     stamp = value.astype("datetime64[us]") + np.timedelta64(round(offset_s * 1e6), "us")
     return f"{np.datetime_as_string(stamp, unit='us')}Z"
 
 
-def _plain(value: Any) -> Any:
+def _plain(value: object) -> object:
     if isinstance(value, np.datetime64):
         return f"{np.datetime_as_string(value.astype('datetime64[us]'), unit='us')}Z"
     if isinstance(value, np.generic):

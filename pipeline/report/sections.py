@@ -20,6 +20,7 @@ from pipeline.report.tables import number
 from pipeline.store import run_time_bounds
 
 if TYPE_CHECKING:
+    import pandas as pd
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -271,7 +272,7 @@ def _spectrum_max_hz(campaign: Campaign, peaks_hz: list[float] | None = None) ->
     return float(max([3.0 * max(freqs, default=0.0), 2.5 * frame_hz, 1.5 * peak_hz, 10.0]))
 
 
-def _measured_peaks_hz(metrics: Any) -> list[float]:
+def _measured_peaks_hz(metrics: pd.DataFrame | None) -> list[float]:
     """The frames' spectral peaks and natural frequencies in the metrics table."""
     columns = ("psd_peak_1_hz", "psd_peak_2_hz", "natural_frequency_hz")
     if metrics is None or "role" not in metrics:
