@@ -10,7 +10,10 @@ import codecs
 import io
 import re
 from collections.abc import Iterator
-from typing import Any, BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
+
+if TYPE_CHECKING:
+    from _typeshed import WriteableBuffer
 
 CHUNK_BYTES = 1 << 20
 """What is read at a time, and how much of a range's start and end is sampled."""
@@ -98,13 +101,14 @@ class _Range(io.RawIOBase):
     def readable(self) -> bool:
         return True
 
-    def readinto(self, buffer: Any) -> int:  # a writable memoryview (typeshed: Buffer)
-        count = min(len(buffer), self.end - self.pos)
+    def readinto(self, buffer: WriteableBuffer) -> int:
+        view = memoryview(buffer).cast("B")
+        count = min(len(view), self.end - self.pos)
         if count <= 0:
             return 0
         self.fh.seek(self.pos)
         data = self.fh.read(count)
-        buffer[: len(data)] = data
+        view[: len(data)] = data
         self.pos += len(data)
         return len(data)
 
@@ -128,9 +132,10 @@ class _CarriageReturns(io.RawIOBase):
     def tell(self) -> int:
         return int(self.fh.tell())
 
-    def readinto(self, buffer: Any) -> int:  # a writable memoryview (typeshed: Buffer)
-        data = self.fh.read(len(buffer)).replace(b"\r", b"\n")
-        buffer[: len(data)] = data
+    def readinto(self, buffer: WriteableBuffer) -> int:
+        view = memoryview(buffer).cast("B")
+        data = self.fh.read(len(view)).replace(b"\r", b"\n")
+        view[: len(data)] = data
         return len(data)
 
 
