@@ -52,7 +52,7 @@ FILES: dict[str, tuple[dict[str, str | None], str]] = {
     "txt/unison_tower_hmd_whitenoise_wn_01.dat": (
         {str(c): "V" for c in range(2, 8)}, ""),  # damper, 5F, 4F, 1F, 2F, 3F accelerations
 }  # fmt: skip
-# too short for the process stage (it refuses fewer than 16 samples): checked on the spec
+# too short for the process stage (it measures no run of fewer than 16 samples): checked on the spec
 SHORT = {
     "lvm/ladisk_multi_time_column.lvm": "Acceleration",
     "lvm/ladisk_short_decimal_comma.lvm": "Response (Trigger)",

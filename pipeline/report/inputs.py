@@ -228,6 +228,9 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
             )
         elif item.raw_meta.get("status") == "partial":
             inputs.missing.append(f"Run {item.run.id}: the recording is partial.")
+        processing = (item.clean_meta or {}).get("processing") or {}
+        if processing.get("measured") is False:
+            inputs.missing.append(f"Run {item.run.id}: {processing.get('reason')}.")
         if not campaign.simulates:
             pass  # no [stand]: the report shows the recordings only, and says so once
         elif item.has_raw and not item.run.has_damper_setting:

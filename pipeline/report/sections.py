@@ -223,7 +223,10 @@ def _signal_kind(item: RunInputs, path: Path) -> str:
     (the specs the process stage stored in the clean file say which)."""
     if path != item.clean_path:
         return "raw (not yet cleaned)"
-    stored = ((item.clean_meta or {}).get("processing") or {}).get("cleaning") or {}
+    processing = (item.clean_meta or {}).get("processing") or {}
+    if processing.get("measured") is False:
+        return "recorded (too short to clean or measure)"
+    stored = processing.get("cleaning") or {}
     if stored and not any(spec.get("applied", True) for spec in stored.values()):
         return "recorded (outlier removal not applied)"
     return "cleaned"

@@ -48,7 +48,9 @@ from pipeline.store import (
     READ_OPTIONS,
     TIME_COLUMN,
     RunWriter,
+    read_raw_run,
     read_run_schema,
+    write_run,
 )
 
 if TYPE_CHECKING:
@@ -58,6 +60,14 @@ if TYPE_CHECKING:
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
 FLAGS_TO_WARN = 1e-3  # warn when a channel has more than this fraction of its samples flagged
 MIN_FLAGS_TO_WARN = 20  # and at least this many: fewer flags are never a pattern
+
+
+MIN_SAMPLES = 16
+"""Fewer samples than this are not measured (nor resampled): the run is kept as recorded."""
+
+
+class TooShort(DataError):
+    """A raw run with fewer than :data:`MIN_SAMPLES` samples."""
 
 
 class RunSource:
@@ -76,8 +86,8 @@ class RunSource:
         self._group_rows = [
             self._pf.metadata.row_group(i).num_rows for i in range(self._pf.num_row_groups)
         ]
-        if self.samples < 16:  # checked first: too few samples to resample, too
-            raise DataError(f"{path}: {self.samples} samples; too few to process")
+        if self.samples < MIN_SAMPLES:  # checked first: too few samples to resample, too
+            raise TooShort(_too_short(self.samples))
         rate = (self.meta.get("sample_rate_hz") or {}).get("actual")
         self._memory: dict[str, np.ndarray] | None = None
         self.recorded: dict[str, np.ndarray] | None = None  # irregular runs: as recorded
@@ -89,8 +99,8 @@ class RunSource:
             table = self._pf.read()
             self._memory = {n: table.column(n).to_numpy() for n in table.column_names}
         self.sample_rate_hz = float(rate)
-        if self.samples < 16:
-            raise DataError(f"{path}: {self.samples} samples; too few to process")
+        if self.samples < MIN_SAMPLES:
+            raise TooShort(_too_short(self.samples))
 
     def _resample(self) -> float:
         table = self._pf.read()
@@ -160,7 +170,34 @@ def clean_step(
     """Clean and measure one run: its cleaned signals and its summary files."""
     run = campaign.run(run_id)
     raw, clean = layout.raw_run(campaign.id, run.id), layout.clean_run(campaign.id, run.id)
-    write_run_data(layout, campaign.id, process_run(campaign, run, raw, clean, advance))
+    try:
+        data = process_run(campaign, run, raw, clean, advance)
+    except TooShort as short:
+        data = unmeasured_run(run, raw, clean, str(short))
+    write_run_data(layout, campaign.id, data)
+
+
+def _too_short(samples: int) -> str:
+    return (
+        f"not measured: {samples} samples, fewer than the {MIN_SAMPLES} that cleaning and the "
+        "metrics need; kept as recorded"
+    )
+
+
+def unmeasured_run(run: Run, raw: Path, clean_path: Path, reason: str) -> RunData:
+    """A run too short to measure: its clean file holds the samples as recorded (no filter),
+    marked not measured with ``reason``, and it has no metrics, only that warning."""
+    from pipeline.version import __version__
+
+    recorded = read_raw_run(raw)
+    t = recorded.time_s
+    rate = (recorded.meta.get("sample_rate_hz") or {}).get("actual")
+    fs = float(rate) if rate else (1.0 / float(np.median(np.diff(t))) if t.size > 1 else 1.0)
+    meta = dict(recorded.meta)
+    meta["processing"] = {"stage": "process", "aptmd_version": __version__, "measured": False,
+                          "reason": reason, "cleaning": {}, "sample_rate_hz": fs}  # fmt: skip
+    write_run(clean_path, t, recorded.channels, recorded.channel_meta, meta, replace=True)
+    return RunData(run, fs, int(t.size), None, int(t.size), {}, [], {}, [], [reason])
 
 
 def tables_step(campaign: Campaign, layout: Layout, run_id: None = None) -> ProcessResult:
@@ -181,6 +218,9 @@ def tables_step(campaign: Campaign, layout: Layout, run_id: None = None) -> Proc
             f"campaign {campaign.id!r}: no raw runs under {layout.raw_dir(campaign.id)}; run "
             "'aptmd acquire' or 'aptmd ingest' first"
         )
+    if not any(d.rows for d in done):
+        why = "; ".join(f"{d.run.id}: {'; '.join(d.warnings)}" for d in done)
+        raise StageError(f"campaign {campaign.id!r}: no run could be measured ({why})")
     return write_campaign_tables(campaign, layout, done, paths, skipped)
 
 
