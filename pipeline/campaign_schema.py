@@ -40,8 +40,10 @@ DESCRIPTIONS = {
     "acquisition": "How runs are recorded (aptmd acquire), and the channels of every run "
     "(a campaign of foreign recordings may declare its channels through the runs' columns).",
     "acquisition.backend": '"daqmx" (NI hardware) or "virtual" (the simulated stand).',
-    "acquisition.sample_rate_hz": "Sample rate requested from the hardware.",
-    "acquisition.duration_s": "Length of one recorded run.",
+    "acquisition.sample_rate_hz": "Sample rate requested from the hardware (required when "
+    "aptmd records a run or a study).",
+    "acquisition.duration_s": "Length of one recorded run (required when aptmd records a run "
+    "or a study).",
     "acquisition.channels": "The channels, one [[acquisition.channels]] block each.",
     "acquisition.channels.name": "The column name everywhere downstream.",
     "acquisition.channels.role": "What the sensor measures: table, frame, pendulum, length (a "
@@ -179,7 +181,9 @@ def description(dotted: str, variant: str | None) -> str | None:
 
 # read only when present, so optional whatever the request says ([stand] is needed only for
 # simulation, [acquisition] only for recorded runs: the loader says so when they are missing)
-OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual", "acquisition.actuator"}
+OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual", "acquisition.actuator",
+                   "acquisition.sample_rate_hz", "acquisition.duration_s"}  # fmt: skip
+# (the rate and duration are required only when aptmd records a run or a study)
 # defaults that depend on other keys (the title defaults to the id)
 DERIVED_DEFAULTS = {"campaign.title"}
 

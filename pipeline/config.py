@@ -116,7 +116,10 @@ def _load_parts(path: Path, doc: dict[str, Any], problems: list[str]) -> tuple[A
     top.used.add("stand")
     if "acquisition" in doc:
         table = top.get("acquisition", "table")
-        acquisition = _load_acquisition(path, Section(path, "acquisition", table, problems))
+        records = _records(doc.get("runs")) or bool(doc.get("studies"))
+        acquisition = _load_acquisition(
+            path, Section(path, "acquisition", table, problems), records
+        )
     else:
         top.used.add("acquisition")
         acquisition = acquisition_from_runs(path, doc.get("runs"))
@@ -143,10 +146,24 @@ def _load_stand(s: Section) -> Stand:
     return stand
 
 
-def _load_acquisition(path: Path, s: Section) -> Acquisition:
+def _records(items: Any) -> bool:
+    """Whether aptmd records a run of these ``[[runs]]`` entries: one without a source that
+    has a damper setting (a length, a policy, or no free pendulum)."""
+    return any(
+        isinstance(r, dict)
+        and "source" not in r
+        and ("length_m" in r or "policy" in r or r.get("pendulum") in ("absent", "locked"))
+        for r in (items if isinstance(items, list) else [])
+    )
+
+
+def _load_acquisition(path: Path, s: Section, records: bool = True) -> Acquisition:
+    """``[acquisition]``; its sample rate and duration are required only when aptmd records
+    (a run or a study), not for channels declared for recordings made elsewhere."""
     backend = s.get("backend", "string", "virtual", choices=BACKENDS)
-    rate = s.get("sample_rate_hz", "number", gt=0)
-    duration = s.get("duration_s", "number", gt=0)
+    default = ... if records else None  # ...: required
+    rate = s.get("sample_rate_hz", "number", default, gt=0)
+    duration = s.get("duration_s", "number", default, gt=0)
     raw_channels = s.get("channels", "array of tables")
     if not isinstance(raw_channels, list) or not raw_channels:
         s.fail(

@@ -218,8 +218,8 @@ def check_limits(campaign: Campaign, path: Path | None = None) -> None:
         raise ConfigError(f"{path}: {key} = {value!r}: {rule}; {fix}")
 
     acq = getattr(campaign, "acquisition", None)
-    if acq is not None and not acq.declared:
-        acq = None  # channels declared by the runs alone: nothing is recorded
+    if acq is not None and (not acq.declared or acq.sample_rate_hz is None):
+        acq = None  # channels declared for recordings made elsewhere: nothing is recorded
     rate: float | None = None
     if acq is not None:
         assert acq.sample_rate_hz is not None and acq.duration_s is not None  # declared

@@ -395,3 +395,31 @@ def test_expected_values_of_a_run(tmp_path: Path) -> None:
     bad = text.replace("expected_peak_m_s2 = 1.9", "expected_peak_m_s2 = -1")
     message = error(tmp_path / "b", bad)
     assert message.startswith("runs[1].expected_peak_m_s2 = -1.0: must be greater")
+
+
+def test_channels_declared_for_recordings_made_elsewhere_need_no_rate_or_duration(
+    tmp_path: Path,
+) -> None:
+    """[[acquisition.channels]] of a campaign whose runs all have a source (a sensitivity, a
+    DC coupling to state): no sample rate or duration is asked for; a run aptmd would record
+    still needs both."""
+    text = """
+[campaign]
+id = "lab"
+
+[[acquisition.channels]]
+name = "frame"
+role = "frame"
+coupling = "dc"
+
+[[runs]]
+id = "shock"
+source = "shock.csv"
+columns = { frame = "a" }
+"""
+    campaign = load_campaign(write_campaign(tmp_path, text, "lab"))
+    assert campaign.acquisition.sample_rate_hz is None
+    assert campaign.acquisition.channels[0].coupling == "dc"
+    recorded = text + '\n[[runs]]\nid = "ref"\npendulum = "absent"\nexcitation_hz = 5.0\n'
+    with pytest.raises(ConfigError, match=r"acquisition\.sample_rate_hz is missing"):
+        load_campaign(write_campaign(tmp_path, recorded, "lab"))

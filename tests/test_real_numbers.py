@@ -301,7 +301,8 @@ def test_the_report_says_per_channel_what_the_outlier_filter_did(hammer: tuple, 
     frame = rows[("ambient", "frame")]
     assert (frame[2].text, frame[3].text) == ("not applied", "none")
     assert re.search(
-        r"left as recorded: the signal holds content up to [\d.]+ Hz, only "
+        r"left as recorded: the record's typical content \(its noise included\) reaches "
+        r"[\d.]+ Hz, only "
         r"[\d.]+ samples per cycle at 30 Hz \(the filter needs 14\)",
         frame[4].text,
     )

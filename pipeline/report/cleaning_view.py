@@ -62,7 +62,8 @@ def plain_reason(spec: CleaningSpec, times: np.ndarray | None) -> str:
         if np.isfinite(spc) and spc < need:
             edge = spec.sample_rate_hz / spc
             return (
-                f"left as recorded: the signal holds content up to {edge:.3g} Hz, only "
+                f"left as recorded: the record's typical content (its noise included) reaches "
+                f"{edge:.3g} Hz, only "
                 f"{spc:.1f} samples per cycle at {spec.sample_rate_hz:.6g} Hz (the filter needs "
                 f"{need:g}); at that sampling a real crest is as sharp as a one-sample spike, so "
                 "a gross error cannot be told from the signal"

@@ -290,7 +290,8 @@ def cleaning_spec(
         return CleaningSpec(False, reason, **common)
     if spc < need:
         reason = (
-            f"{EDGE_POWER_FRACTION:.0%} of the signal's power lies below {noise.edge_hz:.4g} Hz, "
+            f"{EDGE_POWER_FRACTION:.0%} of the record's typical power (median Welch: its noise "
+            f"included, a brief event left out) lies below {noise.edge_hz:.4g} Hz, "
             f"{spc:.1f} samples per cycle at {sample_rate_hz:.6g} Hz (fewer than {need} for a "
             f"{window}-sample window): single-sample swings are the signal there, the filter "
             "cannot tell gross errors from it"

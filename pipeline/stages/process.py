@@ -320,7 +320,8 @@ def process_run(
         if not spec.applied:
             warnings.append(f"{name}: outlier removal not applied: {spec.reason}")
         if spec.dc_removed and src.fields[name].get("coupling") != "dc":
-            warnings.append(f"{name}: {spec.dc_rule}")
+            warnings.append(f"{name}: {spec.dc_rule} (declare coupling = \"dc\" on its "
+                            "[[acquisition.channels]] entry if it is)")  # fmt: skip
     steady = {name: res.cleaned for name, res in tails.items()}
     table = _role_channel(src, "table")
     f_exc = _measured_frequency(run, table, steady, fs, warnings)
