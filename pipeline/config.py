@@ -285,7 +285,33 @@ def _load_runs(
                 f"{path}: runs[{i}].reference = {run.reference!r}: must name "
                 f"another run of this campaign; use one of: {', '.join(sorted(ids))}"
             )
+    _check_reference_cycles(path, runs)
     return tuple(runs)
+
+
+def _check_reference_cycles(path: Path, runs: list[Run]) -> None:
+    """Refuse references that lead back to a run already on the way (a -> b -> a).
+
+    A reduction is computed against the reference's metrics; in a cycle every run would be
+    judged against another that is itself judged against it, so no run is the baseline.
+    """
+    refs = {run.id: run.reference for run in runs}
+    index = {run.id: i for i, run in enumerate(runs)}
+    for run in runs:
+        chain = [run.id]
+        nxt = refs[run.id]
+        while nxt is not None and nxt not in chain:
+            chain.append(nxt)
+            nxt = refs[nxt]
+        if nxt is None or nxt != run.id:
+            continue  # no cycle, or a cycle this run only leads into (met at its own run)
+        loop = " -> ".join(f"runs[{index[r]}] {r!r}" for r in [*chain, run.id])
+        raise ConfigError(
+            f"{path}: runs[{index[run.id]}].reference = {run.reference!r}: the references "
+            f"form a cycle ({loop}), so no run is the baseline the reductions are computed "
+            "against; the reference is a run without a tuned pendulum (locked or absent) and "
+            "names no reference itself: remove `reference` from the run that is the baseline"
+        )
 
 
 def _load_studies(

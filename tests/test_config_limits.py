@@ -149,3 +149,52 @@ def test_a_run_the_disk_cannot_hold_is_refused_before_it_starts(tmp_path: Path) 
     assert "a run of 604800 s at 1e+06 Hz needs about" in line
     assert "free disk space, or shorten acquisition.duration_s" in line
     assert not (tmp_path / "raw" / "demo" / ".journal").exists()
+
+
+THIRD_RUN = """
+[[runs]]
+id = "l050"
+label = "l = 5 cm"
+length_m = 0.05
+excitation_hz = 5.0
+reference = "l020"
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "extra", "expected"),
+    [
+        ('pendulum = "absent"\n', 'pendulum = "absent"\nreference = "l020"\n', "",
+         "runs[0].reference = 'l020': the references form a cycle (runs[0] 'ref' -> "
+         "runs[1] 'l020' -> runs[0] 'ref')"),
+        ('pendulum = "absent"\n', 'pendulum = "absent"\nreference = "l050"\n', THIRD_RUN,
+         "runs[0].reference = 'l050': the references form a cycle (runs[0] 'ref' -> "
+         "runs[2] 'l050' -> runs[1] 'l020' -> runs[0] 'ref')"),
+        ('pendulum = "absent"\n', 'pendulum = "absent"\nreference = "ref"\n', "",
+         "runs[0].reference = 'ref': must name another run of this campaign"),
+    ],
+)  # fmt: skip
+def test_a_reference_cycle_is_refused_at_load(
+    tmp_path: Path, old: str, new: str, extra: str, expected: str
+) -> None:
+    message = error(tmp_path, (CAMPAIGN_TOML + extra).replace(old, new, 1))
+    assert expected in message
+    assert "\n" not in message
+    assert "remove `reference` from the run" in message or "use one of: l020, ref" in message
+
+
+def test_a_reference_cycle_stops_acquire_before_anything_is_recorded(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace(
+        'pendulum = "absent"\n', 'pendulum = "absent"\nreference = "l020"\n'
+    )
+    path = write_campaign(tmp_path, text)
+    result = acquire(tmp_path)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith(f"Error: {path}") and "form a cycle" in line
+    assert not (tmp_path / "raw").exists()
+
+
+def test_a_reference_chain_without_a_cycle_loads(tmp_path: Path) -> None:
+    campaign = load_campaign(write_campaign(tmp_path, CAMPAIGN_TOML + THIRD_RUN))
+    assert [r.reference for r in campaign.runs] == [None, "ref", "l020"]
