@@ -13,6 +13,14 @@ the writer closes, after the last value):
     field metadata, and one sha256 per column of its values' bytes in row order: what the file
     says. It is checked for a file without a file hash (written before there was one), by
     decoding every value.
+
+The ``aptmd`` document itself says which writer made the file: ``FORMAT_FIELD`` =
+``RUN_FILE_FORMAT`` in every run file written since files carry both hashes. The document
+survives a rewrite by another program (pyarrow keeps it in the serialised Arrow schema) where
+the hash keys do not, so a file that names this format but lacks a hash was rewritten, and is
+refused. A file without the marker and without hashes (written before aptmd stored them, or a
+program's rewrite of one) cannot be checked: it is accepted, and :func:`unhashed_warning` says
+so in the run's warnings.
 """
 
 from __future__ import annotations
@@ -32,6 +40,9 @@ CONTENT_HASH_VERSION = b"aptmd-content-sha256-v1"
 FILE_HASH_KEY = b"aptmd.file_sha256"
 FILE_HASH_PLACEHOLDER = b"aptmd.file_sha256 placeholder: the digest of these bytes goes here."[:64]
 """64 bytes (a hex sha256's length) that no base64 text (the serialised Arrow schema) holds."""
+FORMAT_FIELD = "file_format"
+RUN_FILE_FORMAT = "aptmd-run-v2"
+"""The writer's marker in the ``aptmd`` document: a run file whose footer holds both hashes."""
 
 
 class ContentHash:
@@ -214,16 +225,18 @@ def verify_run_file(path: Path, *, what: str = "raw run file", fix: str = RAW_FI
 
     A file with a file hash is read once, block by block, and its bytes hashed (no decoding);
     one with only a content hash (written before files had a file hash) has every value decoded
-    and hashed. A file with neither (written by another tool) is accepted and its content hash
-    computed.
+    and hashed. A file whose ``aptmd`` document names ``RUN_FILE_FORMAT`` but lacks a hash was
+    rewritten by another program and is refused. A file with neither hash nor marker (written
+    before aptmd stored hashes, or by another tool) is accepted and its content hash computed
+    (:func:`unhashed_warning` says so).
     Returns the content hash (the stored one when the file hash proves the bytes unchanged).
 
     Raises
     ------
     DataError
-        When the file is missing, not a regular file or unreadable, or its bytes or content no
-        longer match the hash stored when it was written: one message naming the file and the
-        fix.
+        When the file is missing, not a regular file or unreadable, its bytes or content no
+        longer match the hash stored when it was written, or a hash its format always carries
+        is missing: one message naming the file and the fix.
     """
     import stat as stat_mode
 
@@ -251,10 +264,63 @@ def verify_run_file(path: Path, *, what: str = "raw run file", fix: str = RAW_FI
     return actual
 
 
+STRIPPED_RAW_FIX = (
+    "aptmd will not use it: put the original back from a backup, ingest the run again from its "
+    "source recording (`aptmd ingest {campaign} --run {run} SOURCE --replace`), or record it "
+    "again (`aptmd acquire {campaign} --run {run} --replace`)"
+)
+
+
+def _marked(pf: Any) -> bool:
+    """Whether the file's ``aptmd`` document names the format whose files carry both hashes."""
+    import json
+
+    try:
+        doc = json.loads((pf.schema_arrow.metadata or {}).get(META_KEY, b"{}"))
+    except ValueError:
+        return False
+    return isinstance(doc, dict) and doc.get(FORMAT_FIELD) == RUN_FILE_FORMAT
+
+
+def _refuse_stripped(pf: Any, path: Path, what: str, fix: str) -> None:
+    """Refuse a file that says aptmd wrote it in today's format but lacks a hash key."""
+    keys = pf.metadata.metadata or {}
+    missing = [k.decode() for k in (FILE_HASH_KEY, CONTENT_HASH_KEY) if k not in keys]
+    if not missing or not _marked(pf):
+        return
+    if fix == RAW_FIX:
+        fix = STRIPPED_RAW_FIX.format(**_ids(pf))
+    raise DataError(
+        f"{path}: {what} stripped of its hashes: its aptmd document says aptmd wrote it "
+        f"({FORMAT_FIELD} = {RUN_FILE_FORMAT!r}), and aptmd stores both hashes in the footer of "
+        f"every such file, but this one lacks {' and '.join(missing)}: another program saved "
+        f"it again and dropped them, so its values cannot be checked against what was "
+        f"written; {fix}"
+    )
+
+
+def unhashed_warning(path: Path) -> str | None:
+    """The warning for a run file with no stored hash at all (written before aptmd stored
+    hashes, or rewritten by a program that dropped them: the two cannot be told apart), or
+    None for a file that carries a hash. Reads the footer only."""
+    import pyarrow.parquet as pq
+
+    keys = pq.ParquetFile(path).metadata.metadata or {}
+    if FILE_HASH_KEY in keys or CONTENT_HASH_KEY in keys:
+        return None
+    return (
+        f"{Path(path).name} carries no stored hash (written before aptmd stored hashes in run "
+        "files, or saved again by a program that dropped them; the two cannot be told apart), "
+        "so its values could not be checked against what was recorded; record or ingest the "
+        "run again (--replace) to give it hashes"
+    )
+
+
 def _verified(path: Path, what: str, fix: str) -> str:
     import pyarrow.parquet as pq
 
     pf = pq.ParquetFile(path)
+    _refuse_stripped(pf, path, what, fix)
     stored_file, stored = _stored_file_hash(pf), _stored(pf)
     if stored_file is not None:
         with open(path, "rb") as fh:

@@ -35,7 +35,9 @@ from pipeline.integrity import (  # noqa: F401  (verify_raw_run: the store's API
     CONTENT_HASH_KEY,
     FILE_HASH_KEY,
     FILE_HASH_PLACEHOLDER,
+    FORMAT_FIELD,
     META_KEY,
+    RUN_FILE_FORMAT,
     ContentHash,
     seal_file_hash,
     verify_raw_run,
@@ -115,7 +117,8 @@ def run_schema(
         )
     for name, dtype in (extra_columns or {}).items():
         fields.append(pa.field(name, dtype))
-    doc = json.dumps(meta, sort_keys=True, default=_json_default).encode()
+    marked = {**meta, FORMAT_FIELD: RUN_FILE_FORMAT}  # this writer stores both hashes
+    doc = json.dumps(marked, sort_keys=True, default=_json_default).encode()
     return pa.schema(fields, metadata={META_KEY: doc})
 
 

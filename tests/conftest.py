@@ -97,3 +97,24 @@ def real_data() -> Path:
     if not REAL_DATA.is_dir():
         pytest.skip(f"real recordings not present at {REAL_DATA}")
     return REAL_DATA
+
+
+def rewrite_in_row_groups(path: Path, rows: int) -> Path:
+    """Write a run file again through aptmd's writer in row groups of ``rows`` (so that a
+    reader meets many blocks), keeping its values, fields and document (and so its content
+    hash), with a new file hash. A plain ``pq.write_table`` would drop the hash keys, and
+    aptmd refuses such a file."""
+    import pyarrow.parquet as pq
+
+    from pipeline.store import RunWriter, read_run_schema
+
+    meta, fields = read_run_schema(path)
+    table = pq.read_table(path)
+    names = [n for n in table.column_names if n != "time_s"]
+    extra = {f.name: f.type for f in table.schema if f.name in names and f.type != "double"}
+    channels = [n for n in names if n not in extra]
+    with RunWriter(path, channels, fields, meta, replace=True, extra_columns=extra) as writer:
+        for lo in range(0, table.num_rows, rows):
+            part = table.slice(lo, rows)
+            writer.write({n: part.column(n).to_numpy() for n in table.column_names})
+    return path

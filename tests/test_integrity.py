@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from test_process_stage import make_runs
@@ -19,6 +21,9 @@ from pipeline.errors import DataError
 from pipeline.integrity import (
     CONTENT_HASH_KEY,
     FILE_HASH_KEY,
+    FORMAT_FIELD,
+    RUN_FILE_FORMAT,
+    ContentHash,
     compute_content_hash,
     stored_content_hash,
 )
@@ -70,10 +75,13 @@ def test_block_writes_and_rewrites_keep_the_content_hash(tmp_path: Path) -> None
         for lo in range(0, 1000, 137):
             writer.write({n: table.column(n).to_numpy()[lo : lo + 137] for n in table.column_names})
     assert stored_content_hash(tmp_path / "blocks.parquet") == stored_content_hash(one)
-    # another tool's rewrite with other row groups: no stored hash, the same content hash
+    # another tool's rewrite with other row groups: no stored hash, the same content hash; it
+    # keeps the aptmd document, which says that aptmd wrote it with its hashes: refused
     pq.write_table(table, tmp_path / "other.parquet", row_group_size=77)
     assert stored_content_hash(tmp_path / "other.parquet") is None
-    assert verify_raw_run(tmp_path / "other.parquet") == stored_content_hash(one)
+    assert compute_content_hash(tmp_path / "other.parquet") == stored_content_hash(one)
+    with pytest.raises(DataError, match="stripped of its hashes"):
+        verify_raw_run(tmp_path / "other.parquet")
 
 
 def test_a_flipped_bit_in_a_data_page_is_refused(tmp_path: Path) -> None:
@@ -83,18 +91,27 @@ def test_a_flipped_bit_in_a_data_page_is_refused(tmp_path: Path) -> None:
         verify_raw_run(path)
 
 
-def _legacy(path: Path) -> Path:
+def _unmarked(table: pa.Table) -> pa.Table:
+    """The table with the writer's format marker taken out of its aptmd document, as files
+    were written before they carried both hashes."""
+    doc = json.loads(table.schema.metadata[b"aptmd"])
+    assert doc.pop(FORMAT_FIELD) == RUN_FILE_FORMAT
+    return table.replace_schema_metadata({b"aptmd": json.dumps(doc, sort_keys=True).encode()})
+
+
+def _legacy(path: Path, *, content: bool = True) -> Path:
     """Rewrite a run file as files were written before they had a file hash (a content hash
-    only), as pyarrow would write it."""
-    pf = pq.ParquetFile(path)
-    content = stored_content_hash(path)
-    table = pf.read()
-    table = table.replace_schema_metadata({b"aptmd": table.schema.metadata[b"aptmd"]})
+    only, or with ``content=False`` no hash at all), as pyarrow would write it."""
+    table = _unmarked(pq.ParquetFile(path).read())
+    digest = ContentHash(table.schema)
+    digest.update(table.columns)
     path.unlink()
     with pq.ParquetWriter(path, table.schema, compression="zstd") as writer:
         writer.write_table(table)
-        writer.add_key_value_metadata({CONTENT_HASH_KEY: content})
+        if content:
+            writer.add_key_value_metadata({CONTENT_HASH_KEY: digest.hexdigest()})
     assert FILE_HASH_KEY not in pq.ParquetFile(path).metadata.metadata
+    assert compute_content_hash(path) == digest.hexdigest()
     return path
 
 
@@ -281,3 +298,94 @@ def test_a_rewritten_copy_can_be_ingested_as_the_run_saying_so(tmp_path: Path) -
     np.testing.assert_array_equal(again.channels["frame"], original.channels["frame"])
     assert any("saved again by another program" in w for w in again.meta["warnings"])
     verify_raw_run(raw)
+
+
+def _strip(src: Path, dst: Path, keep: bytes | None = None) -> None:
+    """Save a run file again as a plain ``pq.write_table(pq.read_table(src))`` does: the aptmd
+    document (in the Arrow schema) survives, the footer's hash keys do not (``keep``: one kept)."""
+    pf = pq.ParquetFile(src)
+    keys = pf.metadata.metadata
+    table = pf.read()
+    table = table.replace_schema_metadata({b"aptmd": table.schema.metadata[b"aptmd"]})
+    with pq.ParquetWriter(dst, table.schema) as writer:
+        writer.write_table(table)
+        if keep is not None:
+            writer.add_key_value_metadata({keep: keys[keep]})
+
+
+def test_a_raw_file_stripped_of_its_hashes_is_refused(tmp_path: Path) -> None:
+    """A rewrite that drops the hash keys keeps the aptmd document, whose format marker says
+    that aptmd wrote the file with both hashes: refused by process and run, one line."""
+    make_runs(tmp_path)
+    raw = tmp_path / "raw" / "demo" / "l020.parquet"
+    assert read_raw_run(raw).meta[FORMAT_FIELD] == RUN_FILE_FORMAT  # today's writer marks it
+    _strip(raw, raw)
+    assert not {FILE_HASH_KEY, CONTENT_HASH_KEY} & set(pq.ParquetFile(raw).metadata.metadata)
+    for command in ("process", "run"):
+        result = runner.invoke(app, ["--root", str(tmp_path), command, "demo"])
+        assert result.exit_code == 1, result.output
+        errors = [x for x in result.stderr.strip().splitlines() if x.startswith("Error: ")]
+        assert len(errors) == 1 and "Traceback" not in result.output
+        line = errors[0]
+        assert f"{raw}: raw run file stripped of its hashes" in line
+        assert "lacks aptmd.file_sha256 and aptmd.content_sha256" in line
+        assert "`aptmd ingest demo --run l020 SOURCE --replace`" in line
+        assert "`aptmd acquire demo --run l020 --replace`" in line
+    assert not (tmp_path / "processed" / "demo" / "metrics.parquet").exists()
+
+
+@pytest.mark.parametrize(
+    ("keep", "lacks"),
+    [(FILE_HASH_KEY, "aptmd.content_sha256"), (CONTENT_HASH_KEY, "aptmd.file_sha256")],
+)
+def test_a_raw_file_missing_one_of_its_hashes_is_refused(
+    tmp_path: Path, keep: bytes, lacks: str
+) -> None:
+    path = _write(tmp_path / "r.parquet")
+    _strip(path, path, keep)
+    with pytest.raises(DataError) as info:
+        verify_raw_run(path)
+    assert "r.parquet: raw run file stripped of its hashes" in str(info.value)
+    assert f"this one lacks {lacks}: another program saved it again" in str(info.value)
+
+
+def test_an_old_raw_file_without_hashes_is_processed_with_a_warning(tmp_path: Path) -> None:
+    """A file without the marker and without hashes (written before aptmd stored them, or
+    another program's rewrite of one: no way to tell) is used, and the run's warnings and the
+    report say that it could not be checked."""
+    make_runs(tmp_path)
+    raw = tmp_path / "raw" / "demo" / "l020.parquet"
+    _legacy(raw, content=False)
+    result = runner.invoke(app, ["--root", str(tmp_path), "process", "demo"])
+    assert result.exit_code == 0, result.output
+    assert "l020.parquet carries no stored hash" in result.stderr
+    import pandas as pd
+
+    metrics = pd.read_parquet(tmp_path / "processed" / "demo" / "metrics.parquet")
+    said = metrics.set_index("run").loc["l020", "warnings"]
+    assert "l020.parquet carries no stored hash" in " ".join(np.atleast_1d(said).astype(str))
+    assert "carries no stored hash" not in " ".join(
+        np.atleast_1d(metrics.set_index("run").loc["ref", "warnings"]).astype(str)
+    )
+    result = runner.invoke(app, ["--root", str(tmp_path), "report", "demo", "--format", "html"])
+    assert result.exit_code == 0, result.output
+    html = (tmp_path / "reports" / "demo" / "report.html").read_text()
+    assert "l020.parquet carries no stored hash" in html
+
+
+def test_ingesting_a_stripped_aptmd_run_file_is_refused(tmp_path: Path) -> None:
+    import pipeline.cli.ingest  # noqa: F401  (registers the command)
+
+    make_runs(tmp_path)
+    raw = tmp_path / "raw" / "demo" / "l020.parquet"
+    copy = tmp_path / "copy.parquet"
+    _strip(raw, copy)
+    before = raw.read_bytes()
+    result = runner.invoke(
+        app, ["--root", str(tmp_path), "ingest", "demo", "--run", "l020", str(copy), "--replace",
+              "--yes"],
+    )  # fmt: skip
+    assert result.exit_code == 1, result.output
+    (line,) = result.stderr.strip().splitlines()
+    assert f"{copy}: Parquet run file stripped of its hashes" in line
+    assert raw.read_bytes() == before

@@ -166,7 +166,7 @@ def test_a_run_read_in_one_pass_draws_what_the_whole_run_draws(
     windows it draws in detail: the time-history and overlay figures are the ones drawn from
     the whole signals, byte for byte (a 20 s run in row groups of 677 samples, so that the
     envelope's bins straddle them)."""
-    import pyarrow.parquet as pq
+    from conftest import rewrite_in_row_groups
     from test_report_fixtures import write_raw, write_sim
 
     from pipeline.layout import Layout
@@ -179,7 +179,7 @@ def test_a_run_read_in_one_pass_draws_what_the_whole_run_draws(
     t, ch = write_raw(layout, campaign, run, duration_s=20.0)
     write_sim(layout, campaign, run, t, ch)
     for path in (layout.clean_run(campaign.id, run.id), layout.sim_run(campaign.id, run.id)):
-        pq.write_table(pq.read_table(path), path, row_group_size=677)
+        rewrite_in_row_groups(path, 677)
     item = run_inputs(campaign, layout, run)
     streamed = sections.reduce_run(campaign, item, 0.8)
 

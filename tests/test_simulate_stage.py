@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
 
 from pipeline.config import load_campaign
@@ -19,7 +18,7 @@ from pipeline.stages.simulate import simulate_campaign
 from pipeline.stages.simulation_files import stand_parameters
 from pipeline.stages.studies import simulate_studies
 from pipeline.store import channel_metadata, read_raw_run, read_table, run_metadata, write_run
-from tests.conftest import CAMPAIGN_TOML, write_campaign
+from tests.conftest import CAMPAIGN_TOML, rewrite_in_row_groups, write_campaign
 
 STUDY = """
 [[runs]]
@@ -100,7 +99,7 @@ def test_measured_drive_is_cleaned_and_keeps_the_raw_grid(setup: tuple) -> None:
     table[3000] += 50.0  # a gross error
     table[3107:3109] -= 30.0  # two more, across a row-group boundary of the file
     raw = write_raw(campaign, layout, "l020", table, fs)
-    pq.write_table(pq.read_table(raw), raw, row_group_size=777)  # read in 13 blocks
+    rewrite_in_row_groups(raw, 777)  # read in 13 blocks
     (path,) = simulate_campaign(campaign, layout, run_ids=["l020"])
     sim = read_raw_run(path)
     np.testing.assert_array_equal(sim.time_s, t)
@@ -266,7 +265,7 @@ def test_a_run_simulated_in_chunks_is_the_run_simulated_whole(
     layout.raw_run(campaign.id, "nominal").unlink()
     for run in campaign.runs[:-1]:
         path = layout.raw_run(campaign.id, run.id)
-        pq.write_table(pq.read_table(path), path, row_group_size=700)
+        rewrite_in_row_groups(path, 700)
     whole = {}
     for size in (10**9, chunk):
         monkeypatch.setattr(drive, "CHUNK_SAMPLES", size)
@@ -309,7 +308,7 @@ def test_an_irregular_dc_coupled_table_is_resampled_and_its_offset_removed(setup
     path = layout.raw_run(campaign.id, "l020")
     path.parent.mkdir(parents=True, exist_ok=True)
     write_run(path, t, {"table": table, "frame": np.zeros(n)}, cmeta, meta)
-    pq.write_table(pq.read_table(path), path, row_group_size=700)
+    rewrite_in_row_groups(path, 700)
     (sim_path,) = simulate_campaign(campaign, layout, run_ids=["l020"])
     sim = read_raw_run(sim_path)
     step = float(np.median(np.diff(t)))

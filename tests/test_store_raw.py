@@ -16,6 +16,7 @@ from hypothesis.extra.numpy import arrays
 
 from pipeline.config import load_campaign
 from pipeline.errors import DataError, RunExistsError
+from pipeline.integrity import FORMAT_FIELD, RUN_FILE_FORMAT
 from pipeline.store import (
     RunWriter,
     channel_metadata,
@@ -71,7 +72,7 @@ def test_round_trip_is_exact(tmp_path: Path, run: tuple) -> None:
         np.testing.assert_array_equal(back.channels[name], values)
         expected = {k: v for k, v in field_meta[name].items() if v is not None}
         assert back.channel_meta[name] == expected
-    assert back.meta == doc
+    assert back.meta == {**doc, FORMAT_FIELD: RUN_FILE_FORMAT}  # the writer's marker added
     df = pd.read_parquet(path)  # plain pandas, no aptmd code
     assert list(df.columns) == ["time_s", *channels]
 
@@ -139,7 +140,7 @@ def test_existing_run_is_never_overwritten_without_replace(tmp_path: Path) -> No
         write_run(path, np.arange(3.0), {"a": np.ones(3)}, {}, {"v": 2})
     assert path.read_bytes() == before
     write_run(path, np.arange(3.0), {"a": np.ones(3)}, {}, {"v": 2}, replace=True)
-    assert read_raw_run(path).meta == {"v": 2}
+    assert read_raw_run(path).meta == {"v": 2, FORMAT_FIELD: RUN_FILE_FORMAT}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.parquet"]
 
 

@@ -29,13 +29,22 @@ def read_parquet(path: Path, **hints: Any) -> Recording:
     group by row group as they are used). Close the recording when done."""
     import pyarrow.parquet as pq
 
-    from pipeline.integrity import RewrittenFileError, stored_content_hash, verify_run_file
+    from pipeline.integrity import (
+        FORMAT_FIELD,
+        RUN_FILE_FORMAT,
+        RewrittenFileError,
+        stored_content_hash,
+        verify_run_file,
+    )
     from pipeline.store import TIME_COLUMN, read_run_schema
 
     path = Path(path)
     meta, fields = read_run_schema(path)
     rewritten = None
-    if stored_content_hash(path) is not None:  # an aptmd run file: it must hold what it held
+    marked = meta.get(FORMAT_FIELD) == RUN_FILE_FORMAT  # says aptmd wrote it, with its hashes
+    if (
+        marked or stored_content_hash(path) is not None
+    ):  # an aptmd run file: it must hold what it held
         try:
             verify_run_file(
                 path, what="Parquet run file", fix="ingest an undamaged copy (from a backup)"

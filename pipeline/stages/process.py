@@ -22,7 +22,7 @@ import numpy as np
 
 from pipeline.acquire.salvage import refuse_gapped_run
 from pipeline.errors import DataError, StageError
-from pipeline.integrity import verify_raw_run
+from pipeline.integrity import unhashed_warning, verify_raw_run
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.channel import ChannelStream, SteadyResult, steady_analysis
 from pipeline.signal.cleaning import (
@@ -77,6 +77,9 @@ class RunSource:
         self.recorded: dict[str, np.ndarray] | None = None  # irregular runs: as recorded
         self.recorded_time: np.ndarray | None = None
         self.warnings: list[str] = []
+        unhashed = unhashed_warning(path)  # accepted, but said: it could not be checked
+        if unhashed:
+            self.warnings.append(unhashed)
         if rate is None:
             rate = self._resample()
         elif self.samples <= IN_MEMORY_ROWS:
