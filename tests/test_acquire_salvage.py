@@ -151,21 +151,75 @@ def test_salvage_keeps_every_intact_record_at_its_time(root: Path, where: str) -
 
 
 @pytest.mark.slow
-def test_processing_a_run_with_a_gap_is_one_error_line(root: Path) -> None:
+def test_process_measures_the_longest_intact_stretch_of_a_salvaged_run(root: Path) -> None:
+    """A real salvaged journal (record 2 damaged): process measures the stretch after the gap
+    (the longer one) as a run of its own, with a warning naming it; the cleaned file holds
+    that stretch at its recorded times; simulate refuses the run in one line, aptmd run leaves
+    it unsimulated with a notice (exit 0), and the report says why it has no matching case."""
+    import re
+
+    import pandas as pd
+
     layout = Layout(root)
     folder = layout.journal_dir("demo", "l020")
-    _flip(folder, _records(folder)[1][0] + 200)
+    records = _records(folder)
+    _flip(folder, records[1][0] + 200)
     assert _cli(root, "acquire", "demo", "--recover", "--salvage").exit_code == 0
-    for command in ("process", "simulate"):
-        result = (
-            _cli(root, command, "demo", "--run", "l020")
-            if command == "simulate"
-            else _cli(root, command, "demo")
-        )
-        assert result.exit_code == 1, result.output
-        (line,) = [x for x in result.output.strip().splitlines() if x.startswith("Error")]
-        assert "l020.parquet: the run has 1 gap(s)" in line
-        assert "does not interpolate across one" in line
+    raw = read_raw_run(layout.raw_run("demo", "l020"))
+    before = records[0][1]
+    lost = records[1][1]
+    after = raw.time_s.size - before
+    assert after > before  # the longest stretch is the one after the gap
+    start_s = (before + lost) / 1000.0
+
+    result = _cli(root, "process", "demo")
+    assert result.exit_code == 0, result.output
+    said = (
+        f"salvaged run with 1 gap(s), {lost} samples per channel lost at t = "
+        f"{before / 1000:.6g}-{start_s:.6g} s: measured over its longest intact stretch only, "
+        f"t = {start_s:.6g}-{start_s + (after - 1) / 1000:.6g} s ({after} of {raw.time_s.size} "
+        "samples per channel kept in the file, stretch 2 of 2); the gaps and the other "
+        "stretches were skipped, not interpolated"
+    )
+    assert said in result.output.replace("\n", " ")
+    clean = read_raw_run(layout.clean_run("demo", "l020"))
+    np.testing.assert_array_equal(clean.time_s, raw.time_s[before:])  # recorded times kept
+    assert not np.any(np.diff(clean.time_s) > 1.5e-3)  # no gap inside
+    metrics = pd.read_parquet(layout.metrics("demo")).set_index(["run", "channel"])
+    row = metrics.loc[("l020", "frame")]
+    assert said in row["warnings"]
+    assert np.isfinite(row["steady_amplitude_m_s2"]) and row["steady_amplitude_m_s2"] > 0
+    # the same metrics as the stretch's samples written as a run of their own, without gaps
+    from pipeline.store import write_run
+
+    alone = root.parent / "alone"
+    shutil.copytree(root / "campaigns", alone / "campaigns")
+    meta = {k: v for k, v in raw.meta.items() if k != "gaps"}
+    write_run(Layout(alone).raw_run("demo", "l020"), raw.time_s[before:],
+              {n: v[before:] for n, v in raw.channels.items()}, raw.channel_meta, meta)  # fmt: skip
+    assert _cli(alone, "process", "demo").exit_code == 0
+    other = pd.read_parquet(Layout(alone).metrics("demo")).set_index(["run", "channel"])
+    for key in ("steady_amplitude_m_s2", "peak_m_s2", "excitation_hz", "rms_m_s2"):
+        if key in metrics.columns:
+            np.testing.assert_allclose(
+                metrics[key].to_numpy(dtype=float), other[key].to_numpy(dtype=float), rtol=1e-12
+            )
+
+    refused = _cli(root, "simulate", "demo", "--run", "l020")
+    assert refused.exit_code == 1
+    (line,) = [x for x in refused.output.strip().splitlines() if x.startswith("Error")]
+    assert "l020.parquet: the run has 1 gap(s)" in line and "has no matching case" in line
+    whole = _cli(root, "simulate", "demo")
+    assert "not simulated: l020 (salvaged from a damaged journal, with gaps" in whole.output
+    assert not layout.sim_run("demo", "l020").exists()
+
+    ran = _cli(root, "run", "demo")
+    assert ran.exit_code == 0, ran.output
+    assert re.search(r"simulate/l020 +blocked +salvaged from a damaged journal", ran.output)
+    text = re.sub(r"\s+", " ", layout.report_html("demo").read_text())
+    assert "its metrics are measured over its longest intact stretch" in text
+    assert "it has no simulated matching case: one driven from an intact stretch" in text
+    assert "measured over its longest intact stretch only, t = " in text  # the warning
 
 
 @pytest.mark.slow
@@ -269,4 +323,4 @@ def test_the_report_says_a_run_has_gaps(root: Path) -> None:
     assert _cli(root, "report", "demo", "--format", "html").exit_code == 0
     text = re.sub(r"\s+", " ", layout.report_html("demo").read_text())
     assert "salvaged from a damaged journal with 1 gap(s)" in text
-    assert "aptmd does not measure or simulate it" in text
+    assert "its metrics are measured over its longest intact stretch" in text

@@ -16,6 +16,7 @@ The journal is never changed: once the raw file is sealed, the journal folder is
 
 from __future__ import annotations
 
+import itertools
 import mmap
 import os
 import zlib
@@ -303,18 +304,56 @@ def salvage_journal(folder: Path, raw_path: Path, run_id: str | None = None) -> 
     return result
 
 
-def refuse_gapped_run(path: Path, meta: dict[str, Any]) -> None:
-    """Refuse to measure or simulate a raw run with gaps (salvaged from a damaged journal):
-    its samples are not contiguous, and interpolating across a gap would invent data."""
+def intact_stretches(meta: dict[str, Any], rows: int) -> list[tuple[int, int]]:
+    """The row ranges ``[start, stop)`` of a raw run between its gaps (one range for a run
+    without gaps). A gap's ``after_sample`` counts the samples recorded before it, lost ones
+    included; the file holds only the kept ones."""
+    bounds, lost = [0], 0
+    for gap in meta.get("gaps") or []:
+        bounds.append(int(gap["after_sample"]) - lost)
+        lost += int(gap.get("samples_lost", 0))
+    bounds.append(rows)
+    return [(lo, hi) for lo, hi in itertools.pairwise(bounds) if hi > lo]
+
+
+def gaps_text(meta: dict[str, Any]) -> str:
+    """The gaps of a salvaged run in a few words: count, samples lost and where."""
     gaps = meta.get("gaps") or []
-    if not gaps:
-        return
     spans = ", ".join(f"{g['start_s']:.6g}-{g['end_s']:.6g} s" for g in gaps[:3])
     lost = sum(int(g.get("samples_lost", 0)) for g in gaps)
+    more = f" and {len(gaps) - 3} more" if len(gaps) > 3 else ""
+    return f"{len(gaps)} gap(s), {lost} samples per channel lost at t = {spans}{more}"
+
+
+def raw_run_has_gaps(path: Path) -> bool:
+    """Whether a raw run file exists and lists gaps (footer only; an unreadable file says
+    False here and its error where it is used)."""
+    from pipeline.store import read_run_schema
+
+    try:
+        return path.exists() and bool(read_run_schema(path)[0].get("gaps"))
+    except (DataError, OSError, ValueError):
+        return False
+
+
+NO_MATCHING_CASE = (
+    "salvaged from a damaged journal, with gaps: no matching case is simulated (one driven from "
+    "an intact stretch would start from rest where the stand was moving); record the run again "
+    "with `aptmd acquire --replace` to compare it with the model"
+)
+
+
+def refuse_gapped_run(path: Path, meta: dict[str, Any]) -> None:
+    """Refuse to simulate a raw run with gaps (salvaged from a damaged journal): a matching
+    case driven from one intact stretch would start from rest where the stand was moving, and
+    interpolating across a gap would invent data."""
+    if not meta.get("gaps"):
+        return
     raise DataError(
-        f"{path}: the run has {len(gaps)} gap(s) ({lost} samples per channel lost at t = "
-        f"{spans}; salvaged from a damaged journal), and aptmd measures and simulates only "
-        "runs without gaps (it does not interpolate across one); the file stays as the record: "
-        "record the run again with `aptmd acquire --replace`, or remove the run from the "
-        "campaign to process the others"
+        f"{path}: the run has {gaps_text(meta)} (salvaged from a damaged journal), and aptmd "
+        "simulates only runs without gaps: a matching case driven from one intact stretch would "
+        "start from rest where the stand was moving, and it does not interpolate across a gap; "
+        "the run has no matching case (`aptmd process` measures its longest intact stretch): "
+        f"record the run again with `aptmd acquire {meta.get('campaign', 'CAMPAIGN')} --run "
+        f"{meta.get('run', 'RUN')} --replace` to compare it with the model"
     )

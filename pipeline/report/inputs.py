@@ -219,8 +219,10 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
             lost = sum(int(g.get("samples_lost", 0)) for g in gaps)
             inputs.missing.append(
                 f"Run {item.run.id}: the recording is partial, salvaged from a damaged journal "
-                f"with {len(gaps)} gap(s) ({lost} samples per channel lost); aptmd does not "
-                "measure or simulate it."
+                f"with {len(gaps)} gap(s) ({lost} samples per channel lost); its metrics are "
+                "measured over its longest intact stretch (the processing warnings say which), "
+                "and it has no simulated matching case: one driven from an intact stretch would "
+                "start from rest where the stand was moving."
             )
         elif item.raw_meta.get("status") == "partial":
             inputs.missing.append(f"Run {item.run.id}: the recording is partial.")
@@ -231,7 +233,7 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
                 f"Run {item.run.id}: foreign data (no length_m, pendulum not absent or locked), "
                 "so the model has no matching case to simulate."
             )
-        elif item.has_raw and item.sim_meta is None:
+        elif item.has_raw and item.sim_meta is None and not item.raw_meta.get("gaps"):
             inputs.missing.append(f"Run {item.run.id}: no simulated matching case yet.")
         inputs.missing.extend(f"Run {item.run.id}: {p}" for p in item.problems)
     return inputs

@@ -103,8 +103,13 @@ def campaign_steps(
     campaign: Campaign, layout: Layout, hardware: bool = False
 ) -> tuple[list[Step], list[Notice]]:
     """Every step of the campaign, and a notice for each run that cannot be recorded now."""
+    from pipeline.acquire.salvage import NO_MATCHING_CASE, raw_run_has_gaps
+
     steps, notices, recorded = _record_steps(campaign, layout, hardware)
-    return steps + _derived_steps(campaign, layout, recorded), notices
+    gapped = {r.id for r in recorded if raw_run_has_gaps(layout.raw_run(campaign.id, r.id))}
+    if campaign.simulates:
+        notices.extend(Notice(f"simulate/{rid}", "blocked", NO_MATCHING_CASE) for rid in gapped)
+    return steps + _derived_steps(campaign, layout, recorded, gapped), notices
 
 
 def _record_steps(
@@ -177,7 +182,9 @@ def _other_journals(campaign: Campaign, layout: Layout) -> dict[str, Path]:
     return {recovered_run_id(p): p for p in found}
 
 
-def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> list[Step]:
+def _derived_steps(
+    campaign: Campaign, layout: Layout, recorded: list[Run], gapped: set[str] | None = None
+) -> list[Step]:
     """The steps that derive results from the raw runs: simulations, studies, cleaning, the
     campaign tables, the report's figures and the report."""
     cid = campaign.id
@@ -195,6 +202,8 @@ def _derived_steps(campaign: Campaign, layout: Layout, recorded: list[Run]) -> l
         if campaign.simulates
         and run.has_damper_setting
         and (run.policy is None or run in recorded)  # a retuned run: from its recorded length
+        and run.id
+        not in (gapped or set())  # salvaged with gaps: no matching case (a notice says why)
     ]
     sims = tuple(layout.sim_run(cid, run.id) for run in simulated)
     proc = campaign.processing

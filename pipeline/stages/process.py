@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline.acquire.salvage import refuse_gapped_run
+from pipeline.acquire.salvage import gaps_text, intact_stretches
 from pipeline.errors import DataError, StageError
 from pipeline.integrity import unhashed_warning, verify_raw_run
 from pipeline.signal._checks import InsufficientSignalError
@@ -63,28 +63,30 @@ class RunSource:
         self.path = path
         verify_raw_run(path)  # a raw file that changed since it was written is never used
         self.meta, self.fields = read_run_schema(path)
-        refuse_gapped_run(path, self.meta)
         self.names = list(self.fields)
         self._pf = pq.ParquetFile(path, **READ_OPTIONS)
         self.samples = self._pf.metadata.num_rows
         self._group_rows = [
             self._pf.metadata.row_group(i).num_rows for i in range(self._pf.num_row_groups)
         ]
-        if self.samples < 16:  # checked first: too few samples to resample, too
-            raise DataError(f"{path}: {self.samples} samples; too few to process")
         rate = (self.meta.get("sample_rate_hz") or {}).get("actual")
         self._memory: dict[str, np.ndarray] | None = None
         self.recorded: dict[str, np.ndarray] | None = None  # irregular runs: as recorded
         self.recorded_time: np.ndarray | None = None
         self.warnings: list[str] = []
+        self.first_row = 0  # a run with gaps: its longest intact stretch, rows from here
+        self.start_s = 0.0  # and the time of its first sample
+        if self.meta.get("gaps"):
+            self._longest_stretch(path, rate)
+        if self.samples < 16:  # checked first: too few samples to resample, too
+            raise DataError(f"{path}: {self.samples} samples; too few to process")
         unhashed = unhashed_warning(path)  # accepted, but said: it could not be checked
         if unhashed:
             self.warnings.append(unhashed)
         if rate is None:
             rate = self._resample()
         elif self.samples <= IN_MEMORY_ROWS:
-            table = self._pf.read()
-            self._memory = {n: table.column(n).to_numpy() for n in table.column_names}
+            self._memory = self._read_rows(0, self.samples)
         self.sample_rate_hz = float(rate)
         if self.samples < 16:
             raise DataError(f"{path}: {self.samples} samples; too few to process")
@@ -106,10 +108,33 @@ class RunSource:
         )
         return 1.0 / step
 
-    def rows(self, start: int, stop: int) -> dict[str, np.ndarray]:
-        """Columns for rows ``[start, stop)``."""
-        if self._memory is not None:
-            return {k: v[start:stop] for k, v in self._memory.items()}
+    def _longest_stretch(self, path: Path, rate: float | None) -> None:
+        """Measure a salvaged run (gaps in its ``aptmd`` document) over its longest intact
+        stretch only: nothing is interpolated across a gap, and a stretch holds contiguous
+        samples at the recorded rate, so every metric means what it means for a whole run."""
+        if rate is None:
+            raise DataError(
+                f"{path}: the run has {gaps_text(self.meta)} and no regular sample rate, so its "
+                "intact stretches cannot be told apart; record the run again (`aptmd acquire "
+                "--replace`)"
+            )
+        stretches = intact_stretches(self.meta, self.samples)
+        lo, hi = max(stretches, key=lambda s: s[1] - s[0])  # the first of the longest
+        total = self.samples
+        self.first_row, self.samples = lo, hi - lo
+        first = self._read_rows(0, 1)[TIME_COLUMN]
+        self.start_s = float(first[0]) if first.size else 0.0
+        end_s = self.start_s + (self.samples - 1) / float(rate)
+        self.warnings.append(
+            f"salvaged run with {gaps_text(self.meta)}: measured over its longest intact "
+            f"stretch only, t = {self.start_s:.6g}-{end_s:.6g} s ({self.samples} of {total} "
+            f"samples per channel kept in the file, stretch {stretches.index((lo, hi)) + 1} of "
+            f"{len(stretches)}); the gaps and the other stretches were skipped, not interpolated"
+        )
+
+    def _read_rows(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        """Rows ``[start, stop)`` of the measured stretch, read from the file."""
+        start, stop = start + self.first_row, stop + self.first_row
         bounds = np.concatenate([[0], np.cumsum(self._group_rows)])
         first = int(np.searchsorted(bounds, start, side="right") - 1)
         last = int(np.searchsorted(bounds, stop, side="left"))
@@ -120,14 +145,24 @@ class RunSource:
             for n in table.column_names
         }
 
+    def rows(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        """Columns for rows ``[start, stop)``."""
+        if self._memory is not None:
+            return {k: v[start:stop] for k, v in self._memory.items()}
+        return self._read_rows(start, stop)
+
     def blocks(self) -> Iterator[dict[str, np.ndarray]]:
-        """The whole run, block by block."""
+        """The whole run (or measured stretch), block by block."""
         if self._memory is not None:
             yield self._memory
             return
-        for i in range(self._pf.num_row_groups):
-            table = self._pf.read_row_group(i)
-            yield {n: table.column(n).to_numpy() for n in table.column_names}
+        lo, hi, at = self.first_row, self.first_row + self.samples, 0
+        for i, size in enumerate(self._group_rows):
+            if at < hi and at + size > lo:
+                table = self._pf.read_row_group(i)
+                cut = slice(max(lo - at, 0), min(hi - at, size))
+                yield {n: table.column(n).to_numpy()[cut] for n in table.column_names}
+            at += size
 
 
 def process_campaign(
@@ -261,7 +296,18 @@ def process_run(
         warnings.append("the raw run is partial (recording interrupted); metrics cover what exists")
     fs = src.sample_rate_hz
     end_s = (src.samples - 1) / fs
-    if run.activation_s >= end_s:  # an ingested run shorter than its declared activation
+    measured_run = run  # its activation time counted from the first sample measured
+    if src.first_row or src.start_s:  # a salvaged run's stretch, after a gap
+        shifted = run.activation_s - src.start_s
+        if not 0 <= shifted < end_s:
+            warnings.append(
+                f"activation_s = {run.activation_s:g} s is outside the measured stretch "
+                f"(t = {src.start_s:.6g}-{src.start_s + end_s:.6g} s): no settling time or "
+                "free decay is measured"
+            )
+            shifted = end_s  # at the stretch's end: nothing to settle
+        measured_run = dataclasses.replace(run, activation_s=shifted)
+    elif run.activation_s >= end_s:  # an ingested run shorter than its declared activation
         warnings.append(
             f"activation_s = {run.activation_s:g} s is at or after the run's end ({end_s:.6g} s): "
             "no settling time is measured; fix activation_s in the campaign file"
@@ -288,14 +334,18 @@ def process_run(
         warnings.extend(f"{name}: {p}" for p in results[name].problems)
         if remove:
             steady[name] = steady[name] - results[name].dc_offset
-    streams = _channel_streams(src, proc, run, f_exc, results, specs, table)
+    streams = _channel_streams(src, proc, measured_run, f_exc, results, specs, table)
     # the steady window is cleaned already: the filter stops where it starts
     halo = halo_for(window)
     split = start + halo if start > 2 * halo else src.samples
     _stream_to_clean(src, streams, clean_path, specs, window, split, tails, advance)
     summaries = {name: s.summary() for name, s in streams.items() if name in measured}
     use_recorded_amplitudes(src, specs, summaries, warnings)
-    decays = free_decays(run, src, specs, clean_path, proc.settling_band, table, warnings)
+    decays = (  # the clean file keeps the recorded times: the campaign's activation time
+        free_decays(run, src, specs, clean_path, proc.settling_band, table, warnings)
+        if measured_run is run or measured_run.activation_s < end_s
+        else {}
+    )
     for name, decay in decays.items():
         s = summaries[name]
         if not decay.is_decay or decay.band_in_noise:  # no decay, or a band within the noise

@@ -57,9 +57,10 @@ def simulate_campaign(
     ``parameters``: see :func:`stand_parameters` (by default the fitted parameters of
     ``aptmd fit`` when present and current, else the campaign's ``[stand]``).
 
-    Runs of foreign data (no damper setting) are skipped; naming one in ``run_ids`` is an error,
-    as is a run with neither a raw file nor an ``excitation_hz``. A campaign without ``[stand]``
-    simulates nothing (``aptmd simulate`` says so before it calls this).
+    Runs of foreign data (no damper setting) and salvaged runs with gaps are skipped; naming
+    one in ``run_ids`` is an error, as is a run with neither a raw file nor an ``excitation_hz``.
+    A campaign without ``[stand]`` simulates nothing (``aptmd simulate`` says so before it
+    calls this).
     """
     if campaign.stand is None:
         return []
@@ -71,8 +72,14 @@ def simulate_campaign(
                     f"{campaign.path}: run {run.id!r} has no damper setting (no length_m and "
                     "pendulum is not 'absent' or 'locked'), so it has no matching case"
                 )
-    else:
-        runs = [run for run in campaign.runs if run.has_damper_setting]
+    else:  # a salvaged run with gaps has no matching case (``aptmd simulate`` says so)
+        from pipeline.acquire.salvage import raw_run_has_gaps
+
+        runs = [
+            run
+            for run in campaign.runs
+            if run.has_damper_setting and not raw_run_has_gaps(layout.raw_run(campaign.id, run.id))
+        ]
     written = []
     for i, run in enumerate(runs):
         advance = run_progress(progress, run, i, len(runs))
