@@ -201,6 +201,25 @@ MIN_LENGTH_M = 1e-4
 (1e-300) overflow the model's matrices (a singular-matrix error while recording)."""
 MIN_SAMPLES_PER_CYCLE = 8
 """What the per-cycle peaks (the steady amplitude) need at the excitation frequency."""
+RANGES: tuple[tuple[str, float, float, str], ...] = (
+    ("stand.frame_mass_kg", 1e-4, 1e6, "kg"),
+    ("stand.pendulum_mass_kg", 1e-4, 1e6, "kg"),
+    ("stand.frame_stiffness_n_per_m", 0.0, 1e10, "N/m"),
+    ("stand.frame_damping_n_s_per_m", 0.0, 1e10, "N s/m"),
+    ("stand.pendulum_damping_n_m_s", 0.0, 1e10, "N m s"),
+    ("stand.gravity_m_per_s2", 0.0, 100.0, "m/s^2"),
+    ("acquisition.virtual.table_accel_amplitude_m_per_s2", 0.0, 1e4, "m/s^2"),
+    ("acquisition.virtual.noise_rms_m_per_s2", 0.0, 1e4, "m/s^2"),
+    ("acquisition.virtual.length_noise_rms_m", 0.0, MAX_LENGTH_M, "m"),
+    ("channels.range_g", 0.0, 1e5, "g"),
+    ("channels.sensitivity_mv_per_g", 1e-6, 1e6, "mV/g"),
+    ("runs.table_accel_amplitude_m_per_s2", 0.0, 1e4, "m/s^2"),
+    ("processing.error_windows", 1, 10_000, "intervals"),
+)
+"""Far outside what any shake-table stand, accelerometer or comparison can have: from a tenth
+of a gram to a thousand tonnes, stiffness and damping up to 1e10 in SI units (1e300 overflowed
+the model; a mass of 1e-300 made its matrix singular), accelerations up to 1e4 m/s^2 (about
+1000 g; 1e300 ran through the whole pipeline, and a range of 1e300 g divided by zero)."""
 
 
 def check_limits(campaign: Campaign, path: Path | None = None) -> None:
@@ -217,6 +236,7 @@ def check_limits(campaign: Campaign, path: Path | None = None) -> None:
     def fail(key: str, value: Any, rule: str, fix: str) -> None:
         raise ConfigError(f"{path}: {key} = {value!r}: {rule}; {fix}")
 
+    _check_ranges(campaign, fail)
     acq = getattr(campaign, "acquisition", None)
     if acq is not None and not acq.declared:
         acq = None  # channels declared by the runs alone: nothing is recorded
@@ -319,6 +339,42 @@ def check_limits(campaign: Campaign, path: Path | None = None) -> None:
                 study.excitation_hz,
                 f"is at or above half the sample rate ({rate / 2:g} Hz)",
                 "raise acquisition.sample_rate_hz or check the frequency",
+            )
+
+
+def _check_ranges(campaign: Campaign, fail: Any) -> None:
+    """Every value of ``RANGES`` that the campaign sets, within its bounds."""
+    acq = getattr(campaign, "acquisition", None)
+    found: list[tuple[str, str, Any]] = []  # (rule key, dotted key, value)
+    stand = getattr(campaign, "stand", None)
+    for rule, *_ in RANGES:
+        section, name = rule.rsplit(".", 1)
+        if section == "stand" and stand is not None:
+            found.append((rule, rule, getattr(stand, name)))
+        elif section == "acquisition.virtual" and acq is not None and acq.virtual is not None:
+            found.append((rule, rule, getattr(acq.virtual, name)))
+        elif section == "channels" and acq is not None:
+            found.extend((rule, f"acquisition.channels[{i}].{name}", getattr(c, name, None))
+                         for i, c in enumerate(acq.channels))  # fmt: skip
+        elif section == "runs":
+            found.extend((rule, f"runs[{i}].{name}", getattr(r, name, None))
+                         for i, r in enumerate(campaign.runs))  # fmt: skip
+        elif section == "processing":
+            found.append((rule, rule, getattr(campaign.processing, name)))
+    bounds = {rule: (low, high, unit) for rule, low, high, unit in RANGES}
+    for rule, key, value in found:
+        low, high, unit = bounds[rule]
+        if value is None or isinstance(value, bool):
+            continue
+        if not low <= value <= high:
+            side = "above" if value > high else "below"
+            fail(
+                key,
+                value,
+                f"is {side} {high if value > high else low:g} {unit}, far outside any "
+                "shake-table stand, sensor or comparison (the model's numbers would overflow or "
+                "its matrices be singular)",
+                f"check the value and its unit (from {low:g} to {high:g} {unit})",
             )
 
 

@@ -122,6 +122,27 @@ def test_a_campaign_file_with_a_utf8_bom_loads(tmp_path: Path) -> None:
          "studies[0].activation_s = [0.0, 5.0]: holds 5, after the study's end (4 s)"),
         ("duration_s = 4.0", "duration_s = 1e9",
          "studies[0].duration_s = 1000000000.0: is longer than a week"),
+        # model and sensor values far outside any stand: an overflow, a singular matrix, a
+        # division by zero or a whole pipeline run on 1e300 m/s^2 before these limits
+        ("frame_stiffness_n_per_m = 690.8723", "frame_stiffness_n_per_m = 1e300",
+         "stand.frame_stiffness_n_per_m = 1e+300: is above 1e+10 N/m"),
+        ("frame_mass_kg = 0.7", "frame_mass_kg = 1e-300",
+         "stand.frame_mass_kg = 1e-300: is below 0.0001 kg"),
+        ("pendulum_mass_kg = 0.1", "pendulum_mass_kg = 1e7",
+         "stand.pendulum_mass_kg = 10000000.0: is above 1e+06 kg"),
+        ("gravity_m_per_s2 = 9.81", "gravity_m_per_s2 = 981",
+         "stand.gravity_m_per_s2 = 981.0: is above 100 m/s^2"),
+        ("table_accel_amplitude_m_per_s2 = 0.383", "table_accel_amplitude_m_per_s2 = 1e300",
+         "acquisition.virtual.table_accel_amplitude_m_per_s2 = 1e+300: is above 10000 m/s^2"),
+        ('role = "frame"', 'role = "frame"\nrange_g = 1e300',
+         "acquisition.channels[1].range_g = 1e+300: is above 100000 g"),
+        ('role = "frame"', 'role = "frame"\nsensitivity_mv_per_g = 1e-300',
+         "acquisition.channels[1].sensitivity_mv_per_g = 1e-300: is below 1e-06 mV/g"),
+        ("excitation_hz = 5.0\nreference", "excitation_hz = 5.0\n"
+         "table_accel_amplitude_m_per_s2 = 1e300\nreference",
+         "runs[1].table_accel_amplitude_m_per_s2 = 1e+300: is above 10000 m/s^2"),
+        ("steady_window_s = 2.0", "steady_window_s = 2.0\nerror_windows = 10000000000000000000000",
+         "processing.error_windows = 10000000000000000000000: is above 10000 intervals"),
     ],
 )  # fmt: skip
 def test_sanity_limits(tmp_path: Path, old: str, new: str, expected: str) -> None:
