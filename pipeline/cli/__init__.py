@@ -55,6 +55,17 @@ if _STARTING:
 __all__ = ["app", "main"]
 
 
+def _printable_anywhere() -> None:
+    """On a terminal whose encoding lacks a character aptmd prints (m/s², a label's emoji:
+    ``LC_ALL=C`` with Python's UTF-8 mode off gives ASCII), print an escape for it instead of
+    failing the command with a UnicodeEncodeError after its work is done."""
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        encoding = (getattr(stream, "encoding", None) or "").lower().replace("-", "")
+        if reconfigure is not None and encoding != "utf8":
+            reconfigure(errors="backslashreplace")
+
+
 def main() -> None:
     """The ``aptmd`` command (and ``python -m pipeline.cli``): the app, then an exit without
     the cycle collector's passes over what the command leaves (pandas', matplotlib's and
@@ -63,6 +74,7 @@ def main() -> None:
     0.5-1.5 s at the end of a serial ``aptmd run`` of eight runs, and takes 0.1-0.2 s now."""
     if _STARTING:
         signal.signal(signal.SIGINT, _interrupted_while_starting)
+    _printable_anywhere()
     try:
         app(prog_name="aptmd")
     finally:

@@ -1,0 +1,34 @@
+"""What a hostile pass over the command line found: options at their edges, a campaign that
+fails before any step, a terminal that cannot show every character."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+runner = CliRunner()
+
+
+def test_an_ascii_terminal_gets_escapes_not_a_traceback(tmp_path: Path) -> None:
+    """``LC_ALL=C`` with Python's UTF-8 mode off makes stdout ASCII: a column named with an
+    accent, a micro sign and an emoji failed the command with a UnicodeEncodeError."""
+    source = tmp_path / "mu.csv"
+    rows = [f"{i / 100},{math.sin(i / 10):.5f}" for i in range(200)]
+    source.write_text("time_s,accél µ 🎉\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0"}
+    env.pop("PYTHONIOENCODING", None)
+    child = "from pipeline.cli import main; main()"
+    done = subprocess.run(
+        [sys.executable, "-c", child, "inspect", str(source)],
+        capture_output=True,
+        env=env,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr.decode("ascii", "replace")
+    out = done.stdout.decode("ascii")  # ASCII only, as the terminal asked
+    assert "acc\\xe9l \\xb5 \\U0001f389" in out and b"Traceback" not in done.stderr
