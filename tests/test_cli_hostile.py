@@ -9,9 +9,26 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+from conftest import write_campaign
 from typer.testing import CliRunner
 
+from pipeline.cli import app
+
 runner = CliRunner()
+
+
+@pytest.mark.parametrize("wait", ["nan", "-1", "-0.5"])
+def test_a_wait_that_is_not_a_duration_is_a_usage_error(tmp_path: Path, wait: str) -> None:
+    """``--wait nan`` gave filelock's ValueError traceback; a negative one waited for ever."""
+    write_campaign(tmp_path)
+    result = runner.invoke(app, ["--root", str(tmp_path), "run", "demo", "--wait", wait])
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.output
+    assert "Invalid value for --wait" in result.output and "must be a number of seconds" in (
+        " ".join(result.output.replace("│", " ").split())
+    )
+    assert not (tmp_path / "raw").exists()
 
 
 def test_an_ascii_terminal_gets_escapes_not_a_traceback(tmp_path: Path) -> None:

@@ -96,6 +96,11 @@ def run(
     from pipeline.stages.check import check_reports
     from pipeline.stages.run import run_pipeline
 
+    if not wait >= 0:  # NaN too; a negative timeout would wait for ever, unasked
+        raise typer.BadParameter(
+            f"{wait:g}: must be a number of seconds >= 0 (inf waits as long as it takes)",
+            param_hint="--wait",
+        )
     st = state(ctx)
     paths = _campaign_paths(st, campaigns or [])
     jobs = jobs or os.cpu_count() or 1
