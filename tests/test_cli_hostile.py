@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import write_campaign
+from conftest import CAMPAIGN_TOML, write_campaign
 from typer.testing import CliRunner
 
 from pipeline.cli import app
@@ -29,6 +29,16 @@ def test_a_wait_that_is_not_a_duration_is_a_usage_error(tmp_path: Path, wait: st
         " ".join(result.output.replace("│", " ").split())
     )
     assert not (tmp_path / "raw").exists()
+
+
+def test_a_campaign_that_fails_to_load_says_its_error_not_nothing_to_do(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace('pendulum = "absent"\n', 'pendulum = "absent"\nreference = "x"\n')
+    write_campaign(tmp_path, text)
+    result = runner.invoke(app, ["--root", str(tmp_path), "run", "demo"])
+    assert result.exit_code == 1
+    assert "nothing to do" not in result.output
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith("Error: demo: ") and "runs[0].reference = 'x'" in line
 
 
 def test_an_ascii_terminal_gets_escapes_not_a_traceback(tmp_path: Path) -> None:

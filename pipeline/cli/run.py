@@ -146,7 +146,8 @@ def run(
         typer.echo(json.dumps(doc, indent=2))
     else:
         for r in results:
-            st.info(f"{r.id}: {_tally(r.steps)}")
+            if r.steps or r.status == "ok":  # a campaign that failed before any step: its error
+                st.info(f"{r.id}: {_tally(r.steps)}")
             if r.status == "ok":
                 wrote = any(s.key == "report" and s.status == "done" for s in r.steps)
                 for path in r.reports:
