@@ -274,3 +274,17 @@ def test_a_large_file_is_read_as_it_goes(tmp_path: Path, newline: str) -> None:
     np.testing.assert_allclose(
         rec.channel("b").data[rows - 3 : rows + 2], [-rows + 3, -rows + 2, -rows + 1, 0, -1]
     )
+
+
+def test_two_lvm_files_joined_into_one_are_refused_at_the_second_header(tmp_path: Path) -> None:
+    """``cat a.lvm b.lvm``: the second file header sat among the first file's rows and the read
+    failed with "some mapped columns have a time column and some do not"."""
+    one = lvm_text(rows=40, samples="40")
+    path = write(tmp_path, one + lvm_text(rows=40, samples="40"))
+    second = len(one.splitlines()) + 1
+    with pytest.raises(DataError) as info:
+        read_lvm(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: line {second} starts a second LVM file header")
+    assert "split the file at that line" in message
+    assert read_lvm(write(tmp_path, one, "one.lvm")).channels[0].data.size == 40

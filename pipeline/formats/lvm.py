@@ -102,7 +102,7 @@ def _file_header(path: Path, file: TextFile, sep: str) -> tuple[dict[str, str], 
 
 def _key_lines(sep: str) -> re.Pattern[bytes]:
     """A line whose first field is a segment-header key: the end of a segment's data rows."""
-    keys = b"|".join(re.escape(k.encode()) for k in sorted(SEGMENT_KEYS))
+    keys = b"|".join(re.escape(k.encode()) for k in sorted([*SEGMENT_KEYS, MAGIC]))
     lead = rb"[ ]*" if sep == "\t" else rb"[ \t]*"  # a leading tab is a field of its own
     # matched from the line break before the line: a pattern that starts with a literal is
     # searched for about 4 times faster than one anchored with ^
@@ -110,7 +110,7 @@ def _key_lines(sep: str) -> re.Pattern[bytes]:
                       + rb"|\r?$)", re.MULTILINE)  # fmt: skip
 
 
-def _segments(file: TextFile, start: int, line_no: int, sep: str) -> list[_Segment]:
+def _segments(path: Path, file: TextFile, start: int, line_no: int, sep: str) -> list[_Segment]:
     """The segments after the file header (which ends at byte ``start``, line ``line_no``):
     headers read line by line, data rows located (up to the next line that starts a segment
     header) and sampled, not read."""
@@ -129,6 +129,12 @@ def _segments(file: TextFile, start: int, line_no: int, sep: str) -> list[_Segme
             if key == END:
                 in_header = False
                 continue
+            if key == MAGIC:  # LabVIEW starts a file with it, once
+                raise DataError(
+                    f"{path}: line {line_no} starts a second LVM file header ({MAGIC!r}): two "
+                    "recordings joined into one file? Its rows would be read as one run; split "
+                    "the file at that line and ingest each part into a run of its own"
+                )
             if (key in SEGMENT_KEYS or in_header) and not _numeric(key) and key != "X_Value":
                 if not in_header:
                     current = _Segment(first_line=line_no)
@@ -396,7 +402,7 @@ def _read(path: Path, file: TextFile, hints: dict[str, Any]) -> Recording:
     header, start, line_no = _file_header(path, file, sep)
     decimal = "," if header.get("Decimal_Separator", ".") == "," else "."
     x_columns = header.get("X_Columns", "One").strip().lower()
-    segments = [s for s in _segments(file, start, line_no, sep) if s.rows]
+    segments = [s for s in _segments(path, file, start, line_no, sep) if s.rows]
     if not segments:
         raise DataError(f"{path}: the LVM file holds a header but no data rows")
     tables = [_parse_rows(path, file, seg, sep, decimal) for seg in segments]
