@@ -364,7 +364,27 @@ def resolve_campaign(arg: str | Path, root: Path) -> Path:
     path = root / "campaigns" / f"{arg}.toml"
     if not path.exists():
         raise ConfigError(f"{path}: campaign {str(arg)!r} not found (no such file)")
+    declared = _declared_id(path)
+    if declared is not None and declared != str(arg):
+        raise ConfigError(
+            f"{path}: campaign.id = {declared!r}: the file was found as campaign {str(arg)!r} "
+            f"but declares another id, whose folders (raw/{declared}/, processed/{declared}/) "
+            f"another campaign file may use too; set id = {str(arg)!r} in it, or rename the "
+            f"file to {declared}.toml"
+        )
     return path
+
+
+def _declared_id(path: Path) -> str | None:
+    """The ``[campaign] id`` a campaign file declares (None when it cannot be read here: the
+    load that follows says why)."""
+    try:
+        doc = tomllib.loads(path.read_bytes().decode("utf-8-sig"))
+    except (OSError, ValueError):
+        return None
+    table = doc.get("campaign")
+    value = table.get("id") if isinstance(table, dict) else None
+    return value if isinstance(value, str) else None
 
 
 __all__ = [

@@ -59,3 +59,21 @@ def test_an_ascii_terminal_gets_escapes_not_a_traceback(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr.decode("ascii", "replace")
     out = done.stdout.decode("ascii")  # ASCII only, as the terminal asked
     assert "acc\\xe9l \\xb5 \\U0001f389" in out and b"Traceback" not in done.stderr
+
+
+def test_a_campaign_found_by_its_id_must_declare_that_id(tmp_path: Path) -> None:
+    """campaigns/demo.toml declaring id = "other": `aptmd run demo` recorded into raw/other/,
+    the folders of whichever campaign file declares "other" too (a copy saved under a new name
+    is the usual way)."""
+    write_campaign(tmp_path, CAMPAIGN_TOML.replace('id = "demo"', 'id = "other"', 1))
+    for command in ("run", "acquire", "process"):
+        result = runner.invoke(app, ["--root", str(tmp_path), command, "demo"])
+        assert result.exit_code == 1, result.output
+        line = result.stderr.strip().splitlines()[-1]
+        assert "demo.toml: campaign.id = 'other': the file was found as campaign 'demo'" in line
+        assert "set id = 'demo' in it, or rename the file to other.toml" in line
+    assert not (tmp_path / "raw").exists()
+    # given by its path, the file is what it says
+    path = tmp_path / "campaigns" / "demo.toml"
+    assert runner.invoke(app, ["--root", str(tmp_path), "acquire", str(path)]).exit_code == 0
+    assert (tmp_path / "raw" / "other").is_dir()
