@@ -201,6 +201,10 @@ MIN_LENGTH_M = 1e-4
 (1e-300) overflow the model's matrices (a singular-matrix error while recording)."""
 MIN_SAMPLES_PER_CYCLE = 8
 """What the per-cycle peaks (the steady amplitude) need at the excitation frequency."""
+INGEST_MIN_RATE_HZ = 1e-3
+INGEST_MAX_RATE_HZ = 1e8
+"""The rates a recording given without its own time base may have: one sample every 1000 s
+to 100 MS/s (1e-300 Hz and 1e308 Hz were ingested as "complete" runs)."""
 RANGES: tuple[tuple[str, float, float, str], ...] = (
     ("stand.frame_mass_kg", 1e-4, 1e6, "kg"),
     ("stand.pendulum_mass_kg", 1e-4, 1e6, "kg"),
@@ -214,6 +218,7 @@ RANGES: tuple[tuple[str, float, float, str], ...] = (
     ("channels.range_g", 0.0, 1e5, "g"),
     ("channels.sensitivity_mv_per_g", 1e-6, 1e6, "mV/g"),
     ("runs.table_accel_amplitude_m_per_s2", 0.0, 1e4, "m/s^2"),
+    ("runs.sample_rate_hz", INGEST_MIN_RATE_HZ, INGEST_MAX_RATE_HZ, "Hz"),
     ("processing.error_windows", 1, 10_000, "intervals"),
 )
 """Far outside what any shake-table stand, accelerometer or comparison can have: from a tenth
@@ -372,8 +377,7 @@ def _check_ranges(campaign: Campaign, fail: Any) -> None:
                 key,
                 value,
                 f"is {side} {high if value > high else low:g} {unit}, far outside any "
-                "shake-table stand, sensor or comparison (the model's numbers would overflow or "
-                "its matrices be singular)",
+                "shake-table stand, sensor or recording",
                 f"check the value and its unit (from {low:g} to {high:g} {unit})",
             )
 

@@ -77,3 +77,21 @@ def test_a_campaign_found_by_its_id_must_declare_that_id(tmp_path: Path) -> None
     path = tmp_path / "campaigns" / "demo.toml"
     assert runner.invoke(app, ["--root", str(tmp_path), "acquire", str(path)]).exit_code == 0
     assert (tmp_path / "raw" / "other").is_dir()
+
+
+@pytest.mark.parametrize("rate", ["inf", "1e308", "1e-300", "nan", "0"])
+def test_an_ingest_rate_no_recording_has_is_a_usage_error(tmp_path: Path, rate: str) -> None:
+    """--sample-rate 1e308 and 1e-300 were ingested as "complete" runs; inf failed naming the
+    raw file and its time column, not the option."""
+    write_campaign(tmp_path)
+    source = tmp_path / "rec.csv"
+    source.write_text("table,frame\n" + "\n".join("0.1,0.2" for _ in range(100)) + "\n")
+    result = runner.invoke(
+        app,
+        ["--root", str(tmp_path), "ingest", "demo", "--run", "ref", str(source), "--sample-rate",
+         rate],
+    )  # fmt: skip
+    assert result.exit_code == 2, result.output
+    text = " ".join(result.output.replace("│", " ").split())
+    assert "Invalid value for --sample-rate" in text and "from 0.001 to 1e+08 Hz" in text
+    assert not (tmp_path / "raw").exists()

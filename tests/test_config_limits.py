@@ -141,6 +141,8 @@ def test_a_campaign_file_with_a_utf8_bom_loads(tmp_path: Path) -> None:
         ("excitation_hz = 5.0\nreference", "excitation_hz = 5.0\n"
          "table_accel_amplitude_m_per_s2 = 1e300\nreference",
          "runs[1].table_accel_amplitude_m_per_s2 = 1e+300: is above 10000 m/s^2"),
+        ("excitation_hz = 5.0\nreference", "excitation_hz = 5.0\nsample_rate_hz = 1e-300\n"
+         "reference", "runs[1].sample_rate_hz = 1e-300: is below 0.001 Hz"),
         ("steady_window_s = 2.0", "steady_window_s = 2.0\nerror_windows = 10000000000000000000000",
          "processing.error_windows = 10000000000000000000000: is above 10000 intervals"),
     ],

@@ -53,8 +53,14 @@ def _check_usage(
             raise typer.BadParameter(f"{', '.join(used)} {verb} a FILE", param_hint="FILE")
     elif len(runs) != 1:
         raise typer.BadParameter("an ad-hoc ingest of FILE needs exactly one --run ID")
-    if sample_rate is not None and not sample_rate > 0:
-        raise typer.BadParameter(f"{sample_rate:g}: must be > 0 Hz", param_hint="--sample-rate")
+    from pipeline.config_rules import INGEST_MAX_RATE_HZ, INGEST_MIN_RATE_HZ
+
+    if sample_rate is not None and not INGEST_MIN_RATE_HZ <= sample_rate <= INGEST_MAX_RATE_HZ:
+        raise typer.BadParameter(
+            f"{sample_rate:g}: must be a rate from {INGEST_MIN_RATE_HZ:g} to "
+            f"{INGEST_MAX_RATE_HZ:g} Hz",
+            param_hint="--sample-rate",
+        )
 
 
 def _report(st: Any, results: list[Any]) -> None:
