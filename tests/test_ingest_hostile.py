@@ -191,3 +191,24 @@ def test_an_activation_after_the_end_of_an_ingested_run_measures_no_settling(
     rows = [r for r in json.loads(result.stdout) if r["run"] == "old"]
     assert rows and all(r["settling_time_s"] is None for r in rows)
     assert "activation_s = 50 s is at or after the run's end (9.99 s)" in result.stderr
+
+
+@pytest.mark.parametrize("level", ["0.0", "0.3"])
+def test_a_dead_sensor_is_processed_and_said(tmp_path: Path, level: str) -> None:
+    """A frame channel that holds one value (a dead or disconnected accelerometer) made the
+    process stage fail with a ZeroDivisionError traceback (the phase's uncertainty)."""
+    import pandas as pd
+
+    root = project(tmp_path)
+    rows = ["time_s,table,frame"] + [
+        f"{i / 1000},{math.sin(2 * math.pi * 5 * i / 1000):.6f},{level}" for i in range(8000)
+    ]
+    (root / "rec" / "dead.csv").write_text("\n".join(rows) + "\n")
+    assert ingest(root, root / "rec" / "dead.csv").exit_code == 0
+    result = CliRunner().invoke(app, ["--root", str(root), "process", "demo"])
+    assert result.exit_code == 0, result.output
+    assert "old: frame: constant: every sample holds the same value" in result.stderr
+    assert "clipped" not in result.stderr
+    metrics = pd.read_parquet(Layout(root).metrics("demo")).set_index(["run", "channel"])
+    row = metrics.loc[("old", "frame")]
+    assert row["transmissibility"] == 0.0 and np.isnan(row["transmissibility_phase_deg"])

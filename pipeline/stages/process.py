@@ -358,6 +358,7 @@ def process_run(
         if np.isfinite(decay.settling_time_s) and (whole or np.isnan(s.settling_time_s)):
             s.settling_time_s = decay.settling_time_s
             s.problems = [p for p in s.problems if not p.startswith(("settling", "envelope"))]
+    flat: set[str] = set()
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
         flagged = s.outliers / max(src.samples, 1)
@@ -368,13 +369,24 @@ def process_run(
                 "per record): spikes in bursts, dropouts or non-Gaussian noise? Look at the raw "
                 "signal"
             )
-        if s.clipped_runs:
+        if s.clipped_runs and s.clipped_samples >= src.samples:  # at both extremes: flat
+            flat.add(name)
+            warnings.append(
+                f"{name}: constant: every sample holds the same value (a dead or disconnected "
+                "sensor?); its amplitudes are 0 and no phase is measured"
+            )
+        elif s.clipped_runs:
             warnings.append(
                 f"{name}: clipped: {s.clipped_samples} samples in {s.clipped_runs} runs at the "
                 "extreme values (sensor or ADC saturated); peaks there are underestimated"
             )
     data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings, decays)
     data.rows = [metrics_row(data, name, src.fields[name], results, table) for name in measured]
+    for row in data.rows:
+        if row["channel"] in flat:  # no motion: the fit's amplitude is rounding, not a phase
+            row.update(transmissibility=0.0, transmissibility_std=float("nan"),
+                       transmissibility_phase_deg=float("nan"),
+                       transmissibility_phase_std_deg=float("nan"))  # fmt: skip
     data.spectra = [
         piece
         for name in measured

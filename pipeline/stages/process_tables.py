@@ -238,10 +238,12 @@ def metrics_row(
     tfit = results[table].fit if table is not None else None
     if name != table and r.fit is not None and tfit is not None and tfit.amplitude > 0:
         tr = r.fit.phasor / tfit.phasor
-        trans, phase = float(abs(tr)), float(np.degrees(np.angle(tr)))
-        # white-noise standard uncertainty of the two sine fits, relative (= phase std, rad)
-        rel_std = float(np.hypot(r.fit.amplitude_std / r.fit.amplitude,
-                                 tfit.amplitude_std / tfit.amplitude))  # fmt: skip
+        trans = float(abs(tr))
+        if r.fit.amplitude > 0:  # a constant channel (a dead sensor) has no phase
+            phase = float(np.degrees(np.angle(tr)))
+            # white-noise standard uncertainty of the two sine fits, relative (= phase std, rad)
+            rel_std = float(np.hypot(r.fit.amplitude_std / r.fit.amplitude,
+                                     tfit.amplitude_std / tfit.amplitude))  # fmt: skip
     peaks_hz = _psd_peaks(s)
     return {
         "run": run.id,
