@@ -83,6 +83,8 @@ DESCRIPTIONS = {
     "processing.error_windows": "Successive intervals for the model-vs-experiment error.",
     "processing.length_window_s": "Savitzky-Golay window smoothing a measured cable length "
     "before it is differentiated for the matching case.",
+    "processing.spectrum_max_hz": "Highest frequency of the spectra tables and PSD peaks "
+    "(default: each run's Nyquist frequency).",
     "runs": "The runs, one [[runs]] block each.",
     "runs.id": "Names the run's files.",
     "runs.label": "Shown in the report.",
@@ -101,6 +103,8 @@ DESCRIPTIONS = {
     "runs.expected_peak_m_s2": "A peak measured elsewhere (e.g. a paper), compared in the report.",
     "runs.expected_note": "Where the expected peak comes from.",
     "runs.duration_s": "Length of this recorded run (default: acquisition.duration_s).",
+    "runs.steady_window_s": "This run's steady window (default: processing.steady_window_s), "
+    "e.g. the last seconds of a short or retuned run.",
     "runs.policy": "A retuning policy in the loop while the run records: nominal, peak-picking "
     "or zero-crossing (needs a frame and a length channel).",
     "runs.update_s": "The policy's update interval (default as a study's).",

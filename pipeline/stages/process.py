@@ -37,7 +37,13 @@ from pipeline.signal.spectra import excitation_frequency_hz
 from pipeline.stages.process_tables import metrics_row, spectra_pieces, write_campaign_tables
 from pipeline.stages.progress import Advance, Progress, run_progress
 from pipeline.stages.recorded import MAX_DECAY_SAMPLES, free_decays, use_recorded_amplitudes
-from pipeline.stages.run_data import ProcessResult, RunData, read_run_data, write_run_data
+from pipeline.stages.run_data import (
+    ProcessResult,
+    RunData,
+    read_run_data,
+    spectrum_max_hz,
+    write_run_data,
+)
 from pipeline.store import (
     READ_OPTIONS,
     TIME_COLUMN,
@@ -289,7 +295,7 @@ def process_run(
     """Clean and measure one run; write its cleaned signals to ``clean_path``.
 
     ``advance(done, total)``: samples streamed so far, called after each block."""
-    proc = campaign.processing
+    proc = campaign.processing_for(run)
     src = RunSource(raw)
     warnings = list(src.warnings)
     if src.meta.get("status") == "partial":
@@ -358,6 +364,8 @@ def process_run(
         if np.isfinite(decay.settling_time_s) and (whole or np.isnan(s.settling_time_s)):
             s.settling_time_s = decay.settling_time_s
             s.problems = [p for p in s.problems if not p.startswith(("settling", "envelope"))]
+        else:  # the envelope stream's settling time, from the activation
+            decays[name] = dataclasses.replace(decay, settling_from_s=float(run.activation_s))
     flat: set[str] = set()
     for name, s in summaries.items():
         warnings.extend(f"{name}: {p}" for p in s.problems)
@@ -380,7 +388,9 @@ def process_run(
                 f"{name}: clipped: {s.clipped_samples} samples in {s.clipped_runs} runs at the "
                 "extreme values (sensor or ADC saturated); peaks there are underestimated"
             )
-    data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings, decays)
+    max_hz = spectrum_max_hz(campaign, fs)
+    data = RunData(run, fs, src.samples, f_exc, start, steady, [], summaries, [], warnings,
+                   max_hz, decays)  # fmt: skip
     data.rows = [metrics_row(data, name, src.fields[name], results, table) for name in measured]
     for row in data.rows:
         if row["channel"] in flat:  # no motion: the fit's amplitude is rounding, not a phase
@@ -390,7 +400,7 @@ def process_run(
     data.spectra = [
         piece
         for name in measured
-        for piece in spectra_pieces(run.id, name, results[name], summaries[name])
+        for piece in spectra_pieces(run.id, name, results[name], summaries[name], max_hz)
     ]
     return data
 
