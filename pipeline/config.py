@@ -304,7 +304,33 @@ def _load_runs(
                 f"{path}: runs[{i}].reference = {run.reference!r}: must name "
                 f"another run of this campaign; use one of: {', '.join(sorted(ids))}"
             )
+    _check_reference_cycles(path, runs)
     return tuple(runs)
+
+
+def _check_reference_cycles(path: Path, runs: list[Run]) -> None:
+    """Refuse references that lead back to a run already on the way (a -> b -> a).
+
+    A reduction is computed against the reference's metrics; in a cycle every run would be
+    judged against another that is itself judged against it, so no run is the baseline.
+    """
+    refs = {run.id: run.reference for run in runs}
+    index = {run.id: i for i, run in enumerate(runs)}
+    for run in runs:
+        chain = [run.id]
+        nxt = refs[run.id]
+        while nxt is not None and nxt not in chain:
+            chain.append(nxt)
+            nxt = refs[nxt]
+        if nxt is None or nxt != run.id:
+            continue  # no cycle, or a cycle this run only leads into (met at its own run)
+        loop = " -> ".join(f"runs[{index[r]}] {r!r}" for r in [*chain, run.id])
+        raise ConfigError(
+            f"{path}: runs[{index[run.id]}].reference = {run.reference!r}: the references "
+            f"form a cycle ({loop}), so no run is the baseline the reductions are computed "
+            "against; the reference is a run without a tuned pendulum (locked or absent) and "
+            "names no reference itself: remove `reference` from the run that is the baseline"
+        )
 
 
 def _load_studies(
@@ -357,7 +383,27 @@ def resolve_campaign(arg: str | Path, root: Path) -> Path:
     path = root / "campaigns" / f"{arg}.toml"
     if not path.exists():
         raise ConfigError(f"{path}: campaign {str(arg)!r} not found (no such file)")
+    declared = _declared_id(path)
+    if declared is not None and declared != str(arg):
+        raise ConfigError(
+            f"{path}: campaign.id = {declared!r}: the file was found as campaign {str(arg)!r} "
+            f"but declares another id, whose folders (raw/{declared}/, processed/{declared}/) "
+            f"another campaign file may use too; set id = {str(arg)!r} in it, or rename the "
+            f"file to {declared}.toml"
+        )
     return path
+
+
+def _declared_id(path: Path) -> str | None:
+    """The ``[campaign] id`` a campaign file declares (None when it cannot be read here: the
+    load that follows says why)."""
+    try:
+        doc = tomllib.loads(path.read_bytes().decode("utf-8-sig"))
+    except (OSError, ValueError):
+        return None
+    table = doc.get("campaign")
+    value = table.get("id") if isinstance(table, dict) else None
+    return value if isinstance(value, str) else None
 
 
 __all__ = [

@@ -122,6 +122,29 @@ def test_a_campaign_file_with_a_utf8_bom_loads(tmp_path: Path) -> None:
          "studies[0].activation_s = [0.0, 5.0]: holds 5, after the study's end (4 s)"),
         ("duration_s = 4.0", "duration_s = 1e9",
          "studies[0].duration_s = 1000000000.0: is longer than a week"),
+        # model and sensor values far outside any stand: an overflow, a singular matrix, a
+        # division by zero or a whole pipeline run on 1e300 m/s^2 before these limits
+        ("frame_stiffness_n_per_m = 690.8723", "frame_stiffness_n_per_m = 1e300",
+         "stand.frame_stiffness_n_per_m = 1e+300: is above 1e+10 N/m"),
+        ("frame_mass_kg = 0.7", "frame_mass_kg = 1e-300",
+         "stand.frame_mass_kg = 1e-300: is below 0.0001 kg"),
+        ("pendulum_mass_kg = 0.1", "pendulum_mass_kg = 1e7",
+         "stand.pendulum_mass_kg = 10000000.0: is above 1e+06 kg"),
+        ("gravity_m_per_s2 = 9.81", "gravity_m_per_s2 = 981",
+         "stand.gravity_m_per_s2 = 981.0: is above 100 m/s^2"),
+        ("table_accel_amplitude_m_per_s2 = 0.383", "table_accel_amplitude_m_per_s2 = 1e300",
+         "acquisition.virtual.table_accel_amplitude_m_per_s2 = 1e+300: is above 10000 m/s^2"),
+        ('role = "frame"', 'role = "frame"\nrange_g = 1e300',
+         "acquisition.channels[1].range_g = 1e+300: is above 100000 g"),
+        ('role = "frame"', 'role = "frame"\nsensitivity_mv_per_g = 1e-300',
+         "acquisition.channels[1].sensitivity_mv_per_g = 1e-300: is below 1e-06 mV/g"),
+        ("excitation_hz = 5.0\nreference", "excitation_hz = 5.0\n"
+         "table_accel_amplitude_m_per_s2 = 1e300\nreference",
+         "runs[1].table_accel_amplitude_m_per_s2 = 1e+300: is above 10000 m/s^2"),
+        ("excitation_hz = 5.0\nreference", "excitation_hz = 5.0\nsample_rate_hz = 1e-300\n"
+         "reference", "runs[1].sample_rate_hz = 1e-300: is below 0.001 Hz"),
+        ("steady_window_s = 2.0", "steady_window_s = 2.0\nerror_windows = 10000000000000000000000",
+         "processing.error_windows = 10000000000000000000000: is above 10000 intervals"),
     ],
 )  # fmt: skip
 def test_sanity_limits(tmp_path: Path, old: str, new: str, expected: str) -> None:
@@ -149,3 +172,52 @@ def test_a_run_the_disk_cannot_hold_is_refused_before_it_starts(tmp_path: Path) 
     assert "a run of 604800 s at 1e+06 Hz needs about" in line
     assert "free disk space, or shorten acquisition.duration_s" in line
     assert not (tmp_path / "raw" / "demo" / ".journal").exists()
+
+
+THIRD_RUN = """
+[[runs]]
+id = "l050"
+label = "l = 5 cm"
+length_m = 0.05
+excitation_hz = 5.0
+reference = "l020"
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "extra", "expected"),
+    [
+        ('pendulum = "absent"\n', 'pendulum = "absent"\nreference = "l020"\n', "",
+         "runs[0].reference = 'l020': the references form a cycle (runs[0] 'ref' -> "
+         "runs[1] 'l020' -> runs[0] 'ref')"),
+        ('pendulum = "absent"\n', 'pendulum = "absent"\nreference = "l050"\n', THIRD_RUN,
+         "runs[0].reference = 'l050': the references form a cycle (runs[0] 'ref' -> "
+         "runs[2] 'l050' -> runs[1] 'l020' -> runs[0] 'ref')"),
+        ('pendulum = "absent"\n', 'pendulum = "absent"\nreference = "ref"\n', "",
+         "runs[0].reference = 'ref': must name another run of this campaign"),
+    ],
+)  # fmt: skip
+def test_a_reference_cycle_is_refused_at_load(
+    tmp_path: Path, old: str, new: str, extra: str, expected: str
+) -> None:
+    message = error(tmp_path, (CAMPAIGN_TOML + extra).replace(old, new, 1))
+    assert expected in message
+    assert "\n" not in message
+    assert "remove `reference` from the run" in message or "use one of: l020, ref" in message
+
+
+def test_a_reference_cycle_stops_acquire_before_anything_is_recorded(tmp_path: Path) -> None:
+    text = CAMPAIGN_TOML.replace(
+        'pendulum = "absent"\n', 'pendulum = "absent"\nreference = "l020"\n'
+    )
+    path = write_campaign(tmp_path, text)
+    result = acquire(tmp_path)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith(f"Error: {path}") and "form a cycle" in line
+    assert not (tmp_path / "raw").exists()
+
+
+def test_a_reference_chain_without_a_cycle_loads(tmp_path: Path) -> None:
+    campaign = load_campaign(write_campaign(tmp_path, CAMPAIGN_TOML + THIRD_RUN))
+    assert [r.reference for r in campaign.runs] == [None, "ref", "l020"]

@@ -96,6 +96,11 @@ def run(
     from pipeline.stages.check import check_reports
     from pipeline.stages.run import run_pipeline
 
+    if not wait >= 0:  # NaN too; a negative timeout would wait for ever, unasked
+        raise typer.BadParameter(
+            f"{wait:g}: must be a number of seconds >= 0 (inf waits as long as it takes)",
+            param_hint="--wait",
+        )
     st = state(ctx)
     paths = _campaign_paths(st, campaigns or [])
     jobs = jobs or os.cpu_count() or 1
@@ -141,7 +146,8 @@ def run(
         typer.echo(json.dumps(doc, indent=2))
     else:
         for r in results:
-            st.info(f"{r.id}: {_tally(r.steps)}")
+            if r.steps or r.status == "ok":  # a campaign that failed before any step: its error
+                st.info(f"{r.id}: {_tally(r.steps)}")
             if r.status == "ok":
                 wrote = any(s.key == "report" and s.status == "done" for s in r.steps)
                 for path in r.reports:
