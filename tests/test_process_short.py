@@ -46,6 +46,7 @@ def test_a_ten_sample_run_is_kept_and_the_others_are_measured(tmp_path: Path) ->
     layout = Layout(tmp_path)
     metrics = pd.read_parquet(layout.metrics("short"))
     assert list(metrics["run"]) == ["decay"]  # the short run has no row of numbers
+    assert metrics.at[0, "pendulum"] == ""  # foreign data: no damper setting is known
     assert metrics.at[0, "natural_frequency_hz"] > 0
     clean = read_raw_run(layout.clean_run("short", "blip"))
     np.testing.assert_array_equal(clean.channels["frame"], decay[:10])  # as recorded

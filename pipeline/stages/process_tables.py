@@ -124,7 +124,7 @@ def _repeat_errors(metrics: Any) -> list[dict[str, Any]]:
         _len=frame["length_m"].fillna(-1.0), _exc=frame["excitation_hz"].fillna(-1.0)
     )
     for _, group in keyed.groupby(["pendulum", "_len", "_exc"], sort=True):
-        foreign = group["length_m"].isna().all() and (group["pendulum"] == "free").all()
+        foreign = (group["pendulum"] == "").all()
         if len(group) < 2 or foreign:  # no damper setting known: nothing says they repeat
             continue
         mean = float(group["steady_amplitude_m_s2"].mean())
@@ -250,7 +250,7 @@ def metrics_row(
         "channel": name,
         "role": fields.get("role", ""),
         "label": run.label,
-        "pendulum": run.pendulum,
+        "pendulum": run.pendulum if run.has_damper_setting else "",  # foreign: not known
         "length_m": _nan(run.length_m),
         "policy": getattr(run, "policy", None) or "",  # a retuning policy in the loop
         "excitation_hz": _nan(run.excitation_hz),
