@@ -17,6 +17,8 @@ from pipeline.model.parameters import StandParameters
 from pipeline.version import __version__
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from pipeline.config import Campaign
 
 SCHEMA = "aptmd-fitted-parameters/1"
@@ -38,7 +40,7 @@ class Observation:
     std: float  # per real and imaginary part
 
 
-def observations(metrics: Any) -> list[Observation]:
+def observations(metrics: pd.DataFrame) -> list[Observation]:
     """The frame-channel transmissibilities of the runs with a known damper setting."""
     out = []
     rows = metrics[(metrics["role"] == "frame")].to_dict(orient="records")
@@ -56,7 +58,7 @@ def observations(metrics: Any) -> list[Observation]:
     return out
 
 
-def _model(params: Any, obs: Observation) -> complex:
+def _model(params: StandParameters, obs: Observation) -> complex:
     return complex(transmissibility(params, obs.length_m, obs.frequency_hz,
                                     pendulum=obs.pendulum)[0])  # fmt: skip
 
@@ -71,7 +73,7 @@ class FitStep:
     dof: int
 
 
-def _least_squares(base: Any, keys: tuple[str, ...], obs: list[Observation]) -> FitStep:
+def _least_squares(base: StandParameters, keys: tuple[str, ...], obs: list[Observation]) -> FitStep:
     from scipy.optimize import least_squares
 
     start = np.array([max(getattr(base, k), 1e-12) for k in keys])
@@ -94,7 +96,9 @@ def _least_squares(base: Any, keys: tuple[str, ...], obs: list[Observation]) -> 
     return FitStep(keys, values, cov, [o.run for o in obs], chi2, dof)
 
 
-def fit_stand(campaign: Campaign, metrics: Any, method: str = "stepwise") -> dict[str, Any]:
+def fit_stand(
+    campaign: Campaign, metrics: pd.DataFrame, method: str = "stepwise"
+) -> dict[str, Any]:
     """Fit the stand parameters; return the fitted-parameters document (JSON-ready).
 
     Raises
@@ -137,7 +141,10 @@ def step_std(step_list: list[FitStep]) -> dict[str, float]:
 
 
 def derived_quantities(
-    params: Any, std: dict[str, float], lengths: list[float], samples: list[Any] | None = None
+    params: StandParameters,
+    std: dict[str, float],
+    lengths: list[float],
+    samples: list[Any] | None = None,
 ) -> dict[str, Any]:
     """Derived quantities with their standard uncertainties: the spread over ``samples``
     (parameter sets from a bootstrap) when given, else first-order propagation of ``std``."""
@@ -165,7 +172,11 @@ def derived_quantities(
 
 
 def fit_document(
-    campaign: Campaign, params: Any, steps: list[FitStep], obs: list[Observation], method: str
+    campaign: Campaign,
+    params: StandParameters,
+    steps: list[FitStep],
+    obs: list[Observation],
+    method: str,
 ) -> dict[str, Any]:
 
     std = step_std(steps)

@@ -27,6 +27,8 @@ from pipeline.stages.fit_frequency import (
 from pipeline.store import iter_run_blocks, read_run_schema
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from pipeline.config import Campaign
     from pipeline.layout import Layout
 
@@ -51,7 +53,7 @@ class History:
     noise_m_s2: tuple[float, float] = (0.0, 0.0)  # white sensor noise, table and frame
 
 
-def histories(campaign: Campaign, layout: Layout, metrics: Any) -> list[History]:
+def histories(campaign: Campaign, layout: Layout, metrics: pd.DataFrame) -> list[History]:
     """Decimated time histories of the processed runs with a damper setting."""
     from scipy.signal import resample_poly
 
@@ -106,7 +108,11 @@ def _autocorrelation_time(residual: np.ndarray, sizes: list[int], max_lag: int =
 
 
 def time_fit(
-    campaign: Campaign, layout: Layout, metrics: Any, bootstrap: int = 0, progress: Any = None
+    campaign: Campaign,
+    layout: Layout,
+    metrics: pd.DataFrame,
+    bootstrap: int = 0,
+    progress: Any = None,
 ) -> dict[str, Any]:
 
     start_doc = fit_stand(campaign, metrics, "stepwise")
@@ -165,7 +171,7 @@ def time_fit(
     return doc
 
 
-def _refine(base: Any, keys: tuple[str, ...], hist: list[History], start: Any) -> Any:
+def _refine(base: StandParameters, keys: tuple[str, ...], hist: list[History], start: Any) -> Any:
     """Least squares of the simulated against the measured frame accelerations, over the
     logarithms of ``keys`` from ``start``; returns SciPy's result."""
     from scipy.optimize import least_squares
@@ -185,7 +191,7 @@ def _refine(base: Any, keys: tuple[str, ...], hist: list[History], start: Any) -
 
 
 def _bootstrap(
-    params: Any, keys: tuple[str, ...], hist: list[History], refits: int, progress: Any
+    params: StandParameters, keys: tuple[str, ...], hist: list[History], refits: int, progress: Any
 ) -> np.ndarray:
     """Fitted values (refits x keys) from synthetic runs: each measured table, taken as the
     true table motion, drives the fitted model; both channels then get fresh white noise of

@@ -54,7 +54,7 @@ from pipeline.store import (
 )
 
 if TYPE_CHECKING:
-    from pipeline.config import Campaign, Run
+    from pipeline.config import Campaign, Processing, Run
     from pipeline.layout import Layout
 
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
@@ -277,7 +277,7 @@ def _steady_window(src: RunSource, steady_s: float, forced: bool, warnings: list
 
 
 def _plan_cleaning(
-    src: RunSource, proc: Any, window: int
+    src: RunSource, proc: Processing, window: int
 ) -> tuple[dict[str, CleaningSpec], dict[str, HampelResult]]:
     """Each channel's cleaning spec and cleaned steady window (exact thanks to the context)."""
     n, fs = src.samples, src.sample_rate_hz
@@ -448,7 +448,7 @@ def process_run(
 
 def _channel_streams(
     src: RunSource,
-    proc: Any,
+    proc: Processing,
     run: Run,
     f_exc: float | None,
     results: dict[str, SteadyResult],

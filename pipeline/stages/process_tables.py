@@ -21,8 +21,12 @@ from pipeline.stages.run_data import MIN_PSD_BINS, ProcessResult
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from pipeline.config import Campaign
     from pipeline.layout import Layout
+    from pipeline.signal.channel import ChannelSummary, SteadyResult
+    from pipeline.stages.run_data import RunData
 
 WARNING_SEPARATOR = " | "  # between a run's warnings in the metrics table (they hold "; ")
 ERROR_COLUMNS = [
@@ -84,7 +88,7 @@ def _spectra_table(pieces: list[tuple[Any, ...]]) -> Any:
     return pd.DataFrame(columns)[["run", "channel", "kind", "frequency_hz", "value", "unit"]]
 
 
-def _reductions(metrics: Any, warnings: list[str]) -> None:
+def _reductions(metrics: pd.DataFrame, warnings: list[str]) -> None:
     keys = zip(metrics["run"], metrics["channel"], strict=True)
     index = {key: i for i, key in enumerate(keys)}
     for i, row in metrics.iterrows():
@@ -117,7 +121,7 @@ def _reductions(metrics: Any, warnings: list[str]) -> None:
             )
 
 
-def _repeat_errors(metrics: Any) -> list[dict[str, Any]]:
+def _repeat_errors(metrics: pd.DataFrame) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     frame = metrics[(metrics["role"] == "frame") & (metrics["policy"] == "")]  # retuned: none
     keyed = frame.assign(
@@ -153,7 +157,9 @@ def _error_row(run: str, channel: str, kind: str, **values: Any) -> dict[str, An
     return row
 
 
-def _model_errors(campaign: Campaign, layout: Layout, d: Any, metrics: Any) -> list[dict[str, Any]]:
+def _model_errors(
+    campaign: Campaign, layout: Layout, d: RunData, metrics: pd.DataFrame
+) -> list[dict[str, Any]]:
     sim_path = layout.sim_run(campaign.id, d.run.id)
     frame = next((r["channel"] for r in d.rows if r["role"] == "frame"), None)
     table = next((r["channel"] for r in d.rows if r["role"] == "table"), None)
@@ -222,7 +228,7 @@ def _model_errors(campaign: Campaign, layout: Layout, d: Any, metrics: Any) -> l
     return rows
 
 
-def _row(metrics: Any, run: str, channel: str) -> Any:
+def _row(metrics: pd.DataFrame, run: str, channel: str) -> Any:
     return (metrics["run"] == run) & (metrics["channel"] == channel)
 
 
@@ -231,7 +237,11 @@ def _nan(value: float | None) -> float:
 
 
 def metrics_row(
-    data: Any, name: str, fields: dict[str, Any], results: dict[str, Any], table: str | None
+    data: RunData,
+    name: str,
+    fields: dict[str, Any],
+    results: dict[str, SteadyResult],
+    table: str | None,
 ) -> dict[str, Any]:
     run, s, r = data.run, data.summaries[name], results[name]
     trans, phase, rel_std = float("nan"), float("nan"), float("nan")
@@ -283,7 +293,7 @@ def metrics_row(
     }
 
 
-def _psd_peaks(s: Any, max_hz: float) -> tuple[float, float]:
+def _psd_peaks(s: ChannelSummary, max_hz: float) -> tuple[float, float]:
     """The two largest PSD peaks up to ``max_hz``; NaN where the spectrum has too few bins
     there (a short run at a high rate has bins tens of Hz wide)."""
     if s.psd.size < MIN_PSD_BINS:
@@ -296,7 +306,9 @@ def _psd_peaks(s: Any, max_hz: float) -> tuple[float, float]:
     return float(f[0]), float(f[1])
 
 
-def spectra_pieces(run_id: str, name: str, r: Any, s: Any, max_hz: float) -> list[tuple[Any, ...]]:
+def spectra_pieces(
+    run_id: str, name: str, r: SteadyResult, s: ChannelSummary, max_hz: float
+) -> list[tuple[Any, ...]]:
     """(run, channel, kind, unit, frequencies, values) pieces of the tidy spectra table."""
     out = []
     for kind, f, v, unit in (

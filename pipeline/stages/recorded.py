@@ -22,23 +22,31 @@ from pipeline.signal.free_decay import FreeDecay, free_decay
 
 if TYPE_CHECKING:
     from pipeline.config import Run
+    from pipeline.signal.channel import ChannelSummary
+    from pipeline.signal.cleaning import CleaningSpec
+    from pipeline.stages.process import RunSource
+    from pipeline.stages.run_data import RunData
 
 MAX_DECAY_SAMPLES = 1 << 21
 
 
-def recorded_signal(src: Any, spec: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
+def recorded_signal(src: RunSource, spec: CleaningSpec, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(time_s, cleaned and DC-removed values) of a channel on its recorded samples."""
+    assert src.recorded is not None and src.recorded_time is not None  # an irregular run
     t, x = src.recorded_time, src.recorded[name]
     y = spec.clean(x).cleaned
     return t, (y - spec.dc_offset if spec.dc_removed else y)
 
 
 def use_recorded_amplitudes(
-    src: Any, specs: dict[str, Any], summaries: dict[str, Any], warnings: list[str]
+    src: RunSource,
+    specs: dict[str, CleaningSpec],
+    summaries: dict[str, ChannelSummary],
+    warnings: list[str],
 ) -> None:
     """Peak, peak-to-peak and RMS of an irregular run from its recorded samples (in place),
     with a warning saying how much the resampled grid would have lowered them."""
-    if src.recorded is None:
+    if src.recorded is None or src.recorded_time is None:
         return
     costs = []
     for name, s in summaries.items():
@@ -62,8 +70,8 @@ def use_recorded_amplitudes(
 
 def free_decays(
     run: Run,
-    src: Any,
-    specs: dict[str, Any],
+    src: RunSource,
+    specs: dict[str, CleaningSpec],
     clean_path: Path,
     band: float,
     table: str | None,
@@ -113,7 +121,7 @@ FREE_DECAY_COLUMNS = (
 )  # fmt: skip
 
 
-def decay_columns(data: Any, name: str, table: str | None) -> dict[str, Any]:
+def decay_columns(data: RunData, name: str, table: str | None) -> dict[str, Any]:
     """The metrics-table columns of the free-decay analysis (NaN where it does not apply),
     and the settling time's resolution (half a period of the envelope, either kind)."""
     decay = data.decays.get(name)
