@@ -73,3 +73,22 @@ def test_a_campaign_of_runs_too_short_to_measure_is_one_error(tmp_path: Path) ->
         "Error: campaign 'short': no run could be measured (blip: not measured: 10 samples, "
         "fewer than the 16 that cleaning and the metrics need; kept as recorded)"
     )
+
+
+def test_runs_of_a_foreign_campaign_hold_their_own_channels_without_a_warning(
+    tmp_path: Path,
+) -> None:
+    """Channels from the runs' columns: a run without another run's channel (a force column
+    only the other test has) is not warned about; its raw file would keep that warning even
+    after the other run left the campaign."""
+    blip = 'columns = { frame = "a" }\nunits = { frame = "m/s^2" }\n'
+    both = 'columns = { frame = "a", force = "f" }\nunits = { frame = "m/s^2", force = "N" }\n'
+    text = TEXT[: TEXT.rindex(blip)] + both
+    path = write_campaign(tmp_path, text, "short")
+    t = np.arange(200) / 200.0
+    pd.DataFrame({"t": t, "a": np.sin(t)}).to_csv(path.parent / "decay.csv", index=False)
+    pd.DataFrame({"t": t, "a": np.sin(t), "f": t}).to_csv(path.parent / "blip.csv", index=False)
+    result = CliRunner().invoke(app, ["--root", str(tmp_path), "ingest", "short"])
+    assert result.exit_code == 0, result.output
+    meta = read_raw_run(Layout(tmp_path).raw_run("short", "decay")).meta
+    assert not any("not mapped" in w for w in meta["warnings"]), meta["warnings"]

@@ -66,7 +66,8 @@ def map_channels(
     if columns:
         pairs = [(ch, rec.channel(columns[ch.name])) for ch in chans if ch.name in columns]
         left = [ch.name for ch in chans if ch.name not in columns]
-        if left:
+        if left and campaign.acquisition.declared:  # channels from the runs' columns: each
+            # run names its own, and another run's channel is no fact about this file
             warnings.append(f"channels not mapped to a column, not in this run: {', '.join(left)}")
         return pairs, warnings
     found = {}
