@@ -87,7 +87,7 @@ DESCRIPTIONS = {
     "processing.length_window_s": "Savitzky-Golay window smoothing a measured cable length "
     "before it is differentiated for the matching case.",
     "processing.spectrum_max_hz": "Highest frequency of the spectra tables and PSD peaks "
-    "(default: each run's Nyquist frequency).",
+    "(default: 1 kHz, at most each run's Nyquist frequency).",
     "runs": "The runs, one [[runs]] block each.",
     "runs.id": "Names the run's files.",
     "runs.label": "Shown in the report.",

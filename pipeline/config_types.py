@@ -81,7 +81,7 @@ class Processing:
     steady_window_s: float = 20.0
     error_windows: int = 5
     length_window_s: float = 0.1  # Savitzky-Golay window of a measured cable length
-    spectrum_max_hz: float | None = None  # None: each run's Nyquist frequency
+    spectrum_max_hz: float | None = None  # None: 1 kHz (at most each run's Nyquist frequency)
 
 
 @dataclass(frozen=True)

@@ -127,8 +127,9 @@ def test_a_very_short_daqmx_record_gives_metrics_and_warnings(processed: tuple) 
     dc = frame["dc_offset_m_s2"]
     assert frame["peak_m_s2"] == pytest.approx(max(12.301 - dc, dc - 5.4021), rel=1e-4)
     assert np.isnan(frame["steady_amplitude_m_s2"])
-    # the spectrum reaches the Nyquist frequency (25 kHz): its largest peak is that of scipy's
-    # Welch PSD over the whole record (one 2000-sample segment), 2450 Hz, within a 25 Hz bin
-    assert frame["psd_peak_1_hz"] == pytest.approx(2450.0, abs=25.0)
+    # the spectra end at 1 kHz by default: 25 Hz bins, the PSD peaks above twice the first
+    # bin, those of scipy's Welch PSD over the whole record (one 2000-sample segment)
+    # (400 Hz, refined within its bin)
+    assert frame["psd_peak_1_hz"] == pytest.approx(400.0, abs=25.0)
     assert "the window holds 0.20 cycles of 5 Hz" in frame["warnings"]
     assert any(w.startswith("daqmx: ") for w in result.warnings)

@@ -1,5 +1,5 @@
-"""Where the spectra end: each run's Nyquist frequency by default, ``[processing]
-spectrum_max_hz`` when given; PSD peaks found beside a spectrum that rises to its edge."""
+"""Where the spectra end: 1 kHz by default, ``[processing] spectrum_max_hz`` when given, at most
+each run's Nyquist frequency; PSD peaks found beside a spectrum that rises to its edge."""
 
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ def _frame_row(tmp_path: Path, processing: str = "") -> pd.Series:
     return row
 
 
-def test_by_default_the_spectra_reach_the_nyquist_frequency(tmp_path: Path) -> None:
+def test_by_default_the_spectra_reach_a_nyquist_frequency_below_1_khz(tmp_path: Path) -> None:
     (tmp_path / "campaigns").mkdir()
     row = _frame_row(tmp_path)
     assert row["psd_max_hz"] == pytest.approx(800.0)
@@ -71,3 +71,16 @@ def test_a_spectrum_rising_to_its_edge_keeps_its_peaks() -> None:
     v = 1e-6 + 1e-3 / (1 + (f - 40) ** 2) + 2e-4 / (1 + (f - 70) ** 2) + np.exp(-((f - 101) ** 2))
     peaks, _ = spectral_peaks(f, v, max_peaks=2)
     np.testing.assert_allclose(peaks, [40.0, 70.0], atol=0.05)
+
+
+def test_the_band_is_1_khz_by_default_at_most_the_nyquist_frequency(tmp_path: Path) -> None:
+    from pipeline.stages.run_data import spectrum_max_hz
+
+    text = FOREIGN.format(processing="")
+    campaign = load_campaign(write_campaign(tmp_path, text, "beam"))
+    assert spectrum_max_hz(campaign, 51200.0) == 1000.0
+    assert spectrum_max_hz(campaign, 1600.0) == 800.0
+    given = FOREIGN.format(processing="[processing]\nspectrum_max_hz = 5000.0\n")
+    campaign = load_campaign(write_campaign(tmp_path, given, "beam"))
+    assert spectrum_max_hz(campaign, 51200.0) == 5000.0
+    assert spectrum_max_hz(campaign, 1600.0) == 800.0

@@ -17,6 +17,7 @@ from pipeline.report import signals
 from pipeline.report.inputs import ReportInputs, RunInputs, data_origin, read_reduced
 from pipeline.report.svg import figure_svg
 from pipeline.report.tables import number
+from pipeline.stages.run_data import SPECTRUM_DEFAULT_MAX_HZ
 from pipeline.store import run_time_bounds
 
 if TYPE_CHECKING:
@@ -383,7 +384,7 @@ def _peaks_text(campaign: Campaign, frames: dict[str, Any]) -> str:
             parts.append(f"{run.id} " + " and ".join(f"{p:.2f}" for p in peaks) + " Hz")
     split = any(" and " in p for p in parts)
     given = campaign.processing.spectrum_max_hz
-    band = f"up to {given:g} Hz" if given else "up to each run's Nyquist frequency"
+    band = f"up to {given or SPECTRUM_DEFAULT_MAX_HZ:g} Hz, or a lower Nyquist frequency"
     return f" Largest PSD peaks of the frame ({band}): {'; '.join(parts)}." if split else ""
 
 

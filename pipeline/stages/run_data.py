@@ -31,11 +31,17 @@ SUMMARY_ARRAYS = ("cycle_peaks", "psd_hz", "psd")
 MIN_PSD_BINS = 8  # fewer bins than this give no PSD peaks (process_tables)
 
 
+SPECTRUM_DEFAULT_MAX_HZ = 1000.0
+"""The spectra's default upper end: past the modes of structures (frames, buildings, towers,
+bridges, beams), and a bounded table: with 10 s Welch segments a 51.2 kHz run's PSD to its
+Nyquist frequency would hold 256,000 bins per channel."""
+
+
 def spectrum_max_hz(campaign: Campaign, sample_rate_hz: float) -> float:
     """The highest frequency of a run's spectra and PSD peaks: ``[processing]
-    spectrum_max_hz``, else the run's Nyquist frequency."""
-    given = campaign.processing.spectrum_max_hz
-    return min(given, sample_rate_hz / 2) if given else sample_rate_hz / 2
+    spectrum_max_hz`` (default 1 kHz), at most the run's Nyquist frequency."""
+    given = campaign.processing.spectrum_max_hz or SPECTRUM_DEFAULT_MAX_HZ
+    return min(given, sample_rate_hz / 2)
 
 
 @dataclass
