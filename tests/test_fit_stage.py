@@ -144,3 +144,36 @@ def test_bootstrap_is_for_the_time_method_only(processed: Path) -> None:
         fit_campaign(campaign, Layout(processed), "stepwise", bootstrap=5)
     with pytest.raises(ConfigError, match="at least 2 refits"):
         fit_campaign(campaign, Layout(processed), "time", bootstrap=1)
+
+
+def test_a_salvaged_run_is_left_out_of_the_time_history_fit(
+    processed: Path, tmp_path: Path
+) -> None:
+    """The clean file of a run with gaps holds its longest intact stretch, which may start
+    after a gap, mid-motion: the time-history fit (the model from rest) leaves it out."""
+    import shutil
+
+    import pyarrow.parquet as pq
+
+    from pipeline.layout import Layout
+    from pipeline.stages.fit_time import histories
+    from pipeline.store import RunWriter, read_run_schema, read_table
+
+    root = tmp_path / "copy"
+    shutil.copytree(processed, root)
+    layout = Layout(root)
+    campaign = load_campaign(root / "campaigns" / "demo.toml")
+    metrics = read_table(layout.metrics("demo"))
+    assert "l050" in [h.run for h in histories(campaign, layout, metrics)]
+    path = layout.clean_run("demo", "l050")
+    meta, fields = read_run_schema(path)
+    meta["gaps"] = [{"after_sample": 100, "samples_lost": 50, "start_s": 0.1, "end_s": 0.15,
+                     "journal_bytes": [0, 1]}]  # fmt: skip
+    table = pq.read_table(path)
+    names = [n for n in table.column_names if n != "time_s"]
+    channels = [n for n in names if not n.endswith("_outlier")]
+    extra = {n: table.schema.field(n).type for n in names if n.endswith("_outlier")}
+    with RunWriter(path, channels, fields, meta, replace=True, extra_columns=extra) as writer:
+        writer.write({n: table.column(n).to_numpy() for n in table.column_names})
+    runs = [h.run for h in histories(campaign, layout, metrics)]
+    assert "l050" not in runs and "l020" in runs

@@ -52,7 +52,8 @@ class History:
 
 
 def histories(campaign: Campaign, layout: Layout, metrics: Any) -> list[History]:
-    """Decimated time histories of the processed runs with a damper setting."""
+    """Decimated time histories of the processed runs with a damper setting (not of a salvaged
+    run with gaps: its measured stretch starts mid-motion, where the model starts from rest)."""
     from scipy.signal import resample_poly
 
     out = []
@@ -60,6 +61,8 @@ def histories(campaign: Campaign, layout: Layout, metrics: Any) -> list[History]
     for o in observations(metrics):
         path = layout.clean_run(campaign.id, o.run)
         meta, fields = read_run_schema(path)
+        if meta.get("gaps"):  # a salvaged run's stretch starts mid-motion; the model from rest
+            continue
         frame = next(n for n, f in fields.items() if f.get("role") == "frame")
         fs = float(meta["processing"]["sample_rate_hz"])
         names = [table["channel"], frame] if table else []
