@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,8 +40,10 @@ DESCRIPTIONS = {
     "acquisition": "How runs are recorded (aptmd acquire), and the channels of every run "
     "(a campaign of foreign recordings may declare its channels through the runs' columns).",
     "acquisition.backend": '"daqmx" (NI hardware) or "virtual" (the simulated stand).',
-    "acquisition.sample_rate_hz": "Sample rate requested from the hardware.",
-    "acquisition.duration_s": "Length of one recorded run.",
+    "acquisition.sample_rate_hz": "Sample rate requested from the hardware (required when "
+    "aptmd records a run or a study).",
+    "acquisition.duration_s": "Length of one recorded run (required when aptmd records a run "
+    "or a study).",
     "acquisition.channels": "The channels, one [[acquisition.channels]] block each.",
     "acquisition.channels.name": "The column name everywhere downstream.",
     "acquisition.channels.role": "What the sensor measures: table, frame, pendulum, length (a "
@@ -178,12 +181,14 @@ def description(dotted: str, variant: str | None) -> str | None:
 
 # read only when present, so optional whatever the request says ([stand] is needed only for
 # simulation, [acquisition] only for recorded runs: the loader says so when they are missing)
-OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual", "acquisition.actuator"}
+OPTIONAL_TABLES = {"stand", "acquisition", "acquisition.virtual", "acquisition.actuator",
+                   "acquisition.sample_rate_hz", "acquisition.duration_s"}  # fmt: skip
+# (the rate and duration are required only when aptmd records a run or a study)
 # defaults that depend on other keys (the title defaults to the id)
 DERIVED_DEFAULTS = {"campaign.title"}
 
 # the items of list keys, which the loader checks itself (not through Section rules)
-LIST_ITEMS = {
+LIST_ITEMS: dict[tuple[str, str | None], dict[str, Any]] = {
     ("studies.activation_s", "activation"): {"type": "number", "minimum": 0},
     ("studies.policies", "adaptive"): {"enum": list(POLICIES)},
     ("studies.fixed_lengths_m", "adaptive"): {"type": "number", "exclusiveMinimum": 0},
@@ -255,7 +260,7 @@ def _trace(study_kind: str) -> list[Key]:
     seen: dict[tuple[str, str], Key] = {}
     original = Section.get
 
-    def recording(section: Any, name: str, kind: str, default: Any = ..., **rules: Any) -> Any:
+    def recording(section: Section, name: str, kind: str, default: Any = ..., **rules: Any) -> Any:
         table = _table_of(section.key)
         dotted = f"{table}.{name}" if table else name
         variant = study_kind if table.startswith("studies") else None
@@ -272,7 +277,7 @@ def _trace(study_kind: str) -> list[Key]:
         path.write_text("", encoding="utf-8")
         with (
             mock.patch.object(Section, "get", recording),
-            mock.patch.object(config.tomllib, "loads", lambda _text: doc),
+            mock.patch.object(tomllib, "loads", lambda _text: doc),  # the loader's parser
         ):
             while True:
                 asked = len(seen), json.dumps(doc, sort_keys=True, default=str)
@@ -368,7 +373,11 @@ def json_schema() -> dict[str, Any]:
             owner = tables[(parent, variant if parent.startswith("studies") else None)]
             _nest(owner["properties"][child], body)
         if name == "studies":
-            bodies = {v: {k: x for k, x in b.items() if k != "type"} for v, b in variants.items()}
+            bodies = {  # a study's keys carry its kind
+                v: {k: x for k, x in b.items() if k != "type"}
+                for v, b in variants.items()
+                if v is not None
+            }
             tables[("", None)]["properties"]["studies"]["items"] = {
                 "type": "object",
                 "required": ["kind"],
