@@ -69,8 +69,9 @@ def test_a_campaign_of_runs_too_short_to_measure_is_one_error(tmp_path: Path) ->
     assert runner.invoke(app, ["--root", str(tmp_path), "ingest", "short"]).exit_code == 0
     result = runner.invoke(app, ["--root", str(tmp_path), "process", "short"])
     assert result.exit_code == 1
+    blip = Layout(tmp_path).raw_run("short", "blip")
     assert result.output.strip() == (
-        "Error: campaign 'short': no run could be measured (blip: not measured: 10 samples, "
+        f"Error: campaign 'short': no run could be measured ({blip}: not measured: 10 samples, "
         "fewer than the 16 that cleaning and the metrics need; kept as recorded)"
     )
 

@@ -257,7 +257,9 @@ def tables_step(campaign: Campaign, layout: Layout, run_id: None = None) -> Proc
             "'aptmd acquire' or 'aptmd ingest' first"
         )
     if not any(d.rows for d in done):
-        why = "; ".join(f"{d.run.id}: {'; '.join(d.warnings)}" for d in done)
+        why = "; ".join(
+            f"{layout.raw_run(campaign.id, d.run.id)}: {'; '.join(d.warnings)}" for d in done
+        )
         raise StageError(f"campaign {campaign.id!r}: no run could be measured ({why})")
     return write_campaign_tables(campaign, layout, done, paths, skipped)
 
