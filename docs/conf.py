@@ -3,7 +3,9 @@
 Pages are MyST Markdown (docs/*.md, every one included by the index's glob); the tutorial and the
 notebook page are MyST-NB notebooks executed at every build, so they cannot rot. The CLI and
 campaign-file references are generated from the Typer app and the campaign loader by the local
-extension ``_ext/aptmd_docs.py``; the API reference comes from the numpydoc docstrings.
+extension ``_ext/aptmd_docs.py``, written into cli.md and campaign-file.md (so that they read
+whole without a build) and checked at every build; the API reference comes from the numpydoc
+docstrings.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ extensions = [
 ]
 source_suffix = {".md": "myst-nb"}
 root_doc = "index"
-exclude_patterns = ["_build", "_generated", "**/.ipynb_checkpoints"]
+exclude_patterns = ["_build", "**/.ipynb_checkpoints"]
 templates_path: list[str] = []
 html_static_path = ["_static"]
 html_theme = "pydata_sphinx_theme"

@@ -42,6 +42,28 @@ def test_the_cli_reference_shows_each_commands_help() -> None:
         assert aptmd_docs.command_help(name) in CLI_REFERENCE
 
 
+def test_the_pages_generated_parts_are_current() -> None:
+    """docs/cli.md and docs/campaign-file.md carry the CLI reference and the campaign keys as
+    the code gives them now, so that they read whole without a docs build."""
+    stale = aptmd_docs.stale_pages()
+    assert not stale, f"stale generated text in docs/{stale}: run {aptmd_docs.REWRITE}"
+    cli = (ROOT / "docs" / "cli.md").read_text()
+    assert CLI_REFERENCE.strip() in cli and "{include}" not in cli
+
+
+def test_the_freshness_check_can_fail(tmp_path: Path) -> None:
+    for name in aptmd_docs.GENERATED:
+        page = (ROOT / "docs" / name).read_text()
+        (tmp_path / name).write_text(
+            page.replace("| `id` |", "| `ident` |").replace("## `aptmd run`", "## `aptmd rnu`")
+        )
+    assert aptmd_docs.stale_pages(tmp_path) == list(aptmd_docs.GENERATED)
+    assert aptmd_docs.write_pages(tmp_path) == list(aptmd_docs.GENERATED)
+    assert aptmd_docs.stale_pages(tmp_path) == []
+    with pytest.raises(ValueError, match="needs one line"):
+        aptmd_docs.spliced("# A page without markers\n", "text")
+
+
 def test_readme_test_command_is_the_one_ci_runs() -> None:
     ci = (ROOT / ".ci" / "run").read_text()
     command = "uv run ruff check . && uv run ruff format --check . && uv run mypy && uv run pytest"
