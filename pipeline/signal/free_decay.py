@@ -30,8 +30,10 @@ The response after its largest excursion is modelled as a damped sine,
 - **A fit that fails** (it runs to a bound: no single damped sine fits, as for several modes
   beating or a multi-modal impact response) leaves every frequency and damping estimate NaN: the
   crossings' frequency of such a record is no natural frequency.
-- **Settling time**: from ``start_s`` to the first sample after the last one with
-  ``|x| > band x peak``; not given when the band is narrower than ``BAND_NOISE_RATIO`` (2)
+- **Settling time**: from the decay's onset (the first sample of the event that holds the peak
+  among the samples after ``start_s`` with ``|x| > band x peak``; events are separated by
+  stays inside the band longer than ``EVENT_GAP`` of the record) to the first sample after the
+  last one outside the band; not given when the band is narrower than ``BAND_NOISE_RATIO`` (2)
   times the noise (robust sigma of the record's last quarter after the peak: Gaussian noise
   leaves a 2-sigma band on 5 % of its samples, so the last exit would mark the record's end),
   and said when a second event (another impact) leaves the band after a long settled stretch.
@@ -238,8 +240,9 @@ def free_decay(time_s: ArrayLike, x: ArrayLike, band: float, *, start_s: float =
         Settling band as a fraction of the peak ``max |x|`` after ``start_s``.
     start_s : float
         The release or impact instant in s, or earlier: the settling time is measured from the
-        decay's onset, the first sample at or after it outside the band; the decay analysed
-        starts at the largest excursion after it.
+        decay's onset, the first sample of the event (samples outside the band, apart where the
+        response stays inside it for more than ``EVENT_GAP`` of the record) that holds the peak
+        after it; the decay analysed starts at the largest excursion after it.
 
     Returns
     -------
