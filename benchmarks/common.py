@@ -5,7 +5,7 @@ from pipeline.blas import one_thread
 
 one_thread()
 
-# The consistent stand of design/physics.md (frame alone at 5.000 Hz, damping ratio 0.04).
+# The consistent stand of docs/model.md (frame alone at 5.000 Hz, damping ratio 0.04).
 STAND_TOML = """\
 [stand]
 frame_mass_kg = 0.7

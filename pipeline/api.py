@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.config import Campaign, Run, load_campaign, resolve_campaign
-from pipeline.errors import DataError
+from pipeline.errors import ConfigError, DataError
 from pipeline.layout import Layout
 
 
@@ -131,8 +131,17 @@ class RunData:
     def simulated(self) -> Any:
         """The model's matching case: the measured channels' columns (the frame's absolute
         acceleration) and the model states (``x_m``, ``phi_rad``, ...)."""
+        from pipeline.stages.simulation_files import require_stand
         from pipeline.store import read_raw_run
 
+        require_stand(self.campaign.config, "it simulates nothing, and run "
+                      f"{self.id!r} has no simulated matching case")  # fmt: skip
+        if not self.config.has_damper_setting:
+            raise ConfigError(
+                f"{self.campaign.config.path}: run {self.id!r} has no damper setting (no length_m "
+                "and pendulum is not 'absent' or 'locked'), so `aptmd simulate` makes no matching "
+                "case for it; a run with length_m, or with pendulum = 'absent' or 'locked', has one"
+            )
         path = self.campaign.layout.sim_run(self.campaign.id, self.id)
         how = f"aptmd simulate {self.campaign.id}"
         return _frame(read_raw_run(_need(path, "simulated matching case", how)))

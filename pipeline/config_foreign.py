@@ -69,7 +69,7 @@ def check_needs(
         problems.append(
             "stand is missing: the virtual stand simulates the runs it records "
             f"({', '.join(r.id for r in recorded)}) with the model; add a [stand] table "
-            "(design/physics.md), or give those runs a source"
+            "(docs/model.md), or give those runs a source"
         )
     if studies and not acquisition.declared:
         problems.append(

@@ -21,7 +21,7 @@ STUDY_KINDS = ("activation", "adaptive")
 
 @dataclass(frozen=True)
 class Stand:
-    """The frame + pendulum model parameters (SI units, see design/physics.md)."""
+    """The frame + pendulum model parameters (SI units, see docs/model.md)."""
 
     frame_mass_kg: float
     pendulum_mass_kg: float

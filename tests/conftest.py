@@ -19,7 +19,7 @@ REAL_DATA = Path(
     or Path(__file__).resolve().parents[1].parent / "shared" / "real-data"
 )
 
-# The consistent stand of design/physics.md (frame alone at 5.000 Hz, damping ratio 0.04).
+# The consistent stand of docs/model.md (frame alone at 5.000 Hz, damping ratio 0.04).
 STAND_TOML = """\
 [stand]
 frame_mass_kg = 0.7

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import STAND_TOML
 from test_report_fixtures import store  # noqa: F401
 
 import pipeline
@@ -74,3 +75,24 @@ def test_missing_pieces_are_the_clis_errors(
         _ = empty.run("ref").raw
     with pytest.raises(AptmdError, match="no metrics table yet"):
         _ = empty.metrics
+
+
+def test_simulated_on_a_campaign_that_simulates_nothing_says_so(tmp_path) -> None:
+    """Without [stand] `aptmd simulate` cannot run, and a foreign run has no matching case: the
+    error says so instead of sending the user to `aptmd simulate` first."""
+    (tmp_path / "campaigns").mkdir()
+    path = tmp_path / "campaigns" / "lab.toml"
+    path.write_text(
+        '[campaign]\nid = "lab"\n\n[[runs]]\nid = "shock"\nsource = "shock.lvm"\n'
+        'columns = { frame = "acc" }\n'
+    )
+    camp = pipeline.open_campaign("lab", root=tmp_path)
+    with pytest.raises(ConfigError) as err:
+        _ = camp["shock"].simulated
+    message = str(err.value)
+    assert "the campaign has no [stand], so it simulates nothing" in message
+    assert "docs/model.md" in message and "run `aptmd simulate" not in message
+    path.write_text(path.read_text().replace("[[runs]]", STAND_TOML + "\n[[runs]]"))
+    camp = pipeline.open_campaign("lab", root=tmp_path)
+    with pytest.raises(ConfigError, match=r"run 'shock' has no damper setting .* no matching"):
+        _ = camp["shock"].simulated

@@ -1,7 +1,7 @@
 """The APTMD model: frame (trolley) plus pendulum on a cable of prescribed length.
 
 Pure functions and dataclasses, usable from a notebook; SI units throughout, in the names.
-``shared/design/physics.md`` gives the derivation: the correct equations (the paper misses the
+``docs/model.md`` gives the equations: the correct ones (the paper misses the
 ``m_p l' sin(phi) x'`` term of the kinetic energy), with the table load of base excitation in
 both equations. The paper's printed linearised equations are ``equations="paper"``.
 

@@ -1,6 +1,6 @@
 """Tuning design: the cable length and pendulum damping for a frame, and mistuning sensitivity.
 
-At constant length the pendulum is exactly a classical tuned mass damper (physics.md): absorber
+At constant length the pendulum is exactly a classical tuned mass damper (docs/model.md): absorber
 mass m_p, stiffness m_p g / l, damping c_p / l^2, mass ratio mu = m_p / m_t. Den Hartog's
 optimum for force excitation of an undamped primary then gives
 

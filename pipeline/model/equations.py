@@ -1,4 +1,4 @@
-"""Equations of motion of the frame-plus-pendulum model (shared/design/physics.md).
+"""Equations of motion of the frame-plus-pendulum model (docs/model.md).
 
 Coordinates: ``x`` is the trolley (frame) displacement, absolute for force excitation and
 relative to the table (``z = x - x_g``) for base excitation; ``phi`` is the pendulum angle from
@@ -43,7 +43,7 @@ def check_equations(equations: str, nonlinear: bool) -> str:
     Parameters
     ----------
     equations : {"correct", "paper"}
-        ``"correct"``: the equations of ``design/physics.md``; ``"paper"``: the paper's printed
+        ``"correct"``: the equations of ``docs/model.md``; ``"paper"``: the paper's printed
         linearised ones.
     nonlinear : bool
         Whether the nonlinear model is asked for (``"paper"`` has none).

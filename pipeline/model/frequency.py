@@ -189,7 +189,7 @@ def natural_frequencies(
 
     Examples
     --------
-    The stand of ``design/physics.md`` with a 2 cm cable: two coupled modes.
+    The example stand of ``docs/model.md`` with a 2 cm cable: two coupled modes.
 
     >>> import numpy as np
     >>> from pipeline.model import StandParameters, natural_frequencies

@@ -1,5 +1,5 @@
 """Invariants of the model's motion, which the tests check the solvers against
-(shared/design/physics.md): the horizontal momentum of the undamped, unforced free system, its
+(docs/model.md): the horizontal momentum of the undamped, unforced free system, its
 energy and the Jacobi function h, and the rate of h that the equations imply (energy flows in
 through the force, the moving cable and a changing frame stiffness, and out through damping).
 
@@ -91,7 +91,7 @@ def jacobi_rate(
     """Exact rate of the Jacobi function: -dL/dt|explicit + F x' - c x'^2 - c_p phi'^2, W.
 
     ``frame``: (k, k', c) at these times for a drifting frame; V = k(t) x^2 / 2 then adds
-    -dL/dt|explicit = +k'(t) x^2 / 2 (physics.md, adaptive retuning).
+    -dL/dt|explicit = +k'(t) x^2 / 2 (the varying-length equations of docs/model.md).
 
     Parameters
     ----------

@@ -44,7 +44,7 @@ def check_pendulum_mode(pendulum: str) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class StandParameters:
-    """Physical parameters of the frame-plus-pendulum model (shared/design/physics.md).
+    """Physical parameters of the frame-plus-pendulum model (docs/model.md).
 
     Parameters
     ----------

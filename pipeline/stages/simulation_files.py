@@ -34,7 +34,7 @@ def require_stand(campaign: Campaign, what: str) -> None:
     if campaign.stand is None:
         raise ConfigError(
             f"{campaign.path}: stand is missing: the campaign has no [stand], so {what}; add a "
-            "[stand] table with the frame and pendulum parameters (design/physics.md) to use "
+            "[stand] table with the frame and pendulum parameters (docs/model.md) to use "
             "the model"
         )
 
