@@ -185,10 +185,12 @@ def to_si(
     where: str = "",
     sensitivity_v_per_m: float | None = None,
     offset_v: float = 0.0,
+    channel: str = "CHANNEL",
 ) -> Conversion:
     """Convert a channel's values from ``unit_text`` to SI, following the module's rules.
 
-    ``where`` names the file and column for messages. Raises DataError for an unknown unit or
+    ``where`` names the file and column for messages, ``channel`` the campaign's channel in
+    their fixes. Raises DataError for an unknown unit or
     one that cannot be an acceleration on an acceleration channel (or a length on a length
     channel).
     """
@@ -196,11 +198,12 @@ def to_si(
     if unit is None:
         raise DataError(
             f"{where}: unit {unit_text!r} is not known; known units: {known_units()}. "
-            "Give the right one with --unit CHANNEL=UNIT or the run's units = { ... }"
+            f'Give the right one with the run\'s units = {{ {channel} = "UNIT" }} or '
+            f"--unit {channel}=UNIT"
         )
     data = np.asarray(values, dtype=np.float64)
     if role == LENGTH_ROLE:
-        return _length_to_si(data, unit, unit_text, sensitivity_v_per_m, offset_v, where)
+        return _length_to_si(data, unit, unit_text, sensitivity_v_per_m, offset_v, where, channel)
     accel = role in ACCELERATION_ROLES
     if unit.quantity == "acceleration":
         return Conversion(_scale(data, unit.factor), ACCEL_SI, unit_text)
@@ -219,8 +222,9 @@ def to_si(
         )
         raise DataError(
             f"{where}: unit {unit_text!r} ({unit.quantity}) cannot be an acceleration on a "
-            f"{role} channel; {fix}, or give --unit CHANNEL=g (or m/s^2) if the values "
-            "already are accelerations"
+            f"{role} channel; {fix}, or, if the values already are accelerations, give the "
+            f'run units = {{ {channel} = "g" }} (or "m/s^2"; --unit {channel}=g on the command '
+            "line)"
         )
     note = f"{where}: kept as {unit.quantity} in {unit.si}, not an acceleration"
     return Conversion(_scale(data, unit.factor), unit.si, unit_text, (note,))
@@ -237,6 +241,7 @@ def _length_to_si(
     sensitivity_v_per_m: float | None,
     offset_v: float,
     where: str,
+    channel: str = "CHANNEL",
 ) -> Conversion:
     """A length channel's values in m (see the module docstring)."""
     if unit.quantity == "length":
@@ -255,5 +260,6 @@ def _length_to_si(
     )
     raise DataError(
         f"{where}: unit {unit_text!r} ({unit.quantity}) cannot be a cable length on a length "
-        f"channel; {fix}, or give --unit CHANNEL=m (or mm) if the values already are lengths"
+        f"channel; {fix}, or, if the values already are lengths, give the run "
+        f'units = {{ {channel} = "m" }} (or "mm"; --unit {channel}=m on the command line)'
     )

@@ -46,11 +46,18 @@ def test_voltage_through_the_sensitivity() -> None:
 
 def test_voltage_on_an_acceleration_channel_without_sensitivity_is_refused() -> None:
     with pytest.raises(DataError) as err:
-        to_si(np.ones(2), "Volts", role="frame", where="rec.tdms: column 'x' (channel frame)")
+        to_si(
+            np.ones(2),
+            "Volts",
+            role="frame",
+            where="rec.tdms: column 'x' (channel frame)",
+            channel="frame",
+        )
     assert str(err.value) == (
         "rec.tdms: column 'x' (channel frame): unit 'Volts' (voltage) cannot be an acceleration "
-        "on a frame channel; declare sensitivity_mv_per_g for this channel in the campaign, or "
-        "give --unit CHANNEL=g (or m/s^2) if the values already are accelerations"
+        "on a frame channel; declare sensitivity_mv_per_g for this channel in the campaign, or, "
+        'if the values already are accelerations, give the run units = { frame = "g" } (or '
+        '"m/s^2"; --unit frame=g on the command line)'
     )
 
 

@@ -195,8 +195,13 @@ def test_real_empty_lvm_channel_is_refused(real_data: Path, env: tuple) -> None:
 def test_real_mislabelled_units_need_an_override(real_data: Path, env: tuple) -> None:
     campaign, layout = env
     src = real_data / "lvm" / "artslab_ds7_shaker_amp8_shock0_vib0.5.lvm"
-    with pytest.raises(DataError, match=r"unit 's' \(time\) cannot be an acceleration on a frame"):
+    with pytest.raises(DataError) as err:
         ingest_file(campaign, layout, "r", src, {"frame": "accelerometer_board"})
+    message = str(err.value)
+    assert "unit 's' (time) cannot be an acceleration on a frame" in message
+    # the fix names the campaign key and the command-line option, for this channel, on one line
+    assert 'give the run units = { frame = "g" }' in message and "--unit frame=g" in message
+    assert "\n" not in message
 
 
 def result_meta(path: Path) -> dict:

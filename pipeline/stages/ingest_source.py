@@ -160,6 +160,7 @@ def run_columns(
             where=where,
             sensitivity_v_per_m=ch.sensitivity_v_per_m,
             offset_v=ch.offset_v,
+            channel=ch.name,
         )
         conv = convert(np.empty(0))  # the unit's checks and notes, before any sample is read
         warnings.extend(w.replace(f"{rec.path}: ", "") for w in conv.warnings)
