@@ -310,6 +310,32 @@ def test_sample_rate_coercion_is_warned(store) -> None:  # noqa: F811
     assert re.search(r"ref, recording:\s*sample rate coerced from 1024 Hz to 1000 Hz", plain)
 
 
+def test_an_ingested_files_rate_is_said_in_its_own_words(store) -> None:  # noqa: F811
+    """A foreign file's header rate is no driver's coercion: its warnings are the "ingest"
+    group's, and they say which rate is used."""
+    from html import unescape
+
+    from pipeline.report.details import _recording_warnings
+    from pipeline.store import read_raw_run, write_run
+
+    campaign, layout = store
+    path = layout.raw_run(campaign.id, "ref")
+    raw = read_raw_run(path)
+    raw.meta["sample_rate_hz"] = {"requested": 1706.4846416382252, "actual": 1652.892561983471}
+    raw.meta["source"] = {"kind": "ingest", "file": "shaker.lvm", "format": "lvm"}
+    write_run(path, raw.time_s, raw.channels, raw.channel_meta, raw.meta, replace=True)
+    html = render_html(drawn_context(campaign, layout))
+    plain = unescape(re.sub(r"<[^>]+>", "", html))
+    said = "the file's header gives 1706.48 Hz; the time column's 1652.89 Hz is used"
+    assert re.search(r"ref, ingest:\s*" + re.escape(said), plain)
+    assert "coerced" not in plain and "ref, recording" not in plain
+    lvm = (
+        "frame: the header's Delta_X gives 1706.48 Hz but the time column steps at 1652.89 Hz; "
+        "the time column is trusted"
+    )
+    assert _recording_warnings({**raw.meta, "warnings": [lvm]}) == []  # not said twice
+
+
 def test_activation_study_shows_each_activation_time(shared_context) -> None:  # noqa: F811
     study = shared_context["study"]
     assert [e.key for e in study] == ["study-th", "study-spectra"]

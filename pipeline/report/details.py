@@ -158,17 +158,19 @@ def _sig(value: object) -> str:
 def pipeline_warnings(
     inputs: ReportInputs, frames: dict[str, dict[str, Any]]
 ) -> list[dict[str, Any]]:
-    """The warnings met on the way, one entry per run and stage (recording, cleaning,
-    simulation, processing), in campaign order: ``{"run", "stage", "messages": [(text,
-    count)]}``. A message shown for an earlier stage of the run is not repeated; one met several
-    times in a stage is shown once with its count."""
+    """The warnings met on the way, one entry per run and stage (recording, or ingest for a
+    foreign file; cleaning, simulation, processing), in campaign order: ``{"run", "stage",
+    "messages": [(text, count)]}``. A message shown for an earlier stage of the run is not
+    repeated; one met several times in a stage is shown once with its count."""
     from pipeline.stages.process_tables import WARNING_SEPARATOR
 
     out: list[dict[str, Any]] = []
     for item in inputs.runs:
         rid = item.run.id
-        stages = [("recording", _recording_warnings(item.raw_meta or {}))]
-        for doc, stage in ((item.raw_meta, "recording"), (item.clean_meta, "cleaning"),
+        raw_meta = item.raw_meta or {}
+        first = "ingest" if _ingested(raw_meta) else "recording"
+        stages = [(first, _recording_warnings(raw_meta))]
+        for doc, stage in ((item.raw_meta, first), (item.clean_meta, "cleaning"),
                            (item.sim_meta, "simulation")):  # fmt: skip
             stages.append((stage, [str(w) for w in (doc or {}).get("warnings", []) or []]))
         processing = frames.get(rid, {}).get("warnings")
@@ -189,15 +191,34 @@ def pipeline_warnings(
     return out
 
 
+def _ingested(meta: dict[str, Any]) -> bool:
+    source = meta.get("source")
+    return isinstance(source, dict) and source.get("kind") == "ingest"
+
+
 def _recording_warnings(meta: dict[str, Any]) -> list[str]:
+    """What the raw run's metadata says beyond its warnings: a partial run, a sample rate other
+    than the one asked for (a driver's coercion) or than the one a foreign file's header
+    declares (its time column's is used), irregular sampling."""
     out = []
-    if meta.get("status") == "partial":
-        out.append("partial run: the recording stopped before its planned end")
+    ingested = _ingested(meta)
+    said = [str(w) for w in meta.get("warnings") or []]  # the readers' own words: not repeated
+    if meta.get("status") == "partial" and not (ingested and any("partial" in w for w in said)):
+        out.append(
+            "partial run: the source file is truncated"
+            if ingested
+            else "partial run: the recording stopped before its planned end"
+        )
     rate = meta.get("sample_rate_hz")
     if isinstance(rate, dict):
         req, act = number(rate.get("requested")), number(rate.get("actual"))
         if req is not None and act is not None and abs(req - act) > 1e-9 * req:
-            out.append(f"sample rate coerced from {req:g} Hz to {act:g} Hz")
+            if not ingested:
+                out.append(f"sample rate coerced from {req:g} Hz to {act:g} Hz")
+            elif not any(f"{req:.6g} Hz" in w for w in said):  # e.g. the LVM's Delta_X
+                out.append(
+                    f"the file's header gives {req:.6g} Hz; the time column's {act:.6g} Hz is used"
+                )
         elif req is not None and rate.get("actual") is None:
             out.append("irregular sampling (no single actual rate)")
     return out
