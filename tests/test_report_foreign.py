@@ -352,3 +352,14 @@ def test_the_spectra_reach_past_the_peaks_the_caption_names(tmp_path: Path) -> N
     assert f_hz.max() == pytest.approx(1.5 * 21.13, abs=0.25)
     inputs.metrics = None  # no measured peaks: the floor
     assert table_spectra(inputs)[0][1].max() == 10.0
+
+
+def test_a_small_nonzero_plus_minus_is_never_shown_as_zero() -> None:
+    from pipeline.report.headline import _pm
+
+    assert _pm(0.4395, 0.0015, 2).text == "0.4395 ± 0.0015"  # the shaker shock's settling time
+    assert _pm(2.0, 0.05, 2).text == "2.00 ± 0.05"  # wide enough: as before
+    assert _pm(0.44, 0.0, 2).text == "0.44 ± 0.00"  # a stated zero stays zero
+    assert _pm(0.0281, 0.00004, 4).text == "0.028100 ± 0.000040"
+    assert _pm(1.5, 3e-13, 2).text == "1.500000000 ± 3.0e-13"
+    assert _pm(None, 0.1, 2).text == "–" and _pm(1.0, None, 2).text == "1.00"

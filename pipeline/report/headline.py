@@ -9,6 +9,7 @@ free decay (a release or an impact, ``response_kind = "free_decay"``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -105,12 +106,20 @@ def headline_of(row: dict[str, Any], column: str) -> Headline | None:
 
 
 def _pm(value: object, std: object, digits: int) -> Cell:
-    """A value with its standard deviation (or range) as "0.85 ± 0.02"; a dash when absent."""
+    """A value with its standard deviation (or range) as "0.85 ± 0.02"; a dash when absent.
+
+    A nonzero ± too small for ``digits`` decimals is never shown as zero: both then get the
+    decimals of its second significant digit ("0.4400 ± 0.0015", not "0.44 ± 0.00")."""
     x, s = number(value), number(std)
     if x is None:
         return Cell(DASH, None, numeric=True)
-    text = f"{x:.{digits}f}" + (f" ± {s:.{digits}f}" if s is not None else "")
-    return Cell(text, x, numeric=True)
+    if s is None:
+        return Cell(f"{x:.{digits}f}", x, numeric=True)
+    if s != 0 and math.isfinite(s) and float(f"{s:.{digits}f}") == 0:
+        digits = 1 - math.floor(math.log10(abs(s)))
+        if digits > 9:  # far below the value's own resolution: the ± in exponent form
+            return Cell(f"{x:.9f} ± {s:.1e}", x, numeric=True)
+    return Cell(f"{x:.{digits}f} ± {s:.{digits}f}", x, numeric=True)
 
 
 def _length_text(run: Run) -> Cell:
