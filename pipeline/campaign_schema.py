@@ -79,7 +79,8 @@ DESCRIPTIONS = {
     "processing": "Cleaning and metrics settings; every key optional.",
     "processing.outlier_window_s": "Rolling-median window of the outlier filter.",
     "processing.outlier_threshold": "Outlier threshold in robust standard deviations.",
-    "processing.settling_band": "Settling band, a fraction of the steady amplitude.",
+    "processing.settling_band": "Settling band: a fraction of the steady amplitude (a forced run) "
+    "or of the peak (a free decay).",
     "processing.steady_window_s": "The final window where steady-state metrics are taken.",
     "processing.error_windows": "Successive intervals for the model-vs-experiment error.",
     "processing.length_window_s": "Savitzky-Golay window smoothing a measured cable length "
