@@ -152,3 +152,40 @@ def test_real_corrupt_recording_is_refused(real_data: Path) -> None:
         f"Error: {path}: corrupt TDMS file, cannot be read (Segment does not start with "
         "b'TDSm', but with b'\\x00\\x00\\x00\\x00')\n"
     )
+
+
+SHAKER = "lvm/artslab_ds7_shaker_amp8_shock1_vib0.0.lvm"
+
+
+def test_real_lvm_channels_longer_than_their_time_and_in_seconds_are_problems(
+    real_data: Path,
+) -> None:
+    """The shaker LVM's excitation channels hold 13,216 samples beside a time column of 12,376,
+    and every channel's header unit is 's': both are what an ingest would meet."""
+    problems = inspect_file(real_data / SHAKER)["problems"]
+    assert (
+        "excitation_vibration, excitation_shock: 13,216 samples but the time column 'time' "
+        "holds 12,376: an ingest keeps the first 12,376"
+    ) in problems
+    timed = [p for p in problems if "unit 's' is a time unit" in p]
+    assert len(timed) == 1 and timed[0].startswith("excitation_vibration, excitation_shock, ")
+    assert 'units = { frame = "g" }' in timed[0]
+
+
+def test_a_raw_run_of_a_foreign_file_shows_its_local_start(real_data: Path, tmp_path: Path) -> None:
+    from conftest import write_campaign
+
+    from pipeline.config import load_campaign
+    from pipeline.layout import Layout
+    from pipeline.stages.ingest import ingest_file
+
+    campaign = load_campaign(write_campaign(tmp_path))
+    src = real_data / SHAKER
+    out = ingest_file(
+        campaign, Layout(tmp_path), "l020", src, {"frame": "accelerometer_board"}, {"frame": "g"}
+    ).path
+    summary = inspect_file(out)
+    assert summary["start_time"] is None  # the LVM's clock has no zone: no UTC instant
+    assert summary["local_start_time"] == "2026-07-30T11:47:50.819699"
+    assert "start: 2026-07-30T11:47:50.819699 (local time, no zone)" in invoke(str(out)).stdout
+    assert not any("time unit" in p for p in summary["problems"])  # stored in m/s^2

@@ -81,6 +81,10 @@ def read_parquet(path: Path, **hints: str | None) -> Recording:
             )
         )
     rec.start_time = meta.get("start_time")
+    source = meta.get("source")
+    local = source.get("local_start_time") if isinstance(source, dict) else None
+    if not rec.start_time and isinstance(local, str):  # a foreign file's clock, no zone
+        rec.properties["local_start_time"] = local
     rec.partial = meta.get("status") == "partial"
     rec.problems.extend(meta.get("warnings", []))
     return rec

@@ -2,7 +2,9 @@
 
 ``inspect_file`` returns a plain, JSON-ready summary: the file (format, size, sha256, start
 time), its time columns, and per channel the group, unit (and the SI unit an ingest would
-store), sample count, rate, time span and range, plus the problems and notes the reader met.
+store), sample count, rate, time span and range, plus the problems and notes the reader met
+and those an ingest would meet: a channel longer than its time column, a time unit on a data
+channel.
 """
 
 from __future__ import annotations
@@ -40,10 +42,36 @@ def _summary(path: Path, rec: Recording) -> dict[str, Any]:
         "partial": rec.partial,
         "time_columns": [_time_summary(name, t, spans[name]) for name, t in times.items()],
         "channels": [_channel_summary(ch, times, spans) for ch in rec.channels],
-        "problems": list(rec.problems),
+        "problems": [*rec.problems, *_ingest_problems(rec)],
         "notes": list(rec.notes),
         "properties": _properties(rec),
     }
+
+
+def _ingest_problems(rec: Recording) -> list[str]:
+    """What an ingest of these channels would meet that the reader does not say, one line per
+    kind of problem (the channels it concerns named together)."""
+    longer: dict[tuple[int, str, int], list[str]] = {}
+    timed: dict[str, list[str]] = {}
+    for ch in rec.channels:
+        if ch.time_s is not None and ch.data.size > ch.time_s.size:
+            key = (ch.data.size, ch.time_column or "time", ch.time_s.size)
+            longer.setdefault(key, []).append(ch.name)
+        unit = parse_unit(ch.unit)
+        if ch.unit and unit is not None and unit.quantity == "time":
+            timed.setdefault(ch.unit, []).append(ch.name)
+    out = [
+        f"{', '.join(names)}: {n:,} samples but the time column {column!r} holds {m:,}: an "
+        f"ingest keeps the first {m:,}"
+        for (n, column, m), names in longer.items()
+    ]
+    out += [
+        f"{', '.join(names)}: unit {text!r} is a time unit on a data channel and cannot be an "
+        'acceleration; when you map one, give its unit (the run\'s units = { frame = "g" }, or '
+        "--unit frame=g)"
+        for text, names in timed.items()
+    ]
+    return out
 
 
 def _finite_range(values: Samples, count: int | None = None) -> tuple[float | None, float | None]:
