@@ -299,6 +299,15 @@ def test_without_sensor_noise_the_matching_case_is_the_recorded_frame(tmp_path: 
     frame = rows["measured_m_s2"].to_numpy()
     assert frame[-1] < 0.8 * frame[0]  # the frame did drift away from the crank's 5 Hz
     assert read_raw_run(layout.sim_run("demo", "l-adapt")).meta["imposed_drift"] is not None
+    # its frame drifted and ref's did not: no reduction against ref, and a word saying why
+    metrics = pd.read_parquet(layout.metrics("demo")).set_index(["run", "channel"])
+    adapt, tuned = metrics.loc[("l-adapt", "frame")], metrics.loc[("l020", "frame")]
+    assert np.isnan(adapt["reduction_steady_pct"]) and np.isnan(adapt["reduction_peak_pct"])
+    assert (
+        "reduction: not computed against 'ref': the virtual stand's frame drifted in run "
+        "'l-adapt' (stiffness -20 %)" in adapt["warnings"]
+    )
+    assert tuned["reduction_steady_pct"] > 0
 
 
 def test_the_fft_savitzky_golay_is_scipys_filter() -> None:

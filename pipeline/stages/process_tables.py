@@ -49,7 +49,7 @@ def write_campaign_tables(
                 "reduction_settling_pct", *MODEL_COLUMNS]:  # fmt: skip
         metrics[col] = np.nan
     warnings = [f"{d.run.id}: {w}" for d in done for w in d.warnings]
-    _reductions(metrics, warnings)
+    _reductions(metrics, warnings, _imposed_drifts(campaign, layout, done))
     error_rows = _repeat_errors(metrics)
     for d in done:
         try:
@@ -88,12 +88,44 @@ def _spectra_table(pieces: list[tuple[Any, ...]]) -> Any:
     return pd.DataFrame(columns)[["run", "channel", "kind", "frequency_hz", "value", "unit"]]
 
 
-def _reductions(metrics: pd.DataFrame, warnings: list[str]) -> None:
+def _imposed_drifts(campaign: Campaign, layout: Layout, done: list[RunData]) -> dict[str, str]:
+    """The runs the virtual stand recorded on a drifting frame (a policy run's drift keys), each
+    with its drift in words: their frame is not the reference's."""
+    from pipeline.config_stand import run_setting
+
+    out = {}
+    for d in done:
+        run = d.run
+        if run.policy is None:
+            continue
+        change = {k: float(run_setting(run, k)) for k in ("stiffness_change", "damping_change")}
+        meta, _ = read_run_schema(layout.raw_run(campaign.id, run.id))
+        if (meta.get("source") or {}).get("kind") == "virtual" and any(change.values()):
+            out[run.id] = ", ".join(
+                f"{k.split('_')[0]} {100 * v:+g} %" for k, v in change.items() if v
+            )
+    return out
+
+
+def _reductions(metrics: pd.DataFrame, warnings: list[str], drifts: dict[str, str]) -> None:
+    """Each run's reductions against its reference, where the two frames are the same: none
+    for a run of the virtual stand whose frame was made to drift (nor against one), since
+    its response then differs by the drift as well as by the damper."""
     keys = zip(metrics["run"], metrics["channel"], strict=True)
     index = {key: i for i, key in enumerate(keys)}
     for i, row in metrics.iterrows():
         ref = row["reference"]
         if not ref or row["role"] == "table":
+            continue
+        if drifts.get(row["run"]) != drifts.get(ref):
+            if row["role"] == "frame":
+                what = drifts.get(row["run"]) or drifts[ref]
+                drifted = row["run"] if row["run"] in drifts else ref
+                warnings.append(
+                    f"{row['run']}: reduction: not computed against {ref!r}: the virtual "
+                    f"stand's frame drifted in run {drifted!r} ({what}) and not in the other, "
+                    "so their responses differ by the drift as well as by the damper"
+                )
             continue
         j = index.get((ref, row["channel"]))
         if j is None:
