@@ -14,8 +14,8 @@ import pytest
 from conftest import CAMPAIGN_TOML, write_campaign
 
 from pipeline import config
+from pipeline.campaign_descriptions import DESCRIPTIONS
 from pipeline.campaign_schema import (
-    DESCRIPTIONS,
     SCHEMA_PATH,
     campaign_keys,
     json_schema,
@@ -119,7 +119,7 @@ def test_what_the_loader_refuses_the_schema_refuses(tmp_path: Path, good: str, b
 
 
 def test_every_adaptive_key_and_run_policy_key_is_described() -> None:
-    from pipeline.campaign_schema import ADAPTIVE_DESCRIPTIONS
+    from pipeline.campaign_descriptions import ADAPTIVE_DESCRIPTIONS
 
     keys = campaign_keys()
     adaptive = {k.dotted for k in keys if k.variant == "adaptive"}

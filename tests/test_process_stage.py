@@ -18,7 +18,7 @@ from pipeline.model import StandParameters, simulate_base
 from pipeline.model.frequency import transmissibility
 from pipeline.signal import window_samples
 from pipeline.signal.cleaning import CleaningSpec, extreme_z
-from pipeline.stages import process as process_module
+from pipeline.stages import run_source as run_source_module
 from pipeline.stages.process import process_campaign
 
 REQUIRED = [
@@ -137,7 +137,7 @@ def test_streamed_by_small_row_groups_equals_whole(
     campaign, layout, _ = make_runs(tmp_path / "a")
     whole = process_campaign(campaign, layout).metrics
     monkeypatch.setattr(store, "ROW_GROUP_ROWS", 777)
-    monkeypatch.setattr(process_module, "IN_MEMORY_ROWS", 0)  # read by row groups
+    monkeypatch.setattr(run_source_module, "IN_MEMORY_ROWS", 0)  # read by row groups
     campaign_b, layout_b, _ = make_runs(tmp_path / "b")
     import pyarrow.parquet as pq
 
@@ -152,7 +152,7 @@ def test_progress_moves_within_a_run_read_by_row_groups(
     """An hour-long run takes half a minute to clean: the bar moves with each block read,
     labelled with the run and its place among the runs, and ends full."""
     monkeypatch.setattr(store, "ROW_GROUP_ROWS", 1000)
-    monkeypatch.setattr(process_module, "IN_MEMORY_ROWS", 0)  # read by row groups
+    monkeypatch.setattr(run_source_module, "IN_MEMORY_ROWS", 0)  # read by row groups
     campaign, layout, _ = make_runs(tmp_path)
     calls: list[tuple[str, int, int]] = []
     process_campaign(campaign, layout, progress=lambda *call: calls.append(call))

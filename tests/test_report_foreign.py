@@ -337,7 +337,7 @@ def test_the_spectra_reach_past_the_peaks_the_caption_names(tmp_path: Path) -> N
     """A hammer test without excitation or stand whose frame peaks at 19.8 and 21.1 Hz: the
     spectrum is drawn to 1.5 times the highest peak, not cut at the 10 Hz floor."""
     from pipeline.report.inputs import ReportInputs
-    from pipeline.report.sections import table_spectra
+    from pipeline.report.spectra_view import table_spectra
 
     campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
     f = np.arange(0.0, 100.0, 0.25)

@@ -22,7 +22,7 @@ from pipeline.atomic import write_bytes_atomic
 from pipeline.config import Campaign
 from pipeline.layout import Layout
 from pipeline.report import figures as fg
-from pipeline.report import model_view, sections, tables
+from pipeline.report import model_view, sections, spectra_view, tables
 from pipeline.report.inputs import ReportInputs, load_tables, run_inputs
 from pipeline.stages.run_data import read_run_data
 
@@ -144,7 +144,7 @@ def campaign_figures(
     curves = safely(missing, "model curves", model_view.transmissibility_curves, campaign, view)
     return {
         "spectra": safely(
-            missing, "spectra figure", sections.spectra_entry, inputs, curves or [], frames
+            missing, "spectra figure", spectra_view.spectra_entry, inputs, curves or [], frames
         ),
         "length": safely(
             missing, "length figure", model_view.length_entry, campaign, inputs.metrics, view,

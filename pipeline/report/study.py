@@ -16,13 +16,8 @@ from pipeline.errors import DataError
 from pipeline.report import figures as fg
 from pipeline.report import signals, study_figures
 from pipeline.report.inputs import ReportInputs, read_signals
-from pipeline.report.sections import (
-    FigureEntry,
-    _rate_of,
-    _spectrum_max_hz,
-    channel_name,
-    render,
-)
+from pipeline.report.sections import FigureEntry, _rate_of, channel_name, render
+from pipeline.report.spectra_view import _spectrum_max_hz
 from pipeline.report.tables import number
 
 

@@ -24,8 +24,8 @@ if TYPE_CHECKING:
     from pipeline.config import Run
     from pipeline.signal.channel import ChannelSummary
     from pipeline.signal.cleaning import CleaningSpec
-    from pipeline.stages.process import RunSource
     from pipeline.stages.run_data import RunData
+    from pipeline.stages.run_source import RunSource
 
 MAX_DECAY_SAMPLES = 1 << 21
 
