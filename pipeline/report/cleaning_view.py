@@ -91,7 +91,7 @@ def cleaning_table(inputs: ReportInputs) -> Table | None:
 
     rows = []
     for item in inputs.runs:
-        stored = ((item.clean_meta or {}).get("processing") or {}).get("cleaning") or {}
+        stored = item.processing.get("cleaning") or {}
         if not stored:
             continue
         specs = {name: CleaningSpec.from_metadata(doc) for name, doc in stored.items()}

@@ -96,7 +96,7 @@ def _outlier_filter_text(inputs: ReportInputs) -> str:
 
     specs = []
     for item in inputs.runs:
-        stored = ((item.clean_meta or {}).get("processing") or {}).get("cleaning") or {}
+        stored = item.processing.get("cleaning") or {}
         specs += [(item.run.id, name, CleaningSpec.from_metadata(d)) for name, d in stored.items()]
     if not specs:
         if any(item.clean_meta is not None for item in inputs.runs):
@@ -203,12 +203,9 @@ def _settings(campaign: Campaign, inputs: ReportInputs) -> list[tuple[str, str |
 def _response_kinds(campaign: Campaign, inputs: ReportInputs) -> set[str]:
     """The kinds of the frames' responses (forced, free_decay, ambient) as the process stage
     classified them; before it has run, as the runs declare them (forced when excited)."""
-    metrics = inputs.metrics
-    if metrics is not None and "response_kind" in metrics and "role" in metrics:
-        kinds = metrics.loc[metrics["role"] == "frame", "response_kind"].dropna()
-        if len(kinds):
-            return {str(k) for k in kinds}
-    return {"forced" if r.excitation_hz else "free_decay" for r in campaign.runs}
+    rows = tables.frame_rows(inputs.metrics, campaign).values()
+    kinds = {r["response_kind"] for r in rows if isinstance(r.get("response_kind"), str)}
+    return kinds or {"forced" if r.excitation_hz else "free_decay" for r in campaign.runs}
 
 
 def _number(context: dict[str, Any]) -> None:

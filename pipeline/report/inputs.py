@@ -47,6 +47,12 @@ class RunInputs:
         return self.raw_meta is not None
 
     @property
+    def processing(self) -> dict[str, Any]:
+        """What the process stage recorded in the cleaned run (its cleaning specs, or that it
+        could not measure the run); empty before it has run."""
+        return dict((self.clean_meta or {}).get("processing") or {})
+
+    @property
     def signal_path(self) -> Path | None:
         """The cleaned run when processed, else the raw run, else None."""
         if self.clean_meta is not None:
@@ -230,9 +236,8 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
             )
         elif item.raw_meta.get("status") == "partial":
             inputs.missing.append(f"Run {item.run.id}: the recording is partial.")
-        processing = (item.clean_meta or {}).get("processing") or {}
-        if processing.get("measured") is False:
-            inputs.missing.append(f"Run {item.run.id}: {processing.get('reason')}.")
+        if item.processing.get("measured") is False:
+            inputs.missing.append(f"Run {item.run.id}: {item.processing.get('reason')}.")
         if not campaign.simulates:
             pass  # no [stand]: the report shows the recordings only, and says so once
         elif item.has_raw and not item.run.has_damper_setting:

@@ -221,7 +221,7 @@ def _signal_kind(item: RunInputs, path: Path) -> str:
     (the specs the process stage stored in the clean file say which)."""
     if path != item.clean_path:
         return "raw (not yet cleaned)"
-    processing = (item.clean_meta or {}).get("processing") or {}
+    processing = item.processing
     if processing.get("measured") is False:
         return "recorded (too short to clean or measure)"
     stored = processing.get("cleaning") or {}

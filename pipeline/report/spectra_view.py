@@ -16,12 +16,10 @@ from pipeline.report.sections import (
     render,
     run_label,
 )
-from pipeline.report.tables import number
+from pipeline.report.tables import frame_rows, number
 from pipeline.stages.run_data import SPECTRUM_DEFAULT_MAX_HZ
 
 if TYPE_CHECKING:
-    import pandas as pd
-
     from pipeline.config import Campaign
 
 
@@ -37,14 +35,12 @@ def _spectrum_max_hz(campaign: Campaign, peaks_hz: list[float] | None = None) ->
     return float(max([3.0 * max(freqs, default=0.0), 2.5 * frame_hz, 1.5 * peak_hz, 10.0]))
 
 
-def _measured_peaks_hz(metrics: pd.DataFrame | None) -> list[float]:
+def _measured_peaks_hz(inputs: ReportInputs) -> list[float]:
     """The frames' spectral peaks and natural frequencies in the metrics table."""
     columns = ("psd_peak_1_hz", "psd_peak_2_hz", "natural_frequency_hz")
-    if metrics is None or "role" not in metrics:
-        return []
-    frames = metrics[metrics["role"] == "frame"]
-    values = [frames[c].to_numpy(dtype=float) for c in columns if c in frames]
-    return [float(v) for v in np.concatenate(values) if np.isfinite(v)] if values else []
+    rows = frame_rows(inputs.metrics, inputs.campaign).values()
+    values = (number(row.get(c)) for row in rows for c in columns)
+    return [v for v in values if v is not None]
 
 
 def table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -55,7 +51,7 @@ def table_spectra(inputs: ReportInputs) -> list[tuple[str, np.ndarray, np.ndarra
         return []
     df = df[(df["channel"] == frame) & (df["kind"] == "psd")]
     out = []
-    f_max = _spectrum_max_hz(inputs.campaign, _measured_peaks_hz(inputs.metrics))
+    f_max = _spectrum_max_hz(inputs.campaign, _measured_peaks_hz(inputs))
     for run in inputs.campaign.runs:
         part = df[df["run"] == run.id].sort_values("frequency_hz")
         f_hz = part["frequency_hz"].to_numpy()
