@@ -212,3 +212,89 @@ def test_a_dead_sensor_is_processed_and_said(tmp_path: Path, level: str) -> None
     metrics = pd.read_parquet(Layout(root).metrics("demo")).set_index(["run", "channel"])
     row = metrics.loc[("old", "frame")]
     assert row["transmissibility"] == 0.0 and np.isnan(row["transmissibility_phase_deg"])
+
+
+def write_tdms(path: Path, values: np.ndarray, **props: object) -> Path:
+    from nptdms import ChannelObject, GroupObject, RootObject, TdmsWriter
+
+    props = {"unit_string": "g", "wf_increment": 0.001, **props}
+    with TdmsWriter(path) as writer:
+        channel = ChannelObject("g", "frame", values, properties=props)
+        writer.write_segment([RootObject({}), GroupObject("g"), channel])
+    return path
+
+
+def tdms_project(tmp_path: Path) -> Path:
+    write_campaign(
+        tmp_path,
+        '[campaign]\nid = "demo"\n\n[[runs]]\nid = "old"\nsource = "../rec.tdms"\n'
+        'columns = { frame = "frame" }\n',
+    )
+    return tmp_path
+
+
+def ingest_source(root: Path):
+    return CliRunner().invoke(app, ["--root", str(root), "ingest", "demo"])
+
+
+@pytest.mark.parametrize(
+    ("increment", "said"), [(1e-12, "1e+12 Hz"), (1e6, "1e-06 Hz"), (1e-320, "inf Hz")]
+)
+def test_a_tdms_rate_no_recording_has_is_refused(
+    tmp_path: Path, increment: float, said: str
+) -> None:
+    """wf_increment = 1e-12 s was ingested as a run of 2 ns at 1e12 Hz, 1e6 s as one of 63
+    years; 1e-320 s failed on the raw file's time column, naming no source."""
+    root = tdms_project(tmp_path)
+    write_tdms(root / "rec.tdms", np.zeros(100), wf_increment=increment)
+    line = one_error(ingest_source(root))
+    assert f"rec.tdms: the rate the file declares for \"/'g'/'frame'\" is {said}" in line
+    assert "give the real rate with --sample-rate HZ" in line
+    assert no_raw(root)
+
+
+def test_a_time_column_in_the_wrong_unit_is_refused(tmp_path: Path) -> None:
+    root = project(tmp_path)
+    rows = ["time_s,table,frame"] + [f"{i * 1e-12:.3e},0.1,0.2" for i in range(50)]
+    (root / "rec" / "ps.csv").write_text("\n".join(rows) + "\n")
+    line = one_error(ingest(root, root / "rec" / "ps.csv"))
+    assert "the mean rate of time column 'time_s' (50 samples over 4.9e-11 s) is 1e+12 Hz" in line
+    assert no_raw(root)
+
+
+def test_a_complex_tdms_channel_is_left_out_not_cut_to_its_real_part(tmp_path: Path) -> None:
+    """np.asarray(complex, float64) keeps the real part with a warning: it was ingested."""
+    root = tdms_project(tmp_path)
+    write_tdms(root / "rec.tdms", np.arange(100) * (1 + 1j))
+    line = one_error(ingest_source(root))
+    assert "holds no numeric channel (/'g'/'frame': holds complex values" in line
+    assert no_raw(root)
+
+
+@pytest.mark.parametrize("offset", [math.nan, math.inf, 1e300])
+def test_a_start_offset_that_is_no_time_loses_the_start_not_the_run(
+    tmp_path: Path, offset: float
+) -> None:
+    """It failed the ingest as "channel cannot be read (ValueError('cannot convert float NaN
+    to integer'))", though every sample was fine."""
+    root = tdms_project(tmp_path)
+    values = np.sin(np.arange(500) / 10)
+    start = np.datetime64("2026-01-01T00:00:00")
+    write_tdms(root / "rec.tdms", values, wf_start_time=start, wf_start_offset=offset)
+    result = ingest_source(root)
+    assert result.exit_code == 0, result.output
+    assert f"wf_start_offset = {offset:g} s is not a time offset; the start time" in result.stderr
+    run = read_raw_run(Layout(root).raw_run("demo", "old"))
+    assert run.meta["start_time"] is None
+    np.testing.assert_array_equal(run.channels["frame"], values * 9.80665)
+
+
+def test_a_heading_repeated_inside_the_data_names_its_sample(tmp_path: Path) -> None:
+    root = project(tmp_path)
+    rows = csv_rows(300)
+    rows.insert(201, rows[0])  # a second export appended, its heading too
+    (root / "rec" / "twice.csv").write_text("\n".join(rows) + "\n")
+    line = one_error(ingest(root, root / "rec" / "twice.csv"))
+    assert "time column 'time_s' has 1 empty, non-numeric or non-finite cells (first at" in line
+    assert "sample 200; a heading or a comment repeated inside the data is such a row)" in line
+    assert no_raw(root)

@@ -30,6 +30,8 @@ if TYPE_CHECKING:
     from nptdms import TdmsChannel, TdmsFile
 
 MAGIC = b"TDSm"
+MAX_START_OFFSET_S = 1e9
+"""About 30 years: a waveform's start offset beyond it (or NaN) gives no start time."""
 
 
 class _Capture(logging.Handler):
@@ -101,6 +103,9 @@ def _channel(
         if ch.dtype is not None:
             problems.append(f"{address}: holds {ch.dtype} values, not numbers; left out")
         return None
+    if np.issubdtype(np.dtype(ch.dtype), np.complexfloating):  # float64 would drop the imaginary
+        problems.append(f"{address}: holds complex values, not samples of a signal; left out")
+        return None
     data = _samples(ch, path, partial)
     increment = props.get("wf_increment")
     rate = None
@@ -114,13 +119,21 @@ def _channel(
         )
     offset = props.get("wf_start_offset", 0.0)
     offset = float(offset) if isinstance(offset, int | float | np.number) else 0.0
+    start = None
+    if abs(offset) <= MAX_START_OFFSET_S:
+        start = _utc_iso(props.get("wf_start_time"), offset)
+    else:  # NaN too: the start is then not known
+        problems.append(
+            f"{address}: wf_start_offset = {offset:g} s is not a time offset; the start time "
+            "is not known (the samples are kept)"
+        )
     unit = props.get("unit_string") or props.get("NI_UnitDescription") or None
     return SourceChannel(
         name=address,
         data=data,
         unit=str(unit).strip() or None if unit is not None else None,
         sample_rate_hz=rate,
-        start_time=_utc_iso(props.get("wf_start_time"), offset),
+        start_time=start,
         group=group,
         aliases=(ch.name,),
         properties={k: _plain(v) for k, v in props.items()},
@@ -180,7 +193,10 @@ def _recording(tdms: TdmsFile, path: Path, log: list[str]) -> Recording:
     problems.extend(f"npTDMS: {m}" for m in dict.fromkeys(log))
     _unique_aliases(channels)
     if not channels:
-        raise DataError(f"{path}: the TDMS file holds no numeric channel")
+        left = "; ".join(p for p in problems if p.endswith("left out"))
+        raise DataError(
+            f"{path}: the TDMS file holds no numeric channel" + (f" ({left})" if left else "")
+        )
     starts = [c.start_time for c in channels if c.start_time]
     file_props = {k: _plain(v) for k, v in tdms.properties.items()}
     return Recording(

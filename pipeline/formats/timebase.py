@@ -85,12 +85,25 @@ def time_base(
         time = np.asarray(time[:samples], dtype=np.float64)
     steps = time_steps(time)  # one pass: a Parquet source's column is read once here
     if not steps.finite:
-        raise DataError(f"{rec.path}: time column {name!r} has empty or non-finite cells")
+        bad_cells = _non_finite(time)
+        raise DataError(
+            f"{rec.path}: time column {name!r} has {bad_cells.size} empty, non-numeric or "
+            f"non-finite cells (first at sample {int(bad_cells[0])}; a heading or a comment "
+            "repeated inside the data is such a row): fix the file or cut it before that sample"
+        )
     bad = steps.first_non_increasing
     if bad is not None:
         raise DataError(
             f"{rec.path}: time column {name!r} is not increasing at sample {bad} "
             f"({time[bad - 1]:.9g} s then {time[bad]:.9g} s); fix or cut the file there"
+        )
+    if samples > 1:
+        span_s = float(time[samples - 1]) - float(time[0])
+        _check_rate(
+            rec,
+            (samples - 1) / span_s,
+            f"the mean rate of time column {name!r} ({samples} samples over {span_s:g} s)",
+            "the column must hold seconds: fix its values, or map another time column",
         )
     actual = regular_rate_hz(time, steps)
     if actual is None and not any("irregular sampling" in p for p in rec.problems):
@@ -100,6 +113,18 @@ def time_base(
     declared = [s.properties.get("declared_rate_hz") for s in sources]
     requested = declared[0] if declared and declared[0] else actual
     return TimeBase(samples, requested, actual, name, float(time[0]), time)
+
+
+def _non_finite(time_s: Samples) -> np.ndarray:
+    """Indices of the time column's samples that are not finite numbers, block by block."""
+    found = [
+        start + np.flatnonzero(~np.isfinite(np.asarray(time_s[start : start + BLOCK])))
+        for start in range(0, time_s.size, BLOCK)
+    ]
+    return np.concatenate(found) if found else np.empty(0, dtype=np.intp)
+
+
+BLOCK = 1 << 16
 
 
 def shared_time(rec: Recording, sources: list[SourceChannel]) -> tuple[str | None, Samples | None]:
@@ -146,4 +171,22 @@ def rate_time_base(
         )
     else:
         rate = float(known[0])
+        _check_rate(
+            rec,
+            rate,
+            f"the rate the file declares for {sources[0].name!r}",
+            "give the real rate with --sample-rate HZ (or sample_rate_hz = ... in the run)",
+        )
     return TimeBase(samples, rate, rate, None, 0.0)
+
+
+def _check_rate(rec: Recording, rate_hz: float, what: str, fix: str) -> None:
+    """Refuse a rate no recording has (the limits of ``--sample-rate``): a waveform increment
+    of 1e-12 s or a time column in the wrong unit would give a run of the wrong length."""
+    from pipeline.config_rules import INGEST_MAX_RATE_HZ, INGEST_MIN_RATE_HZ
+
+    if not INGEST_MIN_RATE_HZ <= rate_hz <= INGEST_MAX_RATE_HZ:
+        raise DataError(
+            f"{rec.path}: {what} is {rate_hz:g} Hz, outside the {INGEST_MIN_RATE_HZ:g} to "
+            f"{INGEST_MAX_RATE_HZ:g} Hz a recording can have; {fix}"
+        )
