@@ -61,6 +61,10 @@ _UNITS = (
     Unit("in", "length", "m", 0.0254),
     Unit("s", "time", "s", 1.0),
     Unit("ms", "time", "s", 1e-3),
+    Unit("us", "time", "s", 1e-6),
+    Unit("ns", "time", "s", 1e-9),
+    Unit("min", "time", "s", 60.0),
+    Unit("h", "time", "s", 3600.0),
 )
 
 # Spellings met in real files (lower-cased, spaces removed) -> canonical symbol.
@@ -123,6 +127,16 @@ _ALIASES = {
     "seconds": "s",
     "ms": "ms",
     "msec": "ms",
+    "us": "us",
+    "µs": "us",
+    "μs": "us",
+    "usec": "us",
+    "ns": "ns",
+    "min": "min",
+    "minutes": "min",
+    "h": "h",
+    "hr": "h",
+    "hours": "h",
 }
 _BY_SYMBOL = {u.symbol: u for u in _UNITS}
 

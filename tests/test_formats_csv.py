@@ -133,7 +133,12 @@ def test_text_columns_and_bad_cells(tmp_path: Path) -> None:
         ("", "the file is empty"),
         ("\n\n  \n", "the file is empty"),
         ("time,a\n", "the file holds a header but no data rows"),
-        ("name,comment\nx,y\n", "no numeric column with data"),
+        (
+            "name,comment\nx,y\n",
+            "no numeric column with data (column 'name' holds text, not numbers: left out; "
+            "column 'comment' holds text, not numbers: left out; numbers are read as 1.5, -2e-3 "
+            "or 1,5)",
+        ),
     ],
 )
 def test_bad_files_are_refused(tmp_path: Path, text: str, message: str) -> None:
@@ -223,3 +228,51 @@ def test_a_large_file_is_parsed_from_the_file_itself(
     np.testing.assert_array_equal(rec.time_columns["time (s)"], [*t, 9e9])
     assert rec.channel("z").data.size == n + 1 and rec.channel("z").data[-1] == 7
     assert [n for n in rec.notes if "column" not in n] == ([note] if note else [])
+
+
+def decimal_comma_rows(n: int = 100) -> list[str]:
+    return ["time;frame (g)"] + [f"{i / 100:.2f};{0.1 * i:.3f}".replace(".", ",") for i in range(n)]
+
+
+def test_a_dotted_cell_in_a_decimal_comma_file_is_text_not_a_decimal(tmp_path: Path) -> None:
+    """``1.234`` among decimal commas is a thousands separator (1234): it was read as 1.234,
+    and every other cell of its column (``5,9``) as empty."""
+    rows = decimal_comma_rows()
+    rows[61] = "0,60;1.234"
+    frame = read_csv(write(tmp_path, "\n".join(rows) + "\n")).channel("frame")
+    expected = 0.1 * np.arange(100)
+    expected[60] = np.nan
+    np.testing.assert_allclose(np.asarray(frame.data), expected)
+
+
+def test_a_text_cell_in_a_decimal_comma_column_keeps_the_other_cells(tmp_path: Path) -> None:
+    """One text cell made pandas leave the column untyped, and its decimal commas were then
+    read as text: the column was "left out", the file had "no numeric column"."""
+    rows = decimal_comma_rows()
+    rows[61] = "0,60;overload"
+    rec = read_csv(write(tmp_path, "\n".join(rows) + "\n"))
+    values = np.asarray(rec.channel("frame").data)
+    assert np.isnan(values[60]) and np.isfinite(np.delete(values, 60)).all()
+    np.testing.assert_allclose(values[59], 5.9)
+    assert "frame (g): 1 cells are not numbers (read as empty)" in rec.problems
+
+
+def test_true_and_false_cells_are_text_not_one_and_zero(tmp_path: Path) -> None:
+    rows = ["time,frame"] + [f"{i / 100},{i % 2 == 1}" for i in range(50)]
+    with pytest.raises(DataError, match=r"no numeric column with data \(column 'frame' holds text"):
+        read_csv(write(tmp_path, "\n".join(rows) + "\n"))
+
+
+@pytest.mark.parametrize(
+    ("unit", "per_s"), [("min", 1 / 60), ("h", 1 / 3600), ("us", 1e6), ("µs", 1e6), ("ns", 1e9)]
+)
+def test_time_in_minutes_hours_and_microseconds_is_converted(
+    tmp_path: Path, unit: str, per_s: float
+) -> None:
+    """A ``time [min]`` column was no time column: the ingest said the file had none."""
+    t = np.arange(200) / 100
+    rows = [f"time [{unit}],frame [g]"] + [f"{float(ti * per_s)!r},{ti}" for ti in t]
+    frame = read_csv(write(tmp_path, "\n".join(rows) + "\n")).channel("frame")
+    assert frame.time_column == f"time [{unit}]"
+    np.testing.assert_allclose(np.asarray(frame.time_s), t, rtol=1e-12, atol=1e-15)
+    assert frame.sample_rate_hz == pytest.approx(100.0)

@@ -379,7 +379,7 @@ def parse_columns(
             if columns and end > columns[0].size:
                 columns = [_grown(col, max(2 * col.size, end), rows) for col in columns]
             for c in range(ncols):
-                values, bad = _numbers(frame[c])
+                values, bad = _numbers(frame[c], decimal)
                 columns[c][rows:end] = values
                 text[c] += bad
             rows = end
@@ -400,14 +400,21 @@ def ragged_end(values: np.ndarray) -> np.ndarray:
     return values[:last]
 
 
-def _numbers(column: pd.Series) -> tuple[np.ndarray, int]:
+def _numbers(column: pd.Series, decimal: str = ".") -> tuple[np.ndarray, int]:
     """A parsed column as float64 (empty cells NaN) and how many cells held text that is not
-    a number (read as NaN; quotes around a number are ignored)."""
+    a number (read as NaN; quotes around a number are ignored). A column pandas could not
+    type whole is read cell by cell with the file's decimal mark: in a file of decimal commas
+    ``1.234`` (a thousands separator) is text, not 1.234, and ``0,5`` is 0.5. ``True`` and
+    ``False`` are text, not 1 and 0."""
     import pandas as pd
 
-    if column.dtype.kind in "fiub":
+    if column.dtype.kind in "fiu":
         return column.to_numpy(dtype=np.float64, na_value=np.nan), 0
     cells = column.astype("string").str.strip()
-    numbers = pd.to_numeric(cells.str.replace('"', "", regex=False), errors="coerce")
+    plain = cells.str.replace('"', "", regex=False)
+    if decimal != ".":
+        plain = plain.where(~plain.str.contains(".", regex=False), "not a number")
+        plain = plain.str.replace(decimal, ".", regex=False)
+    numbers = pd.to_numeric(plain, errors="coerce")
     bad = int((numbers.isna() & cells.notna() & (cells != "")).sum())
     return numbers.to_numpy(dtype=np.float64, na_value=np.nan), bad

@@ -183,7 +183,9 @@ def read_csv(path: Path, **hints: str | None) -> Recording:
     rec.properties = {"delimiter": "whitespace" if delim == r"\s+" else delim, "decimal": decimal}
     _columns(rec, table, heading, units_row, hints.get("time_column"))
     if not any(ch.data.size for ch in rec.channels):
-        raise DataError(f"{path}: no numeric column with data")
+        text = [n for n in rec.notes if n.endswith("holds text, not numbers: left out")]
+        said = f" ({'; '.join(text)}; numbers are read as 1.5, -2e-3 or 1,5)" if text else ""
+        raise DataError(f"{path}: no numeric column with data{said}")
     return rec
 
 
