@@ -288,3 +288,61 @@ def test_two_lvm_files_joined_into_one_are_refused_at_the_second_header(tmp_path
     assert message.startswith(f"{path}: line {second} starts a second LVM file header")
     assert "split the file at that line" in message
     assert read_lvm(write(tmp_path, one, "one.lvm")).channels[0].data.size == 40
+
+
+def two_segments(x: str, second: dict[str, list[str]], names2: str = "X_Value\ta\tb") -> str:
+    """Two segments of 5 rows; the second segment's header takes ``second``'s values."""
+    s = "\t"
+    text = FILE_HEADER.format(s=s, sep_name="Tab", dec=".", x=x)
+    for k in range(2):
+        header = {"dx": ["0.001"] * 2, "units": ["g", "m/s^2"], **(second if k else {})}
+        text += s + "\n" + segment_header(s, ["5"] * 2, header["dx"], header["units"])
+        text += (names2 if k else "X_Value\ta\tb") + "\tComment\n"
+        for i in range(5):
+            t = "" if x == "No" else f"{(5 * k + i) * 0.001:.6f}"
+            text += f"{t}\t{k + i * 0.1:.6f}\t{-i:.6f}\n"
+    return text
+
+
+@pytest.mark.parametrize(
+    ("x", "second", "names2", "said"),
+    [
+        ("One", {"units": ["m/s^2", "m/s^2"]}, "X_Value\ta\tb", "the Y_Unit_Label 'm/s^2'"),
+        ("No", {"dx": ["0.002"] * 2}, "X_Value\ta\tb", "the Delta_X '0.002'"),
+        ("One", {}, "X_Value\tb\ta", "the name 'b', the segment at line 14 'a'"),
+    ],
+)
+def test_segments_that_are_not_one_channel_are_not_joined(
+    tmp_path: Path, x: str, second: dict[str, list[str]], names2: str, said: str
+) -> None:
+    """The first segment's unit, rate and column order were used for every segment: the
+    second's samples in m/s^2 were multiplied by g, its samples at 500 Hz were given 1000 Hz,
+    its channel 'b' was joined to 'a'."""
+    path = write(tmp_path, two_segments(x, second, names2))
+    with pytest.raises(DataError) as err:
+        read_lvm(path)
+    assert f"{path}: the segment at line 30 gives column 1 {said}" in str(err.value)
+    assert "split the file at line 30 and ingest each part into a run of its own" in str(err.value)
+
+
+def test_segments_that_agree_are_joined(tmp_path: Path) -> None:
+    rec = read_lvm(write(tmp_path, two_segments("No", {"dx": ["1.0E-3"] * 2})))
+    np.testing.assert_allclose(
+        rec.channel("a").data, [0, 0.1, 0.2, 0.3, 0.4, 1, 1.1, 1.2, 1.3, 1.4]
+    )
+    assert rec.channel("a").sample_rate_hz == pytest.approx(1000.0)
+
+
+def test_x_columns_no_with_numbers_in_the_first_field_is_refused(tmp_path: Path) -> None:
+    """Without the empty first field LabVIEW writes, column 'a' was dropped and 'b' took the
+    header's first unit ('g' for a value in m/s^2)."""
+    text = lvm_text(x="No").replace("\n\t", "\n").replace("X_Value\t", "")
+    path = write(tmp_path, text)
+    with pytest.raises(DataError, match="X_Columns = No, but the first field of the data rows"):
+        read_lvm(path)
+
+
+def test_a_header_that_does_not_match_the_rows_says_how_they_were_read(tmp_path: Path) -> None:
+    path = write(tmp_path, lvm_text().replace("Separator\tTab", "Separator\tComma"))
+    with pytest.raises(DataError, match="read with the separator Comma and the decimal mark"):
+        read_lvm(path)

@@ -294,7 +294,17 @@ def _build_channels(
     names = next((s.names for s in segments if s.names), None)
     joined: dict[int, dict[str, Any]] = {}
     for seg, table in zip(segments, tables, strict=True):
+        if x_columns == "no" and table and np.isfinite(table[0]).any():
+            raise DataError(
+                f"{rec.path}: X_Columns = No, but the first field of the data rows of the "
+                f"segment at line {seg.first_line} holds numbers, where LabVIEW leaves it empty: "
+                "the header's columns would not line up with the data's; put an empty field "
+                "(a separator) at the start of each row, or set X_Columns to One when that "
+                "column is time"
+            )
         for c, name, values, time in _segment_columns(seg, table, x_columns, seg.names or names):
+            if c in joined:
+                _same_channel(rec.path, segments[0], seg, c, joined[c]["name"], name, x_columns)
             entry = joined.setdefault(c, {"name": name, "data": [], "time": [], "samples": 0})
             entry["data"].append(values)
             entry["time"].append(time)
@@ -327,6 +337,36 @@ def _build_channels(
         rec.channels.append(ch)
         if time is not None and x_columns == "one":
             rec.time_columns.setdefault("X_Value", time)
+
+
+def _same_channel(
+    path: Path, first: _Segment, seg: _Segment, c: int, name: str, seg_name: str, x_columns: str
+) -> None:
+    """A later segment's column ``c`` is joined to the first segment's only when it is the
+    same channel in the same unit (and, without time columns, at the same Delta_X): joined
+    otherwise, its samples would be read as another channel, in the first segment's unit or
+    at its rate."""
+    said: list[tuple[str, str | None, str | None]] = [("name", name, seg_name)]
+    for key in ("Y_Unit_Label", "Delta_X") if x_columns == "no" else ("Y_Unit_Label",):
+        said.append((key, _header_value(first, key, c), _header_value(seg, key, c)))
+    for key, before, now in said:
+        if (
+            before is not None
+            and now is not None
+            and before != now
+            and not _same_number(before, now)
+        ):
+            raise DataError(
+                f"{path}: the segment at line {seg.first_line} gives column {c} the {key} "
+                f"{now!r}, the segment at line {first.first_line} {before!r}: its samples "
+                "cannot be joined to the first segment's as one channel; split the file at "
+                f"line {seg.first_line} and ingest each part into a run of its own"
+            )
+
+
+def _same_number(a: str, b: str) -> bool:
+    x, y = _float(a, ","), _float(b, ",")
+    return x is not None and x == y
 
 
 def _check_channel(rec: Recording, ch: SourceChannel, declared_samples: int) -> None:
@@ -420,5 +460,10 @@ def _read(path: Path, file: TextFile, hints: dict[str, str | None]) -> Recording
     _build_channels(rec, segments, tables, x_columns, decimal)
     _adopt_time_column(rec, hints.get("time_column"))
     if not any(ch.data.size for ch in rec.channels):
-        raise DataError(f"{path}: the LVM file holds no channel with data")
+        sep_name = {"\t": "Tab", ",": "Comma"}.get(sep, repr(sep))
+        raise DataError(
+            f"{path}: the LVM file holds no channel with data (read with the separator "
+            f"{sep_name} and the decimal mark {decimal!r}, as its header says: a header "
+            "that does not match the rows gives no numbers)"
+        )
     return rec
