@@ -272,7 +272,16 @@ def read_run_schema(path: Path) -> tuple[dict[str, Any], dict[str, dict[str, Any
     except Exception as exc:  # pyarrow raises several types for a damaged file
         raise DataError(f"{path}: not a readable Parquet file ({exc})") from None
     raw = (schema.metadata or {}).get(META_KEY)
-    meta = json.loads(raw) if raw else {}
+    try:
+        meta = json.loads(raw) if raw else {}
+    except ValueError:
+        meta = None
+    if not isinstance(meta, dict):  # another program's key of the same name
+        raise DataError(
+            f"{path}: its Parquet metadata key {META_KEY.decode()!r} does not hold an aptmd run "
+            "document (a JSON object); aptmd will not guess what the file is: remove that "
+            "key, or save the table under another key"
+        )
     fields = {f.name: _decode_field_metadata(f.metadata) for f in schema if f.name != TIME_COLUMN}
     return meta, fields
 

@@ -164,7 +164,9 @@ class Recording:
             return hits[0]
         known = ", ".join(repr(ch.name) for ch in self.channels) or "none"
         what = "several columns match" if hits else "no such column"
-        raise DataError(f"{self.path}: column {name!r}: {what}; the file holds: {known}")
+        left = [p for p in self.problems + self.notes if "left out" in p and name in p]
+        why = f" ({'; '.join(left)})" if left and not hits else ""
+        raise DataError(f"{self.path}: column {name!r}: {what}{why}; the file holds: {known}")
 
     def time_column(self, name: str) -> tuple[str, Samples]:
         """A column holding time (s): one the reader recognised, or a data channel."""

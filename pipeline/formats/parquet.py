@@ -75,7 +75,10 @@ def read_parquet(path: Path, **hints: str | None) -> Recording:
     if time_s is not None:
         rec.time_columns[TIME_COLUMN] = time_s
     for field in pf.schema_arrow:
-        if field.name == TIME_COLUMN or not (field.type.num_fields == 0 and _numeric(field.type)):
+        if field.name == TIME_COLUMN:
+            continue
+        if not (field.type.num_fields == 0 and _numeric(field.type)):
+            rec.problems.append(f"{field.name}: holds {field.type} values, not numbers; left out")
             continue
         info = fields.get(field.name, {})
         rec.channels.append(
@@ -95,7 +98,9 @@ def read_parquet(path: Path, **hints: str | None) -> Recording:
     if not rec.start_time and isinstance(local, str):  # a foreign file's clock, no zone
         rec.properties["local_start_time"] = local
     rec.partial = meta.get("status") == "partial"
-    rec.problems.extend(meta.get("warnings", []))
+    warnings = meta.get("warnings", [])
+    if isinstance(warnings, list):
+        rec.problems.extend(str(w) for w in warnings)
     return rec
 
 
@@ -105,15 +110,18 @@ def _column(pf: pq.ParquetFile, name: str, path: Path) -> SampleSource:
     sizes = [pf.metadata.row_group(i).num_rows for i in range(pf.num_row_groups)]
     starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
     kept: dict[int, np.ndarray] = {}
+    origin: list[int] = []  # a timestamp column's first tick, once read
 
     def group(i: int) -> np.ndarray:
         if i not in kept:
             kept.clear()
             try:
-                values = pf.read_row_group(i, columns=[name]).column(0).to_numpy()
+                column = pf.read_row_group(i, columns=[name]).column(0)
+                if not origin and i and _is_timestamp(column):
+                    _seconds_or_float(pf.read_row_group(0, columns=[name]).column(0), origin)
+                kept[i] = _seconds_or_float(column, origin)
             except Exception as exc:  # pyarrow raises several types for a damaged file
                 raise DataError(f"{path}: column {name!r} cannot be read ({exc})") from None
-            kept[i] = values.astype(np.float64)
         return kept[i]
 
     def read(offset: int, count: int) -> np.ndarray:
@@ -130,7 +138,35 @@ def _column(pf: pq.ParquetFile, name: str, path: Path) -> SampleSource:
     return SampleSource(int(starts[-1]), read)
 
 
+def _seconds_or_float(column: pa.ChunkedArray, origin: list[int]) -> np.ndarray:
+    """A column's values as float64: durations in seconds, timestamps in seconds after the
+    column's first one (``origin``, set from the first row group: whole ticks subtracted
+    before the division keep the precision that seconds since 1970 in a float64 lose), not
+    in their unit's ticks (a duration in ms was read as seconds: 1000 times too long);
+    decimals as floats."""
+    import pyarrow as pa
+
+    kind = column.type
+    if pa.types.is_duration(kind) or pa.types.is_timestamp(kind):
+        ticks: np.ndarray = column.cast(pa.int64()).to_numpy()
+        if pa.types.is_timestamp(kind):
+            if not origin:
+                origin.append(int(ticks[0]) if ticks.size else 0)
+            ticks = ticks - origin[0]
+        per_s = {"s": 1.0, "ms": 1e3, "us": 1e6, "ns": 1e9}[kind.unit]
+        return np.asarray(ticks, dtype=np.float64) / per_s
+    return np.asarray(column.to_numpy(), dtype=np.float64)
+
+
+def _is_timestamp(column: pa.ChunkedArray) -> bool:
+    import pyarrow as pa
+
+    return bool(pa.types.is_timestamp(column.type))
+
+
 def _numeric(dtype: pa.DataType) -> bool:
     import pyarrow as pa
 
-    return bool(pa.types.is_floating(dtype) or pa.types.is_integer(dtype))
+    return bool(
+        pa.types.is_floating(dtype) or pa.types.is_integer(dtype) or pa.types.is_decimal(dtype)
+    )
