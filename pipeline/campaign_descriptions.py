@@ -79,7 +79,7 @@ DESCRIPTIONS = {
     "runs.reference": "The run reductions are computed against.",
     "runs.activation_s": "When the damper is released or retuned.",
     "runs.table_accel_amplitude_m_per_s2": "Table amplitude for simulation and the virtual stand.",
-    "runs.source": "A recording to ingest, relative to the campaign file.",
+    "runs.source": "A recording to ingest: relative to the campaign file, absolute, or under ~.",
     "runs.columns": "Channel name -> source column.",
     "runs.units": "Channel name -> unit, overriding what the file says.",
     "runs.time_column": "A source column holding time, s (CSV, LVM).",

@@ -246,6 +246,14 @@ def _load_processing(s: Section) -> Processing:
     return p
 
 
+def _source(r: Section, path: Path, source: str) -> Path:
+    """A run's recording: relative to the campaign file, absolute, or under ``~``."""
+    if any(ord(c) < 32 or ord(c) == 127 for c in source):  # NUL failed in resolve()
+        raise r.fail(r.dotted("source"), source, "holds a control character (a line break, a "
+                     "tab, NUL...)", "write the file's path as it is, on one line")  # fmt: skip
+    return (path.parent / Path(source).expanduser()).resolve()
+
+
 def _load_runs(
     path: Path, items: Any, acquisition: Acquisition, problems: list[str] | None = None
 ) -> tuple[Run, ...]:
@@ -270,7 +278,7 @@ def _load_runs(
             table_accel_amplitude_m_per_s2=r.get(
                 "table_accel_amplitude_m_per_s2", "number", None, ge=0
             ),
-            source=(path.parent / source).resolve() if source else None,
+            source=_source(r, path, source) if source else None,
             columns=dict(r.get("columns", "mapping", {})),
             units=dict(r.get("units", "mapping", {})),
             time_column=r.get("time_column", "string", "") or None,

@@ -221,3 +221,26 @@ def test_a_reference_cycle_stops_acquire_before_anything_is_recorded(tmp_path: P
 def test_a_reference_chain_without_a_cycle_loads(tmp_path: Path) -> None:
     campaign = load_campaign(write_campaign(tmp_path, CAMPAIGN_TOML + THIRD_RUN))
     assert [r.reference for r in campaign.runs] == [None, "ref", "l020"]
+
+
+@pytest.mark.parametrize(
+    ("written", "shown"), [("a\\u0000b.csv", "a\\x00b.csv"), ("a\\nb.csv", "a\\nb.csv")]
+)
+def test_a_source_with_a_control_character_is_refused_at_load(
+    tmp_path: Path, written: str, shown: str
+) -> None:
+    """NUL gave a ValueError traceback ("embedded null byte"); a line break split the error
+    into two lines."""
+    text = CAMPAIGN_TOML + f'\n[[runs]]\nid = "old"\nsource = "{written}"\n'
+    message = error(tmp_path, text)
+    assert message.startswith(f"runs[2].source = '{shown}': holds a control character")
+    assert "\n" not in message
+
+
+def test_a_source_under_the_home_folder_is_found_there(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    text = CAMPAIGN_TOML + '\n[[runs]]\nid = "old"\nsource = "~/data/old.csv"\n'
+    campaign = load_campaign(write_campaign(tmp_path, text))
+    assert campaign.run("old").source == tmp_path / "home" / "data" / "old.csv"

@@ -298,3 +298,22 @@ def test_a_heading_repeated_inside_the_data_names_its_sample(tmp_path: Path) -> 
     assert "time column 'time_s' has 1 empty, non-numeric or non-finite cells (first at" in line
     assert "sample 200; a heading or a comment repeated inside the data is such a row)" in line
     assert no_raw(root)
+
+
+@pytest.mark.parametrize("where", ["campaign", "command line"])
+def test_two_channels_mapped_to_one_column_are_refused(tmp_path: Path, where: str) -> None:
+    """Both were ingested from the column: a frame that moves with the table."""
+    root = project(tmp_path)
+    (root / "rec" / "one.csv").write_text("\n".join(csv_rows(300)) + "\n")
+    args = ["--column", "table=frame", "--column", "frame=frame"]
+    if where == "campaign":
+        text = (root / "campaigns" / "demo.toml").read_text()
+        text = text.replace(
+            'units = { table = "g", frame = "g" }',
+            'units = { table = "g", frame = "g" }\ncolumns = { table = "frame", frame = "frame" }',
+        )
+        (root / "campaigns" / "demo.toml").write_text(text)
+        args = []
+    line = one_error(ingest(root, root / "rec" / "one.csv", *args))
+    assert "one.csv: channels table and frame of run 'old' both map column 'frame'" in line
+    assert no_raw(root)

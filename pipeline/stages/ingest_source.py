@@ -65,6 +65,7 @@ def map_channels(
     warnings: list[str] = []
     if columns:
         pairs = [(ch, rec.channel(columns[ch.name])) for ch in chans if ch.name in columns]
+        _each_its_own_column(rec, run, pairs)
         left = [ch.name for ch in chans if ch.name not in columns]
         if left and campaign.acquisition.declared:  # channels from the runs' columns: each
             # run names its own, and another run's channel is no fact about this file
@@ -92,6 +93,22 @@ def map_channels(
         f"holds {known}); map them with columns = {{ {example} }} in run {run.id!r}, or "
         f"--column {missing[0]}=COLUMN"
     )
+
+
+def _each_its_own_column(
+    rec: Recording, run: Run, pairs: list[tuple[Channel, SourceChannel]]
+) -> None:
+    """Two channels read from one column would be the same signal under two names: a
+    transmissibility of exactly 1, a frame that moves with the table."""
+    seen: dict[str, str] = {}
+    for ch, src in pairs:
+        if src.name in seen:
+            raise DataError(
+                f"{rec.path}: channels {seen[src.name]} and {ch.name} of run {run.id!r} both "
+                f"map column {src.name!r}; each channel needs its own column: fix the run's "
+                "columns (or --column)"
+            )
+        seen[src.name] = ch.name
 
 
 @dataclass(frozen=True)
