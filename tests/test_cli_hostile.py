@@ -95,3 +95,61 @@ def test_an_ingest_rate_no_recording_has_is_a_usage_error(tmp_path: Path, rate: 
     text = " ".join(result.output.replace("│", " ").split())
     assert "Invalid value for --sample-rate" in text and "from 0.001 to 1e+08 Hz" in text
     assert not (tmp_path / "raw").exists()
+
+
+def one_error_line(result) -> str:
+    assert result.exit_code == 1, result.output
+    assert "Traceback" not in result.output
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith("Error: ")
+    return line
+
+
+TUNE = ["tune", "--frame-hz", "5", "--frame-mass", "0.7", "--pendulum-mass", "0.1"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "said"),
+    [
+        (["--pendulum-mass", "1e300"], "--pendulum-mass: pendulum_mass_kg = 1e+300 kg is outside"),
+        (["--length", "1e300"], "--length 1e+300: a cable length must be from 0.0001 to 100 m"),
+        (["--length", "nan"], "--length nan: a cable length must be from"),
+        (["--frame-hz", "inf"], "--frame-hz inf must be a finite frequency > 0 Hz"),
+    ],
+)
+def test_tune_values_the_model_cannot_take_are_one_line(extra: list[str], said: str) -> None:
+    """1e300 kg and 1e300 m were OverflowError tracebacks from the model."""
+    line = one_error_line(runner.invoke(app, [*TUNE, *extra]))
+    assert said in line
+
+
+def test_a_channel_given_twice_on_the_command_line_is_a_usage_error(tmp_path: Path) -> None:
+    """``--column frame=frame --column frame=table`` ingested the second, silently."""
+    write_campaign(tmp_path)
+    (tmp_path / "r.csv").write_text("time_s,table,frame\n0,1,2\n0.1,1,2\n0.2,1,2\n")
+    args = ["--root", str(tmp_path), "ingest", "demo", "--run", "ref", str(tmp_path / "r.csv")]
+    result = runner.invoke(app, [*args, "--column", "frame=frame", "--column", "frame=table"])
+    assert result.exit_code == 2, result.output
+    assert "frame is given twice ('frame' and 'table')" in " ".join(
+        result.output.replace("│", " ").split()
+    )
+
+
+def test_aptmd_run_json_is_json_when_a_campaign_cannot_be_found(tmp_path: Path) -> None:
+    """It printed nothing on stdout (a campaign that failed to load gave {"ok": false, ...}),
+    and a campaign that failed gave no Error line."""
+    import json
+
+    write_campaign(tmp_path, CAMPAIGN_TOML.replace("duration_s = 4", 'duration_s = "x"'))
+    missing = runner.invoke(app, ["--root", str(tmp_path), "run", "nope", "--json"])
+    line = one_error_line(missing)
+    assert json.loads(missing.stdout) == {"ok": False, "error": line[7:], "campaigns": []}
+    failed = runner.invoke(app, ["--root", str(tmp_path), "run", "demo", "--json"])
+    line = one_error_line(failed)
+    assert json.loads(failed.stdout)["ok"] is False
+    assert line.startswith("Error: demo: ") and "duration_s = 'x'" in line
+
+
+def test_a_line_break_in_a_file_name_keeps_the_error_on_one_line(tmp_path: Path) -> None:
+    line = one_error_line(runner.invoke(app, ["inspect", str(tmp_path / "new\nline.csv")]))
+    assert line == f"Error: {tmp_path}/new\\nline.csv: no such file"

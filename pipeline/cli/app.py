@@ -171,6 +171,15 @@ def plain_help(command: _click.Command) -> None:
     command._aptmd_plain = True  # type: ignore[attr-defined]  # a marker of our own
 
 
+def one_line(text: object) -> str:
+    """An error message as one line: a control character (a line break in a file name) is
+    shown as its escape (``\\n``), so that the message stays the one ``Error:`` line."""
+    return "".join(
+        c if not (ord(c) < 32 or 127 <= ord(c) < 160) or c == "\t" else repr(c)[1:-1]
+        for c in str(text)
+    )
+
+
 class _AptmdGroup(TyperGroup):
     def invoke(self, ctx: _click.Context) -> Any:
         handler = signal.getsignal(signal.SIGINT)
@@ -180,12 +189,12 @@ class _AptmdGroup(TyperGroup):
             with sigterm_stops():  # clean-up code runs: no temporary file is left behind
                 return super().invoke(ctx)
         except AptmdError as exc:
-            typer.echo(f"Error: {exc}", err=True)
+            typer.echo(f"Error: {one_line(exc)}", err=True)
             raise typer.Exit(1) from None
         except BrokenPipeError:  # the reader left (aptmd ... | head): Click ends quietly
             raise
         except OSError as exc:  # a read-only folder, a full disk: the path and the fix
-            typer.echo(f"Error: {os_error_message(exc)}", err=True)
+            typer.echo(f"Error: {one_line(os_error_message(exc))}", err=True)
             raise typer.Exit(1) from None
         except Terminated as stop:
             typer.echo(f"Error: {STOPS[signal.Signals(stop.signum)]}", err=True)

@@ -19,11 +19,17 @@ if TYPE_CHECKING:
 
 
 def _pairs(values: list[str], option: str) -> dict[str, str]:
-    out = {}
+    out: dict[str, str] = {}
     for item in values:
         key, sep, value = item.partition("=")
         if not sep or not key.strip() or not value.strip():
             raise typer.BadParameter(f"{item!r}: write CHANNEL=VALUE", param_hint=option)
+        if key.strip() in out and out[key.strip()] != value.strip():  # the first was dropped
+            raise typer.BadParameter(
+                f"{key.strip()} is given twice ({out[key.strip()]!r} and {value.strip()!r}): "
+                "give each channel once",
+                param_hint=option,
+            )
         out[key.strip()] = value.strip()
     return out
 

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from pipeline.cli.app import State, app, state
+from pipeline.cli.app import State, app, one_line, state
 from pipeline.cli.progress import steps_bar
 
 if TYPE_CHECKING:  # the command imports the pipeline when it runs (a quick --help)
@@ -101,8 +101,15 @@ def run(
             f"{wait:g}: must be a number of seconds >= 0 (inf waits as long as it takes)",
             param_hint="--wait",
         )
+    from pipeline.errors import AptmdError
+
     st = state(ctx)
-    paths = _campaign_paths(st, campaigns or [])
+    try:
+        paths = _campaign_paths(st, campaigns or [])
+    except AptmdError as exc:  # a script reading --json gets JSON, as for any other failure
+        if as_json:
+            typer.echo(json.dumps({"ok": False, "error": str(exc), "campaigns": []}, indent=2))
+        raise
     jobs = jobs or os.cpu_count() or 1
     if check:
         problems, notes = check_reports(paths, st.root, jobs=jobs, scheduler=scheduler)
@@ -144,6 +151,9 @@ def run(
             "campaigns": [r.as_dict() for r in results],
         }
         typer.echo(json.dumps(doc, indent=2))
+        for r in results:  # on stderr too: the one line a person or a timer's log reads
+            if r.status != "ok":
+                typer.echo(f"Error: {r.id}: {one_line(r.error)}", err=True)
     else:
         for r in results:
             if r.steps or r.status == "ok":  # a campaign that failed before any step: its error
@@ -153,6 +163,6 @@ def run(
                 for path in r.reports:
                     st.info(f"{r.id}: {'wrote' if wrote else 'up to date'} {_shown(path)}")
             else:
-                typer.echo(f"Error: {r.id}: {r.error}", err=True)
+                typer.echo(f"Error: {r.id}: {one_line(r.error)}", err=True)
     if any(r.status != "ok" for r in results):
         raise typer.Exit(1)

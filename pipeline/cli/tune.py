@@ -54,8 +54,8 @@ def _stand(
     if frame_hz is not None and stiffness is not None:
         raise ConfigError("give --frame-hz or --stiffness, not both")
     if frame_hz is not None:
-        if not frame_hz > 0:
-            raise ConfigError(f"--frame-hz {frame_hz!r} must be > 0 Hz")
+        if not 0 < frame_hz < math.inf:
+            raise ConfigError(f"--frame-hz {frame_hz!r} must be a finite frequency > 0 Hz")
         stiffness = stand.frame_mass_kg * (2 * math.pi * frame_hz) ** 2
     if stiffness is not None:
         stand = stand.replace(frame_stiffness_n_per_m=stiffness)
@@ -63,6 +63,39 @@ def _stand(
         critical = 2 * math.sqrt(stand.frame_stiffness_n_per_m * stand.frame_mass_kg)
         stand = stand.replace(frame_damping_n_s_per_m=frame_damping_ratio * critical)
     return stand
+
+
+OPTIONS = {
+    "frame_mass_kg": "--frame-mass",
+    "pendulum_mass_kg": "--pendulum-mass",
+    "frame_stiffness_n_per_m": "--stiffness (or --frame-hz)",
+    "frame_damping_n_s_per_m": "--frame-damping-ratio",
+    "gravity_m_per_s2": "--gravity",
+}
+
+
+def _within_limits(stand: StandParameters, lengths: list[float]) -> None:
+    """The campaign file's limits for a stand and a cable (a pendulum mass or a length of
+    1e300 overflowed the model: an OverflowError traceback)."""
+    from pipeline.config_rules import MAX_LENGTH_M, MIN_LENGTH_M, RANGES
+    from pipeline.errors import ConfigError
+
+    for rule, low, high, unit in RANGES:
+        section, name = rule.rsplit(".", 1)
+        if section != "stand":
+            continue
+        value = getattr(stand, name)
+        if not low <= value <= high:  # NaN too
+            raise ConfigError(
+                f"{OPTIONS.get(name, name)}: {name} = {value:g} {unit} is outside {low:g} to "
+                f"{high:g} {unit}, far outside any shake-table stand; check the value and its unit"
+            )
+    for value in lengths:
+        if not MIN_LENGTH_M <= value <= MAX_LENGTH_M:
+            raise ConfigError(
+                f"--length {value:g}: a cable length must be from {MIN_LENGTH_M:g} to "
+                f"{MAX_LENGTH_M:g} m"
+            )
 
 
 def design(stand: StandParameters, lengths: list[float] | None) -> dict[str, Any]:
@@ -141,6 +174,7 @@ def tune(
     stand = _stand(
         ctx, campaign, frame_hz, stiffness, frame_mass, pendulum_mass, gravity, frame_damping_ratio
     )
+    _within_limits(stand, length or [])
     doc = design(stand, length)
     if as_json:
         typer.echo(json.dumps(doc, indent=2))
