@@ -317,3 +317,29 @@ def test_two_channels_mapped_to_one_column_are_refused(tmp_path: Path, where: st
     line = one_error(ingest(root, root / "rec" / "one.csv", *args))
     assert "one.csv: channels table and frame of run 'old' both map column 'frame'" in line
     assert no_raw(root)
+
+
+def test_a_tdms_scaling_npTDMS_cannot_apply_is_refused_not_ingested_raw(tmp_path: Path) -> None:
+    """npTDMS logs "Unsupported scale type" and hands out the raw values: they were ingested
+    as if they were in the file's unit."""
+    root = tdms_project(tmp_path)
+    scale = {"NI_Number_Of_Scales": np.int32(1), "NI_Scale[0]_Scale_Type": "Bogus"}
+    write_tdms(root / "rec.tdms", np.arange(100.0), **scale)
+    line = one_error(ingest_source(root))
+    assert "/'g'/'frame': its scaling (Bogus) is not one npTDMS applies, so its values" in line
+    assert no_raw(root)
+
+
+def test_a_linear_tdms_scaling_is_applied(tmp_path: Path) -> None:
+    root = tdms_project(tmp_path)
+    scale = {
+        "NI_Number_Of_Scales": np.int32(1),
+        "NI_Scale[0]_Scale_Type": "Linear",
+        "NI_Scale[0]_Linear_Slope": 2.0,
+        "NI_Scale[0]_Linear_Y_Intercept": 1.0,
+        "NI_Scale[0]_Linear_Input_Source": np.uint32(0xFFFFFFFF),
+    }
+    write_tdms(root / "rec.tdms", np.arange(100.0), **scale)
+    assert ingest_source(root).exit_code == 0
+    run = read_raw_run(Layout(root).raw_run("demo", "old"))
+    np.testing.assert_allclose(run.channels["frame"], (2 * np.arange(100.0) + 1) * 9.80665)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -30,6 +31,10 @@ if TYPE_CHECKING:
     from nptdms import TdmsChannel, TdmsFile
 
 MAGIC = b"TDSm"
+SCALE_TYPE = re.compile(r"NI_Scale\[\d+\]_Scale_Type")
+SCALINGS = frozenset(["Polynomial", "Linear", "RTD", "Strain", "Table", "Thermistor",
+                      "Thermocouple", "Add", "Subtract", "AdvancedAPI"])  # fmt: skip
+"""The scale types npTDMS applies (``nptdms.scaling``); it leaves any other unapplied."""
 MAX_START_OFFSET_S = 1e9
 """About 30 years: a waveform's start offset beyond it (or NaN) gives no start time."""
 
@@ -105,6 +110,15 @@ def _channel(
         return None
     if np.issubdtype(np.dtype(ch.dtype), np.complexfloating):  # float64 would drop the imaginary
         problems.append(f"{address}: holds complex values, not samples of a signal; left out")
+        return None
+    unknown = [
+        str(v) for k, v in props.items() if SCALE_TYPE.fullmatch(k) and str(v) not in SCALINGS
+    ]
+    if unknown:  # npTDMS would hand out the raw values, with only a log warning
+        problems.append(
+            f"{address}: its scaling ({', '.join(unknown)}) is not one npTDMS applies, so its "
+            "values would be the unscaled raw ones; left out"
+        )
         return None
     data = _samples(ch, path, partial)
     increment = props.get("wf_increment")
