@@ -107,6 +107,7 @@ def test_help_keeps_brackets_and_reflows_paragraphs(name: str, command: object) 
 
 GROUP = typer.main.get_command(app)
 GLOBAL_OPTIONS = {o for p in GROUP.params for o in p.opts + p.secondary_opts} | {"--help"}
+GLOBAL_VALUED = {o for p in GROUP.params if not getattr(p, "is_flag", False) for o in p.opts}
 README_PAGES = [ROOT / "README.md", ROOT / "benchmarks" / "README.md"]
 PAGES = [*sorted((ROOT / "docs").glob("*.md")), *README_PAGES]
 
@@ -122,7 +123,10 @@ def _command_lines(text: str) -> list[str]:
 def _unknown(line: str) -> list[str]:
     # usage patterns are not commands: "[--root DIR]", "{campaign}", "<id>"
     words = [w for w in re.sub(r"\[[^\]]*\]", " ", line).split()[1:] if w[0] not in "{<"]
-    command = next((w for w in words if not w.startswith("-")), None)
+    values = {i + 1 for i, w in enumerate(words) if w in GLOBAL_VALUED}  # "--root DIR"
+    command = next(
+        (w for i, w in enumerate(words) if not w.startswith("-") and i not in values), None
+    )
     if command is None:
         own = GLOBAL_OPTIONS
     elif command in GROUP.commands:

@@ -127,7 +127,7 @@ def test_a_free_decay_report_states_damping_and_agrees_with_table_1(tmp_path: Pa
     by_run = {r[0][0]: dict(zip(header, (c[0] for c in r), strict=True)) for r in rows[1:]}
     assert by_run["with"]["Damping change (%)"] == "150.0"  # the summary's number
     assert by_run["with"]["Damping ratio, log. decrement (-)"] == "0.0500 ± 0.0010"
-    assert by_run["with"]["Transient time (s)"] == "2.00 ± 0.05"
+    assert by_run["with"]["Settling time (s)"] == "2.00 ± 0.05"
     # nothing the campaign did not give: no model, no lengths, no excitation, no acquisition
     absent = (
         "Steady frame amplitude", "Length (cm)", "Excitation", "Model error", "Backend",

@@ -81,7 +81,7 @@ def test_headline_table_holds_the_metrics_numbers(shared_store, shared_html) -> 
         "Steady frame amplitude (m/s²)": (frame, "steady_amplitude_m_s2", 2),
         "Steady reduction (%)": (frame, "reduction_steady_pct", 1),
         "Peak reduction (%)": (frame, "reduction_peak_pct", 1),
-        "Transient time (s)": (frame, "settling_time_s", 2),
+        "Settling time (s)": (frame, "settling_time_s", 2),
         "Model error (%)": (frame, "model_error_pct", 1),
         "Excitation, measured (Hz)": (table, "excitation_hz_measured", 3),
     }

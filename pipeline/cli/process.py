@@ -25,7 +25,7 @@ SUMMARY_COLUMNS = (
     ("steady_amplitude_m_s2", "steady", "{:.3f}"),
     ("headline_pct", "red.\n%", "{:.1f}"),
     ("headline_basis", "of", "{}"),
-    ("settling_time_s", "settle\ns", "{:.2f}"),
+    ("settling_time_s", "settling\ns", "{:.2f}"),
     ("transmissibility", "|T|", "{:.2f}"),
     ("model_error_pct", "model\n%", "{:.2f}"),
     ("outliers", "out-\nliers", "{}"),
@@ -36,7 +36,7 @@ decay the damping ratio increase, else the settling-time reduction, else the pea
 says which (in the heading when every run has the same)."""
 
 
-BASIS_SHORT = {"steady amplitude": "steady", "damping ratio": "zeta +", "settling time": "settle"}
+BASIS_SHORT = {"steady amplitude": "steady", "damping ratio": "zeta +", "settling time": "settling"}
 WIDTH = 80  # the table's width when stdout is not a terminal
 
 

@@ -150,7 +150,7 @@ METRIC_COLUMNS = (
     ("Steady reduction (%)", "reduction_steady_pct", 1, None),
     ("Damping change (%)", "damping_change_pct", 1, None),
     ("Settling reduction (%)", "reduction_settling_pct", 1, None),
-    ("Transient time (s)", "settling_time_s", 2, "settling_time_resolution_s"),
+    ("Settling time (s)", "settling_time_s", 2, "settling_time_resolution_s"),
 )
 
 
@@ -229,11 +229,11 @@ def _note(titles: list[str], origin: str = "measured") -> str:
         parts.append("Damping change: ζ(run) / ζ(reference) − 1.")
     if any(t.startswith("Damping ratio") or t.startswith("Natural") for t in titles):
         parts.append("Free-decay estimates are given ± their standard deviation.")
-    if "Transient time (s)" in titles:
+    if "Settling time (s)" in titles:
         parts.append(
-            "The transient time runs from the activation (or the run start; for a free decay, "
-            "from its onset, where the response first leaves the band) to the last exit of the "
-            "settling band, ± its time resolution where stated."
+            "The settling time (the paper's transient time) runs from the activation (or the "
+            "run start; for a free decay, from its onset, where the response first leaves the "
+            "band) to the last exit of the settling band, ± its time resolution where stated."
         )
     if "Model error (%)" in titles:
         parts.append("The model error is the frame-amplitude error of the simulated matching case.")

@@ -104,7 +104,10 @@ def spectra_entry(
             "frame's modes or lines of whatever drives it, which the record cannot tell apart."
         )
     elif measured:
-        caption += "; its peaks are the frame's modes."
+        caption += (
+            "; after a release or an impact its peaks are the natural frequencies the event "
+            "set ringing: the frame's modes, or those of anything else the sensor moves with."
+        )
     else:
         caption = "No run spectra yet."
     if model_curves:
