@@ -208,9 +208,11 @@ def test_partial_run_and_rate_coercion_are_warned(store) -> None:  # noqa: F811
     html = render_html(drawn_context(campaign, layout))
     plain = re.sub(r"<[^>]+>", "", html)
     assert "Run l020: the recording is partial." in plain
-    # one bullet per run and stage, its messages in it
+    # one bullet per run and stage, its messages a list in it
     assert re.search(r"l020, recording \(2\):\s*partial run: the recording stopped before its "
-                     r"planned end · clipping on frame at 3 samples", plain)  # fmt: skip
+                     r"planned end\s+clipping on frame at 3 samples", plain)  # fmt: skip
+    assert re.search(r"<li>partial run: the recording stopped before its planned end</li>"
+                     r"\s*<li>clipping on frame at 3 samples</li>", html)  # fmt: skip
     assert "l020, cleaning" not in plain  # the cleaned run repeats it: shown once
     assert re.search(r"ref, processing( \(\d+\))?:\s*[^\n]*steady window shorter than asked", plain)
     # flagged samples are no warning by themselves: the settings say what noise alone gives

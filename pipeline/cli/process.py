@@ -75,6 +75,7 @@ def summary_table(metrics: pd.DataFrame) -> Table:
     from rich.table import Table
 
     from pipeline.report.headline import headline_reduction
+    from pipeline.report.tables import column_digits
 
     table = Table(
         title="Processed runs (accelerations in m/s², non-table channels)",
@@ -92,6 +93,10 @@ def summary_table(metrics: pd.DataFrame) -> Table:
         for key, title, fmt in SUMMARY_COLUMNS
         if key in ("run", "channel", "peak_m_s2") or any(_cell(r.get(key), fmt) for r in rows)
     ]
+    for i, (key, title, _fmt) in enumerate(shown):  # milli-g accelerations keep 3 figures
+        if key.endswith("_m_s2"):
+            digits = column_digits((r.get(key) for r in rows), 3)
+            shown[i] = (key, title, f"{{:.{digits}f}}")
     bases = {row["headline_basis"] for row in rows if row["headline_basis"]}
     if len(bases) == 1:  # one basis for every run: named in the heading, no "of" column
         basis = bases.pop()

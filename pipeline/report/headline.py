@@ -17,6 +17,7 @@ from pipeline.report.tables import (
     DASH,
     Cell,
     Table,
+    column_digits,
     frame_rows,
     num_cell,
     number,
@@ -154,7 +155,7 @@ METRIC_COLUMNS = (
 )
 
 
-def _columns(campaign: Campaign) -> list[tuple[str, Any, str]]:
+def _columns(campaign: Campaign, frames: dict[str, dict[str, Any]]) -> list[tuple[str, Any, str]]:
     """(title, cell builder (run, frame row, table row) -> Cell, when the column is shown)."""
 
     def metric(column: str, digits: int, std: str | None) -> Any:
@@ -174,6 +175,8 @@ def _columns(campaign: Campaign) -> list[tuple[str, Any, str]]:
     ]
     for title, column, digits, std in METRIC_COLUMNS:
         when = "always" if column == "peak_m_s2" else column
+        if column.endswith("_m_s2"):  # an ambient record's accelerations can be milli-g
+            digits = column_digits((f.get(column) for f in frames.values()), digits)
         out.append((title, metric(column, digits, std), when))
     out.append(("Model error (%)", metric("model_error_pct", 1, None), "model"))
     return out
@@ -202,7 +205,7 @@ def headline_table(
     the columns that apply to the campaign (a column no run has a value in is left out);
     ``origin`` says where the data come from (measured, virtual stand)."""
     frames, tables = frame_rows(metrics, campaign), table_rows(metrics)
-    columns = [c for c in _columns(campaign) if _shown(campaign, c[2], frames, tables)]
+    columns = [c for c in _columns(campaign, frames) if _shown(campaign, c[2], frames, tables)]
     rows = []
     for run in campaign.runs:
         f, t = frames.get(run.id, {}), tables.get(run.id, {})

@@ -7,6 +7,7 @@ value (``data-value``) and tests can compare it with the metrics table.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, SupportsFloat, SupportsIndex
 
@@ -54,6 +55,18 @@ def fmt(value: object, digits: int = 2, scale: float = 1.0) -> str:
     """Fixed-point text with ``digits`` decimals (after ``scale``), or a dash."""
     x = number(value)
     return DASH if x is None else f"{x * scale:.{digits}f}"
+
+
+def column_digits(
+    values: Iterable[object], digits: int, significant: int = 3, most: int = 6
+) -> int:
+    """Decimals for a column of ``values``: ``digits``, or more where its smallest nonzero
+    magnitude would show fewer than ``significant`` figures (a footbridge's 0.0023 m/s² is
+    not "0.00"), at most ``most``."""
+    sizes = [abs(x) for v in values if (x := number(v))]
+    if not sizes:
+        return digits
+    return min(max(digits, significant - 1 - math.floor(math.log10(min(sizes)))), most)
 
 
 def num_cell(value: object, digits: int = 2, scale: float = 1.0) -> Cell:
