@@ -363,3 +363,19 @@ def test_a_small_nonzero_plus_minus_is_never_shown_as_zero() -> None:
     assert _pm(0.0281, 0.00004, 4).text == "0.028100 ± 0.000040"
     assert _pm(1.5, 3e-13, 2).text == "1.500000000 ± 3.0e-13"
     assert _pm(None, 0.1, 2).text == "–" and _pm(1.0, None, 2).text == "1.00"
+
+
+def test_milli_g_accelerations_keep_three_significant_figures(tmp_path: Path) -> None:
+    from pipeline.report.headline import headline_table
+    from pipeline.report.tables import column_digits
+
+    assert column_digits([4.806, 1.876], 2) == 2  # the stand's m/s²: as before
+    assert column_digits([0.00309, 0.0402], 2) == 5  # an ambient footbridge's
+    assert column_digits([0.0, None, float("nan")], 2) == 2 and column_digits([1e-12], 2) == 6
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
+    metrics = pd.DataFrame(
+        {"run": ["without", "with"], "role": "frame", "peak_m_s2": [0.0030884, 0.0402]}
+    )
+    table = headline_table(campaign, metrics)
+    peaks = [row[table.columns.index("Peak frame accel. (m/s²)")].text for row in table.rows]
+    assert peaks == ["0.00309", "0.04020"]
