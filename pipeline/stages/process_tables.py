@@ -18,6 +18,7 @@ from pipeline.signal.spectra import spectral_peaks
 from pipeline.signal.streaming import CyclePeakStream
 from pipeline.stages.recorded import decay_columns
 from pipeline.stages.run_data import MIN_PSD_BINS, ProcessResult
+from pipeline.stages.simulate import imposed_drift
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 if TYPE_CHECKING:
@@ -94,13 +95,9 @@ def _imposed_drifts(campaign: Campaign, layout: Layout, done: list[RunData]) -> 
     from pipeline.config_stand import run_setting
 
     out = {}
-    for d in done:
-        run = d.run
-        if run.policy is None:
-            continue
-        change = {k: float(run_setting(run, k)) for k in ("stiffness_change", "damping_change")}
-        meta, _ = read_run_schema(layout.raw_run(campaign.id, run.id))
-        if (meta.get("source") or {}).get("kind") == "virtual" and any(change.values()):
+    for run in (d.run for d in done):
+        if imposed_drift(campaign, layout, run) is not None:
+            change = {k: float(run_setting(run, k)) for k in ("stiffness_change", "damping_change")}
             out[run.id] = ", ".join(
                 f"{k.split('_')[0]} {100 * v:+g} %" for k, v in change.items() if v
             )

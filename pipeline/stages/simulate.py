@@ -114,7 +114,7 @@ def simulate_run(
             f"{campaign.path}: run {run.id!r} would be simulated over {drive.samples} sample(s) "
             "(duration_s x sample_rate_hz); at least 2 are needed"
         )
-    drift = _imposed_drift(campaign, run, layout)
+    drift = imposed_drift(campaign, layout, run)
     case = matching_case(params, run, drive, length, drift)
     pieces = _advancing(case, drive.samples, advance)
     first = next(pieces)
@@ -143,9 +143,10 @@ def run_drive(campaign: Campaign, layout: Layout, run: Run) -> Drive | None:
     return nominal_drive(sine, fs, round(acq.duration_s * fs), warnings)
 
 
-def _imposed_drift(campaign: Campaign, run: Run, layout: Layout) -> Any:
+def imposed_drift(campaign: Campaign, layout: Layout, run: Run) -> Any:
     """The frame drift a policy run's keys imposed on the virtual stand, when its raw file
-    says the virtual stand recorded it (a real structure's drift is what the model lacks)."""
+    says the virtual stand recorded it (a real structure's drift is what the model lacks);
+    None for any other run."""
     from pipeline.adaptive.scenario import run_drift
     from pipeline.store import read_run_schema
 
