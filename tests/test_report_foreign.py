@@ -379,3 +379,35 @@ def test_milli_g_accelerations_keep_three_significant_figures(tmp_path: Path) ->
     table = headline_table(campaign, metrics)
     peaks = [row[table.columns.index("Peak frame accel. (m/s²)")].text for row in table.rows]
     assert peaks == ["0.00309", "0.04020"]
+
+
+def test_a_change_that_follows_the_drive_is_said_to(tmp_path: Path) -> None:
+    """The shaker's sine with and without a shock: the frame's steady amplitude and peak rise
+    by 3.0 and 40.9 % because the table's rise by 3.2 and 42.3 %; against the drive they do
+    not change. A drive within 1 % of the reference's is not mentioned."""
+    from pipeline.report.headline import comparisons
+
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
+
+    def metrics(table_with: tuple[float, float]) -> pd.DataFrame:
+        return pd.DataFrame(
+            {"run": ["without", "without", "with", "with"],
+             "role": ["table", "frame", "table", "frame"],
+             "steady_amplitude_m_s2": [6.2472, 6.7584, table_with[0], 6.9624],
+             "peak_m_s2": [6.5977, 6.9126, table_with[1], 9.7423],
+             "reduction_steady_pct": [np.nan, np.nan, np.nan, -3.02],
+             "reduction_peak_pct": [np.nan, np.nan, np.nan, -40.94]}
+        )  # fmt: skip
+
+    (shaker,) = comparisons(campaign, metrics((6.4485, 9.3863)))
+    assert shaker["headline"].basis == "steady amplitude"
+    assert shaker["drive_note"] == (
+        "the table's steady amplitude rises by 3.2 % as well: against the drive, the frame's "
+        "changes by -0.2 %"
+    )
+    ((peak, note),) = shaker["others"]
+    assert peak.basis == "peak" and "table's peak rises by 42.3 %" in note and "-0.9 %" in note
+    (steady_drive,) = comparisons(campaign, metrics((6.2472 * 1.009, 6.5977 * 0.995)))
+    assert steady_drive["drive_note"] == "" and steady_drive["others"][0][1] == ""
+    (no_table,) = comparisons(campaign, metrics((np.nan, np.nan)))
+    assert no_table["drive_note"] == ""

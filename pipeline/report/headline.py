@@ -246,8 +246,9 @@ def _note(titles: list[str], origin: str = "measured") -> str:
 
 def comparisons(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[str, Any]]:
     """The runs with a reference and a headline change against it, for the summary (runs
-    with a length are the best-length statements instead)."""
-    frames = frame_rows(metrics, campaign)
+    with a length are the best-length statements instead); each change comes with its
+    :func:`drive_note`."""
+    frames, tables = frame_rows(metrics, campaign), table_rows(metrics)
     out = []
     for run in campaign.runs:
         row = frames.get(run.id)
@@ -258,11 +259,13 @@ def comparisons(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[s
             continue
         ref_row = frames.get(run.reference, {})
         damping = damping_evidence(row, ref_row)
+        drives = (tables.get(run.id, {}), tables.get(run.reference, {}))
         others = []
         for column, basis, direction in FREE_DECAY_BASES if is_free_decay(row) else FORCED_BASES:
             value = number(row.get(column))
             if column != head.column and value is not None:
-                others.append(Headline(column, basis, direction, value))
+                other = Headline(column, basis, direction, value)
+                others.append((other, drive_note(other, row, ref_row, *drives)))
         out.append(
             {
                 "run": run,
@@ -276,9 +279,42 @@ def comparisons(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[s
                 "free_decay": is_free_decay(row),
                 "damping_shown": damping[0],
                 "damping_note": damping[1],
+                "drive_note": drive_note(head, row, ref_row, *drives),
             }
         )
     return out
+
+
+DRIVE_CHANGE_PCT = 1.0
+"""A table amplitude that differs from the reference's by more than this is said beside a
+forced run's change: the frame follows its drive."""
+
+
+def drive_note(
+    head: Headline,
+    row: dict[str, Any],
+    ref_row: dict[str, Any],
+    table: dict[str, Any],
+    ref_table: dict[str, Any],
+) -> str:
+    """What qualifies a forced run's change in steady amplitude or peak when the table (the
+    drive) changed too: the table's own change and the frame's against the drive; "" when
+    the drive is the reference's within :data:`DRIVE_CHANGE_PCT`, or is not measured."""
+    column = {"reduction_steady_pct": "steady_amplitude_m_s2", "reduction_peak_pct": "peak_m_s2"}
+    key = column.get(head.column)
+    if key is None:
+        return ""
+    f, fr, t, tr = (number(r.get(key)) for r in (row, ref_row, table, ref_table))
+    if f is None or fr is None or t is None or tr is None or min(fr, t, tr) <= 0:
+        return ""
+    drive = 100.0 * (t / tr - 1.0)
+    if abs(drive) <= DRIVE_CHANGE_PCT:
+        return ""
+    against = 100.0 * ((f / t) / (fr / tr) - 1.0)
+    return (
+        f"the table's {head.basis} {'rises' if drive > 0 else 'falls'} by {abs(drive):.1f} % "
+        f"as well: against the drive, the frame's changes by {against:+.1f} %"
+    )
 
 
 def damping_evidence(row: dict[str, Any], ref_row: dict[str, Any]) -> tuple[bool, str]:
