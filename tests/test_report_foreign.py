@@ -411,3 +411,19 @@ def test_a_change_that_follows_the_drive_is_said_to(tmp_path: Path) -> None:
     assert steady_drive["drive_note"] == "" and steady_drive["others"][0][1] == ""
     (no_table,) = comparisons(campaign, metrics((np.nan, np.nan)))
     assert no_table["drive_note"] == ""
+
+
+def test_the_steady_window_says_which_runs_it_covers_whole(tmp_path: Path) -> None:
+    from pipeline.report.context import _settings
+    from pipeline.report.inputs import ReportInputs
+
+    text = FOREIGN.replace(
+        'columns = { frame = "a" }', 'columns = { frame = "a" }\nexcitation_hz = 5.0'
+    )
+    campaign = load_campaign(write_campaign(tmp_path, text, "decay"))
+    metrics = pd.DataFrame(
+        {"run": ["without", "with"], "role": "frame", "duration_s": [7.49, 60.0]}
+    )
+    inputs = ReportInputs(campaign, Layout(tmp_path), [], metrics=metrics)
+    settings = dict(_settings(campaign, inputs))
+    assert settings["Steady window (default)"] == "last 20 s (the whole run where shorter: without)"

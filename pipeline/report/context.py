@@ -176,6 +176,16 @@ def _settings(campaign: Campaign, inputs: ReportInputs) -> list[tuple[str, str |
     if forced:
         own = [f"{r.id}: last {r.steady_window_s:g} s" for r in campaign.runs
                if r.steady_window_s is not None]  # fmt: skip
+        frames = tables.frame_rows(inputs.metrics, campaign)
+        whole = [  # the process stage warns of these: the whole run is its steady window
+            r.id
+            for r in campaign.runs
+            if r.excitation_hz
+            and (d := tables.number(frames.get(r.id, {}).get("duration_s"))) is not None
+            and d <= (r.steady_window_s or proc.steady_window_s)
+        ]
+        if whole:
+            own.append(f"the whole run where shorter: {', '.join(whole)}")
         window = f"last {proc.steady_window_s:g} s" + (f" ({'; '.join(own)})" if own else "")
         out.append(("Steady window" + _given(campaign, "steady_window_s"), window))
     kinds = _response_kinds(campaign, inputs)
