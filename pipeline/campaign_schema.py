@@ -18,7 +18,10 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.campaign_descriptions import description
+from pipeline.config import STUDY_KINDS
 from pipeline.config_adaptive import POLICIES
+from pipeline.config_rules import ID_PATTERN, Section
+from pipeline.errors import ConfigError
 
 SCHEMA_PATH = Path(__file__).with_name("campaign.schema.json")
 SCHEMA_ID = "https://aptmd.example/campaign.schema.json"
@@ -93,8 +96,6 @@ def _trace(study_kind: str) -> list[Key]:
     from unittest import mock
 
     import pipeline.config as config
-    from pipeline.config_rules import Section
-    from pipeline.errors import ConfigError
 
     doc: dict[str, Any] = {
         "stand": {},
@@ -139,8 +140,6 @@ def _trace(study_kind: str) -> list[Key]:
 def campaign_keys() -> list[Key]:
     """Every key the loader reads, in the order it reads them (the studies' keys once per
     study kind)."""
-    from pipeline.config import STUDY_KINDS
-
     keys: dict[tuple[str, str], Key] = {}
     for kind in STUDY_KINDS:
         for key in _trace(kind):
@@ -153,8 +152,6 @@ _TYPES = {"number": "number", "integer": "integer", "string": "string", "table":
 
 
 def _property(key: Key) -> dict[str, Any]:
-    from pipeline.config_rules import ID_PATTERN
-
     prop: dict[str, Any] = {"type": _TYPES[key.kind]}
     meaning = description(key.dotted, key.variant)
     if meaning is not None:

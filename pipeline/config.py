@@ -13,7 +13,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from pipeline.config_adaptive import AdaptiveStudy
+from pipeline.config_adaptive import AdaptiveStudy, load_adaptive_study
 from pipeline.config_foreign import acquisition_from_runs, check_needs
 from pipeline.config_rules import ID_PATTERN, Section, check_limits, combined_message, id_problem
 from pipeline.config_stand import (
@@ -344,8 +344,6 @@ def _load_studies(
     for i, item in enumerate(items):
         s = Section(path, f"studies[{i}]", item, problems)
         if item.get("kind") == "adaptive":
-            from pipeline.config_adaptive import load_adaptive_study
-
             studies.append(load_adaptive_study(s, path, i))
             continue
         times = s.get("activation_s", "list", [0.0])

@@ -23,6 +23,13 @@ from __future__ import annotations
 import dataclasses
 from typing import TYPE_CHECKING, Any
 
+from pipeline.acquire.daqmx import DaqmxSource
+from pipeline.acquire.length_output import (
+    ActuatorOutputSettings,
+    ControlledSource,
+    DaqmxLengthOutput,
+)
+from pipeline.acquire.virtual_cable import controlled_virtual_source
 from pipeline.adaptive.actuator import Actuator
 from pipeline.adaptive.policies import Context, FixedLength, PeakPicking, Policy, ZeroCrossing
 from pipeline.adaptive.scenario import run_drift
@@ -66,8 +73,6 @@ def run_policy(campaign: Campaign, run: Run) -> Policy:
 def output_settings(settings: StandActuator) -> Any:
     """The :class:`~pipeline.acquire.length_output.ActuatorOutputSettings` of the actuator's
     analog output."""
-    from pipeline.acquire.length_output import ActuatorOutputSettings
-
     assert settings.physical_channel is not None and settings.volts_per_m is not None
     return ActuatorOutputSettings(
         settings.physical_channel, settings.volts_per_m, settings.offset_v,
@@ -83,17 +88,12 @@ def controlled_source(
     actuator = actuator_model(settings)
     policy = run_policy(campaign, run)
     if backend == "virtual":
-        from pipeline.acquire.virtual_cable import controlled_virtual_source
-
         drift = run_drift(StandParameters.from_stand(campaign.stand), run)
         source = controlled_virtual_source(
             campaign, run, policy, actuator, realtime=realtime, drift=drift
         )
         source.info = {"actuator": actuator.describe(), "drift": _describe(drift)}
         return source
-    from pipeline.acquire.daqmx import DaqmxSource
-    from pipeline.acquire.length_output import ControlledSource, DaqmxLengthOutput
-
     output = DaqmxLengthOutput(output_settings(settings))
     daq = DaqmxSource(campaign, run)
     stand = StandParameters.from_stand(campaign.stand)

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.acquire import salvage as salvage_module  # a module: it imports this one
 from pipeline.acquire.base import Chunk, RunSource
 from pipeline.acquire.commands import add_commands, journal_commands
 from pipeline.acquire.journal import (
@@ -35,6 +36,7 @@ from pipeline.acquire.journal import (
     write_manifest,
 )
 from pipeline.atomic import fsync_dir
+from pipeline.config_rules import shortened_id
 from pipeline.errors import DataError, HardwareError, RunExistsError, StageError
 from pipeline.store import (
     ROW_GROUP_ROWS,
@@ -403,8 +405,6 @@ def recovered_run_id(folder: Path) -> str:
     """The run id a journal's recording is recovered under: the journal's own, or, for a
     journal left under an id that can no longer name a file (longer than ids may be, written
     before ids were limited), :func:`~pipeline.config_rules.shortened_id` of it."""
-    from pipeline.config_rules import shortened_id
-
     return shortened_id(folder.name)
 
 
@@ -414,8 +414,6 @@ def recover_journal(
     """Finalise one leftover journal of ``campaign_id`` into its raw run (under
     :func:`recovered_run_id`); with ``salvage``, one damaged in its middle too
     (:func:`pipeline.acquire.salvage.salvage_journal`)."""
-    from pipeline.acquire.salvage import salvage_journal
-
     manifest = read_manifest(folder)
     if manifest.get("campaign") != campaign_id or manifest.get("run") != folder.name:
         raise DataError(
@@ -429,7 +427,7 @@ def recover_journal(
         for stale in raw_path.parent.glob(f".{raw_path.name}.*.tmp"):
             stale.unlink(missing_ok=True)
         if salvage:
-            return salvage_journal(folder, raw_path, run_id)  # type: ignore[no-any-return]
+            return salvage_module.salvage_journal(folder, raw_path, run_id)  # type: ignore[no-any-return]
         try:
             return finalise_journal(folder, raw_path, run_id)
         except DamagedJournalError as exc:

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.acquire import recorder
 from pipeline.acquire.commands import add_commands
 from pipeline.acquire.journal import (
     FILE_HEADER,
@@ -35,9 +36,11 @@ from pipeline.acquire.journal import (
     RECORD_MAGIC,
     JournalContents,
     open_journal,
+    read_manifest,
 )
 from pipeline.atomic import fsync_dir
-from pipeline.errors import DataError
+from pipeline.errors import DataError, RunExistsError
+from pipeline.store import ROW_GROUP_ROWS, TIME_COLUMN, RunWriter, read_run_schema
 
 SALVAGED_DIR = ".journal-salvaged"
 
@@ -261,11 +264,6 @@ def salvage_journal(folder: Path, raw_path: Path, run_id: str | None = None) -> 
     (``gaps``: first sample after each, samples lost, time span, journal bytes) and says each
     in its warnings. A journal with no damage in its middle is finalised as usual. Returns
     the :class:`~pipeline.acquire.recorder.RecordResult` (``kept``: where the journal went)."""
-    from pipeline.acquire import recorder
-    from pipeline.acquire.journal import read_manifest
-    from pipeline.errors import RunExistsError
-    from pipeline.store import ROW_GROUP_ROWS, TIME_COLUMN, RunWriter
-
     plan = plan_salvage(folder)
     if not plan.gaps:
         return recorder.finalise_journal(folder, raw_path, run_id)
@@ -328,8 +326,6 @@ def gaps_text(meta: dict[str, Any]) -> str:
 def raw_run_has_gaps(path: Path) -> bool:
     """Whether a raw run file exists and lists gaps (footer only; an unreadable file says
     False here and its error where it is used)."""
-    from pipeline.store import read_run_schema
-
     try:
         return path.exists() and bool(read_run_schema(path)[0].get("gaps"))
     except (DataError, OSError, ValueError):

@@ -24,6 +24,7 @@ from pipeline.adaptive.policies import Context, Policy
 from pipeline.adaptive.solver import ChunkSolver
 from pipeline.model import StandParameters
 from pipeline.model.drift import FrameDrift
+from pipeline.model.equations import accelerations
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign, Run
@@ -48,8 +49,6 @@ class CabledStructure:
 
     def response(self, table: np.ndarray, first: int) -> tuple[np.ndarray, np.ndarray]:
         """Absolute frame and bob accelerations for the table samples from ``first``."""
-        from pipeline.model.equations import accelerations
-
         # the chunk joined to the previous one by its last sample, as the solver expects
         joined = table if self._last_table is None else np.concatenate([[self._last_table], table])
         motion = self.cable.advance(joined.size - 1, self.dt_s)

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.config_stand import run_setting
 from pipeline.model import StandParameters
 from pipeline.model.drift import ConstantCoefficient, FrameDrift, RampCoefficient, StepCoefficient
 from pipeline.model.scenarios import (
@@ -110,8 +111,6 @@ def run_drift(stand: StandParameters, run: Run) -> FrameDrift | None:
     """A recorded run's imposed k(t) and c(t) on the virtual stand, from its drift keys
     (defaults as an adaptive study's), around ``stand`` (the campaign's ``[stand]``); None
     when it imposes no change."""
-    from pipeline.config_stand import run_setting
-
     keys = ("drift", "stiffness_change", "damping_change", "change_s", "change_duration_s")
     scenario = Scenario(**{key: run_setting(run, key) for key in keys})
     if scenario.stiffness_change == 0 and scenario.damping_change == 0:

@@ -12,6 +12,10 @@ from pathlib import Path
 
 from pipeline.errors import DataError, UnknownFormatError
 from pipeline.formats.base import Recording, SourceChannel, reading, require_regular_file
+from pipeline.formats.csv import read_csv
+from pipeline.formats.lvm import read_lvm
+from pipeline.formats.parquet import read_parquet
+from pipeline.formats.tdms import read_tdms
 
 __all__ = ["FORMATS", "Recording", "SourceChannel", "read_recording", "sniff_format"]
 
@@ -87,19 +91,11 @@ def _looks_like_text(head: bytes) -> bool:
 
 def _reader(fmt: str) -> Callable[..., Recording]:
     if fmt == "tdms":
-        from pipeline.formats.tdms import read_tdms
-
         return read_tdms
     if fmt == "lvm":
-        from pipeline.formats.lvm import read_lvm
-
         return read_lvm
     if fmt == "parquet":
-        from pipeline.formats.parquet import read_parquet
-
         return read_parquet
-    from pipeline.formats.csv import read_csv
-
     return read_csv
 
 

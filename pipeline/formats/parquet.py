@@ -20,6 +20,14 @@ from pipeline.formats.base import (
     SourceChannel,
     regular_rate_hz,
 )
+from pipeline.integrity import (
+    FORMAT_FIELD,
+    RUN_FILE_FORMAT,
+    RewrittenFileError,
+    stored_content_hash,
+    verify_run_file,
+)
+from pipeline.store import TIME_COLUMN, read_run_schema
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -32,15 +40,6 @@ def read_parquet(path: Path, **hints: str | None) -> Recording:
     """Open a Parquet file as a Recording (float columns, and ``time_s`` as the time, read row
     group by row group as they are used). Close the recording when done."""
     import pyarrow.parquet as pq
-
-    from pipeline.integrity import (
-        FORMAT_FIELD,
-        RUN_FILE_FORMAT,
-        RewrittenFileError,
-        stored_content_hash,
-        verify_run_file,
-    )
-    from pipeline.store import TIME_COLUMN, read_run_schema
 
     path = Path(path)
     meta, fields = read_run_schema(path)

@@ -26,7 +26,7 @@ import numpy as np
 
 from pipeline.arrays import FloatArray
 from pipeline.model.drift import FrameDrift
-from pipeline.model.equations import load_vector_array
+from pipeline.model.equations import damping_stiffness_arrays, load_vector_array
 from pipeline.model.excitation import Sampled, Sine, uniform_step
 from pipeline.model.parameters import StandParameters
 from pipeline.model.schedules import LengthSchedule
@@ -46,8 +46,6 @@ def _system(
 ) -> tuple[FloatArray, FloatArray]:
     """A(t) (N, 4, 4) and B(t) (N, 4) of the linearised model at the times ``t`` (with the
     frame's k(t), c(t) of ``drift`` when given)."""
-    from pipeline.model.equations import damping_stiffness_arrays
-
     l, ld, ldd = schedule(t)  # noqa: E741 (l is the cable length, as in the equations)
     mt, mp = params.frame_mass_kg, params.pendulum_mass_kg
     det = mt * mp * l**2  # det M = m_p l^2 (m_t + m_p sin^2 phi) at phi = 0

@@ -18,10 +18,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.integrity import META_KEY
 from pipeline.report import figures as fg
 from pipeline.report import signals
 from pipeline.report.sections import FigureEntry, render
 from pipeline.report.tables import Cell, Table, num_cell, text_cell
+from pipeline.store import read_table
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -54,9 +56,6 @@ def _label(name: str) -> str:
 
 def _read(folder: Path, prefix: str) -> dict[str, Any] | None:
     import pyarrow.parquet as pq
-
-    from pipeline.integrity import META_KEY
-    from pipeline.store import read_table
 
     metrics = folder / f"{prefix}metrics.parquet"
     if not metrics.exists():

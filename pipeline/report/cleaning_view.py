@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.report.tables import Cell, Table, text_cell
+from pipeline.signal.cleaning import MIN_SAMPLES_PER_CYCLE, CleaningSpec
 
 if TYPE_CHECKING:
     from pipeline.report.inputs import ReportInputs
@@ -51,7 +52,6 @@ def _times_text(times: np.ndarray) -> str:
 
 def plain_reason(spec: CleaningSpec, times: np.ndarray | None) -> str:
     """What the filter did to a channel and why, in plain words."""
-    from pipeline.signal.cleaning import MIN_SAMPLES_PER_CYCLE
     from pipeline.stages.process import LENGTH_NOT_CLEANED
 
     if spec.reason == LENGTH_NOT_CLEANED:
@@ -87,8 +87,6 @@ def plain_reason(spec: CleaningSpec, times: np.ndarray | None) -> str:
 
 def cleaning_table(inputs: ReportInputs) -> Table | None:
     """One row per run and channel: filter applied or not, samples replaced, why."""
-    from pipeline.signal.cleaning import CleaningSpec
-
     rows = []
     for item in inputs.runs:
         stored = item.processing.get("cleaning") or {}

@@ -16,6 +16,7 @@ from pipeline.report import study as study_view
 from pipeline.report.adaptive import adaptive_section
 from pipeline.report.figure_files import CampaignFigures, read_campaign_figures, read_run_figures
 from pipeline.report.inputs import ReportInputs, load_inputs, run_origins, source_date_epoch
+from pipeline.signal.cleaning import CleaningSpec
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -31,7 +32,7 @@ def _summary(
     """The summary's statements, each from the same metrics row and rounding as Table 1."""
     best = []
     frames = tables.frame_rows(metrics, campaign)
-    for entry in tables.best_lengths(campaign, metrics):
+    for entry in headline.best_lengths(campaign, metrics):
         run, row, head = entry["run"], entry["row"], entry["headline"]
         ref = frames.get(run.reference or "", {})
         column = "steady_amplitude_m_s2" if head.basis == "steady amplitude" else "peak_m_s2"
@@ -92,8 +93,6 @@ def _channel_text(channel: Channel) -> str:
 def _outlier_filter_text(inputs: ReportInputs) -> str:
     """What the process stage did to each channel, from the cleaning specs stored in the clean
     files (``processing.cleaning``), not recomputed here."""
-    from pipeline.signal.cleaning import CleaningSpec
-
     specs = []
     for item in inputs.runs:
         stored = item.processing.get("cleaning") or {}

@@ -14,6 +14,7 @@ import numpy as np
 
 from pipeline.report import signals
 from pipeline.report.svg import SVG_FONTTYPE
+from pipeline.report.typefaces import use_in_matplotlib
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -401,8 +402,6 @@ def overlay_row_figure(label: str, windows: Sequence[tuple[Trace, Trace]]) -> Fi
 def styled(builder: Callable[P, Figure], *args: P.args, **kwargs: P.kwargs) -> Figure:
     """Call a figure builder under the report's matplotlib style, then thin the ticks."""
     import matplotlib
-
-    from pipeline.report.typefaces import use_in_matplotlib
 
     use_in_matplotlib()
     with matplotlib.rc_context(STYLE):

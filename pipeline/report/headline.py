@@ -91,6 +91,33 @@ def headline_reduction(row: dict[str, Any]) -> Headline | None:
     return None
 
 
+def best_lengths(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[str, Any]]:
+    """Per nominal excitation frequency, the fixed-length damper run with the largest headline
+    reduction (:func:`headline_reduction`: steady, else peak, ...);
+    runs with a policy are not fixed lengths."""
+    frames = frame_rows(metrics, campaign)
+    best: dict[float | None, dict[str, Any]] = {}
+    for run in campaign.runs:
+        row = frames.get(run.id)
+        if row is None or run.length_m is None or run.pendulum != "free":
+            continue
+        if getattr(run, "policy", None) is not None:
+            continue  # retuned while it ran: its length_m is where the cable started
+        head = headline_reduction(row)
+        if head is None:
+            continue
+        current = best.get(run.excitation_hz)
+        if current is None or head.value_pct > current["reduction_pct"]:
+            best[run.excitation_hz] = {
+                "run": run,
+                "row": row,
+                "reduction_pct": head.value_pct,
+                "basis": head.basis,
+                "headline": head,
+            }
+    return [best[k] for k in sorted(best, key=lambda k: (k is None, k or 0.0))]
+
+
 def setting_text(run: Run) -> str | None:
     """The run's label, else its pendulum setting; None for foreign data without a label (its
     damper setting is not known, so "free" would be a guess)."""

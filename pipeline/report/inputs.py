@@ -16,8 +16,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pipeline.errors import DataError
-from pipeline.integrity import DERIVED_FIX
-from pipeline.store import sha256_file
+from pipeline.incremental import Manifest
+from pipeline.integrity import DERIVED_FIX, verify_run_file
+from pipeline.report.signals import Reduction
+from pipeline.store import (
+    iter_run_blocks,
+    read_raw_run,
+    read_run_schema,
+    read_table,
+    run_rows,
+    sha256_file,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -91,8 +100,6 @@ def data_origin(raw_meta: dict[str, Any] | None) -> str:
 def run_origins(inputs: ReportInputs) -> dict[str, str]:
     """:func:`data_origin` of each recorded run (from the runs' inputs when read, else from
     the raw files' metadata)."""
-    from pipeline.store import read_run_schema
-
     known = {item.run.id: item for item in inputs.runs}
     out = {}
     for run in inputs.campaign.runs:
@@ -118,9 +125,6 @@ def _schema_meta(path: Path, problems: list[str], what: str) -> dict[str, Any] |
         When the file is unreadable or no longer holds what was written (its hashes), naming
         it and the fix; no report is written then.
     """
-    from pipeline.integrity import verify_run_file
-    from pipeline.store import read_run_schema
-
     if not path.exists():
         return None
     try:
@@ -158,8 +162,6 @@ def run_inputs(
 
 
 def _table(path: Path, missing: list[str], what: str, fix: str) -> pd.DataFrame | None:
-    from pipeline.store import read_table
-
     if not path.exists():
         missing.append(f"No {what} yet ({fix}).")
         return None
@@ -212,8 +214,6 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
     The raw files' hashes come from the campaign's manifest where it has them for the file's
     size and modification time (``aptmd run`` hashed each file when it planned), else from
     reading the file."""
-    from pipeline.incremental import Manifest
-
     known = Manifest(layout.manifest(campaign.id))
     runs = [run_inputs(campaign, layout, run, hash_file=known.file_hash) for run in campaign.runs]
     inputs = load_tables(campaign, layout, runs)
@@ -253,8 +253,6 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
 
 def read_signals(path: Path, names: list[str]) -> RawRun | None:
     """Read the given columns of a run file (those present); None when it cannot be read."""
-    from pipeline.store import read_raw_run, read_run_schema
-
     try:
         _, fields = read_run_schema(path)
         return read_raw_run(path, columns=[n for n in names if n in fields])
@@ -267,9 +265,6 @@ def read_reduced(
 ) -> dict[str, Reduction] | None:
     """The given columns of a run file (those present) reduced in one pass over its row
     groups (:class:`~pipeline.report.signals.Reduction`); None when it cannot be read."""
-    from pipeline.report.signals import Reduction
-    from pipeline.store import iter_run_blocks, read_run_schema, run_rows
-
     try:
         _, fields = read_run_schema(path)
         present = [n for n in names if n in fields]

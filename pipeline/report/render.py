@@ -20,7 +20,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from pipeline.errors import StageError
 from pipeline.report.svg import SVG_NS
+from pipeline.report.typefaces import font_face_css, isolated_fontconfig, url_fetcher
 
 if TYPE_CHECKING:
     import jinja2
@@ -101,8 +103,6 @@ def render_pdf(html: str) -> bytes:
     weasyprint = _weasyprint()
     from weasyprint.text.fonts import FontConfiguration
 
-    from pipeline.report.typefaces import font_face_css, isolated_fontconfig, url_fetcher
-
     logging.getLogger("weasyprint").setLevel(logging.ERROR)
     logging.getLogger("fontTools").setLevel(logging.ERROR)
     # A report is self-contained: WeasyPrint may resolve data: URLs and the shipped fonts.
@@ -137,8 +137,6 @@ def _weasyprint() -> Any:
     from loading them, after printing its own banner, which is kept off the output)."""
     import io
     from contextlib import redirect_stdout
-
-    from pipeline.errors import StageError
 
     try:
         with redirect_stdout(io.StringIO()):

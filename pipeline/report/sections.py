@@ -14,7 +14,8 @@ import numpy as np
 
 from pipeline.report import figures as fg
 from pipeline.report import signals
-from pipeline.report.inputs import ReportInputs, RunInputs, data_origin, read_reduced
+from pipeline.report.headline import setting_text
+from pipeline.report.inputs import ReportInputs, RunInputs, data_origin, read_reduced, run_origins
 from pipeline.report.svg import figure_svg
 from pipeline.store import run_time_bounds
 
@@ -78,8 +79,6 @@ def safely(
 
 
 def _setting_suffix(run: Run) -> str:
-    from pipeline.report.headline import setting_text
-
     text = setting_text(run)
     return f" ({text})" if text else ""
 
@@ -332,8 +331,6 @@ def overlay_entry(runs: list[RunFigures]) -> FigureEntry | None:
 
 def campaign_origin(inputs: ReportInputs) -> str:
     """Where the campaign's run data come from: "measured", "virtual stand", or both."""
-    from pipeline.report.inputs import run_origins
-
     origins = set(run_origins(inputs).values())
     if len(origins) == 1:
         return origins.pop()

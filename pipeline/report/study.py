@@ -19,6 +19,7 @@ from pipeline.report.inputs import ReportInputs, read_signals
 from pipeline.report.sections import FigureEntry, _rate_of, channel_name, render
 from pipeline.report.spectra_view import _spectrum_max_hz
 from pipeline.report.tables import number
+from pipeline.store import read_table
 
 
 @dataclass
@@ -40,8 +41,6 @@ def _activation_of(path: Path, meta: dict[str, Any]) -> float | None:
 
 def _spectra_table(folder_files: list[Path]) -> dict[str, Any]:
     """Spectra tables by study prefix ("" for a single study, "0-", "1-"... otherwise)."""
-    from pipeline.store import read_table
-
     out = {}
     for path in folder_files:
         if path.name.endswith("spectra.parquet"):

@@ -98,35 +98,6 @@ def table_rows(metrics: pd.DataFrame | None) -> dict[str, dict[str, Any]]:
     return {str(r["run"]): r for r in rows.to_dict("records")}
 
 
-def best_lengths(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[str, Any]]:
-    """Per nominal excitation frequency, the fixed-length damper run with the largest headline
-    reduction (:func:`pipeline.report.headline.headline_reduction`: steady, else peak, ...);
-    runs with a policy are not fixed lengths."""
-    from pipeline.report.headline import headline_reduction
-
-    frames = frame_rows(metrics, campaign)
-    best: dict[float | None, dict[str, Any]] = {}
-    for run in campaign.runs:
-        row = frames.get(run.id)
-        if row is None or run.length_m is None or run.pendulum != "free":
-            continue
-        if getattr(run, "policy", None) is not None:
-            continue  # retuned while it ran: its length_m is where the cable started
-        head = headline_reduction(row)
-        if head is None:
-            continue
-        current = best.get(run.excitation_hz)
-        if current is None or head.value_pct > current["reduction_pct"]:
-            best[run.excitation_hz] = {
-                "run": run,
-                "row": row,
-                "reduction_pct": head.value_pct,
-                "basis": head.basis,
-                "headline": head,
-            }
-    return [best[k] for k in sorted(best, key=lambda k: (k is None, k or 0.0))]
-
-
 def transient_summary(campaign: Campaign, metrics: pd.DataFrame | None) -> dict[str, Any] | None:
     """The longest transient (settling) time among the damper runs."""
     frames = frame_rows(metrics, campaign)

@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from pipeline.signal.noise import EDGE_POWER_FRACTION, ChannelNoise, channel_noise, extreme_z
-from pipeline.signal.outliers import HampelResult, HampelStream, hampel, hampel_halo
+from pipeline.signal.outliers import HampelResult, HampelStream, hampel, hampel_halo, window_samples
 
 if TYPE_CHECKING:
     from pipeline.config import Processing
@@ -187,8 +187,6 @@ def window_for(processing: Processing, sample_rate_hz: float) -> tuple[int, str]
     rule : str
         Where it comes from, as the cleaning spec quotes it.
     """
-    from pipeline.signal.outliers import window_samples
-
     window_s = processing.outlier_window_s
     if window_s is None:
         return DEFAULT_WINDOW_SAMPLES, f"the default {DEFAULT_WINDOW_SAMPLES} samples"

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike
 
 from pipeline.arrays import BoolArray, FloatArray, IntArray
 from pipeline.signal._checks import as_signal, check_positive
+from pipeline.signal.streaming import OverlapStream
 
 MAD_TO_SIGMA = 1.4826
 """Consistency factor: 1.4826 x MAD estimates the standard deviation of Gaussian noise."""
@@ -308,8 +309,6 @@ class HampelStream:
         floor_z: float = 0.0,
         rough_size: int = 0,
     ) -> None:
-        from pipeline.signal.streaming import OverlapStream
-
         self.window = _check_window(window)
         self.threshold = check_positive(threshold, "threshold")
         self.floor = _check_floor(floor)

@@ -30,6 +30,7 @@ from pipeline.signal._checks import (
     samples_per_cycle,
 )
 from pipeline.signal.metrics import envelope
+from pipeline.signal.spectra import interpolated_peak_hz
 
 
 def settling_index(response: ArrayLike, target: float, tolerance: float) -> int:
@@ -178,8 +179,6 @@ def free_decay_settling_time_s(
     float
         Seconds from ``start_s``; NaN when the envelope is still above the band at the end.
     """
-    from pipeline.signal.spectra import interpolated_peak_hz
-
     fs = check_positive(sample_rate_hz, "sample_rate_hz")
     arr = as_signal(x, "x")
     first = round(start_s * fs)

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from pipeline.acquire.base import Chunk, RunSource, chunk_samples
+from pipeline.acquire.daqmx import DaqmxSource
 from pipeline.acquire.journal import journal_is_live
 from pipeline.acquire.recorder import (
     RecordResult,
@@ -26,9 +27,11 @@ from pipeline.acquire.recorder import (
     record_run,
     recover_journal,
 )
+from pipeline.acquire.virtual import VirtualSource
 from pipeline.config import BACKENDS
 from pipeline.config_stand import daqmx_channel_keys
 from pipeline.errors import AptmdError, ConfigError, StageError
+from pipeline.stages.worker import STOPS
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign, Run
@@ -119,8 +122,6 @@ def open_source(
     from pipeline.stages.simulation_files import require_stand
 
     if name == "daqmx":
-        from pipeline.acquire.daqmx import DaqmxSource
-
         for ch in campaign.acquisition.channels:
             for key in daqmx_channel_keys(ch):
                 if getattr(ch, key) is None:
@@ -138,8 +139,6 @@ def open_source(
         from pipeline.acquire.controlled import controlled_source
 
         return controlled_source(campaign, run, name, realtime=realtime)
-    from pipeline.acquire.virtual import VirtualSource
-
     # Unpaced, the virtual stand hands over a second per read instead of the hardware's tenth:
     # its samples do not depend on the chunk size, and each read costs a journal fsync.
     assert campaign.acquisition.sample_rate_hz is not None  # a campaign that records
@@ -166,8 +165,6 @@ def _check_actuator_output(campaign: Campaign, run: Run) -> None:
 def stop_on_signals(stop: threading.Event) -> Iterator[None]:
     """While recording, SIGINT, SIGTERM and SIGHUP set ``stop`` (the run ends cleanly at the
     next read); a second SIGINT raises KeyboardInterrupt (the journal still holds every chunk)."""
-    from pipeline.stages.worker import STOPS
-
     if threading.current_thread() is not threading.main_thread():
         yield
         return

@@ -22,7 +22,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.adaptive.study import run_study
 from pipeline.model import StandParameters
+from pipeline.store import write_table
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign
@@ -48,9 +50,6 @@ def adaptive_study(
 ) -> list[Path]:
     """Run one adaptive study and write its files; returns them."""
     import pandas as pd
-
-    from pipeline.adaptive.study import run_study
-    from pipeline.store import write_table
 
     params, origin = parameters if parameters is not None else (None, {})
     if params is None:

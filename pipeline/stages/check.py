@@ -8,6 +8,7 @@ from typing import Any
 
 from pipeline.config import load_campaign
 from pipeline.layout import Layout
+from pipeline.report.render import pdf_source_id
 from pipeline.stages.run import run_pipeline
 
 
@@ -27,8 +28,6 @@ def check_reports(
     """
     import shutil
     import tempfile
-
-    from pipeline.report.render import pdf_source_id
 
     layout = Layout(root)
     problems, notes = [], []

@@ -17,8 +17,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.acquire.salvage import refuse_gapped_run
 from pipeline.errors import DataError
+from pipeline.integrity import verify_raw_run
 from pipeline.model import Sampled, Sine
+from pipeline.signal.cleaning import plan_cleaning, steady_probe, window_for
+from pipeline.store import iter_run_blocks, read_run_schema, run_rows
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign, Run
@@ -93,11 +97,6 @@ def nominal_drive(
 def measured_drive(campaign: Campaign, run: Run, raw_path: Path, table_name: str) -> Drive:
     """The table channel of a raw run, cleaned as the process stage cleans it, on its uniform
     time grid."""
-    from pipeline.acquire.salvage import refuse_gapped_run
-    from pipeline.integrity import verify_raw_run
-    from pipeline.signal.cleaning import plan_cleaning, steady_probe, window_for
-    from pipeline.store import read_run_schema, run_rows
-
     verify_raw_run(raw_path)  # a raw file that changed since it was written is never used
     meta, fields = read_run_schema(raw_path)
     refuse_gapped_run(raw_path, meta)
@@ -146,7 +145,6 @@ def measured_drive(campaign: Campaign, run: Run, raw_path: Path, table_name: str
 
 def _file_blocks(path: Path, name: str) -> Callable[[], Blocks]:
     """The (time, channel) row groups of a run file, read afresh at each call."""
-    from pipeline.store import iter_run_blocks
 
     def blocks() -> Blocks:
         for block in iter_run_blocks(path, [name]):
@@ -166,8 +164,6 @@ def _resampled(path: Path, name: str) -> tuple[Callable[[], Blocks], float]:
 
 def _uniform(path: Path, sample_rate_hz: float) -> bool:
     """Whether the run's consecutive times step by 1 / rate throughout (to 1e-6 of a step)."""
-    from pipeline.store import iter_run_blocks
-
     step, last = 1.0 / sample_rate_hz, None
     for block in iter_run_blocks(path, []):
         t = block["time_s"]

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import Campaign, Channel, Run
+from pipeline.config import Campaign, Channel, Run, validate_id
 from pipeline.errors import ConfigError, RunExistsError
 from pipeline.formats import read_recording
 from pipeline.formats.base import Recording, SourceChannel, blocks, require_regular_file
@@ -141,8 +141,6 @@ def ingest_file(
 def _declared_run(campaign: Campaign, run_id: str, file: Path) -> Run:
     if any(r.id == run_id for r in campaign.runs):
         return campaign.run(run_id)
-    from pipeline.config import validate_id
-
     validate_id(run_id, "run id")
     raise ConfigError(
         f"{campaign.path}: run {run_id!r} is not declared in this campaign; declare it in a "

@@ -35,6 +35,7 @@ import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.model.schedules import LengthSchedule
+from pipeline.store import iter_run_blocks
 
 STILL_M = 1e-4
 """A smoothed length that stays this close to its median is a cable standing still (0.1 mm,
@@ -144,8 +145,6 @@ class MeasuredLength:
 def measured_length(raw_path: Path, channel: str, sample_rate_hz: float,
                     window_s: float) -> MeasuredLength:  # fmt: skip
     """The length channel ``channel`` of a raw run, smoothed (see the module docstring)."""
-    from pipeline.store import iter_run_blocks
-
     values = np.concatenate([b[channel] for b in iter_run_blocks(raw_path, [channel])])
     if np.any(~(values > 0)):
         bad = int(np.flatnonzero(~(values > 0))[0])

@@ -21,6 +21,8 @@ from functools import partial
 from pathlib import Path
 
 from pipeline.acquire.journal import journal_lock
+from pipeline.acquire.recorder import pending_journals, recovered_run_id
+from pipeline.acquire.salvage import NO_MATCHING_CASE, raw_run_has_gaps
 from pipeline.code import code_print
 from pipeline.config import Campaign, Run
 from pipeline.errors import StageError
@@ -103,8 +105,6 @@ def campaign_steps(
     campaign: Campaign, layout: Layout, hardware: bool = False
 ) -> tuple[list[Step], list[Notice]]:
     """Every step of the campaign, and a notice for each run that cannot be recorded now."""
-    from pipeline.acquire.salvage import NO_MATCHING_CASE, raw_run_has_gaps
-
     steps, notices, recorded = _record_steps(campaign, layout, hardware)
     gapped = {r.id for r in recorded if raw_run_has_gaps(layout.raw_run(campaign.id, r.id))}
     if campaign.simulates:
@@ -175,8 +175,6 @@ def _record_steps(
 def _other_journals(campaign: Campaign, layout: Layout) -> dict[str, Path]:
     """The journals not named by a run of the campaign, by the run id each is recovered
     under (:func:`pipeline.acquire.recorder.recovered_run_id`)."""
-    from pipeline.acquire.recorder import pending_journals, recovered_run_id
-
     ids = {run.id for run in campaign.runs}
     found = [p for p in pending_journals(layout, campaign.id) if p.name not in ids]
     return {recovered_run_id(p): p for p in found}

@@ -42,6 +42,7 @@ from pipeline.stages.run_data import (
 )
 from pipeline.stages.run_source import RunSource, TooShort
 from pipeline.store import TIME_COLUMN, RunWriter, read_raw_run, write_run
+from pipeline.version import __version__
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign, Processing, Run
@@ -88,8 +89,6 @@ def clean_step(
 def unmeasured_run(run: Run, raw: Path, clean_path: Path, reason: str) -> RunData:
     """A run too short to measure: its clean file holds the samples as recorded (no filter),
     marked not measured with ``reason``, and it has no metrics, only that warning."""
-    from pipeline.version import __version__
-
     recorded = read_raw_run(raw)
     t = recorded.time_s
     rate = (recorded.meta.get("sample_rate_hz") or {}).get("actual")
@@ -359,8 +358,6 @@ def _stream_to_clean(
     on only feed the clipping check: their cleaned values are ``tails`` (unless ``split`` is
     the end of the run)."""
     import pyarrow as pa
-
-    from pipeline.version import __version__
 
     meta = dict(src.meta)
     meta["processing"] = {

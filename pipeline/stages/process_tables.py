@@ -18,7 +18,7 @@ from pipeline.signal.spectra import spectral_peaks
 from pipeline.signal.streaming import CyclePeakStream
 from pipeline.stages.recorded import decay_columns
 from pipeline.stages.run_data import MIN_PSD_BINS, ProcessResult
-from pipeline.stages.simulate import imposed_drift
+from pipeline.stages.run_source import imposed_drift
 from pipeline.store import iter_run_blocks, read_run_schema, write_table
 
 if TYPE_CHECKING:
@@ -90,18 +90,10 @@ def _spectra_table(pieces: list[tuple[Any, ...]]) -> Any:
 
 
 def _imposed_drifts(campaign: Campaign, layout: Layout, done: list[RunData]) -> dict[str, str]:
-    """The runs the virtual stand recorded on a drifting frame (a policy run's drift keys), each
-    with its drift in words: their frame is not the reference's."""
-    from pipeline.config_stand import run_setting
-
-    out = {}
-    for run in (d.run for d in done):
-        if imposed_drift(campaign, layout, run) is not None:
-            change = {k: float(run_setting(run, k)) for k in ("stiffness_change", "damping_change")}
-            out[run.id] = ", ".join(
-                f"{k.split('_')[0]} {100 * v:+g} %" for k, v in change.items() if v
-            )
-    return out
+    """The runs the virtual stand recorded on a drifting frame, each with its drift in words:
+    their frame is not the reference's."""
+    drifts = {d.run.id: imposed_drift(campaign, layout, d.run) for d in done}
+    return {rid: words for rid, words in drifts.items() if words}
 
 
 def _reductions(metrics: pd.DataFrame, warnings: list[str], drifts: dict[str, str]) -> None:

@@ -19,6 +19,7 @@ import numpy as np
 
 from pipeline.signal._checks import InsufficientSignalError
 from pipeline.signal.free_decay import FreeDecay, free_decay
+from pipeline.store import iter_run_blocks
 
 if TYPE_CHECKING:
     from pipeline.config import Run
@@ -78,8 +79,6 @@ def free_decays(
     warnings: list[str],
 ) -> dict[str, FreeDecay]:
     """The free-decay analysis of every non-table channel of a run without excitation."""
-    from pipeline.store import iter_run_blocks
-
     if run.excitation_hz is not None:
         return {}
     names = [n for n in src.names if n != table and src.fields[n].get("role") != "length"]

@@ -7,17 +7,38 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.acquire.salvage import gaps_text, intact_stretches
+from pipeline.config_stand import run_setting
 from pipeline.errors import DataError
 from pipeline.integrity import unhashed_warning, verify_raw_run
 from pipeline.store import READ_OPTIONS, TIME_COLUMN, read_run_schema
 
+if TYPE_CHECKING:
+    from pipeline.config import Campaign, Run
+    from pipeline.layout import Layout
+
 IN_MEMORY_ROWS = 1 << 21  # runs up to this many rows (2.7 min at 12.8 kHz) are read at once
 MIN_SAMPLES = 16
 """Fewer samples than this are not measured (nor resampled): the run is kept as recorded."""
+
+
+def imposed_drift(campaign: Campaign, layout: Layout, run: Run) -> str | None:
+    """The frame drift a policy run's keys imposed on the virtual stand, in words ("stiffness
+    -20 %"), when its raw file says the virtual stand recorded it; None for any other run (a
+    real structure's drift is what the model lacks)."""
+    if run.policy is None:
+        return None
+    change = {k: float(run_setting(run, k)) for k in ("stiffness_change", "damping_change")}
+    raw_path = layout.raw_run(campaign.id, run.id)
+    if not any(change.values()) or not raw_path.exists():
+        return None
+    if (read_run_schema(raw_path)[0].get("source") or {}).get("kind") != "virtual":
+        return None
+    return ", ".join(f"{k.split('_')[0]} {100 * v:+g} %" for k, v in change.items() if v)
 
 
 class TooShort(DataError):

@@ -24,17 +24,21 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from pipeline.acquire.salvage import raw_run_has_gaps
+from pipeline.adaptive.scenario import run_drift
 from pipeline.errors import ConfigError, DataError
 from pipeline.model import Sine, StandParameters, simulate, simulate_activation
 from pipeline.stages.drive import Drive, measured_drive, nominal_drive
-from pipeline.stages.measured_length import MeasuredLength, SampledLength
+from pipeline.stages.measured_length import MeasuredLength, SampledLength, measured_length
 from pipeline.stages.progress import Advance, Progress, run_progress
+from pipeline.stages.run_source import imposed_drift
 from pipeline.stages.simulation_files import (
     Piece,
     model_metadata,
     stand_parameters,
     write_simulation,
 )
+from pipeline.store import read_run_schema
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign, Run
@@ -73,8 +77,6 @@ def simulate_campaign(
                     "pendulum is not 'absent' or 'locked'), so it has no matching case"
                 )
     else:  # a salvaged run with gaps has no matching case (``aptmd simulate`` says so)
-        from pipeline.acquire.salvage import raw_run_has_gaps
-
         runs = [
             run
             for run in campaign.runs
@@ -114,7 +116,9 @@ def simulate_run(
             f"{campaign.path}: run {run.id!r} would be simulated over {drive.samples} sample(s) "
             "(duration_s x sample_rate_hz); at least 2 are needed"
         )
-    drift = imposed_drift(campaign, layout, run)
+    drift = None  # the frame drift a policy run's keys imposed on the virtual stand
+    if imposed_drift(campaign, layout, run) is not None:
+        drift = run_drift(StandParameters.from_stand(campaign.stand), run)
     case = matching_case(params, run, drive, length, drift)
     pieces = _advancing(case, drive.samples, advance)
     first = next(pieces)
@@ -143,31 +147,12 @@ def run_drive(campaign: Campaign, layout: Layout, run: Run) -> Drive | None:
     return nominal_drive(sine, fs, round(acq.duration_s * fs), warnings)
 
 
-def imposed_drift(campaign: Campaign, layout: Layout, run: Run) -> Any:
-    """The frame drift a policy run's keys imposed on the virtual stand, when its raw file
-    says the virtual stand recorded it (a real structure's drift is what the model lacks);
-    None for any other run."""
-    from pipeline.adaptive.scenario import run_drift
-    from pipeline.store import read_run_schema
-
-    raw_path = layout.raw_run(campaign.id, run.id)
-    if run.policy is None or not raw_path.exists():
-        return None
-    meta, _ = read_run_schema(raw_path)
-    if (meta.get("source") or {}).get("kind") != "virtual":
-        return None
-    return run_drift(StandParameters.from_stand(campaign.stand), run)
-
-
 def run_length(campaign: Campaign, layout: Layout, run: Run, drive: Drive) -> MeasuredLength | None:
     """The measured cable length of a recorded run with a length channel, smoothed
     (:mod:`pipeline.stages.measured_length`); None without one, for a pendulum that is not
     free, or without a measured drive (or with a resampled one). A run whose damper is
     released later (``activation_s > 0``) is simulated at one length: the measured one when
     the cable stood still, and a :class:`DataError` when it moved."""
-    from pipeline.stages.measured_length import measured_length
-    from pipeline.store import read_run_schema
-
     channel = campaign.channel_for_role("length")
     raw_path = layout.raw_run(campaign.id, run.id)
     if channel is None or not raw_path.exists() or run.pendulum != "free":

@@ -15,6 +15,7 @@ from pipeline.errors import ConfigError, DataError
 from pipeline.model import StandParameters
 from pipeline.model.result import SimResult
 from pipeline.stages.drive import Drive
+from pipeline.store import RunWriter, channel_metadata, run_metadata
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign, Run
@@ -87,8 +88,6 @@ def write_simulation(
     model's states. A piece's last sample is the next piece's first: it is written once, from
     the later piece (which has the pendulum released, at a release on that sample)."""
     import pyarrow as pa
-
-    from pipeline.store import RunWriter, channel_metadata, run_metadata
 
     pieces = iter(pieces)
     table, result = next(pieces)

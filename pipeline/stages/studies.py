@@ -18,9 +18,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.config import Run
 from pipeline.config_adaptive import AdaptiveStudy
 from pipeline.errors import ConfigError
 from pipeline.model import Sine, StandParameters, simulate_activation
+from pipeline.stages.adaptive import adaptive_study
 from pipeline.stages.drive import Drive, nominal_drive
 from pipeline.stages.progress import Progress
 from pipeline.stages.simulation_files import (
@@ -29,6 +31,7 @@ from pipeline.stages.simulation_files import (
     stand_parameters,
     write_simulation,
 )
+from pipeline.store import write_table
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign, Study
@@ -53,8 +56,6 @@ def simulate_studies(
         if kind is not None and study.kind != kind:
             continue
         if isinstance(study, AdaptiveStudy):
-            from pipeline.stages.adaptive import adaptive_study
-
             written.extend(adaptive_study(campaign, layout, study, index, progress, params))
             continue
         if study.kind != "activation":
@@ -86,8 +87,6 @@ def activation_study(
     Each case is simulated and written chunk by chunk; only its frame acceleration is held,
     for its spectrum."""
     import pandas as pd
-
-    from pipeline.store import write_table
 
     folder = layout.study_dir(campaign.id, study.kind)
     folder.mkdir(parents=True, exist_ok=True)
@@ -169,7 +168,6 @@ def _released_metadata(
 
 def _study_run(study: Study) -> Callable[[float], Any]:
     """A stand-in run (id, settings) for the metadata of one case of the study."""
-    from pipeline.config import Run
 
     def run(t0: float) -> Any:
         return Run(
