@@ -17,6 +17,7 @@ from pipeline.report.tables import (
     DASH,
     Cell,
     Table,
+    column_digits,
     frame_rows,
     num_cell,
     number,
@@ -90,6 +91,33 @@ def headline_reduction(row: dict[str, Any]) -> Headline | None:
     return None
 
 
+def best_lengths(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[str, Any]]:
+    """Per nominal excitation frequency, the fixed-length damper run with the largest headline
+    reduction (:func:`headline_reduction`: steady, else peak, ...);
+    runs with a policy are not fixed lengths."""
+    frames = frame_rows(metrics, campaign)
+    best: dict[float | None, dict[str, Any]] = {}
+    for run in campaign.runs:
+        row = frames.get(run.id)
+        if row is None or run.length_m is None or run.pendulum != "free":
+            continue
+        if getattr(run, "policy", None) is not None:
+            continue  # retuned while it ran: its length_m is where the cable started
+        head = headline_reduction(row)
+        if head is None:
+            continue
+        current = best.get(run.excitation_hz)
+        if current is None or head.value_pct > current["reduction_pct"]:
+            best[run.excitation_hz] = {
+                "run": run,
+                "row": row,
+                "reduction_pct": head.value_pct,
+                "basis": head.basis,
+                "headline": head,
+            }
+    return [best[k] for k in sorted(best, key=lambda k: (k is None, k or 0.0))]
+
+
 def setting_text(run: Run) -> str | None:
     """The run's label, else its pendulum setting; None for foreign data without a label (its
     damper setting is not known, so "free" would be a guess)."""
@@ -150,11 +178,11 @@ METRIC_COLUMNS = (
     ("Steady reduction (%)", "reduction_steady_pct", 1, None),
     ("Damping change (%)", "damping_change_pct", 1, None),
     ("Settling reduction (%)", "reduction_settling_pct", 1, None),
-    ("Transient time (s)", "settling_time_s", 2, "settling_time_resolution_s"),
+    ("Settling time (s)", "settling_time_s", 2, "settling_time_resolution_s"),
 )
 
 
-def _columns(campaign: Campaign) -> list[tuple[str, Any, str]]:
+def _columns(campaign: Campaign, frames: dict[str, dict[str, Any]]) -> list[tuple[str, Any, str]]:
     """(title, cell builder (run, frame row, table row) -> Cell, when the column is shown)."""
 
     def metric(column: str, digits: int, std: str | None) -> Any:
@@ -174,6 +202,8 @@ def _columns(campaign: Campaign) -> list[tuple[str, Any, str]]:
     ]
     for title, column, digits, std in METRIC_COLUMNS:
         when = "always" if column == "peak_m_s2" else column
+        if column.endswith("_m_s2"):  # an ambient record's accelerations can be milli-g
+            digits = column_digits((f.get(column) for f in frames.values()), digits)
         out.append((title, metric(column, digits, std), when))
     out.append(("Model error (%)", metric("model_error_pct", 1, None), "model"))
     return out
@@ -202,7 +232,7 @@ def headline_table(
     the columns that apply to the campaign (a column no run has a value in is left out);
     ``origin`` says where the data come from (measured, virtual stand)."""
     frames, tables = frame_rows(metrics, campaign), table_rows(metrics)
-    columns = [c for c in _columns(campaign) if _shown(campaign, c[2], frames, tables)]
+    columns = [c for c in _columns(campaign, frames) if _shown(campaign, c[2], frames, tables)]
     rows = []
     for run in campaign.runs:
         f, t = frames.get(run.id, {}), tables.get(run.id, {})
@@ -229,11 +259,11 @@ def _note(titles: list[str], origin: str = "measured") -> str:
         parts.append("Damping change: ζ(run) / ζ(reference) − 1.")
     if any(t.startswith("Damping ratio") or t.startswith("Natural") for t in titles):
         parts.append("Free-decay estimates are given ± their standard deviation.")
-    if "Transient time (s)" in titles:
+    if "Settling time (s)" in titles:
         parts.append(
-            "The transient time runs from the activation (or the run start; for a free decay, "
-            "from its onset, where the response first leaves the band) to the last exit of the "
-            "settling band, ± its time resolution where stated."
+            "The settling time (the paper's transient time) runs from the activation (or the "
+            "run start; for a free decay, from its onset, where the response first leaves the "
+            "band) to the last exit of the settling band, ± its time resolution where stated."
         )
     if "Model error (%)" in titles:
         parts.append("The model error is the frame-amplitude error of the simulated matching case.")
@@ -243,8 +273,9 @@ def _note(titles: list[str], origin: str = "measured") -> str:
 
 def comparisons(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[str, Any]]:
     """The runs with a reference and a headline change against it, for the summary (runs
-    with a length are the best-length statements instead)."""
-    frames = frame_rows(metrics, campaign)
+    with a length are the best-length statements instead); each change comes with its
+    :func:`drive_note`."""
+    frames, tables = frame_rows(metrics, campaign), table_rows(metrics)
     out = []
     for run in campaign.runs:
         row = frames.get(run.id)
@@ -255,11 +286,13 @@ def comparisons(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[s
             continue
         ref_row = frames.get(run.reference, {})
         damping = damping_evidence(row, ref_row)
+        drives = (tables.get(run.id, {}), tables.get(run.reference, {}))
         others = []
         for column, basis, direction in FREE_DECAY_BASES if is_free_decay(row) else FORCED_BASES:
             value = number(row.get(column))
             if column != head.column and value is not None:
-                others.append(Headline(column, basis, direction, value))
+                other = Headline(column, basis, direction, value)
+                others.append((other, drive_note(other, row, ref_row, *drives)))
         out.append(
             {
                 "run": run,
@@ -273,9 +306,42 @@ def comparisons(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[s
                 "free_decay": is_free_decay(row),
                 "damping_shown": damping[0],
                 "damping_note": damping[1],
+                "drive_note": drive_note(head, row, ref_row, *drives),
             }
         )
     return out
+
+
+DRIVE_CHANGE_PCT = 1.0
+"""A table amplitude that differs from the reference's by more than this is said beside a
+forced run's change: the frame follows its drive."""
+
+
+def drive_note(
+    head: Headline,
+    row: dict[str, Any],
+    ref_row: dict[str, Any],
+    table: dict[str, Any],
+    ref_table: dict[str, Any],
+) -> str:
+    """What qualifies a forced run's change in steady amplitude or peak when the table (the
+    drive) changed too: the table's own change and the frame's against the drive; "" when
+    the drive is the reference's within :data:`DRIVE_CHANGE_PCT`, or is not measured."""
+    column = {"reduction_steady_pct": "steady_amplitude_m_s2", "reduction_peak_pct": "peak_m_s2"}
+    key = column.get(head.column)
+    if key is None:
+        return ""
+    f, fr, t, tr = (number(r.get(key)) for r in (row, ref_row, table, ref_table))
+    if f is None or fr is None or t is None or tr is None or min(fr, t, tr) <= 0:
+        return ""
+    drive = 100.0 * (t / tr - 1.0)
+    if abs(drive) <= DRIVE_CHANGE_PCT:
+        return ""
+    against = 100.0 * ((f / t) / (fr / tr) - 1.0)
+    return (
+        f"the table's {head.basis} {'rises' if drive > 0 else 'falls'} by {abs(drive):.1f} % "
+        f"as well: against the drive, the frame's changes by {against:+.1f} %"
+    )
 
 
 def damping_evidence(row: dict[str, Any], ref_row: dict[str, Any]) -> tuple[bool, str]:
