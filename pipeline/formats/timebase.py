@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.config_rules import INGEST_MAX_RATE_HZ, INGEST_MIN_RATE_HZ
 from pipeline.errors import DataError
 from pipeline.formats.base import (
     Recording,
@@ -183,8 +184,6 @@ def rate_time_base(
 def _check_rate(rec: Recording, rate_hz: float, what: str, fix: str) -> None:
     """Refuse a rate no recording has (the limits of ``--sample-rate``): a waveform increment
     of 1e-12 s or a time column in the wrong unit would give a run of the wrong length."""
-    from pipeline.config_rules import INGEST_MAX_RATE_HZ, INGEST_MIN_RATE_HZ
-
     if not INGEST_MIN_RATE_HZ <= rate_hz <= INGEST_MAX_RATE_HZ:
         raise DataError(
             f"{rec.path}: {what} is {rate_hz:g} Hz, outside the {INGEST_MIN_RATE_HZ:g} to "
