@@ -276,3 +276,12 @@ def test_time_in_minutes_hours_and_microseconds_is_converted(
     assert frame.time_column == f"time [{unit}]"
     np.testing.assert_allclose(np.asarray(frame.time_s), t, rtol=1e-12, atol=1e-15)
     assert frame.sample_rate_hz == pytest.approx(100.0)
+
+
+def test_a_heading_unit_that_its_units_line_contradicts_is_refused(tmp_path: Path) -> None:
+    """``frame (g)`` over a units line ``m/s^2``: the units line won, silently."""
+    text = "time,frame (g)\ns,m/s^2\n0,1\n0.01,2\n0.02,3\n"
+    with pytest.raises(DataError, match=r"its heading gives the unit 'g', the units line under"):
+        read_csv(write(tmp_path, text))
+    agreeing = read_csv(write(tmp_path, "time,frame (g)\ns,G\n0,1\n0.01,2\n0.02,3\n", "b.csv"))
+    assert agreeing.channel("frame").unit == "G"

@@ -218,7 +218,13 @@ def _columns(
             continue
         base, unit = split_unit_suffix(name)
         if units_row and c < len(units_row) and units_row[c]:
-            unit = units_row[c].strip("()[]")
+            below = units_row[c].strip("()[]")
+            if unit and parse_unit(unit) != parse_unit(below):  # which one holds is unknown
+                raise DataError(
+                    f"{rec.path}: column {name!r}: its heading gives the unit {unit!r}, the "
+                    f"units line under it {below!r}; fix the one that is wrong in the file"
+                )
+            unit = below
         if bad and not np.isfinite(values).any():
             rec.notes.append(f"column {name!r} holds text, not numbers: left out")
             continue
