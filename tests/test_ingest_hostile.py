@@ -343,3 +343,15 @@ def test_a_linear_tdms_scaling_is_applied(tmp_path: Path) -> None:
     assert ingest_source(root).exit_code == 0
     run = read_raw_run(Layout(root).raw_run("demo", "old"))
     np.testing.assert_allclose(run.channels["frame"], (2 * np.arange(100.0) + 1) * 9.80665)
+
+
+def test_a_damper_run_ingested_without_its_table_says_how_to_simulate_it(tmp_path: Path) -> None:
+    """The simulate step failed on "no table column 'table' to drive the simulation", which
+    said nothing of what to do."""
+    root = project(tmp_path)
+    (root / "rec" / "frame.csv").write_text("\n".join(csv_rows(500)) + "\n")
+    assert ingest(root, root / "rec" / "frame.csv", "--column", "frame=frame").exit_code == 0
+    result = CliRunner().invoke(app, ["--root", str(root), "simulate", "demo", "--run", "old"])
+    line = one_error(result)
+    assert "old.parquet: no table column 'table' to drive the simulation of run 'old'" in line
+    assert "aptmd ingest demo --run old FILE --column table=COLUMN --replace" in line

@@ -101,7 +101,12 @@ def measured_drive(campaign: Campaign, run: Run, raw_path: Path, table_name: str
     meta, fields = read_run_schema(raw_path)
     refuse_gapped_run(raw_path, meta)
     if table_name not in fields:
-        raise DataError(f"{raw_path}: no table column {table_name!r} to drive the simulation")
+        raise DataError(
+            f"{raw_path}: no table column {table_name!r} to drive the simulation of run "
+            f"{run.id!r}; ingest the run again with its table column mapped (`aptmd ingest "
+            f"{campaign.id} --run {run.id} FILE --column {table_name}=COLUMN --replace`), or "
+            "leave length_m out of the run to report it as a recording without a matching case"
+        )
     fs = (meta.get("sample_rate_hz") or {}).get("actual")
     samples = run_rows(raw_path)
     if samples < 2:
