@@ -210,7 +210,10 @@ def test_process_measures_the_longest_intact_stretch_of_a_salvaged_run(root: Pat
     (line,) = [x for x in refused.output.strip().splitlines() if x.startswith("Error")]
     assert "l020.parquet: the run has 1 gap(s)" in line and "has no matching case" in line
     whole = _cli(root, "simulate", "demo")
-    assert "not simulated: l020 (salvaged from a damaged journal, with gaps" in whole.output
+    assert (
+        "not simulated: l020 (salvaged from a damaged journal and measured over an intact "
+        "stretch after a gap" in " ".join(whole.output.split())
+    )
     assert not layout.sim_run("demo", "l020").exists()
 
     ran = _cli(root, "run", "demo")
@@ -218,7 +221,7 @@ def test_process_measures_the_longest_intact_stretch_of_a_salvaged_run(root: Pat
     assert re.search(r"simulate/l020 +blocked +salvaged from a damaged journal", ran.output)
     text = re.sub(r"\s+", " ", layout.report_html("demo").read_text())
     assert "its metrics are measured over its longest intact stretch" in text
-    assert "it has no simulated matching case: one driven from an intact stretch" in text
+    assert "it has no simulated matching case: one driven from a stretch after a gap" in text
     assert "measured over its longest intact stretch only, t = " in text  # the warning
 
 
@@ -324,3 +327,58 @@ def test_the_report_says_a_run_has_gaps(root: Path) -> None:
     text = re.sub(r"\s+", " ", layout.report_html("demo").read_text())
     assert "salvaged from a damaged journal with 1 gap(s)" in text
     assert "its metrics are measured over its longest intact stretch" in text
+
+
+@pytest.mark.slow
+def test_a_salvaged_run_measured_from_its_start_has_its_matching_case(root: Path) -> None:
+    """The last record but one damaged: the run is measured over its first stretch, which
+    starts where the stand started from rest, as the model does. Its matching case is
+    simulated over that stretch, identical to the matching case of the same samples recorded
+    as a run of their own, and the report says so."""
+    import re
+
+    from pipeline.store import write_run
+
+    layout = Layout(root)
+    folder = layout.journal_dir("demo", "l020")
+    records = _records(folder)
+    _flip(folder, records[-2][0] + 200)
+    assert _cli(root, "acquire", "demo", "--recover", "--salvage").exit_code == 0
+    raw = read_raw_run(layout.raw_run("demo", "l020"))
+    before = sum(n for _, n in records[:-2])
+    assert raw.meta["gaps"] and before > raw.time_s.size - before  # the first is the longest
+
+    ran = _cli(root, "run", "demo")
+    assert ran.exit_code == 0, ran.output
+    assert re.search(r"simulate/l020 +done", ran.output)
+    sim = read_raw_run(layout.sim_run("demo", "l020"))
+    np.testing.assert_array_equal(sim.time_s, raw.time_s[:before])
+    said = [w for w in sim.meta["warnings"] if "simulated over its first intact stretch" in w]
+    assert said == [f"salvaged run: simulated over its first intact stretch, t = "
+                    f"0-{before / 1000:.6g} s ({before} of {raw.time_s.size} samples), the one "
+                    "its metrics are measured over"]  # fmt: skip
+    text = re.sub(r"\s+", " ", layout.report_html("demo").read_text())
+    assert "over which its matching case is simulated" in text
+
+    alone = root.parent / "alone"  # the stretch's samples as a run without gaps
+    shutil.copytree(root / "campaigns", alone / "campaigns")
+    meta = {k: v for k, v in raw.meta.items() if k != "gaps"}
+    write_run(Layout(alone).raw_run("demo", "l020"), raw.time_s[:before],
+              {n: v[:before] for n, v in raw.channels.items()}, raw.channel_meta, meta)  # fmt: skip
+    assert _cli(alone, "simulate", "demo", "--run", "l020").exit_code == 0
+    whole = read_raw_run(Layout(alone).sim_run("demo", "l020"))
+    for name, values in whole.channels.items():
+        np.testing.assert_array_equal(sim.channels[name], values)
+    import pandas as pd
+
+    # the model comparison as for the same samples recorded whole: this 0.4 s stretch holds
+    # too few cycles for the five error windows, which the warnings say for both
+    assert _cli(alone, "process", "demo").exit_code == 0
+    ours = pd.read_parquet(layout.metrics("demo")).set_index(["run", "channel"])
+    theirs = pd.read_parquet(Layout(alone).metrics("demo")).set_index(["run", "channel"])
+    for key in ("model_error_pct", "steady_amplitude_m_s2", "peak_m_s2"):
+        np.testing.assert_array_equal(ours.loc[("l020", "frame"), key],
+                                      theirs.loc[("l020", "frame"), key])  # fmt: skip
+    reason = "model error not computed: model error: interval 1 of 5 (0-0.08 s) holds no whole"
+    assert reason in ours.loc[("l020", "frame"), "warnings"]
+    assert reason in theirs.loc[("l020", "frame"), "warnings"]

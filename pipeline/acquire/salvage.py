@@ -40,7 +40,7 @@ from pipeline.acquire.journal import (
 )
 from pipeline.atomic import fsync_dir
 from pipeline.errors import DataError, RunExistsError
-from pipeline.store import ROW_GROUP_ROWS, TIME_COLUMN, RunWriter, read_run_schema
+from pipeline.store import ROW_GROUP_ROWS, TIME_COLUMN, RunWriter, read_run_schema, run_rows
 
 SALVAGED_DIR = ".journal-salvaged"
 
@@ -323,33 +323,49 @@ def gaps_text(meta: dict[str, Any]) -> str:
     return f"{len(gaps)} gap(s), {lost} samples per channel lost at t = {spans}{more}"
 
 
-def raw_run_has_gaps(path: Path) -> bool:
-    """Whether a raw run file exists and lists gaps (footer only; an unreadable file says
-    False here and its error where it is used)."""
+def measured_stretch(meta: dict[str, Any], rows: int) -> tuple[int, int]:
+    """The rows ``[start, stop)`` a raw run is measured over: the whole run, or a salvaged
+    run's longest intact stretch (the first of the longest)."""
+    return max(intact_stretches(meta, rows), key=lambda s: s[1] - s[0])
+
+
+def lacks_matching_case(path: Path) -> bool:
+    """Whether a raw run is salvaged and measured over a stretch after a gap, so that it has
+    no matching case (footer only; an unreadable file says False here and its error where it
+    is used)."""
     try:
-        return path.exists() and bool(read_run_schema(path)[0].get("gaps"))
+        if not path.exists():
+            return False
+        meta, _ = read_run_schema(path)
+        return bool(meta.get("gaps")) and measured_stretch(meta, run_rows(path))[0] > 0
     except (DataError, OSError, ValueError):
         return False
 
 
 NO_MATCHING_CASE = (
-    "salvaged from a damaged journal, with gaps: no matching case is simulated (one driven from "
-    "an intact stretch would start from rest where the stand was moving); record the run again "
-    "with `aptmd acquire --replace` to compare it with the model"
+    "salvaged from a damaged journal and measured over an intact stretch after a gap: no "
+    "matching case is simulated (one driven from that stretch would start from rest where the "
+    "stand was moving); record the run again with `aptmd acquire --replace` to compare it with "
+    "the model"
 )
 
 
-def refuse_gapped_run(path: Path, meta: dict[str, Any]) -> None:
-    """Refuse to simulate a raw run with gaps (salvaged from a damaged journal): a matching
-    case driven from one intact stretch would start from rest where the stand was moving, and
-    interpolating across a gap would invent data."""
+def matching_case_rows(path: Path, meta: dict[str, Any], rows: int) -> int:
+    """How many rows of a raw run its matching case covers: every row; for a salvaged run
+    measured over its first stretch, that stretch (the stand started from rest there, as the
+    model does). A salvaged run measured after a gap is refused: a matching case driven from
+    that stretch would start from rest where the stand was moving, and aptmd does not
+    interpolate across a gap."""
     if not meta.get("gaps"):
-        return
+        return rows
+    start, stop = measured_stretch(meta, rows)
+    if start == 0:
+        return stop
     raise DataError(
-        f"{path}: the run has {gaps_text(meta)} (salvaged from a damaged journal), and aptmd "
-        "simulates only runs without gaps: a matching case driven from one intact stretch would "
-        "start from rest where the stand was moving, and it does not interpolate across a gap; "
-        "the run has no matching case (`aptmd process` measures its longest intact stretch): "
-        f"record the run again with `aptmd acquire {meta.get('campaign', 'CAMPAIGN')} --run "
-        f"{meta.get('run', 'RUN')} --replace` to compare it with the model"
+        f"{path}: the run has {gaps_text(meta)} (salvaged from a damaged journal) and is "
+        "measured over an intact stretch after a gap: a matching case driven from that stretch "
+        "would start from rest where the stand was moving, and aptmd does not interpolate across "
+        "a gap, so the run has no matching case: record the run again with `aptmd acquire "
+        f"{meta.get('campaign', 'CAMPAIGN')} --run {meta.get('run', 'RUN')} --replace` to "
+        "compare it with the model"
     )

@@ -80,10 +80,10 @@ def simulate(
             f"not simulated: {', '.join(waiting)} (a policy in the loop: the matching case "
             f"needs the cable length the run records; record it with aptmd acquire {camp.id})"
         )
-    from pipeline.acquire.salvage import NO_MATCHING_CASE, raw_run_has_gaps
+    from pipeline.acquire.salvage import NO_MATCHING_CASE, lacks_matching_case
 
     gapped = [r.id for r in camp.runs if not run and r.has_damper_setting
-              and raw_run_has_gaps(st.layout().raw_run(camp.id, r.id))]  # fmt: skip
+              and lacks_matching_case(st.layout().raw_run(camp.id, r.id))]  # fmt: skip
     if gapped:
         st.warn(f"not simulated: {', '.join(gapped)} ({NO_MATCHING_CASE})")
     if not paths and not waiting and not gapped:

@@ -227,12 +227,17 @@ def load_inputs(campaign: Campaign, layout: Layout) -> ReportInputs:
         elif item.raw_meta.get("gaps"):
             gaps = item.raw_meta["gaps"]
             lost = sum(int(g.get("samples_lost", 0)) for g in gaps)
+            first = item.sim_meta is not None  # measured over its first stretch: simulated
             inputs.missing.append(
                 f"Run {item.run.id}: the recording is partial, salvaged from a damaged journal "
                 f"with {len(gaps)} gap(s) ({lost} samples per channel lost); its metrics are "
-                "measured over its longest intact stretch (the processing warnings say which), "
-                "and it has no simulated matching case: one driven from an intact stretch would "
-                "start from rest where the stand was moving."
+                "measured over its longest intact stretch (the processing warnings say which)"
+                + (
+                    ", over which its matching case is simulated."
+                    if first
+                    else ", and it has no simulated matching case: one driven from a stretch "
+                    "after a gap would start from rest where the stand was moving."
+                )
             )
         elif item.raw_meta.get("status") == "partial":
             inputs.missing.append(f"Run {item.run.id}: the recording is partial.")

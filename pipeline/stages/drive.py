@@ -11,13 +11,14 @@ in memory, at its median step.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline.acquire.salvage import refuse_gapped_run
+from pipeline.acquire.salvage import matching_case_rows
 from pipeline.errors import DataError
 from pipeline.integrity import verify_raw_run
 from pipeline.model import Sampled, Sine
@@ -49,6 +50,7 @@ class Drive:
     start_time: str | None
     warnings: tuple[str, ...] = ()
     sine: Sine | None = None
+    resampled: bool = False  # a measured drive resampled from irregular times
 
     def excitation(self, time_s: np.ndarray, table: np.ndarray) -> Sine | Sampled:
         """The excitation over one chunk of the grid."""
@@ -96,21 +98,36 @@ def nominal_drive(
 
 def measured_drive(campaign: Campaign, run: Run, raw_path: Path, table_name: str) -> Drive:
     """The table channel of a raw run, cleaned as the process stage cleans it, on its uniform
-    time grid."""
+    time grid; of a salvaged run, its first intact stretch, the one it is measured over (a run
+    measured after a gap is refused: :func:`~pipeline.acquire.salvage.matching_case_rows`)."""
     verify_raw_run(raw_path)  # a raw file that changed since it was written is never used
     meta, fields = read_run_schema(raw_path)
-    refuse_gapped_run(raw_path, meta)
+    rows = run_rows(raw_path)
+    samples = matching_case_rows(raw_path, meta, rows)
     if table_name not in fields:
         raise DataError(f"{raw_path}: no table column {table_name!r} to drive the simulation")
-    fs = (meta.get("sample_rate_hz") or {}).get("actual")
-    samples = run_rows(raw_path)
+    rate = (meta.get("sample_rate_hz") or {}).get("actual")
     if samples < 2:
         raise DataError(f"{raw_path}: {samples} sample(s); a simulation needs at least 2")
     warnings: tuple[str, ...] = ()
-    if fs is not None and _uniform(raw_path, float(fs)):
+    resampled = False
+    if samples < rows:  # salvaged: the stretch before the first gap, at the recorded rate
+        if rate is None:
+            raise DataError(
+                f"{raw_path}: a salvaged run without a sample rate has no matching case"
+            )
+        fs = float(rate)
+        raw = _file_blocks(raw_path, table_name, samples)
+        warnings = (
+            f"salvaged run: simulated over its first intact stretch, t = 0-{samples / fs:.6g} s "
+            f"({samples} of {rows} samples), the one its metrics are measured over",
+        )
+    elif rate is not None and _uniform(raw_path, float(rate)):
+        fs = float(rate)
         raw = _file_blocks(raw_path, table_name)
     else:
         raw, fs = _resampled(raw_path, table_name)
+        resampled = True
         warnings = (f"irregular sampling: the table signal was resampled at {fs:.6g} Hz",)
     proc = campaign.processing_for(run)
     window, _ = window_for(proc, fs)
@@ -140,15 +157,24 @@ def measured_drive(campaign: Campaign, run: Run, raw_path: Path, table_name: str
         "cleaning": spec.as_metadata(),
         "hold": "foh",
     }
-    return Drive(float(fs), samples, blocks, description, meta.get("start_time"), warnings)
+    return Drive(fs, samples, blocks, description, meta.get("start_time"), warnings,
+                 resampled=resampled)  # fmt: skip
 
 
-def _file_blocks(path: Path, name: str) -> Callable[[], Blocks]:
-    """The (time, channel) row groups of a run file, read afresh at each call."""
+def _file_blocks(path: Path, name: str, rows: int | None = None) -> Callable[[], Blocks]:
+    """The (time, channel) row groups of a run file (its first ``rows``), read afresh at each
+    call."""
 
     def blocks() -> Blocks:
+        left = math.inf if rows is None else rows
         for block in iter_run_blocks(path, [name]):
-            yield block["time_s"], block[name].astype(float)
+            if left <= 0:
+                return
+            t, v = block["time_s"], block[name].astype(float)
+            if t.size > left:
+                t, v = t[: int(left)], v[: int(left)]
+            left -= t.size
+            yield t, v
 
     return blocks
 

@@ -142,10 +142,11 @@ class MeasuredLength:
     description: dict[str, Any]
 
 
-def measured_length(raw_path: Path, channel: str, sample_rate_hz: float,
-                    window_s: float) -> MeasuredLength:  # fmt: skip
-    """The length channel ``channel`` of a raw run, smoothed (see the module docstring)."""
-    values = np.concatenate([b[channel] for b in iter_run_blocks(raw_path, [channel])])
+def measured_length(raw_path: Path, channel: str, sample_rate_hz: float, window_s: float,
+                    rows: int | None = None) -> MeasuredLength:  # fmt: skip
+    """The length channel ``channel`` of a raw run (its first ``rows`` samples: a salvaged
+    run's first stretch), smoothed (see the module docstring)."""
+    values = np.concatenate([b[channel] for b in iter_run_blocks(raw_path, [channel])])[:rows]
     if np.any(~(values > 0)):
         bad = int(np.flatnonzero(~(values > 0))[0])
         raise DataError(

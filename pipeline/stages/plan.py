@@ -22,7 +22,7 @@ from pathlib import Path
 
 from pipeline.acquire.journal import journal_lock
 from pipeline.acquire.recorder import pending_journals, recovered_run_id
-from pipeline.acquire.salvage import NO_MATCHING_CASE, raw_run_has_gaps
+from pipeline.acquire.salvage import NO_MATCHING_CASE, lacks_matching_case
 from pipeline.code import code_print
 from pipeline.config import Campaign, Run
 from pipeline.errors import StageError
@@ -106,7 +106,7 @@ def campaign_steps(
 ) -> tuple[list[Step], list[Notice]]:
     """Every step of the campaign, and a notice for each run that cannot be recorded now."""
     steps, notices, recorded = _record_steps(campaign, layout, hardware)
-    gapped = {r.id for r in recorded if raw_run_has_gaps(layout.raw_run(campaign.id, r.id))}
+    gapped = {r.id for r in recorded if lacks_matching_case(layout.raw_run(campaign.id, r.id))}
     if campaign.simulates:
         notices.extend(Notice(f"simulate/{rid}", "blocked", NO_MATCHING_CASE) for rid in gapped)
     return steps + _derived_steps(campaign, layout, recorded, gapped), notices
@@ -201,7 +201,7 @@ def _derived_steps(
         and run.has_damper_setting
         and (run.policy is None or run in recorded)  # a retuned run: from its recorded length
         and run.id
-        not in (gapped or set())  # salvaged with gaps: no matching case (a notice says why)
+        not in (gapped or set())  # salvaged, measured after a gap: no matching case (said)
     ]
     sims = tuple(layout.sim_run(cid, run.id) for run in simulated)
     proc = campaign.processing

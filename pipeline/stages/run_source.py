@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.acquire.salvage import gaps_text, intact_stretches
+from pipeline.acquire.salvage import gaps_text, intact_stretches, measured_stretch
 from pipeline.config_stand import run_setting
 from pipeline.errors import DataError
 from pipeline.integrity import unhashed_warning, verify_raw_run
@@ -110,7 +110,7 @@ class RunSource:
                 "--replace`)"
             )
         stretches = intact_stretches(self.meta, self.samples)
-        lo, hi = max(stretches, key=lambda s: s[1] - s[0])  # the first of the longest
+        lo, hi = measured_stretch(self.meta, self.samples)
         total = self.samples
         self.first_row, self.samples = lo, hi - lo
         first = self._read_rows(0, 1)[TIME_COLUMN]

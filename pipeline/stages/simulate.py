@@ -24,7 +24,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pipeline.acquire.salvage import raw_run_has_gaps
+from pipeline.acquire.salvage import lacks_matching_case
 from pipeline.adaptive.scenario import run_drift
 from pipeline.errors import ConfigError, DataError
 from pipeline.model import Sine, StandParameters, simulate, simulate_activation
@@ -61,7 +61,8 @@ def simulate_campaign(
     ``parameters``: see :func:`stand_parameters` (by default the fitted parameters of
     ``aptmd fit`` when present and current, else the campaign's ``[stand]``).
 
-    Runs of foreign data (no damper setting) and salvaged runs with gaps are skipped; naming
+    Runs of foreign data (no damper setting) and salvaged runs measured after a gap are
+    skipped (a salvaged run measured over its first stretch is simulated over it); naming
     one in ``run_ids`` is an error, as is a run with neither a raw file nor an ``excitation_hz``.
     A campaign without ``[stand]`` simulates nothing (``aptmd simulate`` says so before it
     calls this).
@@ -76,11 +77,12 @@ def simulate_campaign(
                     f"{campaign.path}: run {run.id!r} has no damper setting (no length_m and "
                     "pendulum is not 'absent' or 'locked'), so it has no matching case"
                 )
-    else:  # a salvaged run with gaps has no matching case (``aptmd simulate`` says so)
+    else:  # a salvaged run measured after a gap has none (``aptmd simulate`` says so)
         runs = [
             run
             for run in campaign.runs
-            if run.has_damper_setting and not raw_run_has_gaps(layout.raw_run(campaign.id, run.id))
+            if run.has_damper_setting
+            and not lacks_matching_case(layout.raw_run(campaign.id, run.id))
         ]
     written = []
     for i, run in enumerate(runs):
@@ -157,13 +159,13 @@ def run_length(campaign: Campaign, layout: Layout, run: Run, drive: Drive) -> Me
     raw_path = layout.raw_run(campaign.id, run.id)
     if channel is None or not raw_path.exists() or run.pendulum != "free":
         return None
-    if drive.sine is not None or drive.warnings:
+    if drive.sine is not None or drive.resampled:
         return None  # no measured drive, or a resampled one
     _, fields = read_run_schema(raw_path)
     if channel.name not in fields:
         return None
     window = campaign.processing.length_window_s
-    length = measured_length(raw_path, channel.name, drive.sample_rate_hz, window)
+    length = measured_length(raw_path, channel.name, drive.sample_rate_hz, window, drive.samples)
     if run.activation_s and length.schedule is not None:
         moved_mm = 1e3 * float(length.description["moved_m"])
         raise DataError(
