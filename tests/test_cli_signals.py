@@ -122,3 +122,45 @@ def test_ctrl_c_while_aptmd_run_records_stops_the_run_and_keeps_the_recording(
     raw = read_raw_run(tmp_path / "raw" / "demo" / "ref.parquet")
     assert raw.meta["status"] == ("partial" if when == "mid-run" else "complete")
     assert not (tmp_path / "raw" / "demo" / "l020.parquet").exists()
+
+
+STOP_WHILE_PYARROW_IMPORTS_PANDAS = """
+import builtins, os
+real = builtins.__import__
+sent = []
+
+def importing(name, *args, **kwargs):
+    if name.startswith("pandas.core") and not sent:  # pandas being imported, halfway
+        sent.append(name)
+        os.kill(os.getpid(), int(os.environ["STOP_SIGNAL"]))
+    return real(name, *args, **kwargs)
+
+builtins.__import__ = importing
+from pipeline.cli import main
+main()
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_stop_while_pyarrow_imports_pandas_is_not_lost(tmp_path: Path, signum: int) -> None:
+    """pyarrow imports pandas from C++ on its first conversion of a column to numpy (the
+    simulate stage reading the raw table channel) and drops any exception raised during that
+    import: a stop there was lost, and ``aptmd simulate`` ran on to its end with status 0."""
+    import subprocess
+    import sys
+
+    from conftest import write_campaign
+
+    write_campaign(tmp_path)
+    result = CliRunner().invoke(app, ["--root", str(tmp_path), "acquire", "demo", "--run", "ref"])
+    assert result.exit_code == 0, result.output
+    command = [sys.executable, "-c", STOP_WHILE_PYARROW_IMPORTS_PANDAS, "--root", str(tmp_path)]
+    result = subprocess.run(
+        [*command, "simulate", "demo", "--run", "ref"], capture_output=True, text=True,
+        timeout=120, env={**os.environ, "STOP_SIGNAL": str(signum)},
+    )  # fmt: skip
+    expected = "interrupted" if signum == signal.SIGINT else "terminated"
+    assert result.returncode == 128 + signum, result.stderr
+    assert result.stderr == f"Error: {expected}\n"
+    sim = tmp_path / "processed" / "demo" / "sim"
+    assert not sim.exists() or list(sim.iterdir()) == []

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import os
 import signal
 import sys
 import threading
@@ -58,18 +59,47 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
+REDELIVER_S = 0.05
+"""How soon a stop that came during an import whose errors are dropped is delivered again."""
+
+
+def _importing_pandas(frame: FrameType | None) -> bool:
+    """Whether ``frame`` runs within the import of pandas. pyarrow imports pandas from C++ on
+    its first conversion of a column to numpy and drops any exception raised meanwhile (it
+    only learns that pandas is not available), so a ``KeyboardInterrupt`` raised there would
+    be lost and the command would run on to its end with exit status 0."""
+    while frame is not None:
+        if (
+            frame.f_code.co_name == "<module>"
+            and str(frame.f_globals.get("__name__", "")).partition(".")[0] == "pandas"
+        ):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _raise_stop(signum: int, frame: FrameType | None) -> None:
+    """Raise the exception of signal ``signum``; within an import that would drop it, deliver
+    the signal again a moment later instead (the import takes about a second)."""
+    if _importing_pandas(frame):
+        timer = threading.Timer(REDELIVER_S, os.kill, (os.getpid(), signum))
+        timer.daemon = True
+        timer.start()
+        return
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise Terminated(signum)
+
+
 @contextmanager
 def sigterm_stops() -> Iterator[None]:
-    """Within this block a stop signal raises ``Terminated``, so that clean-up code runs (only
-    the main thread can handle signals; elsewhere this does nothing)."""
-
-    def handler(signum: int, _frame: FrameType | None) -> None:
-        raise Terminated(signum)
-
+    """Within this block a stop signal raises ``Terminated`` and Ctrl-C ``KeyboardInterrupt``,
+    so that clean-up code runs (only the main thread can handle signals; elsewhere this does
+    nothing)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {signum: signal.signal(signum, handler) for signum in STOPS}
+    previous = {signum: signal.signal(signum, _raise_stop) for signum in (signal.SIGINT, *STOPS)}
     try:
         yield
     finally:
