@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -791,3 +792,39 @@ def _session_processes(sid: int) -> list[tuple[int, int, str]]:
         if int(fields[3]) == sid:  # after the name: state, ppid, pgrp, session
             rows.append((int(stat.parent.name), int(fields[1]), args))
     return rows
+
+
+def test_a_check_removes_the_scratch_roots_of_checks_killed_outright(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A SIGKILLed ``aptmd run --check`` left its scratch root (a regenerated copy of the
+    campaign's processed files) in the temporary folder for good; the next check removes those
+    whose process is gone, and nothing else."""
+    import tempfile
+
+    from pipeline.stages.check import check_reports
+
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    dead = tmp / f"aptmd-check-{int(gone.stdout)}-abcd1234"
+    (dead / "processed" / "demo" / "clean").mkdir(parents=True)
+    (dead / "processed" / "demo" / "clean" / "ref.parquet").write_bytes(b"x" * 1000)
+    live = tmp / f"aptmd-check-{os.getpid()}-abcd1234"  # a check running beside this one
+    live.mkdir()
+    other = tmp / "aptmd-check-notapid"  # not named by a check of this kind: left alone
+    other.mkdir()
+    made = []
+    real = tempfile.TemporaryDirectory
+
+    def scratch(*args: Any, **kwargs: Any) -> tempfile.TemporaryDirectory[str]:
+        made.append(kwargs["prefix"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(tempfile, "TemporaryDirectory", scratch)
+    assert check_reports([], tmp_path) == ([], [])
+    assert not dead.exists() and live.is_dir() and other.is_dir()
+    assert made == [f"aptmd-check-{os.getpid()}-"]
+    assert sorted(p.name for p in tmp.iterdir()) == sorted([live.name, other.name])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import shutil
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -25,14 +27,14 @@ def check_reports(
     it: other versions of WeasyPrint, pydyf or fontTools (an install not made from the lock
     file), or of the system's Pango and HarfBuzz, which lay out its text.
     """
-    import shutil
     import tempfile
 
     from pipeline.report.render import pdf_source_id
 
     layout = Layout(root)
     problems, notes = [], []
-    with tempfile.TemporaryDirectory(prefix="aptmd-check-") as tmp:
+    remove_abandoned_scratch(Path(tempfile.gettempdir()))
+    with tempfile.TemporaryDirectory(prefix=f"{SCRATCH_PREFIX}{os.getpid()}-") as tmp:
         scratch = Layout(Path(tmp))
         paths = [Path(p) for p in campaign_paths]
         for path in paths:
@@ -71,6 +73,42 @@ def check_reports(
     return problems, notes
 
 
+SCRATCH_PREFIX = "aptmd-check-"
+"""The scratch root of a check is ``aptmd-check-<pid>-<random>`` in the temporary folder."""
+
+
+def remove_abandoned_scratch(folder: Path) -> list[Path]:
+    """Remove the scratch roots that checks killed outright (SIGKILL, the out-of-memory
+    killer, a power cut) left in ``folder``: those whose process is gone, owned by this user.
+    Each holds a regenerated copy of a campaign's processed files (hundreds of MB for a
+    campaign of 100 s runs), which nothing else would ever remove. Return those removed.
+    (POSIX only: on Windows ``os.kill`` would end the process it asks about.)"""
+    removed: list[Path] = []
+    if os.name != "posix":
+        return removed
+    for scratch in folder.glob(f"{SCRATCH_PREFIX}*-*"):
+        pid = scratch.name[len(SCRATCH_PREFIX) :].partition("-")[0]
+        try:
+            if not pid.isdigit() or _alive(int(pid)) or scratch.lstat().st_uid != os.getuid():
+                continue
+        except OSError:  # removed meanwhile by its own check or another one
+            continue
+        if scratch.is_dir() and not scratch.is_symlink():
+            shutil.rmtree(scratch, ignore_errors=True)
+            removed.append(scratch)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
 def _first_difference(layout: Layout, scratch: Layout, cid: str) -> str | None:
     """The first processed output, in the order they were written, whose committed copy
     differs from the one regenerated (None when all that are committed agree). Parquet files
@@ -104,9 +142,6 @@ def _first_difference(layout: Layout, scratch: Layout, cid: str) -> str | None:
 
 
 def _link_or_copy(src: Path, dst: Path) -> None:
-    import os
-    import shutil
-
     dst.parent.mkdir(parents=True, exist_ok=True)
     try:
         os.link(src, dst)
