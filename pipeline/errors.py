@@ -57,3 +57,32 @@ def os_error_message(exc: OSError) -> str:
     }
     fix = fixes.get(exc.errno or 0, "fix that, then run the command again")
     return f"{where}: {reason}; {fix}"
+
+
+_OUT_OF_MEMORY_TEXT = (
+    "failed to map segment from shared object",  # a library loaded under a memory limit
+    "cannot allocate memory",
+    "failed to launch worker thread",  # pyarrow's thread pool, its stacks refused
+)
+
+
+def out_of_memory(exc: BaseException) -> bool:
+    """Whether ``exc`` says that memory ran out: a ``MemoryError`` (pyarrow's
+    ``ArrowMemoryError`` is one), or a library that could not be loaded or a thread that could
+    not start for want of memory (under ``ulimit -v``, say), which Python reports as an
+    ``ImportError`` or pyarrow as an ``ArrowException``."""
+    if isinstance(exc, MemoryError):
+        return True
+    return isinstance(exc, Exception) and any(
+        text in str(exc).lower() for text in _OUT_OF_MEMORY_TEXT
+    )
+
+
+def out_of_memory_message(exc: BaseException) -> str:
+    """One line for memory that ran out: not damage to any file, and what to do."""
+    detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    return (
+        f"out of memory ({detail}); no file is damaged by it and nothing half-written was "
+        "kept: free memory (close other programs, or use fewer --jobs), or raise this "
+        "process's memory limit (ulimit -v), then run the command again"
+    )

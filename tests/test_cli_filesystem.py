@@ -226,3 +226,74 @@ def test_aptmd_run_with_nothing_to_do_succeeds_beside_a_read_only_processed_fold
         assert ".tmp" not in line and "mounted read-only: remount it" in line
     assert manifest.read_bytes() == before
     assert temporaries(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    "raised",
+    [
+        MemoryError(),
+        ImportError("/x/_generator.so: failed to map segment from shared object"),
+    ],
+    ids=["MemoryError", "a library that could not be loaded"],
+)
+def test_memory_running_out_is_one_line_saying_so(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, raised: Exception
+) -> None:
+    """Under a memory limit (``ulimit -v``) every command ended in a traceback: a bare
+    ``MemoryError``, or an ``ImportError`` of a library that could not be mapped."""
+    import pipeline.store
+
+    def versions() -> dict[str, str]:
+        raise raised
+
+    monkeypatch.setattr(pipeline.store, "package_versions", versions)
+    result = runner.invoke(app, ["--root", str(tmp_path), "version"])
+    assert result.exit_code == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: out of memory ("), result.stderr
+    assert "ulimit -v" in lines[0] and "Traceback" not in result.output
+
+
+def test_a_step_that_runs_out_of_memory_says_so() -> None:
+    """``aptmd run`` said ``Error: demo: acquire/ref: MemoryError:``, with no word of what
+    happened or what to do."""
+    from pipeline.stages.run import _failure
+
+    message = _failure(MemoryError())
+    assert message.startswith("out of memory (MemoryError)") and "ulimit -v" in message
+
+
+def test_a_table_read_out_of_memory_is_not_called_damaged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The report called a table that could not be read for want of memory "damaged" and
+    advised deleting it (``damaged spectra table, unreadable (ArrowMemoryError: malloc of
+    size 2048 failed); aptmd will not use it; delete it and rebuild it``)."""
+    import pyarrow as pa
+
+    import pipeline.store
+    from pipeline.report.inputs import _table
+
+    path = tmp_path / "spectra.parquet"
+    path.write_bytes(b"PAR1")
+
+    def read_table(_path: Path) -> None:
+        raise pa.ArrowMemoryError("malloc of size 2048 failed")
+
+    monkeypatch.setattr(pipeline.store, "read_table", read_table)
+    with pytest.raises(MemoryError):
+        _table(path, [], "spectra table", "run aptmd process")
+
+
+def test_a_report_part_that_runs_out_of_memory_stops_the_report() -> None:
+    """A part of the report that fails is stated in the report, which is still written (exit
+    0); memory running out is no fault of the part, and wrote a report with a hole."""
+    from pipeline.report.sections import safely
+
+    def build() -> None:
+        raise MemoryError
+
+    missing: list[str] = []
+    with pytest.raises(MemoryError):
+        safely(missing, "metrics table", build)
+    assert missing == []

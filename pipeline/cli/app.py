@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from typer.core import TyperArgument, TyperGroup, TyperOption
 
-from pipeline.errors import AptmdError, os_error_message
+from pipeline.errors import AptmdError, os_error_message, out_of_memory, out_of_memory_message
 from pipeline.stages.worker import STOPS
 
 if TYPE_CHECKING:
@@ -214,8 +214,12 @@ class _AptmdGroup(TyperGroup):
             raise typer.Exit(1) from None
         except BrokenPipeError:  # the reader left (aptmd ... | head): Click ends quietly
             raise
+        except MemoryError as exc:  # before OSError: not a file's problem
+            typer.echo(f"Error: {out_of_memory_message(exc)}", err=True)
+            raise typer.Exit(1) from None
         except OSError as exc:  # a read-only folder, a full disk: the path and the fix
-            typer.echo(f"Error: {os_error_message(exc)}", err=True)
+            message = out_of_memory_message(exc) if out_of_memory(exc) else os_error_message(exc)
+            typer.echo(f"Error: {message}", err=True)
             raise typer.Exit(1) from None
         except Terminated as stop:
             typer.echo(f"Error: {STOPS[signal.Signals(stop.signum)]}", err=True)
@@ -223,6 +227,11 @@ class _AptmdGroup(TyperGroup):
         except KeyboardInterrupt:
             typer.echo("Error: interrupted", err=True)
             raise typer.Exit(130) from None
+        except Exception as exc:  # a library that could not load for want of memory
+            if not out_of_memory(exc):
+                raise
+            typer.echo(f"Error: {out_of_memory_message(exc)}", err=True)
+            raise typer.Exit(1) from None
 
     def get_command(self, ctx: _click.Context, name: str) -> _click.Command | None:
         command = super().get_command(ctx, name)

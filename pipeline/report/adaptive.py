@@ -328,6 +328,8 @@ def adaptive_section(campaign: Campaign, layout: Layout, missing: list[str]) -> 
         return []
     try:
         views = adaptive_views(campaign, layout)
+    except MemoryError:  # no fault of the section: the report is not written with a hole
+        raise
     except Exception as exc:  # one part of the report failing: stated, the rest goes on
         missing.append(
             f"The adaptive-retuning section could not be made ({type(exc).__name__}: {exc})."

@@ -165,6 +165,8 @@ def _table(path: Path, missing: list[str], what: str, fix: str) -> pd.DataFrame 
         return None
     try:
         return read_table(path)
+    except MemoryError:  # memory ran out: the file is not damaged
+        raise
     except Exception as exc:  # pyarrow raises several types for a damaged file
         raise DataError(
             f"{path}: damaged {what}, unreadable ({type(exc).__name__}: {exc}); {DERIVED_FIX}; "
@@ -278,6 +280,8 @@ def read_reduced(
         for block in iter_run_blocks(path, present):
             for name, reduction in out.items():
                 reduction.push(block["time_s"], block[name])
+    except MemoryError:  # not a damaged file
+        raise
     except Exception:  # a damaged file: the report states its problem (run_inputs)
         return None
     return out

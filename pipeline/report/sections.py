@@ -72,6 +72,8 @@ def safely(
     (the rest of the report is still worth having)."""
     try:
         return build(*args, **kwargs)
+    except MemoryError:  # no fault of the part: the report is not written with a hole
+        raise
     except Exception as exc:  # any failure of one part: stated, the other parts go on
         missing.append(f"The {what} could not be made ({type(exc).__name__}: {exc}).")
         return None

@@ -34,7 +34,13 @@ from typing import ParamSpec, TypeVar
 
 from pipeline.atomic import cannot_write_here, remove_stale_temporaries
 from pipeline.config import Campaign, load_campaign
-from pipeline.errors import AptmdError, StageError, os_error_message
+from pipeline.errors import (
+    AptmdError,
+    StageError,
+    os_error_message,
+    out_of_memory,
+    out_of_memory_message,
+)
 from pipeline.incremental import Manifest, output_records
 from pipeline.layout import Layout
 from pipeline.stages import worker
@@ -373,6 +379,8 @@ def _failure(exc: BaseException) -> str:
     """A failed step's message: the stage's own error, or what happened to the worker."""
     if isinstance(exc, AptmdError):
         return str(exc)
+    if out_of_memory(exc):
+        return out_of_memory_message(exc)
     if isinstance(exc, OSError):
         return os_error_message(exc)  # a full disk, a read-only folder: the path and the fix
     if isinstance(exc, BrokenExecutor):
