@@ -828,3 +828,27 @@ def test_a_check_removes_the_scratch_roots_of_checks_killed_outright(
     assert not dead.exists() and live.is_dir() and other.is_dir()
     assert made == [f"aptmd-check-{os.getpid()}-"]
     assert sorted(p.name for p in tmp.iterdir()) == sorted([live.name, other.name])
+
+
+CTRL_C_WHILE_THE_SERVER_IMPORTS = """
+import builtins, os, signal
+real = builtins.__import__
+
+def importing(name, *args, **kwargs):
+    if name == "scipy.integrate":  # one of the libraries the fork server preloads
+        os.kill(os.getpid(), signal.SIGINT)
+    return real(name, *args, **kwargs)
+
+builtins.__import__ = importing
+import pipeline.stages.worker_imports
+"""
+
+
+def test_ctrl_c_while_the_fork_server_imports_prints_no_traceback() -> None:
+    """Ctrl-C reaches the whole process group of ``aptmd run --jobs 2``, the fork server
+    included, which multiprocessing protects from it only after its preload: a Ctrl-C in the
+    seconds of its imports printed a ``KeyboardInterrupt`` traceback on the terminal under
+    the run's ``Error: interrupted``."""
+    result = subprocess.run([sys.executable, "-c", CTRL_C_WHILE_THE_SERVER_IMPORTS],
+                            capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr

@@ -12,10 +12,17 @@ import gc
 import importlib
 import io
 import os
+import signal
 from contextlib import redirect_stdout
 
 from pipeline.stages import worker
 
+if hasattr(signal, "SIGINT"):
+    # Ctrl-C reaches every process of the terminal's group: the run stops its pool itself.
+    # multiprocessing protects its fork server from Ctrl-C only once this preload is done, so
+    # a Ctrl-C in these seconds printed a KeyboardInterrupt traceback from the server's
+    # imports. Each worker installs its own handler (worker.init).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 worker.watch_parent(lambda: os._exit(1))  # first: the aptmd that started this server may die
 # while the libraries below are imported (a few seconds), and the server must end with it
 
