@@ -131,7 +131,9 @@ def remove_stale_temporaries(folder: Path, *, recursive: bool = False) -> tuple[
     for tmp in folder.rglob(".*.tmp") if recursive else folder.glob(".*.tmp"):
         try:
             stat = tmp.stat()
-            if tmp.is_file() and now - stat.st_mtime > STALE_AFTER_S:
+            # a live writer's file is dated now; one dated far in the future is as stale (a
+            # clock set back since a killed writer left it would otherwise keep it for years)
+            if tmp.is_file() and abs(now - stat.st_mtime) > STALE_AFTER_S:
                 tmp.unlink()
                 count, size = count + 1, size + stat.st_size
         except FileNotFoundError:  # its writer finished or removed it meanwhile

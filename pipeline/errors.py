@@ -56,7 +56,31 @@ def os_error_message(exc: OSError) -> str:
         errno.ENOENT: "check the path",
     }
     fix = fixes.get(exc.errno or 0, "fix that, then run the command again")
+    if exc.errno == errno.ENOSPC and exc.filename is not None and _no_inodes_left(exc.filename):
+        fix = (
+            "the file system has no file entries (inodes) left, though it may have free "
+            "space (`df -i` shows them): remove files there, then run the command again "
+            "(nothing half-written was kept)"
+        )
     return f"{where}: {reason}; {fix}"
+
+
+def _no_inodes_left(path: str | bytes | int) -> bool:
+    """Whether the file system holding ``path`` (or its nearest existing folder) has no free
+    inodes: creating a file there fails with "No space left on device" too."""
+    import os
+    from pathlib import Path
+
+    if not isinstance(path, str):
+        return False
+    folder = Path(path)
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    try:
+        stat = os.statvfs(folder)
+    except (OSError, AttributeError):  # no statvfs (Windows)
+        return False
+    return stat.f_files > 0 and stat.f_ffree == 0
 
 
 _OUT_OF_MEMORY_TEXT = (

@@ -42,10 +42,10 @@ def read_only(folder: Path) -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def small_disk(folder: Path, size: str) -> Iterator[Path]:
+def small_disk(folder: Path, size: str, options: str = "") -> Iterator[Path]:
     """A tmpfs of ``size`` mounted at ``folder`` for the block; skips where it cannot be."""
     folder.mkdir(parents=True)
-    if not _mount("-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)):
+    if not _mount("-t", "tmpfs", "-o", f"size={size}{options}", "tmpfs", str(folder)):
         pytest.skip("cannot mount a tmpfs here (needs root and mount)")
     try:
         yield folder
@@ -297,3 +297,37 @@ def test_a_report_part_that_runs_out_of_memory_stops_the_report() -> None:
     with pytest.raises(MemoryError):
         safely(missing, "metrics table", build)
     assert missing == []
+
+
+def test_a_file_system_without_free_inodes_is_named_as_such(tmp_path: Path) -> None:
+    """A file system out of inodes (many small files, ``nr_inodes``) refuses a new file with
+    "No space left on device", and the error advised freeing disk space where `df` shows
+    plenty."""
+    from pipeline.atomic import write_json_atomic
+    from pipeline.errors import os_error_message
+
+    with small_disk(tmp_path / "disk", "1m", ",nr_inodes=8") as disk:
+        with pytest.raises(OSError) as caught:
+            for i in range(10):
+                write_json_atomic(disk / "processed" / f"{i}.json", {"i": i})
+        message = os_error_message(caught.value)
+        assert caught.value.errno == errno.ENOSPC and str(disk) in message
+        assert "no file entries (inodes) left" in message and "df -i" in message
+        assert not list(disk.rglob(".*.tmp"))
+
+
+def test_a_temporary_file_dated_in_the_future_is_stale(tmp_path: Path) -> None:
+    """A killed writer's temporary file is removed once it is older than a live writer's can
+    be; one dated in the future (the clock set back since) was kept for good."""
+    import time
+
+    from pipeline.atomic import STALE_AFTER_S, remove_stale_temporaries
+
+    now = time.time()
+    dated = {"future": now + 100 * 365 * 86400, "old": now - 2 * STALE_AFTER_S, "live": now}
+    for name, when in dated.items():
+        tmp = tmp_path / f".{name}.parquet.deadbeef.tmp"
+        tmp.write_bytes(b"x" * 10)
+        os.utime(tmp, (when, when))
+    assert remove_stale_temporaries(tmp_path) == (2, 20)
+    assert [p.name for p in tmp_path.iterdir()] == [".live.parquet.deadbeef.tmp"]
