@@ -331,3 +331,31 @@ def test_a_temporary_file_dated_in_the_future_is_stale(tmp_path: Path) -> None:
         os.utime(tmp, (when, when))
     assert remove_stale_temporaries(tmp_path) == (2, 20)
     assert [p.name for p in tmp_path.iterdir()] == [".live.parquet.deadbeef.tmp"]
+
+
+@pytest.mark.parametrize("fails", ["manifest", "journal file"])
+def test_a_journal_refused_before_its_first_byte_leaves_the_run_to_record(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fails: str
+) -> None:
+    """A file system out of inodes (or full) refused the journal's manifest or its journal
+    file: the journal folder stayed without it, and every later ``aptmd run`` failed on it
+    ("a recording waits there and could not be finalised ... nothing was recorded"), for good.
+    """
+    import pipeline.acquire.recorder as recorder
+
+    write_campaign(tmp_path)
+
+    def refused(*args: object, **kwargs: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "x"))
+
+    target = "write_manifest" if fails == "manifest" else "JournalWriter"
+    with monkeypatch.context() as patched:
+        patched.setattr(recorder, target, refused)
+        result = run(tmp_path, "acquire", "demo", "--run", "ref")
+    assert result.exit_code == 1
+    journal = tmp_path / "raw" / "demo" / ".journal" / "ref"
+    assert journal.is_dir() and not (journal / "journal.bin").exists()
+    result = run(tmp_path, "run", "demo", "--jobs", "1")
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "raw" / "demo" / "ref.parquet").exists()
+    assert not (tmp_path / "raw" / "demo" / ".journal").exists()

@@ -24,6 +24,8 @@ import numpy as np
 from pipeline.acquire.base import Chunk, RunSource
 from pipeline.acquire.commands import add_commands, journal_commands
 from pipeline.acquire.journal import (
+    JOURNAL_NAME,
+    MANIFEST_NAME,
     DamagedJournalError,
     JournalContents,
     JournalWriter,
@@ -408,6 +410,30 @@ def recovered_run_id(folder: Path) -> str:
     return shortened_id(folder.name)
 
 
+def _never_journalled(folder: Path) -> bool:
+    """Whether ``folder`` has no journal file and a manifest that is absent or as aptmd wrote
+    it (a damaged one is something else, and is kept for a person to look at)."""
+    if (folder / JOURNAL_NAME).exists():
+        return False
+    try:
+        read_manifest(folder)
+    except DataError:
+        return not (folder / MANIFEST_NAME).exists()
+    return True
+
+
+def _nothing_recorded(folder: Path) -> RecordResult:
+    """Remove a journal folder whose journal file was never made: the recording was killed,
+    or refused by the file system (a full disk, no inodes left), between the folder and its
+    first byte; nothing was recorded, and the run is left to record."""
+    remove_journal(folder)
+    warning = (
+        "the recording stopped before its journal file was made (killed, or the disk full): "
+        "nothing was recorded, no run written"
+    )
+    return RecordResult(recovered_run_id(folder), "partial", 0, None, [warning])
+
+
 def recover_journal(
     layout: Layout, campaign_id: str, folder: Path, *, salvage: bool = False
 ) -> RecordResult:
@@ -416,6 +442,10 @@ def recover_journal(
     (:func:`pipeline.acquire.salvage.salvage_journal`)."""
     from pipeline.acquire.salvage import salvage_journal
 
+    if _never_journalled(folder):
+        with journal_lock(folder):  # not a recording that is starting (it holds the lock)
+            if _never_journalled(folder):
+                return _nothing_recorded(folder)
     manifest = read_manifest(folder)
     if manifest.get("campaign") != campaign_id or manifest.get("run") != folder.name:
         raise DataError(
