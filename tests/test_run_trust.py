@@ -186,7 +186,7 @@ def test_a_standalone_command_beside_aptmd_run_leaves_the_manifest_to_it(tmp_pat
     with FileLock(Layout(root).lock("demo")):
         code, _, err = aptmd(root, "process", "demo")
     assert code == 0, err
-    assert "an aptmd run is processing campaign 'demo'" in err
+    assert "another aptmd process holds campaign 'demo' (an aptmd run" in err
     assert not manifest.exists()
     assert aptmd(root, "process", "demo")[0] == 0
     assert "clean/l020" in json.loads(manifest.read_text())["steps"]

@@ -411,8 +411,9 @@ def remember(campaign: Campaign, layout: Layout, keys: Iterable[str]) -> str | N
             manifest.save()
     except StageError:
         return (
-            f"not recorded in {layout.manifest(campaign.id)}: an aptmd run is processing "
-            f"campaign {campaign.id!r}; the next aptmd run redoes these steps"
+            f"not recorded in {layout.manifest(campaign.id)}: another aptmd process holds "
+            f"campaign {campaign.id!r} (an aptmd run, or another command recording what it "
+            "did); the next aptmd run redoes these steps"
         )
     return None
 
