@@ -271,7 +271,7 @@ def test_a_table_read_out_of_memory_is_not_called_damaged(
     size 2048 failed); aptmd will not use it; delete it and rebuild it``)."""
     import pyarrow as pa
 
-    import pipeline.store
+    import pipeline.report.inputs
     from pipeline.report.inputs import _table
 
     path = tmp_path / "spectra.parquet"
@@ -280,7 +280,7 @@ def test_a_table_read_out_of_memory_is_not_called_damaged(
     def read_table(_path: Path) -> None:
         raise pa.ArrowMemoryError("malloc of size 2048 failed")
 
-    monkeypatch.setattr(pipeline.store, "read_table", read_table)
+    monkeypatch.setattr(pipeline.report.inputs, "read_table", read_table)
     with pytest.raises(MemoryError):
         _table(path, [], "spectra table", "run aptmd process")
 

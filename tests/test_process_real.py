@@ -47,7 +47,7 @@ units = {{ table = "g", frame = "g" }}
 [[runs]]
 id = "with-tmd"
 source = "{data}/csv/iitgn_tmd_model_with_tmd.csv"
-columns = {{ frame = "With TMD (m/s^2)", table = "With TMD (m/s^2)" }}
+columns = {{ frame = "With TMD (m/s^2)" }}
 
 [[runs]]
 id = "daqmx"
@@ -59,8 +59,8 @@ units = {{ table = "g", frame = "g" }}
 [[runs]]
 id = "without-tmd"
 source = "{data}/csv/iitgn_tmd_model_without_tmd.csv"
-columns = {{ frame = "Acceleration", table = "Acceleration" }}
-units = {{ frame = "m/s^2", table = "m/s^2" }}
+columns = {{ frame = "Acceleration" }}
+units = {{ frame = "m/s^2" }}
 """
 )
 
