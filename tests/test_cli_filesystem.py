@@ -42,10 +42,10 @@ def read_only(folder: Path) -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def small_disk(folder: Path, size: str) -> Iterator[Path]:
+def small_disk(folder: Path, size: str, options: str = "") -> Iterator[Path]:
     """A tmpfs of ``size`` mounted at ``folder`` for the block; skips where it cannot be."""
     folder.mkdir(parents=True)
-    if not _mount("-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)):
+    if not _mount("-t", "tmpfs", "-o", f"size={size}{options}", "tmpfs", str(folder)):
         pytest.skip("cannot mount a tmpfs here (needs root and mount)")
     try:
         yield folder
@@ -226,3 +226,136 @@ def test_aptmd_run_with_nothing_to_do_succeeds_beside_a_read_only_processed_fold
         assert ".tmp" not in line and "mounted read-only: remount it" in line
     assert manifest.read_bytes() == before
     assert temporaries(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    "raised",
+    [
+        MemoryError(),
+        ImportError("/x/_generator.so: failed to map segment from shared object"),
+    ],
+    ids=["MemoryError", "a library that could not be loaded"],
+)
+def test_memory_running_out_is_one_line_saying_so(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, raised: Exception
+) -> None:
+    """Under a memory limit (``ulimit -v``) every command ended in a traceback: a bare
+    ``MemoryError``, or an ``ImportError`` of a library that could not be mapped."""
+    import pipeline.store
+
+    def versions() -> dict[str, str]:
+        raise raised
+
+    monkeypatch.setattr(pipeline.store, "package_versions", versions)
+    result = runner.invoke(app, ["--root", str(tmp_path), "version"])
+    assert result.exit_code == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: out of memory ("), result.stderr
+    assert "ulimit -v" in lines[0] and "Traceback" not in result.output
+
+
+def test_a_step_that_runs_out_of_memory_says_so() -> None:
+    """``aptmd run`` said ``Error: demo: acquire/ref: MemoryError:``, with no word of what
+    happened or what to do."""
+    from pipeline.stages.run import _failure
+
+    message = _failure(MemoryError())
+    assert message.startswith("out of memory (MemoryError)") and "ulimit -v" in message
+
+
+def test_a_table_read_out_of_memory_is_not_called_damaged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The report called a table that could not be read for want of memory "damaged" and
+    advised deleting it (``damaged spectra table, unreadable (ArrowMemoryError: malloc of
+    size 2048 failed); aptmd will not use it; delete it and rebuild it``)."""
+    import pyarrow as pa
+
+    import pipeline.report.inputs
+    from pipeline.report.inputs import _table
+
+    path = tmp_path / "spectra.parquet"
+    path.write_bytes(b"PAR1")
+
+    def read_table(_path: Path) -> None:
+        raise pa.ArrowMemoryError("malloc of size 2048 failed")
+
+    monkeypatch.setattr(pipeline.report.inputs, "read_table", read_table)
+    with pytest.raises(MemoryError):
+        _table(path, [], "spectra table", "run aptmd process")
+
+
+def test_a_report_part_that_runs_out_of_memory_stops_the_report() -> None:
+    """A part of the report that fails is stated in the report, which is still written (exit
+    0); memory running out is no fault of the part, and wrote a report with a hole."""
+    from pipeline.report.sections import safely
+
+    def build() -> None:
+        raise MemoryError
+
+    missing: list[str] = []
+    with pytest.raises(MemoryError):
+        safely(missing, "metrics table", build)
+    assert missing == []
+
+
+def test_a_file_system_without_free_inodes_is_named_as_such(tmp_path: Path) -> None:
+    """A file system out of inodes (many small files, ``nr_inodes``) refuses a new file with
+    "No space left on device", and the error advised freeing disk space where `df` shows
+    plenty."""
+    from pipeline.atomic import write_json_atomic
+    from pipeline.errors import os_error_message
+
+    with small_disk(tmp_path / "disk", "1m", ",nr_inodes=8") as disk:
+        with pytest.raises(OSError) as caught:
+            for i in range(10):
+                write_json_atomic(disk / "processed" / f"{i}.json", {"i": i})
+        message = os_error_message(caught.value)
+        assert caught.value.errno == errno.ENOSPC and str(disk) in message
+        assert "no file entries (inodes) left" in message and "df -i" in message
+        assert not list(disk.rglob(".*.tmp"))
+
+
+def test_a_temporary_file_dated_in_the_future_is_stale(tmp_path: Path) -> None:
+    """A killed writer's temporary file is removed once it is older than a live writer's can
+    be; one dated in the future (the clock set back since) was kept for good."""
+    import time
+
+    from pipeline.atomic import STALE_AFTER_S, remove_stale_temporaries
+
+    now = time.time()
+    dated = {"future": now + 100 * 365 * 86400, "old": now - 2 * STALE_AFTER_S, "live": now}
+    for name, when in dated.items():
+        tmp = tmp_path / f".{name}.parquet.deadbeef.tmp"
+        tmp.write_bytes(b"x" * 10)
+        os.utime(tmp, (when, when))
+    assert remove_stale_temporaries(tmp_path) == (2, 20)
+    assert [p.name for p in tmp_path.iterdir()] == [".live.parquet.deadbeef.tmp"]
+
+
+@pytest.mark.parametrize("fails", ["manifest", "journal file"])
+def test_a_journal_refused_before_its_first_byte_leaves_the_run_to_record(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fails: str
+) -> None:
+    """A file system out of inodes (or full) refused the journal's manifest or its journal
+    file: the journal folder stayed without it, and every later ``aptmd run`` failed on it
+    ("a recording waits there and could not be finalised ... nothing was recorded"), for good.
+    """
+    import pipeline.acquire.recorder as recorder
+
+    write_campaign(tmp_path)
+
+    def refused(*args: object, **kwargs: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "x"))
+
+    target = "write_manifest" if fails == "manifest" else "JournalWriter"
+    with monkeypatch.context() as patched:
+        patched.setattr(recorder, target, refused)
+        result = run(tmp_path, "acquire", "demo", "--run", "ref")
+    assert result.exit_code == 1
+    journal = tmp_path / "raw" / "demo" / ".journal" / "ref"
+    assert journal.is_dir() and not (journal / "journal.bin").exists()
+    result = run(tmp_path, "run", "demo", "--jobs", "1")
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "raw" / "demo" / "ref.parquet").exists()
+    assert not (tmp_path / "raw" / "demo" / ".journal").exists()
