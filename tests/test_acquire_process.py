@@ -87,14 +87,16 @@ def test_sigkill_mid_run_then_recover_keeps_every_fsynced_sample(tmp_path: Path)
 def test_a_stop_signal_ends_the_recording_cleanly_in_a_partial_run(
     tmp_path: Path, signum: int
 ) -> None:
-    """Ctrl-C, SIGTERM, or SIGHUP when the terminal closes."""
+    """Ctrl-C, SIGTERM, or SIGHUP when the terminal closes; the exit status is 128 + the
+    signal's number, as for every command (it was 130, Ctrl-C's, for all three: a service
+    manager stopping a recording with SIGTERM saw an interrupt)."""
     write_campaign(tmp_path, LONG)
     layout = Layout(tmp_path)
     process = _start(tmp_path)
     seen = _wait_for_records(layout.journal_dir("demo", "l020"), 3, process)
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=30)
-    assert process.returncode == 130, stderr
+    assert process.returncode == 128 + signum, stderr
     assert "stopped early: interrupted by the operator" in stderr
     raw = read_raw_run(layout.raw_run("demo", "l020"))
     assert raw.meta["status"] == "partial"

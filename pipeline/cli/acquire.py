@@ -196,4 +196,5 @@ def acquire(
     )
     if summary.stopped is not None:
         typer.echo(f"Error: {summary.stopped}", err=True)
-        raise typer.Exit(130 if summary.interrupted else 1)
+        # stopped by a signal: 128 + its number (Ctrl-C 130, SIGTERM 143), as every command
+        raise typer.Exit(128 + (summary.signum or 2) if summary.interrupted else 1)
