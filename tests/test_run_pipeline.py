@@ -852,3 +852,16 @@ def test_ctrl_c_while_the_fork_server_imports_prints_no_traceback() -> None:
     result = subprocess.run([sys.executable, "-c", CTRL_C_WHILE_THE_SERVER_IMPORTS],
                             capture_output=True, text=True, timeout=120)  # fmt: skip
     assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
+
+
+def test_a_scheduler_that_is_not_an_address_is_one_line(tmp_path: Path) -> None:
+    """``--scheduler local`` (no port) ended in Dask's ``ValueError: missing port number in
+    address 'local'`` traceback."""
+    pytest.importorskip("distributed")
+    write_campaign(tmp_path)
+    result = CliRunner().invoke(app, ["--root", str(tmp_path), "run", "--scheduler", "local"])
+    assert result.exit_code == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.output, result.output
+    assert lines[0].startswith("Error: --scheduler 'local': not a Dask scheduler address (")
+    assert "tcp://127.0.0.1:8786" in lines[0]

@@ -209,6 +209,11 @@ def executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple[Exec
             client = Client(scheduler, timeout="10s")  # type: ignore[no-untyped-call]
         except (OSError, TimeoutError) as exc:
             raise StageError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+        except ValueError as exc:  # not an address at all (Dask's own parser says why)
+            raise StageError(
+                f"--scheduler {scheduler!r}: not a Dask scheduler address ({exc}); give the "
+                "scheduler's address, such as tcp://127.0.0.1:8786"
+            ) from None
         with client:
             threads = sum(client.nthreads().values())  # type: ignore[no-untyped-call]
             yield client.get_executor(pure=False), max(1, threads)  # type: ignore[no-untyped-call]
