@@ -127,7 +127,7 @@ def test_a_free_decay_report_states_damping_and_agrees_with_table_1(tmp_path: Pa
     by_run = {r[0][0]: dict(zip(header, (c[0] for c in r), strict=True)) for r in rows[1:]}
     assert by_run["with"]["Damping change (%)"] == "150.0"  # the summary's number
     assert by_run["with"]["Damping ratio, log. decrement (-)"] == "0.0500 ± 0.0010"
-    assert by_run["with"]["Transient time (s)"] == "2.00 ± 0.05"
+    assert by_run["with"]["Settling time (s)"] == "2.00 ± 0.05"
     # nothing the campaign did not give: no model, no lengths, no excitation, no acquisition
     absent = (
         "Steady frame amplitude", "Length (cm)", "Excitation", "Model error", "Backend",
@@ -363,3 +363,67 @@ def test_a_small_nonzero_plus_minus_is_never_shown_as_zero() -> None:
     assert _pm(0.0281, 0.00004, 4).text == "0.028100 ± 0.000040"
     assert _pm(1.5, 3e-13, 2).text == "1.500000000 ± 3.0e-13"
     assert _pm(None, 0.1, 2).text == "–" and _pm(1.0, None, 2).text == "1.00"
+
+
+def test_milli_g_accelerations_keep_three_significant_figures(tmp_path: Path) -> None:
+    from pipeline.report.headline import headline_table
+    from pipeline.report.tables import column_digits
+
+    assert column_digits([4.806, 1.876], 2) == 2  # the stand's m/s²: as before
+    assert column_digits([0.00309, 0.0402], 2) == 5  # an ambient footbridge's
+    assert column_digits([0.0, None, float("nan")], 2) == 2 and column_digits([1e-12], 2) == 6
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
+    metrics = pd.DataFrame(
+        {"run": ["without", "with"], "role": "frame", "peak_m_s2": [0.0030884, 0.0402]}
+    )
+    table = headline_table(campaign, metrics)
+    peaks = [row[table.columns.index("Peak frame accel. (m/s²)")].text for row in table.rows]
+    assert peaks == ["0.00309", "0.04020"]
+
+
+def test_a_change_that_follows_the_drive_is_said_to(tmp_path: Path) -> None:
+    """The shaker's sine with and without a shock: the frame's steady amplitude and peak rise
+    by 3.0 and 40.9 % because the table's rise by 3.2 and 42.3 %; against the drive they do
+    not change. A drive within 1 % of the reference's is not mentioned."""
+    from pipeline.report.headline import comparisons
+
+    campaign = load_campaign(write_campaign(tmp_path, FOREIGN, "decay"))
+
+    def metrics(table_with: tuple[float, float]) -> pd.DataFrame:
+        return pd.DataFrame(
+            {"run": ["without", "without", "with", "with"],
+             "role": ["table", "frame", "table", "frame"],
+             "steady_amplitude_m_s2": [6.2472, 6.7584, table_with[0], 6.9624],
+             "peak_m_s2": [6.5977, 6.9126, table_with[1], 9.7423],
+             "reduction_steady_pct": [np.nan, np.nan, np.nan, -3.02],
+             "reduction_peak_pct": [np.nan, np.nan, np.nan, -40.94]}
+        )  # fmt: skip
+
+    (shaker,) = comparisons(campaign, metrics((6.4485, 9.3863)))
+    assert shaker["headline"].basis == "steady amplitude"
+    assert shaker["drive_note"] == (
+        "the table's steady amplitude rises by 3.2 % as well: against the drive, the frame's "
+        "changes by -0.2 %"
+    )
+    ((peak, note),) = shaker["others"]
+    assert peak.basis == "peak" and "table's peak rises by 42.3 %" in note and "-0.9 %" in note
+    (steady_drive,) = comparisons(campaign, metrics((6.2472 * 1.009, 6.5977 * 0.995)))
+    assert steady_drive["drive_note"] == "" and steady_drive["others"][0][1] == ""
+    (no_table,) = comparisons(campaign, metrics((np.nan, np.nan)))
+    assert no_table["drive_note"] == ""
+
+
+def test_the_steady_window_says_which_runs_it_covers_whole(tmp_path: Path) -> None:
+    from pipeline.report.context import _settings
+    from pipeline.report.inputs import ReportInputs
+
+    text = FOREIGN.replace(
+        'columns = { frame = "a" }', 'columns = { frame = "a" }\nexcitation_hz = 5.0'
+    )
+    campaign = load_campaign(write_campaign(tmp_path, text, "decay"))
+    metrics = pd.DataFrame(
+        {"run": ["without", "with"], "role": "frame", "duration_s": [7.49, 60.0]}
+    )
+    inputs = ReportInputs(campaign, Layout(tmp_path), [], metrics=metrics)
+    settings = dict(_settings(campaign, inputs))
+    assert settings["Steady window (default)"] == "last 20 s (the whole run where shorter: without)"

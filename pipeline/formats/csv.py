@@ -183,7 +183,9 @@ def read_csv(path: Path, **hints: str | None) -> Recording:
     rec.properties = {"delimiter": "whitespace" if delim == r"\s+" else delim, "decimal": decimal}
     _columns(rec, table, heading, units_row, hints.get("time_column"))
     if not any(ch.data.size for ch in rec.channels):
-        raise DataError(f"{path}: no numeric column with data")
+        text = [n for n in rec.notes if n.endswith("holds text, not numbers: left out")]
+        said = f" ({'; '.join(text)}; numbers are read as 1.5, -2e-3 or 1,5)" if text else ""
+        raise DataError(f"{path}: no numeric column with data{said}")
     return rec
 
 
@@ -216,7 +218,13 @@ def _columns(
             continue
         base, unit = split_unit_suffix(name)
         if units_row and c < len(units_row) and units_row[c]:
-            unit = units_row[c].strip("()[]")
+            below = units_row[c].strip("()[]")
+            if unit and parse_unit(unit) != parse_unit(below):  # which one holds is unknown
+                raise DataError(
+                    f"{rec.path}: column {name!r}: its heading gives the unit {unit!r}, the "
+                    f"units line under it {below!r}; fix the one that is wrong in the file"
+                )
+            unit = below
         if bad and not np.isfinite(values).any():
             rec.notes.append(f"column {name!r} holds text, not numbers: left out")
             continue

@@ -7,6 +7,7 @@ value (``data-value``) and tests can compare it with the metrics table.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, SupportsFloat, SupportsIndex
 
@@ -56,6 +57,18 @@ def fmt(value: object, digits: int = 2, scale: float = 1.0) -> str:
     return DASH if x is None else f"{x * scale:.{digits}f}"
 
 
+def column_digits(
+    values: Iterable[object], digits: int, significant: int = 3, most: int = 6
+) -> int:
+    """Decimals for a column of ``values``: ``digits``, or more where its smallest nonzero
+    magnitude would show fewer than ``significant`` figures (a footbridge's 0.0023 m/s² is
+    not "0.00"), at most ``most``."""
+    sizes = [abs(x) for v in values if (x := number(v))]
+    if not sizes:
+        return digits
+    return min(max(digits, significant - 1 - math.floor(math.log10(min(sizes)))), most)
+
+
 def num_cell(value: object, digits: int = 2, scale: float = 1.0) -> Cell:
     x = number(value)
     return Cell(fmt(x, digits, scale), x, numeric=True)
@@ -83,35 +96,6 @@ def table_rows(metrics: pd.DataFrame | None) -> dict[str, dict[str, Any]]:
         return {}
     rows = metrics[metrics["role"] == "table"]
     return {str(r["run"]): r for r in rows.to_dict("records")}
-
-
-def best_lengths(campaign: Campaign, metrics: pd.DataFrame | None) -> list[dict[str, Any]]:
-    """Per nominal excitation frequency, the fixed-length damper run with the largest headline
-    reduction (:func:`pipeline.report.headline.headline_reduction`: steady, else peak, ...);
-    runs with a policy are not fixed lengths."""
-    from pipeline.report.headline import headline_reduction
-
-    frames = frame_rows(metrics, campaign)
-    best: dict[float | None, dict[str, Any]] = {}
-    for run in campaign.runs:
-        row = frames.get(run.id)
-        if row is None or run.length_m is None or run.pendulum != "free":
-            continue
-        if getattr(run, "policy", None) is not None:
-            continue  # retuned while it ran: its length_m is where the cable started
-        head = headline_reduction(row)
-        if head is None:
-            continue
-        current = best.get(run.excitation_hz)
-        if current is None or head.value_pct > current["reduction_pct"]:
-            best[run.excitation_hz] = {
-                "run": run,
-                "row": row,
-                "reduction_pct": head.value_pct,
-                "basis": head.basis,
-                "headline": head,
-            }
-    return [best[k] for k in sorted(best, key=lambda k: (k is None, k or 0.0))]
 
 
 def transient_summary(campaign: Campaign, metrics: pd.DataFrame | None) -> dict[str, Any] | None:

@@ -10,6 +10,7 @@ from typing import Any
 
 from pipeline.config import load_campaign
 from pipeline.layout import Layout
+from pipeline.report.render import pdf_source_id
 from pipeline.stages.run import run_pipeline
 
 
@@ -28,8 +29,6 @@ def check_reports(
     file), or of the system's Pango and HarfBuzz, which lay out its text.
     """
     import tempfile
-
-    from pipeline.report.render import pdf_source_id
 
     layout = Layout(root)
     problems, notes = [], []

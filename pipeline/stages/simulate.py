@@ -24,17 +24,21 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from pipeline.acquire.salvage import lacks_matching_case
+from pipeline.adaptive.scenario import run_drift
 from pipeline.errors import ConfigError, DataError
 from pipeline.model import Sine, StandParameters, simulate, simulate_activation
 from pipeline.stages.drive import Drive, measured_drive, nominal_drive
-from pipeline.stages.measured_length import MeasuredLength, SampledLength
+from pipeline.stages.measured_length import MeasuredLength, SampledLength, measured_length
 from pipeline.stages.progress import Advance, Progress, run_progress
+from pipeline.stages.run_source import imposed_drift
 from pipeline.stages.simulation_files import (
     Piece,
     model_metadata,
     stand_parameters,
     write_simulation,
 )
+from pipeline.store import read_run_schema
 
 if TYPE_CHECKING:
     from pipeline.config import Campaign, Run
@@ -57,7 +61,8 @@ def simulate_campaign(
     ``parameters``: see :func:`stand_parameters` (by default the fitted parameters of
     ``aptmd fit`` when present and current, else the campaign's ``[stand]``).
 
-    Runs of foreign data (no damper setting) and salvaged runs with gaps are skipped; naming
+    Runs of foreign data (no damper setting) and salvaged runs measured after a gap are
+    skipped (a salvaged run measured over its first stretch is simulated over it); naming
     one in ``run_ids`` is an error, as is a run with neither a raw file nor an ``excitation_hz``.
     A campaign without ``[stand]`` simulates nothing (``aptmd simulate`` says so before it
     calls this).
@@ -72,13 +77,12 @@ def simulate_campaign(
                     f"{campaign.path}: run {run.id!r} has no damper setting (no length_m and "
                     "pendulum is not 'absent' or 'locked'), so it has no matching case"
                 )
-    else:  # a salvaged run with gaps has no matching case (``aptmd simulate`` says so)
-        from pipeline.acquire.salvage import raw_run_has_gaps
-
+    else:  # a salvaged run measured after a gap has none (``aptmd simulate`` says so)
         runs = [
             run
             for run in campaign.runs
-            if run.has_damper_setting and not raw_run_has_gaps(layout.raw_run(campaign.id, run.id))
+            if run.has_damper_setting
+            and not lacks_matching_case(layout.raw_run(campaign.id, run.id))
         ]
     written = []
     for i, run in enumerate(runs):
@@ -114,7 +118,9 @@ def simulate_run(
             f"{campaign.path}: run {run.id!r} would be simulated over {drive.samples} sample(s) "
             "(duration_s x sample_rate_hz); at least 2 are needed"
         )
-    drift = _imposed_drift(campaign, run, layout)
+    drift = None  # the frame drift a policy run's keys imposed on the virtual stand
+    if imposed_drift(campaign, layout, run) is not None:
+        drift = run_drift(StandParameters.from_stand(campaign.stand), run)
     case = matching_case(params, run, drive, length, drift)
     pieces = _advancing(case, drive.samples, advance)
     first = next(pieces)
@@ -143,41 +149,23 @@ def run_drive(campaign: Campaign, layout: Layout, run: Run) -> Drive | None:
     return nominal_drive(sine, fs, round(acq.duration_s * fs), warnings)
 
 
-def _imposed_drift(campaign: Campaign, run: Run, layout: Layout) -> Any:
-    """The frame drift a policy run's keys imposed on the virtual stand, when its raw file
-    says the virtual stand recorded it (a real structure's drift is what the model lacks)."""
-    from pipeline.adaptive.scenario import run_drift
-    from pipeline.store import read_run_schema
-
-    raw_path = layout.raw_run(campaign.id, run.id)
-    if run.policy is None or not raw_path.exists():
-        return None
-    meta, _ = read_run_schema(raw_path)
-    if (meta.get("source") or {}).get("kind") != "virtual":
-        return None
-    return run_drift(StandParameters.from_stand(campaign.stand), run)
-
-
 def run_length(campaign: Campaign, layout: Layout, run: Run, drive: Drive) -> MeasuredLength | None:
     """The measured cable length of a recorded run with a length channel, smoothed
     (:mod:`pipeline.stages.measured_length`); None without one, for a pendulum that is not
     free, or without a measured drive (or with a resampled one). A run whose damper is
     released later (``activation_s > 0``) is simulated at one length: the measured one when
     the cable stood still, and a :class:`DataError` when it moved."""
-    from pipeline.stages.measured_length import measured_length
-    from pipeline.store import read_run_schema
-
     channel = campaign.channel_for_role("length")
     raw_path = layout.raw_run(campaign.id, run.id)
     if channel is None or not raw_path.exists() or run.pendulum != "free":
         return None
-    if drive.sine is not None or drive.warnings:
+    if drive.sine is not None or drive.resampled:
         return None  # no measured drive, or a resampled one
     _, fields = read_run_schema(raw_path)
     if channel.name not in fields:
         return None
     window = campaign.processing.length_window_s
-    length = measured_length(raw_path, channel.name, drive.sample_rate_hz, window)
+    length = measured_length(raw_path, channel.name, drive.sample_rate_hz, window, drive.samples)
     if run.activation_s and length.schedule is not None:
         moved_mm = 1e3 * float(length.description["moved_m"])
         raise DataError(
