@@ -293,7 +293,8 @@ def test_a_gap_whose_size_is_unknown_is_refused_and_the_journal_kept(campaign_fi
     placed in time, so nothing is written."""
     from test_acquire_journal import ScriptedSource, _chunks
 
-    from pipeline.acquire.recorder import _new_manifest, recover_journal
+    from pipeline.acquire.recorder import _new_manifest
+    from pipeline.acquire.recovery import recover_journal
 
     campaign = load_campaign(campaign_file)
     layout = Layout(campaign_file.parents[1])

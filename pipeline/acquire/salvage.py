@@ -258,7 +258,9 @@ def keep_salvaged_journal(folder: Path) -> Path:
     return target
 
 
-def salvage_journal(folder: Path, raw_path: Path, run_id: str | None = None) -> Any:
+def salvage_journal(
+    folder: Path, raw_path: Path, run_id: str | None = None
+) -> recorder.RecordResult:
     """Finalise a journal as :func:`~pipeline.acquire.recorder.finalise_journal` does, keeping
     the intact records after a damaged one: a partial raw run whose metadata lists the gaps
     (``gaps``: first sample after each, samples lost, time span, journal bytes) and says each

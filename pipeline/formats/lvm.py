@@ -21,9 +21,8 @@ file, so the memory needed is the parsed numbers, not the text.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 
@@ -41,142 +40,22 @@ from pipeline.formats.base import (
     rows_at_most,
     time_steps,
 )
+from pipeline.formats.lvm_header import (
+    MAGIC,
+    Segment,
+    encoding,
+    file_header,
+    read_segments,
+    separator,
+)
 from pipeline.formats.text_checks import check_segment_rows, ends_with_line_break, field_count
-from pipeline.formats.textfile import TextFile, decodes, lines_by_line_feed
+from pipeline.formats.textfile import TextFile, lines_by_line_feed
 
-MAGIC = "LabVIEW Measurement"
-END = "***End_of_Header***"
-SEGMENT_KEYS = {
-    "Channels",
-    "Samples",
-    "Date",
-    "Time",
-    "Y_Unit_Label",
-    "X_Dimension",
-    "X0",
-    "Delta_X",
-    "Notes",
-    "Test_Name",
-    "Test_Numbers",
-    "Test_Series",
-    "UUT_Name",
-    "UUT_M/N",
-    "UUT_S/N",
-}
 RATE_DISAGREEMENT = 0.01
 
 
-@dataclass
-class _Segment:
-    header: dict[str, list[str]] = field(default_factory=dict)
-    names: list[str] | None = None
-    rows: tuple[int, int] | None = None  # the data rows' byte range in the file
-    first_line: int = 0
-    sample: list[str] = field(default_factory=list)  # the first and last rows, as text
-
-
-def _encoding(fh: BinaryIO) -> str:
-    """UTF-8 (with or without a byte-order mark) when every byte decodes as such, else
-    Windows-1252, else Latin-1 (which decodes anything)."""
-    return next((e for e in ("utf-8-sig", "cp1252") if decodes(fh, e)), "latin-1")
-
-
-def _separator(lines: list[str]) -> str:
-    for line in lines[:40]:
-        match = re.match(r"Separator[\t,](\w+)", line)
-        if match:
-            return "," if match.group(1).lower() == "comma" else "\t"
-    return "\t" if any("\t" in line for line in lines[:40]) else ","
-
-
-def _file_header(path: Path, file: TextFile, sep: str) -> tuple[dict[str, str], int, int]:
-    """The file header's keys, and the byte offset and line number where it ends."""
-    header: dict[str, str] = {}
-    for line_no, (_, line, after) in enumerate(file.lines(0), start=1):
-        fields = line.split(sep)
-        if fields[0].strip() == END:
-            return header, after, line_no
-        if len(fields) > 1:
-            header[fields[0].strip()] = fields[1].strip()
-    raise DataError(f"{path}: LVM file header never ends (no {END} line): the file is truncated")
-
-
-def _key_lines(sep: str) -> re.Pattern[bytes]:
-    """A line whose first field is a segment-header key: the end of a segment's data rows."""
-    keys = b"|".join(re.escape(k.encode()) for k in sorted([*SEGMENT_KEYS, MAGIC]))
-    lead = rb"[ ]*" if sep == "\t" else rb"[ \t]*"  # a leading tab is a field of its own
-    # matched from the line break before the line: a pattern that starts with a literal is
-    # searched for about 4 times faster than one anchored with ^
-    return re.compile(rb"\n" + lead + rb"(?:" + keys + rb")[ \t]*(?:" + re.escape(sep.encode())
-                      + rb"|\r?$)", re.MULTILINE)  # fmt: skip
-
-
-def _segments(path: Path, file: TextFile, start: int, line_no: int, sep: str) -> list[_Segment]:
-    """The segments after the file header (which ends at byte ``start``, line ``line_no``):
-    headers read line by line, data rows located (up to the next line that starts a segment
-    header) and sampled, not read."""
-    segments: list[_Segment] = []
-    current: _Segment | None = None
-    in_header = False
-    key_lines = _key_lines(sep)
-    offset = start
-    while offset < file.size:
-        for at, line, _ in file.lines(offset):
-            line_no += 1
-            fields = line.split(sep)
-            key = fields[0].strip()
-            if not line.strip(sep + " \r"):
-                continue
-            if key == END:
-                in_header = False
-                continue
-            if key == MAGIC:  # LabVIEW starts a file with it, once
-                raise DataError(
-                    f"{path}: line {line_no} starts a second LVM file header ({MAGIC!r}): two "
-                    "recordings joined into one file? Its rows would be read as one run; split "
-                    "the file at that line and ingest each part into a run of its own"
-                )
-            if (key in SEGMENT_KEYS or in_header) and not _numeric(key) and key != "X_Value":
-                if not in_header:
-                    current = _Segment(first_line=line_no)
-                    segments.append(current)
-                    in_header = True
-                assert current is not None  # a header line follows its segment's first
-                current.header[key] = [f.strip() for f in fields[1:]]
-                continue
-            if current is None or current.rows is not None:  # data without a channel header
-                current = _Segment(first_line=line_no)
-                segments.append(current)
-            in_header = False
-            if current.names is None and _is_names_line(fields):
-                current.names = [f.strip() for f in fields]
-                continue
-            offset, count = file.find_line(key_lines, at)
-            current.rows = (at, offset)
-            head, tail = file.sample(at, offset)
-            current.sample = [r for r in head + (tail or []) if r.strip(sep + " \r")]
-            line_no += count - 1
-            break
-        else:
-            break
-    return segments
-
-
-def _is_names_line(fields: list[str]) -> bool:
-    cells = [f.strip() for f in fields if f.strip()]
-    return bool(cells) and (cells[0] == "X_Value" or not any(_numeric(f) for f in cells))
-
-
-def _numeric(text: str) -> bool:
-    try:
-        float(text.replace(",", "."))
-    except ValueError:
-        return False
-    return True
-
-
 def _parse_rows(
-    path: Path, file: TextFile, seg: _Segment, sep: str, decimal: str
+    path: Path, file: TextFile, seg: Segment, sep: str, decimal: str
 ) -> list[np.ndarray]:
     """The segment's data as float columns (empty cells NaN); a line of separators only is
     no row."""
@@ -217,7 +96,7 @@ def _local_time(date: str | None, time: str | None) -> str | None:
     return f"{y:04d}-{mo:02d}-{d:02d}T{h:02d}:{mi:02d}:{s:02d}.{frac}"
 
 
-def _header_value(seg: _Segment, key: str, col: int) -> str | None:
+def _header_value(seg: Segment, key: str, col: int) -> str | None:
     values = seg.header.get(key, [])
     idx = col - 1
     return values[idx] if 0 <= idx < len(values) and values[idx] != "" else None
@@ -232,7 +111,7 @@ def _float(text: str | None, decimal: str) -> float | None:
         return None
 
 
-def _channel_columns(seg: _Segment, x_columns: str, ncols: int) -> list[int]:
+def _channel_columns(seg: Segment, x_columns: str, ncols: int) -> list[int]:
     count = _float(_header_value(seg, "Channels", 1), ".")
     if x_columns == "multi":
         cols = list(range(1, ncols, 2))
@@ -244,7 +123,7 @@ def _channel_columns(seg: _Segment, x_columns: str, ncols: int) -> list[int]:
 
 
 def _segment_columns(
-    seg: _Segment, table: list[np.ndarray], x_columns: str, names: list[str] | None
+    seg: Segment, table: list[np.ndarray], x_columns: str, names: list[str] | None
 ) -> list[tuple[int, str, np.ndarray, np.ndarray | None]]:
     """(column, name, values, own time or None) of each channel column in one segment."""
     out = []
@@ -286,7 +165,7 @@ def _joined(parts: list[np.ndarray]) -> np.ndarray:
 
 def _build_channels(
     rec: Recording,
-    segments: list[_Segment],
+    segments: list[Segment],
     tables: list[list[np.ndarray]],
     x_columns: str,
     decimal: str,
@@ -340,7 +219,7 @@ def _build_channels(
 
 
 def _same_channel(
-    path: Path, first: _Segment, seg: _Segment, c: int, name: str, seg_name: str, x_columns: str
+    path: Path, first: Segment, seg: Segment, c: int, name: str, seg_name: str, x_columns: str
 ) -> None:
     """A later segment's column ``c`` is joined to the first segment's only when it is the
     same channel in the same unit (and, without time columns, at the same Delta_X): joined
@@ -434,7 +313,7 @@ def read_lvm(path: Path, **hints: str | None) -> Recording:
     path = Path(path)
     with reading(path), open(path, "rb") as raw:
         fh = lines_by_line_feed(raw)
-        return _read(path, TextFile(fh, _encoding(fh)), hints)
+        return _read(path, TextFile(fh, encoding(fh)), hints)
 
 
 def _read(path: Path, file: TextFile, hints: dict[str, str | None]) -> Recording:
@@ -443,11 +322,11 @@ def _read(path: Path, file: TextFile, hints: dict[str, str | None]) -> Recording
         raise DataError(f"{path}: the file is empty")
     if not head[0].startswith(MAGIC):
         raise DataError(f"{path}: not an LVM file (the first line is not {MAGIC!r})")
-    sep = _separator(head)
-    header, start, line_no = _file_header(path, file, sep)
+    sep = separator(head)
+    header, start, line_no = file_header(path, file, sep)
     decimal = "," if header.get("Decimal_Separator", ".") == "," else "."
     x_columns = header.get("X_Columns", "One").strip().lower()
-    segments = [s for s in _segments(path, file, start, line_no, sep) if s.rows]
+    segments = [s for s in read_segments(path, file, start, line_no, sep) if s.rows]
     if not segments:
         raise DataError(f"{path}: the LVM file holds a header but no data rows")
     tables = [_parse_rows(path, file, seg, sep, decimal) for seg in segments]

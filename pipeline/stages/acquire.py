@@ -21,12 +21,8 @@ import numpy as np
 from pipeline.acquire.base import Chunk, RunSource, chunk_samples
 from pipeline.acquire.daqmx import DaqmxSource
 from pipeline.acquire.journal import journal_is_live
-from pipeline.acquire.recorder import (
-    RecordResult,
-    pending_journals,
-    record_run,
-    recover_journal,
-)
+from pipeline.acquire.recorder import RecordResult, record_run
+from pipeline.acquire.recovery import pending_journals, recover_journal
 from pipeline.acquire.virtual import VirtualSource
 from pipeline.config import BACKENDS
 from pipeline.config_stand import daqmx_channel_keys

@@ -21,7 +21,7 @@ from functools import partial
 from pathlib import Path
 
 from pipeline.acquire.journal import journal_lock
-from pipeline.acquire.recorder import pending_journals, recovered_run_id
+from pipeline.acquire.recovery import pending_journals, recovered_run_id
 from pipeline.acquire.salvage import NO_MATCHING_CASE, lacks_matching_case
 from pipeline.code import code_print
 from pipeline.config import Campaign, Run
@@ -174,7 +174,7 @@ def _record_steps(
 
 def _other_journals(campaign: Campaign, layout: Layout) -> dict[str, Path]:
     """The journals not named by a run of the campaign, by the run id each is recovered
-    under (:func:`pipeline.acquire.recorder.recovered_run_id`)."""
+    under (:func:`pipeline.acquire.recovery.recovered_run_id`)."""
     ids = {run.id for run in campaign.runs}
     found = [p for p in pending_journals(layout, campaign.id) if p.name not in ids]
     return {recovered_run_id(p): p for p in found}
