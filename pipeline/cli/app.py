@@ -223,9 +223,6 @@ class _AptmdGroup(TyperGroup):
             raise typer.Exit(1) from None
         except BrokenPipeError:  # the reader left (aptmd ... | head): Click ends quietly
             raise
-        except MemoryError as exc:  # before OSError: not a file's problem
-            typer.echo(f"Error: {out_of_memory_message(exc)}", err=True)
-            raise typer.Exit(1) from None
         except OSError as exc:  # a read-only folder, a full disk: the path and the fix
             message = out_of_memory_message(exc) if out_of_memory(exc) else os_error_message(exc)
             typer.echo(f"Error: {one_line(message)}", err=True)
@@ -236,7 +233,7 @@ class _AptmdGroup(TyperGroup):
         except KeyboardInterrupt:
             typer.echo("Error: interrupted", err=True)
             raise typer.Exit(130) from None
-        except Exception as exc:  # a library that could not load for want of memory
+        except Exception as exc:  # memory ran out (MemoryError), or a library could not load
             if not out_of_memory(exc):
                 raise
             typer.echo(f"Error: {out_of_memory_message(exc)}", err=True)
